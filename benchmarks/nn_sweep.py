@@ -25,7 +25,7 @@ by least squares to the same training targets; it predicts dphi_z by integrating
 free-running solution (the literal reading of the paper) instead of the body-frame input.
 
 Figures: heading RMS (arc-minutes) over all the samples where
-:func:`sinsnav.observability.unobservable_mask` says heading is unobservable, pooled over the
+:func:`sinsnav.analysis.observability.unobservable_mask` says heading is unobservable, pooled over the
 two test flights (root mean square of the per-flight RMS); where the network's input leaves
 its training range it is not applied and the smoothed heading counts ("network applied").
 Approximation error: |dphi_z_nn - dphi_z_true| over the unobservable samples where the network
@@ -46,8 +46,8 @@ import numpy as np
 
 from sinsnav.nav.states import paper_axes
 from sinsnav.nn.apply import RAD_TO_ARCMIN, anchor, evaluate, fit_temperature_baseline, increments
-from sinsnav.nn.data import signals_from_simulation
-from sinsnav.nn.train import train, train_from_signals
+from sinsnav.training.data import signals_from_simulation
+from sinsnav.training.train import train, train_from_signals
 from sinsnav.sim import simulate_flight
 
 SWEEP_COEF = (0.4, -0.5, 0.6)  # deg/h/°C

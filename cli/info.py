@@ -27,7 +27,7 @@ def command(log: Path, as_json: bool, imu_topic: str | None = None,
 
     The reader's warnings are part of the summary; with --json they also go to stderr.
     """
-    from sinsnav.info import format_info, log_info
+    from sinsnav.analysis.info import format_info, log_info
     from sinsnav.readers import read_log
 
     with warnings.catch_warnings():

@@ -15,7 +15,7 @@ def _fmt_vec(v) -> str:
 
 
 def _paper_text(res, accels, tau_a, tau_w) -> str:
-    from sinsnav.observability import G0, R_EARTH
+    from sinsnav.analysis.observability import G0, R_EARTH
 
     t = res.time_unit
     lines = [
@@ -111,7 +111,7 @@ def command(flight, tau_a, tau_w, accels, tol, window_s, as_json):
     .trajectory.csv): the per-window timeline of rank and heading observability, the specific
     force taken from the smoothed velocity's derivative minus gravity.
     """
-    from sinsnav import observability as obs
+    from sinsnav.analysis import observability as obs
 
     tol = obs.DEFAULT_TOL if tol is None else tol
     if flight is not None:

@@ -70,8 +70,8 @@ def command(inputs, output, n_hidden, activation, seed, val_fraction, config_fil
     training input range (process --nn applies it only inside) and the inputs' sha256.
     Needs torch (pip install 'sinsnav[nn]').
     """
-    from sinsnav.nn.data import format_segment_table
-    from sinsnav.nn.train import train_from_inputs
+    from sinsnav.training.data import format_segment_table
+    from sinsnav.training.train import train_from_inputs
 
     bar = None
 

@@ -701,7 +701,7 @@ def _cell(v: Any) -> str:
 def write_batch_csv(records: Iterable[LogRecord], path: str | os.PathLike[str]) -> Path:
     """``batch.csv`` (atomic): :data:`BATCH_COLUMNS`, one row per log; empty cells where a
     value does not apply (a failed log has no epochs)."""
-    from .outputs import atomic_write
+    from .files import atomic_write
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

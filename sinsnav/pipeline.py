@@ -16,7 +16,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import __version__, earth, events
+from . import __version__
+from .geo import earth
+from .outputs import events
 from .config import SensorConfig, load_toml, resolve
 from .errors import MissingDataError
 from .nav import align as al
@@ -26,7 +28,7 @@ from .nav.measurements import (POS_SD_FLOOR_M, VEL_SD_FLOOR_MPS, BaroHeight, Gns
 from .nav.smoother import rts_backward
 from .nav.states import ATT, BA, BG, POS, VEL
 from .nav.strapdown import free_attitude_at
-from .rotations import (euler_error_jacobian, mat_to_euler, quat_to_mat, rotvec_to_mat)
+from .geo.rotations import euler_error_jacobian, mat_to_euler, quat_to_mat, rotvec_to_mat
 from .types import GnssData, ImuData, ImuKind, LogStream
 
 GAP_SPLIT_S = 0.5  # IMU gaps longer than this split the flight into separately solved segments
@@ -85,7 +87,7 @@ class ProcessResult:
     gnss_fixes: GnssData | None = None
     # issue 5: the network's heading correction (sinsnav.nn.apply.NNApplication) with --nn
     nn: Any = None
-    # issue 8: the camera at every trigger (sinsnav.events.CameraSolution), None without any
+    # issue 8: the camera at every trigger (sinsnav.outputs.events.CameraSolution), None without any
     camera: Any = None
 
 
@@ -535,7 +537,7 @@ def _vehicle_rotation(stream: LogStream) -> np.ndarray | None:
     rpy = stream.imu_to_vehicle_rpy_deg
     if rpy is None:
         return None
-    from .rotations import euler_to_mat
+    from .geo.rotations import euler_to_mat
 
     return euler_to_mat(*np.radians(rpy))
 
@@ -734,8 +736,9 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
     choose the topics of a ROS bag (other readers ignore them). ``nn_model``: a model file
     of ``train-nn`` or a built-in name (``paper-table1``) to apply the network with.
     ``images`` (issue 8): a folder of the flight's photos, named in the camera-event exports,
-    matched to the triggers by ``match`` (``order`` or ``exif``; :mod:`sinsnav.events`)."""
+    matched to the triggers by ``match`` (``order`` or ``exif``; :mod:`sinsnav.outputs.events`)."""
     from . import outputs
+    from .outputs import summary as out_summary
     from .readers import read_log
 
     t0 = time.perf_counter()
@@ -773,5 +776,5 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
     res.summary["outputs"] = [p.name for p in written] + [f"{stem}.summary.json"]
     res.summary["timing_s"]["write"] = round(time.perf_counter() - tw, 4)
     res.summary["timing_s"]["total"] = round(time.perf_counter() - t0, 4)
-    outputs.write_summary(res.summary, Path(out_dir), stem)
+    out_summary.write_summary(res.summary, Path(out_dir), stem)
     return res.summary

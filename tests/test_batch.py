@@ -21,7 +21,7 @@ from click.testing import CliRunner
 from sinsnav import batch
 from sinsnav.cli.main import main
 from sinsnav.errors import LogReadError
-from sinsnav.outputs import read_csv
+from sinsnav.outputs.csv import read_csv
 from sinsnav.pipeline import process_file
 from sinsnav.sim import simulate_flight, write_simulation
 

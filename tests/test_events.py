@@ -18,11 +18,12 @@ import pytest
 from click.testing import CliRunner
 from sinsnav.cli.main import main
 
-from sinsnav import events
+from sinsnav.outputs import events
 from sinsnav.config import resolve
-from sinsnav.earth import ned_difference
-from sinsnav.exif import capture_time, minimal_jpeg
-from sinsnav.outputs import read_csv, write_all
+from sinsnav.geo.earth import ned_difference
+from sinsnav.outputs.exif import capture_time, minimal_jpeg
+from sinsnav.outputs.csv import read_csv
+from sinsnav.outputs import write_all
 from sinsnav.pipeline import process_file, process_stream, resolve_config
 from sinsnav.readers import read_log
 from sinsnav.sim import simulate_flight, write_simulation
@@ -449,7 +450,7 @@ def test_cli_process_with_photos(tmp_path):
 
 def test_report_draws_the_events(survey):
     pytest.importorskip("matplotlib")
-    from sinsnav.outputs import write_summary
+    from sinsnav.outputs.summary import write_summary
     from sinsnav.report import figures
     from sinsnav.report.data import load_outputs
 

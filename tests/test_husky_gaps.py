@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from conftest import shared_logs
-from sinsnav import earth
+from sinsnav.geo import earth
 from sinsnav.pipeline import process_stream, resolve_config
 from sinsnav.readers import read_log
 

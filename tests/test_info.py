@@ -15,7 +15,7 @@ from click.testing import CliRunner
 from conftest import shared_logs
 from sinsnav.cli.main import main
 
-from sinsnav.info import format_info, log_info
+from sinsnav.analysis.info import format_info, log_info
 from sinsnav.readers import dataflash as df
 
 ARDU = shared_logs() / "ardupilot"

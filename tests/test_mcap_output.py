@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from conftest import shared_logs
 
-from sinsnav.earth import ned_offset
-from sinsnav.outputs import STATES_COLUMNS, TRAJECTORY_COLUMNS, read_csv
+from sinsnav.geo.earth import ned_offset
+from sinsnav.outputs.csv import STATES_COLUMNS, TRAJECTORY_COLUMNS, read_csv
 from sinsnav.readers import read_log
-from sinsnav.readers.rosbag import ros_quat_to_mat_nb
-from sinsnav.rotations import mat_to_euler
+from sinsnav.geo.frames import ros_quat_to_mat_nb
+from sinsnav.geo.rotations import mat_to_euler
 
 ASCEND = shared_logs() / "px4" / "cubeorange_px4v1.15_hover_rtk_ascend.ulg"
 pytestmark = [pytest.mark.skipif(not ASCEND.exists(), reason=f"real log not found: {ASCEND}"),
@@ -128,7 +128,7 @@ def test_frame_transform_is_ros_enu_flu(run: Path) -> None:
     dy = (np.degrees(y) - tr["yaw_deg"] + 180) % 360 - 180
     assert np.abs(dy).max() < 2e-4
     # upright: the body's up axis (FLU z) points up in ENU while hovering nearly level
-    from sinsnav.rotations import quat_to_mat
+    from sinsnav.geo.rotations import quat_to_mat
 
     r_ef = quat_to_mat(np.column_stack([q[:, 3], q[:, :3]]))
     assert (r_ef[:, 2, 2] > math.cos(math.radians(15))).all()

@@ -16,7 +16,7 @@ from sinsnav.cli.main import main
 from sinsnav.errors import MissingDataError
 from sinsnav.nav import states
 from sinsnav.nav.states import PAPER_STATE_NAMES, STATE_NAMES
-from sinsnav.observability import (
+from sinsnav.analysis.observability import (
     G0,
     R_EARTH,
     heading_observability,
@@ -27,7 +27,7 @@ from sinsnav.observability import (
     read_trajectory,
     unobservable_mask,
 )
-from sinsnav.rotations import euler_to_mat
+from sinsnav.geo.rotations import euler_to_mat
 
 G = G0
 LEVEL = (0.0, 0.0, G)
@@ -303,7 +303,7 @@ def test_command_json_and_segments():
 
 def _write_trajectory(path, t, f, yaw_deg):
     """A trajectory CSV (process's columns) whose velocity integrates the given f_n + g."""
-    from sinsnav.earth import gravity
+    from sinsnav.geo.earth import gravity
 
     g = gravity(np.radians(47.0), 500.0)
     acc = f + np.array([0.0, 0.0, g])
@@ -368,7 +368,7 @@ def test_heading_degree_matches_a_direct_gramian():
     """The vectorised Gramian against a plain loop with scipy's expm, window 1 of a flight."""
     from scipy.linalg import expm
 
-    from sinsnav.observability import DEFAULT_PRIOR_SD
+    from sinsnav.analysis.observability import DEFAULT_PRIOR_SD
 
     t, f, c = _flight(duration=90.0, turn=(40.0, 50.0), noise=0.2, seed=4)
     res = heading_observability(t, f, c, 30.0, tau_a=100.0, tau_w=3600.0)

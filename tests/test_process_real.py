@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sinsnav.errors import SinsnavError
-from sinsnav.outputs import read_csv
+from sinsnav.outputs.csv import read_csv
 from sinsnav.pipeline import process_file
 from sinsnav.readers import read_log
 

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import earth
-from ..rotations import euler_to_mat, mat_to_quat
+from ..geo import earth
+from ..geo.rotations import euler_to_mat, mat_to_quat
 from ..types import AttitudeRef, GnssData, MagData
 from .states import ATT, BA, BG, N_STATES, POS, VEL
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .. import earth
+from ..geo import earth
 from .states import ATT, BA, BG, N_STATES, POS, VEL
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import earth
+from ..geo import earth
 from ..errors import EstimationError
 from .error_model import noise_psd
 from .measurements import EpochContext

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import earth
-from ..rotations import skew
+from ..geo import earth
+from ..geo.rotations import skew
 from .states import ATT, BG, N_STATES, POS, VEL
 
 # Floors on receiver-reported accuracies: receivers (u-blox in particular) report optimistic

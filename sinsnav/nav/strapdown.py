@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .. import earth
+from ..geo import earth
 from .error_model import _skew, continuous_f, discretize, nav_rates
 
 NAV_SIZE = 10

@@ -1,7 +1,7 @@
-"""The paper's network (eq. 10-11): numpy inference (:mod:`.model`), training data
-(:mod:`.data`), and training with torch (:mod:`.train`, the only module that imports torch).
+"""The paper's network (eq. 10-11): numpy inference (:mod:`.model`) and its application to a
+solution where heading is unobservable (:mod:`.apply`). Training: :mod:`sinsnav.training`.
 
-Importing this package, :mod:`.model` or :mod:`.data` never imports torch.
+Importing this package never imports torch.
 """
 
 from .model import NNModel, load_model

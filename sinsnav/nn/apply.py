@@ -55,7 +55,7 @@ worse where the premise holds.
 
 Where it is applied
 -------------------
-Where :func:`sinsnav.observability.unobservable_mask` (the horizontal specific force of the
+Where :func:`sinsnav.analysis.observability.unobservable_mask` (the horizontal specific force of the
 smoothed solution does not change by 0.5 m/s^2 within 30 s windows) says heading is
 unobservable, and the input lies inside the model's training range (``input_range_rad`` in
 its metadata; :data:`RANGE_MARGIN` widens it, by default not at all): a network extrapolates
@@ -143,12 +143,12 @@ def increments(z: np.ndarray, bounds) -> np.ndarray:
 
 
 def heading_unobservable(t, vel, lat_deg, alt_m, rpy_deg, bounds) -> np.ndarray:
-    """:func:`sinsnav.observability.unobservable_mask` of the solution, per segment (K,) bool.
+    """:func:`sinsnav.analysis.observability.unobservable_mask` of the solution, per segment (K,) bool.
 
     The specific force is that of the solution (derivative of its NED velocity minus gravity,
-    :func:`sinsnav.observability.trajectory_specific_force`).
+    :func:`sinsnav.analysis.observability.trajectory_specific_force`).
     """
-    from ..observability import trajectory_specific_force, unobservable_mask
+    from ..analysis.observability import trajectory_specific_force, unobservable_mask
 
     t = np.asarray(t, dtype=float)
     vel = np.asarray(vel, dtype=float)
@@ -385,7 +385,7 @@ def fit_temperature_baseline(flights: Sequence[Any], t_ref_c: float = 20.0,
     """Least-squares ``a``, ``k`` on flights with a known dphi_z increment.
 
     flights : objects with ``t, rpy_deg, gyro_drift, temp_c, bounds, target`` (the dphi_z
-    increment, rad; NaN where unknown), e.g. :class:`sinsnav.nn.data.FlightSignals` with
+    increment, rad; NaN where unknown), e.g. :class:`sinsnav.training.data.FlightSignals` with
     truth. The same targets the network is trained on, so the two get the same information.
     """
     rows, ys = [], []
@@ -414,7 +414,7 @@ def evaluate(fs, model: NNModel, baseline: TemperatureBaseline | None = None,
              yaw_true_deg: np.ndarray | None = None) -> dict[str, Any]:
     """Heading errors with and without the network (and the baseline) on a flight with truth.
 
-    fs : :class:`sinsnav.nn.data.FlightSignals` with ``dphi_z_true``.
+    fs : :class:`sinsnav.training.data.FlightSignals` with ``dphi_z_true``.
     yaw_true_deg : the true yaw at its times; default ``fs.rpy_true_deg`` (else
         ``yaw_smoothed + dphi_z_true - dphi_z_filter``, the definitions' value).
 

@@ -29,8 +29,8 @@ class ReaderSpec:
 REGISTRY: tuple[ReaderSpec, ...] = (
     ReaderSpec("ardupilot-dataflash", "dataflash", (".bin",)),
     ReaderSpec("px4-ulog", "ulog", (".ulg",)),
-    ReaderSpec("ros1-bag", "rosbag", (".bag",)),
-    ReaderSpec("ros2-bag", "mcap_ros2", (".db3", ".mcap")),
+    ReaderSpec("ros1-bag", "ros.ros1", (".bag",)),
+    ReaderSpec("ros2-bag", "ros.ros2", (".db3", ".mcap")),
 )
 
 # Suffixes a folder scan picks up (batch processing).

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import SinsnavError
-from ..outputs import atomic_write
+from ..files import atomic_write
 from .checks import Check, run_checks, worst
 from .data import REPORT_SUFFIX, FlightOutputs, load_outputs, output_path
 from .observe import flight_timeline

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SinsnavError
-from ..outputs import INNOVATION_COLUMNS, STATES_COLUMNS, TRAJECTORY_COLUMNS
+from ..outputs.csv import INNOVATION_COLUMNS, STATES_COLUMNS, TRAJECTORY_COLUMNS
 
 #: Suffixes of the files of an output prefix, in the order they are looked for.
 OUTPUT_SUFFIXES = (".trajectory.csv", ".forward.csv", ".states.csv", ".innovations.csv",
@@ -109,7 +109,7 @@ class FlightOutputs:
     """Everything ``process`` wrote for one log.
 
     trajectory, forward, states : columns by name (float arrays, NaN where empty), see
-    :data:`sinsnav.outputs.TRAJECTORY_COLUMNS` / :data:`~sinsnav.outputs.STATES_COLUMNS`;
+    :data:`sinsnav.outputs.csv.TRAJECTORY_COLUMNS` / :data:`~sinsnav.outputs.csv.STATES_COLUMNS`;
     columns added later (e.g. the network's ``yaw_nn_deg``) appear under their own names.
     innovations : ``time_s, source, component, innovation, sd, normalised, accepted``.
     summary : the parsed ``<name>.summary.json``.

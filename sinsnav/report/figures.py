@@ -123,7 +123,7 @@ def pivot(out: FlightOutputs, source: str) -> dict[str, np.ndarray]:
 
 def local_ned(out: FlightOutputs, cols: dict[str, np.ndarray]) -> np.ndarray:
     """(K, 3) NED metres of a trajectory's points from the smoothed start."""
-    from ..earth import ned_offset
+    from ..geo.earth import ned_offset
 
     tr = out.trajectory
     lat0, lon0, h0 = (float(np.radians(tr["lat_deg"][0])), float(np.radians(tr["lon_deg"][0])),

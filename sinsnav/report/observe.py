@@ -1,6 +1,6 @@
 """The observability timeline of a processed flight, for the report.
 
-Uses :func:`sinsnav.observability.heading_observability` (the paper's model per window, with
+Uses :func:`sinsnav.analysis.observability.heading_observability` (the paper's model per window, with
 the degree of observability of the heading from a normalised Gramian) on the smoothed
 trajectory. Where that analysis cannot run (too short a flight, or the module missing), a
 simple criterion stands in and says so: a window is heading-unobservable when its horizontal
@@ -63,7 +63,7 @@ def flight_timeline(out: FlightOutputs) -> tuple[dict[str, Any] | None, str]:
     res = None
     if t.size >= 3 and np.isfinite(vel).all():
         try:
-            from ..observability import heading_observability, trajectory_specific_force
+            from ..analysis.observability import heading_observability, trajectory_specific_force
 
             tt, f_n, mat_nb = trajectory_specific_force(tr)
             tau_a, tau_w = _taus(out.summary)
@@ -74,7 +74,7 @@ def flight_timeline(out: FlightOutputs) -> tuple[dict[str, Any] | None, str]:
                    "heading_degree": w.heading_degree, "heading_sd_deg": w.heading_sd_deg,
                    "method": (f"{p.get('model', 'paper model')}; {WINDOW_S:g} s windows, each "
                               "with the one before; heading degree of observability from the "
-                              "normalised Gramian (sinsnav.observability)")}
+                              "normalised Gramian (sinsnav.analysis.observability)")}
         except (ImportError, SinsnavError, ValueError) as err:
             note = (f"the observability analysis could not run ({err}); the timeline uses a "
                     "simple criterion instead")

@@ -46,10 +46,10 @@ from typing import Any
 
 import numpy as np
 
-from .. import earth
-from ..rotations import euler_to_mat, mat_to_euler
+from ..geo import earth
+from ..geo.rotations import euler_to_mat, mat_to_euler
 from ..types import CameraEvents
-from . import dataflash as df
+from ..writers import dataflash as df
 from . import sensors as sn
 
 # Random stream of the onboard estimate logged with the triggers (sensors.py numbers 1-11).
@@ -170,7 +170,7 @@ def camera_config(sc) -> dict[str, Any]:
 
 def events_truth_table(truth: dict[str, np.ndarray]) -> str:
     """The text of OUT.events.truth.csv."""
-    from ..outputs import format_table
+    from ..outputs.csv import format_table
 
     v = truth["vel_ned"]
     cols = [truth["seq"], truth["time_us"] * 1e-6, truth["lat_deg"], truth["lon_deg"],
@@ -183,7 +183,7 @@ def events_truth_table(truth: dict[str, np.ndarray]) -> str:
 
 def read_events_truth(path: str | Path) -> dict[str, np.ndarray]:
     """OUT.events.truth.csv back into columns."""
-    from ..outputs import read_csv
+    from ..outputs.csv import read_csv
 
     return read_csv(path)
 

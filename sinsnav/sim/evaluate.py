@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import earth
+from ..geo import earth
 
 
 def solution_errors(sol, truth) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..config import dump_toml
 from ..errors import ConfigError, SinsnavError
-from . import dataflash as df
+from ..writers import dataflash as df
 from .flight import SimResult
 from .sensors import DEG_H
 
@@ -122,19 +122,19 @@ def write_log(result: SimResult, path: Path, fmt: str = "bin") -> None:
         return
     cfg = {"gnss": dict(result.config.get("gnss", {}))}
     if fmt == "ulg":
-        from ..readers.ulog import write_ulog
+        from ..writers.ulog import write_ulog
 
         write_ulog(result.stream, path, cfg)
     elif fmt == "bag":
-        from ..readers.rosbag import write_bag
+        from ..writers.ros import write_bag
 
         write_bag(result.stream, path, cfg)
     elif fmt == "db3":
-        from ..readers.rosbag import write_ros2_bag
+        from ..writers.ros import write_ros2_bag
 
         write_ros2_bag(result.stream, path, storage="sqlite3", log_config=cfg)
     elif fmt == "mcap":
-        from ..readers.rosbag import write_mcap_ros2
+        from ..writers.ros import write_mcap_ros2
 
         write_mcap_ros2(result.stream, path, cfg)
     else:

@@ -21,7 +21,7 @@ then *defined* through the radii of curvature at the current point, ``v_n = (R_M
 ``v_e = (R_N + h) cos(lat) dlon/dt``, ``v_d = -dh/dt``, and its derivative is taken
 analytically (including dR/dlat). The specific force is
 ``f_n = dv_n/dt + (2 w_ie_n + w_en_n) x v_n - g_n`` with ``g_n = (0, 0, gravity(lat, h))``
-(:mod:`sinsnav.earth`: WGS-84, Somigliana), and the angular rate is
+(:mod:`sinsnav.geo.earth`: WGS-84, Somigliana), and the angular rate is
 ``w_ib_b = w_nb_b + mat_bn (w_ie_n + w_en_n)``.
 
 Attitude of a multicopter: body z along minus the specific force (thrust), the Z-Y-X Euler yaw
@@ -42,8 +42,8 @@ from fractions import Fraction
 import numpy as np
 from numba import njit
 
-from .. import earth
-from ..rotations import euler_to_mat
+from ..geo import earth
+from ..geo.rotations import euler_to_mat
 
 #: Channels of a segment's polynomial table.
 CH_N, CH_E, CH_D, CH_YAW, CH_DROLL, CH_DPITCH = range(6)

@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 
-from sinsnav import earth
+from sinsnav.geo import earth
 from sinsnav.nav.error_model import continuous_f, paper_blocks
 from sinsnav.nav.states import ATT, BA, BG, POS, VEL, paper_state_transform
-from sinsnav.rotations import euler_to_mat
+from sinsnav.geo.rotations import euler_to_mat
 
 
 def paper_A(a, B_m, r, g, tau_a, tau_w):

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from sinsnav import earth
+from sinsnav.geo import earth
 from sinsnav.config import resolve
 from sinsnav.nav.align import make_nav
 from sinsnav.nav.strapdown import integrate

@@ -16,9 +16,9 @@ import pytest
 from click.testing import CliRunner
 from sinsnav.cli.main import main
 
-from sinsnav import earth
+from sinsnav.geo import earth
 from sinsnav.nn.apply import RAD_TO_ARCMIN, apply_network
-from sinsnav.nn.data import (
+from sinsnav.training.data import (
     MAX_HEADING_SD_DEG,
     load_input,
     signals_from_simulation,
@@ -26,8 +26,8 @@ from sinsnav.nn.data import (
     true_dphi,
 )
 from sinsnav.nn.model import NNModel
-from sinsnav.outputs import EXTRA_COLUMNS, STATES_COLUMNS, TRAJECTORY_COLUMNS
-from sinsnav.rotations import euler_to_mat, rotvec_to_mat
+from sinsnav.outputs.csv import EXTRA_COLUMNS, STATES_COLUMNS, TRAJECTORY_COLUMNS
+from sinsnav.geo.rotations import euler_to_mat, rotvec_to_mat
 from sinsnav.sim import simulate_flight
 
 ROOT = Path(__file__).resolve().parents[2]

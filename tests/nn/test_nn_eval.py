@@ -28,8 +28,8 @@ import pytest
 pytest.importorskip("torch", reason="training needs torch (pip install 'sinsnav[nn]')")
 
 from sinsnav.nn.apply import evaluate, fit_temperature_baseline
-from sinsnav.nn.data import signals_from_simulation
-from sinsnav.nn.train import train_from_signals
+from sinsnav.training.data import signals_from_simulation
+from sinsnav.training.train import train_from_signals
 from sinsnav.sim import simulate_flight
 
 COEF = (0.4, -0.5, 0.6)

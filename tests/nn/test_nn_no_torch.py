@@ -8,7 +8,7 @@ import sys
 
 CHECK = """
 import sys
-import sinsnav, sinsnav.nn, sinsnav.nn.model, sinsnav.nn.data, sinsnav.observability
+import sinsnav, sinsnav.nn, sinsnav.nn.model, sinsnav.training.data, sinsnav.analysis.observability
 import sinsnav.nav.states
 from click.testing import CliRunner
 from sinsnav.cli.main import main

@@ -15,7 +15,7 @@ pytest.importorskip("torch", reason="training needs torch (pip install 'sinsnav[
 from sinsnav.cli.main import main  # noqa: E402
 from sinsnav.errors import ModelError  # noqa: E402
 from sinsnav.nn.model import NNModel, load_model  # noqa: E402
-from sinsnav.nn.train import split_segments, torch_forward, train, train_from_files  # noqa: E402
+from sinsnav.training.train import split_segments, torch_forward, train, train_from_files  # noqa: E402
 
 ARCMIN = math.pi / 180 / 60
 

@@ -15,10 +15,12 @@ import numpy as np
 import pytest
 from conftest import shared_logs
 
+from sinsnav.readers.ros import ros1
+from sinsnav.writers import ros as wros
 from sinsnav.errors import SinsnavError
-from sinsnav.info import format_info, log_info
-from sinsnav.readers import mcap_ros2, read_log
-from sinsnav.readers import rosbag as rb
+from sinsnav.analysis.info import format_info, log_info
+from sinsnav.readers.ros import ros2 as mcap_ros2
+from sinsnav.readers import read_log
 from sinsnav.readers import ulog as ul
 
 CASES = 30
@@ -122,7 +124,7 @@ def small_ros2(tmp_path_factory) -> dict[str, Path]:
         pytest.skip("real bag not found")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        s = rb.read(BAG)
+        s = ros1.read(BAG)
     from dataclasses import replace
 
     t_end = s.imus[0].time_us[0] + 60_000_000
@@ -130,8 +132,8 @@ def small_ros2(tmp_path_factory) -> dict[str, Path]:
                 gnss=(s.gnss[0].select(s.gnss[0].time_us < t_end),),
                 attitude_ref=(s.attitude_ref[0].select(s.attitude_ref[0].time_us < t_end),))
     d = tmp_path_factory.mktemp("ros2")
-    return {"db3": rb.write_ros2_bag(s, d / "db"),
-            "mcap": rb.write_mcap_ros2(s, d / "x.mcap")}
+    return {"db3": wros.write_ros2_bag(s, d / "db"),
+            "mcap": wros.write_mcap_ros2(s, d / "x.mcap")}
 
 
 def test_fuzz_ros2_db3(tmp_path: Path, small_ros2) -> None:

@@ -13,12 +13,17 @@ import numpy as np
 import pytest
 from conftest import shared_logs
 
+from sinsnav.geo import frames
+from sinsnav.readers.ros import decode as rdec
+from sinsnav.readers.ros import ros1
+from sinsnav.readers.ros import stream as rstream
+from sinsnav.writers import ros as wros
 from sinsnav.errors import LogReadError, MissingDataError
-from sinsnav.info import format_info, log_info
-from sinsnav.readers import find_reader, mcap_ros2, read_log
-from sinsnav.readers import rosbag as rb
-from sinsnav.readers.ulog import Notes
-from sinsnav.rotations import euler_to_mat, mat_to_euler
+from sinsnav.analysis.info import format_info, log_info
+from sinsnav.readers import find_reader, read_log
+from sinsnav.readers.ros import ros2 as mcap_ros2
+from sinsnav.readers.common import Notes
+from sinsnav.geo.rotations import euler_to_mat, mat_to_euler
 from sinsnav.types import AttitudeRef, GnssData, HeightDatum, ImuData, ImuKind, LogStream, MagData
 
 HUSKY = shared_logs() / "rosbag1" / "robot_localization_test1_husky_imu_fix_odom.bag"
@@ -31,7 +36,7 @@ def husky() -> LogStream:
     if "h" not in _CACHE:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # the real bag reads without a single warning
-            _CACHE["h"] = rb.read(HUSKY)
+            _CACHE["h"] = ros1.read(HUSKY)
     return _CACHE["h"]
 
 
@@ -74,7 +79,7 @@ def test_husky_facts() -> None:
     assert "velocity valid 0/989" in text and "ELLIPSOID" in text
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        assert rb.log_config(s) == {}
+        assert rstream.log_config(s) == {}
 
 
 @real
@@ -105,7 +110,7 @@ def test_scanner_matches_rosbags_message_for_message() -> None:
     from rosbags.highlevel import AnyReader
 
     buf = np.fromfile(HUSKY, np.uint8)
-    topics, _ = rb.scan_ros1(HUSKY, buf, Notes(HUSKY))
+    topics, _ = ros1.scan_ros1(HUSKY, buf, Notes(HUSKY))
     with AnyReader([HUSKY]) as r:
         ref: dict[str, list[tuple[int, bytes]]] = {}
         for c, t, raw in r.messages():
@@ -116,10 +121,10 @@ def test_scanner_matches_rosbags_message_for_message() -> None:
             assert list(got.recv_ns) == [t for t, _ in msgs]
             assert all(got.raw(i) == raw for i, (_, raw) in enumerate(msgs))
         # the vectorised decoders agree with rosbags' deserialiser on every message
-        for name, typ in (("/imu/data", rb.IMU_T), ("/fix", rb.FIX_T)):
-            fast = rb.decode(topics[name], Notes(HUSKY))
+        for name, typ in (("/imu/data", rdec.IMU_T), ("/fix", rdec.FIX_T)):
+            fast = rdec.decode(topics[name], Notes(HUSKY))
             objs = [r.deserialize(raw, typ) for _, raw in ref[name]]
-            slow = rb._obj_columns(typ, objs)
+            slow = rdec._obj_columns(typ, objs)
             for k, v in slow.items():
                 if k != "frame_id":
                     np.testing.assert_array_equal(fast[k], v)
@@ -156,7 +161,7 @@ def test_truncated_bag_gives_the_messages_before_the_cut(tmp_path: Path) -> None
     p = tmp_path / "cut.bag"
     p.write_bytes(data[: int(len(data) * 0.6)])
     with pytest.warns(UserWarning, match="truncated"):
-        s = rb.read(p)
+        s = ros1.read(p)
     assert s.truncated and s.meta["truncated_at"] is not None
     n = len(s.imus[0])
     assert 0.3 * 11865 < n < 0.9 * 11865  # bz2 chunks: the cut chunk is partly recovered
@@ -169,7 +174,7 @@ def test_truncated_bag_gives_the_messages_before_the_cut(tmp_path: Path) -> None
 
 def _q_enu(rx=0.0, ry=0.0, rz=0.0):
     """Quaternion (x, y, z, w) of the ENU <- FLU rotation Rz(rz) Ry(ry) Rx(rx) (deg)."""
-    from sinsnav.rotations import mat_to_quat
+    from sinsnav.geo.rotations import mat_to_quat
 
     m = euler_to_mat(math.radians(rx), math.radians(ry), math.radians(rz))
     w, x, y, z = mat_to_quat(m)
@@ -185,18 +190,18 @@ def _q_enu(rx=0.0, ry=0.0, rz=0.0):
     ((20, -10, 45), (20, 10, 45)),
 ])
 def test_orientation_enu_flu_to_ned_frd(q_flu_enu, rpy_ned) -> None:
-    m = rb.ros_quat_to_mat_nb(_q_enu(*q_flu_enu)[None])
+    m = frames.ros_quat_to_mat_nb(_q_enu(*q_flu_enu)[None])
     r, p, y = mat_to_euler(m)
     got = np.degrees([r[0], p[0], y[0]])
     got[2] %= 360
     np.testing.assert_allclose(got, rpy_ned, atol=1e-9)
-    back = rb.ros_quat_to_mat_nb(rb.mat_nb_to_ros_quat(m))
+    back = frames.ros_quat_to_mat_nb(frames.mat_nb_to_ros_quat(m))
     np.testing.assert_allclose(back, m, atol=1e-12)
 
 
 def test_vector_conversions() -> None:
-    np.testing.assert_array_equal(rb.flu_to_frd(np.array([[1.0, 2.0, 3.0]])), [[1, -2, -3]])
-    np.testing.assert_array_equal(rb.enu_to_ned(np.array([[1.0, 2.0, 3.0]])), [[2, 1, -3]])
+    np.testing.assert_array_equal(frames.flu_to_frd(np.array([[1.0, 2.0, 3.0]])), [[1, -2, -3]])
+    np.testing.assert_array_equal(frames.enu_to_ned(np.array([[1.0, 2.0, 3.0]])), [[2, 1, -3]])
 
 
 # ---- synthetic bags written with rosbags -------------------------------------------------------
@@ -237,7 +242,7 @@ def _imu(ns, ros2, gyro=(1.0, 2.0, 3.0), acc=(4.0, 5.0, 6.0), q=(0, 0, 0, 1), oc
     def build(T):
         V3, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
         z = np.zeros(9)
-        return T[rb.IMU_T](header=_hdr(T, ns, ros2), orientation=Q(x=q[0], y=q[1], z=q[2],
+        return T[rdec.IMU_T](header=_hdr(T, ns, ros2), orientation=Q(x=q[0], y=q[1], z=q[2],
                                                                      w=q[3]),
                            orientation_covariance=np.r_[ocov0, np.zeros(8)],
                            angular_velocity=V3(x=gyro[0], y=gyro[1], z=gyro[2]),
@@ -249,7 +254,7 @@ def _imu(ns, ros2, gyro=(1.0, 2.0, 3.0), acc=(4.0, 5.0, 6.0), q=(0, 0, 0, 1), oc
 
 def _fix(ns, ros2, status=0, lat=47.0, cov=(1.0, 4.0, 9.0), cov_type=2, alt=400.0):
     def build(T):
-        return T[rb.FIX_T](header=_hdr(T, ns, ros2),
+        return T[rdec.FIX_T](header=_hdr(T, ns, ros2),
                            status=T["sensor_msgs/msg/NavSatStatus"](status=status, service=1),
                            latitude=lat, longitude=8.5, altitude=alt,
                            position_covariance=np.diag(cov).ravel(),
@@ -260,7 +265,7 @@ def _fix(ns, ros2, status=0, lat=47.0, cov=(1.0, 4.0, 9.0), cov_type=2, alt=400.
 def _twist(ns, ros2, lin=(1.0, 2.0, 3.0)):
     def build(T):
         V3 = T["geometry_msgs/msg/Vector3"]
-        return T[rb.TWIST_T](header=_hdr(T, ns, ros2), twist=T["geometry_msgs/msg/Twist"](
+        return T[rdec.TWIST_T](header=_hdr(T, ns, ros2), twist=T["geometry_msgs/msg/Twist"](
             linear=V3(x=lin[0], y=lin[1], z=lin[2]), angular=V3(x=0.0, y=0.0, z=0.0)))
     return build
 
@@ -268,7 +273,7 @@ def _twist(ns, ros2, lin=(1.0, 2.0, 3.0)):
 def _mag(ns, ros2):
     def build(T):
         V3 = T["geometry_msgs/msg/Vector3"]
-        return T[rb.MAG_T](header=_hdr(T, ns, ros2),
+        return T[rdec.MAG_T](header=_hdr(T, ns, ros2),
                            magnetic_field=V3(x=2e-5, y=1e-6, z=-4e-5),
                            magnetic_field_covariance=np.zeros(9))
     return build
@@ -279,14 +284,14 @@ T0 = 1_700_000_000 * 10**9
 
 @pytest.mark.parametrize("ros2", [False, True], ids=["ros1", "ros2"])
 def test_units_frames_and_velocity(tmp_path: Path, ros2: bool) -> None:
-    msgs = [("/imu/data", rb.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, ros2))
+    msgs = [("/imu/data", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, ros2))
             for k in range(50)]
-    msgs += [("/gps/fix", rb.FIX_T, T0 + k * 10**8, _fix(T0 + k * 10**8, ros2))
+    msgs += [("/gps/fix", rdec.FIX_T, T0 + k * 10**8, _fix(T0 + k * 10**8, ros2))
              for k in range(5)]
-    msgs += [("/gps/vel", rb.TWIST_T, T0 + k * 10**8 + 10**6, _twist(T0 + k * 10**8, ros2))
+    msgs += [("/gps/vel", rdec.TWIST_T, T0 + k * 10**8 + 10**6, _twist(T0 + k * 10**8, ros2))
              for k in range(5)]
-    msgs += [("/cmd_vel", rb.TWIST_T, T0, _twist(T0, ros2, (9.0, 9.0, 9.0)))]
-    msgs += [("/imu/mag", rb.MAG_T, T0, _mag(T0, ros2))]
+    msgs += [("/cmd_vel", rdec.TWIST_T, T0, _twist(T0, ros2, (9.0, 9.0, 9.0)))]
+    msgs += [("/imu/mag", rdec.MAG_T, T0, _mag(T0, ros2))]
     msgs.sort(key=lambda m: m[2])
     p = _write(tmp_path / ("b" if ros2 else "b.bag"), msgs, ros2)
     s = read_log(p)
@@ -305,48 +310,48 @@ def test_units_frames_and_velocity(tmp_path: Path, ros2: bool) -> None:
 
 
 def test_topic_options_and_missing_topics(tmp_path: Path) -> None:
-    msgs = [("/imu/a", rb.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False))
+    msgs = [("/imu/a", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False))
             for k in range(30)]
-    msgs += [("/imu/b", rb.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False, gyro=(7, 7, 7)))
+    msgs += [("/imu/b", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False, gyro=(7, 7, 7)))
              for k in range(20)]
-    msgs += [("/fix", rb.FIX_T, T0 + k * 10**8, _fix(T0 + k * 10**8, False, cov_type=0))
+    msgs += [("/fix", rdec.FIX_T, T0 + k * 10**8, _fix(T0 + k * 10**8, False, cov_type=0))
              for k in range(3)]
     msgs.sort(key=lambda m: m[2])
     p = _write(tmp_path / "two.bag", msgs)
-    s = rb.read(p)
+    s = ros1.read(p)
     assert [d.name for d in s.imus] == ["/imu/a", "/imu/b"]  # most messages first
     assert not np.isfinite(s.gnss[0].h_acc_m).any()  # covariance type 0: unknown
-    s = rb.read(p, imu_topic="/imu/b")
+    s = ros1.read(p, imu_topic="/imu/b")
     assert [d.name for d in s.imus] == ["/imu/b"] and s.imus[0].gyro[0, 0] == 7
     with pytest.raises(MissingDataError, match=r"no IMU topic '/nope'.*/imu/a, /imu/b"):
-        rb.read(p, imu_topic="/nope")
+        ros1.read(p, imu_topic="/nope")
     with pytest.raises(MissingDataError, match="it is sensor_msgs/msg/Imu"):
-        rb.read(p, gnss_topic="/imu/a")
+        ros1.read(p, gnss_topic="/imu/a")
     with pytest.raises(MissingDataError, match="no IMU instance 3"):
-        rb.read(p, imu=3)
-    s = rb.read(p, imu_kind="average", gnss_height_datum="msl")
+        ros1.read(p, imu=3)
+    s = ros1.read(p, imu_kind="average", gnss_height_datum="msl")
     assert s.imus[0].kind == ImuKind.AVERAGE and s.gnss[0].height_datum == HeightDatum.MSL
     no_imu = _write(tmp_path / "fix_only.bag", [m for m in msgs if m[0] == "/fix"])
-    s = rb.read(no_imu)
+    s = ros1.read(no_imu)
     assert s.imus == ()
     with pytest.raises(MissingDataError, match="no IMU"):
         s.imu()
     only_imu = _write(tmp_path / "imu_only.bag", [m for m in msgs if m[0] == "/imu/a"])
     with pytest.raises(MissingDataError, match="no GNSS fix"):
-        rb.read(only_imu).primary_gnss()
+        ros1.read(only_imu).primary_gnss()
 
 
 def test_zero_and_unordered_header_stamps(tmp_path: Path) -> None:
     stamps = [T0 + k * 10**7 for k in range(20)]
     stamps[5], stamps[6] = stamps[6], stamps[5]
     stamps[10] = stamps[9]
-    msgs = [("/imu", rb.IMU_T, T0 + k * 10**7, _imu(st, False)) for k, st in enumerate(stamps)]
-    msgs += [("/imu", rb.IMU_T, T0 + 25 * 10**7, _imu(0, False))]  # no header stamp
-    msgs += [("/fix", rb.FIX_T, T0, _fix(T0, False, status=-1)),
-             ("/fix", rb.FIX_T, T0 + 10**6, _fix(T0 + 10**6, False, lat=float("nan")))]
+    msgs = [("/imu", rdec.IMU_T, T0 + k * 10**7, _imu(st, False)) for k, st in enumerate(stamps)]
+    msgs += [("/imu", rdec.IMU_T, T0 + 25 * 10**7, _imu(0, False))]  # no header stamp
+    msgs += [("/fix", rdec.FIX_T, T0, _fix(T0, False, status=-1)),
+             ("/fix", rdec.FIX_T, T0 + 10**6, _fix(T0 + 10**6, False, lat=float("nan")))]
     p = _write(tmp_path / "stamps.bag", msgs)
     with pytest.warns(UserWarning) as rec:
-        s = rb.read(p)
+        s = ros1.read(p)
     text = " ".join(str(w.message) for w in rec)
     assert "zero header stamp" in text and "out of order" in text and "duplicate" in text
     imu = s.imus[0]
@@ -356,13 +361,13 @@ def test_zero_and_unordered_header_stamps(tmp_path: Path) -> None:
 
 
 def test_imu_without_rates_is_not_an_imu_and_orientation_flag(tmp_path: Path) -> None:
-    msgs = [("/ahrs", rb.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False, gcov0=-1.0))
+    msgs = [("/ahrs", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False, gcov0=-1.0))
             for k in range(5)]
-    msgs += [("/imu", rb.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False, ocov0=-1.0))
+    msgs += [("/imu", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False, ocov0=-1.0))
              for k in range(4)]
     p = _write(tmp_path / "ahrs.bag", msgs)
     with pytest.warns(UserWarning, match="not an IMU"):
-        s = rb.read(p)
+        s = ros1.read(p)
     assert [d.name for d in s.imus] == ["/imu"]
     assert [a.name for a in s.attitude_ref] == ["/ahrs.orientation"]
 
@@ -376,9 +381,9 @@ def test_foreign_mcap_writer_and_damaged_mcap(tmp_path: Path) -> None:
     p = tmp_path / "foreign.mcap"
     with p.open("wb") as fh:
         w = Writer(fh, chunk_size=4096)
-        sch = w.register_msgdef(rb.IMU_T,
-                                ts.generate_msgdef(rb.IMU_T, ros_version=2)[0])
-        fsch = w.register_msgdef(rb.FIX_T, ts.generate_msgdef(rb.FIX_T, ros_version=2)[0])
+        sch = w.register_msgdef(rdec.IMU_T,
+                                ts.generate_msgdef(rdec.IMU_T, ros_version=2)[0])
+        fsch = w.register_msgdef(rdec.FIX_T, ts.generate_msgdef(rdec.FIX_T, ros_version=2)[0])
         for k in range(200):
             ns = T0 + k * 5 * 10**6
             w.write_message("/imu/data", sch, {
@@ -427,9 +432,9 @@ def test_info_command_with_topic_options(tmp_path: Path) -> None:
     from click.testing import CliRunner
     from sinsnav.cli.main import main
 
-    msgs = [(t, rb.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False))
+    msgs = [(t, rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False))
             for k in range(30) for t in ("/imu/a", "/imu/b")]
-    msgs += [("/fix", rb.FIX_T, T0 + k * 10**8, _fix(T0 + k * 10**8, False)) for k in range(3)]
+    msgs += [("/fix", rdec.FIX_T, T0 + k * 10**8, _fix(T0 + k * 10**8, False)) for k in range(3)]
     msgs.sort(key=lambda m: m[2])
     p = _write(tmp_path / "two.bag", msgs)
     res = CliRunner().invoke(main, ["info", str(p), "--imu-topic", "/imu/b", "--json"])
@@ -445,7 +450,7 @@ def test_bad_files(tmp_path: Path) -> None:
     with pytest.raises(LogReadError, match=rf"{bad}.*not a ros1-bag log"):
         read_log(bad)
     with pytest.raises(LogReadError, match="not a ROS bag"):
-        rb.read(bad)
+        ros1.read(bad)
     with pytest.raises(LogReadError, match="not a ROS 2 bag file"):
         mcap_ros2.read(bad)
     old = tmp_path / "old.bag"
@@ -453,19 +458,19 @@ def test_bad_files(tmp_path: Path) -> None:
     with pytest.raises(LogReadError, match="version 1.2 is not supported"):
         read_log(old)
     head_only = tmp_path / "h.bag"
-    head_only.write_bytes(rb.ROS1_MAGIC + bytes(3))
+    head_only.write_bytes(rdec.ROS1_MAGIC + bytes(3))
     with pytest.raises(LogReadError, match="no ROS 1 record"):
-        rb.read(head_only)
+        ros1.read(head_only)
     db = tmp_path / "x.db3"
-    db.write_bytes(rb.SQLITE_MAGIC + bytes(200))
+    db.write_bytes(rdec.SQLITE_MAGIC + bytes(200))
     with pytest.raises(LogReadError, match=str(db)):
         read_log(db)
     mc = tmp_path / "x.mcap"
-    mc.write_bytes(rb.MCAP_MAGIC + b"garbage")
+    mc.write_bytes(rdec.MCAP_MAGIC + b"garbage")
     with pytest.raises(LogReadError, match=str(mc)):
         read_log(mc)
     with pytest.raises(LogReadError, match="no such file"):
-        rb.read(tmp_path / "missing.bag")
+        ros1.read(tmp_path / "missing.bag")
     empty_dir = tmp_path / "empty_bag"
     empty_dir.mkdir()
     (empty_dir / "metadata.yaml").write_text("not: [valid")
@@ -501,13 +506,13 @@ def test_writers_round_trip(tmp_path: Path, kind: str) -> None:
     s = sim_stream()
     cfg = {"gnss": {"lever_arm_m": [0.3, -0.1, -0.4], "delay_s": 0.15}}
     if kind == "bag":
-        p = rb.write_bag(s, tmp_path / "s.bag", log_config=cfg)
+        p = wros.write_bag(s, tmp_path / "s.bag", log_config=cfg)
     elif kind == "db3":
-        p = rb.write_ros2_bag(s, tmp_path / "s", log_config=cfg)
+        p = wros.write_ros2_bag(s, tmp_path / "s", log_config=cfg)
     elif kind == "ros2-mcap":
-        p = rb.write_ros2_bag(s, tmp_path / "s", storage="mcap", log_config=cfg)
+        p = wros.write_ros2_bag(s, tmp_path / "s", storage="mcap", log_config=cfg)
     else:
-        p = rb.write_mcap_ros2(s, tmp_path / "s.mcap", log_config=cfg)
+        p = wros.write_mcap_ros2(s, tmp_path / "s.mcap", log_config=cfg)
     r = read_log(p)
     assert r.warnings == ()
     a, b = s.imus[0], r.imus[0]
@@ -529,5 +534,5 @@ def test_writers_round_trip(tmp_path: Path, kind: str) -> None:
     np.testing.assert_allclose(att.roll_deg, 5.0, atol=1e-9)
     np.testing.assert_allclose(att.yaw_deg, s.attitude_ref[0].yaw_deg, atol=1e-9)
     np.testing.assert_allclose(r.mags[0].field_ut, s.mags[0].field_ut, atol=1e-9)
-    assert rb.log_config(r) == cfg
+    assert rstream.log_config(r) == cfg
     assert log_info(r)["nav_params"]["lever_arm_m"] == [0.3, -0.1, -0.4]

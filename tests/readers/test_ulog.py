@@ -12,12 +12,15 @@ import numpy as np
 import pytest
 from conftest import shared_logs
 
+from sinsnav import time as stime
+from sinsnav.readers import common as rcommon
+from sinsnav.writers import ulog as wul
 from sinsnav.config import resolve
 from sinsnav.errors import LogReadError, MissingDataError
-from sinsnav.info import log_info
+from sinsnav.analysis.info import log_info
 from sinsnav.readers import find_reader, read_log
 from sinsnav.readers import ulog as ul
-from sinsnav.rotations import euler_to_mat, mat_to_quat
+from sinsnav.geo.rotations import euler_to_mat, mat_to_quat
 from sinsnav.types import (
     AttitudeRef,
     CameraEvents,
@@ -255,7 +258,7 @@ def test_writer_round_trip(tmp_path: Path) -> None:
     from pyulog import ULog
 
     s = sim_stream()
-    p = ul.write_ulog(s, tmp_path / "sim.ulg",
+    p = wul.write_ulog(s, tmp_path / "sim.ulg",
                       log_config={"gnss": {"lever_arm_m": [0.25, 0.0, -0.5], "delay_s": 0.2}})
     u = ULog(str(p))  # pyulog reads what we write
     names = sorted(d.name for d in u.data_list)
@@ -328,7 +331,7 @@ def test_unordered_and_duplicate_stamps_are_sorted_with_a_warning(tmp_path: Path
     t_bad[70] = 10**15  # a damaged stamp: dropped, not sorted to the end
     tg = np.array([1_000_000, 1_200_000, 1_100_000, 1_300_000, 1_300_000])
     p = tmp_path / "bad.ulg"
-    p.write_bytes(ul.ulog_bytes([_sc_topic(t_bad), _gps_topic(tg, [470000000] * 5,
+    p.write_bytes(wul.ulog_bytes([_sc_topic(t_bad), _gps_topic(tg, [470000000] * 5,
                                                               [400000] * 5)]))
     with pytest.warns(UserWarning, match="out of order"):
         s = ul.read(p)
@@ -349,7 +352,7 @@ def test_missing_fields_and_topics_give_partial_data(tmp_path: Path) -> None:
     gps = _gps_topic(t[::10], [470000000] * 5, [400000] * 5)
     gps_fields = [f for f in gps[2] if f[1] not in ("fix_type",)]
     p = tmp_path / "partial.ulg"
-    p.write_bytes(ul.ulog_bytes([(name, mid, fields, cols), (gps[0], 0, gps_fields, gps[3])]))
+    p.write_bytes(wul.ulog_bytes([(name, mid, fields, cols), (gps[0], 0, gps_fields, gps[3])]))
     with pytest.warns(UserWarning, match="lacks"):
         s = ul.read(p)
     assert s.imus == () and s.gnss == ()
@@ -362,7 +365,7 @@ def test_missing_fields_and_topics_give_partial_data(tmp_path: Path) -> None:
 def test_non_finite_fix_and_extrapolated_fix_type(tmp_path: Path) -> None:
     t = np.arange(4) * 200_000 + 1_000_000
     p = tmp_path / "fix.ulg"
-    p.write_bytes(ul.ulog_bytes([_sc_topic(np.arange(300) * 4000 + 1_000_000),
+    p.write_bytes(wul.ulog_bytes([_sc_topic(np.arange(300) * 4000 + 1_000_000),
                                  _gps_topic(t, [470000000] * 4, [400000] * 4,
                                             {"fix_type": np.array([3, 8, 3, 6]),
                                              "vel_n_m_s": np.array([1, np.nan, 1, 1.0])})]))
@@ -414,7 +417,7 @@ def test_truncated_log_gives_the_data_before_the_cut(tmp_path: Path) -> None:
 
 def test_damaged_header_is_a_clear_error(tmp_path: Path) -> None:
     t = np.arange(10) * 4000
-    data = bytearray(ul.ulog_bytes([_sc_topic(t)]))
+    data = bytearray(wul.ulog_bytes([_sc_topic(t)]))
     i = data.find(b"sensor_combined:")
     data[i + 20:i + 40] = b"float[999999999] x;;"  # a format pyulog refuses
     p = tmp_path / "hdr.ulg"
@@ -429,10 +432,10 @@ def test_damaged_header_is_a_clear_error(tmp_path: Path) -> None:
 
 def test_helpers_leap_seconds_and_quaternions() -> None:
     # GPS - UTC: 16 s until 2015-06-30, 17 s from 2015-07-01, 18 s from 2017-01-01
-    assert list(ul.gps_minus_utc_s(np.array([1435708799, 1435708800, 1483228799,
+    assert list(stime.gps_minus_utc_s(np.array([1435708799, 1435708800, 1483228799,
                                              1483228800]))) == [16, 17, 17, 18]
-    w, tow = ul.utc_us_to_gps(np.array([315964800 * 10**6, 0]))
+    w, tow = stime.utc_us_to_gps(np.array([315964800 * 10**6, 0]))
     assert list(w) == [0, -1] and list(tow) == [0, -1]
     q = mat_to_quat(euler_to_mat(np.radians(10.0), np.radians(-20.0), np.radians(-30.0)))
-    r, p, y = ul.quat_to_euler_deg(q[None])
+    r, p, y = rcommon.quat_to_euler_deg(q[None])
     np.testing.assert_allclose([r[0], p[0], y[0]], [10.0, -20.0, 330.0], atol=1e-9)

@@ -205,7 +205,7 @@ def test_network_figure_appears_when_its_columns_exist(sim) -> None:
 
 
 def test_process_and_info_do_not_import_matplotlib() -> None:
-    code = ("import sys, sinsnav.pipeline, sinsnav.outputs, sinsnav.info, sinsnav.cli.process, "
+    code = ("import sys, sinsnav.pipeline, sinsnav.outputs, sinsnav.analysis.info, sinsnav.cli.process, "
             "sinsnav.cli.info, sinsnav.cli.report, sinsnav.readers.dataflash\n"
             "from sinsnav.cli.main import main\n"
             "assert main.get_command(None, 'report') is not None\n"

@@ -1,7 +1,7 @@
 """A reference free-inertial integration for the simulator's tests (not a product strapdown).
 
 Fourth-order Runge-Kutta of the full WGS-84 NED mechanisation (quaternion attitude, Earth
-rate, transport rate, Coriolis, Somigliana gravity from sinsnav.earth) over steps of two IMU
+rate, transport rate, Coriolis, Somigliana gravity from sinsnav.geo.earth) over steps of two IMU
 intervals, so that the stages fall on samples: k1 at sample k, k2 and k3 at sample k+1, k4 at
 sample k+2. The samples are instantaneous values, so this is a true fourth-order integration
 of the data. Written with scalars so that numba compiles it quickly (no cache: the test
@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from sinsnav import earth
+from sinsnav.geo import earth
 
 _A, _E2, _W = earth.A, earth.E2, earth.OMEGA_IE
 _GE, _K, _F, _M = earth.GAMMA_E, earth.K_SOM, earth.F, earth.M_GRAV
@@ -107,7 +107,7 @@ def integrate_truth(truth, n: int | None = None) -> tuple[np.ndarray, np.ndarray
     """Integrate a :class:`sinsnav.sim.Truth`'s error-free IMU from its first sample.
 
     Returns (index of the even samples, states (m, 10))."""
-    from sinsnav.rotations import euler_to_mat, mat_to_quat
+    from sinsnav.geo.rotations import euler_to_mat, mat_to_quat
 
     n = truth.time_us.size if n is None else n
     dt = float(truth.time_us[1] - truth.time_us[0]) * 1e-6

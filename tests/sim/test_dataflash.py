@@ -10,7 +10,7 @@ import pytest
 from conftest import shared_logs
 from pymavlink import DFReader
 
-from sinsnav.sim import dataflash as df
+from sinsnav.writers import dataflash as df
 from sinsnav.sim.output import log_bytes
 
 REAL_47 = shared_logs() / "ardupilot" / "SITL_copter470dev_uavsysid_00000001.BIN"

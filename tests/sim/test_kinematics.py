@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sinsnav import earth
-from sinsnav.rotations import mat_to_euler, quat_to_mat
+from sinsnav.geo import earth
+from sinsnav.geo.rotations import mat_to_euler, quat_to_mat
 from sinsnav.sim import simulate_flight
 
 from .refnav import integrate_truth

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from sinsnav import earth
+from sinsnav.geo import earth
 from sinsnav.errors import ConfigError
 from sinsnav.sim import SCENARIOS, resolve_scenario, simulate_flight
 from sinsnav.sim.sensors import DEG_H, G0, gauss_markov

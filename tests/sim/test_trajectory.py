@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sinsnav import earth
-from sinsnav.rotations import euler_to_mat
+from sinsnav.geo import earth
+from sinsnav.geo.rotations import euler_to_mat
 from sinsnav.sim import simulate_flight, trajectory
 from sinsnav.sim.scenarios import SCENARIOS, build_trajectory, resolve_scenario
 from sinsnav.sim.trajectory import Planner, hermite_coefficients

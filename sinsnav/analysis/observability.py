@@ -52,8 +52,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import ConfigError, LogReadError, MissingDataError
-from .nav.states import ATT, BA, BG, N_STATES, PAPER_STATE_NAMES, POS, PSI_D, VEL
+from ..errors import ConfigError, LogReadError, MissingDataError
+from ..nav.states import ATT, BA, BG, N_STATES, PAPER_STATE_NAMES, POS, PSI_D, VEL
 
 G0 = 9.80665  # m/s^2, the gravity used for the paper's case and the scaling
 R_EARTH = 6371000.0  # m, the paper's Earth radius
@@ -294,9 +294,25 @@ def observability_rank(
     return _rank_of(stacked, s, t, tol, tuple(names), len(segments))
 
 
-def _rank_of(stacked, s, t, tol, names, n_segments) -> Observability:
-    import scipy.linalg
+def _pivots(null: np.ndarray) -> np.ndarray:
+    """The pivot states of the null-space basis, as a column-pivoted QR of ``null.T`` picks
+    them (the state with the largest remaining component first), with ties broken by state
+    order. LAPACK's pivoted QR breaks exact ties (a tilt and an accelerometer bias of equal
+    scaled size) by rounding, so the same direction got named after either state depending on
+    the numpy build."""
+    rows = np.array(null, dtype=float)
+    piv: list[int] = []
+    for _ in range(null.shape[1]):
+        norms = np.linalg.norm(rows, axis=1)
+        norms[piv] = -1.0
+        best = int(np.flatnonzero(norms >= norms.max() * (1.0 - 1e-9))[0])
+        piv.append(best)
+        q = rows[best] / np.linalg.norm(rows[best])
+        rows = rows - np.outer(rows @ q, q)
+    return np.sort(np.array(piv, dtype=int))
 
+
+def _rank_of(stacked, s, t, tol, names, n_segments) -> Observability:
     n = stacked.shape[1]
     _, sv, vt = np.linalg.svd(stacked, full_matrices=False)
     rel = sv / sv[0] if sv[0] > 0 else sv
@@ -305,8 +321,7 @@ def _rank_of(stacked, s, t, tol, names, n_segments) -> Observability:
     descriptions: list[str] = []
     basis = np.zeros((n, 0))
     if null.shape[1]:
-        _, _, piv = scipy.linalg.qr(null.T, pivoting=True)
-        piv = np.sort(piv[: null.shape[1]])
+        piv = _pivots(null)
         phys = null * s[:, None]
         basis = phys @ np.linalg.inv(phys[piv, :])
         # exact zeros where the scaled coefficient is negligible
@@ -760,8 +775,8 @@ def trajectory_specific_force(traj: dict[str, np.ndarray]):
     (down); Coriolis and transport-rate terms (< 2e-3 m/s^2 for a drone) are neglected, which
     is far below the thresholds used here.
     """
-    from .earth import gravity  # numba; only for flights
-    from .rotations import euler_to_mat
+    from ..geo.earth import gravity  # numba; only for flights
+    from ..geo.rotations import euler_to_mat
 
     t = traj["time_s"]
     v = np.stack([traj["vn_mps"], traj["ve_mps"], traj["vd_mps"]], -1)
@@ -811,7 +826,7 @@ def flight_observability(
     ``config.imu.gyro_bias_tau_s`` of ``PREFIX.summary.json`` (the config ``process`` used)
     where present; else the sensor-config defaults (:data:`sinsnav.config.DEFAULTS`).
     """
-    from .config import DEFAULTS
+    from ..config import DEFAULTS
 
     path = trajectory_path(prefix)
     base = str(path)[: -len(".trajectory.csv")]

@@ -196,27 +196,27 @@ class FlightSignals:
     @property
     def x(self) -> np.ndarray:
         """The network's input dphi_y_body, rad (:func:`sinsnav.nn.apply.body_input`)."""
-        from .apply import body_input
+        from ..nn.apply import body_input
 
         return body_input(self.t, self.gyro_drift, self.bounds)
 
     @property
     def dphi_z_filter(self) -> np.ndarray:
-        from .apply import filter_dphi_z
+        from ..nn.apply import filter_dphi_z
 
         return filter_dphi_z(self.dphi)
 
     @property
     def target(self) -> np.ndarray:
         """The true dphi_z increment since each segment's start (NaN without truth)."""
-        from .apply import increments
+        from ..nn.apply import increments
 
         if self.dphi_z_true is None:
             return np.full(self.t.size, np.nan)
         return increments(self.dphi_z_true, self.bounds)
 
     def unobservable(self) -> np.ndarray:
-        from .apply import heading_unobservable
+        from ..nn.apply import heading_unobservable
 
         return heading_unobservable(self.t, self.vel, self.lat_deg, self.alt_m, self.rpy_deg,
                                     self.bounds)
@@ -233,7 +233,7 @@ def _heading_refs(stream) -> list[str]:
 
 def signals_from_result(res, name: str, source: str = "", stream=None) -> FlightSignals:
     """:class:`FlightSignals` of a :class:`sinsnav.pipeline.ProcessResult`."""
-    from .apply import solution_bounds
+    from ..nn.apply import solution_bounds
 
     s = res.smoothed
     return FlightSignals(
@@ -260,8 +260,8 @@ def signals_from_outputs(prefix: str | Path) -> FlightSignals:
     """:class:`FlightSignals` read back from ``process`` outputs ``PREFIX.*``."""
     import json
 
-    from ..outputs import read_csv
-    from .apply import solution_bounds
+    from ..outputs.csv import read_csv
+    from ..nn.apply import solution_bounds
 
     prefix = Path(prefix)
     files = {k: Path(f"{prefix}.{k}") for k in ("trajectory.csv", "states.csv", "summary.json")}
@@ -328,7 +328,7 @@ def true_dphi(dphi, rpy_deg, rpy_true_deg) -> np.ndarray:
     ``C_free C_true^T = (C_free C_smoothed^T)(C_smoothed C_true^T)``: the pipeline's ``dphi``
     is the skew part of the first factor, ``sin(angle)`` times its axis, inverted exactly.
     """
-    from ..rotations import euler_to_mat, rotvec_to_mat
+    from ..geo.rotations import euler_to_mat, rotvec_to_mat
 
     dphi = np.asarray(dphi, dtype=float)
     n = np.linalg.norm(dphi, axis=-1)
@@ -503,7 +503,7 @@ def training_segments(fs: FlightSignals, min_temp_rate: float = MIN_TEMP_RATE_C_
                              "no warm-up stretch where dphi_z is known", rate=max_rate))
     if fs.heading_refs and rows:
         rows[-1] = {**rows[-1], "note": "has " + ", ".join(fs.heading_refs)
-                    + " (not used as dphi_z: see sinsnav.nn.data)"}
+                    + " (not used as dphi_z: see sinsnav.training.data)"}
     return segs, rows
 
 

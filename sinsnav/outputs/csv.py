@@ -1,32 +1,12 @@
-"""Writers of ``process``'s outputs, all atomic (temporary file in the same folder, then
-rename), so an interrupted run never leaves half a file.
-
-Files per log (``<name>`` = the log's file name without its suffix):
-
-* ``<name>.trajectory.csv`` smoothed solution, ``<name>.forward.csv`` forward-only solution;
-  columns :data:`TRAJECTORY_COLUMNS`, then ``gps_week, gps_tow_s`` where the log gives GPS
-  time, then :data:`EXTRA_COLUMNS`.
-* ``<name>.states.csv`` smoothed sensor errors and attitude-error signals, :data:`STATES_COLUMNS`.
-* ``<name>.events.csv`` and ``<name>.geotags.csv`` (and ``<name>.geo.txt`` with ``--images``)
-  where the log has camera triggers (issue 8): :mod:`sinsnav.events` documents the columns.
-* With ``process --nn`` (issue 5): :data:`NN_TRAJECTORY_COLUMNS` after the trajectory's columns
-  and :data:`NN_STATES_COLUMNS` after the states' (``<name>.forward.csv`` unchanged).
-* ``<name>.innovations.csv`` one row per measurement event and component.
-* ``<name>.summary.json``.
-* ``<name>.mcap`` with ``--format mcap``: the same results for Foxglove (:mod:`sinsnav.mcap_output`).
+"""The CSV tables of ``process`` (trajectory, forward, states, innovations): pinned columns
+and their printed precision, formatted at C level; and :func:`read_csv` to read them back.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-
-from .errors import SinsnavError
 
 TRAJECTORY_COLUMNS = (
     "time_s", "lat_deg", "lon_deg", "alt_m", "vn_mps", "ve_mps", "vd_mps",
@@ -34,13 +14,22 @@ TRAJECTORY_COLUMNS = (
     "sd_n_m", "sd_e_m", "sd_d_m", "sd_vn_mps", "sd_ve_mps", "sd_vd_mps",
     "sd_roll_deg", "sd_pitch_deg", "sd_yaw_deg",
 )  # fmt: skip
+
+
 GPS_TIME_COLUMNS = ("gps_week", "gps_tow_s")
+
+
 EXTRA_COLUMNS = ("temp_c",)
+
+
 # issue 5, only with process --nn (sinsnav.nn.apply): the corrected yaw (the smoothed yaw where
 # not applied) and where it was applied; the network's input and its identified dphi_z (the
 # paper's up axis, absolute like dphi_z_arcmin; empty where the input leaves its training range)
 NN_TRAJECTORY_COLUMNS = ("yaw_nn_deg", "nn_applied")
+
+
 NN_STATES_COLUMNS = ("dphi_y_body_arcmin", "dphi_z_nn_arcmin", "nn_applied")
+
 
 STATES_COLUMNS = (
     "time_s",
@@ -54,36 +43,15 @@ STATES_COLUMNS = (
     "temp_c",
 )  # fmt: skip
 
+
 INNOVATION_COLUMNS = ("time_s", "source", "component", "innovation", "sd", "normalised",
                       "accepted")
 
+
 RAD_H_TO_DEG_H = np.degrees(1.0) * 3600.0
+
+
 RAD_TO_ARCMIN = np.degrees(1.0) * 60.0
-
-
-def atomic_write(path: Path, data: bytes | str) -> None:
-    """Write a file atomically: temporary file beside it, fsync, rename."""
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as err:
-        raise SinsnavError(f"cannot write into {path.parent}: {err.strerror}", path) from err
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data.encode() if isinstance(data, str) else data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 def format_table(columns: list[str], data: list[np.ndarray], fmts: list[str]) -> str:
@@ -123,7 +91,7 @@ def trajectory_table(sol, temp_c, gps_time, extra=()) -> str:
 
 
 def states_table(sol, temp_c, extra=()) -> str:
-    from .nav.states import paper_axes
+    from ..nav.states import paper_axes
 
     _, dphi_y, dphi_z = paper_axes(sol.dphi)
     data = [sol.t]
@@ -164,47 +132,6 @@ def innovations_table(rows: list[tuple]) -> str:
             np.asarray(cols[6], bool).astype(np.int64)]
     return format_table(list(INNOVATION_COLUMNS), data,
                         ["%.6f", "", "", "%.6f", "%.6f", "%.4f", "%d"])
-
-
-def _json_default(o: Any):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o)}")
-
-
-def write_all(res, out_dir: Path, stem: str, formats: tuple[str, ...] = ("csv",)) -> list[Path]:
-    """Write the CSV (and other requested) outputs of a :class:`ProcessResult`."""
-    written = []
-    if "csv" in formats:
-        nn = getattr(res, "nn", None)
-        nn_traj, nn_states = nn_columns(nn) if nn is not None else ((), ())
-        files = {
-            f"{stem}.trajectory.csv": trajectory_table(res.smoothed, res.temp_c, res.gps_time,
-                                                       nn_traj),
-            f"{stem}.forward.csv": trajectory_table(res.forward, res.temp_c, res.gps_time),
-            f"{stem}.states.csv": states_table(res.smoothed, res.temp_c, nn_states),
-            f"{stem}.innovations.csv": innovations_table(res.innovations),
-        }
-        for name, text in files.items():
-            atomic_write(out_dir / name, text)
-            written.append(out_dir / name)
-        if getattr(res, "camera", None) is not None:  # issue 8: only for logs with triggers
-            from .events import write_event_files
-
-            written += write_event_files(res.camera, out_dir, stem)
-    if "mcap" in formats:
-        from .mcap_output import write_mcap
-
-        written.append(write_mcap(res, out_dir / f"{stem}.mcap"))
-    return written
-
-
-def write_summary(summary: dict, out_dir: Path, stem: str) -> Path:
-    p = out_dir / f"{stem}.summary.json"
-    atomic_write(p, json.dumps(summary, indent=2, default=_json_default) + "\n")
-    return p
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:

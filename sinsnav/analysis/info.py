@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .types import GnssData, ImuData, LogStream
+from ..types import GnssData, ImuData, LogStream
 
 # fix_type numbers (GnssData) -> words
 FIX_NAMES = {0: "no GPS", 1: "no fix", 2: "2D", 3: "3D", 4: "DGPS", 5: "RTK float",

@@ -89,7 +89,7 @@ Matching photos (``process --images DIR [--match order|exif]``)
     ``order`` (default): the k-th photo is the k-th trigger. When the counts differ (a missed
     trigger, a photo not logged) the first min(n) are paired and a warning says so: use
     ``exif`` then.
-    ``exif``: by capture time (:mod:`sinsnav.exif`: DateTimeOriginal with its sub-seconds,
+    ``exif``: by capture time (:mod:`sinsnav.outputs.exif`: DateTimeOriginal with its sub-seconds,
     JPEG and TIFF-based raw files). The camera clock is never trusted to agree with the log:
     its offset (time zone, clock error) is estimated as the one that pairs the most photos
     with triggers (the densest cluster of all photo-minus-trigger time differences, then the
@@ -114,10 +114,10 @@ from typing import Any
 
 import numpy as np
 
-from . import earth
-from .errors import SinsnavError
-from .rotations import euler_error_jacobian, euler_to_mat, mat_to_euler, skew
-from .types import CameraEvents
+from ..geo import earth
+from ..errors import SinsnavError
+from ..geo.rotations import euler_error_jacobian, euler_to_mat, mat_to_euler, skew
+from ..types import CameraEvents
 
 EVENTS_COLUMNS: tuple[str, ...] = (
     "seq", "time_s", "lat_deg", "lon_deg", "alt_m", "height_m", "vn_mps", "ve_mps", "vd_mps",
@@ -427,7 +427,7 @@ def summary(cs: CameraSolution) -> dict[str, Any]:
 
 def events_table(cs: CameraSolution) -> str:
     """The text of ``<name>.events.csv``."""
-    from .outputs import format_table
+    from .csv import format_table
 
     ev = cs.events
     data = [ev.seq, ev.t, cs.lat_deg, cs.lon_deg, cs.alt_m, cs.height_m, *cs.vel.T,
@@ -485,7 +485,7 @@ def horizontal_accuracy(sd_pos: np.ndarray) -> np.ndarray:
 
 def geotags_table(cs: CameraSolution) -> str:
     """The text of ``<name>.geotags.csv``."""
-    from .outputs import format_table
+    from .csv import format_table
 
     idx, names = _geotag_rows(cs)
     data = [cs.lat_deg[idx], cs.lon_deg[idx], cs.alt_m[idx], cs.rpy_deg[idx, 2],
@@ -514,7 +514,7 @@ def odm_geo_table(cs: CameraSolution) -> str:
 def write_event_files(cs: CameraSolution, out_dir: Path, stem: str) -> list[Path]:
     """Write ``<stem>.events.csv``, ``<stem>.geotags.csv`` (and ``<stem>.geo.txt`` when photos
     were matched), atomically; returns their paths."""
-    from .outputs import atomic_write
+    from ..files import atomic_write
 
     files = {f"{stem}.events.csv": events_table(cs), f"{stem}.geotags.csv": geotags_table(cs)}
     if cs.images is not None:
@@ -570,7 +570,7 @@ def trigger_utc_s(cs: CameraSolution) -> tuple[np.ndarray, str]:
     (log clock seconds, "log clock") where the log has none."""
     if cs.gps_week is None or cs.gps_tow_s is None:
         return cs.t.copy(), "log clock"
-    from .readers.ulog import GPS_EPOCH_UNIX_S, gps_minus_utc_s
+    from ..time import GPS_EPOCH_UNIX_S, gps_minus_utc_s
 
     gps_unix = GPS_EPOCH_UNIX_S + cs.gps_week * 604800.0 + cs.gps_tow_s
     leap = gps_minus_utc_s(np.floor(gps_unix).astype(np.int64))

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import ConfigError, ModelError, SinsnavError
 from .data import read_training_csv, sha256_file
-from .model import ACTIVATIONS, NNModel, new_metadata
+from ..nn.model import ACTIVATIONS, NNModel, new_metadata
 
 # callback(epoch, max_epochs, train_loss, val_loss or None); losses are MSE in scaled units
 Progress = Callable[[int, int, float, "float | None"], None]
@@ -295,7 +295,7 @@ def train_from_files(
     callback: Progress | None = None,
     **kwargs: Any,
 ) -> tuple[NNModel, TrainReport]:
-    """:func:`train` on training CSVs (format: :mod:`sinsnav.nn.data`), one or more segments
+    """:func:`train` on training CSVs (format: :mod:`sinsnav.training.data`), one or more segments
     each; the files' sha256 go into the model's metadata."""
     if not paths:
         raise ConfigError("train-nn needs at least one input file")
@@ -315,7 +315,7 @@ def train_from_files(
 
 
 def _train_segments(segments, rows, inputs, rules, **kwargs: Any) -> tuple[NNModel, TrainReport]:
-    """:func:`train` on :class:`~sinsnav.nn.data.TrainingSegment` s, with the metadata of
+    """:func:`train` on :class:`~sinsnav.training.data.TrainingSegment` s, with the metadata of
     processed-flight training (signals, input range, rules, the segments table)."""
     if not segments:
         raise SinsnavError("no training segment in the inputs (see the table: a segment needs a "
@@ -347,8 +347,8 @@ def _train_segments(segments, rows, inputs, rules, **kwargs: Any) -> tuple[NNMod
 def train_from_signals(flights, min_temp_rate: float | None = None,
                        max_heading_sd_deg: float | None = None, **kwargs: Any,
                        ) -> tuple[NNModel, TrainReport, list[dict[str, Any]]]:
-    """Train on processed flights in memory (:class:`sinsnav.nn.data.FlightSignals`, e.g. from
-    :func:`sinsnav.nn.data.signals_from_simulation`): their segments, then :func:`train`
+    """Train on processed flights in memory (:class:`sinsnav.training.data.FlightSignals`, e.g. from
+    :func:`sinsnav.training.data.signals_from_simulation`): their segments, then :func:`train`
     (keyword arguments passed on). Returns the model, the report and the segments table."""
     from .data import MAX_HEADING_SD_DEG, MIN_TEMP_RATE_C_PER_MIN, training_segments
 
@@ -382,7 +382,7 @@ def train_from_inputs(
     **kwargs: Any,
 ) -> tuple[NNModel, TrainReport, list[dict[str, Any]]]:
     """``sinsnav train-nn``: training CSVs, logs (processed here) and ``process`` outputs
-    (:func:`sinsnav.nn.data.load_input`), their segments, then :func:`train`.
+    (:func:`sinsnav.training.data.load_input`), their segments, then :func:`train`.
 
     ``on_input(path)`` is called before each input, ``on_table(rows)`` with the table of the
     segments found and skipped before training. Returns the model, the report and the table.

@@ -18,7 +18,7 @@ Time
     time zone. :attr:`ExifTime.seconds` is that wall time read as if it were UTC (POSIX
     seconds), plus the sub-seconds, minus ``OffsetTimeOriginal`` when the camera gives it. The
     camera clock's offset from the log's time (time zone, clock error) is not known here;
-    :mod:`sinsnav.events` estimates it from the photos and triggers together.
+    :mod:`sinsnav.outputs.events` estimates it from the photos and triggers together.
 """
 
 from __future__ import annotations

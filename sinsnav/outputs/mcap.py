@@ -34,14 +34,9 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
-from .outputs import (
-    RAD_H_TO_DEG_H,
-    RAD_TO_ARCMIN,
-    STATES_COLUMNS,
-    TRAJECTORY_COLUMNS,
-    atomic_write,
-)
+from .. import __version__
+from .csv import RAD_H_TO_DEG_H, RAD_TO_ARCMIN, STATES_COLUMNS, TRAJECTORY_COLUMNS
+from ..files import atomic_write
 
 _TIME = {"type": "object", "title": "time",
          "properties": {"sec": {"type": "integer", "minimum": 0},
@@ -133,9 +128,9 @@ def _location_fixes(ns, lat, lon, alt, cov_enu_diag, cov_type, frame: str) -> li
 
 
 def _frame_transforms(ns, sol) -> list[bytes]:
-    from .earth import ned_offset
-    from .readers.rosbag import mat_nb_to_ros_quat
-    from .rotations import euler_to_mat
+    from ..geo.earth import ned_offset
+    from ..geo.frames import mat_nb_to_ros_quat
+    from ..geo.rotations import euler_to_mat
 
     lat = np.radians(sol.lat_deg)
     lon = np.radians(sol.lon_deg)
@@ -165,7 +160,7 @@ def _trajectory_cols(sol, temp_c) -> list[np.ndarray]:
 
 
 def _states_cols(sol, temp_c) -> list[np.ndarray]:
-    from .nav.states import paper_axes
+    from ..nav.states import paper_axes
 
     _, dphi_y, dphi_z = paper_axes(sol.dphi)
     return [*sol.accel_bias.T, *sol.sd_accel_bias.T, *(sol.gyro_drift.T * RAD_H_TO_DEG_H),

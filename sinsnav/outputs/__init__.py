@@ -1,0 +1,52 @@
+"""Writers of ``process``'s outputs, all atomic (temporary file in the same folder, then
+rename), so an interrupted run never leaves half a file.
+
+Files per log (``<name>`` = the log's file name without its suffix):
+
+* ``<name>.trajectory.csv`` smoothed solution, ``<name>.forward.csv`` forward-only solution;
+  columns :data:`TRAJECTORY_COLUMNS`, then ``gps_week, gps_tow_s`` where the log gives GPS
+  time, then :data:`EXTRA_COLUMNS`.
+* ``<name>.states.csv`` smoothed sensor errors and attitude-error signals, :data:`STATES_COLUMNS`.
+* ``<name>.events.csv`` and ``<name>.geotags.csv`` (and ``<name>.geo.txt`` with ``--images``)
+  where the log has camera triggers (issue 8): :mod:`sinsnav.outputs.events` documents the columns.
+* With ``process --nn`` (issue 5): :data:`NN_TRAJECTORY_COLUMNS` after the trajectory's columns
+  and :data:`NN_STATES_COLUMNS` after the states' (``<name>.forward.csv`` unchanged).
+* ``<name>.innovations.csv`` one row per measurement event and component.
+* ``<name>.summary.json``.
+* ``<name>.mcap`` with ``--format mcap``: the same results for Foxglove (:mod:`sinsnav.outputs.mcap`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+from ..files import atomic_write
+from .csv import innovations_table, nn_columns, states_table, trajectory_table
+
+
+def write_all(res, out_dir: Path, stem: str, formats: tuple[str, ...] = ("csv",)) -> list[Path]:
+    """Write the CSV (and other requested) outputs of a :class:`ProcessResult`."""
+    written = []
+    if "csv" in formats:
+        nn = getattr(res, "nn", None)
+        nn_traj, nn_states = nn_columns(nn) if nn is not None else ((), ())
+        files = {
+            f"{stem}.trajectory.csv": trajectory_table(res.smoothed, res.temp_c, res.gps_time,
+                                                       nn_traj),
+            f"{stem}.forward.csv": trajectory_table(res.forward, res.temp_c, res.gps_time),
+            f"{stem}.states.csv": states_table(res.smoothed, res.temp_c, nn_states),
+            f"{stem}.innovations.csv": innovations_table(res.innovations),
+        }
+        for name, text in files.items():
+            atomic_write(out_dir / name, text)
+            written.append(out_dir / name)
+        if getattr(res, "camera", None) is not None:  # issue 8: only for logs with triggers
+            from .events import write_event_files
+
+            written += write_event_files(res.camera, out_dir, stem)
+    if "mcap" in formats:
+        from .mcap import write_mcap
+
+        written.append(write_mcap(res, out_dir / f"{stem}.mcap"))
+    return written

@@ -1,0 +1,232 @@
+"""Writing a stream as ROS bags, for the simulator's cross-format round trip:
+:func:`write_bag` (ROS 1), :func:`write_ros2_bag` (sqlite3 or mcap storage) and
+:func:`write_mcap_ros2` (a bare ``.mcap``): Imu / NavSatFix / TwistWithCovarianceStamped /
+MagneticField topics plus ``/sinsnav/stream_info`` (std_msgs/String, JSON: IMU kind, height
+datum, undulation, lever arm and delay), which the ROS readers honour.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..geo.frames import enu_to_ned, flu_to_frd, mat_nb_to_ros_quat
+from ..geo.rotations import euler_to_mat
+from ..readers.ros.decode import (
+    FIX_T,
+    IMU_T,
+    INFO_TOPIC,
+    MAG_T,
+    STRING_T,
+    TEMP_T,
+    TESLA_TO_UT,
+    TWISTC_T,
+)
+from ..types import (
+    LogStream,
+)
+
+
+def _stream_info(stream: LogStream, log_config: dict | None) -> str:
+    imu = stream.imus[0] if stream.imus else None
+    g = stream.primary_gnss() if any(x.has_fix.any() for x in stream.gnss) else (
+        stream.gnss[0] if stream.gnss else None)
+    und = None
+    if g is not None and np.isfinite(g.undulation_m).any():
+        und = float(np.nanmedian(g.undulation_m))
+    d = {"sinsnav_stream_info": 1, "source": stream.source, "source_format": stream.format,
+         "firmware": stream.firmware, "vehicle_type": stream.vehicle_type,
+         "imu_kind": imu.kind.value if imu is not None else None,
+         "height_datum": g.height_datum.value if g is not None else None,
+         "undulation_m": und, "log_config": log_config or {}}
+    return json.dumps(d)
+
+
+def _ros_messages(stream: LogStream, ts, ros1: bool, log_config: dict | None,
+                  topics: dict[str, str]) -> list[tuple[str, str, int, Any]]:
+    """(topic, msgtype, time_ns, message) of a stream, in time order."""
+    T = ts.types
+    Time = T["builtin_interfaces/msg/Time"]
+    Header = T["std_msgs/msg/Header"]
+    V3 = T["geometry_msgs/msg/Vector3"]
+    Quat = T["geometry_msgs/msg/Quaternion"]
+
+    def header(tns: int, frame: str):
+        st = Time(sec=int(tns // 10**9), nanosec=int(tns % 10**9))
+        return Header(seq=0, stamp=st, frame_id=frame) if ros1 else Header(stamp=st,
+                                                                           frame_id=frame)
+
+    out: list[tuple[str, str, int, Any]] = []
+    out.append((INFO_TOPIC, STRING_T, 0, T[STRING_T](data=_stream_info(stream, log_config))))
+    zeros9 = np.zeros(9)
+    if stream.imus:
+        imu = stream.imus[0]
+        g = flu_to_frd(imu.gyro)
+        a = flu_to_frd(imu.accel)
+        q = None
+        if stream.attitude_ref:
+            ar = stream.attitude_ref[0]
+            if len(ar) > 1:
+                r = np.interp(imu.t, ar.t, np.unwrap(np.radians(ar.roll_deg)))
+                p = np.interp(imu.t, ar.t, np.unwrap(np.radians(ar.pitch_deg)))
+                y = np.interp(imu.t, ar.t, np.unwrap(np.radians(ar.yaw_deg)))
+                q = mat_nb_to_ros_quat(euler_to_mat(r, p, y))
+        no_q = np.array([-1.0] + [0.0] * 8)
+        Imu = T[IMU_T]
+        for i in range(len(imu)):
+            tns = int(imu.time_us[i]) * 1000
+            qi = Quat(x=0.0, y=0.0, z=0.0, w=1.0) if q is None else Quat(
+                x=float(q[i, 0]), y=float(q[i, 1]), z=float(q[i, 2]), w=float(q[i, 3]))
+            out.append((topics["imu"], IMU_T, tns, Imu(
+                header=header(tns, "imu_link"), orientation=qi,
+                orientation_covariance=no_q if q is None else zeros9,
+                angular_velocity=V3(x=float(g[i, 0]), y=float(g[i, 1]), z=float(g[i, 2])),
+                angular_velocity_covariance=zeros9,
+                linear_acceleration=V3(x=float(a[i, 0]), y=float(a[i, 1]), z=float(a[i, 2])),
+                linear_acceleration_covariance=zeros9)))
+        temp = imu.temperature_c
+        ok = np.flatnonzero(np.isfinite(temp))
+        if ok.size:
+            step = max(1, round(imu.rate_hz / 10.0)) if np.isfinite(imu.rate_hz) else 1
+            sel = np.unique(np.append(ok[::step], ok[-1]))
+            Temp = T[TEMP_T]
+            for i in sel.tolist():
+                tns = int(imu.time_us[i]) * 1000
+                out.append((topics["temp"], TEMP_T, tns, Temp(
+                    header=header(tns, "imu_link"), temperature=float(temp[i]), variance=0.0)))
+    if stream.gnss:
+        gn = max(stream.gnss, key=lambda x: int(x.has_fix.sum()))
+        Fix, Status = T[FIX_T], T["sensor_msgs/msg/NavSatStatus"]
+        TwC = T[TWISTC_T]
+        TW = T["geometry_msgs/msg/TwistWithCovariance"]
+        Tw = T["geometry_msgs/msg/Twist"]
+        v_enu = enu_to_ned(gn.vel_ned)
+        for i in range(len(gn)):
+            tns = int(gn.time_us[i]) * 1000
+            f = int(gn.fix_type[i])
+            status = -1 if f < 3 else 0 if f == 3 else 1
+            h, v = float(gn.h_acc_m[i]), float(gn.v_acc_m[i])
+            known = math.isfinite(h) and math.isfinite(v)
+            cov = np.diag([h * h, h * h, v * v]).ravel() if known else zeros9
+            lat, lon, alt = (float(gn.lat_deg[i]), float(gn.lon_deg[i]), float(gn.height_m[i]))
+            out.append((topics["gnss"], FIX_T, tns, Fix(
+                header=header(tns, "gps"), status=Status(status=status, service=1),
+                latitude=lat, longitude=lon, altitude=alt, position_covariance=cov,
+                position_covariance_type=2 if known else 0)))
+            if gn.vel_valid[i]:
+                s = float(gn.s_acc_mps[i])
+                vc = np.zeros(36)
+                if math.isfinite(s):
+                    vc[[0, 7, 14]] = s * s
+                out.append((topics["gnss_vel"], TWISTC_T, tns, TwC(
+                    header=header(tns, "gps"), twist=TW(
+                        twist=Tw(linear=V3(x=float(v_enu[i, 0]), y=float(v_enu[i, 1]),
+                                           z=float(v_enu[i, 2])),
+                                 angular=V3(x=0.0, y=0.0, z=0.0)), covariance=vc))))
+    if stream.mags:
+        m = stream.mags[0]
+        f = flu_to_frd(m.field_ut) / TESLA_TO_UT
+        Mag = T[MAG_T]
+        for i in range(len(m)):
+            tns = int(m.time_us[i]) * 1000
+            out.append((topics["mag"], MAG_T, tns, Mag(
+                header=header(tns, "imu_link"),
+                magnetic_field=V3(x=float(f[i, 0]), y=float(f[i, 1]), z=float(f[i, 2])),
+                magnetic_field_covariance=zeros9)))
+    out.sort(key=lambda r: r[2])
+    return out
+
+
+_DEFAULT_TOPICS = {"imu": "/imu/data", "gnss": "/fix", "gnss_vel": "/fix_velocity",
+                   "mag": "/imu/mag", "temp": "/imu/temperature"}
+
+
+def _replace_into(tmp: Path, path: Path) -> None:
+    if path.is_dir():
+        shutil.rmtree(path)
+    elif path.exists():
+        path.unlink()
+    os.replace(tmp, path)
+
+
+def write_bag(stream: LogStream, path: str | Path, log_config: dict | None = None,
+              topics: dict[str, str] | None = None) -> Path:
+    """Write a stream as a ROS 1 bag (uncompressed, v2.0): the first IMU on ``/imu/data``
+    (FRD -> FLU; orientation from the first attitude reference, if any), the primary receiver
+    on ``/fix`` (NavSatFix, height as the stream has it, covariance from h/v accuracy) and
+    ``/fix_velocity`` (TwistWithCovarianceStamped, ENU), the first magnetometer on
+    ``/imu/mag``, the IMU temperature on ``/imu/temperature`` (sensor_msgs/Temperature, 10 Hz),
+    and ``/sinsnav/stream_info``. Header and receive stamps are the stream's
+    microseconds as nanoseconds. Written atomically (temporary file, then rename)."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    path = Path(path)
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    tp = {**_DEFAULT_TOPICS, **(topics or {})}
+    msgs = _ros_messages(stream, ts, True, log_config, tp)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent)) / path.name
+    try:
+        with Writer(tmp) as w:
+            conns: dict[str, Any] = {}
+            for topic, typ, tns, msg in msgs:
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, typ, typestore=ts)
+                w.write(conns[topic], max(tns, 1), ts.serialize_ros1(msg, typ))
+        _replace_into(tmp, path)
+    finally:
+        shutil.rmtree(tmp.parent, ignore_errors=True)
+    return path
+
+
+def write_ros2_bag(stream: LogStream, path: str | Path, storage: str = "sqlite3",
+                   log_config: dict | None = None, topics: dict[str, str] | None = None) -> Path:
+    """Write a stream as a ROS 2 bag folder (``storage`` "sqlite3" or "mcap"), the same topics
+    as :func:`write_bag`, CDR, message definitions of ROS 2 Humble."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    path = Path(path)
+    plugin = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}[storage]
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    tp = {**_DEFAULT_TOPICS, **(topics or {})}
+    msgs = _ros_messages(stream, ts, False, log_config, tp)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmpd = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    tmp = tmpd / path.name
+    try:
+        with Writer(tmp, version=9, storage_plugin=plugin) as w:
+            conns: dict[str, Any] = {}
+            for topic, typ, tns, msg in msgs:
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, typ, typestore=ts)
+                w.write(conns[topic], max(tns, 1), ts.serialize_cdr(msg, typ))
+        _replace_into(tmp, path)
+    finally:
+        shutil.rmtree(tmpd, ignore_errors=True)
+    return path
+
+
+def write_mcap_ros2(stream: LogStream, path: str | Path, log_config: dict | None = None,
+                    topics: dict[str, str] | None = None) -> Path:
+    """Write a stream as one bare ``.mcap`` file with ROS 2 (CDR) messages and ``ros2msg``
+    schemas, the topics of :func:`write_bag`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmpd = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    try:
+        bag = write_ros2_bag(stream, tmpd / "bag", storage="mcap", log_config=log_config,
+                             topics=topics)
+        inner = next(bag.glob("*.mcap"))
+        os.replace(inner, path)
+    finally:
+        shutil.rmtree(tmpd, ignore_errors=True)
+    return path
