@@ -6,6 +6,11 @@ with the transition matrix of the epoch's interval. At an epoch with measurement
 is processed in turn: chi-square gate on the normalised innovation, Joseph-form update, and
 the estimate is fed back into the nominal state and the IMU compensation (then reset to zero).
 
+The whole epoch loop is compiled (:func:`_forward_kernel`, numba): propagation, the
+measurement models (:func:`sinsnav.nav.measurements.measure`, by each source's ``kind``),
+gating, resets and the Joseph update, writing into preallocated history arrays. Python only
+builds the epochs and the event table from the sources' specs, and collects the results.
+
 The history kept per epoch (posterior nominal, prior and posterior covariances, transition,
 applied correction) is what :func:`sinsnav.nav.smoother.rts_backward` needs; it is stored per
 epoch, not per IMU sample, so an hour at 400 Hz fits in memory.
@@ -16,12 +21,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
-from ..geo import earth
 from ..errors import EstimationError
+from ..geo import earth
 from .error_model import noise_psd
-from .measurements import EpochContext
-from .states import ATT, BA, BG, N_STATES, POS, VEL
+from .measurements import measure
+from .states import N_STATES
 from .strapdown import propagate_epochs, quat_mat, quat_mult, rotvec_quat
 
 # After this long without an accepted GNSS position, a rejected fix is taken as evidence that
@@ -34,20 +40,25 @@ RESET_CONSISTENT_FIXES = 5
 RESET_MAX_SD_M = 5.0
 
 
-def _fixes_agree(rejected: list[tuple[np.ndarray, np.ndarray]]) -> bool:
+@njit(cache=True)
+def _fixes_agree(rej, n_rej):
     """True when the last rejected fixes disagree with the inertial solution *consistently*:
     their innovations change from fix to fix by no more than the receiver noise allows. A
     drifting inertial solution gives a smooth innovation trend; a glitching receiver gives
-    jumps, and then no reset is made."""
-    if len(rejected) < RESET_CONSISTENT_FIXES:
+    jumps, and then no reset is made. rej : (RESET_CONSISTENT_FIXES, 2 m) rows nu, sd."""
+    if n_rej < RESET_CONSISTENT_FIXES:
         return False
-    nus = np.array([r[0] for r in rejected])
-    sds = np.array([r[1] for r in rejected])
-    step = np.abs(np.diff(nus, axis=0))
-    # the noise allowance is capped: a glitching receiver also reports tens of metres, and its
-    # fixes must not pass for consistent just because their claimed sigma is large
-    sd = np.minimum(np.maximum(sds[1:], sds[:-1]), RESET_MAX_SD_M)
-    return bool(np.all(step <= 3.0 * np.sqrt(2.0) * sd))
+    m = rej.shape[1] // 2
+    for r in range(1, n_rej):
+        for c in range(m):
+            step = abs(rej[r, c] - rej[r - 1, c])
+            # the noise allowance is capped: a glitching receiver also reports tens of metres,
+            # and its fixes must not pass for consistent just because their claimed sigma is
+            # large
+            sd = min(max(rej[r, m + c], rej[r - 1, m + c]), RESET_MAX_SD_M)
+            if not step <= 3.0 * np.sqrt(2.0) * sd:
+                return False
+    return True
 
 
 @dataclass
@@ -105,6 +116,7 @@ def build_epochs(t: np.ndarray, i_start: int, i_end: int, filter_dt: float,
     return np.unique(np.concatenate([meas, grid])).astype(np.int64)
 
 
+@njit(cache=True)
 def apply_correction(nav: np.ndarray, ba: np.ndarray, bg: np.ndarray, dx: np.ndarray) -> None:
     """Feed an error estimate back: nominal := nominal - error (in place)."""
     lat, h = nav[0], nav[2]
@@ -112,11 +124,223 @@ def apply_correction(nav: np.ndarray, ba: np.ndarray, bg: np.ndarray, dx: np.nda
     nav[0] = lat - dx[0] / (rm + h)
     nav[1] = nav[1] - dx[1] / ((rn + h) * np.cos(lat))
     nav[2] = h + dx[2]
-    nav[3:6] -= dx[VEL]
-    q = quat_mult(rotvec_quat(-dx[ATT]), nav[6:10])
+    nav[3:6] -= dx[3:6]
+    q = quat_mult(rotvec_quat(-dx[6:9]), nav[6:10])
     nav[6:10] = q / np.sqrt(np.sum(q * q))
-    ba += dx[BA]
-    bg += dx[BG]
+    ba += dx[9:12]
+    bg += dx[12:15]
+
+
+# status codes of _forward_kernel
+_GO_ON, _DONE, _NONFINITE_PROP, _NONFINITE_UPD, _NOT_PD = 0, 1, 2, 3, 4
+# slots of the kernel's integer state
+_S_EPOCH, _S_EVENT, _S_OUT, _S_INNOV, _S_REJ, _S_AT_EPOCH, _S_AT_SRC = range(7)
+
+
+@njit(cache=True)
+def _reset(P, nu, R):
+    """Re-anchor: inflate position/velocity uncertainty to what the fix says."""
+    infl = np.maximum(nu**2 - np.diag(R), 0.0) * 4.0
+    for k in range(nu.size):
+        P[k, k] += infl[k]
+    dv = max(np.sum(infl) / RESET_AFTER_S**2, 1.0)
+    for k in range(3, 6):
+        P[k, k] += dv
+
+
+@njit(cache=True)
+def _update_epoch(st, fs, t, gyro, epoch_idx, ee, es, ev_rows, kinds, pars, gates, resets, nav,
+                  ba, bg, P, p_prior, p_post, hist_nav, dx_hist, hba, hbg, rej, counts, inn_f,
+                  inn_i):
+    """All events at the current epoch, in turn: gate, reset, Joseph update, feedback."""
+    e = st[_S_EPOCH]
+    i = epoch_idx[e]
+    n_ev = ee.size
+    dx_total = np.zeros(N_STATES)
+    updated = False
+    while st[_S_EVENT] < n_ev and ee[st[_S_EVENT]] == e:
+        p = st[_S_EVENT]
+        s = es[p]
+        row = ev_rows[p]
+        st[_S_EVENT] = p + 1
+        c_nb = quat_mat(nav[6:10])
+        i0 = epoch_idx[e - 1] if e > 0 else i
+        span = t[i] - t[i0]
+        acc = (nav[3:6] - hist_nav[e - 1, 3:6]) / span if e > 0 and span > 0 else np.zeros(3)
+        nu, H, R = measure(kinds[s], row, pars[s], t[i], nav, c_nb, gyro[i] - bg, acc)
+        m = nu.size
+        if m == 0:
+            continue
+        S = H @ P @ H.T + R
+        st[_S_AT_EPOCH] = e
+        st[_S_AT_SRC] = s
+        Sinv = np.linalg.inv(S)  # LinAlgError when singular: the caller names the time
+        nis = nu @ Sinv @ nu
+        accept = nis <= gates[s]
+        reset = False
+        if not accept and resets[s]:
+            n = st[_S_REJ]
+            if n == rej.shape[0]:
+                rej[:-1] = rej[1:].copy()
+                n -= 1
+            half = rej.shape[1] // 2
+            rej[n, :m] = nu
+            rej[n, half:half + m] = np.sqrt(np.diag(R))
+            st[_S_REJ] = n + 1
+            if t[i] - fs[0] > RESET_AFTER_S and _fixes_agree(rej, st[_S_REJ]):
+                _reset(P, nu, R)
+                # The inflation is process noise of the interval ending here: the prior must
+                # say so, or the RTS pass (which divides by the prior) is no longer valid.
+                p_prior[e] = P
+                if e == 0:
+                    p_post[0] = P
+                S = H @ P @ H.T + R
+                Sinv = np.linalg.inv(S)
+                accept = True
+                reset = True
+        sd = np.sqrt(np.diag(S))
+        for c in range(m):
+            k = st[_S_INNOV]
+            inn_f[k, 0] = row[0]
+            inn_f[k, 1] = nu[c]
+            inn_f[k, 2] = sd[c]
+            inn_f[k, 3] = nu[c] / sd[c]
+            inn_i[k, 0] = s
+            inn_i[k, 1] = c
+            inn_i[k, 2] = 1 if accept else 0
+            st[_S_INNOV] = k + 1
+        if not accept:
+            counts[s, 1] += 1
+            continue
+        counts[s, 0] += 1
+        if reset:
+            counts[s, 2] += 1
+        if resets[s]:
+            fs[0] = t[i]
+            st[_S_REJ] = 0
+        K = P @ H.T @ Sinv
+        dx = K @ nu
+        IKH = np.eye(N_STATES) - K @ H
+        Pn = IKH @ P @ IKH.T + K @ R @ K.T
+        P[:, :] = 0.5 * (Pn + Pn.T)
+        apply_correction(nav, ba, bg, dx)
+        dx_total += dx
+        updated = True
+    if not updated:
+        return _GO_ON
+    if not (np.isfinite(P).all() and np.isfinite(nav).all()):
+        return _NONFINITE_UPD
+    for k in range(N_STATES):
+        if P[k, k] <= 0:
+            return _NOT_PD
+    p_post[e] = P
+    hist_nav[e] = nav
+    dx_hist[e] = dx_total
+    hba[e] = ba
+    hbg[e] = bg
+    return _GO_ON
+
+
+@njit(cache=True)
+def _forward_kernel(st, fs, e_stop, t, gyro, accel, average, epoch_idx, ee, es, ev_rows, kinds,
+                    pars, gates, resets, nav, ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior,
+                    p_post, hist_nav, dx_hist, hba, hbg, out_t, out_nav, out_epoch, out_alpha,
+                    rej, counts, inn_f, inn_i):
+    """The forward filter from the state in ``st`` (epoch, next event, next output row, ...)
+    until the epoch e_stop is reached or passed; returns a status code."""
+    n_ep = epoch_idx.size
+    n_ev = ee.size
+    while True:
+        e_cur = st[_S_EPOCH]
+        p = st[_S_EVENT]
+        e_next = ee[p] if p < n_ev else n_ep - 1
+        if e_next > e_cur:
+            st[_S_OUT] = propagate_epochs(t, gyro, accel, average, epoch_idx, e_cur, e_next, nav,
+                                          ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior,
+                                          p_post, hist_nav, out_t, st[_S_OUT], out_nav,
+                                          out_epoch, out_alpha)
+            for e in range(e_cur + 1, e_next + 1):
+                hba[e] = ba
+                hbg[e] = bg
+            st[_S_AT_EPOCH] = e_next
+            if not (np.isfinite(P).all() and np.isfinite(nav).all()):
+                return _NONFINITE_PROP
+            st[_S_EPOCH] = e_next
+        if p >= n_ev:
+            return _DONE
+        code = _update_epoch(st, fs, t, gyro, epoch_idx, ee, es, ev_rows, kinds, pars, gates,
+                             resets, nav, ba, bg, P, p_prior, p_post, hist_nav, dx_hist, hba, hbg,
+                             rej, counts, inn_f, inn_i)
+        if code != _GO_ON:
+            return code
+        if st[_S_EPOCH] >= e_stop:
+            return _GO_ON
+
+
+def _event_table(sources: list, ep_t: np.ndarray):
+    """Events per epoch, ordered (epoch, source, event): epoch, source index, the event's
+    row of its source's spec; and the per-source spec arrays for the kernel."""
+    n_ep = ep_t.size
+    ev_epoch, ev_src, ev_rows = [], [], []
+    d_max = max([s.rows().shape[1] for s in sources] + [1])
+    for si, s in enumerate(sources):
+        mt = s.times
+        ok = np.flatnonzero((mt >= ep_t[0]) & (mt <= ep_t[-1]))
+        if ok.size == 0:
+            continue
+        k = np.clip(np.searchsorted(ep_t, mt[ok]), 1, n_ep - 1)
+        k = np.where(np.abs(ep_t[k - 1] - mt[ok]) <= np.abs(ep_t[k] - mt[ok]), k - 1, k)
+        rows = np.zeros((ok.size, d_max))
+        r = np.asarray(s.rows(), float)[ok]
+        rows[:, :r.shape[1]] = r
+        ev_epoch.append(k)
+        ev_src.append(np.full(ok.size, si))
+        ev_rows.append(rows)
+    if ev_epoch:
+        ee = np.concatenate(ev_epoch)
+        es = np.concatenate(ev_src)
+        # stable within a source: events keep their order (as lexsort on the event index)
+        order = np.lexsort((np.concatenate([np.arange(x.size) for x in ev_epoch]), es, ee))
+        ee, es = ee[order].astype(np.int64), es[order].astype(np.int64)
+        rows = np.ascontiguousarray(np.concatenate(ev_rows)[order])
+    else:
+        ee = es = np.zeros(0, dtype=np.int64)
+        rows = np.zeros((0, d_max))
+    p_max = max([np.asarray(s.params()).size for s in sources] + [1])
+    pars = np.zeros((len(sources), p_max))
+    for si, s in enumerate(sources):
+        pr = np.asarray(s.params(), float)
+        pars[si, :pr.size] = pr
+    kinds = np.array([s.kind for s in sources], dtype=np.int64)
+    gates = np.array([s.gate for s in sources], dtype=float)
+    resets = np.array([s.name == "gnss_pos" for s in sources], dtype=np.bool_)
+    return ee, es, rows, kinds, pars, gates, resets
+
+
+def _raise(code: int, st: np.ndarray, ep_t: np.ndarray, source_path: str) -> None:
+    tm = float(ep_t[st[_S_AT_EPOCH]])
+    if code == _NONFINITE_PROP:
+        raise EstimationError(f"the navigation solution became non-finite before t={tm:.3f} s",
+                              source_path)
+    if code == _NONFINITE_UPD:
+        raise EstimationError(f"non-finite state after the update at t={tm:.3f} s", source_path)
+    raise EstimationError(f"covariance not positive definite after the update at t={tm:.3f} s",
+                          source_path)
+
+
+def _innovation_rows(sources: list, inn_f: np.ndarray, inn_i: np.ndarray) -> list[tuple]:
+    """The kernel's innovation table as rows (see INNOVATION_COLUMNS)."""
+    if not inn_f.shape[0]:
+        return []
+    names = np.array([s.name for s in sources], dtype=object)
+    c_max = max(len(s.components) for s in sources)
+    comps = np.full((len(sources), c_max), "", dtype=object)
+    for si, s in enumerate(sources):
+        comps[si, :len(s.components)] = s.components
+    src, comp = inn_i[:, 0], inn_i[:, 1]
+    return list(zip(inn_f[:, 0].tolist(), names[src].tolist(), comps[src, comp].tolist(),
+                    inn_f[:, 1].tolist(), inn_f[:, 2].tolist(), inn_f[:, 3].tolist(),
+                    (inn_i[:, 2] != 0).tolist()))
 
 
 def run_forward(imu: ImuArrays, i_start: int, i_end: int, nav0: np.ndarray, p0: np.ndarray,
@@ -128,181 +352,73 @@ def run_forward(imu: ImuArrays, i_start: int, i_end: int, nav0: np.ndarray, p0: 
     sources : measurement plug-ins (see :mod:`sinsnav.nav.measurements`).
     out_t : (K,) increasing output times within [t[i_start], t[i_end]].
     progress : optional callable(fraction) for a progress bar.
+
+    Python sets up and collects; the epoch loop is :func:`_forward_kernel` (compiled), run in
+    chunks of about 2 % of the epochs so that ``progress`` is called between them.
     """
     t = imu.t
     epoch_idx = build_epochs(t, i_start, i_end, filter_dt, [s.times for s in sources])
     n_ep = epoch_idx.size
     ep_t = t[epoch_idx]
-    # events per epoch: (epoch, source index, event index)
-    ev_epoch, ev_src, ev_j = [], [], []
-    for si, s in enumerate(sources):
-        mt = s.times
-        ok = np.flatnonzero((mt >= ep_t[0]) & (mt <= ep_t[-1]))
-        if ok.size == 0:
-            continue
-        k = np.clip(np.searchsorted(ep_t, mt[ok]), 1, n_ep - 1)
-        k = np.where(np.abs(ep_t[k - 1] - mt[ok]) <= np.abs(ep_t[k] - mt[ok]), k - 1, k)
-        ev_epoch.append(k)
-        ev_src.append(np.full(ok.size, si))
-        ev_j.append(ok)
-    if ev_epoch:
-        ee = np.concatenate(ev_epoch)
-        es = np.concatenate(ev_src)
-        ej = np.concatenate(ev_j)
-        order = np.lexsort((ej, es, ee))
-        ee, es, ej = ee[order], es[order], ej[order]
-    else:
-        ee = es = ej = np.zeros(0, dtype=np.int64)
-
+    ee, es, ev_rows, kinds, pars, gates, resets = _event_table(sources, ep_t)
     hist_phi = np.zeros((n_ep, N_STATES, N_STATES))
     hist_phi[-1] = np.eye(N_STATES)
     p_prior = np.empty((n_ep, N_STATES, N_STATES))
     p_post = np.empty((n_ep, N_STATES, N_STATES))
     hist_nav = np.empty((n_ep, 10))
     dx_hist = np.zeros((n_ep, N_STATES))
-    upd_epochs: list[int] = []
-    upd_ba: list[np.ndarray] = []
-    upd_bg: list[np.ndarray] = []
-
     nav = nav0.astype(float).copy()
     ba = ba0.astype(float).copy()
     bg = bg0.astype(float).copy()
-    P = p0.astype(float).copy()
+    P = np.ascontiguousarray(p0, dtype=float).copy()
     p_prior[0] = P
     p_post[0] = P
     hist_nav[0] = nav
-    qdiag = noise_psd(imu_model)
-    tau_a, tau_g = imu_model.accel_bias_tau_eff_s, imu_model.gyro_bias_tau_eff_s
+    hba = np.empty((n_ep, 3))
+    hbg = np.empty((n_ep, 3))
+    hba[0] = ba
+    hbg[0] = bg
     n_out = out_t.size
+    out_t = np.ascontiguousarray(out_t, dtype=float)
     out_nav = np.full((n_out, 10), np.nan)
     out_epoch = np.zeros(n_out, dtype=np.int64)
     out_alpha = np.zeros(n_out)
-    out_k = 0
+    st = np.zeros(7, dtype=np.int64)
     # an output time exactly at the start belongs to epoch 0
-    while out_k < n_out and out_t[out_k] <= t[i_start]:
-        out_nav[out_k] = nav
-        out_k += 1
-
-    innov: list[tuple] = []
-    counts = {s.name: {"used": 0, "rejected": 0, "resets": 0} for s in sources}
-    last_pos_accept = ep_t[0]
-    rejected_pos: list[tuple[np.ndarray, np.ndarray]] = []
-    e_cur = 0
-    n_ev = ee.size
-    p = 0
-    gyro, accel = imu.gyro, imu.accel
-    next_report = 0.0
-    while True:
-        e_next = int(ee[p]) if p < n_ev else n_ep - 1
-        if e_next > e_cur:
-            out_k = propagate_epochs(t, gyro, accel, imu.average, epoch_idx, e_cur, e_next, nav,
-                                     ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior, p_post,
-                                     hist_nav, out_t, out_k, out_nav, out_epoch, out_alpha)
-            if not np.isfinite(P).all() or not np.isfinite(nav).all():
-                raise EstimationError(
-                    f"the navigation solution became non-finite before t={ep_t[e_next]:.3f} s",
-                    source_path)
-            e_cur = e_next
-        if p >= n_ev:
-            break
-        # all events at this epoch
-        e = e_cur
-        i = int(epoch_idx[e])
-        dx_total = np.zeros(N_STATES)
-        updated = False
-        while p < n_ev and ee[p] == e:
-            src = sources[int(es[p])]
-            j = int(ej[p])
-            p += 1
-            c_nb = quat_mat(nav[6:10])
-            i0 = int(epoch_idx[e - 1]) if e > 0 else i
-            span = t[i] - t[i0]
-            acc = (nav[3:6] - hist_nav[e - 1, 3:6]) / span if e > 0 and span > 0 else np.zeros(3)
-            ctx = EpochContext(t=float(t[i]), nav=nav, mat_nb=c_nb, omega_b=gyro[i] - bg,
-                               accel_n=acc)
-            res = src.evaluate(j, ctx)
-            if res is None:
-                continue
-            nu, H, R = res
-            S = H @ P @ H.T + R
-            try:
-                Sinv = np.linalg.inv(S)
-            except np.linalg.LinAlgError:
-                raise EstimationError(f"singular innovation covariance at t={t[i]:.3f} s "
-                                      f"({src.name})", source_path) from None
-            nis = float(nu @ Sinv @ nu)
-            accept = nis <= src.gate
-            reset = False
-            if not accept and src.name == "gnss_pos":
-                rejected_pos.append((nu.copy(), np.sqrt(np.diag(R))))
-                del rejected_pos[:-RESET_CONSISTENT_FIXES]
-            if (not accept and src.name == "gnss_pos" and t[i] - last_pos_accept > RESET_AFTER_S
-                    and _fixes_agree(rejected_pos)):
-                # re-anchor: inflate position/velocity uncertainty to what the fix says
-                infl = np.maximum(nu**2 - np.diag(R), 0.0) * 4.0
-                P[POS, POS] += np.diag(infl)
-                P[VEL, VEL] += np.eye(3) * max(float(np.sum(infl)) / RESET_AFTER_S**2, 1.0)
-                # The inflation is process noise of the interval ending here: the prior must
-                # say so, or the RTS pass (which divides by the prior) is no longer valid.
-                p_prior[e] = P
-                if e == 0:
-                    p_post[0] = P
-                S = H @ P @ H.T + R
-                Sinv = np.linalg.inv(S)
-                accept = True
-                reset = True
-            sd = np.sqrt(np.diag(S))
-            tm = float(src.times[j])
-            for c in range(nu.size):
-                innov.append((tm, src.name, src.components[c], float(nu[c]), float(sd[c]),
-                              float(nu[c] / sd[c]), bool(accept)))
-            if not accept:
-                counts[src.name]["rejected"] += 1
-                continue
-            counts[src.name]["used"] += 1
-            if reset:
-                counts[src.name]["resets"] += 1
-            if src.name == "gnss_pos":
-                last_pos_accept = t[i]
-                rejected_pos.clear()
-            K = P @ H.T @ Sinv
-            dx = K @ nu
-            IKH = np.eye(N_STATES) - K @ H
-            P = IKH @ P @ IKH.T + K @ R @ K.T
-            P = 0.5 * (P + P.T)
-            apply_correction(nav, ba, bg, dx)
-            dx_total += dx
-            updated = True
-        if updated:
-            if not np.isfinite(P).all() or not np.isfinite(nav).all():
-                raise EstimationError(f"non-finite state after the update at t={t[i]:.3f} s",
-                                      source_path)
-            d = np.diag(P)
-            if (d <= 0).any():
-                raise EstimationError(
-                    f"covariance not positive definite after the update at t={t[i]:.3f} s",
-                    source_path)
-            p_post[e] = P
-            hist_nav[e] = nav
-            dx_hist[e] = dx_total
-            upd_epochs.append(e)
-            upd_ba.append(ba.copy())
-            upd_bg.append(bg.copy())
+    while st[_S_OUT] < n_out and out_t[st[_S_OUT]] <= t[i_start]:
+        out_nav[st[_S_OUT]] = nav
+        st[_S_OUT] += 1
+    fs = np.array([ep_t[0]])  # time of the last accepted GNSS position
+    m_max = max([len(s.components) for s in sources] + [1])
+    rej = np.zeros((RESET_CONSISTENT_FIXES, 2 * m_max))
+    counts_a = np.zeros((len(sources), 3), dtype=np.int64)
+    dims = np.array([len(s.components) for s in sources] + [0], dtype=np.int64)
+    n_inn = int(dims[es].sum()) if es.size else 0
+    inn_f = np.empty((n_inn, 4))
+    inn_i = np.empty((n_inn, 3), dtype=np.int64)
+    qdiag = noise_psd(imu_model)
+    tau_a, tau_g = float(imu_model.accel_bias_tau_eff_s), float(imu_model.gyro_bias_tau_eff_s)
+    chunk = max(1, n_ep // 50) if progress is not None else n_ep
+    args = (t, imu.gyro, imu.accel, bool(imu.average), epoch_idx, ee, es, ev_rows, kinds, pars,
+            gates, resets, nav, ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior, p_post,
+            hist_nav, dx_hist, hba, hbg, out_t, out_nav, out_epoch, out_alpha, rej, counts_a,
+            inn_f, inn_i)
+    code = _GO_ON
+    while code == _GO_ON:
+        try:
+            code = _forward_kernel(st, fs, int(st[_S_EPOCH]) + chunk, *args)
+        except np.linalg.LinAlgError:
+            raise EstimationError(
+                f"singular innovation covariance at t={ep_t[st[_S_AT_EPOCH]]:.3f} s "
+                f"({sources[int(st[_S_AT_SRC])].name})", source_path) from None
+        if code not in (_GO_ON, _DONE):
+            _raise(code, st, ep_t, source_path)
         if progress is not None:
-            frac = e / max(n_ep - 1, 1)
-            if frac >= next_report:
-                progress(frac)
-                next_report = frac + 0.02
-    # biases in force after each epoch: forward-fill from the update epochs
-    hba = np.tile(ba0, (n_ep, 1)).astype(float)
-    hbg = np.tile(bg0, (n_ep, 1)).astype(float)
-    if upd_epochs:
-        ue = np.asarray(upd_epochs)
-        pos = np.searchsorted(ue, np.arange(n_ep), side="right") - 1
-        have = pos >= 0
-        hba[have] = np.asarray(upd_ba)[pos[have]]
-        hbg[have] = np.asarray(upd_bg)[pos[have]]
-    if progress is not None:
-        progress(1.0)
+            progress(float(st[_S_EPOCH]) / max(n_ep - 1, 1) if code == _GO_ON else 1.0)
+    counts = {s.name: {"used": 0, "rejected": 0, "resets": 0} for s in sources}
+    for si, s in enumerate(sources):
+        for k, key in enumerate(("used", "rejected", "resets")):
+            counts[s.name][key] += int(counts_a[si, k])
+    innov = _innovation_rows(sources, inn_f[:st[_S_INNOV]], inn_i[:st[_S_INNOV]])
     return FilterHistory(ep_t, epoch_idx, hist_nav, hba, hbg, p_prior, p_post, hist_phi,
                          dx_hist, out_t, out_nav, out_epoch, out_alpha, innov, counts)

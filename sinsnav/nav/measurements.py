@@ -6,11 +6,16 @@ A measurement source is an object with
 * ``times`` : (M,) float seconds on the log clock, the instant each event is valid,
 * ``gate`` : chi-square threshold of the normalised innovation squared for the whole event
   (``inf`` for no gating),
-* ``evaluate(j, ctx) -> (nu, H, R) | None``: innovation nu = predicted (INS) - measured, H the
-  Jacobian of the prediction with respect to the error state, R the noise covariance.
+* ``kind`` : which compiled model of :func:`measure` computes its (nu, H, R),
+* ``rows()`` : (M, D) float array, one row per event, ``times`` first (the small spec the
+  compiled filter reads), and ``params()`` : (P,) float array of its constant parameters,
+* ``evaluate(j, ctx) -> (nu, H, R)``: innovation nu = predicted (INS) - measured, H the
+  Jacobian of the prediction with respect to the error state, R the noise covariance (the
+  same compiled model, called from Python).
 
 ``ctx`` is an :class:`EpochContext` with the nominal state at the epoch and the time between
-the event and the epoch. A new aiding source is one new class; the filter does not change.
+the event and the epoch. A new aiding source is one new class plus one compiled model
+function, dispatched by its ``kind`` in :func:`measure`; the filter does not change.
 """
 
 from __future__ import annotations
@@ -19,10 +24,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..geo import earth
-from ..geo.rotations import skew
-from .states import ATT, BG, N_STATES, POS, VEL
+from .error_model import _skew
+from .states import N_STATES
 
 # Floors on receiver-reported accuracies: receivers (u-blox in particular) report optimistic
 # values, and an RTK fix of 1 cm would make one fix outweigh the whole inertial solution.
@@ -30,6 +36,9 @@ POS_SD_FLOOR_M = 0.05
 VEL_SD_FLOOR_MPS = 0.03
 # chi-square 3-dof at 1 - 1e-4: a fix this inconsistent with the inertial solution is a glitch.
 GATE_3DOF = 21.11
+
+# the compiled models of measure(), by kind
+KIND_GNSS_POS, KIND_GNSS_VEL, KIND_ZUPT, KIND_BARO = 0, 1, 2, 3
 
 
 @dataclass
@@ -47,6 +56,7 @@ class GnssPosition:
     name = "gnss_pos"
     components = ("pn", "pe", "pd")
     gate = GATE_3DOF
+    kind = KIND_GNSS_POS
 
     def __init__(self, t_valid, lat_rad, lon_rad, h_m, sd_ned, lever_arm_b):
         self.times = np.asarray(t_valid, float)
@@ -56,23 +66,14 @@ class GnssPosition:
         self.sd = np.asarray(sd_ned, float)  # (M, 3)
         self.lever = np.asarray(lever_arm_b, float)
 
+    def rows(self) -> np.ndarray:
+        return np.column_stack([self.times, self.lat, self.lon, self.h, self.sd])
+
+    def params(self) -> np.ndarray:
+        return self.lever.copy()
+
     def evaluate(self, j: int, ctx: EpochContext):
-        lat, lon, h = ctx.nav[0], ctx.nav[1], ctx.nav[2]
-        rm, rn = earth.radii(lat)
-        dt = ctx.t - self.times[j]  # the epoch is dt after the fix's instant
-        lever_n = ctx.mat_nb @ self.lever
-        v = ctx.nav[3:6]
-        pred = np.array([
-            (lat - self.lat[j]) * (rm + h),
-            (lon - self.lon[j]) * (rn + h) * np.cos(lat),
-            -(h - self.h[j]),
-        ])
-        nu = pred + lever_n - v * dt
-        H = np.zeros((3, N_STATES))
-        H[:, POS] = np.eye(3)
-        H[:, ATT] = -skew(lever_n)
-        R = np.diag(self.sd[j] ** 2)
-        return nu, H, R
+        return _evaluate(self, j, ctx)
 
 
 class GnssVelocity:
@@ -81,6 +82,7 @@ class GnssVelocity:
     name = "gnss_vel"
     components = ("vn", "ve", "vd")
     gate = GATE_3DOF
+    kind = KIND_GNSS_VEL
 
     def __init__(self, t_valid, vel_ned, sd, lever_arm_b):
         self.times = np.asarray(t_valid, float)
@@ -88,17 +90,14 @@ class GnssVelocity:
         self.sd = np.asarray(sd, float)  # (M, 3)
         self.lever = np.asarray(lever_arm_b, float)
 
+    def rows(self) -> np.ndarray:
+        return np.column_stack([self.times, self.vel, self.sd])
+
+    def params(self) -> np.ndarray:
+        return self.lever.copy()
+
     def evaluate(self, j: int, ctx: EpochContext):
-        dt = ctx.t - self.times[j]
-        wxl = np.cross(ctx.omega_b, self.lever)
-        lever_v = ctx.mat_nb @ wxl
-        nu = ctx.nav[3:6] - ctx.accel_n * dt + lever_v - self.vel[j]
-        H = np.zeros((3, N_STATES))
-        H[:, VEL] = np.eye(3)
-        H[:, ATT] = -skew(lever_v)
-        H[:, BG] = -ctx.mat_nb @ skew(self.lever)
-        R = np.diag(self.sd[j] ** 2)
-        return nu, H, R
+        return _evaluate(self, j, ctx)
 
 
 class ZeroVelocity:
@@ -107,15 +106,20 @@ class ZeroVelocity:
     name = "zupt"
     components = ("zvn", "zve", "zvd")
     gate = GATE_3DOF
+    kind = KIND_ZUPT
 
     def __init__(self, times, sd_mps: float = 0.02):
         self.times = np.asarray(times, float)
         self.sd_mps = sd_mps
 
+    def rows(self) -> np.ndarray:
+        return self.times[:, None].copy()
+
+    def params(self) -> np.ndarray:
+        return np.array([self.sd_mps], float)
+
     def evaluate(self, j: int, ctx: EpochContext):
-        H = np.zeros((3, N_STATES))
-        H[:, VEL] = np.eye(3)
-        return ctx.nav[3:6].copy(), H, np.eye(3) * self.sd_mps**2
+        return _evaluate(self, j, ctx)
 
 
 # chi-square 1-dof at 1 - 1e-4
@@ -133,18 +137,100 @@ class BaroHeight:
     # Not gated: barometer errors are metres (drift, prop wash), never the hundreds of metres
     # of a GNSS glitch, and the vertical channel must stay held when the GNSS is rejected.
     gate = math.inf
+    kind = KIND_BARO
 
     def __init__(self, times, h_m, sd_m: float = 2.0):
         self.times = np.asarray(times, float)
         self.h = np.asarray(h_m, float)
         self.sd_m = sd_m
 
+    def rows(self) -> np.ndarray:
+        return np.column_stack([self.times, self.h])
+
+    def params(self) -> np.ndarray:
+        return np.array([self.sd_m], float)
+
     def evaluate(self, j: int, ctx: EpochContext):
-        dt = ctx.t - self.times[j]
-        h_ins = ctx.nav[2] + ctx.nav[5] * dt  # back to the sample's instant (vd is down)
-        H = np.zeros((1, N_STATES))
-        H[0, POS.start + 2] = 1.0
-        return np.array([-(h_ins - self.h[j])]), H, np.array([[self.sd_m**2]])
+        return _evaluate(self, j, ctx)
+
+
+def _evaluate(src, j: int, ctx: EpochContext):
+    row = np.ascontiguousarray(src.rows()[j], dtype=float)
+    return measure(src.kind, row, np.ascontiguousarray(src.params(), dtype=float), ctx.t,
+                   np.ascontiguousarray(ctx.nav, dtype=float),
+                   np.ascontiguousarray(ctx.mat_nb, dtype=float),
+                   np.ascontiguousarray(ctx.omega_b, dtype=float),
+                   np.ascontiguousarray(ctx.accel_n, dtype=float))
+
+
+@njit(cache=True)
+def _gnss_pos(row, par, t_ep, nav, c_nb):
+    """INS minus GNSS antenna position (row: t, lat, lon, h, sd_n, sd_e, sd_d; par: lever)."""
+    lat, lon, h = nav[0], nav[1], nav[2]
+    rm, rn = earth.radii(lat)
+    dt = t_ep - row[0]  # the epoch is dt after the fix's instant
+    lever_n = c_nb @ par[0:3]
+    nu = np.empty(3)
+    nu[0] = (lat - row[1]) * (rm + h) + lever_n[0] - nav[3] * dt
+    nu[1] = (lon - row[2]) * (rn + h) * np.cos(lat) + lever_n[1] - nav[4] * dt
+    nu[2] = -(h - row[3]) + lever_n[2] - nav[5] * dt
+    H = np.zeros((3, N_STATES))
+    for k in range(3):
+        H[k, k] = 1.0
+    H[:, 6:9] = -_skew(lever_n)
+    return nu, H, np.diag(row[4:7] ** 2)
+
+
+@njit(cache=True)
+def _gnss_vel(row, par, t_ep, nav, c_nb, omega_b, accel_n):
+    """INS minus GNSS antenna velocity (row: t, vn, ve, vd, sd(3); par: lever)."""
+    dt = t_ep - row[0]
+    lever = par[0:3].copy()
+    wxl = np.array([omega_b[1] * lever[2] - omega_b[2] * lever[1],
+                    omega_b[2] * lever[0] - omega_b[0] * lever[2],
+                    omega_b[0] * lever[1] - omega_b[1] * lever[0]])
+    lever_v = c_nb @ wxl
+    nu = nav[3:6] - accel_n * dt + lever_v - row[1:4]
+    H = np.zeros((3, N_STATES))
+    for k in range(3):
+        H[k, 3 + k] = 1.0
+    H[:, 6:9] = -_skew(lever_v)
+    H[:, 12:15] = -(c_nb @ _skew(lever))
+    return nu, H, np.diag(row[4:7] ** 2)
+
+
+@njit(cache=True)
+def _zupt(par, nav):
+    H = np.zeros((3, N_STATES))
+    for k in range(3):
+        H[k, 3 + k] = 1.0
+    return nav[3:6].copy(), H, np.eye(3) * par[0] ** 2
+
+
+@njit(cache=True)
+def _baro(row, par, t_ep, nav):
+    dt = t_ep - row[0]
+    h_ins = nav[2] + nav[5] * dt  # back to the sample's instant (vd is down)
+    H = np.zeros((1, N_STATES))
+    H[0, 2] = 1.0
+    return np.array([-(h_ins - row[1])]), H, np.full((1, 1), par[0] ** 2)
+
+
+@njit(cache=True)
+def measure(kind, row, par, t_ep, nav, c_nb, omega_b, accel_n):
+    """(nu, H, R) of one event of a source of this ``kind`` (its ``rows()[j]`` and
+    ``params()``) at an epoch at time t_ep with nominal ``nav``, mat_nb ``c_nb``, the
+    bias-corrected rate ``omega_b`` and the mean kinematic acceleration ``accel_n``. A model
+    may return an empty nu: the event is then skipped."""
+    if kind == KIND_GNSS_POS:
+        return _gnss_pos(row, par, t_ep, nav, c_nb)
+    if kind == KIND_GNSS_VEL:
+        return _gnss_vel(row, par, t_ep, nav, c_nb, omega_b, accel_n)
+    if kind == KIND_ZUPT:
+        return _zupt(par, nav)
+    if kind == KIND_BARO:
+        return _baro(row, par, t_ep, nav)
+    return np.zeros(0), np.zeros((0, N_STATES)), np.zeros((0, 0))
 
 
 def baro_offset(t_gnss, h_gnss, v_acc, t_baro, alt_baro) -> float | None:
