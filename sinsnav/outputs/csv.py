@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .numfmt import format_body
+
 TRAJECTORY_COLUMNS = (
     "time_s", "lat_deg", "lon_deg", "alt_m", "vn_mps", "ve_mps", "vd_mps",
     "roll_deg", "pitch_deg", "yaw_deg",
@@ -55,12 +57,17 @@ RAD_TO_ARCMIN = np.degrees(1.0) * 60.0
 
 
 def format_table(columns: list[str], data: list[np.ndarray], fmts: list[str]) -> str:
-    """CSV text of equal-length columns. One %-format per row (C-level string formatting);
-    NaN is written as an empty field."""
+    """CSV text of equal-length columns, each as its %-format writes it; NaN is written as an
+    empty field. Numeric and plain string columns are formatted by a compiled kernel
+    (:mod:`sinsnav.outputs.numfmt`, byte for byte what ``%`` writes); any other column type
+    keeps one Python %-format per row."""
     n = data[0].shape[0] if data else 0
     head = ",".join(columns) + "\n"
     if not n:
         return head
+    body = format_body(data, fmts)
+    if body is not None:
+        return head + body.replace("nan", "")
     fmt = ",".join(f or "%s" for f in fmts)
     rows = zip(*[c.tolist() for c in data])
     body = "\n".join(map(fmt.__mod__, rows)) + "\n"
