@@ -17,6 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import __version__
+from .analysis import imu_choice
 from .geo import earth
 from .outputs import events
 from .config import SensorConfig, load_toml, resolve
@@ -278,6 +279,8 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
     ``summary["nn"]``; ``nn_label`` names the model there."""
     timing: dict[str, float] = {}
     t_start = time.perf_counter()
+    pick = imu_choice.choose(stream, imu_instance)  # issue 12: the best-scored IMU by default
+    imu_instance = pick.instance
     imu = stream.imu(imu_instance)
     gnss = stream.primary_gnss()
     gnss_fixes = gnss  # issue 4: the raw fixes on the log clock, for the MCAP output
@@ -519,6 +522,7 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
     timing["compose"] = time.perf_counter() - tc
     summary = _summary(stream, cfg, imu, gnss, segs, skipped, notes, innovations, fwd, smo,
                        und, noise_src, rate, timing)
+    summary["imu_choice"] = pick.to_dict(stream_log_imu)
     res = ProcessResult(smo, fwd, temp, gps_time, innovations, summary,
                         [sg.hist for sg in segs], gnss_fixes=gnss_fixes)
     if camera is not None:  # issue 8

@@ -685,6 +685,40 @@ def _build_imus(log: DataFlashLog, notes: _Notes) -> tuple[ImuData, ...]:
     return tuple(out)
 
 
+def _rise(counter: np.ndarray) -> int:
+    """Events a cumulative counter counted while the log recorded (a drop, e.g. a reboot,
+    restarts the count)."""
+    c = np.asarray(counter, dtype=float)
+    d = np.diff(c[np.isfinite(c)])
+    return int(np.sum(d[d > 0]))
+
+
+def _imu_counters(log: DataFlashLog) -> dict[int, dict[str, int]]:
+    """The IMU health counters the log keeps, per instance (issue 12, IMU choice): gyro and
+    accelerometer error counts (``EG``/``EA``, older ``ErrG``/``ErrA``) and accelerometer
+    clipping events (``VIBE.Clip`` with an ``IMU`` field, older ``Clip0..2``)."""
+    out: dict[int, dict[str, int]] = {}
+    for name, inst, _series, mask in _instances(log, "IMU", ("IMU", "IMU2", "IMU3"), "I"):
+        for ge, ae in (("EG", "EA"), ("ErrG", "ErrA")):
+            if log.has(name, ge) and log.has(name, ae):
+                d = out.setdefault(inst, {})
+                d["gyro_errors"] = _rise(_col(log, name, ge, mask))
+                d["accel_errors"] = _rise(_col(log, name, ae, mask))
+                break
+    if "VIBE" in log and log.count("VIBE"):
+        if log.has("VIBE", "IMU") and log.has("VIBE", "Clip"):
+            vi = log.column("VIBE", "IMU").astype(np.int64)
+            for k in np.unique(vi).tolist():
+                out.setdefault(int(k), {})["accel_clips"] = _rise(
+                    _col(log, "VIBE", "Clip", vi == k))
+        else:
+            for k in range(3):
+                if log.has("VIBE", f"Clip{k}"):
+                    out.setdefault(k, {})["accel_clips"] = _rise(
+                        _col(log, "VIBE", f"Clip{k}", None))
+    return out
+
+
 def _match_rows(t_a: np.ndarray, t_b: np.ndarray) -> np.ndarray:
     """For each stamp of a, the index of the record of b with the same stamp, else -1.
     Both are sorted (file order of one receiver); the last of equal stamps in b wins."""
@@ -996,6 +1030,7 @@ def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
         "truncated_at": log.truncated_at,
         "clock_rate_vs_gps": clock,
         "skipped_bytes": [list(s) for s in log.skipped],
+        "imu_counters": _imu_counters(log),
     })
     stream = LogStream(
         source=str(path), format=FORMAT_NAME, imus=imus, gnss=gnss, mags=_build_mags(log, notes),

@@ -53,6 +53,15 @@ def key_numbers(out: FlightOutputs) -> list[tuple[str, str]]:
     upd = s.get("updates", {})
     rows = [("duration", (f"{out.duration_s:.1f} s of solution, {len(s.get('segments', []))} "
                          "segment(s)"))]
+    ch = s.get("imu_choice")
+    if isinstance(ch, dict) and len(ch.get("scores", [])) > 1:  # issue 12: which IMU and why
+        rows.append(("IMU choice", str(ch.get("reason", "?"))))
+    if isinstance(ch, dict) and ch.get("saturation_stretches_s"):
+        st = ch["saturation_stretches_s"]
+        rows.append(("IMU saturation", f"{ch.get('saturation_s', 0):g} s in {len(st)} "
+                     "stretch(es) of the IMU used, from " + ", ".join(
+                         f"{a:.1f}-{b:.1f} s" for a, b in st[:5]) + (" ..." if len(st) > 5
+                                                                     else "")))
     n = ep.get("gnss_position", 0)
     rows.append(("GNSS position epochs",
                  (f"{ep.get('used', 0)} used, {ep.get('rejected', 0)} rejected "
