@@ -145,7 +145,7 @@ class ImuChoice:
 
 def _at_range(x: np.ndarray, scales: tuple[float, ...]) -> tuple[np.ndarray, float | None]:
     """Per sample: any axis on a full-scale plateau. An axis (each sign apart) is clipped where
-    its extreme is within FS_MARGIN of a standard range and repeats (PLATEAU_N samples within
+    its extreme is within FS_MARGIN of a standard range (either side) and repeats (PLATEAU_N samples within
     PLATEAU_TOL of it): a peak that merely comes near a range is a fast manoeuvre."""
     out = np.zeros(x.shape[0], bool)
     hit: float | None = None
@@ -153,12 +153,13 @@ def _at_range(x: np.ndarray, scales: tuple[float, ...]) -> tuple[np.ndarray, flo
         for ax in range(x.shape[1]):
             col = v[:, ax]
             peak = float(col.max()) if col.size else 0.0
-            reached = [fs for fs in scales if peak >= (1.0 - FS_MARGIN) * fs]
+            # at a range, not beyond it (beyond: a sensor of a larger range)
+            reached = [fs for fs in scales if abs(peak - fs) <= FS_MARGIN * fs]
             if not reached:
                 continue
             if int(np.sum(col >= peak * (1.0 - PLATEAU_TOL))) < PLATEAU_N:
                 continue
-            fs = max(reached)
+            fs = reached[0]
             out |= col >= (1.0 - FS_MARGIN) * fs
             hit = fs if hit is None else max(hit, fs)
     return out, hit
