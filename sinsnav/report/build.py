@@ -199,7 +199,9 @@ def format_result(res: ReportResult) -> str:
     lines = [f"report: {res.path}"]
     lines += [f"{k}: {v}" for k, v in res.numbers]
     lines.append(f"overall verdict: {res.overall.upper()}")
-    lines += [f"  {c.status.upper():4s}  {c.title:{w}s}  {c.value}" for c in res.checks]
+    lines += [f"  {c.status.upper():4s}  {c.title:{w}s}  {c.value}"
+              + (f"  [fails: {c.reason}]" if c.status == "fail" and c.reason else "")
+              for c in res.checks]
     if res.skipped:
         lines.append("figures not drawn: " + "; ".join(f"{k} ({why})" for k, why in res.skipped))
     return "\n".join(lines)

@@ -48,6 +48,11 @@ IMU_GAP_WARN_S = 2.0
 GNSS_GAP_PASS_S = 2.0
 GNSS_GAP_WARN_S = 10.0
 SKIPPED_WARN_FRACTION = 0.10
+#: a logging pause between two flights (issue 12): an IMU gap with the vehicle at rest at both
+#: ends (smoothed speed under PAUSE_REST_MPS over PAUSE_REST_S before and after, or the next
+#: segment aligned at rest) is a note, not a gap in a flight
+PAUSE_REST_MPS = 0.5
+PAUSE_REST_S = 2.0
 #: vibration (ArduPilot VIBE, m/s^2): the ArduPilot wiki's "normally acceptable" / "problems";
 #: judged on the 99th percentile of the worst axis so one landing spike does not decide
 VIBE_PASS = 30.0
@@ -83,6 +88,19 @@ class Check:
     detail: str
     criterion: str
     data: dict[str, Any] = field(default_factory=dict)
+    #: for a fail, what crossed which threshold, in a few words (issue 12)
+    reason: str = ""
+
+
+def fmt_vs(x: float, limit: float, unit: str = "") -> str:
+    """``x`` with the decimals it needs to show which side of ``limit`` it is on (a 2.02 s gap
+    against a 2 s rule is 2.02 s, not 2.0 s); at least one, at most four decimals."""
+    for nd in range(1, 5):
+        txt = f"{x:.{nd}f}"
+        v = float(txt)
+        if (v > limit) == (x > limit) and (v == limit) == (x == limit):
+            break
+    return txt + (f" {unit}" if unit else "")
 
 
 def _pct(f: float) -> str:
@@ -153,8 +171,15 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
                 parts.append(f"{', '.join(lo)} smaller than predicted: the filter is "
                              "pessimistic (noise set too high; its sigmas are too large)")
             detail = "; ".join(parts)
+        reason = "; ".join(
+            f"{c} RMS {fmt_vs(v, bands[1][1] if v > bands[1][1] else bands[1][0])} outside "
+            f"{bands[1][0]:g}-{bands[1][1]:g}" for c, v in rms.items() if stat[c] == FAIL)
+        if reason:
+            reason += (": over-confident" if any(rms[c] > bands[1][1] for c in rms
+                                                 if stat[c] == FAIL) else ": pessimistic")
         checks.append(Check(f"nis_{src}", f"Innovation consistency: {title}", status, value,
-                            detail, crit_z if src == "zupt" else crit, {"rms": rms}))
+                            detail, crit_z if src == "zupt" else crit, {"rms": rms},
+                            reason))
     return checks
 
 
@@ -192,8 +217,10 @@ def rejected_fraction(out: FlightOutputs) -> Check:
                   "(bad alignment, wrong sensor model); the innovation figure shows when")
     if zr:
         detail += f"; {zr} zero-velocity updates were also rejected"
+    reason = "; ".join(f"{names[s]} {_pct(f)} rejected > {100 * REJECT_WARN:g} %"
+                       for s, f in frac.items() if f > REJECT_WARN)
     return Check("rejected", "Rejected GNSS epochs", status, value, detail, crit,
-                 {"fraction": frac, "zupt_rejected": zr})
+                 {"fraction": frac, "zupt_rejected": zr}, reason)
 
 
 def resets(out: FlightOutputs) -> Check:
@@ -203,7 +230,8 @@ def resets(out: FlightOutputs) -> Check:
     detail = ("none" if n == 0 else
               "after 10 s of rejected fixes the filter re-anchored on GNSS by inflating its "
               "position and velocity covariance: the solution jumped there")
-    return Check("resets", "Covariance resets", status, str(n), detail, crit, {"resets": n})
+    return Check("resets", "Covariance resets", status, str(n), detail, crit, {"resets": n},
+                 f"{n} resets > {RESETS_WARN}" if status == FAIL else "")
 
 
 def heading_uncertainty(out: FlightOutputs) -> Check:
@@ -222,7 +250,8 @@ def heading_uncertainty(out: FlightOutputs) -> Check:
               FAIL: "the heading is no better known than at alignment: it was not observable "
                     "(hover, straight flight at constant speed)"}[status]
     return Check("heading_sd", "Heading uncertainty", status, value, detail, crit,
-                 {"p95": p})
+                 {"p95": p}, f"p{YAW_SD_PERCENTILE:g} heading sd {fmt_vs(p, YAW_SD_WARN_DEG)} "
+                 f"deg > {YAW_SD_WARN_DEG:g} deg" if status == FAIL else "")
 
 
 def unobservable_spans(obs: dict[str, Any] | None, duration_s: float) -> Check:
@@ -255,6 +284,29 @@ def unobservable_spans(obs: dict[str, Any] | None, duration_s: float) -> Check:
                  {"spans": spans, "longest_s": longest, "method": obs.get("method", "")})
 
 
+def _at_rest(out: FlightOutputs, t0: float, t1: float) -> bool | None:
+    """Smoothed speed under PAUSE_REST_MPS throughout [t0, t1]; None without samples there."""
+    tr = out.trajectory
+    sel = (tr["time_s"] >= t0) & (tr["time_s"] <= t1)
+    if not sel.any():
+        return None
+    spd = np.sqrt(tr["vn_mps"][sel] ** 2 + tr["ve_mps"][sel] ** 2 + tr["vd_mps"][sel] ** 2)
+    spd = spd[np.isfinite(spd)]
+    return bool(spd.size) and bool(np.all(spd < PAUSE_REST_MPS))
+
+
+def _is_pause(out: FlightOutputs, g0: float, g1: float) -> bool:
+    """An IMU gap between two flights: at rest before it and after it (the smoothed speed,
+    or the next segment's alignment at rest)."""
+    before = _at_rest(out, g0 - PAUSE_REST_S, g0)
+    after = _at_rest(out, g1, g1 + PAUSE_REST_S)
+    if not after:
+        nxt = [sg for sg in out.summary.get("segments", []) if sg.get("start_s", -1e18) >= g1]
+        after = bool(nxt) and bool(min(nxt, key=lambda sg: sg["start_s"]).get(
+            "stationary_start"))
+    return bool(before) and bool(after)
+
+
 def recording_gaps(out: FlightOutputs) -> Check:
     s = out.summary
     imu_name = s.get("imu", {}).get("name")
@@ -262,31 +314,66 @@ def recording_gaps(out: FlightOutputs) -> Check:
     gaps = s.get("gaps", [])
     crit = (f"IMU gaps: pass none, warn each <= {IMU_GAP_WARN_S:g} s; GNSS gaps: pass <= "
             f"{GNSS_GAP_PASS_S:g} s, warn <= {GNSS_GAP_WARN_S:g} s; unprocessed stretches: warn "
-            f"<= {100 * SKIPPED_WARN_FRACTION:g} % of the log; else fail")
-    imu = [g["end_s"] - g["start_s"] for g in gaps if g["series"] == imu_name]
-    gn = [g["end_s"] - g["start_s"] for g in gaps if g["series"] == gnss_name]
-    skipped = sum(k["end_s"] - k["start_s"] for k in s.get("skipped_segments", []))
-    span = out.duration_s + skipped
+            f"<= {100 * SKIPPED_WARN_FRACTION:g} % of the log; else fail; a logging pause "
+            f"between flights (at rest, speed < {PAUSE_REST_MPS:g} m/s, {PAUSE_REST_S:g} s "
+            "before and after) is a note")
+    imu_g = [(g["start_s"], g["end_s"]) for g in gaps if g["series"] == imu_name]
+    pauses = [(a, b) for a, b in imu_g if _is_pause(out, a, b)]
+    imu = [b - a for a, b in imu_g if (a, b) not in pauses]
+
+    def in_pause(a: float, b: float) -> bool:
+        return any(a < pb + PAUSE_REST_S and b > pa - PAUSE_REST_S for pa, pb in pauses)
+
+    gn_g = [(g["start_s"], g["end_s"]) for g in gaps if g["series"] == gnss_name]
+    gn = [b - a for a, b in gn_g if not in_pause(a, b)]
+    # what is skipped during a pause (the vehicle at rest, between flights) is not lost flight
+    skipped = sum(k["end_s"] - k["start_s"] for k in s.get("skipped_segments", [])
+                  if not in_pause(k["start_s"], k["end_s"]))
+    span = out.duration_s + sum(k["end_s"] - k["start_s"]
+                                for k in s.get("skipped_segments", []))
     st = [PASS]
+    reasons = []
     if imu:
         st.append(WARN if max(imu) <= IMU_GAP_WARN_S else FAIL)
+        if max(imu) > IMU_GAP_WARN_S:
+            reasons.append(f"IMU gap {fmt_vs(max(imu), IMU_GAP_WARN_S)} s > {IMU_GAP_WARN_S:g} s "
+                           "in flight")
     if gn:
         st.append(_upper(max(gn), GNSS_GAP_PASS_S, GNSS_GAP_WARN_S))
+        if max(gn) > GNSS_GAP_WARN_S:
+            reasons.append(f"GNSS gap {fmt_vs(max(gn), GNSS_GAP_WARN_S)} s > "
+                           f"{GNSS_GAP_WARN_S:g} s")
     if skipped:
         st.append(WARN if skipped <= SKIPPED_WARN_FRACTION * span else FAIL)
+        if skipped > SKIPPED_WARN_FRACTION * span:
+            reasons.append(f"unprocessed {skipped:.0f} s > {100 * SKIPPED_WARN_FRACTION:g} % "
+                           f"of {span:.0f} s")
     status = worst(st)
-    value = (f"IMU {len(imu)} (longest {max(imu, default=0):.1f} s), GNSS {len(gn)} (longest "
-             f"{max(gn, default=0):.1f} s), unprocessed {skipped:.0f} s")
-    other = len(gaps) - len(imu) - len(gn)
+
+    def longest(x: list[float], rule: float) -> str:
+        return fmt_vs(max(x), rule) if x else "0.0"
+
+    gn_rule = GNSS_GAP_WARN_S if gn and max(gn) > GNSS_GAP_WARN_S else GNSS_GAP_PASS_S
+    value = (f"IMU {len(imu)} (longest {longest(imu, IMU_GAP_WARN_S)} s), GNSS {len(gn)} "
+             f"(longest {longest(gn, gn_rule)} s), unprocessed {skipped:.0f} s")
+    if pauses:
+        value += "; " + ", ".join(f"logging pause {b - a:.1f} s at {a:.1f} s" for a, b in pauses)
+    other = len(gaps) - len(imu_g) - len(gn_g)
     if status == PASS:
         detail = "the sensors used recorded without interruption"
+        if pauses:
+            detail = ("the log pauses between flights (at rest on both sides): each flight "
+                      "is aligned on its own, nothing was lost in flight")
     else:
         detail = ("an IMU gap splits the flight into separately aligned segments; over a GNSS "
                   "gap the solution coasts on the inertial sensors and its sigmas grow")
+        if pauses:
+            detail += f"; {len(pauses)} logging pause(s) between flights are not counted"
     if other:
         detail += f"; {other} gaps in sensors not used"
     return Check("gaps", "Recording gaps", status, value, detail, crit,
-                 {"imu": imu, "gnss": gn, "skipped_s": skipped})
+                 {"imu": imu, "gnss": gn, "skipped_s": skipped,
+                  "pauses": [list(p) for p in pauses]}, "; ".join(reasons))
 
 
 def imu_health(health: ImuHealth | None, why_not: str = "") -> Check:
@@ -323,8 +410,15 @@ def imu_health(health: ImuHealth | None, why_not: str = "") -> Check:
               FAIL: "the accelerometers saturated or vibrate badly: the inertial solution is "
                     "unreliable in those stretches",
               NA: ""}[status]
+    reasons = []
+    if vib and max(vib.values()) > VIBE_WARN:
+        reasons.append(f"vibration p{VIBE_PERCENTILE:g} {fmt_vs(max(vib.values()), VIBE_WARN)} "
+                       f"m/s^2 > {VIBE_WARN:g}")
+    if health.clip and sum(health.clip.values()) > CLIP_WARN:
+        reasons.append(f"{sum(health.clip.values())} clipping events > {CLIP_WARN}")
     return Check("imu_health", "IMU vibration and clipping", status, "; ".join(parts), detail,
-                 crit, {"vibe_p99": vib, "clip": health.clip, "errors": health.errors})
+                 crit, {"vibe_p99": vib, "clip": health.clip, "errors": health.errors},
+                 "; ".join(reasons))
 
 
 ATT_COMPARABLE_DEG = 2.0  # forward and smoothed attitudes this close: Euler sigmas comparable
@@ -371,13 +465,15 @@ def forward_vs_smoothed(out: FlightOutputs) -> Check:
         detail = ("a smoothed covariance larger than the filtered one is impossible for a "
                   "correct RTS smoother: an estimator defect (report it with this log)")
     return Check("fwd_smo", "Forward vs smoothed consistency", status, value, detail, crit,
-                 {"fraction": frac})
+                 {"fraction": frac},
+                 f"smoothed sd above forward at {100 * frac:.2g} % of samples > "
+                 f"{100 * FWD_WARN_FRACTION:g} %" if status == FAIL else "")
 
 
 def run_checks(out: FlightOutputs, obs: dict[str, Any] | None, health: ImuHealth | None,
                health_note: str = "") -> list[Check]:
-    """All checks, in the order the report shows them."""
-    return [
+    """All checks, in the order the report shows them. Every fail names its reason."""
+    checks = [
         *innovation_consistency(out),
         rejected_fraction(out),
         resets(out),
@@ -387,3 +483,7 @@ def run_checks(out: FlightOutputs, obs: dict[str, Any] | None, health: ImuHealth
         imu_health(health, health_note),
         forward_vs_smoothed(out),
     ]
+    for c in checks:
+        if c.status == FAIL and not c.reason:
+            c.reason = c.value  # what was measured, at least
+    return checks

@@ -51,7 +51,9 @@ def _checks_table(checks: Sequence[Check]) -> str:
         rows.append(
             f'<tr id="check-{_e(c.key)}" data-status="{_e(c.status)}"><td>{_badge(c.status)}'
             f"</td><td><b>{_e(c.title)}</b><br><span class=\"crit\">{_e(c.criterion)}</span>"
-            f"</td><td>{_e(c.value)}</td><td>{_e(c.detail)}</td></tr>")
+            f"</td><td>{_e(c.value)}</td><td>"
+            + (f'<b class="reason">fails: {_e(c.reason)}</b><br>' if c.reason else "")
+            + f"{_e(c.detail)}</td></tr>")
     return ("<table><thead><tr><th>verdict</th><th>check</th><th>measured</th>"
             "<th>meaning</th></tr></thead><tbody>" + "".join(rows) + "</tbody></table>")
 
