@@ -188,12 +188,14 @@ class CameraModel:
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """The resolved configuration, and where each value came from."""
+    """The resolved configuration, and where each value came from; ``learned``: what the log's
+    data said (raw figures, issue 12), whether or not used."""
 
     imu: ImuModel
     gnss: GnssModel
     camera: CameraModel
     sources: dict[str, str] = field(default_factory=dict)
+    learned: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         out = {"imu": asdict(self.imu), "gnss": asdict(self.gnss), "camera": asdict(self.camera)}
@@ -284,11 +286,15 @@ def resolve(
     log_params: dict[str, Any] | None = None,
     preset: str | None = None,
     overrides: dict[str, dict[str, Any]] | None = None,
+    learned: dict[str, dict[str, Any]] | None = None,
 ) -> SensorConfig:
     """Resolve every key by the precedence in the module docstring.
 
     log_params : the values the log's parameters give, in schema form, e.g.
         ``{"gnss": {"lever_arm_m": [...], "delay_s": 0.2}}`` (readers' job to translate).
+    learned : values learned from the log's data (issue 12: :mod:`sinsnav.analysis.
+        sensor_model`), in schema form; below the log's parameters, above the preset
+        (source ``learned``).
     """
     if preset is not None and preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r} (known: {', '.join(PRESETS)})")
@@ -296,6 +302,7 @@ def resolve(
         ("option", overrides or {}),
         ("config", file_config or {}),
         ("log", log_params or {}),
+        ("learned", learned or {}),
     ]
     if preset is not None:
         layers.append((f"preset:{preset}", PRESETS[preset]))

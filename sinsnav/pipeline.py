@@ -6,6 +6,7 @@ processes it and writes the outputs (see :mod:`sinsnav.outputs`).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import time
@@ -523,6 +524,7 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
     summary = _summary(stream, cfg, imu, gnss, segs, skipped, notes, innovations, fwd, smo,
                        und, noise_src, rate, timing)
     summary["imu_choice"] = pick.to_dict(stream_log_imu)
+    summary["sensor_model_learned"] = cfg.learned
     res = ProcessResult(smo, fwd, temp, gps_time, innovations, summary,
                         [sg.hist for sg in segs], gnss_fixes=gnss_fixes)
     if camera is not None:  # issue 8
@@ -675,7 +677,9 @@ def file_sha256(path: str | Path) -> str:
 
 
 def resolve_config(stream: LogStream, config_file: str | Path | None, preset: str | None,
-                   overrides: dict | None = None) -> SensorConfig:
+                   overrides: dict | None = None, imu_instance: int | None = None
+                   ) -> SensorConfig:
+    from .analysis import sensor_model
     from .readers import REGISTRY
 
     file_cfg = load_toml(config_file) if config_file else None
@@ -685,7 +689,9 @@ def resolve_config(stream: LogStream, config_file: str | Path | None, preset: st
             mod = spec.load()
             if hasattr(mod, "log_config"):
                 log_cfg = mod.log_config(stream)
-    return resolve(file_cfg, log_cfg, preset, overrides)
+    learned = sensor_model.learn(stream, preset, imu_instance)  # issue 12
+    cfg = resolve(file_cfg, log_cfg, preset, overrides, learned.get("values"))
+    return dataclasses.replace(cfg, learned=learned.get("raw", {}))
 
 
 def run_options(config_file: str | Path | None = None, preset: str | None = None,
@@ -714,7 +720,8 @@ def run_options(config_file: str | Path | None = None, preset: str | None = None
 
 def file_config(path: str | Path, config_file: str | Path | None = None,
                 preset: str | None = None, imu_topic: str | None = None,
-                gnss_topic: str | None = None) -> SensorConfig:
+                gnss_topic: str | None = None, imu_instance: int | None = None
+                ) -> SensorConfig:
     """The configuration :func:`process_file` would use for the log at ``path``, without
     processing it: reads the log (with the same reader options) for its parameters; its
     warnings are dropped here, processing reports them. ``file_config(...).hash()`` is the
@@ -725,7 +732,7 @@ def file_config(path: str | Path, config_file: str | Path | None = None,
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         stream = read_log(path, **topics)
-    return resolve_config(stream, config_file, preset)
+    return resolve_config(stream, config_file, preset, imu_instance=imu_instance)
 
 
 def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path | None = None,
@@ -758,7 +765,7 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
     for w in caught:
         warnings.warn(str(w.message), stacklevel=2)
     t_read = time.perf_counter() - t0
-    cfg = resolve_config(stream, config_file, preset)
+    cfg = resolve_config(stream, config_file, preset, imu_instance=imu_instance)
     res = process_stream(stream, cfg, imu_instance, rate_hz, progress=progress,
                          nn_model=model, nn_label=None if nn_model is None else str(nn_model))
     if images is not None:  # issue 8: name the triggers' photos

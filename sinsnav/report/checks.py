@@ -92,10 +92,10 @@ class Check:
     reason: str = ""
 
 
-def fmt_vs(x: float, limit: float, unit: str = "") -> str:
+def fmt_vs(x: float, limit: float, unit: str = "", min_nd: int = 1) -> str:
     """``x`` with the decimals it needs to show which side of ``limit`` it is on (a 2.02 s gap
     against a 2 s rule is 2.02 s, not 2.0 s); at least one, at most four decimals."""
-    for nd in range(1, 5):
+    for nd in range(min_nd, max(min_nd, 4) + 1):
         txt = f"{x:.{nd}f}"
         v = float(txt)
         if (v > limit) == (x > limit) and (v == limit) == (x == limit):
@@ -172,7 +172,7 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
                              "pessimistic (noise set too high; its sigmas are too large)")
             detail = "; ".join(parts)
         reason = "; ".join(
-            f"{c} RMS {fmt_vs(v, bands[1][1] if v > bands[1][1] else bands[1][0])} outside "
+            f"{c} RMS {fmt_vs(v, bands[1][1] if v > bands[1][1] else bands[1][0], min_nd=2)} outside "
             f"{bands[1][0]:g}-{bands[1][1]:g}" for c, v in rms.items() if stat[c] == FAIL)
         if reason:
             reason += (": over-confident" if any(rms[c] > bands[1][1] for c in rms
