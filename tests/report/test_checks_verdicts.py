@@ -1,0 +1,51 @@
+"""Verdicts that discriminate (issue 12, item 4): a logging pause between flights is a note, a
+gap in flight still fails and says why; gap lengths with the precision of the rule."""
+
+from pathlib import Path
+
+import numpy as np
+
+from sinsnav.report import checks as C
+from sinsnav.report.data import FlightOutputs
+
+
+def _outputs(speed_before: float, speed_after: float, gap=(100.0, 130.0)) -> FlightOutputs:
+    """Two flights' worth of trajectory around one 30 s IMU (and GNSS) gap."""
+    t = np.concatenate([np.arange(0.0, gap[0], 0.1), np.arange(gap[1], 200.0, 0.1)])
+    v = np.where(t < gap[0], speed_before, speed_after)
+    v[(t > 10) & (t < gap[0] - 5)] = 5.0  # both flights fly in the middle
+    v[(t > gap[1] + 5) & (t < 195)] = 5.0
+    z = np.zeros_like(t)
+    traj = {"time_s": t, "vn_mps": v, "ve_mps": z, "vd_mps": z}
+    summary = {"imu": {"name": "IMU"}, "gnss": {"name": "GPS"},
+               "gaps": [{"series": "IMU", "start_s": gap[0], "end_s": gap[1]},
+                        {"series": "GPS", "start_s": gap[0] + 0.1, "end_s": gap[1] + 0.1}],
+               "segments": [{"start_s": 0.0, "stationary_start": True},
+                            {"start_s": gap[1], "stationary_start": speed_after < 0.5}],
+               "skipped_segments": []}
+    return FlightOutputs(Path("x"), traj, traj, {}, {}, summary)
+
+
+def test_pause_between_flights_is_a_note():
+    c = C.recording_gaps(_outputs(0.1, 0.1))
+    assert c.status == C.PASS and c.reason == ""
+    assert "logging pause 30.0 s at 100.0 s" in c.value
+    assert c.data["pauses"] == [[100.0, 130.0]] and c.data["imu"] == [] and c.data["gnss"] == []
+
+
+def test_gap_in_flight_fails_and_names_why():
+    c = C.recording_gaps(_outputs(4.0, 0.1))
+    assert c.status == C.FAIL
+    assert "IMU gap 30.0 s > 2 s in flight" in c.reason
+    assert "GNSS gap 30.0 s > 10 s" in c.reason
+    assert c.data["pauses"] == []
+
+
+def test_gap_lengths_with_the_precision_of_the_rule():
+    assert C.fmt_vs(2.02, 2.0) == "2.02"
+    assert C.fmt_vs(2.0, 2.0) == "2.0"
+    assert C.fmt_vs(1.96, 2.0) == "1.96"
+    assert C.fmt_vs(22.24, 2.0) == "22.2"
+    c = C.recording_gaps(_outputs(4.0, 0.1, gap=(100.0, 102.02)))
+    assert c.status == C.FAIL and "longest 2.02 s" in c.value
+    assert "IMU gap 2.02 s > 2 s" in c.reason
