@@ -362,8 +362,9 @@ def recording_gaps(out: FlightOutputs) -> Check:
     if status == PASS:
         detail = "the sensors used recorded without interruption"
         if pauses:
-            detail = ("the log pauses between flights (at rest on both sides): each flight "
-                      "is aligned on its own, nothing was lost in flight")
+            detail = ("the log pauses with the vehicle at rest on both sides (between flights, "
+                      "or on the ground): each part is aligned on its own, nothing was lost "
+                      "in flight")
     else:
         detail = ("an IMU gap splits the flight into separately aligned segments; over a GNSS "
                   "gap the solution coasts on the inertial sensors and its sigmas grow")
