@@ -43,8 +43,13 @@ LEARN_UP = 3.0
 ALLAN_MIN_TAU_FACTOR = 3.0
 #: Allan deviation floor of a flicker (bias instability) process: sigma_A = 0.664 B
 FLICKER_FACTOR = 0.664
-#: learned values are used by default (the command line and config still win)
-LEARN_BY_DEFAULT = True
+#: Learned values are not used by default: measured on simulated mems and paper flights
+#: (seeds 1, 2) without a config, they improve the smoothed velocity (RMS -13 to -18 %) and
+#: mostly the yaw, but worsen roll or pitch in 6 of 8 cases (up to +83 %): the remaining gap to
+#: the datasheet config is the bias model, which a short rest cannot give. The raw figures
+#: are always in ``summary.sensor_model_learned``; set True to use them (the command line and
+#: config still win).
+LEARN_BY_DEFAULT = False
 
 
 def rest_stretches(imu: ImuData, gnss: GnssData | None = None,

@@ -32,7 +32,16 @@ def test_white_noise_learned_on_a_simulated_flight(short):
     assert "gyro_bias_sd_deg_h" not in out["values"]
 
 
-def test_sources_learned_but_config_and_options_win(short, tmp_path):
+def test_off_by_default_figures_still_reported(short):
+    assert sm.LEARN_BY_DEFAULT is False  # see its comment: not better on simulation yet
+    cfg = resolve_config(short.stream, None, None)
+    assert "learned" not in cfg.sources.values()
+    assert cfg.learned["enabled"] is False
+    assert cfg.learned["gyro_arw_deg_rt_h"] == pytest.approx(0.3, rel=0.15)
+
+
+def test_sources_learned_but_config_and_options_win(short, tmp_path, monkeypatch):
+    monkeypatch.setattr(sm, "LEARN_BY_DEFAULT", True)
     cfg = resolve_config(short.stream, None, None)
     assert cfg.sources["imu.gyro_arw_deg_rt_h"] == "learned"
     assert cfg.sources["imu.accel_vrw_m_s_rt_h"] == "learned"
