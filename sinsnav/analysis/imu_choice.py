@@ -81,17 +81,20 @@ class ImuScore:
 
     @property
     def faults(self) -> int:
-        return (self.gyro_at_range + self.accel_at_range + self.stuck
-                + sum(self.counters.values()))
+        return self.gyro_at_range + self.accel_at_range + self.stuck + sum(self.counters.values())
 
     def problems(self) -> list[str]:
         out = []
         if self.gyro_at_range:
-            out.append(f"{self.gyro_at_range} gyro samples at its "
-                       f"{np.degrees(self.gyro_fs or 0.0):.0f} deg/s range")
+            out.append(
+                f"{self.gyro_at_range} gyro samples at its "
+                f"{np.degrees(self.gyro_fs or 0.0):.0f} deg/s range"
+            )
         if self.accel_at_range:
-            out.append(f"{self.accel_at_range} accelerometer samples at its "
-                       f"{(self.accel_fs or 0.0) / G:.0f} g range")
+            out.append(
+                f"{self.accel_at_range} accelerometer samples at its "
+                f"{(self.accel_fs or 0.0) / G:.0f} g range"
+            )
         if self.stuck:
             out.append(f"{self.stuck} stuck samples")
         for k, v in self.counters.items():
@@ -104,18 +107,25 @@ class ImuScore:
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        r = (lambda v, n: None if v is None else round(float(v), n))
-        return {"instance": self.instance, "name": self.name, "rate_hz": r(self.rate_hz, 3),
-                "span_s": r(self.span_s, 3), "gyro_at_range": self.gyro_at_range,
-                "gyro_range_deg_s": r(None if self.gyro_fs is None
-                                      else np.degrees(self.gyro_fs), 1),
-                "accel_at_range": self.accel_at_range,
-                "accel_range_g": r(None if self.accel_fs is None else self.accel_fs / G, 1),
-                "stuck": self.stuck, "counters": dict(self.counters),
-                "agreement_gyro_rad_s": r(self.agree_gyro_rad_s, 5),
-                "agreement_accel_m_s2": r(self.agree_accel_m_s2, 4),
-                "usable": self.usable, "outlier": self.outlier, "faults": self.faults,
-                "problems": self.problems()}
+        r = lambda v, n: None if v is None else round(float(v), n)
+        return {
+            "instance": self.instance,
+            "name": self.name,
+            "rate_hz": r(self.rate_hz, 3),
+            "span_s": r(self.span_s, 3),
+            "gyro_at_range": self.gyro_at_range,
+            "gyro_range_deg_s": r(None if self.gyro_fs is None else np.degrees(self.gyro_fs), 1),
+            "accel_at_range": self.accel_at_range,
+            "accel_range_g": r(None if self.accel_fs is None else self.accel_fs / G, 1),
+            "stuck": self.stuck,
+            "counters": dict(self.counters),
+            "agreement_gyro_rad_s": r(self.agree_gyro_rad_s, 5),
+            "agreement_accel_m_s2": r(self.agree_accel_m_s2, 4),
+            "usable": self.usable,
+            "outlier": self.outlier,
+            "faults": self.faults,
+            "problems": self.problems(),
+        }
 
 
 @dataclass
@@ -137,10 +147,14 @@ class ImuChoice:
 
     def to_dict(self, imu: ImuData) -> dict[str, Any]:
         st = self.stretches(imu)
-        return {"instance": self.instance, "by": self.by, "reason": self.reason,
-                "scores": [s.to_dict() for s in self.scores],
-                "saturation_stretches_s": st,
-                "saturation_s": round(sum(b - a for a, b in st), 3)}
+        return {
+            "instance": self.instance,
+            "by": self.by,
+            "reason": self.reason,
+            "scores": [s.to_dict() for s in self.scores],
+            "saturation_stretches_s": st,
+            "saturation_s": round(sum(b - a for a, b in st), 3),
+        }
 
 
 def _at_range(x: np.ndarray, scales: tuple[float, ...]) -> tuple[np.ndarray, float | None]:
@@ -236,14 +250,29 @@ def score(stream: LogStream) -> list[ImuScore]:
         c = counters_all.get(imu.instance, counters_all.get(str(imu.instance), {}))
         span = float(imu.time_us[-1] - imu.time_us[0]) * 1e-6 if n > 1 else 0.0
         rate = imu.rate_hz if n > 1 else 0.0
-        out.append(ImuScore(imu.instance, imu.name, float(rate), span, int(g_m.sum()),
-                            int(a_m.sum()), g_fs, a_fs, int(st.sum()),
-                            {k: int(v) for k, v in c.items()}, None, None, mask=mask))
+        out.append(
+            ImuScore(
+                imu.instance,
+                imu.name,
+                float(rate),
+                span,
+                int(g_m.sum()),
+                int(a_m.sum()),
+                g_fs,
+                a_fs,
+                int(st.sum()),
+                {k: int(v) for k, v in c.items()},
+                None,
+                None,
+                mask=mask,
+            )
+        )
     best_rate = max((s.rate_hz for s in out if np.isfinite(s.rate_hz)), default=0.0)
     best_span = max((s.span_s for s in out), default=0.0)
     for s in out:
-        s.usable = bool(np.isfinite(s.rate_hz) and s.rate_hz >= 0.5 * best_rate
-                        and s.span_s >= 0.9 * best_span)
+        s.usable = bool(
+            np.isfinite(s.rate_hz) and s.rate_hz >= 0.5 * best_rate and s.span_s >= 0.9 * best_span
+        )
     if len(imus) > 1:
         pair: dict[tuple[int, int], tuple[float | None, float | None]] = {}
         for i in range(len(imus)):
@@ -276,8 +305,12 @@ def choose(stream: LogStream, instance: int | None = None) -> ImuChoice:
         stream.imu()  # no IMU at all: MissingDataError
     scores = score(stream)
     if instance is not None:
-        return ImuChoice(instance, f"IMU instance {instance} chosen on the command line (--imu)",
-                         "option", scores)
+        return ImuChoice(
+            instance,
+            f"IMU instance {instance} chosen on the command line (--imu)",
+            "option",
+            scores,
+        )
     if len(scores) == 1:
         s = scores[0]
         why = "the only IMU in the log"
@@ -289,17 +322,24 @@ def choose(stream: LogStream, instance: int | None = None) -> ImuChoice:
     best, default = ranked[0], scores[0]
     if best is default:
         probs = [f"{o.name}: " + "; ".join(o.problems()) for o in scores[1:] if o.problems()]
-        why = (f"{best.name} (the log's first IMU): no saturation, stuck samples or logged "
-               "faults" if not best.problems() else
-               f"{best.name} (the log's first IMU), the fewest faults: "
-               + "; ".join(best.problems()))
+        why = (
+            f"{best.name} (the log's first IMU): no saturation, stuck samples or logged faults"
+            if not best.problems()
+            else f"{best.name} (the log's first IMU), the fewest faults: "
+            + "; ".join(best.problems())
+        )
         if probs:
             why += "; the others: " + "; ".join(probs)
         elif best.faults == 0:
             why += " (nor the others: the log's order kept)"
     else:
-        why = (f"{best.name} instead of the log's first IMU {default.name}, which has "
-               + ("; ".join(default.problems()) or "more faults")
-               + (f"; {best.name} has " + "; ".join(best.problems()) if best.problems()
-                  else f"; {best.name} has none"))
+        why = (
+            f"{best.name} instead of the log's first IMU {default.name}, which has "
+            + ("; ".join(default.problems()) or "more faults")
+            + (
+                f"; {best.name} has " + "; ".join(best.problems())
+                if best.problems()
+                else f"; {best.name} has none"
+            )
+        )
     return ImuChoice(best.instance, why, "score", scores)

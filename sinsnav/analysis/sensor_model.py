@@ -52,8 +52,9 @@ FLICKER_FACTOR = 0.664
 LEARN_BY_DEFAULT = False
 
 
-def rest_stretches(imu: ImuData, gnss: GnssData | None = None,
-                   min_s: float = MIN_REST_S) -> list[tuple[int, int]]:
+def rest_stretches(
+    imu: ImuData, gnss: GnssData | None = None, min_s: float = MIN_REST_S
+) -> list[tuple[int, int]]:
     """(first, last+1) sample indices of the rest stretches at least ``min_s`` long: the IMU
     looks at rest and, where GNSS velocity is logged, its speed is under
     :data:`REST_GNSS_SPEED_MAX` (a straight line at constant speed looks at rest to an IMU)."""
@@ -66,14 +67,15 @@ def rest_stretches(imu: ImuData, gnss: GnssData | None = None,
     d = np.diff(np.concatenate([[0], m.astype(np.int8), [0]]))
     a, b = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
     rate = imu.rate_hz
-    trim = int(round(REST_TRIM_S * rate)) if math.isfinite(rate) else 0
+    trim = round(REST_TRIM_S * rate) if math.isfinite(rate) else 0
     out = []
     for i, j in zip(a, b):
         i2, j2 = i + trim, j - trim
-        if j2 - i2 >= 3 and t[j2 - 1] - t[i2] >= min_s:
-            # no recording gap inside
-            if np.max(np.diff(imu.time_us[i2:j2])) <= 5 * np.median(np.diff(imu.time_us[i2:j2])):
-                out.append((int(i2), int(j2)))
+        if j2 - i2 < 3 or t[j2 - 1] - t[i2] < min_s:
+            continue
+        step = np.diff(imu.time_us[i2:j2])
+        if np.max(step) <= 5 * np.median(step):  # no recording gap inside
+            out.append((int(i2), int(j2)))
     return out
 
 
@@ -94,23 +96,25 @@ def allan_deviation(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     m = 1
     while m <= n // 4:
         tau = m * dt
-        d = c[2 * m:] - 2 * c[m:-m] + c[:-2 * m]
+        d = c[2 * m :] - 2 * c[m:-m] + c[: -2 * m]
         taus.append(tau)
         adev.append(math.sqrt(np.mean(d**2) / (2 * tau**2)))
         m *= 2
     return np.array(taus), np.array(adev)
 
 
-def learn_imu(imu: ImuData, prior: dict[str, float], gnss: GnssData | None = None
-              ) -> dict[str, Any]:
+def learn_imu(
+    imu: ImuData, prior: dict[str, float], gnss: GnssData | None = None
+) -> dict[str, Any]:
     """What the rest stretches say about the IMU: ``values`` (config keys of ``[imu]`` ->
     learned value, clipped to the bounds around ``prior``) and ``raw`` (the figures measured,
     before bounds, and what was used). Empty ``values`` when no rest is long enough."""
     rests = rest_stretches(imu, gnss)
-    raw: dict[str, Any] = {"rest_stretches": len(rests),
-                           "rest_s": round(sum((imu.time_us[j - 1] - imu.time_us[i]) * 1e-6
-                                               for i, j in rests), 2),
-                           "bounds": f"prior / {LEARN_DOWN:g} .. prior * {LEARN_UP:g}"}
+    raw: dict[str, Any] = {
+        "rest_stretches": len(rests),
+        "rest_s": round(sum((imu.time_us[j - 1] - imu.time_us[i]) * 1e-6 for i, j in rests), 2),
+        "bounds": f"prior / {LEARN_DOWN:g} .. prior * {LEARN_UP:g}",
+    }
     values: dict[str, float] = {}
     if not rests:
         raw["why_not"] = f"no rest stretch of {MIN_REST_S:g} s or more"
@@ -124,14 +128,22 @@ def learn_imu(imu: ImuData, prior: dict[str, float], gnss: GnssData | None = Non
         per.append((_detrended_var(imu.gyro[i:j], t), _detrended_var(imu.accel[i:j], t)))
     k = int(np.argmin([float(np.median(g)) for g, _ in per]))
     vg, va, wsum = per[k][0], per[k][1], 1
-    raw["quietest_rest_s"] = [round(float(imu.time_us[rests[k][0]]) * 1e-6, 2),
-                              round(float(imu.time_us[rests[k][1] - 1]) * 1e-6, 2)]
+    raw["quietest_rest_s"] = [
+        round(float(imu.time_us[rests[k][0]]) * 1e-6, 2),
+        round(float(imu.time_us[rests[k][1] - 1]) * 1e-6, 2),
+    ]
     sg, sa = np.sqrt(vg / wsum), np.sqrt(va / wsum)
     arw = float(np.median(np.degrees(sg * math.sqrt(dt)) * 60.0))  # deg/sqrt(h)
     vrw = float(np.median(sa * math.sqrt(dt) * 60.0))  # m/s/sqrt(h)
-    raw.update({"dt_s": dt, "gyro_sd_rad_s": sg.round(6).tolist(),
-                "accel_sd_m_s2": sa.round(5).tolist(),
-                "gyro_arw_deg_rt_h": round(arw, 4), "accel_vrw_m_s_rt_h": round(vrw, 4)})
+    raw.update(
+        {
+            "dt_s": dt,
+            "gyro_sd_rad_s": sg.round(6).tolist(),
+            "accel_sd_m_s2": sa.round(5).tolist(),
+            "gyro_arw_deg_rt_h": round(arw, 4),
+            "accel_vrw_m_s_rt_h": round(vrw, 4),
+        }
+    )
 
     def bound(key: str, v: float) -> float:
         p = prior[key]
@@ -143,13 +155,24 @@ def learn_imu(imu: ImuData, prior: dict[str, float], gnss: GnssData | None = Non
     i, j = max(rests, key=lambda r: r[1] - r[0])
     span = (imu.time_us[j - 1] - imu.time_us[i]) * 1e-6
     for sensor, x, tau_key, sd_key, to_unit in (
-            ("gyro", imu.gyro[i:j], "gyro_bias_tau_s", "gyro_bias_sd_deg_h",
-             lambda v: math.degrees(v) * 3600.0),
-            ("accel", imu.accel[i:j], "accel_bias_tau_s", "accel_bias_sd_mg",
-             lambda v: v / 9.80665 * 1e3)):
+        (
+            "gyro",
+            imu.gyro[i:j],
+            "gyro_bias_tau_s",
+            "gyro_bias_sd_deg_h",
+            lambda v: math.degrees(v) * 3600.0,
+        ),
+        (
+            "accel",
+            imu.accel[i:j],
+            "accel_bias_tau_s",
+            "accel_bias_sd_mg",
+            lambda v: v / 9.80665 * 1e3,
+        ),
+    ):
         floors = []
         for ax in range(3):
-            taus, ad = allan_deviation(x[:, ax] - x[:, ax].mean(), dt)
+            _, ad = allan_deviation(x[:, ax] - x[:, ax].mean(), dt)
             if ad.size:
                 floors.append(float(ad.min()) / FLICKER_FACTOR)
         if not floors:
@@ -161,13 +184,15 @@ def learn_imu(imu: ImuData, prior: dict[str, float], gnss: GnssData | None = Non
         else:
             raw[f"{sensor}_bias_not_used"] = (
                 f"longest rest {span:.0f} s < {ALLAN_MIN_TAU_FACTOR:g} x {tau_key} "
-                f"{prior[tau_key]:g} s: the Allan floor is not reached")
+                f"{prior[tau_key]:g} s: the Allan floor is not reached"
+            )
     raw["used"] = {k: round(v, 5) for k, v in values.items()}
     return {"values": values, "raw": raw}
 
 
-def learn(stream: LogStream, preset: str | None = None, instance: int | None = None
-          ) -> dict[str, Any]:
+def learn(
+    stream: LogStream, preset: str | None = None, instance: int | None = None
+) -> dict[str, Any]:
     """The learned ``[imu]`` values for :func:`sinsnav.config.resolve` (``values``, in schema
     form: ``{"imu": {...}}``, empty unless :data:`LEARN_BY_DEFAULT`) and the raw figures
     (``raw``), from the IMU :mod:`.imu_choice` picks (or ``instance``) and the primary GNSS."""
@@ -188,5 +213,7 @@ def learn(stream: LogStream, preset: str | None = None, instance: int | None = N
     out["raw"]["imu"] = imu.name
     out["raw"]["prior"] = preset or "default"
     out["raw"]["enabled"] = LEARN_BY_DEFAULT
-    return {"values": {"imu": out["values"]} if LEARN_BY_DEFAULT and out["values"] else {},
-            "raw": out["raw"]}
+    return {
+        "values": {"imu": out["values"]} if LEARN_BY_DEFAULT and out["values"] else {},
+        "raw": out["raw"],
+    }

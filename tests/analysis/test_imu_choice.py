@@ -37,11 +37,23 @@ def _two_imus(sim):
     rng = np.random.default_rng(3)
     g1 = gyro + rng.normal(0, 1e-4, gyro.shape)
     a1 = acc + rng.normal(0, 1e-3, acc.shape)
-    imu0 = dataclasses.replace(imu, gyro=np.clip(gyro, -FS_GYRO, FS_GYRO),
-                               accel=np.clip(acc, -FS_ACC, FS_ACC), instance=0, name="IMU[0]")
-    imu1 = ImuData(time_us=imu.time_us, gyro=g1, accel=a1, kind=imu.kind,
-                   temperature_c=imu.temperature_c, instance=1, name="IMU[1]",
-                   source=imu.source)
+    imu0 = dataclasses.replace(
+        imu,
+        gyro=np.clip(gyro, -FS_GYRO, FS_GYRO),
+        accel=np.clip(acc, -FS_ACC, FS_ACC),
+        instance=0,
+        name="IMU[0]",
+    )
+    imu1 = ImuData(
+        time_us=imu.time_us,
+        gyro=g1,
+        accel=a1,
+        kind=imu.kind,
+        temperature_c=imu.temperature_c,
+        instance=1,
+        name="IMU[1]",
+        source=imu.source,
+    )
     return dataclasses.replace(sim.stream, imus=(imu0, imu1)), (a | b)
 
 
@@ -53,7 +65,7 @@ def clipped():
 
 
 def test_clipped_instance_is_scored_and_not_chosen(clipped):
-    _, stream, knock = clipped
+    _, stream, _ = clipped
     ch = imu_choice.choose(stream)
     assert ch.instance == 1 and ch.by == "score"
     s0, s1 = ch.scores
@@ -90,7 +102,6 @@ def test_process_uses_the_unclipped_instance_and_says_why(clipped):
 
 def test_stuck_samples_are_faults():
     n = 400
-    t = np.arange(n, dtype=np.int64) * 5000
     rng = np.random.default_rng(1)
     g = rng.normal(0, 0.01, (n, 3))
     a = rng.normal(0, 0.05, (n, 3)) + [0, 0, -9.8]
@@ -101,10 +112,12 @@ def test_stuck_samples_are_faults():
 
 
 LOGS = shared_logs()
-MULTI = ["ardupilot/discuss_copter344rc1_pixhawk_log0036.bin",
-         "ardupilot/erle_pxf_copter33dev_2014-12-22_37_dualIMU.BIN",
-         "ardupilot/SITL_copter470dev_uavsysid_00000001.BIN",
-         "px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg"]
+MULTI = [
+    "ardupilot/discuss_copter344rc1_pixhawk_log0036.bin",
+    "ardupilot/erle_pxf_copter33dev_2014-12-22_37_dualIMU.BIN",
+    "ardupilot/SITL_copter470dev_uavsysid_00000001.BIN",
+    "px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg",
+]
 
 
 @pytest.mark.parametrize("name", MULTI)

@@ -50,8 +50,7 @@ def test_sources_learned_but_config_and_options_win(short, tmp_path, monkeypatch
     assert cfg.learned["enabled"] and cfg.learned["imu"] == "IMU[0]"
     toml = tmp_path / "c.toml"
     toml.write_text("[imu]\ngyro_arw_deg_rt_h = 0.7\n")
-    cfg2 = resolve_config(short.stream, toml, None,
-                          overrides={"imu": {"accel_vrw_m_s_rt_h": 0.4}})
+    cfg2 = resolve_config(short.stream, toml, None, overrides={"imu": {"accel_vrw_m_s_rt_h": 0.4}})
     assert cfg2.sources["imu.gyro_arw_deg_rt_h"] == "config"
     assert cfg2.imu.gyro_arw_deg_rt_h == 0.7
     assert cfg2.sources["imu.accel_vrw_m_s_rt_h"] == "option"
@@ -60,8 +59,9 @@ def test_sources_learned_but_config_and_options_win(short, tmp_path, monkeypatch
 
 def test_learned_values_are_bounded_by_the_prior(short):
     imu = short.stream.imus[0]
-    loud = dataclasses.replace(imu, gyro=imu.gyro * 1.0 + np.random.default_rng(0).normal(
-        0, 1.0, imu.gyro.shape))  # 1 rad/s white noise: no rest is found
+    loud = dataclasses.replace(
+        imu, gyro=imu.gyro * 1.0 + np.random.default_rng(0).normal(0, 1.0, imu.gyro.shape)
+    )  # 1 rad/s white noise: no rest is found
     out = sm.learn_imu(loud, PRESETS["mems"]["imu"])
     assert out["values"] == {} and "why_not" in out["raw"]
     prior = dict(PRESETS["autopilot"]["imu"], gyro_arw_deg_rt_h=30.0)  # learned 0.3: too low

@@ -17,12 +17,19 @@ def _outputs(speed_before: float, speed_after: float, gap=(100.0, 130.0)) -> Fli
     v[(t > gap[1] + 5) & (t < 195)] = 5.0
     z = np.zeros_like(t)
     traj = {"time_s": t, "vn_mps": v, "ve_mps": z, "vd_mps": z}
-    summary = {"imu": {"name": "IMU"}, "gnss": {"name": "GPS"},
-               "gaps": [{"series": "IMU", "start_s": gap[0], "end_s": gap[1]},
-                        {"series": "GPS", "start_s": gap[0] + 0.1, "end_s": gap[1] + 0.1}],
-               "segments": [{"start_s": 0.0, "stationary_start": True},
-                            {"start_s": gap[1], "stationary_start": speed_after < 0.5}],
-               "skipped_segments": []}
+    summary = {
+        "imu": {"name": "IMU"},
+        "gnss": {"name": "GPS"},
+        "gaps": [
+            {"series": "IMU", "start_s": gap[0], "end_s": gap[1]},
+            {"series": "GPS", "start_s": gap[0] + 0.1, "end_s": gap[1] + 0.1},
+        ],
+        "segments": [
+            {"start_s": 0.0, "stationary_start": True},
+            {"start_s": gap[1], "stationary_start": speed_after < 0.5},
+        ],
+        "skipped_segments": [],
+    }
     return FlightOutputs(Path("x"), traj, traj, {}, {}, summary)
 
 
