@@ -186,7 +186,7 @@ def learn_imu(
                 f"longest rest {span:.0f} s < {ALLAN_MIN_TAU_FACTOR:g} x {tau_key} "
                 f"{prior[tau_key]:g} s: the Allan floor is not reached"
             )
-    raw["used"] = {k: round(v, 5) for k, v in values.items()}
+    raw["bounded"] = {k: round(v, 5) for k, v in values.items()}  # used only when enabled
     return {"values": values, "raw": raw}
 
 
