@@ -250,7 +250,7 @@ def heading_uncertainty(out: FlightOutputs) -> Check:
               FAIL: "the heading is no better known than at alignment: it was not observable "
                     "(hover, straight flight at constant speed)"}[status]
     return Check("heading_sd", "Heading uncertainty", status, value, detail, crit,
-                 {"p95": p}, f"p{YAW_SD_PERCENTILE:g} heading sd {fmt_vs(p, YAW_SD_WARN_DEG)} "
+                 {"p95": p}, f"p{YAW_SD_PERCENTILE:g} heading sd {fmt_vs(p, YAW_SD_WARN_DEG, min_nd=2)} "
                  f"deg > {YAW_SD_WARN_DEG:g} deg" if status == FAIL else "")
 
 
