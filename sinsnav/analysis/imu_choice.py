@@ -159,8 +159,9 @@ class ImuChoice:
 
 def _at_range(x: np.ndarray, scales: tuple[float, ...]) -> tuple[np.ndarray, float | None]:
     """Per sample: any axis on a full-scale plateau. An axis (each sign apart) is clipped where
-    its extreme is within FS_MARGIN of a standard range (either side) and repeats (PLATEAU_N samples within
-    PLATEAU_TOL of it): a peak that merely comes near a range is a fast manoeuvre."""
+    its extreme is within FS_MARGIN of a standard range (either side) and repeats (PLATEAU_N
+    samples within PLATEAU_TOL of it): a peak that merely comes near a range is a fast
+    manoeuvre."""
     out = np.zeros(x.shape[0], bool)
     hit: float | None = None
     for v in (x, -x):

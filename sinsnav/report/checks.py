@@ -171,9 +171,12 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
                 parts.append(f"{', '.join(lo)} smaller than predicted: the filter is "
                              "pessimistic (noise set too high; its sigmas are too large)")
             detail = "; ".join(parts)
+        def lim(v: float) -> float:
+            return bands[1][1] if v > bands[1][1] else bands[1][0]
+
         reason = "; ".join(
-            f"{c} RMS {fmt_vs(v, bands[1][1] if v > bands[1][1] else bands[1][0], min_nd=2)} outside "
-            f"{bands[1][0]:g}-{bands[1][1]:g}" for c, v in rms.items() if stat[c] == FAIL)
+            f"{c} RMS {fmt_vs(v, lim(v), min_nd=2)} outside {bands[1][0]:g}-{bands[1][1]:g}"
+            for c, v in rms.items() if stat[c] == FAIL)
         if reason:
             reason += (": over-confident" if any(rms[c] > bands[1][1] for c in rms
                                                  if stat[c] == FAIL) else ": pessimistic")
@@ -250,8 +253,9 @@ def heading_uncertainty(out: FlightOutputs) -> Check:
               FAIL: "the heading is no better known than at alignment: it was not observable "
                     "(hover, straight flight at constant speed)"}[status]
     return Check("heading_sd", "Heading uncertainty", status, value, detail, crit,
-                 {"p95": p}, f"p{YAW_SD_PERCENTILE:g} heading sd {fmt_vs(p, YAW_SD_WARN_DEG, min_nd=2)} "
-                 f"deg > {YAW_SD_WARN_DEG:g} deg" if status == FAIL else "")
+                 {"p95": p},
+                 f"p{YAW_SD_PERCENTILE:g} heading sd {fmt_vs(p, YAW_SD_WARN_DEG, min_nd=2)} deg > "
+                 f"{YAW_SD_WARN_DEG:g} deg" if status == FAIL else "")
 
 
 def unobservable_spans(obs: dict[str, Any] | None, duration_s: float) -> Check:
