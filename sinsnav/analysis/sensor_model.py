@@ -5,10 +5,10 @@ White noise: on the quietest rest stretch (:func:`sinsnav.nav.align.stationary_m
 GNSS speed under :data:`REST_GNSS_SPEED_MAX` where logged, at least :data:`MIN_REST_S` long,
 its first and last :data:`REST_TRIM_S` dropped; the quietest by gyro variance, since a hover
 passes the rest detector too), the per-axis variance about a straight line (a slow bias drift
-or warm-up is not noise) is converted to the config's densities as the filter sees the samples: an angle random walk of
-``sigma * sqrt(dt)`` rad/sqrt(s) at the logged interval ``dt`` (for averaged samples that is
-the sensor's density; for instantaneous samples of a low-passed signal it is the noise the
-strapdown integration actually gets). The median over the axes is used (one axis of a
+or warm-up is not noise) is converted to the config's densities as the filter sees the
+samples: an angle random walk of ``sigma * sqrt(dt)`` rad/sqrt(s) at the logged interval
+``dt`` (for averaged samples that is the sensor's density; for instantaneous samples of a
+low-passed signal it is the noise the strapdown integration actually gets). The median over the axes is used (one axis of a
 consumer IMU is often noisier, but one value is what the config holds).
 
 Bias stability: an overlapping Allan deviation of each axis (own implementation below: a
