@@ -8,8 +8,9 @@ passes the rest detector too), the per-axis variance about a straight line (a sl
 or warm-up is not noise) is converted to the config's densities as the filter sees the
 samples: an angle random walk of ``sigma * sqrt(dt)`` rad/sqrt(s) at the logged interval
 ``dt`` (for averaged samples that is the sensor's density; for instantaneous samples of a
-low-passed signal it is the noise the strapdown integration actually gets). The median over the axes is used (one axis of a
-consumer IMU is often noisier, but one value is what the config holds).
+low-passed signal it is the noise the strapdown integration actually gets). The median over
+the axes is used (one axis of a consumer IMU is often noisier, but one value is what the
+config holds).
 
 Bias stability: an overlapping Allan deviation of each axis (own implementation below: a
 cumulative-sum form over octave averaging times, a few lines of numpy; ``allantools`` would be
