@@ -6,6 +6,7 @@ processes it and writes the outputs (see :mod:`sinsnav.outputs`).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import time
@@ -17,6 +18,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import __version__
+from .analysis import imu_choice
 from .geo import earth
 from .outputs import events
 from .config import SensorConfig, load_toml, resolve
@@ -278,6 +280,8 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
     ``summary["nn"]``; ``nn_label`` names the model there."""
     timing: dict[str, float] = {}
     t_start = time.perf_counter()
+    pick = imu_choice.choose(stream, imu_instance)  # issue 12: the best-scored IMU by default
+    imu_instance = pick.instance
     imu = stream.imu(imu_instance)
     gnss = stream.primary_gnss()
     gnss_fixes = gnss  # issue 4: the raw fixes on the log clock, for the MCAP output
@@ -519,6 +523,8 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
     timing["compose"] = time.perf_counter() - tc
     summary = _summary(stream, cfg, imu, gnss, segs, skipped, notes, innovations, fwd, smo,
                        und, noise_src, rate, timing)
+    summary["imu_choice"] = pick.to_dict(stream_log_imu)
+    summary["sensor_model_learned"] = cfg.learned
     res = ProcessResult(smo, fwd, temp, gps_time, innovations, summary,
                         [sg.hist for sg in segs], gnss_fixes=gnss_fixes)
     if camera is not None:  # issue 8
@@ -671,7 +677,9 @@ def file_sha256(path: str | Path) -> str:
 
 
 def resolve_config(stream: LogStream, config_file: str | Path | None, preset: str | None,
-                   overrides: dict | None = None) -> SensorConfig:
+                   overrides: dict | None = None, imu_instance: int | None = None
+                   ) -> SensorConfig:
+    from .analysis import sensor_model
     from .readers import REGISTRY
 
     file_cfg = load_toml(config_file) if config_file else None
@@ -681,7 +689,9 @@ def resolve_config(stream: LogStream, config_file: str | Path | None, preset: st
             mod = spec.load()
             if hasattr(mod, "log_config"):
                 log_cfg = mod.log_config(stream)
-    return resolve(file_cfg, log_cfg, preset, overrides)
+    learned = sensor_model.learn(stream, preset, imu_instance)  # issue 12
+    cfg = resolve(file_cfg, log_cfg, preset, overrides, learned.get("values"))
+    return dataclasses.replace(cfg, learned=learned.get("raw", {}))
 
 
 def run_options(config_file: str | Path | None = None, preset: str | None = None,
@@ -710,7 +720,8 @@ def run_options(config_file: str | Path | None = None, preset: str | None = None
 
 def file_config(path: str | Path, config_file: str | Path | None = None,
                 preset: str | None = None, imu_topic: str | None = None,
-                gnss_topic: str | None = None) -> SensorConfig:
+                gnss_topic: str | None = None, imu_instance: int | None = None
+                ) -> SensorConfig:
     """The configuration :func:`process_file` would use for the log at ``path``, without
     processing it: reads the log (with the same reader options) for its parameters; its
     warnings are dropped here, processing reports them. ``file_config(...).hash()`` is the
@@ -721,7 +732,7 @@ def file_config(path: str | Path, config_file: str | Path | None = None,
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         stream = read_log(path, **topics)
-    return resolve_config(stream, config_file, preset)
+    return resolve_config(stream, config_file, preset, imu_instance=imu_instance)
 
 
 def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path | None = None,
@@ -754,7 +765,7 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
     for w in caught:
         warnings.warn(str(w.message), stacklevel=2)
     t_read = time.perf_counter() - t0
-    cfg = resolve_config(stream, config_file, preset)
+    cfg = resolve_config(stream, config_file, preset, imu_instance=imu_instance)
     res = process_stream(stream, cfg, imu_instance, rate_hz, progress=progress,
                          nn_model=model, nn_label=None if nn_model is None else str(nn_model))
     if images is not None:  # issue 8: name the triggers' photos
