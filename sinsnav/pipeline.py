@@ -22,6 +22,7 @@ from .outputs import events
 from .config import SensorConfig, load_toml, resolve
 from .errors import MissingDataError
 from .nav import align as al
+from .nav import gsf  # issue 11
 from .nav.filter import FilterHistory, ImuArrays, run_forward
 from .nav.measurements import (POS_SD_FLOOR_M, VEL_SD_FLOOR_MPS, BaroHeight, GnssPosition,
                                GnssVelocity, ZeroVelocity, baro_offset)
@@ -421,6 +422,17 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
             # Without GNSS velocity the rest detection rests on the IMU alone (a slowly
             # creeping ground robot looks quiet too): a wider sigma.
             seg_sources.append(ZeroVelocity(zt, ZUPT_SD_MPS if vv.any() else ZUPT_SD_IMU_ONLY_MPS))
+        gsf_info = None
+        if yaw is None:  # issue 11: the Gaussian-sum yaw bank over the segment (nav/gsf.py)
+            gr = gsf.segment_start_heading(imu_arr, i0, i1, lat0, roll, pitch, v0, imu_model,
+                                           src_vel_all, stationary, nq if stationary else 0,
+                                           tilt_sd, vel0_sd, pos_sd[fix][0])
+            gsf_info = gr.summary()
+            if gr.converged:
+                yaw, yaw_sd_deg = float(gr.start_yaw_rad[gr.pick]), gsf_info["sd_deg"]
+                head_src = f"gsf (Gaussian-sum yaw bank, {gsf_info['models']} models)"
+                if gr.weak:
+                    notes.append(f"GSF heading is weak (sd {yaw_sd_deg:.1f} deg)")
         if yaw is None:
             p0 = al.initial_covariance(imu_model, pos_sd[fix][0], vel0_sd, tilt_sd,
                                        math.radians(al.YAW_SD_MOTION_DEG), stationary, c0)
@@ -474,6 +486,7 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
         t_smo += time.perf_counter() - ts
         hist, q_free, cam_rows = events.split_outputs(hist, q_free, cam_src)  # issue 8
         alignment = al.Alignment(i0, nav0, p0, stationary, tilt_src, head_src, yaw_sd_deg)
+        alignment.gsf = gsf_info  # issue 11
         segs.append(_Seg(hist, xs, ps, alignment, seg_sources, i0, i1, q_free))
         segs[-1].cam = cam_rows
         carry = (float(hist.epoch_t[-1]), hist.ba[-1] + xs[-1, BA], hist.bg[-1] + xs[-1, BG],
@@ -642,7 +655,9 @@ def _summary(stream, cfg, imu, gnss, segs, skipped, notes, innovations, fwd, smo
             {"start_s": float(sg.hist.epoch_t[0]), "end_s": float(sg.hist.epoch_t[-1]),
              "stationary_start": sg.alignment.stationary, "tilt_from": sg.alignment.tilt_source,
              "heading_from": sg.alignment.heading_source,
-             "heading_sd_deg": sg.alignment.yaw_sd_deg}
+             "heading_sd_deg": sg.alignment.yaw_sd_deg,
+             "heading_source": sg.alignment.heading_kind,  # issue 11
+             **({"gsf": sg.alignment.gsf} if sg.alignment.gsf is not None else {})}
             for sg in segs
         ],
         "skipped_segments": skipped,

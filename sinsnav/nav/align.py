@@ -38,6 +38,12 @@ class Alignment:
     heading_source: str
     yaw_sd_deg: float
     notes: list[str] = field(default_factory=list)
+    gsf: dict | None = None  # issue 11: the Gaussian-sum yaw bank's summary, where it ran
+
+    @property
+    def heading_kind(self) -> str:
+        """The heading source in one word: onboard, magnetometer, gsf or motion."""
+        return self.heading_source.split(" ", 1)[0]
 
 
 def stationary_mask(t: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
