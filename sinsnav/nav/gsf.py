@@ -305,25 +305,28 @@ class GsfResult:
 
 
 def first_accel_time(t: np.ndarray, vel_ne: np.ndarray, sd_ne: np.ndarray | None = None,
-                     thr: float = ACCEL_MIN_MPS2, span_s: float = 2.0) -> float | None:
-    """First time the GNSS horizontal velocity changes faster than thr m/s^2 over span_s,
-    the threshold raised to 5 sd of the difference of two fixes' noise (a noisy receiver at
-    rest must not look like acceleration)."""
-    if t.size < 2:
-        return None
-    j = np.searchsorted(t, t + span_s)
-    ok = j < t.size
-    if not ok.any():
-        return None
-    i = np.flatnonzero(ok)
-    dt = t[j[i]] - t[i]
-    acc = np.linalg.norm(vel_ne[j[i]] - vel_ne[i], axis=1) / dt
-    lim = np.full(i.size, thr)
-    if sd_ne is not None:
-        noise = np.sqrt(np.sum(sd_ne[i] ** 2 + sd_ne[j[i]] ** 2, axis=1))
-        lim = np.maximum(lim, 5.0 * noise / dt)
-    hit = np.flatnonzero(acc > lim)
-    return float(t[i[hit[0]]]) if hit.size else None
+                     thr: float = ACCEL_MIN_MPS2, spans_s: tuple[float, ...] = (2.0, 5.0),
+                     ) -> float | None:
+    """First time the GNSS horizontal velocity changes faster than thr m/s^2 over one of
+    spans_s (the start of that window), each span's threshold raised to 5 sd of the
+    difference of two fixes' noise (a noisy receiver at rest must not look like
+    acceleration; the longer span sees a gentle push through a noisy one)."""
+    found = []
+    for span in spans_s:
+        j = np.searchsorted(t, t + span)
+        i = np.flatnonzero(j < t.size)
+        if not i.size:
+            continue
+        dt = t[j[i]] - t[i]
+        acc = np.linalg.norm(vel_ne[j[i]] - vel_ne[i], axis=1) / dt
+        lim = np.full(i.size, thr)
+        if sd_ne is not None:
+            noise = np.sqrt(np.sum(sd_ne[i] ** 2 + sd_ne[j[i]] ** 2, axis=1))
+            lim = np.maximum(lim, 5.0 * noise / dt)
+        hit = np.flatnonzero(acc > lim)
+        if hit.size:
+            found.append(float(t[i[hit[0]]]))
+    return min(found) if found else None
 
 
 def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: bool, i0: int,
