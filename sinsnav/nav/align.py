@@ -5,8 +5,9 @@
   says so); in flight, from the onboard estimate, else from the mean specific force.
 * Heading, in this order of preference: the onboard estimator's attitude at the start, a
   magnetometer (tilt-compensated; declination unknown, so a wide sigma), or the motion itself:
-  a bank of short filter runs over yaw hypotheses weighed by their innovations (done by the
-  pipeline, which owns the filter; this module supplies the hypotheses' starting states).
+  the Gaussian-sum yaw bank of :mod:`sinsnav.nav.gsf` (issue 11), and where it does not
+  converge, a bank of short filter runs over yaw hypotheses weighed by their innovations
+  (done by the pipeline, which owns the filter; this module supplies the starting states).
 """
 
 from __future__ import annotations

@@ -97,11 +97,11 @@ def test_consistency_pooled_over_seeds():
 
 
 def test_heading_from_motion_without_onboard_estimate_or_magnetometer():
-    """No ATT, no MAG: the yaw-hypothesis bank finds the heading and the smoother carries the
-    manoeuvres' heading information back to the start."""
+    """No ATT, no MAG: the Gaussian-sum yaw bank finds the heading (issue 11) and the smoother
+    carries the manoeuvres' heading information back to the start."""
     res = simulate_flight("mems", 1, att=False, mag=False)
     r = process_stream(res.stream, resolve(res.config))
-    assert r.summary["segments"][0]["heading_from"].startswith("motion")
+    assert r.summary["segments"][0]["heading_source"] == "gsf"
     _, _, e_att = truth_errors(r.smoothed, res.truth)
     assert rms(e_att)[2] < 1.0  # deg; the forward filter's is ~9 deg (early, before turns)
     _, _, e_fwd = truth_errors(r.forward, res.truth)
