@@ -424,9 +424,10 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
             seg_sources.append(ZeroVelocity(zt, ZUPT_SD_MPS if vv.any() else ZUPT_SD_IMU_ONLY_MPS))
         gsf_info = None
         if yaw is None:  # issue 11: the Gaussian-sum yaw bank over the segment (nav/gsf.py)
-            gr = gsf.segment_start_heading(imu_arr, i0, i1, lat0, roll, pitch, v0, imu_model,
-                                           src_vel_all, stationary, nq if stationary else 0,
-                                           tilt_sd, vel0_sd, pos_sd[fix][0])
+            gr = gsf.segment_start_heading(imu_arr, i0, i1, lat0, lon0, roll, pitch, v0,
+                                           imu_model, src_vel_all, src_pos_all, stationary,
+                                           nq if stationary else 0, tilt_sd, vel0_sd,
+                                           pos_sd[fix][0])
             gsf_info = gr.summary()
             if gr.converged:
                 yaw, yaw_sd_deg = float(gr.start_yaw_rad[gr.pick]), gsf_info["sd_deg"]

@@ -13,7 +13,10 @@ it, written for this package.
 Each model's error state (conventions of :mod:`sinsnav.nav.states`: estimate minus truth,
 ``mat_nb_est = (I + [psi x]) @ mat_nb_true``; biases: what is left in the measurement)::
 
-    x = [dv_N dv_E | psi_N psi_E psi_D | ba_x ba_y ba_z | bg_x bg_y bg_z]   (11,)
+    x = [dv_N dv_E | psi_N psi_E psi_D | ba_x ba_y ba_z | bg_x bg_y bg_z | dp_N dp_E]   (13,)
+
+GNSS horizontal velocity corrects it; a log whose receiver gives no velocity (the Husky bag's
+``NavSatFix``) gives horizontal position instead (the position states are there for it).
 
 Tilt is a state of every model, corrected by GNSS velocity (a tilt error is a horizontal
 acceleration error), so no separate levelling filter is needed in flight; it starts from the
@@ -41,7 +44,7 @@ from numba import njit
 from ..geo import earth
 from ..geo.rotations import euler_to_mat
 from . import align as al
-from .states import ATT, BA, BG, VEL
+from .states import ATT, BA, BG, POS, VEL
 
 N_MODELS = 16
 DT_COV_S = 0.05  # covariance step (s); the increments are summed per IMU sample
@@ -51,14 +54,17 @@ ACCEL_MIN_MPS2 = 0.5  # horizontal acceleration (GNSS, 1 s differences) that sta
 VEL_PSD_MIN = 2.5e-4  # m^2/s^3: velocity process noise floor (terms the small model leaves out)
 LOGW_FLOOR = -50.0  # log-weight floor below the best model: a model can still come back
 
-N_X = 11
+N_X = 13
 _IV = 0  # dv_N, dv_E
 _IP = 2  # psi_N, psi_E, psi_D
 _IBA = 5
 _IBG = 8
+_IPOS = 11  # dp_N, dp_E
+MEAS_VEL, MEAS_POS = 0, 1
+MIN_VEL_EPOCHS = 10  # fewer GNSS velocities than this in a segment: use positions
 # rows/cols of the main 15-state model that map to this one
 _MAIN_IDX = np.r_[np.arange(15)[VEL][:2], np.arange(15)[ATT], np.arange(15)[BA],
-                  np.arange(15)[BG]]
+                  np.arange(15)[BG], np.arange(15)[POS][:2]]
 
 
 @njit(cache=True)
@@ -89,11 +95,12 @@ def _orthonormalise(c):
 
 
 @njit(cache=True)
-def _gsf_kernel(t, gyro, accel, average, i0, i1, lat, c0, v0, ba0, bg0, p0, tm, vm, sdm,
-                lever, q_v, q_att, q_ba, q_bg, dt_cov):
+def _gsf_kernel(t, gyro, accel, average, i0, i1, lat, c0, v0, pos0, ba0, bg0, p0, tm, kind,
+                vm, sdm, lever, q_v, q_att, q_ba, q_bg, dt_cov):
     """Run the bank from sample i0 to i1. Models: c0 (N,3,3) attitudes, v0 (2,) horizontal
-    velocity, ba0/bg0 (N,3) bias compensations, p0 (N,11,11). Measurements: tm (M,) s,
-    vm (M,2) NE velocity, sdm (M,2) sd. Returns, per epoch m and model k: log-weight
+    velocity, pos0 (2,) horizontal position (m from a reference point), ba0/bg0 (N,3) bias
+    compensations, p0 (N,13,13). Measurements: tm (M,) s, kind (M,) MEAS_VEL or MEAS_POS,
+    vm (M,2) NE velocity (m/s) or position (m), sdm (M,2) sd. Returns, per epoch m and model k: log-weight
     (normalised), yaw (rad), yaw variance, start-yaw estimate, its variance; and per epoch
     whether it was used."""
     n_mod = c0.shape[0]
@@ -107,9 +114,12 @@ def _gsf_kernel(t, gyro, accel, average, i0, i1, lat, c0, v0, ba0, bg0, p0, tm, 
 
     c = c0.copy()
     v = np.empty((n_mod, 2))
+    pos = np.empty((n_mod, 2))
     for k in range(n_mod):
         v[k, 0] = v0[0]
         v[k, 1] = v0[1]
+        pos[k, 0] = pos0[0]
+        pos[k, 1] = pos0[1]
     ba = ba0.copy()
     bg = bg0.copy()
     p = p0.copy()
@@ -159,6 +169,8 @@ def _gsf_kernel(t, gyro, accel, average, i0, i1, lat, c0, v0, ba0, bg0, p0, tm, 
             vn, ve = v[k, 0], v[k, 1]
             v[k, 0] = vn + dvn[0] - two_w_sin * ve * tt
             v[k, 1] = ve + dvn[1] + two_w_sin * vn * tt
+            pos[k, 0] += 0.5 * (vn + v[k, 0]) * tt
+            pos[k, 1] += 0.5 * (ve + v[k, 1]) * tt
             a_int[k] += cm[2]
             b_int[k] += cm[2] @ bg[k]
             cn = e_nav @ _rotvec_mat(-(cm @ bg[k])) @ ck @ d_rot
@@ -168,9 +180,12 @@ def _gsf_kernel(t, gyro, accel, average, i0, i1, lat, c0, v0, ba0, bg0, p0, tm, 
             phi = np.eye(N_X)
             sk = _skew3(dvn)
             for r in range(2):
+                phi[_IPOS + r, _IV + r] = tt
                 for q in range(3):
                     phi[_IV + r, _IP + q] = -sk[r, q]
                     phi[_IV + r, _IBA + q] = cm[r, q]
+                    phi[_IPOS + r, _IP + q] = -0.5 * tt * sk[r, q]
+                    phi[_IPOS + r, _IBA + q] = 0.5 * tt * cm[r, q]
             for r in range(3):
                 for q in range(3):
                     phi[_IP + r, _IBG + q] = cm[r, q]
@@ -194,19 +209,25 @@ def _gsf_kernel(t, gyro, accel, average, i0, i1, lat, c0, v0, ba0, bg0, p0, tm, 
                 m += 1
                 continue
             best = -1e300
+            o = _IV if kind[m] == MEAS_VEL else _IPOS
             for k in range(n_mod):
                 ck = c[k]
-                wb = gyro[i] - bg[k]
-                wl = np.array([wb[1] * lever[2] - wb[2] * lever[1],
-                               wb[2] * lever[0] - wb[0] * lever[2],
-                               wb[0] * lever[1] - wb[1] * lever[0]])
-                va = ck @ wl
-                y0 = v[k, 0] + va[0] - z[0]
-                y1 = v[k, 1] + va[1] - z[1]
+                if o == _IV:
+                    wb = gyro[i] - bg[k]
+                    wl = np.array([wb[1] * lever[2] - wb[2] * lever[1],
+                                   wb[2] * lever[0] - wb[0] * lever[2],
+                                   wb[0] * lever[1] - wb[1] * lever[0]])
+                    va = ck @ wl
+                    y0 = v[k, 0] + va[0] - z[0]
+                    y1 = v[k, 1] + va[1] - z[1]
+                else:
+                    la = ck @ lever
+                    y0 = pos[k, 0] + la[0] - z[0]
+                    y1 = pos[k, 1] + la[1] - z[1]
                 pk = p[k]
-                s00 = pk[0, 0] + r0
-                s01 = pk[0, 1]
-                s11 = pk[1, 1] + r1
+                s00 = pk[o, o] + r0
+                s01 = pk[o, o + 1]
+                s11 = pk[o + 1, o + 1] + r1
                 det = s00 * s11 - s01 * s01
                 if not det > 0:
                     continue
@@ -215,18 +236,20 @@ def _gsf_kernel(t, gyro, accel, average, i0, i1, lat, c0, v0, ba0, bg0, p0, tm, 
                 i11 = s00 / det
                 nis = y0 * (i00 * y0 + i01 * y1) + y1 * (i01 * y0 + i11 * y1)
                 logw[k] += -0.5 * (math.log(det) + nis)
-                # K = P H' S^-1, H = [I2 0]
+                # K = P H' S^-1, H selects the two measured states
                 kg = np.empty((N_X, 2))
                 for r in range(N_X):
-                    kg[r, 0] = pk[r, 0] * i00 + pk[r, 1] * i01
-                    kg[r, 1] = pk[r, 0] * i01 + pk[r, 1] * i11
+                    kg[r, 0] = pk[r, o] * i00 + pk[r, o + 1] * i01
+                    kg[r, 1] = pk[r, o] * i01 + pk[r, o + 1] * i11
                 dx = kg[:, 0] * y0 + kg[:, 1] * y1
-                # P - K S K' (= (I - K H) P, symmetric form)
-                ph = pk[:2, :].copy()
+                # P - K H P
+                ph = pk[o:o + 2, :].copy()
                 pk = pk - kg @ ph
                 p[k] = 0.5 * (pk + pk.T)
                 v[k, 0] -= dx[0]
                 v[k, 1] -= dx[1]
+                pos[k, 0] -= dx[_IPOS]
+                pos[k, 1] -= dx[_IPOS + 1]
                 c[k] = _rotvec_mat(-dx[_IP:_IP + 3]) @ ck
                 ba[k] += dx[_IBA:_IBA + 3]
                 bg[k] += dx[_IBG:_IBG + 3]
@@ -329,15 +352,38 @@ def first_accel_time(t: np.ndarray, vel_ne: np.ndarray, sd_ne: np.ndarray | None
     return min(found) if found else None
 
 
+def first_motion_time(t: np.ndarray, pos_ne: np.ndarray, sd_ne: np.ndarray,
+                      spans_s: tuple[float, ...] = (5.0, 15.0, 30.0)) -> float | None:
+    """First time the horizontal position moves by more than 5 sd of two fixes' noise
+    within one of spans_s (the start of that window)."""
+    found = []
+    for span in spans_s:
+        j = np.searchsorted(t, t + span)
+        i = np.flatnonzero(j < t.size)
+        if not i.size:
+            continue
+        d = np.linalg.norm(pos_ne[j[i]] - pos_ne[i], axis=1)
+        noise = np.sqrt(np.sum(sd_ne[i] ** 2 + sd_ne[j[i]] ** 2, axis=1))
+        hit = np.flatnonzero(d > 5.0 * noise)
+        if hit.size:
+            found.append(float(t[i[hit[0]]]))
+    return min(found) if found else None
+
+
 def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: bool, i0: int,
             i1: int, lat: float, roll: float, pitch: float, vel0_ne: np.ndarray,
             imu_model, t_vel: np.ndarray, vel_ne: np.ndarray,
             sd_ne: np.ndarray, lever_arm: np.ndarray, stationary: bool, rest_n: int = 0,
             tilt_sd: float | None = None, vel0_sd: float = 0.1, pos_sd=(1.0, 1.0, 1.0),
             n_models: int = N_MODELS, sd_converged_deg: float = SD_CONVERGED_DEG,
+            positions: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
             ) -> GsfResult:
     """Run the bank over IMU samples i0..i1 with GNSS horizontal velocity (t_vel (M,) s on
-    the IMU clock, vel_ne (M,2) m/s, sd_ne (M,2) m/s).
+    the IMU clock, vel_ne (M,2) m/s, sd_ne (M,2) m/s). Where fewer than
+    :data:`MIN_VEL_EPOCHS` velocities fall in the segment, ``positions`` = (t (P,) s,
+    NE (P,2) m from the position at sample i0, sd (P,2) m) correct it instead, and the first
+    motion (speed from 5 s position differences above 5 sd of their noise) stands in for the
+    first acceleration.
 
     Every model starts at (roll, pitch, yaw_k), yaw_k = (k + 1/2) 2 pi / n, with the main
     alignment's covariance built for its own yaw (:func:`sinsnav.nav.align.initial_covariance`:
@@ -363,24 +409,32 @@ def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: boo
             bg0[k] = al.gyro_bias_at_rest(gyro[i0:i0 + rest_n], ck, lat, dur, imu_model, pk)
         p0[k] = pk[np.ix_(_MAIN_IDX, _MAIN_IDX)]
     sel = (t_vel >= imu_t[i0]) & (t_vel <= imu_t[i1])
+    use_pos = sel.sum() < MIN_VEL_EPOCHS and positions is not None
+    if use_pos:
+        t_vel, vel_ne, sd_ne = positions
+        sel = (t_vel >= imu_t[i0]) & (t_vel <= imu_t[i1])
     tm = np.ascontiguousarray(t_vel[sel], float)
     vm = np.ascontiguousarray(vel_ne[sel], float)
     sdm = np.ascontiguousarray(sd_ne[sel], float)
+    kind = np.full(tm.size, MEAS_POS if use_pos else MEAS_VEL, np.int64)
     q_v = max(imu_model.accel_psd, VEL_PSD_MIN)
     q_ba = 2.0 * imu_model.accel_bias_sd**2 / imu_model.accel_bias_tau_s
     q_bg = 2.0 * imu_model.gyro_bias_sd**2 / imu_model.gyro_bias_tau_s
     logw, yaw, vyaw, y0, vy0, used = _gsf_kernel(
         np.ascontiguousarray(imu_t, float), np.ascontiguousarray(gyro, float),
         np.ascontiguousarray(accel, float), bool(average), int(i0), int(i1), float(lat), c0,
-        np.asarray(vel0_ne, float)[:2].copy(), np.zeros((n, 3)), bg0, p0, tm, vm, sdm,
-        np.asarray(lever_arm, float), q_v, imu_model.gyro_psd, q_ba, q_bg, DT_COV_S)
+        np.asarray(vel0_ne, float)[:2].copy(), np.zeros(2), np.zeros((n, 3)), bg0, p0, tm, kind,
+        vm, sdm, np.asarray(lever_arm, float), q_v, imu_model.gyro_psd, q_ba, q_bg, DT_COV_S)
     tm, vm, sdm = tm[used], vm[used], sdm[used]
     logw, yaw, vyaw, y0, vy0 = logw[used], yaw[used], vyaw[used], y0[used], vy0[used]
     w = np.exp(logw)
     w = w / w.sum(axis=1, keepdims=True) if w.size else w
     m_yaw, v_yaw = _merge(logw, yaw, vyaw) if tm.size else (np.zeros(0), np.zeros(0))
     m_y0, v_y0 = _merge(logw, y0, vy0) if tm.size else (np.zeros(0), np.zeros(0))
-    t_acc = first_accel_time(tm, vm, sdm)
+    if use_pos:
+        t_acc = first_motion_time(tm, vm, sdm)
+    else:
+        t_acc = first_accel_time(tm, vm, sdm)
     pick, weak = None, False
     if t_acc is not None:
         after = tm >= t_acc
@@ -398,18 +452,21 @@ def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: boo
 
 
 
-def segment_start_heading(imu_arr, i0: int, i1: int, lat: float, roll: float, pitch: float,
-                          vel0: np.ndarray, imu_model, vel_src, stationary: bool, rest_n: int,
-                          tilt_sd: float, vel0_sd: float, pos_sd) -> GsfResult:
+def segment_start_heading(imu_arr, i0: int, i1: int, lat: float, lon: float, roll: float,
+                          pitch: float, vel0: np.ndarray, imu_model, vel_src, pos_src,
+                          stationary: bool, rest_n: int, tilt_sd: float, vel0_sd: float,
+                          pos_sd) -> GsfResult:
     """:func:`run_gsf` over one segment of the pipeline: ``imu_arr`` an
-    :class:`~sinsnav.nav.filter.ImuArrays`, ``vel_src`` the
-    :class:`~sinsnav.nav.measurements.GnssVelocity` source (its times, velocities, sds and
-    lever arm)."""
+    :class:`~sinsnav.nav.filter.ImuArrays`, ``vel_src`` / ``pos_src`` the
+    :class:`~sinsnav.nav.measurements.GnssVelocity` / ``GnssPosition`` sources (their times,
+    values, sds and lever arm); (lat, lon) rad: the position at sample i0."""
+    rm, rn = earth.radii(lat)
+    ne = np.stack([(pos_src.lat - lat) * rm, (pos_src.lon - lon) * rn * math.cos(lat)], 1)
     return run_gsf(imu_arr.t, imu_arr.gyro, imu_arr.accel, imu_arr.average, i0, i1, lat, roll,
                    pitch, np.asarray(vel0, float)[:2], imu_model, vel_src.times,
                    vel_src.vel[:, :2], vel_src.sd[:, :2], vel_src.lever, stationary,
                    rest_n=rest_n if stationary else 0, tilt_sd=tilt_sd, vel0_sd=vel0_sd,
-                   pos_sd=pos_sd)
+                   pos_sd=pos_sd, positions=(pos_src.times, ne, pos_src.sd[:, :2]))
 
 
 __all__ = ["GsfResult", "run_gsf", "segment_start_heading", "first_accel_time", "N_MODELS",
