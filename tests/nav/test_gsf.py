@@ -2,9 +2,12 @@
 
 Issue 11's acceptance: start yaw at 24 values over the full circle (7.5 + 15 k deg: on neither
 the bank's model grid, 11.25 + 22.5 k, nor the old hypothesis grid, 30 k), `mems` sensors, no
-magnetometer and no onboard attitude. The full-pipeline sweep flies the first 360 s of the
-`mems` mission (ground, climb, one loop with its turns and sideways move, landing; same
-sensors, the 900 s flight's outage at 500 s not reached) to keep 24 runs affordable.
+magnetometer and no onboard attitude. The full-pipeline sweep flies the whole 900 s `mems`
+flight (seed 1): a 360 s variant (one loop, then descent and landing) recovers the start
+heading as well (same start errors) but its smoothed yaw RMS is ~22' with the start yaw set
+exactly true too: the main filter's heading over the final descent and ground stretch (44' RMS
+over its last 66 s), not the start heading, so the shorter flight cannot stand in for it.
+The quick bank-only tests use the 360 s variant.
 """
 
 import math
@@ -96,8 +99,7 @@ def test_start_heading_over_the_full_circle(yaw):
     """Full pipeline, no ATT and no MAG: the heading comes from the bank; 60 s after the
     first horizontal acceleration the forward yaw stays within 3 deg, and the smoothed yaw
     RMS over the flight is below 15 arcmin."""
-    res = simulate_flight("mems", 1, duration_s=SWEEP_S, att=False, mag=False,
-                          start_yaw_deg=yaw)
+    res = simulate_flight("mems", 1, att=False, mag=False, start_yaw_deg=yaw)
     r = process_stream(res.stream, resolve(res.config))
     seg = r.summary["segments"][0]
     assert seg["heading_source"] == "gsf", seg["heading_from"]
