@@ -254,8 +254,7 @@ def _gsf_kernel(t, gyro, accel, average, i0, i1, lat, c0, v0, pos0, ba0, bg0, p0
                 ba[k] += dx[_IBA:_IBA + 3]
                 bg[k] += dx[_IBG:_IBG + 3]
                 dyaw[k] -= dx[_IP + 2]
-                if logw[k] > best:
-                    best = logw[k]
+                best = max(best, logw[k])
             # normalise in the log domain, keeping every model alive
             tot = 0.0
             for k in range(n_mod):
@@ -469,5 +468,5 @@ def segment_start_heading(imu_arr, i0: int, i1: int, lat: float, lon: float, rol
                    pos_sd=pos_sd, positions=(pos_src.times, ne, pos_src.sd[:, :2]))
 
 
-__all__ = ["GsfResult", "run_gsf", "segment_start_heading", "first_accel_time", "N_MODELS",
-           "SD_CONVERGED_DEG"]
+__all__ = ["N_MODELS", "SD_CONVERGED_DEG", "GsfResult", "first_accel_time", "first_motion_time",
+           "run_gsf", "segment_start_heading"]
