@@ -36,9 +36,12 @@ import math
 import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import ConfigError
+
+if TYPE_CHECKING:
+    from .types import LogStream
 
 SCHEMA: dict[str, dict[str, str]] = {
     "imu": {
@@ -320,3 +323,37 @@ def resolve(
         camera=CameraModel(tuple(c["lever_arm_m"]), tuple(c["mount_rpy_deg"])),
         sources=sources,
     )
+
+
+def resolve_config(stream: LogStream, config_file: str | Path | None, preset: str | None,
+                   overrides: dict | None = None) -> SensorConfig:
+    """The configuration of a log: :func:`resolve` with the config file, the log's own
+    parameters (its reader's ``log_config``), the preset and the options."""
+    from .readers import REGISTRY
+
+    file_cfg = load_toml(config_file) if config_file else None
+    log_cfg: dict = {}
+    for spec in REGISTRY:
+        if spec.name == stream.format:
+            mod = spec.load()
+            if hasattr(mod, "log_config"):
+                log_cfg = mod.log_config(stream)
+    return resolve(file_cfg, log_cfg, preset, overrides)
+
+
+def file_config(path: str | Path, config_file: str | Path | None = None,
+                preset: str | None = None, imu_topic: str | None = None,
+                gnss_topic: str | None = None) -> SensorConfig:
+    """The configuration :func:`sinsnav.pipeline.process_file` would use for the log at
+    ``path``, without processing it: reads the log (with the same reader options) for its
+    parameters; its warnings are dropped here, processing reports them.
+    ``file_config(...).hash()`` is the summary's ``config_sha256``."""
+    import warnings
+
+    from .readers import read_log
+
+    topics = {k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        stream = read_log(path, **topics)
+    return resolve_config(stream, config_file, preset)

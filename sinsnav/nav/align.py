@@ -1,24 +1,31 @@
-"""Initial alignment without being handed a state.
+"""Initial alignment without being handed a state: :func:`align_segment` gives a segment's
+starting state, covariance and biases.
 
 * Roll and pitch: from the accelerometers averaged over a stationary start (the tilt error is
   then perfectly correlated with the horizontal accelerometer bias, and the initial covariance
   says so); in flight, from the onboard estimate, else from the mean specific force.
 * Heading, in this order of preference: the onboard estimator's attitude at the start, a
   magnetometer (tilt-compensated; declination unknown, so a wide sigma), or the motion itself:
-  a bank of short filter runs over yaw hypotheses weighed by their innovations (done by the
-  pipeline, which owns the filter; this module supplies the hypotheses' starting states).
+  a bank of short forward-filter runs over yaw hypotheses weighed by their innovations
+  (:func:`heading_bank`).
+* Biases: carried over from the previous segment across a recording gap, else the gyro bias
+  from a stationary start, else zero.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config import ImuModel
 from ..geo import earth
-from ..geo.rotations import euler_to_mat, mat_to_quat
-from ..types import AttitudeRef, GnssData, MagData
+from ..geo.rotations import euler_to_mat, mat_to_euler, mat_to_quat, quat_to_mat
+from ..types import AttitudeRef, BoolArray, GnssData, MagData
+from .aiding import Aiding
+from .filter import ImuArrays, run_forward
 from .states import ATT, BA, BG, N_STATES, POS, VEL
 
 # heading sigma assumed for each source (1 sigma, deg)
@@ -26,10 +33,23 @@ YAW_SD_ONBOARD_DEG = 5.0
 YAW_SD_MAG_DEG = 15.0
 YAW_SD_MOTION_DEG = 10.0
 TILT_SD_FLIGHT_DEG = 3.0  # roll/pitch from an onboard estimate or specific force in flight
+STATIONARY_START_S = 2.0  # at rest this long from the start: a stationary start
+LEVEL_MAX_S = 30.0  # the longest rest stretch averaged for the levelling
+HEADING_WINDOW_S = 60.0  # of motion, for the yaw hypothesis bank
+HEADING_MARGIN_WEAK = 10.0  # bank score margin below which the heading from motion is weak
+# A rest detection is trusted only where GNSS agrees (m/s).
+ZUPT_GNSS_SPEED_MAX = 0.3
+
+# (end time s, accelerometer bias, gyro bias, their (6, 6) covariance) of the previous segment
+BiasCarry = tuple[float, np.ndarray, np.ndarray, np.ndarray]
 
 
 @dataclass
 class Alignment:
+    """A segment's start: nominal state ``nav0`` (10,), covariance ``p0`` (15, 15) and bias
+    compensations ``ba0``, ``bg0`` (3,) at IMU sample ``i_start``; where tilt and heading came
+    from, the heading's sd; notes for the summary."""
+
     i_start: int
     nav0: np.ndarray  # (10,)
     p0: np.ndarray  # (15, 15)
@@ -38,6 +58,8 @@ class Alignment:
     heading_source: str
     yaw_sd_deg: float
     notes: list[str] = field(default_factory=list)
+    ba0: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    bg0: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 def stationary_mask(t: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
@@ -186,8 +208,167 @@ def carry_biases(carry, t0: float, imu_model, p0: np.ndarray):
     return ba * fa, bg * fg
 
 
+def rest_mask(imu: ImuArrays, aiding: Aiding) -> BoolArray:
+    """Per IMU sample: at rest by the IMU (:func:`stationary_mask`), confirmed by the GNSS
+    speed where the receiver logs velocity."""
+    rest = stationary_mask(imu.t, imu.gyro, imu.accel)
+    if aiding.has_velocity:
+        g, vv = aiding.gnss, aiding.vel_ok
+        spd = np.linalg.norm(g.vel_ned[vv], axis=1)
+        rest &= np.interp(imu.t, g.t[vv] - aiding.delay_s, spd) < ZUPT_GNSS_SPEED_MAX
+    return rest
+
+
+def heading_bank(imu: ImuArrays, i0: int, i_w: int, base_nav: np.ndarray, p0: np.ndarray,
+                 imu_model: ImuModel, sources: list, filter_dt: float,
+                 n_hyp: int = 12) -> tuple[float, float]:
+    """Yaw (rad) by a bank of short forward runs (samples i0..i_w) over n_hyp hypotheses,
+    scored by the negative log-likelihood of their innovations (no gating); with the score
+    margin between the best and the second best."""
+    best = None
+    scores = []
+    roll, pitch, _ = mat_to_euler(quat_to_mat(base_nav[6:10]))
+    for k in range(n_hyp):
+        yaw = 2 * math.pi * k / n_hyp
+        nav0 = base_nav.copy()
+        nav0[6:10] = mat_to_quat(euler_to_mat(float(roll), float(pitch), yaw))
+        srcs = []
+        for s in sources:
+            s2 = copy.copy(s)
+            s2.gate = math.inf
+            srcs.append(s2)
+        h = run_forward(imu, i0, i_w, nav0, p0, np.zeros(3), np.zeros(3), imu_model, srcs,
+                        np.zeros(0), filter_dt)
+        nz = np.array([r[5] for r in h.innovations])
+        sd = np.array([r[4] for r in h.innovations])
+        score = float(np.sum(nz**2 + 2 * np.log(sd))) if nz.size else 0.0
+        scores.append(score)
+        if best is None or score < best[0]:
+            best = (score, yaw)
+    assert best is not None
+    scores_arr = np.sort(np.asarray(scores))
+    margin = float(scores_arr[1] - scores_arr[0]) if scores_arr.size > 1 else 0.0
+    return best[1], margin
+
+
+def _onboard(refs: tuple[AttitudeRef, ...], t0: float, resets: list[tuple[float, float]],
+             notes: list[str]) -> tuple[tuple[float, float, float], AttitudeRef] | None:
+    """The first onboard attitude that covers t0, with the heading corrected by the
+    estimator's later heading resets (they say how wrong its heading was at t0)."""
+    for ref in refs:
+        att = onboard_attitude_at(ref, t0)
+        if att is None:
+            continue
+        later = [d for tr, d in resets if tr > t0]
+        if later:
+            att = (att[0], att[1], att[2] + math.radians(sum(later)))
+            notes.append(f"onboard heading at the start corrected by its later reset(s) "
+                         f"of {sum(later):+.1f} deg")
+        return att, ref
+    return None
+
+
+def _tilt(imu: ImuArrays, rate_hz: float, i0: int, seg_rest: BoolArray, stationary: bool,
+          onboard) -> tuple[float, float, float, str, int]:
+    """(roll, pitch, tilt sd rad, source, samples levelled)."""
+    if stationary:
+        nq = int(np.argmin(seg_rest)) if not seg_rest.all() else seg_rest.size
+        nq = max(1, min(nq, int(round(LEVEL_MAX_S * rate_hz))))
+        roll, pitch = level(imu.accel[i0:i0 + nq].mean(axis=0))
+        return roll, pitch, math.radians(0.05), f"accelerometers at rest ({nq / rate_hz:.1f} s)", nq
+    if onboard is not None:
+        (roll, pitch, _), ref = onboard
+        return (roll, pitch, math.radians(TILT_SD_FLIGHT_DEG), f"onboard estimate ({ref.name})",
+                0)
+    nq = max(1, int(round(1.0 * rate_hz)))
+    roll, pitch = level(imu.accel[i0:i0 + nq].mean(axis=0))
+    return (roll, pitch, math.radians(TILT_SD_FLIGHT_DEG),
+            "mean specific force (in flight, no onboard estimate)", nq)
+
+
+def _heading(onboard, mags: tuple[MagData, ...], t0: float, roll: float,
+             pitch: float) -> tuple[float, float, str] | None:
+    """(yaw rad, sd deg, source) from the onboard estimate or the magnetometer, or None.
+
+    A reference whose heading the reader does not trust (an IMU's own magnetic AHRS, ROS
+    Imu.orientation: the Husky bag's is ~120 deg off what its motion shows) gives tilt only;
+    the magnetometer or the motion decide the heading."""
+    if onboard is not None and onboard[1].heading_valid:
+        return onboard[0][2], YAW_SD_ONBOARD_DEG, f"onboard ({onboard[1].name})"
+    if mags:
+        mh = mag_heading(mags[0], t0, roll, pitch)
+        if mh is not None:
+            return mh, YAW_SD_MAG_DEG, "magnetometer"
+    return None
+
+
+def align_segment(imu: ImuArrays, rate_hz: float, i0: int, i1: int, rest: BoolArray,
+                  aiding: Aiding, attitude_refs: tuple[AttitudeRef, ...],
+                  heading_resets: list[tuple[float, float]], mags: tuple[MagData, ...],
+                  imu_model: ImuModel, filter_dt: float,
+                  carry: BiasCarry | None = None) -> Alignment:
+    """The start of the segment of IMU samples i0..i1 (module docstring).
+
+    rate_hz : the IMU's rate.  rest : (N,) per sample, :func:`rest_mask`.
+    heading_resets : (time s, deg) of the onboard estimator's heading resets.
+    carry : the previous segment's smoothed biases, where a recording gap split the flight.
+    """
+    t = imu.t
+    t0 = float(t[i0])
+    notes: list[str] = []
+    seg_rest = rest[i0:i1 + 1]
+    stationary = bool(seg_rest[: max(1, int(round(STATIONARY_START_S * rate_hz)))].all())
+    lat0, lon0, h0, v0 = gnss_state_at(aiding.gnss, t0 + aiding.delay_s, aiding.undulation_m)
+    onboard = _onboard(attitude_refs, t0, heading_resets, notes)
+    roll, pitch, tilt_sd, tilt_src, nq = _tilt(imu, rate_hz, i0, seg_rest, stationary, onboard)
+    if stationary:
+        v0 = np.zeros(3)
+    pos_sd0 = aiding.pos_sd[aiding.fix][0]
+    vel0_sd = (0.05 if stationary else float(np.median(aiding.vel_sd[aiding.vel_ok]))
+               if aiding.has_velocity else 1.0)
+    head = _heading(onboard, mags, t0, roll, pitch)
+    if head is None:
+        c0 = euler_to_mat(roll, pitch, 0.0)
+        p0 = initial_covariance(imu_model, pos_sd0, vel0_sd, tilt_sd,
+                                math.radians(YAW_SD_MOTION_DEG), stationary, c0)
+        base = make_nav(lat0, lon0, h0, v0, roll, pitch, 0.0)
+        moving = np.flatnonzero(~seg_rest)
+        t_mov = t[i0 + moving[0]] if moving.size else t[i0]
+        i_w = min(i1, int(np.searchsorted(t, t_mov + HEADING_WINDOW_S)))
+        yaw, margin = heading_bank(imu, i0, i_w, base, p0, imu_model,
+                                   [aiding.position, aiding.velocity], filter_dt)
+        head = (yaw, YAW_SD_MOTION_DEG, "motion (yaw hypothesis bank)")
+        if margin < HEADING_MARGIN_WEAK:
+            notes.append(f"heading from motion is weak (score margin {margin:.1f}): little "
+                         "horizontal acceleration in the first minute of motion")
+    yaw, yaw_sd_deg, head_src = head
+    c0 = euler_to_mat(roll, pitch, yaw)
+    p0 = initial_covariance(imu_model, pos_sd0, vel0_sd, tilt_sd, math.radians(yaw_sd_deg),
+                            stationary, c0)
+    nav0 = make_nav(lat0, lon0, h0, v0, roll, pitch, yaw)
+    ba0, bg0 = np.zeros(3), np.zeros(3)
+    if carry is not None:
+        # A recording gap does not reset the sensors: start from the previous segment's
+        # smoothed biases, relaxed towards zero over the gap as the Gauss-Markov model says.
+        ba0, bg0 = carry_biases(carry, t0, imu_model, p0)
+    elif stationary:
+        bg0 = gyro_bias_at_rest(imu.gyro[i0:i0 + nq], c0, lat0, nq / rate_hz, imu_model, p0)
+    return Alignment(i0, nav0, p0, stationary, tilt_src, head_src, yaw_sd_deg, notes, ba0, bg0)
+
+
 __all__ = [
-    "Alignment", "stationary_mask", "level", "onboard_attitude_at", "mag_heading",
-    "initial_covariance", "make_nav", "gnss_state_at", "earth", "gyro_bias_at_rest",
+    "Alignment",
+    "align_segment",
     "carry_biases",
+    "earth",
+    "gnss_state_at",
+    "gyro_bias_at_rest",
+    "heading_bank",
+    "initial_covariance",
+    "level",
+    "mag_heading",
+    "make_nav",
+    "onboard_attitude_at",
+    "rest_mask",
+    "stationary_mask",
 ]

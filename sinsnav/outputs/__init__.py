@@ -50,3 +50,20 @@ def write_all(res, out_dir: Path, stem: str, formats: tuple[str, ...] = ("csv",)
 
         written.append(write_mcap(res, out_dir / f"{stem}.mcap"))
     return written
+
+
+def write_run(res, out_dir: Path, stem: str, formats: tuple[str, ...], started: float) -> None:
+    """Write every output of a processed log (:func:`write_all`), then its summary, which
+    gets the list of files written and the time spent (``started``: the run's
+    ``time.perf_counter()`` at its start)."""
+    import time
+
+    from .summary import write_summary
+
+    tw = time.perf_counter()
+    written = write_all(res, out_dir, stem, formats)
+    # the summary is written last: its presence, with this list, marks a complete output set
+    res.summary["outputs"] = [p.name for p in written] + [f"{stem}.summary.json"]
+    res.summary["timing_s"]["write"] = round(time.perf_counter() - tw, 4)
+    res.summary["timing_s"]["total"] = round(time.perf_counter() - started, 4)
+    write_summary(res.summary, out_dir, stem)

@@ -1,15 +1,16 @@
-"""Camera events: the smoothed position and attitude of the camera at every trigger (issue 8).
+"""Camera events: the smoothed position and attitude of the camera at every trigger.
 
 Where the numbers come from
     The trigger instants (``LogStream.camera``: ArduPilot ``CAM``/``TRIG``, PX4
     ``camera_capture``) are passed to the forward filter as extra output times, merged into
-    the regular output grid (:func:`merge_output_times`), so the strapdown kernel records the
-    nominal state at each exact trigger instant on the full-rate (IMU) solution, not on the
-    decimated trajectory CSV. They are split off again after the forward run
-    (:func:`split_outputs`), and :func:`sinsnav.pipeline.process_stream` composes the smoothed
-    state and covariance there exactly as it composes the output rows (the smoothed error
-    interpolated between the two filter epochs around the instant, the same correction of the
-    nominal). This module then moves that IMU-point solution to the camera.
+    the regular output grid (:func:`sinsnav.nav.solution.merge_output_times`), so the
+    strapdown kernel records the nominal state at each exact trigger instant on the full-rate
+    (IMU) solution, not on the decimated trajectory CSV. They are split off again after the
+    forward run (:func:`~sinsnav.nav.solution.split_outputs`), and
+    :func:`sinsnav.nav.solution.event_part` composes the smoothed state and covariance there
+    exactly as it composes the output rows (the smoothed error interpolated between the two
+    filter epochs around the instant, the same correction of the nominal). This module then
+    moves that IMU-point solution to the camera.
 
 The camera (``[camera]`` of the sensor config, :mod:`sinsnav.config`)
     ``lever_arm_m`` l: IMU to camera (its perspective centre), body FRD of the vehicle, m.
@@ -117,6 +118,9 @@ import numpy as np
 from ..geo import earth
 from ..errors import SinsnavError
 from ..geo.rotations import euler_error_jacobian, euler_to_mat, mat_to_euler, skew
+from ..nav.inputs import NavInputs
+from ..nav.segments import Solved
+from ..nav.solution import EventPart, event_part
 from ..types import CameraEvents
 
 EVENTS_COLUMNS: tuple[str, ...] = (
@@ -146,78 +150,6 @@ EXIF_TOL_MIN_S = 0.05
 # NED <-> ENU, and the camera frame (x image top, y image right, z optical axis) <-> the
 # photogrammetric image frame (x right, y image top, z backwards): the same swap-and-flip.
 _SWAP = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-
-
-# --------------------------------------------------------------------------------------------
-# From the filter history to the trigger instants (used by sinsnav.pipeline)
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass
-class EventRows:
-    """The forward filter's record at one segment's trigger instants.
-
-    index : (k,) positions in the stream's :class:`~sinsnav.types.CameraEvents`.
-    t : (k,) s, on the clock the solution is solved on.  nav : (k, 10) forward nominal.
-    epoch, alpha : (k,) the filter epoch whose interval holds the instant, and the fraction.
-    q_free : (k, 4) the free-running attitude (for the attitude-error signals).
-    """
-
-    index: np.ndarray
-    t: np.ndarray
-    nav: np.ndarray
-    epoch: np.ndarray
-    alpha: np.ndarray
-    q_free: np.ndarray
-
-
-@dataclass
-class EventPart:
-    """The smoothed solution at one segment's triggers, at the IMU point.
-
-    index : (k,) positions in the CameraEvents.  sol : a pipeline ``Solution`` of k rows (the
-    vehicle's attitude).  cov9 : (k, 9, 9) smoothed covariance of (pos, vel, att) errors.
-    omega_n : (k, 3) rad/s, the body's rate against the Earth, NED.
-    """
-
-    index: np.ndarray
-    sol: Any
-    cov9: np.ndarray
-    omega_n: np.ndarray
-
-
-def merge_output_times(out_t: np.ndarray, trig_t: np.ndarray, t0: float, t1: float
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """The output times with the triggers inside [t0, t1] merged in, sorted (stable: an
-    output row and a trigger at the same instant both stay), and for each merged row the
-    trigger's position in the events (-1 for a regular output row)."""
-    idx = np.flatnonzero((trig_t >= t0) & (trig_t <= t1))
-    merged = np.concatenate([out_t, trig_t[idx]])
-    src = np.concatenate([np.full(out_t.size, -1, np.int64), idx.astype(np.int64)])
-    order = np.argsort(merged, kind="stable")
-    return merged[order], src[order]
-
-
-def split_outputs(hist, q_free: np.ndarray, src: np.ndarray):
-    """Undo :func:`merge_output_times` on a forward history: (the history with only the
-    regular output rows, their q_free, the :class:`EventRows` or None)."""
-    m = src >= 0
-    if not m.any():
-        return hist, q_free, None
-    rows = EventRows(src[m], hist.out_t[m], hist.out_nav[m], hist.out_epoch[m],
-                     hist.out_alpha[m], q_free[m])
-    keep = ~m
-    hist = dataclasses.replace(hist, out_t=hist.out_t[keep], out_nav=hist.out_nav[keep],
-                               out_epoch=hist.out_epoch[keep], out_alpha=hist.out_alpha[keep])
-    return hist, q_free[keep], rows
-
-
-def body_rate_n(t_imu: np.ndarray, gyro: np.ndarray, t: np.ndarray, mat_nb: np.ndarray,
-                gyro_drift: np.ndarray, lat_rad: np.ndarray) -> np.ndarray:
-    """(k, 3) rad/s: the body's rate against the Earth in NED at times ``t``, from the gyro
-    (interpolated), its drift estimate and the Earth rate."""
-    w = np.column_stack([np.interp(t, t_imu, gyro[:, j]) for j in range(3)]) - gyro_drift
-    return np.einsum("kij,kj->ki", mat_nb, w) - earth.earth_rate_n(lat_rad)
 
 
 # --------------------------------------------------------------------------------------------
@@ -385,6 +317,21 @@ def camera_solution(events: CameraEvents, parts: list[EventPart], camera,
         events=events, solved=solved, vehicle_rpy_deg=imu["rpy_deg"], onboard_dned=dned,
         gps_week=week, gps_tow_s=tow, imu=imu, cov9=cov9, omega_n=omega_n, lever_arm_m=lever,
         mount_rpy_deg=mount, undulation_m=float(undulation_m), **placed)
+
+
+def camera_at_triggers(inp: NavInputs, solved: Solved, camera,
+                       gps_offset_s: float | None) -> CameraSolution | None:
+    """The camera at the log's triggers (:func:`camera_solution`), None without any: the
+    IMU-point state at each trigger composed as the output rows are
+    (:func:`~sinsnav.nav.solution.event_part`, from each segment's record at its triggers),
+    moved to the camera (``camera``: the config's :class:`~sinsnav.config.CameraModel`)."""
+    if inp.log.camera is None or not inp.cam_t.size:
+        return None
+    und = inp.aiding.undulation_m
+    parts = [event_part(sg.cam, sg.hist, sg.xs, sg.ps, inp.imu, und, inp.mat_bv)
+             for sg in solved.segments if sg.cam is not None]
+    gps_abs = None if gps_offset_s is None else inp.cam_t + gps_offset_s
+    return camera_solution(inp.log.camera, parts, camera, und, gps_abs)
 
 
 def with_camera(cs: CameraSolution, lever_arm_m, mount_rpy_deg) -> CameraSolution:

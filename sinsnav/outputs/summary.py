@@ -1,4 +1,5 @@
-"""``<name>.summary.json``: the run's facts, figures and notes, written atomically.
+"""``<name>.summary.json``: the run's facts, figures and notes (:func:`build`), written
+atomically (:func:`write_summary`).
 """
 
 from __future__ import annotations
@@ -9,7 +10,21 @@ from typing import Any
 
 import numpy as np
 
-from ..files import atomic_write
+from .. import __version__
+from ..config import SensorConfig
+from ..files import atomic_write, file_sha256
+from ..nav.inputs import NavInputs
+from ..nav.segments import SegmentSolution, Solved
+from ..nav.solution import Joined, Solution
+from ..time import LogClock
+
+# The fastest each kind of vehicle plausibly moves over the ground (m/s): a solution faster
+# than this is not to be trusted there (a glitch let through, a diverged filter).
+VEHICLE_SPEED_MAX_MPS = {
+    "copter": 30.0, "helicopter": 50.0, "blimp": 10.0, "rover": 20.0, "boat": 20.0,
+    "sub": 5.0, "plane": 70.0, "vtol": 70.0,
+}  # fmt: skip
+SPEED_MAX_ANY_MPS = 70.0  # a vehicle of a kind the log does not say
 
 
 def _json_default(o: Any):
@@ -24,3 +39,139 @@ def write_summary(summary: dict, out_dir: Path, stem: str) -> Path:
     p = out_dir / f"{stem}.summary.json"
     atomic_write(p, json.dumps(summary, indent=2, default=_json_default) + "\n")
     return p
+
+
+def _rms(a: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(a**2))) if a.size else None
+
+
+def _counts(segments: list[SegmentSolution]) -> dict[str, dict[str, int]]:
+    counts: dict[str, dict[str, int]] = {}
+    for sg in segments:
+        for name, c in sg.hist.counts.items():
+            d = counts.setdefault(name, {"used": 0, "rejected": 0, "resets": 0})
+            for k in d:
+                d[k] += c[k]
+    return counts
+
+
+def _nis(innovations: list[tuple]) -> dict[str, float | None]:
+    """RMS of the accepted normalised innovations per component."""
+    nis: dict[str, float | None] = {}
+    if innovations:
+        comp = np.array([r[2] for r in innovations])
+        nz = np.array([r[5] for r in innovations])
+        acc = np.array([r[6] for r in innovations])
+        for c in dict.fromkeys(comp.tolist()):
+            sel = (comp == c) & acc
+            nis[c] = _rms(nz[sel])
+    return nis
+
+
+def _stats(sol: Solution) -> dict[str, Any]:
+    return {
+        "median_sd_pos_m": np.median(sol.sd_pos, axis=0).round(4).tolist(),
+        "median_sd_vel_mps": np.median(sol.sd_vel, axis=0).round(5).tolist(),
+        "median_sd_rpy_deg": np.median(sol.sd_rpy_deg, axis=0).round(4).tolist(),
+        "max_sd_yaw_deg": float(np.max(sol.sd_rpy_deg[:, 2]).round(4)),
+    }
+
+
+def speed_check(sol: Solution, vehicle_type: str, rate_hz: float) -> dict[str, Any]:
+    """The solution's horizontal speed against what the vehicle can do
+    (:data:`VEHICLE_SPEED_MAX_MPS`): p95, maximum, the limit and the time spent above it."""
+    hs = np.hypot(sol.vel[:, 0], sol.vel[:, 1])
+    limit = VEHICLE_SPEED_MAX_MPS.get(vehicle_type, SPEED_MAX_ANY_MPS)
+    return {
+        "horizontal_p95_mps": round(float(np.percentile(hs, 95)), 3) if hs.size else None,
+        "horizontal_max_mps": round(float(hs.max()), 3) if hs.size else None,
+        "limit_mps": limit,
+        "vehicle": vehicle_type if vehicle_type in VEHICLE_SPEED_MAX_MPS else "unknown",
+        "over_limit_s": round(float(np.count_nonzero(hs > limit)) / rate_hz, 3),
+    }
+
+
+def speed_note(speed: dict[str, Any]) -> str | None:
+    """The summary's note where the solution moves faster than the vehicle can."""
+    if not speed["over_limit_s"]:
+        return None
+    kind = "vehicle" if speed["vehicle"] == "unknown" else speed["vehicle"]
+    return (f"the solution moves faster than a {kind} can ({speed['limit_mps']:g} m/s) for "
+            f"{speed['over_limit_s']:.1f} s (up to {speed['horizontal_max_mps']:.1f} m/s, p95 "
+            f"{speed['horizontal_p95_mps']:.1f} m/s): it is not to be trusted there")
+
+
+def _segment(sg: SegmentSolution, clock: LogClock) -> dict[str, Any]:
+    al = sg.alignment
+    return {"start_s": clock.log_s(sg.hist.epoch_t[0]), "end_s": clock.log_s(sg.hist.epoch_t[-1]),
+            "stationary_start": al.stationary, "tilt_from": al.tilt_source,
+            "heading_from": al.heading_source, "heading_sd_deg": al.yaw_sd_deg}
+
+
+def build(inp: NavInputs, solved: Solved, joined: Joined, cfg: SensorConfig,
+          timing: dict[str, float]) -> dict[str, Any]:
+    """The summary of a processed log; every time in it is on the log clock."""
+    stream, imu, aiding, segments = inp.log, inp.imu_log, inp.aiding, solved.segments
+    counts = _counts(segments)
+    gnss, und = aiding.gnss, aiding.undulation_m
+    gp = counts.get("gnss_pos", {"used": 0, "rejected": 0, "resets": 0})
+    n_ep = gp["used"] + gp["rejected"]
+    speed = speed_check(joined.smoothed, stream.vehicle_type, inp.rate_hz)
+    note = speed_note(speed)
+    return {
+        "sinsnav_version": __version__,
+        "input": {"path": str(Path(stream.source).resolve()) if stream.source else "",
+                  "format": stream.format, "firmware": stream.firmware},
+        "config": cfg.to_dict(),
+        "config_sources": cfg.sources,
+        "config_sha256": cfg.hash(),
+        "imu": {"instance": imu.instance, "name": imu.name, "rate_hz": round(imu.rate_hz, 3),
+                "kind": imu.kind.value},
+        "gnss": {"name": gnss.name, "instance": gnss.instance, "noise_from": aiding.noise_from,
+                 "velocity_updates": bool(gnss.vel_valid.any())},
+        "height_datum": (f"{gnss.height_datum.value}" + (
+            f" (geoid undulation {und:.2f} m added for the navigation, removed in outputs)"
+            if und else "")),
+        "output_rate_hz": inp.rate_hz,
+        "epochs": {"gnss_position": n_ep, "used": gp["used"], "rejected": gp["rejected"],
+                   "resets": gp["resets"],
+                   "rejected_fraction": (gp["rejected"] / n_ep) if n_ep else 0.0},
+        "updates": counts,
+        "nis_rms": _nis(joined.innovations),
+        "segments": [_segment(sg, inp.clock) for sg in segments],
+        "skipped_segments": [s.as_dict() for s in solved.skipped],
+        "gaps": [{"series": g.series, "start_s": g.start_us * 1e-6, "end_s": g.end_us * 1e-6}
+                 for g in stream.gaps],
+        "notes": (solved.notes + joined.notes + ([note] if note else [])
+                  + list(stream.warnings)),
+        "forward": _stats(joined.forward),
+        "smoothed": _stats(joined.smoothed),
+        "speed": speed,
+        "timing_s": {k: round(v, 4) for k, v in timing.items()},
+    }
+
+
+def run_options(config_file: str | Path | None = None, preset: str | None = None,
+                imu_instance: int | None = None, rate_hz: float | None = None,
+                formats: tuple[str, ...] = ("csv",), imu_topic: str | None = None,
+                gnss_topic: str | None = None, nn_model: str | Path | None = None,
+                images: str | Path | None = None, match: str = "order",
+                ) -> dict[str, Any]:
+    """The processing options as :func:`sinsnav.pipeline.process_file` records them
+    (``summary["options"]``).
+
+    With the log's hash, the config's hash and the version, they decide whether a log's
+    outputs are up to date (batch resumption). Options that only some runs use (ROS topics,
+    a network, photos) are recorded only when given, so that the summaries of runs without
+    them stay as they were.
+    """
+    out = {"config_file": str(config_file) if config_file else None, "preset": preset,
+           "imu": imu_instance, "rate_hz": rate_hz, "formats": list(formats)}
+    out.update({k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v})
+    if nn_model is not None:  # the model, and its content, decide the network's outputs
+        p = Path(nn_model)
+        out["nn"] = {"model": str(nn_model),
+                     "sha256": file_sha256(p) if p.is_file() else None}
+    if images is not None:  # the photos are named in the geotags
+        out["images"] = {"folder": str(images), "match": match}
+    return out

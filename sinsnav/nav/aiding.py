@@ -1,0 +1,143 @@
+"""The aiding sources of one log, built from its stream: GNSS position and velocity with the
+noise they are trusted with, the barometer tied to the GNSS height datum, zero-velocity
+updates where the vehicle stands on the ground.
+
+:mod:`.measurements` holds the models (what a source predicts, its H and R); this module
+decides what feeds them. Every time here is on the clock the solution is solved on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import SensorConfig
+from ..types import BaroData, BoolArray, FloatArray, GnssData
+from .measurements import (
+    POS_SD_FLOOR_M,
+    VEL_SD_FLOOR_MPS,
+    BaroHeight,
+    GnssPosition,
+    GnssVelocity,
+    ZeroVelocity,
+    baro_offset,
+)
+
+BARO_DT_S = 1.0  # the barometer at 1 Hz: its errors are time-correlated
+ZUPT_DT_S = 0.2
+ZUPT_SD_MPS = 0.02
+# Without GNSS velocity the rest detection rests on the IMU alone (a slowly creeping ground
+# robot looks quiet too): a wider sigma.
+ZUPT_SD_IMU_ONLY_MPS = 0.1
+
+
+@dataclass
+class Aiding:
+    """The GNSS and barometer sources of a log.
+
+    gnss : the receiver used.  undulation_m : its geoid undulation (median; 0 where not
+    logged), added to its heights for the navigation (ellipsoidal) and removed in outputs.
+    delay_s : the receiver's latency; its fixes are valid ``delay_s`` before their stamps.
+    pos_sd, vel_sd : (N, 3) m, m/s, the sd each record is trusted with; noise_from says where
+    they come from.  fix, vel_ok : (N,) records with a fix, and with a valid velocity too.
+    position, velocity, baro : the measurement sources (baro None where the log has none or it
+    cannot be tied to the GNSS heights).
+    """
+
+    gnss: GnssData
+    undulation_m: float
+    delay_s: float
+    pos_sd: FloatArray
+    vel_sd: FloatArray
+    noise_from: str
+    fix: BoolArray
+    vel_ok: BoolArray
+    position: GnssPosition
+    velocity: GnssVelocity
+    baro: BaroHeight | None
+
+    @property
+    def has_velocity(self) -> bool:
+        return bool(self.vel_ok.any())
+
+    def sources(self) -> list:
+        """The sources every segment uses: GNSS position and velocity, the barometer."""
+        return [self.position, self.velocity] + ([self.baro] if self.baro else [])
+
+
+def undulation(gnss: GnssData) -> float:
+    u = gnss.undulation_m[np.isfinite(gnss.undulation_m)]
+    return float(np.median(u)) if u.size else 0.0
+
+
+def gnss_sigmas(gnss: GnssData, cfg: SensorConfig) -> tuple[FloatArray, FloatArray, str]:
+    """Per record (pos_sd (N, 3), vel_sd (N, 3), source): the receiver's accuracy fields where
+    it logs them (floored), else the config's."""
+    n = len(gnss)
+    pos = np.tile(np.asarray(cfg.gnss.pos_sd_m, float), (n, 1))
+    h, v = gnss.h_acc_m, gnss.v_acc_m
+    okh = np.isfinite(h) & (h > 0)
+    okv = np.isfinite(v) & (v > 0)
+    pos[okh, 0] = np.maximum(h[okh], POS_SD_FLOOR_M)
+    pos[okh, 1] = np.maximum(h[okh], POS_SD_FLOOR_M)
+    pos[okv, 2] = np.maximum(v[okv], POS_SD_FLOOR_M)
+    vel = np.full((n, 3), cfg.gnss.vel_sd_m_s)
+    s = gnss.s_acc_mps
+    oks = np.isfinite(s) & (s > 0)
+    vel[oks] = np.maximum(s[oks], VEL_SD_FLOOR_MPS)[:, None]
+    src = "receiver accuracy fields" if okh.any() else "config"
+    return pos, vel, src
+
+
+def baro_source(baros: tuple[BaroData, ...], t_fix: FloatArray, h_fix: FloatArray,
+                v_acc_fix: FloatArray) -> BaroHeight | None:
+    """The first barometer at :data:`BARO_DT_S`, offset to the GNSS heights of the fixes
+    (instants ``t_fix``, ellipsoidal heights ``h_fix``); None without one or without an
+    offset."""
+    if not baros or len(baros[0]) < 5:
+        return None
+    b = baros[0]
+    fin = np.isfinite(b.alt_m)
+    off = baro_offset(t_fix, h_fix, v_acc_fix, b.t[fin], b.alt_m[fin])
+    if off is None:
+        return None
+    tb = np.arange(b.t[fin][0], b.t[fin][-1], BARO_DT_S)
+    return BaroHeight(tb, np.interp(tb, b.t[fin], b.alt_m[fin]) + off)
+
+
+def build(gnss: GnssData, baros: tuple[BaroData, ...], cfg: SensorConfig) -> Aiding:
+    """The aiding of a log from its receiver and barometers (on the solve clock)."""
+    und = undulation(gnss)
+    delay = cfg.gnss.delay_s
+    lever = np.asarray(cfg.gnss.lever_arm_m, float)
+    pos_sd, vel_sd, noise_src = gnss_sigmas(gnss, cfg)
+    fix = gnss.has_fix
+    tg = gnss.t - delay
+    h_ell = gnss.height_m + und
+    pos = GnssPosition(tg[fix], np.radians(gnss.lat_deg[fix]), np.radians(gnss.lon_deg[fix]),
+                       h_ell[fix], pos_sd[fix], lever)
+    vv = fix & gnss.vel_valid
+    vel = GnssVelocity(tg[vv], gnss.vel_ned[vv], vel_sd[vv], lever)
+    baro = baro_source(baros, tg[fix], h_ell[fix], gnss.v_acc_m[fix])
+    return Aiding(gnss, und, delay, pos_sd, vel_sd, noise_src, fix, vv, pos, vel, baro)
+
+
+def ground_zupt(t: FloatArray, rest: BoolArray, i0: int, i1: int,
+                has_velocity: bool) -> ZeroVelocity | None:
+    """Zero-velocity updates only on the ground: the rest stretches that touch the start or
+    the end of the span i0..i1 (before take-off, after landing). A quiet IMU in the air (a
+    steady climb or descent in a vibration-free simulation) is not at rest."""
+    zt = np.arange(t[i0], t[i1], ZUPT_DT_S)
+    zi = np.clip(np.searchsorted(t, zt), 0, t.size - 1)
+    zr = rest[zi]
+    on_ground = np.zeros(zr.size, bool)
+    if zr.size:
+        k = int(np.argmin(zr)) if not zr.all() else zr.size
+        on_ground[:k] = True
+        k = int(np.argmin(zr[::-1])) if not zr.all() else zr.size
+        on_ground[zr.size - k:] = True
+    zt = zt[zr & on_ground]
+    if not zt.size:
+        return None
+    return ZeroVelocity(zt, ZUPT_SD_MPS if has_velocity else ZUPT_SD_IMU_ONLY_MPS)

@@ -1,0 +1,84 @@
+"""What a log's navigation is solved from (:func:`prepare`): the chosen IMU, the clock the
+solution is solved on, the aiding sources, the rest detection and the camera triggers.
+
+A log clock that runs off GPS time (old ArduPilot boards: 7.7 % on the erle PXF logs) would
+scale every integrated angle and velocity, so such a log is solved on GPS seconds: every
+stamp of the stream is moved (:func:`sinsnav.time.rescale_stamps`) and the outputs go back to
+the log clock (:func:`sinsnav.nav.solution.join`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..config import SensorConfig
+from ..errors import MissingDataError
+from ..geo.rotations import euler_to_mat
+from ..time import LogClock, rescale_stamps
+from ..types import BoolArray, FloatArray, ImuData, ImuKind, LogStream
+from . import aiding as aid
+from .align import rest_mask
+from .filter import ImuArrays
+
+MIN_IMU_SAMPLES = 10
+OUTPUT_RATE_MAX_HZ = 50.0  # default output rate: the IMU's, at most this
+
+
+@dataclass
+class NavInputs:
+    """``stream``, ``imu``, ``aiding``, ``rest``, ``cam_t`` and ``heading_resets`` are on the
+    solve clock (``clock``); ``log`` and ``imu_log`` as read.
+
+    imu_rate_hz : the IMU's rate on the solve clock.  rate_hz : output rows per log-clock
+    second.  mat_bv : IMU to vehicle axes (the board trim), for the reported attitude, or
+    None.  rest : (N,) at rest, per IMU sample.  cam_t : camera trigger instants, s.
+    heading_resets : (time s, deg) of the onboard estimator's heading resets.
+    """
+
+    log: LogStream
+    stream: LogStream
+    clock: LogClock
+    imu_log: ImuData
+    imu: ImuArrays
+    imu_rate_hz: float
+    rate_hz: float
+    mat_bv: np.ndarray | None
+    aiding: aid.Aiding
+    rest: BoolArray
+    cam_t: FloatArray
+    heading_resets: list[tuple[float, Any]]
+
+
+def choose_imu(stream: LogStream, instance: int | None) -> ImuData:
+    """The IMU to solve with: ``--imu N``, else the reader's first."""
+    return stream.imu(instance)
+
+
+def prepare(stream: LogStream, cfg: SensorConfig, imu_instance: int | None = None,
+            rate_hz: float | None = None) -> NavInputs:
+    """The inputs of a log's navigation. Raises MissingDataError without an IMU, a GNSS fix
+    or an output rate."""
+    imu_log = choose_imu(stream, imu_instance)
+    gnss_log = stream.primary_gnss()
+    clock = LogClock.of(stream, int(imu_log.time_us[0]))
+    solve = rescale_stamps(stream, clock)
+    imu = solve.imus[stream.imus.index(imu_log)]
+    gnss = solve.gnss[stream.gnss.index(gnss_log)]
+    if len(imu) < MIN_IMU_SAMPLES:
+        raise MissingDataError(f"{imu.name} has only {len(imu)} samples", stream.source)
+    arr = ImuArrays(t=imu.t, gyro=np.ascontiguousarray(imu.gyro),
+                    accel=np.ascontiguousarray(imu.accel), average=imu.kind == ImuKind.AVERAGE)
+    rate = rate_hz if rate_hz else min(OUTPUT_RATE_MAX_HZ, imu_log.rate_hz)
+    rpy = stream.imu_to_vehicle_rpy_deg
+    mat_bv = None if rpy is None else euler_to_mat(*np.radians(rpy))
+    if not (rate > 0 and np.isfinite(rate)):
+        raise MissingDataError("cannot determine an output rate", stream.source)
+    aiding = aid.build(gnss, solve.baros, cfg)
+    cam = stream.camera  # as logged: the trigger instants move exactly, not rounded to 1 us
+    cam_t = clock.to_gps(cam.t) if cam is not None and len(cam) else np.zeros(0)
+    resets = [(clock.solve_s(tr), d) for tr, d in stream.meta.get("attitude_resets") or ()]
+    return NavInputs(stream, solve, clock, imu_log, arr, imu.rate_hz, rate, mat_bv, aiding,
+                     rest_mask(arr, aiding), cam_t, resets)

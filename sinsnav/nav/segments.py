@@ -1,0 +1,262 @@
+"""Segments: the continuous stretches of IMU data a log is solved in, one at a time.
+
+A recording gap splits the flight (:func:`split`); a stretch is solved over the span its GNSS
+fixes cover, or skipped with a reason (:func:`plan`). :func:`solve` aligns a span, runs the
+forward filter and the smoother over it and records the free-running attitude;
+:func:`solve_all` does so for every span, carrying the biases across the gaps.
+
+The forward filter records its nominal state at the output rows (:func:`output_times`) and
+at the camera triggers, which ride along as extra output times (:func:`merge_output_times`)
+and are split off again after the run (:func:`split_outputs`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..config import ImuModel, SensorConfig
+from ..errors import MissingDataError
+from ..geo import earth
+from ..time import LogClock
+from ..types import FloatArray
+from . import aiding as aid
+from .align import Alignment, BiasCarry, align_segment
+from .filter import FilterHistory, ImuArrays, run_forward
+from .inputs import NavInputs
+from .smoother import rts_backward
+from .states import BA, BG
+from .strapdown import free_attitude_at
+
+GAP_SPLIT_S = 0.5  # IMU gaps longer than this split the flight into separately solved segments
+MIN_SEGMENT_S = 10.0
+MIN_SEGMENT_FIXES = 5
+
+
+@dataclass(frozen=True)
+class Window:
+    """A stretch of IMU samples s0..s1 (between recording gaps) and the span i0..i1 of it
+    that is solved (from its first GNSS fix to one second after its last)."""
+
+    s0: int
+    s1: int
+    i0: int
+    i1: int
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A stretch not solved: its start and end on the log clock (s) and why."""
+
+    start_s: float
+    end_s: float
+    reason: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"start_s": self.start_s, "end_s": self.end_s, "reason": self.reason}
+
+
+def split(t: FloatArray) -> list[tuple[int, int]]:
+    """(first, last) sample of each stretch between gaps longer than :data:`GAP_SPLIT_S` (and
+    five median intervals)."""
+    if t.size < 2:
+        return [(0, t.size - 1)]
+    d = np.diff(t)
+    thr = max(GAP_SPLIT_S, 5.0 * float(np.median(d)))
+    cuts = np.flatnonzero(d > thr)
+    starts = np.concatenate([[0], cuts + 1])
+    ends = np.concatenate([cuts, [t.size - 1]])
+    return list(zip(starts.tolist(), ends.tolist()))
+
+
+def plan(t: FloatArray, fix_t: FloatArray, clock: LogClock) -> tuple[list[Window], list[Skipped]]:
+    """The windows to solve and the stretches skipped, for IMU times ``t`` and GNSS fix
+    instants ``fix_t`` (both on the solve clock; durations are measured on it)."""
+    windows: list[Window] = []
+    skipped: list[Skipped] = []
+    for s0, s1 in split(t):
+        ts0, ts1 = float(t[s0]), float(t[s1])
+
+        def skip(reason: str, _a: float = ts0, _b: float = ts1) -> None:
+            skipped.append(Skipped(clock.log_s(_a), clock.log_s(_b), reason))
+
+        in_seg = (fix_t >= ts0) & (fix_t <= ts1)
+        n_fix = int(in_seg.sum())
+        if ts1 - ts0 < MIN_SEGMENT_S:
+            skip(f"too short: {ts1 - ts0:.1f} s, needs at least {MIN_SEGMENT_S:g} s")
+            continue
+        if n_fix < MIN_SEGMENT_FIXES:
+            skip(f"too few GNSS fixes: {n_fix}, needs at least {MIN_SEGMENT_FIXES}")
+            continue
+        i0 = int(np.searchsorted(t, float(fix_t[in_seg][0])))
+        i1 = min(s1, int(np.searchsorted(t, float(fix_t[in_seg][-1]) + 1.0)))
+        if t[i1] - t[i0] < MIN_SEGMENT_S:
+            skip(f"GNSS covers too little of it: {t[i1] - t[i0]:.1f} s, needs at least "
+                 f"{MIN_SEGMENT_S:g} s")
+            continue
+        windows.append(Window(s0, s1, i0, i1))
+    return windows, skipped
+
+
+def output_times(t0: float, t1: float, rate_hz: float, clock: LogClock) -> FloatArray:
+    """The output rows inside [t0, t1] (solve clock): k / rate_hz on the log clock."""
+    tl0, tl1 = clock.to_log(np.array([t0, t1]))
+    k0 = math.ceil(tl0 * rate_hz - 1e-9)
+    k1 = math.floor(tl1 * rate_hz + 1e-9)
+    out_t = clock.to_gps(np.arange(k0, k1 + 1) / rate_hz)
+    return out_t[(out_t >= t0) & (out_t <= t1)]
+
+
+@dataclass
+class EventRows:
+    """The forward filter's record at one segment's trigger instants.
+
+    index : (k,) positions in the stream's :class:`~sinsnav.types.CameraEvents`.
+    t : (k,) s, on the clock the solution is solved on.  nav : (k, 10) forward nominal.
+    epoch, alpha : (k,) the filter epoch whose interval holds the instant, and the fraction.
+    q_free : (k, 4) the free-running attitude (for the attitude-error signals).
+    """
+
+    index: np.ndarray
+    t: np.ndarray
+    nav: np.ndarray
+    epoch: np.ndarray
+    alpha: np.ndarray
+    q_free: np.ndarray
+
+
+def merge_output_times(out_t: np.ndarray, trig_t: np.ndarray, t0: float, t1: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """The output times with the triggers inside [t0, t1] merged in, sorted (stable: an
+    output row and a trigger at the same instant both stay), and for each merged row the
+    trigger's position in the events (-1 for a regular output row)."""
+    idx = np.flatnonzero((trig_t >= t0) & (trig_t <= t1))
+    merged = np.concatenate([out_t, trig_t[idx]])
+    src = np.concatenate([np.full(out_t.size, -1, np.int64), idx.astype(np.int64)])
+    order = np.argsort(merged, kind="stable")
+    return merged[order], src[order]
+
+
+def split_outputs(hist: FilterHistory, q_free: np.ndarray, src: np.ndarray
+                  ) -> tuple[FilterHistory, np.ndarray, EventRows | None]:
+    """Undo :func:`merge_output_times` on a forward history: (the history with only the
+    regular output rows, their q_free, the :class:`EventRows` or None)."""
+    m = src >= 0
+    if not m.any():
+        return hist, q_free, None
+    rows = EventRows(src[m], hist.out_t[m], hist.out_nav[m], hist.out_epoch[m],
+                     hist.out_alpha[m], q_free[m])
+    keep = ~m
+    hist = dataclasses.replace(hist, out_t=hist.out_t[keep], out_nav=hist.out_nav[keep],
+                               out_epoch=hist.out_epoch[keep], out_alpha=hist.out_alpha[keep])
+    return hist, q_free[keep], rows
+
+
+@dataclass
+class SegmentSolution:
+    """Everything solved for one window: its alignment and sources, the forward history
+    (output rows only), the smoothed errors ``xs`` (E, 15) and covariances ``ps`` (E, 15, 15)
+    at the filter epochs, the free-running attitude ``q_free`` (K, 4) at the output rows, the
+    forward record at the window's camera triggers, and the seconds spent per stage."""
+
+    window: Window
+    alignment: Alignment
+    sources: list
+    hist: FilterHistory
+    xs: np.ndarray
+    ps: np.ndarray
+    q_free: np.ndarray
+    cam: EventRows | None = None
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def carry(self) -> BiasCarry:
+        """The smoothed biases at the end, for the next segment across a recording gap."""
+        h, xs = self.hist, self.xs
+        return (float(h.epoch_t[-1]), h.ba[-1] + xs[-1, BA], h.bg[-1] + xs[-1, BG],
+                self.ps[-1][9:15, 9:15].copy())
+
+
+def _nav_rate_at_samples(t, i0, i1, hist: FilterHistory) -> np.ndarray:
+    ts = t[i0:i1 + 1]
+    et = hist.epoch_t
+    lat = np.interp(ts, et, hist.nav[:, 0])
+    h = np.interp(ts, et, hist.nav[:, 2])
+    vn = np.interp(ts, et, hist.nav[:, 3])
+    ve = np.interp(ts, et, hist.nav[:, 4])
+    rm, rn = earth.radii(lat)
+    w = np.zeros((t.size, 3))
+    w[i0:i1 + 1, 0] = earth.OMEGA_IE * np.cos(lat) + ve / (rn + h)
+    w[i0:i1 + 1, 1] = -vn / (rm + h)
+    w[i0:i1 + 1, 2] = -earth.OMEGA_IE * np.sin(lat) - ve * np.tan(lat) / (rn + h)
+    return w
+
+
+def solve(window: Window, alignment: Alignment, sources: list, imu: ImuArrays,
+          imu_model: ImuModel, rate_hz: float, clock: LogClock, cam_t: FloatArray,
+          filter_dt: float, source_path: str = "",
+          progress: Callable[[float], None] | None = None) -> SegmentSolution:
+    """Forward filter and smoother over a window, with output rows at ``rate_hz`` on the log
+    clock and the camera triggers ``cam_t`` (solve clock) recorded exactly."""
+    t = imu.t
+    i0, i1 = window.i0, window.i1
+    out_t = output_times(t[i0], t[i1], rate_hz, clock)
+    # The triggers ride along as extra output times, so that the strapdown kernel records the
+    # nominal at each exact trigger instant (full IMU rate); cam_src >= 0 marks them.
+    out_t, cam_src = merge_output_times(out_t, cam_t, t[i0], t[i1])
+    tf = time.perf_counter()
+    hist = run_forward(imu, i0, i1, alignment.nav0, alignment.p0, alignment.ba0, alignment.bg0,
+                       imu_model, sources, out_t, filter_dt, source_path, progress)
+    ts = time.perf_counter()
+    xs, ps = rts_backward(hist.phi, hist.p_prior, hist.p_post, hist.dx)
+    # free-running attitude (no corrections, raw gyro) for the attitude-error signals
+    w_in = _nav_rate_at_samples(t, i0, i1, hist)
+    q_free = free_attitude_at(t, imu.gyro, imu.average, i0, i1, alignment.nav0[6:10].copy(),
+                              w_in, out_t)
+    seconds = {"forward": ts - tf, "smooth": time.perf_counter() - ts}
+    hist, q_free, cam_rows = split_outputs(hist, q_free, cam_src)
+    return SegmentSolution(window, alignment, sources, hist, xs, ps, q_free, cam_rows, seconds)
+
+
+@dataclass
+class Solved:
+    """Every window solved, the stretches skipped, and the alignments' notes."""
+
+    segments: list[SegmentSolution]
+    skipped: list[Skipped]
+    notes: list[str]
+
+
+def solve_all(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,
+              progress: Callable[[str, float], None] | None = None) -> Solved:
+    """Each window of the log aligned, filtered forward and smoothed, the biases carried
+    across recording gaps. Raises MissingDataError where no window can be solved."""
+    t = inp.imu.t
+    windows, skipped = plan(t, inp.aiding.position.times, inp.clock)
+    solved: list[SegmentSolution] = []
+    notes: list[str] = []
+    for w in windows:
+        carry = solved[-1].carry() if solved else None
+        al = align_segment(inp.imu, inp.imu_rate_hz, w.i0, w.i1, inp.rest, inp.aiding,
+                           inp.stream.attitude_ref, inp.heading_resets, inp.stream.mags,
+                           cfg.imu, filter_dt, carry)
+        notes += al.notes
+        zupt = aid.ground_zupt(t, inp.rest, w.i0, w.i1, inp.aiding.has_velocity)
+        sources = inp.aiding.sources() + ([zupt] if zupt else [])
+
+        def prog(f: float, _w: Window = w) -> None:
+            if progress:
+                progress("forward", (_w.s0 + f * (_w.i1 - _w.i0)) / max(t.size, 1))
+
+        solved.append(solve(w, al, sources, inp.imu, cfg.imu, inp.rate_hz, inp.clock,
+                            inp.cam_t, filter_dt, inp.log.source, prog))
+    if not solved:
+        reasons = "; ".join(f"{s.start_s:.1f}-{s.end_s:.1f} s: {s.reason}"
+                            for s in skipped) or "no data"
+        raise MissingDataError(f"nothing to process ({reasons})", inp.log.source)
+    return Solved(solved, skipped, notes)

@@ -1,0 +1,217 @@
+"""Composing the outputs from the filter's record and the smoothed errors.
+
+The forward filter records its nominal state at the output times; the smoother gives the
+error of that nominal at the filter epochs. A solution row is the nominal corrected by the
+smoothed error interpolated between the two epochs around its instant (:func:`compose`); the
+forward solution is the nominal itself with the forward covariance. The same composition
+gives the state at each exact camera trigger instant (:func:`event_part`). :func:`join` puts
+the segments' solutions together, on the log clock.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geo import earth
+from ..geo.rotations import euler_error_jacobian, mat_to_euler, quat_to_mat, rotvec_to_mat
+from ..time import gps_offset_s, week_tow
+from ..types import FloatArray, IntArray
+from .filter import FilterHistory, ImuArrays
+from .inputs import NavInputs
+from .segments import EventRows, Solved
+from .states import ATT, BA, BG, POS, VEL
+
+
+@dataclass
+class Solution:
+    """A navigation solution at output times (the IMU point).
+
+    t : (K,) s.  lat_deg, lon_deg, alt_m (the log's GNSS datum).  vel : (K, 3) NED m/s.
+    rpy_deg : (K, 3) roll, pitch, yaw (0-360).  sd_pos : (K, 3) m NED.  sd_vel : (K, 3).
+    sd_rpy_deg : (K, 3).  accel_bias : (K, 3) m/s^2.  gyro_drift : (K, 3) rad/s (body).
+    sd_accel_bias, sd_gyro_drift : (K, 3).  dphi : (K, 3) rad, attitude error (NED) of the
+    free-running inertial solution against this solution.  sd_dphi : (K, 3).
+    """
+
+    t: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    alt_m: np.ndarray
+    vel: np.ndarray
+    rpy_deg: np.ndarray
+    sd_pos: np.ndarray
+    sd_vel: np.ndarray
+    sd_rpy_deg: np.ndarray
+    accel_bias: np.ndarray
+    gyro_drift: np.ndarray
+    sd_accel_bias: np.ndarray
+    sd_gyro_drift: np.ndarray
+    dphi: np.ndarray
+    sd_dphi: np.ndarray
+
+    @staticmethod
+    def concat(parts: list[Solution]) -> Solution:
+        return Solution(**{k: np.concatenate([getattr(p, k) for p in parts])
+                           for k in Solution.__dataclass_fields__})
+
+
+def _euler_sd(rpy_rad: np.ndarray, p_att: np.ndarray) -> np.ndarray:
+    M = euler_error_jacobian(rpy_rad[:, 0], rpy_rad[:, 1], rpy_rad[:, 2])
+    cov = M @ p_att @ np.transpose(M, (0, 2, 1))
+    return np.degrees(np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0)))
+
+
+def compose(t_out: FloatArray, nav: np.ndarray, x: np.ndarray, pdiag: np.ndarray,
+            patt: np.ndarray, ba: np.ndarray, bg: np.ndarray, undulation: float,
+            q_free: np.ndarray, mat_bv: np.ndarray | None = None) -> Solution:
+    """Correct nominal states ``nav`` (K,10) by error estimates ``x`` (K,15); ``pdiag``
+    (K,15) is the diagonal of their covariance and ``patt`` (K,3,3) its attitude block;
+    biases ``ba``/``bg`` are the compensations in force; ``q_free`` (K,4) the free-running
+    attitude; ``mat_bv`` the IMU-to-vehicle rotation the reported attitude is turned by."""
+    lat, lon, h = nav[:, 0], nav[:, 1], nav[:, 2]
+    rm, rn = earth.radii(lat)
+    lat_c = lat - x[:, 0] / (rm + h)
+    lon_c = lon - x[:, 1] / ((rn + h) * np.cos(lat))
+    h_c = h + x[:, 2]
+    vel = nav[:, 3:6] - x[:, VEL]
+    c_est = quat_to_mat(nav[:, 6:10])
+    c = rotvec_to_mat(-x[:, ATT]) @ c_est
+    sd = np.sqrt(np.maximum(pdiag, 0.0))
+    # free-running attitude error against this solution: C_free = (I + [dphi x]) C
+    d = quat_to_mat(q_free) @ np.transpose(c, (0, 2, 1))
+    if mat_bv is not None:
+        c = c @ mat_bv  # the vehicle's attitude: the IMU's turned by the board trim
+    roll, pitch, yaw = mat_to_euler(c)
+    rpy = np.stack([roll, pitch, yaw], 1)
+    dphi = 0.5 * np.stack([d[:, 2, 1] - d[:, 1, 2], d[:, 0, 2] - d[:, 2, 0],
+                           d[:, 1, 0] - d[:, 0, 1]], 1)
+    return Solution(
+        t=t_out, lat_deg=np.degrees(lat_c), lon_deg=np.degrees(lon_c), alt_m=h_c - undulation,
+        vel=vel, rpy_deg=np.stack([np.degrees(roll), np.degrees(pitch),
+                                   np.mod(np.degrees(yaw), 360.0)], 1),
+        sd_pos=sd[:, POS], sd_vel=sd[:, VEL], sd_rpy_deg=_euler_sd(rpy, patt),
+        accel_bias=ba + x[:, BA], gyro_drift=bg + x[:, BG], sd_accel_bias=sd[:, BA],
+        sd_gyro_drift=sd[:, BG], dphi=dphi, sd_dphi=sd[:, ATT],
+    )
+
+
+def interp_cov(p_a: np.ndarray, p_b: np.ndarray, ia: np.ndarray, ib: np.ndarray,
+               a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Diagonal (K,15) and attitude block (K,3,3) of (1-a) p_a[ia] + a p_b[ib], without
+    building (K,15,15) arrays (an hour at 50 Hz would need gigabytes)."""
+    da = np.diagonal(p_a, axis1=1, axis2=2)
+    db = np.diagonal(p_b, axis1=1, axis2=2)
+    diag = (1 - a) * da[ia] + a * db[ib]
+    a3 = a[:, :, None]
+    att = (1 - a3) * p_a[:, ATT, ATT][ia] + a3 * p_b[:, ATT, ATT][ib]
+    return diag, att
+
+
+def smoothed_error_at(hist: FilterHistory, xs: np.ndarray, e: IntArray,
+                      a: np.ndarray) -> tuple[np.ndarray, IntArray]:
+    """The smoothed error (K, 15) at instants in the intervals after epochs ``e`` at fractions
+    ``a`` (K, 1): interpolated between the smoothed error after the update at ``e`` and the
+    one before the update at ``e + 1``; with the epochs ``e + 1``."""
+    e1 = np.minimum(e + 1, hist.epoch_t.size - 1)
+    return (1 - a) * xs[e] + a * (xs[e1] + hist.dx[e1]), e1
+
+
+def forward_and_smoothed(hist: FilterHistory, xs: np.ndarray, ps: np.ndarray,
+                         q_free: np.ndarray, undulation: float,
+                         mat_bv: np.ndarray | None = None) -> tuple[Solution, Solution]:
+    """A segment's forward and smoothed solutions at its output times."""
+    e = hist.out_epoch
+    a = hist.out_alpha[:, None]
+    x, e1 = smoothed_error_at(hist, xs, e, a)
+    # forward: the nominal itself; covariance between posterior at e and prior at e+1
+    fd, fa = interp_cov(hist.p_post, hist.p_prior, e, e1, a)
+    zero = np.zeros((e.size, 15))
+    fwd = compose(hist.out_t, hist.out_nav, zero, fd, fa, hist.ba[e], hist.bg[e], undulation,
+                  q_free, mat_bv)
+    sd_, sa = interp_cov(ps, ps, e, e1, a)
+    smo = compose(hist.out_t, hist.out_nav, x, sd_, sa, hist.ba[e], hist.bg[e], undulation,
+                  q_free, mat_bv)
+    return fwd, smo
+
+
+@dataclass
+class Joined:
+    """The log's solutions and innovations on the log clock, with the IMU temperature and the
+    GPS time (week, time of week s) at the output rows; ``gps_offset_s``: GPS seconds since
+    the GPS epoch minus the solve clock, or None where the log has no GPS time."""
+
+    forward: Solution
+    smoothed: Solution
+    temp_c: FloatArray
+    gps_time: tuple[np.ndarray, np.ndarray] | None
+    gps_offset_s: float | None
+    innovations: list[tuple]
+    notes: list[str]
+
+
+def join(inp: NavInputs, solved: Solved) -> Joined:
+    """The segments' forward and smoothed solutions joined and put back on the log clock."""
+    und, clock, notes = inp.aiding.undulation_m, inp.clock, []
+    parts = [forward_and_smoothed(sg.hist, sg.xs, sg.ps, sg.q_free, und, inp.mat_bv)
+             for sg in solved.segments]
+    fwd = Solution.concat([f for f, _ in parts])
+    smo = Solution.concat([m for _, m in parts])
+    t = inp.imu.t
+    if clock.corrected:
+        for sol in (fwd, smo):
+            sol.t = clock.to_log(sol.t)
+        t = clock.to_log(t)
+        notes.append("solved on GPS time to undo the log clock's rate error the reader "
+                     "measured; outputs are on the log clock")
+    temp_c = inp.imu_log.temperature_c
+    temp = (np.interp(smo.t, t, temp_c) if np.isfinite(temp_c).any()
+            else np.full(smo.t.size, np.nan))
+    off = gps_offset_s(inp.aiding.gnss, inp.aiding.delay_s)
+    gps_time = None if off is None else week_tow(clock.to_gps(smo.t) + off)
+    innovations = clock.rows_to_log([r for sg in solved.segments for r in sg.hist.innovations])
+    return Joined(fwd, smo, temp, gps_time, off, innovations, notes)
+
+
+# ---- the state at the camera triggers ---------------------------------------------------------
+
+
+@dataclass
+class EventPart:
+    """The smoothed solution at one segment's triggers, at the IMU point.
+
+    index : (k,) positions in the CameraEvents.  sol : a :class:`Solution` of k rows (the
+    vehicle's attitude).  cov9 : (k, 9, 9) smoothed covariance of (pos, vel, att) errors.
+    omega_n : (k, 3) rad/s, the body's rate against the Earth, NED.
+    """
+
+    index: np.ndarray
+    sol: Solution
+    cov9: np.ndarray
+    omega_n: np.ndarray
+
+
+def body_rate_n(t_imu: np.ndarray, gyro: np.ndarray, t: np.ndarray, mat_nb: np.ndarray,
+                gyro_drift: np.ndarray, lat_rad: np.ndarray) -> np.ndarray:
+    """(k, 3) rad/s: the body's rate against the Earth in NED at times ``t``, from the gyro
+    (interpolated), its drift estimate and the Earth rate."""
+    w = np.column_stack([np.interp(t, t_imu, gyro[:, j]) for j in range(3)]) - gyro_drift
+    return np.einsum("kij,kj->ki", mat_nb, w) - earth.earth_rate_n(lat_rad)
+
+
+def event_part(rows: EventRows, hist: FilterHistory, xs: np.ndarray, ps: np.ndarray,
+               imu: ImuArrays, undulation: float, mat_bv: np.ndarray | None) -> EventPart:
+    """The smoothed solution at a segment's camera triggers, composed exactly as
+    :func:`forward_and_smoothed` composes the output rows, with what the camera's lever arm
+    needs: the full (pos, vel, att) covariance and the body's rate."""
+    e = rows.epoch
+    a = rows.alpha[:, None]
+    x, e1 = smoothed_error_at(hist, xs, e, a)
+    a3 = a[:, :, None]
+    p = (1 - a3) * ps[e] + a3 * ps[e1]
+    sol = compose(rows.t, rows.nav, x, np.diagonal(p, axis1=1, axis2=2), p[:, ATT, ATT],
+                  hist.ba[e], hist.bg[e], undulation, rows.q_free, mat_bv)
+    w = body_rate_n(imu.t, imu.gyro, rows.t, quat_to_mat(rows.nav[:, 6:10]), sol.gyro_drift,
+                    rows.nav[:, 0])
+    return EventPart(rows.index, sol, p[:, :9, :9].copy(), w)

@@ -1,0 +1,126 @@
+"""The pipeline's stages one by one, and a log whose clock runs 8 % slow against GPS time:
+solved on GPS time (every series, the barometer included), reported on the log clock."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sinsnav.config import resolve
+from sinsnav.nav import inputs, segments, solution
+from sinsnav.nav.solution import Joined, Solution
+from sinsnav.pipeline import ProcessResult, process_stream
+from sinsnav.sim import simulate_flight
+from sinsnav.types import BaroData, LogStream
+
+RATE = 1.0832  # GPS seconds per log-clock second (the erle PXF boards)
+
+
+def _with_baro(s: LogStream) -> LogStream:
+    """The simulated stream with a barometer at 10 Hz: the GNSS heights, 150 m off."""
+    g = s.gnss[0]
+    t_us = np.arange(g.time_us[0], g.time_us[-1], 100_000, dtype=np.int64)
+    alt = np.interp(t_us * 1e-6, g.t, g.height_m) - 150.0
+    return dataclasses.replace(s, baros=(BaroData(t_us, alt),))
+
+
+def _slow_clock(s: LogStream) -> LogStream:
+    """The same flight logged by a board whose clock runs slow: every stamp on a clock that
+    advances 1 / RATE s per GPS second from the first IMU sample on."""
+    ref = int(s.imus[0].time_us[0])
+
+    def slow(x):
+        t = np.round(ref + (x.time_us - ref) / RATE).astype(np.int64)
+        return dataclasses.replace(x, time_us=t)
+
+    return dataclasses.replace(
+        s, imus=tuple(map(slow, s.imus)), gnss=tuple(map(slow, s.gnss)),
+        mags=tuple(map(slow, s.mags)), baros=tuple(map(slow, s.baros)),
+        attitude_ref=tuple(map(slow, s.attitude_ref)),
+        meta={**s.meta, "clock_rate_vs_gps": RATE})
+
+
+@pytest.fixture(scope="module")
+def flight():
+    sim = simulate_flight("short", 7)
+    cfg = resolve(sim.config)
+    straight = _with_baro(sim.stream)
+    slow = _slow_clock(straight)
+    return {"cfg": cfg, "straight": straight, "slow": slow,
+            "res": process_stream(straight, cfg), "res_slow": process_stream(slow, cfg)}
+
+
+def test_the_stages_chained_are_process_stream(flight):
+    cfg, s = flight["cfg"], flight["straight"]
+    inp = inputs.prepare(s, cfg)
+    assert isinstance(inp, inputs.NavInputs) and not inp.clock.corrected
+    assert inp.stream is s and inp.aiding.baro is not None
+    solved = segments.solve_all(inp, cfg)
+    assert isinstance(solved, segments.Solved) and len(solved.segments) == 1
+    assert not solved.skipped
+    joined = solution.join(inp, solved)
+    assert isinstance(joined, Joined) and isinstance(joined.smoothed, Solution)
+    res = flight["res"]
+    assert isinstance(res, ProcessResult) and res.camera is None and res.nn is None
+    for k in ("t", "lat_deg", "lon_deg", "alt_m", "vel", "rpy_deg", "sd_pos", "dphi"):
+        np.testing.assert_array_equal(getattr(joined.smoothed, k), getattr(res.smoothed, k))
+    assert joined.innovations == res.innovations
+    assert res.summary["speed"]["over_limit_s"] == 0.0
+    assert res.summary["speed"]["vehicle"] == "copter"
+
+
+def test_a_slow_log_clock_is_solved_on_gps_time_barometer_included(flight):
+    cfg, slow = flight["cfg"], flight["slow"]
+    inp = inputs.prepare(slow, cfg)
+    assert inp.clock.corrected and inp.clock.rate == RATE
+    straight = inputs.prepare(flight["straight"], cfg)
+    # every series back on GPS time, to the microsecond of the rounding
+    np.testing.assert_allclose(inp.imu.t, straight.imu.t, rtol=0, atol=2e-6)
+    np.testing.assert_allclose(inp.aiding.position.times, straight.aiding.position.times,
+                               rtol=0, atol=2e-6)
+    assert inp.aiding.baro is not None and straight.aiding.baro is not None
+    np.testing.assert_allclose(inp.aiding.baro.times, straight.aiding.baro.times, rtol=0,
+                               atol=2e-6)
+    np.testing.assert_allclose(inp.aiding.baro.h, straight.aiding.baro.h, rtol=0, atol=1e-3)
+
+
+def test_a_slow_log_clock_gives_the_same_flight_on_the_log_clock(flight):
+    res, res_slow, slow = flight["res"], flight["res_slow"], flight["slow"]
+    t_log = res_slow.smoothed.t
+    imu_t = slow.imus[0].t
+    # output rows at k / rate on the log clock, inside the log's own time span
+    rate = res_slow.summary["output_rate_hz"]
+    np.testing.assert_allclose(t_log * rate, np.round(t_log * rate), rtol=0, atol=1e-6)
+    assert imu_t[0] <= t_log[0] and t_log[-1] <= imu_t[-1]
+    # the same solution at the same instants (GPS time of the rows)
+    ref = imu_t[0]
+    t_gps = ref + (t_log - ref) * RATE
+    inside = (t_gps >= res.smoothed.t[0]) & (t_gps <= res.smoothed.t[-1])
+    assert inside.mean() > 0.98
+    for k in ("alt_m", "lat_deg"):
+        a = getattr(res_slow.smoothed, k)[inside]
+        b = np.interp(t_gps[inside], res.smoothed.t, getattr(res.smoothed, k))
+        d = (a - b) * (1.0 if k == "alt_m" else 111e3)
+        print(k, "rms difference", np.sqrt(np.mean(d**2)))
+        assert np.sqrt(np.mean(d**2)) < 0.05, k
+    ta, tb = res_slow.gps_time[1][inside], np.interp(t_gps[inside], res.smoothed.t,
+                                                    res.gps_time[1])
+    assert np.abs(ta - tb).max() < 1e-3
+    # innovations and segments on the log clock too
+    ti = np.array([r[0] for r in res_slow.innovations])
+    assert ti.min() >= imu_t[0] - 1.0 and ti.max() <= imu_t[-1]
+    seg = res_slow.summary["segments"][0]
+    assert imu_t[0] <= seg["start_s"] < seg["end_s"] <= imu_t[-1]
+    assert seg["end_s"] == pytest.approx(ref + (res.summary["segments"][0]["end_s"] - ref)
+                                         / RATE, abs=0.5)
+
+
+def test_one_clock_statement(flight):
+    """The pipeline says it solved on GPS time, without a second (different) rate figure: the
+    reader's note is the one that states the rate."""
+    notes = flight["res_slow"].summary["notes"]
+    assert sum("GPS time" in n for n in notes) == 1
+    assert not any("% slow" in n or "% fast" in n for n in notes)
+    assert not any("GPS time" in n for n in flight["res"].summary["notes"])
