@@ -413,10 +413,19 @@ class LogStream:
         raise MissingDataError(f"no IMU instance {instance} (the log has {have})", self.source)
 
     def primary_gnss(self) -> GnssData:
+        """The receiver with the most 3D (or better) fixes. Raises MissingDataError where the
+        log has no GNSS at all, or GNSS records without a 3D fix."""
         from .errors import MissingDataError
 
-        if not self.gnss or not any(g.has_fix.any() for g in self.gnss):
-            raise MissingDataError("the log has no GNSS fix (3D or better)", self.source)
+        n = sum(len(g) for g in self.gnss)
+        if not n:
+            raise MissingDataError("no GNSS logged: the log has no receiver records",
+                                   self.source)
+        if not any(g.has_fix.any() for g in self.gnss):
+            best = max(int(g.fix_type.max()) for g in self.gnss if len(g))
+            what = f"fix type {best} at best" if best >= 0 else "no fix type"
+            raise MissingDataError(f"no 3D fix in the log's {n} GNSS records ({what}; a 3D "
+                                   "fix is type 3)", self.source)
         return max(self.gnss, key=lambda g: int(g.has_fix.sum()))
 
 

@@ -337,7 +337,7 @@ def test_topic_options_and_missing_topics(tmp_path: Path) -> None:
     with pytest.raises(MissingDataError, match="no IMU"):
         s.imu()
     only_imu = _write(tmp_path / "imu_only.bag", [m for m in msgs if m[0] == "/imu/a"])
-    with pytest.raises(MissingDataError, match="no GNSS fix"):
+    with pytest.raises(MissingDataError, match="no GNSS logged"):
         ros1.read(only_imu).primary_gnss()
 
 

@@ -101,7 +101,7 @@ def test_real_log_facts(name: str) -> None:
             assert (round(t.min(), 1), round(t.max(), 1)) == temp
     assert [(g.name, len(g), int(g.has_fix.sum())) for g in s.gnss] == gnss
     if not gnss:
-        with pytest.raises(MissingDataError, match="no GNSS fix"):
+        with pytest.raises(MissingDataError, match="no GNSS logged"):
             s.primary_gnss()
     info = log_info(s)
     assert info["duration_s"] == pytest.approx(duration, abs=0.05)
@@ -358,7 +358,7 @@ def test_missing_fields_and_topics_give_partial_data(tmp_path: Path) -> None:
     assert s.imus == () and s.gnss == ()
     with pytest.raises(MissingDataError, match="no IMU"):
         s.imu()
-    with pytest.raises(MissingDataError, match="no GNSS fix"):
+    with pytest.raises(MissingDataError, match="no GNSS logged"):
         s.primary_gnss()
 
 
