@@ -8,8 +8,8 @@ Files per log (``<name>`` = the log's file name without its suffix):
   time, then :data:`EXTRA_COLUMNS`.
 * ``<name>.states.csv`` smoothed sensor errors and attitude-error signals, :data:`STATES_COLUMNS`.
 * ``<name>.events.csv`` and ``<name>.geotags.csv`` (and ``<name>.geo.txt`` with ``--images``)
-  where the log has camera triggers (issue 8): :mod:`sinsnav.outputs.events` documents the columns.
-* With ``process --nn`` (issue 5): :data:`NN_TRAJECTORY_COLUMNS` after the trajectory's columns
+  where the log has camera triggers: :mod:`sinsnav.outputs.events` documents the columns.
+* With ``process --nn``: :data:`NN_TRAJECTORY_COLUMNS` after the trajectory's columns
   and :data:`NN_STATES_COLUMNS` after the states' (``<name>.forward.csv`` unchanged).
 * ``<name>.innovations.csv`` one row per measurement event and component.
 * ``<name>.summary.json``.
@@ -41,7 +41,7 @@ def write_all(res, out_dir: Path, stem: str, formats: tuple[str, ...] = ("csv",)
         for name, text in files.items():
             atomic_write(out_dir / name, text)
             written.append(out_dir / name)
-        if getattr(res, "camera", None) is not None:  # issue 8: only for logs with triggers
+        if getattr(res, "camera", None) is not None:  # only for logs with triggers
             from .events import write_event_files
 
             written += write_event_files(res.camera, out_dir, stem)

@@ -22,7 +22,7 @@ GPS_TIME_COLUMNS = ("gps_week", "gps_tow_s")
 EXTRA_COLUMNS = ("temp_c",)
 
 
-# issue 5, only with process --nn (sinsnav.nn.apply): the corrected yaw (the smoothed yaw where
+# only with process --nn (sinsnav.nn.apply): the corrected yaw (the smoothed yaw where
 # not applied) and where it was applied; the network's input and its identified dphi_z (the
 # paper's up axis, absolute like dphi_z_arcmin; empty where the input leaves its training range)
 NN_TRAJECTORY_COLUMNS = ("yaw_nn_deg", "nn_applied")

@@ -1,6 +1,6 @@
 """The capture time of a photo from its EXIF data, without a third-party dependency.
 
-A minimal reader of the one thing camera-event matching needs (issue 8): ``DateTimeOriginal``
+A minimal reader of the one thing matching photos to triggers needs: ``DateTimeOriginal``
 (tag 0x9003 in the Exif IFD), with ``SubSecTimeOriginal`` (0x9291) and
 ``OffsetTimeOriginal`` (0x9011) where the camera writes them; ``DateTimeDigitized`` (0x9004)
 and IFD0's ``DateTime`` (0x0132) are the fall-backs, in that order.

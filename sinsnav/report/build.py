@@ -77,7 +77,7 @@ def key_numbers(out: FlightOutputs) -> list[tuple[str, str]]:
                          f"{_fmt3(st.get('median_sd_rpy_deg'))} deg; max yaw sd "
                          f"{st.get('max_sd_yaw_deg', float('nan')):.3g} deg")))
     cam = s.get("camera")
-    if cam:  # issue 8
+    if cam:  # only logs with camera triggers have the section
         rows.append(("camera triggers",
                      (f"{cam.get('triggers', 0)} ({cam.get('solved', 0)} solved); median sd "
                       f"N/E/D {_fmt3(cam.get('median_sd_pos_m'))} m, roll/pitch/yaw "

@@ -113,7 +113,7 @@ class FlightOutputs:
     columns added later (e.g. the network's ``yaw_nn_deg``) appear under their own names.
     innovations : ``time_s, source, component, innovation, sd, normalised, accepted``.
     summary : the parsed ``<name>.summary.json``.
-    events : the camera events ``<name>.events.csv`` (issue 8) where the log has triggers,
+    events : the camera events ``<name>.events.csv`` where the log has triggers,
     else None; numeric columns (NaN where empty), ``image`` as strings when present.
     """
 

@@ -6,12 +6,12 @@ Every figure function takes the flight's outputs (and what else it needs) and re
 :class:`Figure`, or raises :class:`Skip` with the reason it cannot be drawn for this flight;
 the report lists skipped figures with their reasons.
 
-The network's correction (issue 5)
-----------------------------------
+The network's correction
+------------------------
 :func:`fig_network` is drawn when the smoothed trajectory has the column ``yaw_nn_deg`` (the
 heading after the network's correction); optional columns it uses: ``sd_yaw_nn_deg`` (its
-sd) and ``nn_applied`` (1 where the correction was applied, 0 elsewhere). Issue 5 adds those
-columns to ``<name>.trajectory.csv``; nothing else here needs to change.
+sd) and ``nn_applied`` (1 where the correction was applied, 0 elsewhere). ``process --nn``
+adds those columns to ``<name>.trajectory.csv``; nothing else here needs to change.
 """
 
 from __future__ import annotations
@@ -166,7 +166,7 @@ def fig_track(out: FlightOutputs) -> Figure:
         if (~acc).any():
             a.plot(fix[~acc, 1], fix[~acc, 0], "x", ms=6, color=C_REJ,
                    label=f"GNSS fix rejected ({int((~acc).sum())})")
-    if out.events is not None and out.events["time_s"].size:  # issue 8: the camera triggers
+    if out.events is not None and out.events["time_s"].size:  # the camera triggers
         cam = local_ned(out, out.events)
         a.plot(cam[:, 1], cam[:, 0], "^", ms=4, color=C_CAM, mfc="none",
                label=f"camera trigger ({out.events['time_s'].size})")
@@ -189,7 +189,7 @@ def fig_track(out: FlightOutputs) -> Figure:
 
 
 def fig_events(out: FlightOutputs) -> Figure:
-    """Camera events (issue 8): the distribution of the smoothed sigma of the camera's
+    """Camera events: the distribution of the smoothed sigma of the camera's
     position and attitude at the triggers."""
     ev = out.events
     if ev is None or not ev["time_s"].size:
@@ -373,7 +373,7 @@ def fig_biases(out: FlightOutputs) -> Figure:
                  "temperature. Estimates should settle within their bands and stay within the "
                  "sensor's specification; a band that never shrinks means that error was not "
                  "observable in this flight (the vertical gyro drift without manoeuvres). "
-                 "Drifts that follow the temperature are what the network of issue 5 learns.",
+                 "Drifts that follow the temperature are what the heading network (--nn) learns.",
                  fig)
 
 

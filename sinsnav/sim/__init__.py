@@ -108,7 +108,7 @@ Extending
     command line), a new random stream number in :mod:`.sensors`, its truth in
     :class:`Truth` / the CSV.
 
-Camera triggers (issue 8, :mod:`.camera`)
+Camera triggers (:mod:`.camera`)
     ``camera_interval_s`` > 0 (e.g. ``--set camera_interval_s=2``) adds ``CAM`` records every
     that many seconds on the ``line`` segments (the survey legs), with the camera at
     ``camera_lever_arm_m`` turned by ``camera_mount_rpy_deg``; ``result.camera_truth`` and

@@ -1,4 +1,4 @@
-"""Camera trigger events for simulated flights, with their truth at the camera (issue 8).
+"""Camera trigger events for simulated flights, with their truth at the camera.
 
 Enabled by the scenario parameter ``camera_interval_s`` (0, the default, writes none), e.g.
 ``sinsnav simulate out.bin -s survey --set camera_interval_s=2``.

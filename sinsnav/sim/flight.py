@@ -383,7 +383,7 @@ def simulate_flight(scenario: str | Scenario, seed: int, duration_s: float | Non
     if sc.att:
         names.append("ATT")
         records["ATT"] = [_att(sc, seed, traj, t0_us, t_end_us)]
-    # camera triggers (issue 8): CAM records on the survey legs, truth at the camera
+    # camera triggers: CAM records on the survey legs, truth at the camera
     cam = _camera.simulate_camera(sc, seed, traj, traj.segments,
                                   f"simulated:{sc.name}:seed={seed}")
     if cam is not None:

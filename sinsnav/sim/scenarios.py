@@ -100,7 +100,7 @@ class Scenario:
     att_tilt_tau_s: float = 30.0
     att_yaw_sd_deg: float = 3.0  # Gauss-Markov error of the onboard yaw (slowly wandering)
     att_yaw_tau_s: float = 600.0
-    # --- camera triggers (issue 8, sinsnav.sim.camera): CAM records every camera_interval_s
+    # --- camera triggers (sinsnav.sim.camera): CAM records every camera_interval_s
     # on the survey legs (0 = none), the camera at camera_lever_arm_m (body FRD, from the IMU)
     # turned by camera_mount_rpy_deg (Z-Y-X, camera frame against body: x image top,
     # y image right, z optical axis; (0, 0, 0) = nadir, image top to the nose)

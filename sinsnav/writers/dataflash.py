@@ -43,7 +43,7 @@ FORMATS: dict[str, tuple[int, int, str, str, str, str]] = {
             "s#GGGGGGGGG-s", "F-CCCCCCCCC-F"),
     "ATT": (72, 36, "QffffffB", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,AEKF",
             "sddddhh-", "F000000-"),
-    # camera trigger events (issue 8: .camera writes CAM)
+    # camera trigger events: a stream's .camera is written as CAM records
     "CAM": (81, 46, "QBHIHLLeeeccC", "TimeUS,I,Img,GPSTime,GPSWeek,Lat,Lng,Alt,RelAlt,GPSAlt,R,P,Y",
             "s#---DUmmmddd", "F----GGBBBBBB"),
     "TRIG": (82, 46, "QBHIHLLeeeccC",
