@@ -98,10 +98,11 @@ def test_no_camera_option_writes_no_cam(tmp_path):
 
 def test_px4_camera_capture_round_trip(tmp_path):
     """PX4: the stream's events written as camera_capture and read back by the ULog reader."""
-    ulog = pytest.importorskip("sinsnav.readers.ulog")
+    from sinsnav.writers.ulog import write_ulog
+
     sim = simulate_flight("survey", 2, duration_s=400.0, imu_rate_hz=100.0,
                           camera_interval_s=2.0)
-    p = ulog.write_ulog(sim.stream, tmp_path / "f.ulg")
+    p = write_ulog(sim.stream, tmp_path / "f.ulg")
     cam = read_log(p).camera
     ref = sim.stream.camera
     assert cam is not None and cam.name == "camera_capture" and len(cam) == len(ref) > 10
