@@ -11,8 +11,17 @@ import pytest
 
 from sinsnav import types as st
 from sinsnav.time import CLOCK_CORRECT_MIN, LogClock, gps_offset_s, rescale_stamps, week_tow
-from sinsnav.types import (AttitudeRef, BaroData, CameraEvents, Gap, GnssData, ImuData,
-                           LogStream, MagData, PositionRef)
+from sinsnav.types import (
+    AttitudeRef,
+    BaroData,
+    CameraEvents,
+    Gap,
+    GnssData,
+    ImuData,
+    LogStream,
+    MagData,
+    PositionRef,
+)
 
 RATE = 1.0832  # the erle PXF boards: GPS seconds per log-clock second
 T0_US = 35_000_000
