@@ -98,6 +98,24 @@ def test_gps_glitch_rejected_and_no_divergence(tmp_path):
     d = _att_diff(log, traj)
     print("glitch log roll/pitch vs ATT", d)
     assert d["roll"] < 20.0 and d["pitch"] < 20.0
+    # The board's clock runs 7.7 % slow: every series, the barometer included, is solved on GPS
+    # time (the barometer left on the log clock was 10 s late here: 17.5 m RMS).
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        b = read_log(log).baros[0]
+    sel = (traj["time_s"] >= b.t[0]) & (traj["time_s"] <= b.t[-1])
+    dh = traj["alt_m"][sel] - np.interp(traj["time_s"][sel], b.t, b.alt_m)
+    rms = float(np.sqrt(np.mean((dh - np.median(dh)) ** 2)))
+    print("glitch log altitude vs barometer RMS", round(rms, 2))
+    assert rms < 5.0
+    notes = summary["notes"]
+    assert sum("% slow" in n for n in notes) == 1  # one clock statement: the reader's
+    assert sum("solved on GPS time" in n for n in notes) == 1
+    seg = summary["segments"][0]  # on the log clock, inside the log
+    assert traj["time_s"][0] - 0.1 <= seg["start_s"] < seg["end_s"] <= traj["time_s"][-1] + 0.1
+    sp = summary["speed"]
+    flagged = any(n.startswith("the solution moves faster than a copter") for n in notes)
+    assert flagged == (sp["horizontal_max_mps"] > sp["limit_mps"])
 
 
 OTHER = sorted((shared_logs() / "px4").glob("*.ulg")) + sorted(
