@@ -5,7 +5,7 @@ The signals
 The free-running solution is the pipeline's uncorrected gyro integration (raw rates, no bias
 compensation, started from the initial alignment, restarted at each processed segment).
 ``dphi`` (K, 3) is its attitude error against the smoothed solution, psi-angle in NED
-(:class:`sinsnav.pipeline.Solution`); the paper's axes are north-west-up
+(:class:`sinsnav.nav.solution.Solution`); the paper's axes are north-west-up
 (:func:`sinsnav.nav.states.paper_axes`), so its heading error is ``dphi_z = -psi_D``.
 
 * Network **output**: ``dphi_z`` of the free-running solution as an increment since the start

@@ -9,7 +9,7 @@ from ..geo import earth
 
 
 def solution_errors(sol, truth) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Errors of a :class:`sinsnav.pipeline.Solution` against a :class:`Truth`, at the
+    """Errors of a :class:`sinsnav.nav.solution.Solution` against a :class:`Truth`, at the
     solution's times (truth interpolated): position (K, 3) m NED, velocity (K, 3) m/s NED,
     attitude (K, 3) deg (roll, pitch, yaw; wrapped to [-180, 180))."""
     tt = truth.time_us * 1e-6
