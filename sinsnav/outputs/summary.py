@@ -165,8 +165,9 @@ def run_options(config_file: str | Path | None = None, preset: str | None = None
     a network, photos) are recorded only when given, so that the summaries of runs without
     them stay as they were.
     """
-    out = {"config_file": str(config_file) if config_file else None, "preset": preset,
-           "imu": imu_instance, "rate_hz": rate_hz, "formats": list(formats)}
+    out: dict[str, Any] = {"config_file": str(config_file) if config_file else None,
+                           "preset": preset, "imu": imu_instance, "rate_hz": rate_hz,
+                           "formats": list(formats)}
     out.update({k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v})
     if nn_model is not None:  # the model, and its content, decide the network's outputs
         p = Path(nn_model)
