@@ -30,15 +30,20 @@ and the delay, the log's parameters; else the named preset (``--preset``); else 
 
 from __future__ import annotations
 
+import dataclasses
+
 import hashlib
 import json
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import ConfigError
+
+if TYPE_CHECKING:
+    from .types import LogStream
 
 SCHEMA: dict[str, dict[str, str]] = {
     "imu": {
@@ -327,3 +332,22 @@ def resolve(
         camera=CameraModel(tuple(c["lever_arm_m"]), tuple(c["mount_rpy_deg"])),
         sources=sources,
     )
+
+
+def resolve_config(stream: LogStream, config_file: str | Path | None, preset: str | None,
+                   overrides: dict | None = None, learned: dict | None = None) -> SensorConfig:
+    """The configuration of a log: :func:`resolve` with the config file, the log's own
+    parameters (its reader's ``log_config``), the values learned from its data (``learned``:
+    :func:`sinsnav.analysis.sensor_model.learn`'s result), the preset and the options."""
+    from .readers import REGISTRY
+
+    file_cfg = load_toml(config_file) if config_file else None
+    log_cfg: dict = {}
+    for spec in REGISTRY:
+        if spec.name == stream.format:
+            mod = spec.load()
+            if hasattr(mod, "log_config"):
+                log_cfg = mod.log_config(stream)
+    learned = learned or {}
+    cfg = resolve(file_cfg, log_cfg, preset, overrides, learned.get("values"))
+    return dataclasses.replace(cfg, learned=learned.get("raw", {}))

@@ -43,7 +43,7 @@ from numba import njit
 
 from ..geo import earth
 from ..geo.rotations import euler_to_mat
-from . import align as al
+from . import initial as al
 from .states import ATT, BA, BG, POS, VEL
 
 N_MODELS = 16

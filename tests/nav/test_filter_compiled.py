@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sinsnav import pipeline
+from sinsnav.nav import segments as solve_stage
 from sinsnav.nav.filter import run_forward
 from sinsnav.pipeline import process_file
 
@@ -54,7 +54,7 @@ def outputs(tmp_path_factory):
     for label, fn in (("reference", run_forward_reference), ("compiled", run_forward)):
         d = tmp_path_factory.mktemp(label)
         mp = pytest.MonkeyPatch()
-        mp.setattr(pipeline, "run_forward", fn)
+        mp.setattr(solve_stage, "run_forward", fn)
         try:
             out[label] = (d, process_file(SHORT, d, config_file=SHORT.with_suffix(".toml")))
         finally:
@@ -103,7 +103,7 @@ def _glitched_outputs(tmp_path, fn):
     g.lat_deg[sel] += 150.0 / 111e3
     assert stream.primary_gnss().lat_deg[sel][0] == g.lat_deg[sel][0]  # the stream's own data
     mp = pytest.MonkeyPatch()
-    mp.setattr(pipeline, "run_forward", fn)
+    mp.setattr(solve_stage, "run_forward", fn)
     try:
         res = process_stream(stream, resolve_config(stream, SHORT.with_suffix(".toml"), None))
     finally:

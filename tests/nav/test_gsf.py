@@ -18,7 +18,10 @@ import pytest
 from sinsnav.config import resolve
 from sinsnav.nav import align as al
 from sinsnav.nav import gsf
-from sinsnav.pipeline import _gnss_sigmas, _imu_arrays, process_stream
+from sinsnav.nav.aiding import gnss_sigmas
+from sinsnav.nav.filter import ImuArrays
+from sinsnav.pipeline import process_stream
+from sinsnav.types import ImuKind
 from sinsnav.sim import simulate_flight
 from sinsnav.sim.evaluate import solution_errors
 
@@ -55,9 +58,10 @@ def _bank(res):
     cfg = resolve(res.config)
     imu = res.stream.imu(None)
     g = res.stream.primary_gnss()
-    arr = _imu_arrays(imu)
+    arr = ImuArrays(t=imu.t, gyro=np.ascontiguousarray(imu.gyro),
+                    accel=np.ascontiguousarray(imu.accel), average=imu.kind == ImuKind.AVERAGE)
     t = arr.t
-    pos_sd, vel_sd, _ = _gnss_sigmas(g, cfg)
+    pos_sd, vel_sd, _ = gnss_sigmas(g, cfg)
     vv = g.has_fix & g.vel_valid
     tg = g.t - cfg.gnss.delay_s
     i0 = int(np.searchsorted(t, tg[g.has_fix][0]))
