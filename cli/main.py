@@ -4,6 +4,7 @@ pay for (or import) what ``train-nn`` needs."""
 from __future__ import annotations
 
 import importlib
+import importlib.util
 
 import click
 

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import shutil
@@ -262,7 +263,7 @@ def test_process_nn_does_not_load_torch(tmp_path):
 # 4. train-nn on logs, process outputs and the bundled samples (the README's quick start)
 
 torch_needed = pytest.mark.skipif(
-    __import__("importlib").util.find_spec("torch") is None, reason="training needs torch")
+    importlib.util.find_spec("torch") is None, reason="training needs torch")
 
 
 @torch_needed
