@@ -2,7 +2,8 @@
 
     python benchmarks/bench_read.py [LOG] [--tile N]
 
-LOG defaults to the largest real log in ../shared/logs/ardupilot. ``--tile N`` also times a
+LOG defaults to the largest ArduPilot log of the test corpus (tests/data/corpus.txt: from
+$SINSNAV_TEST_DATA, else pooch's cache or download). ``--tile N`` also times a
 synthetic log made of the real one's data records repeated N times (time stamps shifted so
 the time line stays increasing), to show the rate at the size of an hour of fast logging;
 pymavlink's figure there is extrapolated from its rate on the real log unless
@@ -25,7 +26,20 @@ import numpy as np
 
 from sinsnav.readers import dataflash as df
 
-LOGS = Path(__file__).resolve().parents[1] / ".." / "shared" / "logs" / "ardupilot"
+TESTS = Path(__file__).resolve().parents[1] / "tests"  # the corpus registry and its fetcher
+
+
+def corpus_default() -> Path:
+    """The largest ArduPilot log of the corpus; exits with one line when it is not here."""
+    sys.path.insert(0, str(TESTS))
+    import corpus
+
+    names = corpus.names("ardupilot", (".bin",))
+    try:
+        paths = [corpus.fetch(n) for n in names]
+    except (corpus.Unavailable, corpus.Corrupt) as err:
+        sys.exit(f"bench_read: no LOG given and no corpus ({err}): {corpus.HOW_TO}")
+    return max(paths, key=lambda p: p.stat().st_size)
 
 
 def best_of(fn, n: int = 3) -> float:
@@ -141,8 +155,7 @@ def main() -> int:
     ap.add_argument("--tile", type=int, default=40)
     ap.add_argument("--pymavlink-tiled", action="store_true")
     a = ap.parse_args()
-    path = a.log or max((p for p in LOGS.glob("*") if p.suffix.lower() == ".bin"),
-                        key=lambda p: p.stat().st_size)
+    path = a.log or corpus_default()
     t_cold = time.perf_counter()
     n = ours_decode_all(path)
     t_cold = time.perf_counter() - t_cold

@@ -2,9 +2,39 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
 from pathlib import Path
 
+import corpus
+import pytest
 
-def shared_logs() -> Path:
-    """The real logs, ``../shared/logs`` next to the repository (never copied into it)."""
-    return Path(__file__).resolve().parents[1] / ".." / "shared" / "logs"
+
+def real_log_path(name: str) -> Path:
+    """The real log ``name`` (as in tests/data/corpus.txt), or skip the test saying how to get
+    the corpus. With ``SINSNAV_REQUIRE_CORPUS=1`` (CI with its corpus folder) a log that cannot
+    be had fails the test instead: there every corpus test must run."""
+    try:
+        return corpus.fetch(name)
+    except corpus.Corrupt as err:
+        failure = str(err)
+    except corpus.Unavailable as err:
+        reason = f"no real-log corpus ({err}): {corpus.HOW_TO}"
+        if os.environ.get("SINSNAV_REQUIRE_CORPUS") != "1":
+            pytest.skip(reason)
+        failure = f"{name}: {reason} [SINSNAV_REQUIRE_CORPUS=1]"
+    pytest.fail(failure, pytrace=False)
+
+
+@pytest.fixture(scope="session")
+def real_log() -> Callable[[str], Path]:
+    """``real_log("px4/x.ulg")``: the path of a corpus log (see :func:`real_log_path`)."""
+    return real_log_path
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    # every test that asks for a corpus log, directly or through another fixture, is marked
+    # ``corpus`` (``pytest -m "not corpus"`` leaves them out)
+    for item in items:
+        if "real_log" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.corpus)

@@ -8,12 +8,11 @@ import warnings
 import numpy as np
 import pytest
 
-from conftest import shared_logs
 from sinsnav.geo import earth
 from sinsnav.pipeline import process_stream, resolve_config
 from sinsnav.readers import read_log
 
-BAG = shared_logs() / "rosbag1" / "robot_localization_test1_husky_imu_fix_odom.bag"
+BAG = "rosbag1/robot_localization_test1_husky_imu_fix_odom.bag"  # of the corpus
 WINDOW_S = 20.0
 
 
@@ -50,10 +49,11 @@ def turning_windows(t, ne, n=3, min_turn_deg=45.0):
 
 
 @pytest.fixture(scope="module")
-def husky():
+def husky(real_log):
+    path = real_log(BAG)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return read_log(BAG)
+        return read_log(path)
 
 
 def test_smoothed_track_bridges_turning_gaps_better_than_a_straight_line(husky):

@@ -1,5 +1,5 @@
 """``sinsnav info`` on every real ArduPilot log, with each file's facts pinned (as found on
-inspection; see ../shared/logs/README.md), through the command line."""
+inspection; see the corpus, tests/data/corpus.txt), through the command line."""
 
 from __future__ import annotations
 
@@ -9,17 +9,16 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import corpus
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import shared_logs
 from sinsnav.cli.main import main
 
 from sinsnav.analysis.info import format_info, log_info
 from sinsnav.readers import dataflash as df
 
-ARDU = shared_logs() / "ardupilot"
-pytestmark = pytest.mark.skipif(not ARDU.is_dir(), reason=f"real logs not found in {ARDU}")
+ARDU = "ardupilot/"  # the corpus's ArduPilot logs
 
 
 @dataclass(frozen=True)
@@ -98,14 +97,14 @@ def run_info(*args: str):
 
 
 def test_every_real_log_is_pinned() -> None:
-    have = {p.name for p in ARDU.glob("*") if p.suffix.lower() == ".bin"}
-    assert have == set(FACTS), "a log was added or removed: pin its facts here"
+    have = {Path(n).name for n in corpus.names("ardupilot", (".bin",))}
+    assert have == set(FACTS), "a log was added to or removed from the corpus: pin its facts here"
 
 
 @pytest.mark.parametrize("name", sorted(FACTS))
-def test_info_json_facts(name: str) -> None:
+def test_info_json_facts(name: str, real_log) -> None:
     f = FACTS[name]
-    r = run_info(str(ARDU / name), "--json")
+    r = run_info(str(real_log(ARDU + name)), "--json")
     assert r.exit_code == 0, r.output
     d = json.loads(r.stdout)
     assert d["format"] == "ardupilot-dataflash"
@@ -143,25 +142,25 @@ def test_info_json_facts(name: str) -> None:
     assert d["camera_events"] == 0
 
 
-def test_info_text_is_readable_and_clear_about_truncation() -> None:
-    r = run_info(str(ARDU / "copter462_pixhawk4_truncated80k.bin"))
+def test_info_text_is_readable_and_clear_about_truncation(real_log) -> None:
+    r = run_info(str(real_log(ARDU + "copter462_pixhawk4_truncated80k.bin")))
     assert r.exit_code == 0
     out = r.stdout
     assert out.splitlines()[1].startswith("TRUNCATED") and "byte 81918" in out
     assert "IMU[0] (instance 0): 10 samples" in out and "temperature 37.3 degC" in out
     assert "GNSS delay 0.12 s" in out and "u-blox M8" in out
-    r = run_info(str(ARDU / "erle_pxf_copter33dev_2014-12-22_37_dualIMU.BIN"))
+    r = run_info(str(real_log(ARDU + "erle_pxf_copter33dev_2014-12-22_37_dualIMU.BIN")))
     out = r.stdout
     assert "TRUNCATED" not in out and "temperature not logged" in out
     assert "IMU: 59.24 s without samples" in out
     assert "Onboard   attitude: ATT, AHR2, EKF1; position: AHR2" in out
-    r = run_info(str(ARDU / "erle_pxf_copter33dev_2014-11-06_Loiter_RTL.bin"))
+    r = run_info(str(real_log(ARDU + "erle_pxf_copter33dev_2014-11-06_Loiter_RTL.bin")))
     assert "INCONSISTENT with GPS time" in r.stdout and "slow against GPS time" in r.stdout
 
 
-def test_installed_command_on_the_truncated_log() -> None:
+def test_installed_command_on_the_truncated_log(real_log) -> None:
     exe = Path(sys.executable).with_name("sinsnav")
-    log = ARDU / "copter462_pixhawk4_truncated80k.bin"
+    log = real_log(ARDU + "copter462_pixhawk4_truncated80k.bin")
     p = subprocess.run([str(exe), "info", str(log)], capture_output=True, text=True,
                        timeout=120, check=False)
     assert p.returncode == 0, p.stderr
@@ -188,9 +187,9 @@ def test_user_mistakes_are_one_line_errors(tmp_path: Path) -> None:
         assert "Traceback" not in r.output
 
 
-def test_log_without_imu(tmp_path: Path) -> None:
+def test_log_without_imu(tmp_path: Path, real_log) -> None:
     """A log without IMU records is still summarised."""
-    src = ARDU / "discuss_copter344rc1_pixhawk_log0036.bin"
+    src = real_log(ARDU + "discuss_copter344rc1_pixhawk_log0036.bin")
     buf = np.fromfile(src, np.uint8)
     log = df.index_log(src)
     keep = np.ones(buf.size, bool)
@@ -207,8 +206,8 @@ def test_log_without_imu(tmp_path: Path) -> None:
     assert d["imus"] == [] and d["gnss"][0]["samples"] == 753
 
 
-def test_log_info_library_api() -> None:
-    s = df.read(ARDU / "discuss_copter344rc1_pixhawk_log0036.bin")
+def test_log_info_library_api(real_log) -> None:
+    s = df.read(real_log(ARDU + "discuss_copter344rc1_pixhawk_log0036.bin"))
     d = log_info(s)
     json.dumps(d)  # JSON-ready: no numpy types, no NaN
     assert d["gnss"][0]["sats"] == {"min": 15, "max": 17}

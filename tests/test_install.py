@@ -38,23 +38,46 @@ def test_wheel_installs_without_extras_and_runs_help_info_process(tmp_path: Path
     venv = tmp_path / "venv"
     _ok(_run([sys.executable, "-m", "venv", str(venv)], cwd=tmp_path), "python -m venv")
     py, exe = venv / "bin" / "python", venv / "bin" / "sinsnav"
-    probe = _run([str(py), "-m", "pip", "download", "--no-deps", "-q", "-d",
-                  str(tmp_path / "probe"), "click"], cwd=tmp_path, timeout=300)
+    probe = _run(
+        [
+            str(py),
+            "-m",
+            "pip",
+            "download",
+            "--no-deps",
+            "-q",
+            "-d",
+            str(tmp_path / "probe"),
+            "click",
+        ],
+        cwd=tmp_path,
+        timeout=300,
+    )
     if probe.returncode != 0:
-        pytest.skip("the package index is not reachable: the wheel's dependencies cannot be "
-                    "installed")
+        pytest.skip(
+            "the package index is not reachable: the wheel's dependencies cannot be installed"
+        )
 
     # sdist, then the wheel from the unpacked sdist (python -m build): also proves the sdist
     # is complete, and leaves no build/ folder in the checkout to go stale
     dist = tmp_path / "dist"
-    _ok(_run([sys.executable, "-m", "build", "-o", str(dist), str(ROOT)], cwd=tmp_path),
-        "python -m build")
+    _ok(
+        _run([sys.executable, "-m", "build", "-o", str(dist), str(ROOT)], cwd=tmp_path),
+        "python -m build",
+    )
     (wheel,) = dist.glob("sinsnav-*.whl")
     _ok(_run([str(py), "-m", "pip", "install", "-q", str(wheel)], cwd=tmp_path), "pip install")
 
     # the installed package, not this checkout (run from tmp_path: nothing here to shadow it)
-    r = _run([str(py), "-c", "import sinsnav, importlib.util as u; print(sinsnav.__file__); "
-              f"print([m for m in {EXTRAS!r} if u.find_spec(m)])"], cwd=tmp_path)
+    r = _run(
+        [
+            str(py),
+            "-c",
+            "import sinsnav, importlib.util as u; print(sinsnav.__file__); "
+            f"print([m for m in {EXTRAS!r} if u.find_spec(m)])",
+        ],
+        cwd=tmp_path,
+    )
     _ok(r, "import sinsnav")
     where, extras = r.stdout.splitlines()
     assert Path(where).is_relative_to(venv), where

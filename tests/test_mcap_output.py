@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import shared_logs
 
 from sinsnav.geo.earth import ned_offset
 from sinsnav.outputs.csv import STATES_COLUMNS, TRAJECTORY_COLUMNS, read_csv
@@ -18,20 +17,20 @@ from sinsnav.readers import read_log
 from sinsnav.geo.frames import ros_quat_to_mat_nb
 from sinsnav.geo.rotations import mat_to_euler
 
-ASCEND = shared_logs() / "px4" / "cubeorange_px4v1.15_hover_rtk_ascend.ulg"
-pytestmark = [pytest.mark.skipif(not ASCEND.exists(), reason=f"real log not found: {ASCEND}"),
-              pytest.mark.filterwarnings("ignore::UserWarning")]  # the log's own notes
+ASCEND = "px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg"  # of the corpus
+STEM = Path(ASCEND).stem
+pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")  # the log's own notes
 
 _RUN: dict[str, Path] = {}
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory) -> Path:
+def run(tmp_path_factory, real_log) -> Path:
     from sinsnav.pipeline import process_file
 
     out = tmp_path_factory.mktemp("mcap")
-    summary = process_file(ASCEND, out, formats=("csv", "mcap"))
-    assert f"{ASCEND.stem}.mcap" in summary["outputs"]
+    summary = process_file(real_log(ASCEND), out, formats=("csv", "mcap"))
+    assert f"{STEM}.mcap" in summary["outputs"]
     return out
 
 
@@ -62,15 +61,15 @@ def _stamp_ns(m: dict) -> int:
     return m["timestamp"]["sec"] * 10**9 + m["timestamp"]["nsec"]
 
 
-def test_topics_schemas_and_clock(run: Path) -> None:
-    schemas, channels, msgs, meta = read_mcap(run / f"{ASCEND.stem}.mcap")
+def test_topics_schemas_and_clock(run: Path, real_log) -> None:
+    schemas, channels, msgs, meta = read_mcap(run / f"{STEM}.mcap")
     assert set(schemas) == {"foxglove.LocationFix", "foxglove.FrameTransform",
                             "sinsnav.Trajectory", "sinsnav.States"}
     assert all(s.encoding == "jsonschema" for s in schemas.values())
     assert all(c.message_encoding == "json" for c in channels.values())
     assert sorted(channels) == ["/sinsnav/fix", "/sinsnav/gnss", "/sinsnav/states",
                                 "/sinsnav/tf", "/sinsnav/trajectory"]
-    tr = read_csv(run / f"{ASCEND.stem}.trajectory.csv")
+    tr = read_csv(run / f"{STEM}.trajectory.csv")
     n = tr["time_s"].size
     for topic in ("/sinsnav/fix", "/sinsnav/tf", "/sinsnav/trajectory", "/sinsnav/states"):
         assert len(msgs[topic]) == n
@@ -80,16 +79,16 @@ def test_topics_schemas_and_clock(run: Path) -> None:
         np.testing.assert_array_equal(t, np.round(tr["time_s"] * 1e6).astype(np.int64) * 1000)
         assert all(_stamp_ns(m) == lt for lt, m in msgs[topic])
     # the raw fixes used: every 3D-or-better fix of the receiver the run used
-    g = read_log(ASCEND).primary_gnss()
+    g = read_log(real_log(ASCEND)).primary_gnss()
     assert len(msgs["/sinsnav/gnss"]) == int(g.has_fix.sum()) == 165
     assert meta and meta[0].name == "sinsnav"
     assert meta[0].metadata["input_format"] == "px4-ulog"
     assert not [p for p in run.iterdir() if p.name.startswith(".")]  # atomic: no leftovers
 
 
-def test_location_fix_against_the_csv(run: Path) -> None:
-    _, _, msgs, _ = read_mcap(run / f"{ASCEND.stem}.mcap")
-    tr = read_csv(run / f"{ASCEND.stem}.trajectory.csv")
+def test_location_fix_against_the_csv(run: Path, real_log) -> None:
+    _, _, msgs, _ = read_mcap(run / f"{STEM}.mcap")
+    tr = read_csv(run / f"{STEM}.trajectory.csv")
     fix = [m for _, m in msgs["/sinsnav/fix"]]
     lat = np.array([m["latitude"] for m in fix])
     lon = np.array([m["longitude"] for m in fix])
@@ -105,7 +104,7 @@ def test_location_fix_against_the_csv(run: Path) -> None:
     np.testing.assert_allclose(np.sqrt(cov[:, 4]), tr["sd_n_m"], atol=5.1e-5)
     np.testing.assert_allclose(np.sqrt(cov[:, 8]), tr["sd_d_m"], atol=5.1e-5)
     assert (cov[:, [1, 2, 3, 5, 6, 7]] == 0).all()
-    g = read_log(ASCEND).primary_gnss()
+    g = read_log(real_log(ASCEND)).primary_gnss()
     raw = [m for _, m in msgs["/sinsnav/gnss"]]
     np.testing.assert_allclose([m["latitude"] for m in raw], g.lat_deg[g.has_fix], atol=1e-9)
     np.testing.assert_allclose([m["altitude"] for m in raw], g.height_m[g.has_fix], atol=1e-4)
@@ -116,8 +115,8 @@ def test_location_fix_against_the_csv(run: Path) -> None:
 
 
 def test_frame_transform_is_ros_enu_flu(run: Path) -> None:
-    _, _, msgs, _ = read_mcap(run / f"{ASCEND.stem}.mcap")
-    tr = read_csv(run / f"{ASCEND.stem}.trajectory.csv")
+    _, _, msgs, _ = read_mcap(run / f"{STEM}.mcap")
+    tr = read_csv(run / f"{STEM}.trajectory.csv")
     tf = [m for _, m in msgs["/sinsnav/tf"]]
     assert {(m["parent_frame_id"], m["child_frame_id"]) for m in tf} == {("world", "base_link")}
     q = np.array([[m["rotation"][k] for k in "xyzw"] for m in tf])
@@ -152,12 +151,12 @@ def _decimals(path: Path) -> dict[str, int]:
 
 
 def test_own_schemas_carry_every_csv_column(run: Path) -> None:
-    _, _, msgs, _ = read_mcap(run / f"{ASCEND.stem}.mcap")
+    _, _, msgs, _ = read_mcap(run / f"{STEM}.mcap")
     for topic, csv, columns in (("/sinsnav/states", "states", STATES_COLUMNS),
                                 ("/sinsnav/trajectory", "trajectory",
                                  TRAJECTORY_COLUMNS + ("temp_c",))):
-        tab = read_csv(run / f"{ASCEND.stem}.{csv}.csv")
-        dec = _decimals(run / f"{ASCEND.stem}.{csv}.csv")
+        tab = read_csv(run / f"{STEM}.{csv}.csv")
+        dec = _decimals(run / f"{STEM}.{csv}.csv")
         rows = [m for _, m in msgs[topic]]
         for c in columns:
             if c == "time_s":
@@ -171,16 +170,17 @@ def test_own_schemas_carry_every_csv_column(run: Path) -> None:
                                        err_msg=c)
 
 
-def test_command_line_format_mcap(tmp_path: Path) -> None:
+def test_command_line_format_mcap(tmp_path: Path, real_log) -> None:
     from click.testing import CliRunner
     from sinsnav.cli.main import main
 
-    res = CliRunner().invoke(main, ["process", str(ASCEND), "-o", str(tmp_path), "--format",
+    log = real_log(ASCEND)
+    res = CliRunner().invoke(main, ["process", str(log), "-o", str(tmp_path), "--format",
                                     "mcap", "-q"])
     assert res.exit_code == 0, res.output
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == [f"{ASCEND.stem}.mcap", f"{ASCEND.stem}.summary.json"]
-    summary = json.loads((tmp_path / f"{ASCEND.stem}.summary.json").read_text())
+    assert names == [f"{STEM}.mcap", f"{STEM}.summary.json"]
+    summary = json.loads((tmp_path / f"{STEM}.summary.json").read_text())
     assert summary["options"]["formats"] == ["mcap"]
-    msgs = read_mcap(tmp_path / f"{ASCEND.stem}.mcap")[2]
+    msgs = read_mcap(tmp_path / f"{STEM}.mcap")[2]
     assert len(msgs["/sinsnav/fix"]) > 1000

@@ -3,7 +3,9 @@ the onboard estimate; GNSS glitches rejected without divergence."""
 
 import json
 import warnings
+from pathlib import Path
 
+import corpus
 import numpy as np
 import pytest
 
@@ -12,10 +14,8 @@ from sinsnav.outputs.csv import read_csv
 from sinsnav.pipeline import process_file
 from sinsnav.readers import read_log
 
-from conftest import shared_logs
-
-AP = shared_logs() / "ardupilot"
-LOGS = sorted(AP.glob("*")) if AP.is_dir() else []
+AP = "ardupilot/"  # the corpus's ArduPilot logs
+LOGS = corpus.names("ardupilot")
 
 
 def _run(log, tmp_path):
@@ -40,8 +40,9 @@ def _att_diff(log, traj, t_max=None):
     return out
 
 
-@pytest.mark.parametrize("log", LOGS, ids=[p.name for p in LOGS])
-def test_every_log_gives_a_trajectory_or_one_line_reason(log, tmp_path):
+@pytest.mark.parametrize("name", LOGS, ids=[Path(n).name for n in LOGS])
+def test_every_log_gives_a_trajectory_or_one_line_reason(name, tmp_path, real_log):
+    log = real_log(name)
     try:
         summary, traj = _run(log, tmp_path)
     except SinsnavError as err:
@@ -61,15 +62,16 @@ def test_every_log_gives_a_trajectory_or_one_line_reason(log, tmp_path):
     "erle_pxf_copter33dev_2014-11-06_Loiter_RTL.bin",
     "erle_pxf_copter33dev_2014-12-22_37_dualIMU.BIN",
 ])
-def test_roll_pitch_agree_with_onboard_att(name, tmp_path):
-    _, traj = _run(AP / name, tmp_path)
-    d = _att_diff(AP / name, traj)
+def test_roll_pitch_agree_with_onboard_att(name, tmp_path, real_log):
+    log = real_log(AP + name)
+    _, traj = _run(log, tmp_path)
+    d = _att_diff(log, traj)
     print(name, d)
     assert d["roll"] < 2.0 and d["pitch"] < 2.0
 
 
-def test_gps_glitch_rejected_and_no_divergence(tmp_path):
-    log = AP / "erle_pxf_copter33dev_2014-11-26_181_gpsglitch.BIN"
+def test_gps_glitch_rejected_and_no_divergence(tmp_path, real_log):
+    log = real_log(AP + "erle_pxf_copter33dev_2014-11-26_181_gpsglitch.BIN")
     summary, traj = _run(log, tmp_path)
     ep = summary["epochs"]
     assert ep["rejected"] >= 50 and ep["rejected"] == summary["updates"]["gnss_pos"]["rejected"]
@@ -100,12 +102,12 @@ def test_gps_glitch_rejected_and_no_divergence(tmp_path):
     assert d["roll"] < 20.0 and d["pitch"] < 20.0
 
 
-OTHER = sorted((shared_logs() / "px4").glob("*.ulg")) + sorted(
-    (shared_logs() / "rosbag1").glob("*.bag"))
+OTHER = corpus.names("px4", (".ulg",)) + corpus.names("rosbag1", (".bag",))
 
 
-@pytest.mark.parametrize("log", OTHER, ids=[p.name for p in OTHER])
-def test_px4_and_ros_logs_give_a_trajectory_or_one_line_reason(log, tmp_path):
+@pytest.mark.parametrize("name", OTHER, ids=[Path(n).name for n in OTHER])
+def test_px4_and_ros_logs_give_a_trajectory_or_one_line_reason(name, tmp_path, real_log):
+    log = real_log(name)
     try:
         summary, traj = _run(log, tmp_path)
     except SinsnavError as err:
@@ -122,8 +124,8 @@ def test_px4_and_ros_logs_give_a_trajectory_or_one_line_reason(log, tmp_path):
         assert np.isfinite(traj[c]).all(), c
 
 
-def test_px4_ascend_hover_roll_pitch_agree_with_vehicle_attitude(tmp_path):
-    log = shared_logs() / "px4" / "cubeorange_px4v1.15_hover_rtk_ascend.ulg"
+def test_px4_ascend_hover_roll_pitch_agree_with_vehicle_attitude(tmp_path, real_log):
+    log = real_log("px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg")
     _, traj = _run(log, tmp_path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -138,12 +140,13 @@ def test_px4_ascend_hover_roll_pitch_agree_with_vehicle_attitude(tmp_path):
         assert d < (2.0 if k != "yaw" else 5.0), (k, d)
 
 
-def test_readers_state_board_trim_and_untrusted_headings():
+def test_readers_state_board_trim_and_untrusted_headings(real_log):
+    ap_log = real_log(AP + "erle_pxf_copter33dev_2014-11-06_Loiter_RTL.bin")
+    ros_log = real_log("rosbag1/robot_localization_test1_husky_imu_fix_odom.bag")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ap = read_log(AP / "erle_pxf_copter33dev_2014-11-06_Loiter_RTL.bin")
-        ros = read_log(shared_logs() / "rosbag1" /
-                       "robot_localization_test1_husky_imu_fix_odom.bag")
+        ap = read_log(ap_log)
+        ros = read_log(ros_log)
     # AHRS_TRIM_Y = -0.0287 rad: the vehicle is the board pitched up by 1.64 deg
     roll, pitch, yaw = ap.imu_to_vehicle_rpy_deg
     assert abs(pitch - np.degrees(0.0287)) < 0.01 and yaw == 0.0

@@ -15,8 +15,6 @@ from sinsnav.readers import read_log
 from sinsnav.sim import simulate_flight
 from sinsnav.types import ImuData
 
-from conftest import shared_logs
-
 FS_GYRO = np.radians(2000.0)  # the clipped instance's range
 FS_ACC = 16 * 9.80665
 KNOCK_S = 100.0  # in the short scenario's flight
@@ -111,8 +109,7 @@ def test_stuck_samples_are_faults():
     assert not imu_choice._stuck(a).any()
 
 
-LOGS = shared_logs()
-MULTI = [
+MULTI = [  # corpus logs with more than one IMU
     "ardupilot/discuss_copter344rc1_pixhawk_log0036.bin",
     "ardupilot/erle_pxf_copter33dev_2014-12-22_37_dualIMU.BIN",
     "ardupilot/SITL_copter470dev_uavsysid_00000001.BIN",
@@ -121,10 +118,8 @@ MULTI = [
 
 
 @pytest.mark.parametrize("name", MULTI)
-def test_real_multi_imu_logs(name):
-    p = LOGS / name
-    if not p.exists():
-        pytest.skip(f"{p} not available")
+def test_real_multi_imu_logs(name, real_log):
+    p = real_log(name)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         stream = read_log(p)

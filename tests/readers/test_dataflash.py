@@ -10,9 +10,9 @@ import struct
 import warnings
 from pathlib import Path
 
+import corpus
 import numpy as np
 import pytest
-from conftest import shared_logs
 from pymavlink import DFReader
 
 from sinsnav.config import resolve
@@ -21,16 +21,20 @@ from sinsnav.readers import dataflash as df
 from sinsnav.readers import find_reader, read_log
 from sinsnav.types import HeightDatum, ImuKind, LogStream
 
-ARDU = shared_logs() / "ardupilot"
-LOGS = sorted(p for p in ARDU.glob("*") if p.suffix.lower() == ".bin") if ARDU.is_dir() else []
-pytestmark = pytest.mark.skipif(not LOGS, reason=f"real logs not found in {ARDU}")
+# the corpus's ArduPilot logs, by name (the real_log fixture gives the path)
+LOGS = corpus.names("ardupilot", (".bin",))
+LOG_IDS = [Path(n).name for n in LOGS]
+SITL = "ardupilot/SITL_copter470dev_uavsysid_00000001.BIN"
+TRUNC = "ardupilot/copter462_pixhawk4_truncated80k.bin"
+C344 = "ardupilot/discuss_copter344rc1_pixhawk_log0036.bin"
+LOITER = "ardupilot/erle_pxf_copter33dev_2014-11-06_Loiter_RTL.bin"
+DUAL33 = "ardupilot/erle_pxf_copter33dev_2014-12-22_37_dualIMU.BIN"
 
-LOG_IDS = [p.name for p in LOGS]
-SITL = ARDU / "SITL_copter470dev_uavsysid_00000001.BIN"
-TRUNC = ARDU / "copter462_pixhawk4_truncated80k.bin"
-C344 = ARDU / "discuss_copter344rc1_pixhawk_log0036.bin"
-LOITER = ARDU / "erle_pxf_copter33dev_2014-11-06_Loiter_RTL.bin"
-DUAL33 = ARDU / "erle_pxf_copter33dev_2014-12-22_37_dualIMU.BIN"
+
+@pytest.fixture
+def path(request, real_log) -> Path:
+    """The corpus log a test is parametrised with (indirect), by name."""
+    return real_log(request.param)
 
 
 # ---- pymavlink reference ---------------------------------------------------------------------
@@ -72,7 +76,7 @@ def _same(ours: np.ndarray, ref: list) -> bool:
     return [int(x) for x in ours.tolist()] == [int(x) for x in ref]
 
 
-@pytest.mark.parametrize("path", LOGS, ids=LOG_IDS)
+@pytest.mark.parametrize("path", LOGS, ids=LOG_IDS, indirect=True)
 def test_record_counts_match_pymavlink(path: Path) -> None:
     counts, _, _ = reference(path)
     log = df.index_log(path)
@@ -80,7 +84,7 @@ def test_record_counts_match_pymavlink(path: Path) -> None:
     assert log.record_count == sum(counts.values())
 
 
-@pytest.mark.parametrize("path", LOGS, ids=LOG_IDS)
+@pytest.mark.parametrize("path", LOGS, ids=LOG_IDS, indirect=True)
 def test_values_match_pymavlink_record_for_record(path: Path) -> None:
     """Every column of every message type, every record, equal to pymavlink's value (exact
     for floats: same scaling arithmetic; strings by pymavlink's decoding rule)."""
@@ -99,7 +103,7 @@ def test_values_match_pymavlink_record_for_record(path: Path) -> None:
     assert used == {"IMU", "GPS", "PARM", "MSG"}
 
 
-@pytest.mark.parametrize("path", LOGS, ids=LOG_IDS)
+@pytest.mark.parametrize("path", LOGS, ids=LOG_IDS, indirect=True)
 def test_stream_imus_and_gnss_are_pymavlinks(path: Path) -> None:
     """The stream's IMU instances and GNSS fixes carry pymavlink's values, numbered as the log
     numbers them, stamped on the boot clock (TimeUS, TimeMS*1000, old GPS T*1000)."""
@@ -158,7 +162,8 @@ def test_stream_imus_and_gnss_are_pymavlinks(path: Path) -> None:
 # ---- units, frames, instances ----------------------------------------------------------------
 
 
-@pytest.mark.parametrize("path", [SITL, TRUNC, C344, LOITER], ids=lambda p: p.name)
+@pytest.mark.parametrize("path", [SITL, TRUNC, C344, LOITER], ids=lambda n: Path(n).name,
+                         indirect=True)
 def test_stationary_start_reads_minus_g_in_frd(path: Path) -> None:
     """Specific force at rest in body FRD is (0, 0, -g): the reader must not flip the sign."""
     with warnings.catch_warnings():
@@ -173,11 +178,11 @@ def test_stationary_start_reads_minus_g_in_frd(path: Path) -> None:
         assert np.abs(np.median(d.gyro[first], axis=0)).max() < 0.05  # rad/s, not deg/s
 
 
-def test_field_versions() -> None:
+def test_field_versions(real_log) -> None:
     """4.x instance field and T, 3.4 IMU2 with Temp, 3.3 without temperature."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sitl, c344, dual = df.read(SITL), df.read(C344), df.read(DUAL33)
+        sitl, c344, dual = (df.read(real_log(n)) for n in (SITL, C344, DUAL33))
     assert [(d.name, d.instance) for d in sitl.imus] == [("IMU[0]", 0), ("IMU[1]", 1)]
     assert [(d.name, d.instance) for d in c344.imus] == [("IMU", 0), ("IMU2", 1)]
     assert [(d.name, d.instance) for d in dual.imus] == [("IMU", 0), ("IMU2", 1)]
@@ -187,8 +192,8 @@ def test_field_versions() -> None:
     assert c344.imu(1) is c344.imus[1]
     with pytest.raises(MissingDataError, match="no IMU instance 3"):
         c344.imu(3)
-    with pytest.raises(MissingDataError, match=str(C344)):
-        df.read(C344, imu=2)
+    with pytest.raises(MissingDataError, match=str(real_log(C344))):
+        df.read(real_log(C344), imu=2)
     # old GPS: boot time from T, GPS time of week from TimeMS
     d = dual.gnss[0]
     assert d.time_us[0] == 33528 * 1000 and d.gps_tow_ms[0] == 144730200
@@ -198,7 +203,7 @@ def test_field_versions() -> None:
     # GPA AEl gives the undulation (Braunschweig, about 45 m); SITL has none (0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        t = df.read(TRUNC)
+        t = df.read(real_log(TRUNC))
     assert t.gnss[0].undulation_m[0] == pytest.approx(45.41, abs=0.01)
     assert np.isnan(c344.gnss[0].undulation_m).all()
     # magnetometer milligauss -> microtesla: Earth's field is 25-65 uT
@@ -210,16 +215,16 @@ def test_field_versions() -> None:
     assert [a.name for a in dual.attitude_ref] == ["ATT", "AHR2", "EKF1"]
     assert [p.name for p in c344.position_ref] == ["POS", "AHR2"]
     # XKF1 core 0 only
-    assert len(sitl.attitude_ref[2]) == df.index_log(SITL).count("XKF1") // 2
+    assert len(sitl.attitude_ref[2]) == df.index_log(real_log(SITL)).count("XKF1") // 2
     assert sitl.firmware == "ArduCopter V4.7.0-dev" and sitl.vehicle_type == "copter"
     assert c344.firmware == "APM:Copter V3.4.4-rc1"
 
 
-def test_duplicate_time_stamps_dropped_with_a_count(tmp_path: Path) -> None:
+def test_duplicate_time_stamps_dropped_with_a_count(tmp_path: Path, real_log) -> None:
     """An IMU record written twice is dropped once, with a warning that counts it; the real
     3.3 dual-IMU log repeats ATT stamps."""
-    buf = np.fromfile(C344, np.uint8)
-    log = df.index_log(C344)
+    buf = np.fromfile(real_log(C344), np.uint8)
+    log = df.index_log(real_log(C344))
     o = int(log.offsets("IMU")[100])
     ln = log.formats["IMU"].length
     dup = np.concatenate([buf[:o + ln], buf[o:o + ln], buf[o + ln:]])
@@ -230,14 +235,14 @@ def test_duplicate_time_stamps_dropped_with_a_count(tmp_path: Path) -> None:
     assert len(s.imu(0)) == 3755
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        df.read(DUAL33)
+        df.read(real_log(DUAL33))
     assert any("ATT: dropped 375 of 5298" in str(w.message) for w in caught)
 
 
-def test_gaps_detected() -> None:
+def test_gaps_detected(real_log) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        s = df.read(LOITER)
+        s = df.read(real_log(LOITER))
     imu_gaps = [g for g in s.gaps if g.series == "IMU"]
     assert len(imu_gaps) == 1 and imu_gaps[0].duration_s == pytest.approx(22.25, abs=0.01)
 
@@ -245,18 +250,18 @@ def test_gaps_detected() -> None:
 # ---- damaged and foreign files ---------------------------------------------------------------
 
 
-def test_truncated_log_yields_data_and_a_warning() -> None:
-    with pytest.warns(UserWarning, match=rf"{TRUNC}.*truncated.*byte 81918"):
-        s = df.read(TRUNC)
+def test_truncated_log_yields_data_and_a_warning(real_log) -> None:
+    with pytest.warns(UserWarning, match=rf"{real_log(TRUNC)}.*truncated.*byte 81918"):
+        s = df.read(real_log(TRUNC))
     assert s.truncated and s.meta["truncated_at"] == 81918
     assert [len(d) for d in s.imus] == [10, 10] and len(s.gnss[0]) == 2
     assert any("truncated" in w and "81918" in w for w in s.warnings)
 
 
-def test_cut_inside_a_record(tmp_path: Path) -> None:
+def test_cut_inside_a_record(tmp_path: Path, real_log) -> None:
     """A log cut at an arbitrary byte keeps every record before the cut."""
-    buf = np.fromfile(C344, np.uint8)
-    full = df.index_log(C344)
+    buf = np.fromfile(real_log(C344), np.uint8)
+    full = df.index_log(real_log(C344))
     cut = buf.size // 2 + 7
     p = tmp_path / "cut.bin"
     buf[:cut].tofile(p)
@@ -268,11 +273,11 @@ def test_cut_inside_a_record(tmp_path: Path) -> None:
     assert s.truncated and full.truncated_at is None
 
 
-def test_corrupt_bytes_in_the_middle_resync(tmp_path: Path) -> None:
+def test_corrupt_bytes_in_the_middle_resync(tmp_path: Path, real_log) -> None:
     """Garbage overwriting the middle (with a planted fake header) costs only the records it
     touches; the walk resynchronises on the first real record after it."""
-    buf = np.fromfile(C344, np.uint8)
-    clean = df.index_log(C344)
+    buf = np.fromfile(real_log(C344), np.uint8)
+    clean = df.index_log(real_log(C344))
     a, n = buf.size // 2, 300
     rng = np.random.default_rng(1)
     bad = buf.copy()
@@ -293,9 +298,9 @@ def test_corrupt_bytes_in_the_middle_resync(tmp_path: Path) -> None:
     assert not s.truncated
 
 
-def test_inserted_garbage_resyncs(tmp_path: Path) -> None:
-    buf = np.fromfile(SITL, np.uint8)
-    clean = df.index_log(SITL)
+def test_inserted_garbage_resyncs(tmp_path: Path, real_log) -> None:
+    buf = np.fromfile(real_log(SITL), np.uint8)
+    clean = df.index_log(real_log(SITL))
     o = int(clean.offsets("IMU")[400]) + 20  # inside an IMU record
     junk = np.array([0xA3, 0x95, 0x80, 1, 2, 3, 0xA3, 0x95] + [7] * 29, np.uint8)
     p = tmp_path / "inserted.bin"
@@ -309,7 +314,7 @@ def test_inserted_garbage_resyncs(tmp_path: Path) -> None:
     assert len(s.imu(0)) + len(s.imu(1)) >= 2 * 913 - 1
 
 
-def test_not_a_log_and_empty_file(tmp_path: Path) -> None:
+def test_not_a_log_and_empty_file(tmp_path: Path, real_log) -> None:
     text = tmp_path / "notes.bin"
     text.write_text("this is not a flight log\n" * 100)
     with pytest.raises(LogReadError, match=rf"{text}.*not a ardupilot-dataflash log"):
@@ -324,21 +329,21 @@ def test_not_a_log_and_empty_file(tmp_path: Path) -> None:
         df.read(empty)
     with pytest.raises(LogReadError, match="no such file"):
         df.read(tmp_path / "missing.bin")
-    px4 = shared_logs() / "px4" / "cubeorange_px4v1.15_hover_rtk_ascend.ulg"
+    px4 = real_log("px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg")
     if px4.exists():
         assert not df.sniff(px4, px4.read_bytes()[:4096])
         with pytest.raises(LogReadError, match="not an ArduPilot DataFlash log"):
             df.read(px4)
 
 
-@pytest.mark.parametrize("path", LOGS, ids=LOG_IDS)
+@pytest.mark.parametrize("path", LOGS, ids=LOG_IDS, indirect=True)
 def test_registry_picks_this_reader(path: Path) -> None:
     assert find_reader(path).name == df.FORMAT_NAME
 
 
-def test_log_without_imu_is_readable(tmp_path: Path) -> None:
+def test_log_without_imu_is_readable(tmp_path: Path, real_log) -> None:
     p = tmp_path / "no_imu.bin"
-    strip_types(C344, p, {"IMU", "IMU2"})
+    strip_types(real_log(C344), p, {"IMU", "IMU2"})
     s = df.read(p)
     assert s.imus == () and len(s.gnss[0]) == 753
     with pytest.raises(MissingDataError, match="no IMU"):
@@ -360,10 +365,10 @@ def strip_types(src: Path, dst: Path, names: set[str]) -> None:
 # ---- navigation parameters -------------------------------------------------------------------
 
 
-def test_log_config_from_real_logs() -> None:
+def test_log_config_from_real_logs(real_log) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        t, sitl, c344 = df.read(TRUNC), df.read(SITL), df.read(C344)
+        t, sitl, c344 = (df.read(real_log(n)) for n in (TRUNC, SITL, C344))
     # 4.6 u-blox M8 (HW 00080000), GPS1_DELAY_MS = 0: the driver's 0.12 s
     assert df.log_config(t) == {"gnss": {"lever_arm_m": [0.0, 0.0, 0.0], "delay_s": 0.12}}
     # GPS1_TYPE auto, generation not logged: the driver's unknown-generation 0.22 s

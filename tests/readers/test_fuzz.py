@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import shared_logs
 
 from sinsnav.readers.ros import ros1
 from sinsnav.writers import ros as wros
@@ -25,11 +24,11 @@ from sinsnav.readers import ulog as ul
 
 CASES = 30
 TIME_LIMIT_S = 20
-LOGS = shared_logs()
-ULG = LOGS / "px4" / "cubeorange_px4v1.15_hover_rtk_ascend.ulg"
-ULG_OLD = LOGS / "px4" / "pyulog_sample_appended_multiple_v4pro_noGPS.ulg"
-BAG = LOGS / "rosbag1" / "robot_localization_test1_husky_imu_fix_odom.bag"
-BIN = LOGS / "ardupilot" / "discuss_copter344rc1_pixhawk_log0036.bin"
+# corpus logs, by name (the real_log fixture gives the path)
+ULG = "px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg"
+ULG_OLD = "px4/pyulog_sample_appended_multiple_v4pro_noGPS.ulg"
+BAG = "rosbag1/robot_localization_test1_husky_imu_fix_odom.bag"
+BIN = "ardupilot/discuss_copter344rc1_pixhawk_log0036.bin"
 
 
 class Hang(BaseException):
@@ -95,36 +94,33 @@ def fuzz(src: bytes, read, tmp_path: Path, name: str, base_seed: int, wrap=None)
     return outcomes
 
 
-@pytest.mark.skipif(not ULG.exists(), reason="real logs not found")
 @pytest.mark.parametrize("src", [ULG, ULG_OLD], ids=["v1.15", "v1.6-appended"])
-def test_fuzz_ulog(tmp_path: Path, src: Path) -> None:
-    out = fuzz(src.read_bytes(), ul.read, tmp_path, "x.ulg", 1000 + 100 * (src == ULG_OLD))
+def test_fuzz_ulog(tmp_path: Path, src: str, real_log) -> None:
+    data = real_log(src).read_bytes()
+    out = fuzz(data, ul.read, tmp_path, "x.ulg", 1000 + 100 * (src == ULG_OLD))
     assert out["read"] > 0  # truncations keep the data before the cut
 
 
-@pytest.mark.skipif(not ULG_OLD.exists(), reason="real logs not found")
-def test_pyulog_endless_loop_is_avoided(tmp_path: Path) -> None:
+def test_pyulog_endless_loop_is_avoided(tmp_path: Path, real_log) -> None:
     """Found by this fuzz test: a cut file whose definitions end in an unknown message made
     pyulog seek back before where it started and loop forever (see ulog._SeekSafeBytes)."""
     p = tmp_path / "x.ulg"
-    p.write_bytes(damage(ULG_OLD.read_bytes(), 50123))
+    p.write_bytes(damage(real_log(ULG_OLD).read_bytes(), 50123))
     assert run_case(ul.read, p) in ("read", "error")
 
 
-@pytest.mark.skipif(not BAG.exists(), reason="real bag not found")
-def test_fuzz_ros1_bag(tmp_path: Path) -> None:
-    out = fuzz(BAG.read_bytes(), read_log, tmp_path, "x.bag", 2000)
+def test_fuzz_ros1_bag(tmp_path: Path, real_log) -> None:
+    out = fuzz(real_log(BAG).read_bytes(), read_log, tmp_path, "x.bag", 2000)
     assert out["read"] > 0
 
 
 @pytest.fixture(scope="module")
-def small_ros2(tmp_path_factory) -> dict[str, Path]:
+def small_ros2(tmp_path_factory, real_log) -> dict[str, Path]:
     """The first 60 s of the real bag's IMU and fixes as a ROS 2 sqlite3 bag and as MCAP."""
-    if not BAG.exists():
-        pytest.skip("real bag not found")
+    bag = real_log(BAG)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        s = ros1.read(BAG)
+        s = ros1.read(bag)
     from dataclasses import replace
 
     t_end = s.imus[0].time_us[0] + 60_000_000
@@ -159,7 +155,6 @@ def test_fuzz_mcap(tmp_path: Path, small_ros2) -> None:
     assert out["read"] > 0
 
 
-@pytest.mark.skipif(not BIN.exists(), reason="real logs not found")
-def test_fuzz_dataflash(tmp_path: Path) -> None:
-    out = fuzz(BIN.read_bytes(), read_log, tmp_path, "x.bin", 5000)
+def test_fuzz_dataflash(tmp_path: Path, real_log) -> None:
+    out = fuzz(real_log(BIN).read_bytes(), read_log, tmp_path, "x.bin", 5000)
     assert out["read"] > 0

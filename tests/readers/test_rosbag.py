@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import shared_logs
 
 from sinsnav.geo import frames
 from sinsnav.readers.ros import decode as rdec
@@ -26,28 +25,31 @@ from sinsnav.readers.common import Notes
 from sinsnav.geo.rotations import euler_to_mat, mat_to_euler
 from sinsnav.types import AttitudeRef, GnssData, HeightDatum, ImuData, ImuKind, LogStream, MagData
 
-HUSKY = shared_logs() / "rosbag1" / "robot_localization_test1_husky_imu_fix_odom.bag"
-real = pytest.mark.skipif(not HUSKY.exists(), reason=f"real bag not found: {HUSKY}")
+HUSKY = "rosbag1/robot_localization_test1_husky_imu_fix_odom.bag"  # of the corpus
 
 _CACHE: dict[str, LogStream] = {}
 
 
-def husky() -> LogStream:
+@pytest.fixture
+def bag(real_log) -> Path:
+    return real_log(HUSKY)
+
+
+def husky(bag: Path) -> LogStream:
     if "h" not in _CACHE:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # the real bag reads without a single warning
-            _CACHE["h"] = ros1.read(HUSKY)
+            _CACHE["h"] = ros1.read(bag)
     return _CACHE["h"]
 
 
 # ---- the real bag ------------------------------------------------------------------------------
 
 
-@real
-def test_husky_facts() -> None:
-    s = husky()
+def test_husky_facts(bag: Path) -> None:
+    s = husky(bag)
     assert s.format == "ros1-bag" and s.firmware == "ROS 1" and not s.truncated
-    assert find_reader(HUSKY).name == "ros1-bag"
+    assert find_reader(bag).name == "ros1-bag"
     assert s.meta["topics"] == {
         "/fix": {"type": "sensor_msgs/msg/NavSatFix", "count": 989},
         "/husky_velocity_controller/odom": {"type": "nav_msgs/msg/Odometry", "count": 3952},
@@ -82,13 +84,12 @@ def test_husky_facts() -> None:
         assert rstream.log_config(s) == {}
 
 
-@real
-def test_husky_specific_force_in_ned_is_minus_g() -> None:
+def test_husky_specific_force_in_ned_is_minus_g(bag: Path) -> None:
     """At rest a ROS IMU reads +g on its up axis; after FLU -> FRD the IMU's own orientation
     (ENU/FLU -> NED/FRD) turns its specific force into (0, 0, -g). This checks the accel
     conversion and the quaternion conversion against each other on real data: a sign error in
     either gives +g or a horizontal vector."""
-    s = husky()
+    s = husky(bag)
     imu, att = s.imus[0], s.attitude_ref[0]
     assert (att.time_us == imu.time_us).all()
     c = euler_to_mat(np.radians(att.roll_deg), np.radians(att.pitch_deg),
@@ -105,13 +106,12 @@ def test_husky_specific_force_in_ned_is_minus_g() -> None:
     assert np.median(att.roll_deg) == pytest.approx(90.0, abs=3.0)
 
 
-@real
-def test_scanner_matches_rosbags_message_for_message() -> None:
+def test_scanner_matches_rosbags_message_for_message(bag: Path) -> None:
     from rosbags.highlevel import AnyReader
 
-    buf = np.fromfile(HUSKY, np.uint8)
-    topics, _ = ros1.scan_ros1(HUSKY, buf, Notes(HUSKY))
-    with AnyReader([HUSKY]) as r:
+    buf = np.fromfile(bag, np.uint8)
+    topics, _ = ros1.scan_ros1(bag, buf, Notes(bag))
+    with AnyReader([bag]) as r:
         ref: dict[str, list[tuple[int, bytes]]] = {}
         for c, t, raw in r.messages():
             ref.setdefault(c.topic, []).append((t, bytes(raw)))
@@ -122,7 +122,7 @@ def test_scanner_matches_rosbags_message_for_message() -> None:
             assert all(got.raw(i) == raw for i, (_, raw) in enumerate(msgs))
         # the vectorised decoders agree with rosbags' deserialiser on every message
         for name, typ in (("/imu/data", rdec.IMU_T), ("/fix", rdec.FIX_T)):
-            fast = rdec.decode(topics[name], Notes(HUSKY))
+            fast = rdec.decode(topics[name], Notes(bag))
             objs = [r.deserialize(raw, typ) for _, raw in ref[name]]
             slow = rdec._obj_columns(typ, objs)
             for k, v in slow.items():
@@ -130,16 +130,15 @@ def test_scanner_matches_rosbags_message_for_message() -> None:
                     np.testing.assert_array_equal(fast[k], v)
 
 
-@real
-def test_ros2_storages_give_the_same_stream(tmp_path: Path) -> None:
+def test_ros2_storages_give_the_same_stream(tmp_path: Path, bag: Path) -> None:
     from rosbags.convert import convert
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     inc = ["/imu/data", "/fix"]
-    convert([HUSKY], tmp_path / "db", "sqlite3", 9, None, "file", None, ts, [], inc, [], [])
-    convert([HUSKY], tmp_path / "mc", "mcap", 9, None, "file", None, ts, [], inc, [], [])
-    ref = husky()
+    convert([bag], tmp_path / "db", "sqlite3", 9, None, "file", None, ts, [], inc, [], [])
+    convert([bag], tmp_path / "mc", "mcap", 9, None, "file", None, ts, [], inc, [], [])
+    ref = husky(bag)
     for path, fmt in ((tmp_path / "db", "ros2-bag"), (tmp_path / "db" / "db.db3", "ros2-bag"),
                       (tmp_path / "mc", "ros2-bag"), (tmp_path / "mc" / "mc.mcap", "ros2-bag"),
                       (tmp_path / "db" / "metadata.yaml", "ros2-bag")):
@@ -155,9 +154,8 @@ def test_ros2_storages_give_the_same_stream(tmp_path: Path) -> None:
         assert s.warnings == ()
 
 
-@real
-def test_truncated_bag_gives_the_messages_before_the_cut(tmp_path: Path) -> None:
-    data = HUSKY.read_bytes()
+def test_truncated_bag_gives_the_messages_before_the_cut(tmp_path: Path, bag: Path) -> None:
+    data = bag.read_bytes()
     p = tmp_path / "cut.bag"
     p.write_bytes(data[: int(len(data) * 0.6)])
     with pytest.warns(UserWarning, match="truncated"):
@@ -165,7 +163,7 @@ def test_truncated_bag_gives_the_messages_before_the_cut(tmp_path: Path) -> None
     assert s.truncated and s.meta["truncated_at"] is not None
     n = len(s.imus[0])
     assert 0.3 * 11865 < n < 0.9 * 11865  # bz2 chunks: the cut chunk is partly recovered
-    np.testing.assert_array_equal(s.imus[0].gyro, husky().imus[0].gyro[:n])
+    np.testing.assert_array_equal(s.imus[0].gyro, husky(bag).imus[0].gyro[:n])
     assert log_info(s)["truncated"] is True
 
 

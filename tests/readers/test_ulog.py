@@ -8,9 +8,9 @@ import math
 import warnings
 from pathlib import Path
 
+import corpus
 import numpy as np
 import pytest
-from conftest import shared_logs
 
 from sinsnav import time as stime
 from sinsnav.readers import common as rcommon
@@ -32,15 +32,13 @@ from sinsnav.types import (
     MagData,
 )
 
-PX4 = shared_logs() / "px4"
-ASCEND = PX4 / "cubeorange_px4v1.15_hover_rtk_ascend.ulg"
-PLANE = PX4 / "fmuv2_plane_px4_2017_log2_noGPS.ulg"
-SITL = PX4 / "pyulog_SITL_px4_events_takeoff.ulg"
-APPENDED = PX4 / "pyulog_sample_appended_multiple_v4pro_noGPS.ulg"
-BENCH = PX4 / "pyulog_sample_auavx21_bench_noGPS.ulg"
-DECIMATED = PX4 / "pyulog_sample_log_small_cubeorange_decimated.ulg"
-LOGS = sorted(PX4.glob("*.ulg")) if PX4.is_dir() else []
-real = pytest.mark.skipif(not LOGS, reason=f"real logs not found in {PX4}")
+# the corpus's PX4 logs, by name (the real_log fixture gives the path)
+ASCEND = "px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg"
+PLANE = "px4/fmuv2_plane_px4_2017_log2_noGPS.ulg"
+SITL = "px4/pyulog_SITL_px4_events_takeoff.ulg"
+APPENDED = "px4/pyulog_sample_appended_multiple_v4pro_noGPS.ulg"
+BENCH = "px4/pyulog_sample_auavx21_bench_noGPS.ulg"
+DECIMATED = "px4/pyulog_sample_log_small_cubeorange_decimated.ulg"
 
 _CACHE: dict[Path, LogStream] = {}
 
@@ -58,36 +56,34 @@ def stream(path: Path) -> LogStream:
 # name -> (firmware, vehicle, [(imu name, instance, samples, rate Hz, temp range or None)],
 #          [(gnss name, records, fixes 3D+)], duration s)
 FACTS = {
-    ASCEND.name: ("PX4 v1.15.0-dev", "copter",
-                  [("sensor_combined", 2, 6163, 187.5, (50.0, 50.9)),
-                   ("vehicle_imu[0]", 0, 66, 2.0, (42.8, 43.0)),
-                   ("vehicle_imu[1]", 1, 66, 2.0, (40.7, 41.4))],
-                  [("vehicle_gps_position", 165, 165), ("sensor_gps[0]", 33, 33)], 32.9),
-    PLANE.name: ("PX4 v1.6.5-dev", "plane", [("sensor_combined", 0, 5781, 250.0, None)], [],
-                 23.2),
-    SITL.name: ("PX4 v1.15.0-dev", "copter", [("sensor_combined", 0, 7783, 250.0, None)],
-                [("vehicle_gps_position", 583, 423), ("sensor_gps[0]", 31, 22)], 31.2),
-    APPENDED.name: ("PX4 v1.6.0-dev", "copter", [("sensor_combined", 0, 2373, 250.0, None)],
-                    [], 9.6),
-    BENCH.name: ("PX4 fd483321", "copter", [("sensor_combined", 0, 17070, 250.0, None)], [],
-                 68.9),
-    DECIMATED.name: ("PX4 v1.11.2-dev", "vtol",
-                     [("sensor_combined", 0, 1298, 204.6, (40.0, 40.4)),
-                      ("vehicle_imu[1]", 1, 12, 2.0, (28.2, 28.4)),
-                      ("vehicle_imu[2]", 2, 12, 2.0, (29.4, 29.7))],
-                     [("vehicle_gps_position", 32, 32)], 6.5),
+    ASCEND: ("PX4 v1.15.0-dev", "copter",
+             [("sensor_combined", 2, 6163, 187.5, (50.0, 50.9)),
+              ("vehicle_imu[0]", 0, 66, 2.0, (42.8, 43.0)),
+              ("vehicle_imu[1]", 1, 66, 2.0, (40.7, 41.4))],
+             [("vehicle_gps_position", 165, 165), ("sensor_gps[0]", 33, 33)], 32.9),
+    PLANE: ("PX4 v1.6.5-dev", "plane", [("sensor_combined", 0, 5781, 250.0, None)], [],
+            23.2),
+    SITL: ("PX4 v1.15.0-dev", "copter", [("sensor_combined", 0, 7783, 250.0, None)],
+           [("vehicle_gps_position", 583, 423), ("sensor_gps[0]", 31, 22)], 31.2),
+    APPENDED: ("PX4 v1.6.0-dev", "copter", [("sensor_combined", 0, 2373, 250.0, None)],
+               [], 9.6),
+    BENCH: ("PX4 fd483321", "copter", [("sensor_combined", 0, 17070, 250.0, None)], [],
+            68.9),
+    DECIMATED: ("PX4 v1.11.2-dev", "vtol",
+                [("sensor_combined", 0, 1298, 204.6, (40.0, 40.4)),
+                 ("vehicle_imu[1]", 1, 12, 2.0, (28.2, 28.4)),
+                 ("vehicle_imu[2]", 2, 12, 2.0, (29.4, 29.7))],
+                [("vehicle_gps_position", 32, 32)], 6.5),
 }
 
 
-@real
 def test_every_real_log_is_pinned() -> None:
-    assert sorted(p.name for p in LOGS) == sorted(FACTS)
+    assert corpus.names("px4", (".ulg",)) == sorted(FACTS)
 
 
-@real
-@pytest.mark.parametrize("name", sorted(FACTS))
-def test_real_log_facts(name: str) -> None:
-    s = stream(PX4 / name)
+@pytest.mark.parametrize("name", sorted(FACTS), ids=lambda n: Path(n).name)
+def test_real_log_facts(name: str, real_log) -> None:
+    s = stream(real_log(name))
     fw, vehicle, imus, gnss, duration = FACTS[name]
     assert s.format == "px4-ulog" and s.firmware == fw and s.vehicle_type == vehicle
     assert [(d.name, d.instance, len(d)) for d in s.imus] == [x[:3] for x in imus]
@@ -106,12 +102,11 @@ def test_real_log_facts(name: str) -> None:
     info = log_info(s)
     assert info["duration_s"] == pytest.approx(duration, abs=0.05)
     assert info["format"] == "px4-ulog"
-    assert find_reader(PX4 / name).name == "px4-ulog"
+    assert find_reader(real_log(name)).name == "px4-ulog"
 
 
-@real
-def test_ascend_gnss_generation_accuracies_and_gps_time() -> None:
-    s = stream(ASCEND)
+def test_ascend_gnss_generation_accuracies_and_gps_time(real_log) -> None:
+    s = stream(real_log(ASCEND))
     g = s.primary_gnss()
     assert g.name == "vehicle_gps_position" and g.height_datum == HeightDatum.MSL
     assert s.meta["gnss_fields"]["vehicle_gps_position"].startswith("v1.14+")
@@ -134,10 +129,10 @@ def test_ascend_gnss_generation_accuracies_and_gps_time() -> None:
         s.imu(5)
 
 
-@real
-def test_legacy_gnss_fields_and_undulation() -> None:
-    g = stream(DECIMATED).primary_gnss()
-    assert stream(DECIMATED).meta["gnss_fields"]["vehicle_gps_position"].startswith("legacy")
+def test_legacy_gnss_fields_and_undulation(real_log) -> None:
+    s = stream(real_log(DECIMATED))
+    g = s.primary_gnss()
+    assert s.meta["gnss_fields"]["vehicle_gps_position"].startswith("legacy")
     # lat int32 634170457 (1e-7 deg), alt 62977 mm, alt_ellipsoid 102929 mm at the last fix
     assert g.lat_deg[-1] == pytest.approx(63.4170457, abs=1e-9)
     assert g.height_m[-1] == pytest.approx(62.977, abs=1e-6)
@@ -145,9 +140,8 @@ def test_legacy_gnss_fields_and_undulation() -> None:
     assert (g.fix_type == 3).all() and g.h_acc_m.max() == pytest.approx(3.26, abs=1e-3)
 
 
-@real
-def test_frd_specific_force_at_rest_and_onboard_attitude() -> None:
-    s = stream(ASCEND)
+def test_frd_specific_force_at_rest_and_onboard_attitude(real_log) -> None:
+    s = stream(real_log(ASCEND))
     imu = s.imus[0]
     f = imu.accel[:150].mean(axis=0)  # on the ground before take-off
     assert f[2] == pytest.approx(-9.76, abs=0.1) and abs(f[0]) < 0.3 and abs(f[1]) < 0.3
@@ -162,9 +156,8 @@ def test_frd_specific_force_at_rest_and_onboard_attitude() -> None:
     assert np.linalg.norm(imu.gyro[:150].mean(axis=0)) < 0.01
 
 
-@real
-def test_onboard_position_references() -> None:
-    s = stream(ASCEND)
+def test_onboard_position_references(real_log) -> None:
+    s = stream(real_log(ASCEND))
     gp, lp = s.position_ref
     assert (gp.name, len(gp), lp.name, len(lp)) == ("vehicle_global_position", 166,
                                                     "vehicle_local_position", 330)
@@ -182,20 +175,18 @@ def test_onboard_position_references() -> None:
     assert 40 < np.median(nrm) < 65  # the Earth field in uT (gauss x 100)
 
 
-@real
-def test_parameters_lever_arm_and_delay() -> None:
-    s = stream(ASCEND)
+def test_parameters_lever_arm_and_delay(real_log) -> None:
+    s = stream(real_log(ASCEND))
     assert ul.log_config(s) == {"gnss": {"lever_arm_m": [0.0, 0.0, 0.0], "delay_s": 0.11}}
     cfg = resolve(None, ul.log_config(s))
     assert cfg.gnss.delay_s == pytest.approx(0.11) and cfg.sources["gnss.delay_s"] == "log"
     info = log_info(s)["nav_params"]
     assert info["delay_source"] == "EKF2_GPS_DELAY=110 ms"
-    assert ul.log_config(stream(BENCH)) == {}  # 2016: no EKF2 parameters
+    assert ul.log_config(stream(real_log(BENCH))) == {}  # 2016: no EKF2 parameters
 
 
-@real
-def test_sitl_temperature_zero_is_not_logged_and_epoch_clock() -> None:
-    s = stream(SITL)
+def test_sitl_temperature_zero_is_not_logged_and_epoch_clock(real_log) -> None:
+    s = stream(real_log(SITL))
     assert s.meta["sitl"] is True
     assert not np.isfinite(s.imus[0].temperature_c).any()
     assert any("exactly 0 throughout (SITL)" in w for w in s.warnings)
@@ -205,22 +196,20 @@ def test_sitl_temperature_zero_is_not_logged_and_epoch_clock() -> None:
     assert (g.gps_week[g.gps_week >= 0] == 2306).all()
 
 
-@real
-def test_old_logs_integral_dt_in_seconds_dropouts_and_old_magnetometer() -> None:
-    s = stream(BENCH)
+def test_old_logs_integral_dt_in_seconds_dropouts_and_old_magnetometer(real_log) -> None:
+    s = stream(real_log(BENCH))
     assert s.meta["imu_integral_dt_us"] == pytest.approx(4000, abs=1)
     assert [d for _, d in s.meta["dropouts"]] == [0, 26, 31, 62]
     assert any("dropped data 4 times (119 ms" in w for w in s.warnings)
     assert s.mags[0].name == "sensor_combined.magnetometer"
-    assert stream(APPENDED).meta["imu_integral_dt_us"] == pytest.approx(4000, abs=1)
-    p = stream(PLANE)
+    assert stream(real_log(APPENDED)).meta["imu_integral_dt_us"] == pytest.approx(4000, abs=1)
+    p = stream(real_log(PLANE))
     assert np.abs(p.imus[0].gyro).max() > 10  # the launch: 14 rad/s
     assert s.meta["nav_params"]["delay_s"] is None
 
 
-@real
-def test_onboard_yaw_reset_is_said() -> None:
-    s = stream(ASCEND)
+def test_onboard_yaw_reset_is_said(real_log) -> None:
+    s = stream(real_log(ASCEND))
     assert any("reset its yaw by -22.1 deg at t=1099.003 s" in w for w in s.warnings)
     assert s.meta["attitude_resets"] == [(1099003445, -22.111)]
 
@@ -399,15 +388,14 @@ def test_wrong_magic_empty_missing_and_folder(tmp_path: Path) -> None:
         ul.read(short)
 
 
-@real
-def test_truncated_log_gives_the_data_before_the_cut(tmp_path: Path) -> None:
-    data = ASCEND.read_bytes()
+def test_truncated_log_gives_the_data_before_the_cut(tmp_path: Path, real_log) -> None:
+    data = real_log(ASCEND).read_bytes()
     p = tmp_path / "cut.ulg"
     p.write_bytes(data[: len(data) // 2 + 7])
     with pytest.warns(UserWarning, match="truncated"):
         s = ul.read(p)
     assert s.truncated and s.meta["truncated_at"] is not None
-    full = stream(ASCEND)
+    full = stream(real_log(ASCEND))
     n = len(s.imus[0])
     assert 0.3 * len(full.imus[0]) < n < 0.7 * len(full.imus[0])
     np.testing.assert_array_equal(s.imus[0].gyro, full.imus[0].gyro[:n])

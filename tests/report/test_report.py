@@ -16,7 +16,6 @@ import sys
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import shared_logs
 from sinsnav.cli.main import main
 
 from sinsnav.errors import SinsnavError
@@ -27,7 +26,7 @@ from sinsnav.report.html import CSP
 
 from .browser import chromium, render
 
-GLITCH = shared_logs() / "ardupilot" / "erle_pxf_copter33dev_2014-11-26_181_gpsglitch.BIN"
+GLITCH = "ardupilot/erle_pxf_copter33dev_2014-11-26_181_gpsglitch.BIN"  # of the corpus
 MAIN_CHECKS = ("nis_gnss_pos", "nis_gnss_vel", "rejected", "resets", "heading_sd", "gaps",
                "fwd_smo")
 
@@ -62,14 +61,13 @@ def sim(tmp_path_factory) -> dict:
 
 
 @pytest.fixture(scope="module")
-def glitch(tmp_path_factory) -> dict:
+def glitch(tmp_path_factory, real_log) -> dict:
     """The GNSS-glitch log, given to `sinsnav report` as a log: processed, then reported."""
-    if not GLITCH.is_file():
-        pytest.skip(f"real log not found: {GLITCH}")
+    log = real_log(GLITCH)
     d = tmp_path_factory.mktemp("glitch")
-    stdout = _cli("report", str(GLITCH), "-o", str(d), "-q")
-    page = d / f"{GLITCH.stem}.report.html"
-    return {"prefix": d / GLITCH.stem, "page": page, "html": page.read_text(), "stdout": stdout}
+    stdout = _cli("report", str(log), "-o", str(d), "-q")
+    page = d / f"{log.stem}.report.html"
+    return {"prefix": d / log.stem, "page": page, "html": page.read_text(), "stdout": stdout}
 
 
 # -- in a real browser ------------------------------------------------------------------------

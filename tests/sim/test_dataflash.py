@@ -7,19 +7,16 @@ from collections import Counter, defaultdict
 
 import numpy as np
 import pytest
-from conftest import shared_logs
 from pymavlink import DFReader
 
 from sinsnav.writers import dataflash as df
 from sinsnav.sim.output import log_bytes
 
-REAL_47 = shared_logs() / "ardupilot" / "SITL_copter470dev_uavsysid_00000001.BIN"
+REAL_47 = "ardupilot/SITL_copter470dev_uavsysid_00000001.BIN"  # of the corpus
 
 
-def test_formats_are_those_of_arducopter_47():
-    if not REAL_47.exists():
-        pytest.skip("the real ArduCopter 4.7 log is not here")
-    log = DFReader.DFReader_binary(str(REAL_47))
+def test_formats_are_those_of_arducopter_47(real_log):
+    log = DFReader.DFReader_binary(str(real_log(REAL_47)))
     real = {f.name: f for f in log.formats.values()}
     units: dict[str, tuple[str, str]] = {}
     names = {t: f.name for t, f in log.formats.items()}
