@@ -249,6 +249,7 @@ def test_folder_with_corrupt_log_in_parallel(fleet, reference, tmp_path):
         assert content == ref[f"drone2/{name}"], name
 
 
+@pytest.mark.slow  # two multi-process runs of the fleet
 def test_resume_after_half_done_logs(fleet, reference, tmp_path):
     ref, _, _ = reference
     out = tmp_path / "out"
@@ -294,6 +295,7 @@ def _start(fleet: Path, out: Path, *args: str) -> subprocess.Popen:
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
+@pytest.mark.slow  # an interrupted multi-process run of the fleet, then its resume
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_killed_worker_loses_only_its_log_and_resume_finishes(fleet, reference, tmp_path):
     ref, _, _ = reference
@@ -320,6 +322,7 @@ def test_killed_worker_loses_only_its_log_and_resume_finishes(fleet, reference, 
     assert _snapshot(out) == _snapshot(ref)
 
 
+@pytest.mark.slow  # an interrupted multi-process run of the fleet, then its resume
 def test_ctrl_c_stops_cleanly_and_resume_finishes(fleet, reference, tmp_path):
     ref, _, _ = reference
     out = tmp_path / "out"
@@ -389,6 +392,7 @@ def test_two_bare_logs_with_the_same_name(fleet, reference, tmp_path):
     assert set(_batch_rows(out)) == {"drone1/00000001", "drone2/00000001"}
 
 
+@pytest.mark.slow  # a two-process dask cluster and a run of the fleet
 def test_dask_gives_the_same_outputs(fleet, reference, tmp_path):
     distributed = pytest.importorskip("distributed")
     ref, ref_code, _ = reference

@@ -19,6 +19,10 @@ from sinsnav.sim.evaluate import solution_errors
 
 truth_errors = solution_errors
 
+# 25-minute paper flights, 15-20-minute MEMS flights and 10 seeded runs: the full suite only
+# (the inner loop is pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 
 def rms(a):
     return np.sqrt(np.mean(a**2, axis=0))

@@ -32,6 +32,9 @@ from sinsnav.training.data import signals_from_simulation
 from sinsnav.training.train import train_from_signals
 from sinsnav.sim import simulate_flight
 
+# twelve 25-minute flights (the whole warm-up is the training signal): the full suite only
+pytestmark = pytest.mark.slow
+
 COEF = (0.4, -0.5, 0.6)
 TRAIN_SEEDS = (1, 2, 3, 4)
 TEST_SEEDS = (11, 12)
