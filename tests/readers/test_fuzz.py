@@ -22,6 +22,9 @@ from sinsnav.readers.ros import ros2 as mcap_ros2
 from sinsnav.readers import read_log
 from sinsnav.readers import ulog as ul
 
+# 30 seeded damaged copies per reader and log: the full suite only (not the inner loop)
+pytestmark = pytest.mark.slow
+
 CASES = 30
 TIME_LIMIT_S = 20
 # corpus logs, by name (the real_log fixture gives the path)
