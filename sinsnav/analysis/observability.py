@@ -53,6 +53,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..errors import ConfigError, LogReadError, MissingDataError
+from ..geo.rotations import skew
 from ..nav.states import ATT, BA, BG, N_STATES, PAPER_STATE_NAMES, POS, PSI_D, VEL
 
 G0 = 9.80665  # m/s^2, the gravity used for the paper's case and the scaling
@@ -65,10 +66,6 @@ Segment = tuple[np.ndarray, np.ndarray]  # (A, C)
 
 # --------------------------------------------------------------------------------------------
 # The model
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def _taus(tau: float | Sequence[float], what: str) -> np.ndarray:
@@ -84,7 +81,7 @@ def _model(f, tau_a, tau_w, mat_nb, gm: np.ndarray) -> Segment:
     a = np.zeros((N_STATES, N_STATES))
     a[POS, VEL] = np.eye(3)
     a[VEL, POS] = gm
-    a[VEL, ATT] = -_skew(f)
+    a[VEL, ATT] = -skew(f)
     a[VEL, BA] = b
     a[ATT, BG] = b
     a[BA, BA] = -np.diag(1.0 / _taus(tau_a, "tau_a"))

@@ -43,17 +43,42 @@ def gravity(lat, h):
     return g0 * (1.0 - 2.0 / A * (1.0 + F + M_GRAV - 2.0 * F * s2) * h + 3.0 / A**2 * h * h)
 
 
+def _earth_rate(lat):
+    """North and down components of the Earth rate in NED, rad/s (east is zero)."""
+    return OMEGA_IE * np.cos(lat), -OMEGA_IE * np.sin(lat)
+
+
+def _transport_rate(lat, h, vn, ve):
+    """North, east and down components of the transport rate in NED, rad/s."""
+    rm, rn = radii(lat)
+    return ve / (rn + h), -vn / (rm + h), -ve * np.tan(lat) / (rn + h)
+
+
+# The same two formulas compiled for the kernels (numpy callers keep numpy's evaluation).
+earth_rate_nd = njit(cache=True)(_earth_rate)
+transport_rate_ned = njit(cache=True)(_transport_rate)
+
+
+@njit(cache=True)
+def nav_rates(lat, h, vn, ve):
+    """Earth rate and transport rate in NED (rad/s, (3,) each) at a point moving with
+    (vn, ve): the kernels' form of :func:`earth_rate_n` and :func:`transport_rate_n`."""
+    ie_n, ie_d = earth_rate_nd(lat)
+    en_n, en_e, en_d = transport_rate_ned(lat, h, vn, ve)
+    return np.array([ie_n, 0.0, ie_d]), np.array([en_n, en_e, en_d])
+
+
 def earth_rate_n(lat):
     """Earth rotation rate in NED, rad/s, shape (..., 3)."""
     lat = np.asarray(lat, dtype=float)
-    return np.stack([OMEGA_IE * np.cos(lat), np.zeros_like(lat), -OMEGA_IE * np.sin(lat)], -1)
+    north, down = _earth_rate(lat)
+    return np.stack([north, np.zeros_like(lat), down], -1)
 
 
 def transport_rate_n(lat, h, vel_ned):
     """Transport rate (rotation of NED relative to the Earth) in NED, rad/s."""
-    rm, rn = radii(np.asarray(lat, dtype=float))
-    vn, ve = vel_ned[..., 0], vel_ned[..., 1]
-    return np.stack([ve / (rn + h), -vn / (rm + h), -ve * np.tan(lat) / (rn + h)], -1)
+    lat = np.asarray(lat, dtype=float)
+    return np.stack(_transport_rate(lat, h, vel_ned[..., 0], vel_ned[..., 1]), -1)
 
 
 def lla_to_ecef(lat, lon, h):

@@ -3,12 +3,13 @@
 ``mat_nb`` rotates body (FRD) vectors into NED. Euler angles (roll, pitch, yaw) are the
 aerospace Z-Y-X sequence: mat_nb = Rz(yaw) @ Ry(pitch) @ Rx(roll). Quaternions are scalar
 first, [w, x, y, z], representing the same rotation as mat_nb. All functions accept stacks
-(leading dimensions) and work in radians.
+(leading dimensions) and work in radians; :func:`skew3` is compiled for the numba kernels.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 
 def euler_to_mat(roll, pitch, yaw):
@@ -77,17 +78,32 @@ def mat_to_quat(m):
     return q * np.where(q[..., :1] < 0, -1.0, 1.0)
 
 
-def skew(v):
-    """Cross-product matrix [v x], shape (..., 3, 3)."""
-    v = np.asarray(v, dtype=float)
-    m = np.zeros(v.shape[:-1] + (3, 3))
-    m[..., 0, 1] = -v[..., 2]
-    m[..., 0, 2] = v[..., 1]
-    m[..., 1, 0] = v[..., 2]
-    m[..., 1, 2] = -v[..., 0]
-    m[..., 2, 0] = -v[..., 1]
-    m[..., 2, 1] = v[..., 0]
+@njit(cache=True)
+def skew3(v):
+    """Cross-product matrix [v x] of one vector (3,), shape (3, 3); callable from kernels."""
+    m = np.zeros((3, 3))
+    m[0, 1] = -v[2]
+    m[0, 2] = v[1]
+    m[1, 0] = v[2]
+    m[1, 2] = -v[0]
+    m[2, 0] = -v[1]
+    m[2, 1] = v[0]
     return m
+
+
+@njit(cache=True)
+def _skew_rows(v):
+    out = np.empty((v.shape[0], 3, 3))
+    for i in range(v.shape[0]):
+        out[i] = skew3(v[i])
+    return out
+
+
+def skew(v):
+    """Cross-product matrix [v x], shape (..., 3, 3) (:func:`skew3` for each vector)."""
+    v = np.asarray(v, dtype=float)
+    rows = np.ascontiguousarray(v.reshape(-1, 3))
+    return _skew_rows(rows).reshape(v.shape[:-1] + (3, 3))
 
 
 def rotvec_to_mat(rv):

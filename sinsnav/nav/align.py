@@ -157,7 +157,7 @@ def gyro_bias_at_rest(gyro: np.ndarray, mat_nb: np.ndarray, lat: float, duration
     body, combined with the prior as a Bayesian update per axis (the "zero angular rate"
     information a ZUPT alone does not give for the vertical gyro). Updates p0's gyro block
     in place; returns the bias estimate (rad/s)."""
-    w_ie_n = np.array([earth.OMEGA_IE * math.cos(lat), 0.0, -earth.OMEGA_IE * math.sin(lat)])
+    w_ie_n = earth.earth_rate_n(lat)
     m = gyro.mean(axis=0) - mat_nb.T @ w_ie_n
     # measurement variance of a mean over the window; doubled because the same samples also
     # drive the attitude, which the ZUPT then observes (some of it is counted twice)

@@ -26,28 +26,8 @@ import numpy as np
 from numba import njit
 
 from ..geo import earth
+from ..geo.rotations import skew3
 from .states import ATT, BA, BG, N_STATES, POS, VEL
-
-
-@njit(cache=True)
-def _skew(v):
-    m = np.zeros((3, 3))
-    m[0, 1] = -v[2]
-    m[0, 2] = v[1]
-    m[1, 0] = v[2]
-    m[1, 2] = -v[0]
-    m[2, 0] = -v[1]
-    m[2, 1] = v[0]
-    return m
-
-
-@njit(cache=True)
-def nav_rates(lat, h, vn, ve):
-    """Earth rate and transport rate in NED (rad/s) at a point moving with (vn, ve)."""
-    rm, rn = earth.radii(lat)
-    w_ie = np.array([earth.OMEGA_IE * np.cos(lat), 0.0, -earth.OMEGA_IE * np.sin(lat)])
-    w_en = np.array([ve / (rn + h), -vn / (rm + h), -ve * np.tan(lat) / (rn + h)])
-    return w_ie, w_en
 
 
 @njit(cache=True)
@@ -58,19 +38,19 @@ def continuous_f(lat, h, vel, mat_nb, f_n, tau_a, tau_g, earth_rates):
     g = earth.gravity(lat, h)
     r = np.sqrt(rm * rn) + h
     if earth_rates:
-        w_ie, w_en = nav_rates(lat, h, vel[0], vel[1])
+        w_ie, w_en = earth.nav_rates(lat, h, vel[0], vel[1])
     else:
         w_ie = np.zeros(3)
         w_en = np.zeros(3)
-    F[0:3, 0:3] = -_skew(w_en)
+    F[0:3, 0:3] = -skew3(w_en)
     F[0:3, 3:6] = np.eye(3)
     F[3, 0] = -g / r
     F[4, 1] = -g / r
     F[5, 2] = 2.0 * g / r
-    F[3:6, 3:6] = -_skew(2.0 * w_ie + w_en)
-    F[3:6, 6:9] = -_skew(f_n)
+    F[3:6, 3:6] = -skew3(2.0 * w_ie + w_en)
+    F[3:6, 6:9] = -skew3(f_n)
     F[3:6, 9:12] = mat_nb
-    F[6:9, 6:9] = -_skew(w_ie + w_en)
+    F[6:9, 6:9] = -skew3(w_ie + w_en)
     F[6:9, 12:15] = mat_nb
     for i in range(9, 12):
         F[i, i] = -1.0 / tau_a

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from ..geo import earth
-from .error_model import _skew, continuous_f, discretize, nav_rates
+from .error_model import continuous_f, discretize
 
 NAV_SIZE = 10
 
@@ -126,7 +126,7 @@ def step(nav, t, gyro, accel, average, i, bg, ba):
     lat, h = nav[0], nav[2]
     v = nav[3:6].copy()
     q = nav[6:10].copy()
-    w_ie, w_en = nav_rates(lat, h, v[0], v[1])
+    w_ie, w_en = earth.nav_rates(lat, h, v[0], v[1])
     w_in = w_ie + w_en
     c_nb = quat_mat(q)
     dv_n = c_nb @ dv_b
@@ -219,11 +219,6 @@ def propagate_epochs(t, gyro, accel, average, epoch_idx, e0, e1, nav, ba, bg, P,
         hist_ppost[e + 1] = Pn
         hist_nav[e + 1] = nav
     return out_k
-
-
-@njit(cache=True)
-def skew(v):
-    return _skew(v)
 
 
 @njit(cache=True)

@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import math
 import re
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -62,6 +61,7 @@ from ..types import (
     PositionRef,
     find_gaps,
 )
+from .common import Notes
 
 FORMAT_NAME = "ardupilot-dataflash"
 
@@ -575,23 +575,7 @@ def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
 # --------------------------------------------------------------------------------------------
 
 
-class _Notes:
-    """Collects the reader's warnings (one line each) and emits them once, at the end."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.lines: list[str] = []
-
-    def add(self, line: str) -> None:
-        if line not in self.lines:  # AHR2 feeds both references: say it once
-            self.lines.append(line)
-
-    def emit(self) -> None:
-        for line in self.lines:
-            warnings.warn(f"{self.path}: {line}", stacklevel=3)
-
-
-def _clean_time(t: np.ndarray, what: str, notes: _Notes) -> np.ndarray:
+def _clean_time(t: np.ndarray, what: str, notes: Notes) -> np.ndarray:
     """Mask keeping a strictly increasing subsequence of stamps.
 
     Duplicates and backwards stamps are dropped (keeping the first); a single stamp far ahead
@@ -662,7 +646,7 @@ def _time(log: DataFlashLog, name: str, mask: np.ndarray | None) -> np.ndarray:
     return t if mask is None else t[mask]
 
 
-def _build_imus(log: DataFlashLog, notes: _Notes) -> tuple[ImuData, ...]:
+def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
     out = []
     for name, inst, series, mask in _instances(log, "IMU", ("IMU", "IMU2", "IMU3"), "I"):
         if not all(log.has(name, c) for c in ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ")):
@@ -699,7 +683,7 @@ def _match_rows(t_a: np.ndarray, t_b: np.ndarray) -> np.ndarray:
     return out
 
 
-def _build_gnss(log: DataFlashLog, notes: _Notes) -> tuple[GnssData, ...]:
+def _build_gnss(log: DataFlashLog, notes: Notes) -> tuple[GnssData, ...]:
     out = []
     gps_inst = _instances(log, "GPS", ("GPS", "GPS2", "GPS3"), "I")
     gpa_inst = {inst: (n, m) for n, inst, _, m in _instances(log, "GPA", ("GPA", "GPA2"), "I")}
@@ -801,7 +785,7 @@ def _build_gnss(log: DataFlashLog, notes: _Notes) -> tuple[GnssData, ...]:
     return tuple(out)
 
 
-def _build_mags(log: DataFlashLog, notes: _Notes) -> tuple[MagData, ...]:
+def _build_mags(log: DataFlashLog, notes: Notes) -> tuple[MagData, ...]:
     out = []
     for name, inst, series, mask in _instances(log, "MAG", ("MAG", "MAG2", "MAG3"), "I"):
         if not all(log.has(name, c) for c in ("MagX", "MagY", "MagZ")):
@@ -814,7 +798,7 @@ def _build_mags(log: DataFlashLog, notes: _Notes) -> tuple[MagData, ...]:
     return tuple(sorted(out, key=lambda d: d.instance))
 
 
-def _build_baros(log: DataFlashLog, notes: _Notes) -> tuple[BaroData, ...]:
+def _build_baros(log: DataFlashLog, notes: Notes) -> tuple[BaroData, ...]:
     out = []
     for name, inst, series, mask in _instances(log, "BARO", ("BARO", "BAR2", "BAR3"), "I"):
         if not log.has(name, "Alt"):
@@ -831,7 +815,7 @@ def _build_baros(log: DataFlashLog, notes: _Notes) -> tuple[BaroData, ...]:
     return tuple(sorted(out, key=lambda d: d.instance))
 
 
-def _build_camera(log: DataFlashLog, notes: _Notes) -> CameraEvents | None:
+def _build_camera(log: DataFlashLog, notes: Notes) -> CameraEvents | None:
     # CAM is the camera's feedback (the shutter really fired) where wired, TRIG the command;
     # prefer CAM.
     for name in ("CAM", "TRIG"):
@@ -863,7 +847,7 @@ def _core0(log: DataFlashLog, name: str) -> np.ndarray | None:
     return None
 
 
-def _build_attitude(log: DataFlashLog, notes: _Notes) -> tuple[AttitudeRef, ...]:
+def _build_attitude(log: DataFlashLog, notes: Notes) -> tuple[AttitudeRef, ...]:
     out = []
     for name in ("ATT", "AHR2", "NKF1", "XKF1", "EKF1"):
         if name not in log or not all(log.has(name, c) for c in ("Roll", "Pitch", "Yaw")):
@@ -880,7 +864,7 @@ def _build_attitude(log: DataFlashLog, notes: _Notes) -> tuple[AttitudeRef, ...]
     return tuple(out)
 
 
-def _build_position(log: DataFlashLog, notes: _Notes) -> tuple[PositionRef, ...]:
+def _build_position(log: DataFlashLog, notes: Notes) -> tuple[PositionRef, ...]:
     out = []
     for name in ("POS", "AHR2"):
         if name not in log or not all(log.has(name, c) for c in ("Lat", "Lng", "Alt")):
@@ -953,7 +937,7 @@ def _firmware(log: DataFlashLog, messages: list[tuple[int, str]]) -> tuple[str, 
 def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
     """The common stream from an indexed log (see :func:`read`)."""
     path = log.path
-    notes = _Notes(path)
+    notes = Notes(path)
     for line in log.notes:
         notes.add(line)
     truncated = log.truncated_at is not None
@@ -1002,7 +986,7 @@ def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
         baros=_build_baros(log, notes), camera=_build_camera(log, notes),
         attitude_ref=_build_attitude(log, notes), position_ref=_build_position(log, notes),
         params=params, firmware=firmware, vehicle_type=vehicle, gaps=tuple(gaps),
-        warnings=tuple(f"{path}: {line}" for line in notes.lines), truncated=truncated,
+        warnings=notes.prefixed(), truncated=truncated,
         meta=meta, imu_to_vehicle_rpy_deg=_board_trim(params))
     meta["nav_params"] = nav_params(stream)
     notes.emit()

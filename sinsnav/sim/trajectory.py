@@ -141,7 +141,7 @@ def _channels_kernel(c0, c1, c2, seg, tau):
 
 @njit(cache=True)
 def _tilt_rates_kernel(c0, c1, c2, seg, tau, dtau, offsets, weights, lat0, h0,
-                       rho_n, rho_e, omega_ie):
+                       rho_n, rho_e):
     """Weighted sums over the stencil of roll and pitch (the same chain as
     :meth:`Trajectory._evaluate_chunk`, written per sample): returns (n,) sums
     sum_k w_k roll(tau + offsets_k dtau) and the same for pitch."""
@@ -172,9 +172,11 @@ def _tilt_rates_kernel(c0, c1, c2, seg, tau, dtau, offsets, weights, lat0, h0,
             an = (drm * latd + hd) * latd + (rm + h) * latdd
             ae = ((drn * latd + hd) * cl - (rn + h) * sl * latd) * lond + (rn + h) * cl * londd
             ad = -hdd
-            wx = 2.0 * omega_ie * cl + ve / (rn + h)
-            wy = -vn / (rm + h)
-            wz = -2.0 * omega_ie * sl - ve * np.tan(lat) / (rn + h)
+            ie_n, ie_d = earth.earth_rate_nd(lat)
+            en_n, en_e, en_d = earth.transport_rate_ned(lat, h, vn, ve)
+            wx = 2.0 * ie_n + en_n
+            wy = en_e
+            wz = 2.0 * ie_d + en_d
             fn = an + (wy * vd - wz * ve)
             fe = ae + (wz * vn - wx * vd)
             fd = ad + (wx * ve - wy * vn) - earth.gravity(lat, h)
@@ -315,21 +317,10 @@ class Trajectory:
         acc[:, 0] = (drm * latd + hd) * latd + (rm + h) * latdd
         acc[:, 1] = ((drn * latd + hd) * cl - (rn + h) * sl * latd) * lond + (rn + h) * cl * londd
         acc[:, 2] = -hdd
-        return lat, lon, h, rm, rn, vel, acc
+        return lat, lon, h, vel, acc
 
-    @staticmethod
-    def _earth_rates(lat, h, rm, rn, vel):
-        w_ie = np.zeros((lat.size, 3))
-        w_ie[:, 0] = earth.OMEGA_IE * np.cos(lat)
-        w_ie[:, 2] = -earth.OMEGA_IE * np.sin(lat)
-        w_en = np.empty((lat.size, 3))
-        w_en[:, 0] = vel[:, 1] / (rn + h)
-        w_en[:, 1] = -vel[:, 0] / (rm + h)
-        w_en[:, 2] = -vel[:, 1] * np.tan(lat) / (rn + h)
-        return w_ie, w_en
-
-    def _specific_force_n(self, lat, h, rm, rn, vel, acc):
-        w_ie, w_en = self._earth_rates(lat, h, rm, rn, vel)
+    def _specific_force_n(self, lat, h, vel, acc):
+        w_ie, w_en = earth.earth_rate_n(lat), earth.transport_rate_n(lat, h, vel)
         f = acc + np.cross(2.0 * w_ie + w_en, vel)
         f[:, 2] -= earth.gravity(lat, h)
         return f, w_ie, w_en
@@ -348,8 +339,8 @@ class Trajectory:
         seg = self.segment_index(t)
         tau = (t - self._t0[seg]) / self._dur[seg]
         p, dp, ddp = self._channels(seg, tau)
-        lat, lon, h, rm, rn, vel, acc = self._geodetic(p[:, :3], dp[:, :3], ddp)
-        f_n, w_ie, w_en = self._specific_force_n(lat, h, rm, rn, vel, acc)
+        lat, lon, h, vel, acc = self._geodetic(p[:, :3], dp[:, :3], ddp)
+        f_n, w_ie, w_en = self._specific_force_n(lat, h, vel, acc)
         yaw = p[:, CH_YAW]
         roll, pitch = self._tilt(f_n, yaw)
         roll = roll + p[:, CH_DROLL]
@@ -359,7 +350,7 @@ class Trajectory:
         dtau = DIFF_STEP_S / self._dur[seg]
         droll, dpitch = _tilt_rates_kernel(
             self.coefs, self._c1, self._c2, seg, tau, dtau, _OFFSETS, _WEIGHTS, self.lat0,
-            self.h0, self._rho_n, self._rho_e, earth.OMEGA_IE)
+            self.h0, self._rho_n, self._rho_e)
         droll /= DIFF_STEP_S
         dpitch /= DIFF_STEP_S
         dyaw = dp[:, CH_YAW]
