@@ -1,9 +1,12 @@
 """The CSV tables of ``process`` (trajectory, forward, states, innovations): pinned columns
-and their printed precision, formatted at C level; and :func:`read_csv` to read them back.
+and their printed precision, numbers formatted at C level and text columns quoted by the
+``csv`` module; and :func:`read_csv` to read them back.
 """
 
 from __future__ import annotations
 
+import csv
+import io
 from pathlib import Path
 
 import numpy as np
@@ -54,17 +57,42 @@ RAD_H_TO_DEG_H = np.degrees(1.0) * 3600.0
 RAD_TO_ARCMIN = np.degrees(1.0) * 60.0
 
 
-def format_table(columns: list[str], data: list[np.ndarray], fmts: list[str]) -> str:
-    """CSV text of equal-length columns. One %-format per row (C-level string formatting);
-    NaN is written as an empty field."""
+def format_table(columns: list[str], data: list, fmts: list[str]) -> str:
+    """CSV text of equal-length columns.
+
+    fmts : per column, a %-format for numbers (all numeric columns of a row are formatted in one
+        C-level ``%`` operation; NaN is written as an empty field), or ``""`` for a text column
+        (strings; None is an empty field), which the ``csv`` module writes, quoted where needed.
+    """
+    text = [j for j, f in enumerate(fmts) if not f]
+    if not text:
+        return ",".join(columns) + "\n" + _numeric_lines(data, fmts)
+    num = [j for j, f in enumerate(fmts) if f]
+    n = len(data[0]) if data else 0
+    if num and n:
+        lines = _numeric_lines([data[j] for j in num], [fmts[j] for j in num])
+        rows = [ln.split(",") for ln in lines.split("\n")[:-1]]
+    else:
+        rows = [[] for _ in range(n)]
+    for j in text:  # ascending: each lands at its own column
+        for row, v in zip(rows, data[j]):
+            row.insert(j, "" if v is None else str(v))
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def _numeric_lines(data: list[np.ndarray], fmts: list[str]) -> str:
+    """The rows of numeric columns, each line ending in a newline ("" for no rows)."""
     n = data[0].shape[0] if data else 0
-    head = ",".join(columns) + "\n"
     if not n:
-        return head
-    fmt = ",".join(f or "%s" for f in fmts)
-    rows = zip(*[c.tolist() for c in data])
+        return ""
+    fmt = ",".join(fmts)
+    rows = zip(*[np.asarray(c).tolist() for c in data])
     body = "\n".join(map(fmt.__mod__, rows)) + "\n"
-    return head + body.replace("nan", "")
+    return body.replace("nan", "")  # numbers only here: "nan" is always a whole field
 
 
 def trajectory_table(sol, temp_c, gps_time, extra=()) -> str:
@@ -135,14 +163,14 @@ def innovations_table(rows: list[tuple]) -> str:
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:
-    """Read one of our CSVs back into columns (numeric where possible)."""
-    text = Path(path).read_text()
-    lines = text.splitlines()
-    header = lines[0].split(",")
-    rows = [ln.split(",") for ln in lines[1:] if ln]
+    """Read one of our CSVs back into columns: numeric where every field is a number (empty
+    fields NaN), strings otherwise (quoted fields, as the ``csv`` module writes them)."""
+    with Path(path).open(newline="", encoding="utf-8") as fh:
+        rows = [r for r in csv.reader(fh) if r]
+    header, body = rows[0], rows[1:]
     out: dict[str, np.ndarray] = {}
     for j, name in enumerate(header):
-        col = [r[j] for r in rows]
+        col = [r[j] if j < len(r) else "" for r in body]
         try:
             out[name] = np.array([float(v) if v != "" else np.nan for v in col])
         except ValueError:

@@ -442,30 +442,11 @@ def events_table(cs: CameraSolution) -> str:
         cols += list(GPS_TIME_COLUMNS)
         data += [cs.gps_week, cs.gps_tow_s]
         fmts += ["%d", "%.6f"]
-    text = format_table(cols, data, fmts)
-    if cs.images is None:
-        return text
-    return _add_text_column(text, IMAGE_COLUMN, [_csv_name(x) for x in cs.images], last=True)
-
-
-def _add_text_column(text: str, name: str, values: list[str], last: bool) -> str:
-    """A text column added to a numeric table (format_table empties every "nan" it writes,
-    which would also cut it out of a file name)."""
-    lines = text.splitlines()
-    cells = [name, *values]
-    if last:
-        out = [f"{a},{b}" for a, b in zip(lines, cells)]
-    else:
-        out = [f"{b},{a}" for a, b in zip(lines, cells)]
-    return "\n".join(out) + "\n"
-
-
-def _csv_name(name: str | None) -> str:
-    if name is None:
-        return ""
-    if any(c in name for c in ',"\n\r'):
-        return '"' + name.replace('"', '""') + '"'
-    return name
+    if cs.images is not None:
+        cols.append(IMAGE_COLUMN)
+        data.append(cs.images)
+        fmts.append("")
+    return format_table(cols, data, fmts)
 
 
 def _geotag_rows(cs: CameraSolution) -> tuple[np.ndarray, np.ndarray]:
@@ -491,10 +472,8 @@ def geotags_table(cs: CameraSolution) -> str:
     data = [cs.lat_deg[idx], cs.lon_deg[idx], cs.alt_m[idx], cs.rpy_deg[idx, 2],
             cs.rpy_deg[idx, 1], cs.rpy_deg[idx, 0], horizontal_accuracy(cs.sd_pos[idx]),
             cs.sd_pos[idx, 2], *cs.opk_deg[idx].T]
-    fmts = ["%.10f", "%.10f", "%.4f"] + ["%.5f"] * 3 + ["%.4f"] * 2 + ["%.5f"] * 3
-    text = format_table(list(GEOTAGS_COLUMNS[1:]), data, fmts)
-    return _add_text_column(text, GEOTAGS_COLUMNS[0], [_csv_name(x) for x in names],
-                            last=False)
+    fmts = ["", "%.10f", "%.10f", "%.4f"] + ["%.5f"] * 3 + ["%.4f"] * 2 + ["%.5f"] * 3
+    return format_table(list(GEOTAGS_COLUMNS), [names, *data], fmts)
 
 
 def odm_geo_table(cs: CameraSolution) -> str:

@@ -1,0 +1,42 @@
+"""The CSV writer and reader of sinsnav.outputs.csv: numbers at their printed precision with NaN
+as an empty field, text columns quoted by the csv module and read back."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sinsnav.outputs.csv import format_table, read_csv
+
+
+def test_numeric_table_text():
+    t = format_table(["a", "b", "n"], [np.array([1.0, np.nan]), np.array([0.123456, -2.5]),
+                                       np.array([3, 4])], ["%.2f", "%.4f", "%d"])
+    assert t == "a,b,n\n1.00,0.1235,3\n,-2.5000,4\n"
+    assert format_table(["a"], [np.zeros(0)], ["%.3f"]) == "a\n"
+
+
+def test_text_columns_quoted_and_read_back(tmp_path):
+    names = np.array(["plain.jpg", "banana, nan.jpg", 'say "cheese".jpg', None, "two\nlines"],
+                     dtype=object)
+    x = np.array([1.5, np.nan, 3.0, 4.0, 5.0])
+    seq = np.arange(5)
+    text = format_table(["seq", "image", "x"], [seq, names, x], ["%d", "", "%.3f"])
+    lines = text.split("\n")
+    assert lines[0] == "seq,image,x"
+    assert lines[1] == "0,plain.jpg,1.500"
+    assert lines[2] == '1,"banana, nan.jpg",'  # the name's "nan" kept, the number's emptied
+    assert lines[3] == '2,"say ""cheese"".jpg",3.000'
+    assert lines[4] == "3,,4.000"
+    p = tmp_path / "t.csv"
+    p.write_text(text, encoding="utf-8")
+    back = read_csv(p)
+    assert list(back["image"]) == ["plain.jpg", "banana, nan.jpg", 'say "cheese".jpg', "",
+                                   "two\nlines"]
+    np.testing.assert_array_equal(back["seq"], seq)
+    np.testing.assert_array_equal(back["x"], x)
+
+
+def test_text_column_first_and_empty_table(tmp_path):
+    text = format_table(["image", "v"], [["a,b", "c"], np.array([np.nan, 2.0])], ["", "%.1f"])
+    assert text == 'image,v\n"a,b",\nc,2.0\n'
+    assert format_table(["image", "v"], [[], np.zeros(0)], ["", "%.1f"]) == "image,v\n"
