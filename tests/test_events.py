@@ -28,6 +28,7 @@ from sinsnav.pipeline import process_file, process_stream, resolve_config
 from sinsnav.readers import read_log
 from sinsnav.sim import simulate_flight, write_simulation
 from sinsnav.types import CameraEvents
+from sinsnav.writers.ulog import write_ulog
 
 LEVER = (0.4, -0.15, 0.3)
 MOUNT = (2.0, 15.0, 90.0)
@@ -98,10 +99,9 @@ def test_no_camera_option_writes_no_cam(tmp_path):
 
 def test_px4_camera_capture_round_trip(tmp_path):
     """PX4: the stream's events written as camera_capture and read back by the ULog reader."""
-    ulog = pytest.importorskip("sinsnav.readers.ulog")
     sim = simulate_flight("survey", 2, duration_s=400.0, imu_rate_hz=100.0,
                           camera_interval_s=2.0)
-    p = ulog.write_ulog(sim.stream, tmp_path / "f.ulg")
+    p = write_ulog(sim.stream, tmp_path / "f.ulg")
     cam = read_log(p).camera
     ref = sim.stream.camera
     assert cam is not None and cam.name == "camera_capture" and len(cam) == len(ref) > 10
@@ -324,6 +324,7 @@ def test_geotags_round_trip(survey, tmp_path):
                                [cs.lon_deg[0], cs.lat_deg[0], cs.alt_m[0]], atol=1e-4)
     ev = read_csv(tmp_path / "f.events.csv")
     assert ev["image"][0] == "DSC00000.JPG" and ev["seq"].size == len(cs)
+    assert ev["image"][3] == "banana, nan.jpg" and ev["image"][5] == ""  # quoted, read back
     # without photos: the trigger's seq names the row
     g = events.read_geotags(survey["out"] / "survey.geotags.csv")
     assert list(g["image"]) == [str(s) for s in cs.events.seq]
@@ -397,8 +398,10 @@ def test_exif_capture_time(tmp_path):
 
 
 def test_exif_capture_time_of_a_pillow_jpeg(tmp_path):
-    """Cross-check with an independent writer: Pillow's JPEG with an Exif IFD."""
-    image = pytest.importorskip("PIL.Image")
+    """A colour JPEG with IFD0's DateTime and the Exif IFD's DateTimeOriginal: the original
+    wins, with its sub-seconds."""
+    from PIL import Image as image
+
     im = image.new("RGB", (8, 8))
     ex = image.Exif()
     ex[0x0132] = "2001:01:01 00:00:00"
@@ -409,6 +412,39 @@ def test_exif_capture_time_of_a_pillow_jpeg(tmp_path):
     t = capture_time(tmp_path / "p.jpg")
     assert t is not None and t.tag == "DateTimeOriginal"
     assert (t.wall.isoformat(), t.subsec_s, t.utc_offset_s) == ("2025-07-01T06:05:04", 0.7, None)
+
+
+@pytest.mark.parametrize("endian", ["<", ">"])
+def test_exif_capture_time_of_a_tiff_structure(tmp_path, endian):
+    """TIFF-based files (DNG and raw formats): the IFDs are read from the file whatever its
+    pixel data (here none at all)."""
+    from PIL import Image
+
+    ex = Image.Exif()
+    ex.endian = endian
+    ex[0x0132] = "2001:01:01 00:00:00"
+    sub = ex.get_ifd(0x8769)
+    sub[0x9003] = "2025:07:01 06:05:04"
+    sub[0x9291] = "125"
+    sub[0x9011] = "-05:30"
+    tiff = ex.tobytes()
+    assert tiff[:6] == b"Exif\0\0" and tiff[6:8] == (b"II" if endian == "<" else b"MM")
+    (tmp_path / "a.dng").write_bytes(tiff[6:] + bytes(64))
+    t = capture_time(tmp_path / "a.dng")
+    assert t is not None and t.tag == "DateTimeOriginal"
+    assert (t.wall.isoformat(), t.subsec_s, t.utc_offset_s) == ("2025-07-01T06:05:04", 0.125,
+                                                                 -19800)
+
+
+def test_exif_capture_time_of_a_huge_photo(tmp_path):
+    """No pixel is decoded, so no pixel-count limit: a JPEG whose frame says 30000 x 20000
+    (600 MP, beyond Pillow's decompression-bomb limit for opening images)."""
+    data = bytearray(minimal_jpeg("2026:03:04 12:34:56", "5"))
+    sof = data.index(b"\xff\xc0")
+    data[sof + 5:sof + 9] = (20000).to_bytes(2, "big") + (30000).to_bytes(2, "big")
+    (tmp_path / "big.jpg").write_bytes(bytes(data))
+    t = capture_time(tmp_path / "big.jpg")
+    assert t is not None and t.subsec_s == 0.5 and t.wall.isoformat() == "2026-03-04T12:34:56"
 
 
 # ---- process and the command line ------------------------------------------------------------
