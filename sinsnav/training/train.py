@@ -158,6 +158,47 @@ def train(
         raise ConfigError(f"unknown activation {activation!r}; known: {', '.join(ACTIVATIONS)}")
     if n_hidden < 1:
         raise ConfigError(f"the network needs at least one hidden unit, got {n_hidden}")
+    xs, ys = _checked_segments(x_segments, y_segments)
+    tr, va = split_segments(len(xs), val_fraction, seed)
+    if val_fraction > 0 and not va:
+        warnings.warn(
+            "one training segment: no whole segment can be held out, so no validation and no "
+            "early stopping on it",
+            stacklevel=2,
+        )
+    d = _scaled(xs, ys, tr, va)
+    torch = _import_torch()
+    fit = _fit(torch, d, n_hidden, activation, seed, max_epochs, iters_per_epoch, patience,
+               weight_decay, callback)
+    model = NNModel(
+        w1=fit.w["w1"], b1=fit.w["b1"], w2=fit.w["w2"], b2=float(fit.w["b2"][0]),
+        activation=activation, in_offset=d.in_off, in_scale=d.in_sc, out_offset=d.out_off,
+        out_scale=d.out_sc, input_unit=units[0], output_unit=units[1],
+    )  # fmt: skip
+    report = _report(model, d, tr, va, fit, seed, segment_names)
+    meta = new_metadata(
+        training_inputs=training_inputs or [],
+        training={
+            "optimizer": "L-BFGS (full batch, float64, strong Wolfe)", "seed": seed,
+            "val_fraction": val_fraction, "max_epochs": max_epochs,
+            "iters_per_epoch": iters_per_epoch, "patience": patience,
+            "weight_decay": weight_decay, "torch_version": torch.__version__,
+        },
+        validation={
+            "n_segments": len(xs), "train_segments": tr, "val_segments": va,
+            "segment_names": report.segment_names, "train_rmse": report.train_rmse,
+            "val_rmse": report.val_rmse, "val_max_abs": report.val_max_abs,
+            "val_rel_error": report.val_rel_error, "units": units[1],
+            "stop": report.stop_reason,
+        },
+    )  # fmt: skip
+    if created is not None:
+        meta["created"] = created
+    return replace(model, metadata=meta), report
+
+
+def _checked_segments(x_segments, y_segments) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The segments as flat float arrays; ModelError for unequal, empty or non-finite ones."""
     if len(x_segments) != len(y_segments) or not x_segments:
         raise ModelError(
             f"need as many dphi_y as dphi_z segments, at least one; got {len(x_segments)} and "
@@ -170,13 +211,24 @@ def train(
             raise ModelError(f"segment {i}: dphi_y has {x.size} samples, dphi_z {y.size}")
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
             raise ModelError(f"segment {i}: non-finite dphi_y or dphi_z")
-    tr, va = split_segments(len(xs), val_fraction, seed)
-    if val_fraction > 0 and not va:
-        warnings.warn(
-            "one training segment: no whole segment can be held out, so no validation and no "
-            "early stopping on it",
-            stacklevel=2,
-        )
+    return xs, ys
+
+
+@dataclass
+class _Data:
+    """Training and validation samples, and the standardisation of the training ones."""
+
+    x_tr: np.ndarray
+    y_tr: np.ndarray
+    x_va: np.ndarray
+    y_va: np.ndarray
+    in_off: float
+    in_sc: float
+    out_off: float
+    out_sc: float
+
+
+def _scaled(xs, ys, tr: list[int], va: list[int]) -> _Data:
     x_tr = np.concatenate([xs[i] for i in tr])
     y_tr = np.concatenate([ys[i] for i in tr])
     x_va = np.concatenate([xs[i] for i in va]) if va else np.zeros(0)
@@ -185,8 +237,21 @@ def train(
     out_off, out_sc = float(np.mean(y_tr)), float(np.std(y_tr))
     if not in_sc > 0 or not out_sc > 0:
         raise ModelError("dphi_y or dphi_z is constant over the training segments: nothing to fit")
+    return _Data(x_tr, y_tr, x_va, y_va, in_off, in_sc, out_off, out_sc)
 
-    torch = _import_torch()
+
+@dataclass
+class _Fit:
+    w: dict[str, np.ndarray]  # the weights of the best epoch
+    epoch: int  # epochs run
+    best_epoch: int
+    stop: str
+
+
+def _fit(torch, d: _Data, n_hidden, activation, seed, max_epochs, iters_per_epoch, patience,
+         weight_decay, callback) -> _Fit:
+    """L-BFGS epochs with early stopping (see :func:`train`), deterministic and on one thread
+    (torch's settings restored after)."""
     was_det = torch.are_deterministic_algorithms_enabled()
     threads = torch.get_num_threads()
     torch.use_deterministic_algorithms(True)
@@ -196,10 +261,10 @@ def train(
         f64 = torch.float64
         p = {k: torch.tensor(v, dtype=f64, requires_grad=True)
              for k, v in initial_weights(n_hidden, seed).items()}  # fmt: skip
-        xt = torch.tensor((x_tr - in_off) / in_sc, dtype=f64)
-        yt = torch.tensor((y_tr - out_off) / out_sc, dtype=f64)
-        xv = torch.tensor((x_va - in_off) / in_sc, dtype=f64)
-        yv = torch.tensor((y_va - out_off) / out_sc, dtype=f64)
+        xt = torch.tensor((d.x_tr - d.in_off) / d.in_sc, dtype=f64)
+        yt = torch.tensor((d.y_tr - d.out_off) / d.out_sc, dtype=f64)
+        xv = torch.tensor((d.x_va - d.in_off) / d.in_sc, dtype=f64)
+        yv = torch.tensor((d.y_va - d.out_off) / d.out_sc, dtype=f64)
         opt = torch.optim.LBFGS(
             list(p.values()), lr=1.0, max_iter=iters_per_epoch, history_size=50,
             line_search_fn="strong_wolfe", tolerance_grad=1e-12, tolerance_change=1e-16,
@@ -220,6 +285,7 @@ def train(
         def snapshot():
             return {k: v.detach().clone() for k, v in p.items()}
 
+        has_val = d.x_va.size > 0
         best = snapshot()
         best_loss, best_epoch, epoch, stop = math.inf, 0, 0, "max_epochs"
         for epoch in range(1, max_epochs + 1):
@@ -227,7 +293,7 @@ def train(
             with torch.no_grad():
                 train_loss = float(loss_fn())
                 val_loss = None
-                if va:
+                if has_val:
                     val_loss = float(torch.mean((_net(torch, xv, p, activation) - yv) ** 2))
             if not math.isfinite(train_loss):
                 stop = "diverged (non-finite loss); best earlier weights kept"
@@ -238,65 +304,39 @@ def train(
             if watched < best_loss * (1.0 - 1e-6):
                 best, best_loss, best_epoch = snapshot(), watched, epoch
             elif epoch - best_epoch >= patience:
-                stop = "early stopping" if va else "converged"
+                stop = "early stopping" if has_val else "converged"
                 break
         w = {k: v.numpy().astype(float) for k, v in best.items()}
     finally:
         torch.use_deterministic_algorithms(was_det)
         torch.set_num_threads(threads)
+    return _Fit(w, epoch, best_epoch, stop)
 
-    model = NNModel(
-        w1=w["w1"], b1=w["b1"], w2=w["w2"], b2=float(w["b2"][0]), activation=activation,
-        in_offset=in_off, in_scale=in_sc, out_offset=out_off, out_scale=out_sc,
-        input_unit=units[0], output_unit=units[1],
-    )  # fmt: skip
-    err_tr = model.predict(x_tr) - y_tr
+
+def _report(model: NNModel, d: _Data, tr, va, fit: _Fit, seed: int, segment_names
+            ) -> TrainReport:
+    err_tr = model.predict(d.x_tr) - d.y_tr
     val_rmse = val_max = val_rel = None
     if va:
-        err_va = model.predict(x_va) - y_va
+        err_va = model.predict(d.x_va) - d.y_va
         val_rmse = float(np.sqrt(np.mean(err_va**2)))
         val_max = float(np.max(np.abs(err_va)))
-        rng_va = float(np.ptp(y_va))
+        rng_va = float(np.ptp(d.y_va))
         val_rel = val_max / rng_va if rng_va > 0 else None
-    report = TrainReport(
-        n_segments=len(xs), train_segments=tr, val_segments=va, n_train=int(x_tr.size),
-        n_val=int(x_va.size), epochs=epoch, stop_reason=f"{stop} (best epoch {best_epoch})",
+    return TrainReport(
+        n_segments=len(tr) + len(va), train_segments=tr, val_segments=va,
+        n_train=int(d.x_tr.size), n_val=int(d.x_va.size), epochs=fit.epoch,
+        stop_reason=f"{fit.stop} (best epoch {fit.best_epoch})",
         train_rmse=float(np.sqrt(np.mean(err_tr**2))), val_rmse=val_rmse, val_max_abs=val_max,
         val_rel_error=val_rel, seed=seed,
         segment_names=list(segment_names) if segment_names else [],
     )  # fmt: skip
-    meta = new_metadata(
-        training_inputs=training_inputs or [],
-        training={
-            "optimizer": "L-BFGS (full batch, float64, strong Wolfe)", "seed": seed,
-            "val_fraction": val_fraction, "max_epochs": max_epochs,
-            "iters_per_epoch": iters_per_epoch, "patience": patience,
-            "weight_decay": weight_decay, "torch_version": torch.__version__,
-        },
-        validation={
-            "n_segments": len(xs), "train_segments": tr, "val_segments": va,
-            "segment_names": report.segment_names, "train_rmse": report.train_rmse,
-            "val_rmse": val_rmse, "val_max_abs": val_max,
-            "val_rel_error": val_rel, "units": units[1], "stop": report.stop_reason,
-        },
-    )  # fmt: skip
-    if created is not None:
-        meta["created"] = created
-    model = replace(model, metadata=meta)
-    return model, report
 
 
-def train_from_files(
-    paths: Sequence[str | Path],
-    n_hidden: int = 10,
-    activation: str = "tanh",
-    seed: int = 0,
-    val_fraction: float = 0.25,
-    callback: Progress | None = None,
-    **kwargs: Any,
-) -> tuple[NNModel, TrainReport]:
+def train_from_files(paths: Sequence[str | Path], **kwargs: Any) -> tuple[NNModel, TrainReport]:
     """:func:`train` on training CSVs (format: :mod:`sinsnav.training.data`), one or more segments
-    each; the files' sha256 go into the model's metadata."""
+    each; the files' sha256 go into the model's metadata. Keyword arguments go to
+    :func:`train`."""
     if not paths:
         raise ConfigError("train-nn needs at least one input file")
     segments = []
@@ -307,9 +347,8 @@ def train_from_files(
         inputs.append({"path": str(path), "sha256": sha256_file(path), "segments": len(segs)})
     names = [f"{Path(s.source).name}#{s.label}" for s in segments]
     return train(
-        [s.dphi_y for s in segments], [s.dphi_z for s in segments], n_hidden=n_hidden,
-        activation=activation, seed=seed, val_fraction=val_fraction, callback=callback,
-        units=("rad", "rad"), segment_names=names, training_inputs=inputs, **kwargs,
+        [s.dphi_y for s in segments], [s.dphi_z for s in segments], units=("rad", "rad"),
+        segment_names=names, training_inputs=inputs, **kwargs,
     )  # fmt: skip
 
 
@@ -368,11 +407,6 @@ def train_from_signals(flights, min_temp_rate: float | None = None,
 
 def train_from_inputs(
     paths: Sequence[str | Path],
-    n_hidden: int = 10,
-    activation: str = "tanh",
-    seed: int = 0,
-    val_fraction: float = 0.25,
-    callback: Progress | None = None,
     on_input: Callable[[str], None] | None = None,
     on_table: Callable[[list[dict[str, Any]]], None] | None = None,
     config_file: str | Path | None = None,
@@ -387,7 +421,8 @@ def train_from_inputs(
     ``on_input(path)`` is called before each input, ``on_table(rows)`` with the table of the
     segments found and skipped before training. Returns the model, the report and the table.
     The model's metadata adds the signals' definition, the training input range
-    (``input_range_rad``, which ``process --nn`` keeps to) and the table.
+    (``input_range_rad``, which ``process --nn`` keeps to) and the table. Other keyword
+    arguments (``n_hidden``, ``seed``, ``callback``, ...) go to :func:`train`.
     """
     from .data import MAX_HEADING_SD_DEG, MIN_TEMP_RATE_C_PER_MIN, load_input
 
@@ -422,7 +457,5 @@ def train_from_inputs(
         raise SinsnavError("no training segment in the inputs; " + "; ".join(failures))
     model, report = _train_segments(
         segments, rows, inputs,
-        {"min_temp_rate_c_per_min": rate, "max_heading_sd_deg": sd},
-        n_hidden=n_hidden, activation=activation, seed=seed, val_fraction=val_fraction,
-        callback=callback, **kwargs)
+        {"min_temp_rate_c_per_min": rate, "max_heading_sd_deg": sd}, **kwargs)
     return model, report, rows
