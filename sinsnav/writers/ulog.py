@@ -35,7 +35,11 @@ def _kv(type_name: str, key: str, value: Any) -> bytes:
     return bytes([len(tk)]) + tk + raw
 
 
-def ulog_bytes(topics: list[tuple[str, int, list[tuple[str, str, int]], dict[str, np.ndarray]]],
+# (topic name, multi id, fields (type, name, array length or 0), columns by field name)
+Topic = tuple[str, int, list[tuple[str, str, int]], dict[str, Any]]
+
+
+def ulog_bytes(topics: list[Topic],
                params: dict[str, float | int] | None = None,
                info: dict[str, str | int] | None = None, start_us: int = 0) -> bytes:
     """A ULog file (version 1) from columns.
@@ -108,66 +112,11 @@ def write_ulog(stream: LogStream, path: str | Path, log_config: dict | None = No
     ``EKF2_GPS_DELAY``. Written atomically (temporary file, then rename)."""
     from ..files import atomic_write
 
-    topics: list[tuple[str, int, list[tuple[str, str, int]], dict[str, np.ndarray]]] = []
-    dev = 1
+    topics: list[Topic] = []
     if stream.imus:
-        imu = stream.imus[0]
-        t = imu.time_us
-        dt = np.diff(t, prepend=t[0] - (int(np.median(np.diff(t))) if t.size > 1 else 4000))
-        cols = {"timestamp": t, "gyro_integral_dt": dt, "accelerometer_integral_dt": dt,
-                "accelerometer_timestamp_relative": np.zeros(t.size, np.int64)}
-        for i in range(3):
-            cols[f"gyro_rad[{i}]"] = imu.gyro[:, i]
-            cols[f"accelerometer_m_s2[{i}]"] = imu.accel[:, i]
-        topics.append(("sensor_combined", 0, [
-            ("uint64_t", "timestamp", 0), ("float", "gyro_rad", 3),
-            ("uint32_t", "gyro_integral_dt", 0), ("int32_t", "accelerometer_timestamp_relative",
-                                                   0),
-            ("float", "accelerometer_m_s2", 3), ("uint32_t", "accelerometer_integral_dt", 0)],
-            cols))
-        topics.append(("sensor_selection", 0, [("uint64_t", "timestamp", 0),
-                                               ("uint32_t", "accel_device_id", 0),
-                                               ("uint32_t", "gyro_device_id", 0)],
-                       {"timestamp": t[:1], "accel_device_id": [dev], "gyro_device_id": [dev]}))
-        temp = imu.temperature_c
-        ok = np.isfinite(temp)
-        if ok.any():
-            tt, tv = t[ok], temp[ok]
-            step = max(1, round(imu.rate_hz / 10.0)) if np.isfinite(imu.rate_hz) else 1
-            sel = np.unique(np.append(np.arange(0, tt.size, step), tt.size - 1))
-            topics.append(("vehicle_imu_status", 0, [
-                ("uint64_t", "timestamp", 0), ("uint32_t", "accel_device_id", 0),
-                ("float", "temperature_accel", 0)],
-                {"timestamp": tt[sel], "accel_device_id": np.full(sel.size, dev),
-                 "temperature_accel": tv[sel]}))
+        topics += _imu_topics(stream.imus[0])
     if stream.gnss:
-        g = max(stream.gnss, key=lambda x: int(x.has_fix.sum()))
-        und = np.where(np.isfinite(g.undulation_m), g.undulation_m, 0.0)
-        if g.height_datum == HeightDatum.MSL:
-            msl, ell = g.height_m, g.height_m + und
-        else:
-            msl, ell = g.height_m - und, g.height_m
-        gps_ok = (g.gps_week >= 0) & (g.gps_tow_ms >= 0)
-        gps_us = (g.gps_week * WEEK_S * 1000 + g.gps_tow_ms) * 1000 + GPS_EPOCH_UNIX_S * 10**6
-        utc = gps_us - gps_minus_utc_s(gps_us // 10**6) * 10**6
-        # the leap seconds at the UTC instant (a fix within 18 s of a leap is off by 1 s)
-        utc = gps_us - gps_minus_utc_s(utc // 10**6) * 10**6
-        vel = np.where(g.vel_valid[:, None], g.vel_ned, 0.0)
-        cols = {"timestamp": g.time_us, "time_utc_usec": np.where(gps_ok, utc, 0),
-                "latitude_deg": g.lat_deg, "longitude_deg": g.lon_deg, "altitude_msl_m": msl,
-                "altitude_ellipsoid_m": ell, "s_variance_m_s": g.s_acc_mps, "eph": g.h_acc_m,
-                "epv": g.v_acc_m, "vel_n_m_s": vel[:, 0], "vel_e_m_s": vel[:, 1],
-                "vel_d_m_s": vel[:, 2], "heading": np.radians(g.yaw_deg),
-                "fix_type": np.clip(g.fix_type, 0, 255), "vel_ned_valid": g.vel_valid,
-                "satellites_used": np.clip(g.num_sats, 0, 255)}
-        topics.append(("vehicle_gps_position", 0, [
-            ("uint64_t", "timestamp", 0), ("uint64_t", "time_utc_usec", 0),
-            ("double", "latitude_deg", 0), ("double", "longitude_deg", 0),
-            ("double", "altitude_msl_m", 0), ("double", "altitude_ellipsoid_m", 0),
-            ("float", "s_variance_m_s", 0), ("float", "eph", 0), ("float", "epv", 0),
-            ("float", "vel_n_m_s", 0), ("float", "vel_e_m_s", 0), ("float", "vel_d_m_s", 0),
-            ("float", "heading", 0), ("uint8_t", "fix_type", 0), ("bool", "vel_ned_valid", 0),
-            ("uint8_t", "satellites_used", 0)], cols))
+        topics.append(_gnss_topic(max(stream.gnss, key=lambda x: int(x.has_fix.sum()))))
     if stream.attitude_ref:
         a = stream.attitude_ref[0]
         q = _euler_quat(a.roll_deg, a.pitch_deg, a.yaw_deg)
@@ -185,16 +134,92 @@ def write_ulog(stream: LogStream, path: str | Path, log_config: dict | None = No
                         **{f"magnetometer_ga[{i}]": m.field_ut[:, i] / GAUSS_TO_UT
                            for i in range(3)}}))
     if stream.camera is not None and len(stream.camera):
-        c = stream.camera
-        q = _euler_quat(np.nan_to_num(c.roll_deg), np.nan_to_num(c.pitch_deg),
-                        np.nan_to_num(c.yaw_deg))
-        topics.append(("camera_capture", 0, [
-            ("uint64_t", "timestamp", 0), ("uint32_t", "seq", 0), ("double", "lat", 0),
-            ("double", "lon", 0), ("float", "alt", 0), ("float", "q", 4),
-            ("int8_t", "result", 0)],
-            {"timestamp": c.time_us, "seq": c.seq, "lat": c.lat_deg, "lon": c.lon_deg,
-             "alt": c.alt_m, "result": np.ones(len(c), np.int64),
-             **{f"q[{i}]": q[:, i] for i in range(4)}}))
+        topics.append(_camera_topic(stream.camera))
+    t0 = min((int(x[3]["timestamp"][0]) for x in topics if len(x[3]["timestamp"])), default=0)
+    data = ulog_bytes(topics, _params(stream, log_config),
+                      {"sys_name": "PX4", "ver_hw": "SINSNAV_SIM"}, start_us=max(t0, 0))
+    p = Path(path)
+    atomic_write(p, data)
+    return p
+
+
+def _imu_topics(imu) -> list[Topic]:
+    """``sensor_combined``, ``sensor_selection`` and (where the IMU has a temperature)
+    ``vehicle_imu_status`` at 10 Hz."""
+    dev = 1
+    t = imu.time_us
+    dt = np.diff(t, prepend=t[0] - (int(np.median(np.diff(t))) if t.size > 1 else 4000))
+    cols = {"timestamp": t, "gyro_integral_dt": dt, "accelerometer_integral_dt": dt,
+            "accelerometer_timestamp_relative": np.zeros(t.size, np.int64)}
+    for i in range(3):
+        cols[f"gyro_rad[{i}]"] = imu.gyro[:, i]
+        cols[f"accelerometer_m_s2[{i}]"] = imu.accel[:, i]
+    topics: list[Topic] = [("sensor_combined", 0, [
+        ("uint64_t", "timestamp", 0), ("float", "gyro_rad", 3),
+        ("uint32_t", "gyro_integral_dt", 0), ("int32_t", "accelerometer_timestamp_relative", 0),
+        ("float", "accelerometer_m_s2", 3), ("uint32_t", "accelerometer_integral_dt", 0)],
+        cols)]
+    topics.append(("sensor_selection", 0, [("uint64_t", "timestamp", 0),
+                                           ("uint32_t", "accel_device_id", 0),
+                                           ("uint32_t", "gyro_device_id", 0)],
+                   {"timestamp": t[:1], "accel_device_id": [dev], "gyro_device_id": [dev]}))
+    temp = imu.temperature_c
+    ok = np.isfinite(temp)
+    if ok.any():
+        tt, tv = t[ok], temp[ok]
+        step = max(1, round(imu.rate_hz / 10.0)) if np.isfinite(imu.rate_hz) else 1
+        sel = np.unique(np.append(np.arange(0, tt.size, step), tt.size - 1))
+        topics.append(("vehicle_imu_status", 0, [
+            ("uint64_t", "timestamp", 0), ("uint32_t", "accel_device_id", 0),
+            ("float", "temperature_accel", 0)],
+            {"timestamp": tt[sel], "accel_device_id": np.full(sel.size, dev),
+             "temperature_accel": tv[sel]}))
+    return topics
+
+
+def _gnss_topic(g) -> Topic:
+    """``vehicle_gps_position`` in the v1.14+ fields."""
+    und = np.where(np.isfinite(g.undulation_m), g.undulation_m, 0.0)
+    if g.height_datum == HeightDatum.MSL:
+        msl, ell = g.height_m, g.height_m + und
+    else:
+        msl, ell = g.height_m - und, g.height_m
+    gps_ok = (g.gps_week >= 0) & (g.gps_tow_ms >= 0)
+    gps_us = (g.gps_week * WEEK_S * 1000 + g.gps_tow_ms) * 1000 + GPS_EPOCH_UNIX_S * 10**6
+    utc = gps_us - gps_minus_utc_s(gps_us // 10**6) * 10**6
+    # the leap seconds at the UTC instant (a fix within 18 s of a leap is off by 1 s)
+    utc = gps_us - gps_minus_utc_s(utc // 10**6) * 10**6
+    vel = np.where(g.vel_valid[:, None], g.vel_ned, 0.0)
+    cols = {"timestamp": g.time_us, "time_utc_usec": np.where(gps_ok, utc, 0),
+            "latitude_deg": g.lat_deg, "longitude_deg": g.lon_deg, "altitude_msl_m": msl,
+            "altitude_ellipsoid_m": ell, "s_variance_m_s": g.s_acc_mps, "eph": g.h_acc_m,
+            "epv": g.v_acc_m, "vel_n_m_s": vel[:, 0], "vel_e_m_s": vel[:, 1],
+            "vel_d_m_s": vel[:, 2], "heading": np.radians(g.yaw_deg),
+            "fix_type": np.clip(g.fix_type, 0, 255), "vel_ned_valid": g.vel_valid,
+            "satellites_used": np.clip(g.num_sats, 0, 255)}
+    return ("vehicle_gps_position", 0, [
+        ("uint64_t", "timestamp", 0), ("uint64_t", "time_utc_usec", 0),
+        ("double", "latitude_deg", 0), ("double", "longitude_deg", 0),
+        ("double", "altitude_msl_m", 0), ("double", "altitude_ellipsoid_m", 0),
+        ("float", "s_variance_m_s", 0), ("float", "eph", 0), ("float", "epv", 0),
+        ("float", "vel_n_m_s", 0), ("float", "vel_e_m_s", 0), ("float", "vel_d_m_s", 0),
+        ("float", "heading", 0), ("uint8_t", "fix_type", 0), ("bool", "vel_ned_valid", 0),
+        ("uint8_t", "satellites_used", 0)], cols)
+
+
+def _camera_topic(c) -> Topic:
+    q = _euler_quat(np.nan_to_num(c.roll_deg), np.nan_to_num(c.pitch_deg),
+                    np.nan_to_num(c.yaw_deg))
+    return ("camera_capture", 0, [
+        ("uint64_t", "timestamp", 0), ("uint32_t", "seq", 0), ("double", "lat", 0),
+        ("double", "lon", 0), ("float", "alt", 0), ("float", "q", 4), ("int8_t", "result", 0)],
+        {"timestamp": c.time_us, "seq": c.seq, "lat": c.lat_deg, "lon": c.lon_deg,
+         "alt": c.alt_m, "result": np.ones(len(c), np.int64),
+         **{f"q[{i}]": q[:, i] for i in range(4)}})
+
+
+def _params(stream: LogStream, log_config: dict | None) -> dict[str, float | int]:
+    """The IMU position, ``log_config``'s GNSS lever arm and delay, and MAV_TYPE."""
     params: dict[str, float | int] = {"EKF2_IMU_POS_X": 0.0, "EKF2_IMU_POS_Y": 0.0,
                                       "EKF2_IMU_POS_Z": 0.0}
     g_cfg = (log_config or {}).get("gnss", {})
@@ -205,9 +230,4 @@ def write_ulog(stream: LogStream, path: str | Path, log_config: dict | None = No
         params["EKF2_GPS_DELAY"] = float(g_cfg["delay_s"]) * 1e3
     if stream.vehicle_type in ("copter", "plane", "rover"):
         params["MAV_TYPE"] = {"copter": 2, "plane": 1, "rover": 10}[stream.vehicle_type]
-    t0 = min((int(x[3]["timestamp"][0]) for x in topics if len(x[3]["timestamp"])), default=0)
-    data = ulog_bytes(topics, params, {"sys_name": "PX4", "ver_hw": "SINSNAV_SIM"},
-                      start_us=max(t0, 0))
-    p = Path(path)
-    atomic_write(p, data)
-    return p
+    return params
