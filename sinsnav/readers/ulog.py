@@ -358,89 +358,114 @@ def _build_imus(tp: _Topics, path: Path, notes: Notes, sitl: bool, meta: dict
     replaced: int | None = None  # the vehicle_imu instance sensor_combined stands for
     sc = tp.get("sensor_combined")
     if sc is not None:
-        gyro = _vec(sc, ("gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"))
-        acc = _vec(sc, ("accelerometer_m_s2[0]", "accelerometer_m_s2[1]",
-                        "accelerometer_m_s2[2]"))
-        if gyro is None or acc is None:
-            notes.add("sensor_combined lacks gyro_rad or accelerometer_m_s2: not used")
-        else:
-            t = _stamp(sc, sample=False)
-            sel = tp.get("sensor_selection")
-            sel_dev = None
-            if sel is not None and _f(sel, "accel_device_id") is not None:
-                ids = np.asarray(sel["accel_device_id"]).astype(np.int64)
-                sel_dev = int(ids[0])
-                if np.unique(ids).size > 1:
-                    ts = _stamp(sel)
-                    first = int(ts[np.flatnonzero(ids != ids[0])[0]])
-                    notes.add(f"sensor_selection switches IMU at t={first * 1e-6:.3f} s: "
-                              "sensor_combined mixes IMUs from there on (biases jump)")
-            # the instance number: the vehicle_imu of the selected device, which it replaces
-            match = [k for k, dev in vdev.items() if sel_dev is not None and dev == sel_dev]
-            if match:
-                sc_inst = replaced = match[0]
-            elif not vimu:
-                sc_inst = 0
-            elif sel_dev is None and 0 in vimu:
-                sc_inst = replaced = 0
-                notes.add("no sensor_selection: sensor_combined taken as IMU instance 0")
-            else:
-                sc_inst = max(vimu) + 1
-                notes.add(f"sensor_combined's IMU (device {sel_dev}) is none of the "
-                          f"vehicle_imu instances: numbered {sc_inst}")
-            rel = _f(sc, "accelerometer_timestamp_relative")
-            if rel is not None:
-                r = rel.astype(np.int64)
-                r = r[r != RELATIVE_TIMESTAMP_INVALID]
-                if r.size:
-                    meta["imu_accel_offset_us"] = {"median": float(np.median(r)),
-                                                   "max_abs": float(np.abs(r).max())}
-                    if t.size > 1 and np.abs(np.median(r)) > 0.5 * np.median(np.diff(t)):
-                        notes.add(f"sensor_combined: accelerometer stamps are "
-                                  f"{np.median(r):.0f} us from the gyro's (median): more than "
-                                  "half an interval; both taken at the gyro stamp")
-            idt = _f(sc, "gyro_integral_dt")
-            if idt is not None and idt.size:
-                # uint32 us since 2018; float seconds in older logs
-                dt_us = idt.astype(np.float64) * (1e6 if idt.dtype.kind == "f" else 1.0)
-                meta["imu_integral_dt_us"] = float(np.median(dt_us))
-            temp, tname = temp_for(t, sel_dev, sc_inst)
-            d = _imu_series(t, gyro, acc, ImuKind.AVERAGE, temp, sc_inst, "sensor_combined",
-                            path, notes)
-            if d is not None:
-                out.append(d)
-                temp_src["sensor_combined"] = tname
-                if replaced is not None:
-                    meta["replaced_by_sensor_combined"] = f"vehicle_imu[{replaced}]"
-            else:
-                replaced = None
-    for k, d in sorted(vimu.items()):
+        got = _sensor_combined(sc, tp, vimu, vdev, temp_for, path, notes, meta)
+        if got is not None:
+            d, temp_src["sensor_combined"], replaced = got
+            out.append(d)
+            if replaced is not None:
+                meta["replaced_by_sensor_combined"] = f"vehicle_imu[{replaced}]"
+    for k, v in sorted(vimu.items()):
         if k == replaced:
             continue
-        da = _vec(d, ("delta_angle[0]", "delta_angle[1]", "delta_angle[2]"))
-        dv = _vec(d, ("delta_velocity[0]", "delta_velocity[1]", "delta_velocity[2]"))
-        dta, dtv = _f(d, "delta_angle_dt"), _f(d, "delta_velocity_dt")
-        if da is None or dv is None or dta is None or dtv is None:
-            notes.add(f"vehicle_imu[{k}] lacks delta angle/velocity fields: not used")
-            continue
-        dta = dta.astype(np.float64) * 1e-6
-        dtv = dtv.astype(np.float64) * 1e-6
-        good = (dta > 0) & (dtv > 0)
-        if not good.all():
-            notes.add(f"vehicle_imu[{k}]: dropped {int((~good).sum())} samples with zero dt")
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gyro = da / dta[:, None]
-            acc = dv / dtv[:, None]
-        t = _stamp(d)
-        gi = np.flatnonzero(good)
-        temp, tname = temp_for(t[gi], vdev.get(k), k)
-        name = f"vehicle_imu[{k}]"
-        s = _imu_series(t[gi], gyro[gi], acc[gi], ImuKind.AVERAGE, temp, k, name, path, notes)
-        if s is not None:
-            out.append(s)
-            temp_src[name] = tname
+        got_v = _vehicle_imu(k, v, lambda t, k=k: temp_for(t, vdev.get(k), k), path, notes)
+        if got_v is not None:
+            out.append(got_v[0])
+            temp_src[f"vehicle_imu[{k}]"] = got_v[1]
     meta["imu_temperature_from"] = temp_src
     return tuple(out)
+
+
+def _sensor_combined(sc, tp: _Topics, vimu: dict, vdev: dict, temp_for, path: Path,
+                     notes: Notes, meta: dict) -> tuple[ImuData, str | None, int | None] | None:
+    """``sensor_combined`` as an IMU: (the series, its temperature's source, the vehicle_imu
+    instance it stands for or None), or None where it cannot be used."""
+    gyro = _vec(sc, ("gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"))
+    acc = _vec(sc, ("accelerometer_m_s2[0]", "accelerometer_m_s2[1]", "accelerometer_m_s2[2]"))
+    if gyro is None or acc is None:
+        notes.add("sensor_combined lacks gyro_rad or accelerometer_m_s2: not used")
+        return None
+    t = _stamp(sc, sample=False)
+    sel_dev = _selected_device(tp, notes)
+    # the instance number: the vehicle_imu of the selected device, which it replaces
+    replaced = None
+    match = [k for k, dev in vdev.items() if sel_dev is not None and dev == sel_dev]
+    if match:
+        sc_inst = replaced = match[0]
+    elif not vimu:
+        sc_inst = 0
+    elif sel_dev is None and 0 in vimu:
+        sc_inst = replaced = 0
+        notes.add("no sensor_selection: sensor_combined taken as IMU instance 0")
+    else:
+        sc_inst = max(vimu) + 1
+        notes.add(f"sensor_combined's IMU (device {sel_dev}) is none of the "
+                  f"vehicle_imu instances: numbered {sc_inst}")
+    _sensor_combined_timing(sc, t, notes, meta)
+    temp, tname = temp_for(t, sel_dev, sc_inst)
+    d = _imu_series(t, gyro, acc, ImuKind.AVERAGE, temp, sc_inst, "sensor_combined", path,
+                    notes)
+    return None if d is None else (d, tname, replaced)
+
+
+def _selected_device(tp: _Topics, notes: Notes) -> int | None:
+    """The accelerometer device of ``sensor_selection`` (its first), noting a switch."""
+    sel = tp.get("sensor_selection")
+    if sel is None or _f(sel, "accel_device_id") is None:
+        return None
+    ids = np.asarray(sel["accel_device_id"]).astype(np.int64)
+    if np.unique(ids).size > 1:
+        ts = _stamp(sel)
+        first = int(ts[np.flatnonzero(ids != ids[0])[0]])
+        notes.add(f"sensor_selection switches IMU at t={first * 1e-6:.3f} s: "
+                  "sensor_combined mixes IMUs from there on (biases jump)")
+    return int(ids[0])
+
+
+def _sensor_combined_timing(sc, t: np.ndarray, notes: Notes, meta: dict) -> None:
+    """The accelerometer's stamp offset from the gyro's and the integration interval, into
+    the metadata (an offset over half an interval noted)."""
+    rel = _f(sc, "accelerometer_timestamp_relative")
+    if rel is not None:
+        r = rel.astype(np.int64)
+        r = r[r != RELATIVE_TIMESTAMP_INVALID]
+        if r.size:
+            meta["imu_accel_offset_us"] = {"median": float(np.median(r)),
+                                           "max_abs": float(np.abs(r).max())}
+            if t.size > 1 and np.abs(np.median(r)) > 0.5 * np.median(np.diff(t)):
+                notes.add(f"sensor_combined: accelerometer stamps are "
+                          f"{np.median(r):.0f} us from the gyro's (median): more than "
+                          "half an interval; both taken at the gyro stamp")
+    idt = _f(sc, "gyro_integral_dt")
+    if idt is not None and idt.size:
+        # uint32 us since 2018; float seconds in older logs
+        dt_us = idt.astype(np.float64) * (1e6 if idt.dtype.kind == "f" else 1.0)
+        meta["imu_integral_dt_us"] = float(np.median(dt_us))
+
+
+def _vehicle_imu(k: int, d: dict, temp_at, path: Path, notes: Notes
+                 ) -> tuple[ImuData, str | None] | None:
+    """One ``vehicle_imu`` instance (delta angles and velocities over their intervals) as an
+    IMU, and its temperature's source; None where it cannot be used."""
+    da = _vec(d, ("delta_angle[0]", "delta_angle[1]", "delta_angle[2]"))
+    dv = _vec(d, ("delta_velocity[0]", "delta_velocity[1]", "delta_velocity[2]"))
+    dta, dtv = _f(d, "delta_angle_dt"), _f(d, "delta_velocity_dt")
+    if da is None or dv is None or dta is None or dtv is None:
+        notes.add(f"vehicle_imu[{k}] lacks delta angle/velocity fields: not used")
+        return None
+    dta = dta.astype(np.float64) * 1e-6
+    dtv = dtv.astype(np.float64) * 1e-6
+    good = (dta > 0) & (dtv > 0)
+    if not good.all():
+        notes.add(f"vehicle_imu[{k}]: dropped {int((~good).sum())} samples with zero dt")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gyro = da / dta[:, None]
+        acc = dv / dtv[:, None]
+    t = _stamp(d)
+    gi = np.flatnonzero(good)
+    temp, tname = temp_at(t[gi])
+    s = _imu_series(t[gi], gyro[gi], acc[gi], ImuKind.AVERAGE, temp, k, f"vehicle_imu[{k}]",
+                    path, notes)
+    return None if s is None else (s, tname)
 
 
 def _pos_fields(d: dict[str, np.ndarray]) -> tuple[Any, ...] | None:
@@ -907,5 +932,4 @@ def log_config(stream: LogStream) -> dict[str, dict[str, Any]]:
 
 
 __all__ = ["FORMAT_NAME", "Notes", "gps_minus_utc_s", "log_config", "nav_params",
-           "order_by_time", "quat_to_euler_deg", "read", "sniff", "ulog_bytes", "utc_us_to_gps",
-           "write_ulog"]
+           "order_by_time", "quat_to_euler_deg", "read", "sniff", "utc_us_to_gps"]
