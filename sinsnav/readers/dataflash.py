@@ -703,71 +703,14 @@ def _build_gnss(log: DataFlashLog, notes: Notes) -> tuple[GnssData, ...]:
         alt = _col(log, name, "Alt", mask)
         fix = _col(log, name, "Status", mask, np.int64)
         sats = _col(log, name, "NSats", mask, np.int64) if f.has("NSats") else None
-        vel = np.full((n, 3), np.nan)
-        if f.has("Spd") and f.has("GCrs"):
-            spd = _col(log, name, "Spd", mask)
-            crs = np.radians(_col(log, name, "GCrs", mask))
-            vel[:, 0] = spd * np.cos(crs)
-            vel[:, 1] = spd * np.sin(crs)
-            vel[:, 2] = _col(log, name, "VZ", mask) if f.has("VZ") else np.nan
+        vel = _gps_velocity(log, name, mask, n)
         vel_valid = (fix >= 3) & np.isfinite(vel).all(axis=1)
-        if f.has("GWk"):
-            week = _col(log, name, "GWk", mask, np.int64)
-            tow = _col(log, name, "GMS", mask, np.int64)
-        elif f.has("Week"):
-            week = _col(log, name, "Week", mask, np.int64)
-            tow = _col(log, name, "TimeMS", mask, np.int64)
-        else:
-            week = np.full(n, -1, np.int64)
-            tow = np.full(n, -1, np.int64)
-        # week 0 is what the driver logs before it has GPS time: not a time.
-        nogps = week <= 0
-        week = np.where(nogps, -1, week)
-        tow = np.where(nogps, -1, tow)
-        hacc = np.full(n, np.nan)
-        vacc = np.full(n, np.nan)
-        sacc = np.full(n, np.nan)
-        und = np.full(n, np.nan)
-        yaw = np.full(n, np.nan)
+        week, tow = _gps_time(log, name, mask, n)
+        acc = {k: np.full(n, np.nan) for k in ("hacc", "vacc", "sacc", "und", "yaw")}
         if inst in gpa_inst:
-            gname, gmask = gpa_inst[inst]
-            # GPA is written right after its GPS record with the same stamp.
-            j = _match_rows(t, _time(log, gname, gmask))
-            ok = j >= 0
-            jj = j[ok]
-            gf = log.formats[gname]
-            for dst, col in ((hacc, "HAcc"), (vacc, "VAcc"), (sacc, "SAcc")):
-                if gf.has(col):
-                    a = _col(log, gname, col, gmask)[jj]
-                    # the driver logs 0 when the receiver gives no accuracy (SITL SAcc too)
-                    dst[ok] = np.where(a > 0, a, np.nan)
-            if gf.has("Und"):
-                u = _col(log, gname, "Und", gmask)[jj]
-                und[ok] = np.where(u == 0.0, np.nan, u)  # 0 is logged when not known
-            elif gf.has("AEl"):
-                ael = _col(log, gname, "AEl", gmask)[jj]
-                und[ok] = np.where(ael == 0.0, np.nan, ael - alt[ok])
-            if gf.has("YAcc") and f.has("Yaw"):
-                yacc = _col(log, gname, "YAcc", gmask)[jj]
-                y = _col(log, name, "Yaw", mask)[ok]
-                # GPS yaw is meaningful only when the receiver reports its accuracy
-                yaw[ok] = np.where(yacc > 0, y, np.nan)
+            _accuracy_from_gpa(log, name, mask, t, alt, *gpa_inst[inst], acc)
         elif inst in ubx_inst and f.has("T"):
-            uname, umask = ubx_inst[inst]
-            # UBX3 is written just before its GPS record, its ms stamp 0 or 1 ms earlier
-            uo = log.offsets(uname) if umask is None else log.offsets(uname)[umask]
-            go = log.offsets(name) if mask is None else log.offsets(name)[mask]
-            ut = _time(log, uname, umask)
-            j = np.searchsorted(uo, go) - 1
-            jc = np.clip(j, 0, None)
-            ok = (j >= 0) & (t - ut[jc] >= 0) & (t - ut[jc] <= 5000)
-            if ok.any():
-                ok[1:] &= j[1:] != j[:-1]  # one UBX3 per GPS record
-            j = np.where(ok, j, -1)
-            for dst, col in ((hacc, "hAcc"), (vacc, "vAcc"), (sacc, "sAcc")):
-                if log.has(uname, col):
-                    a = _col(log, uname, col, umask)[j[ok]]
-                    dst[ok] = np.where(a > 0, a, np.nan)
+            _accuracy_from_ubx3(log, name, mask, t, *ubx_inst[inst], acc)
         keep = _clean_time(t, series, notes)
         bad_pos = (fix >= 3) & ~(np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt))
         if (bad_pos & keep).any():
@@ -778,11 +721,88 @@ def _build_gnss(log: DataFlashLog, notes: Notes) -> tuple[GnssData, ...]:
             time_us=t[keep], lat_deg=lat[keep], lon_deg=lon[keep], height_m=alt[keep],
             vel_ned=vel[keep], vel_valid=vel_valid[keep], fix_type=fix[keep],
             num_sats=None if sats is None else sats[keep], height_datum=HeightDatum.MSL,
-            undulation_m=und[keep], h_acc_m=hacc[keep], v_acc_m=vacc[keep],
-            s_acc_mps=sacc[keep], yaw_deg=yaw[keep], gps_week=week[keep],
-            gps_tow_ms=tow[keep], instance=inst, name=series, source=str(log.path)))
+            undulation_m=acc["und"][keep], h_acc_m=acc["hacc"][keep],
+            v_acc_m=acc["vacc"][keep], s_acc_mps=acc["sacc"][keep], yaw_deg=acc["yaw"][keep],
+            gps_week=week[keep], gps_tow_ms=tow[keep], instance=inst, name=series,
+            source=str(log.path)))
     out.sort(key=lambda d: d.instance)
     return tuple(out)
+
+
+def _gps_velocity(log: DataFlashLog, name: str, mask, n: int) -> np.ndarray:
+    """NED velocity (n, 3) from ground speed, course and vertical speed; NaN where absent."""
+    f = log.formats[name]
+    vel = np.full((n, 3), np.nan)
+    if f.has("Spd") and f.has("GCrs"):
+        spd = _col(log, name, "Spd", mask)
+        crs = np.radians(_col(log, name, "GCrs", mask))
+        vel[:, 0] = spd * np.cos(crs)
+        vel[:, 1] = spd * np.sin(crs)
+        vel[:, 2] = _col(log, name, "VZ", mask) if f.has("VZ") else np.nan
+    return vel
+
+
+def _gps_time(log: DataFlashLog, name: str, mask, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """GPS week and time of week (ms) per record, -1 where the log has no GPS time."""
+    f = log.formats[name]
+    if f.has("GWk"):
+        week = _col(log, name, "GWk", mask, np.int64)
+        tow = _col(log, name, "GMS", mask, np.int64)
+    elif f.has("Week"):
+        week = _col(log, name, "Week", mask, np.int64)
+        tow = _col(log, name, "TimeMS", mask, np.int64)
+    else:
+        week = np.full(n, -1, np.int64)
+        tow = np.full(n, -1, np.int64)
+    # week 0 is what the driver logs before it has GPS time: not a time.
+    nogps = week <= 0
+    return np.where(nogps, -1, week), np.where(nogps, -1, tow)
+
+
+def _accuracy_from_gpa(log: DataFlashLog, name: str, mask, t: np.ndarray, alt: np.ndarray,
+                       gname: str, gmask, acc: dict[str, np.ndarray]) -> None:
+    """Accuracies, undulation and GPS yaw of a GPS series from its GPA records (in place)."""
+    f = log.formats[name]
+    # GPA is written right after its GPS record with the same stamp.
+    j = _match_rows(t, _time(log, gname, gmask))
+    ok = j >= 0
+    jj = j[ok]
+    gf = log.formats[gname]
+    for dst, col in (("hacc", "HAcc"), ("vacc", "VAcc"), ("sacc", "SAcc")):
+        if gf.has(col):
+            a = _col(log, gname, col, gmask)[jj]
+            # the driver logs 0 when the receiver gives no accuracy (SITL SAcc too)
+            acc[dst][ok] = np.where(a > 0, a, np.nan)
+    if gf.has("Und"):
+        u = _col(log, gname, "Und", gmask)[jj]
+        acc["und"][ok] = np.where(u == 0.0, np.nan, u)  # 0 is logged when not known
+    elif gf.has("AEl"):
+        ael = _col(log, gname, "AEl", gmask)[jj]
+        acc["und"][ok] = np.where(ael == 0.0, np.nan, ael - alt[ok])
+    if gf.has("YAcc") and f.has("Yaw"):
+        yacc = _col(log, gname, "YAcc", gmask)[jj]
+        y = _col(log, name, "Yaw", mask)[ok]
+        # GPS yaw is meaningful only when the receiver reports its accuracy
+        acc["yaw"][ok] = np.where(yacc > 0, y, np.nan)
+
+
+def _accuracy_from_ubx3(log: DataFlashLog, name: str, mask, t: np.ndarray, uname: str, umask,
+                        acc: dict[str, np.ndarray]) -> None:
+    """Accuracies of a GPS series from the u-blox UBX3 records (in place)."""
+    # UBX3 is written just before its GPS record, its ms stamp 0 or 1 ms earlier
+    uo = log.offsets(uname) if umask is None else log.offsets(uname)[umask]
+    go = log.offsets(name) if mask is None else log.offsets(name)[mask]
+    ut = _time(log, uname, umask)
+    j = np.searchsorted(uo, go) - 1
+    jc = np.clip(j, 0, None)
+    ok = (j >= 0) & (t - ut[jc] >= 0) & (t - ut[jc] <= 5000)
+    if ok.any():
+        ok[1:] &= j[1:] != j[:-1]  # one UBX3 per GPS record
+    j = np.where(ok, j, -1)
+    for dst, col in (("hacc", "hAcc"), ("vacc", "vAcc"), ("sacc", "sAcc")):
+        if log.has(uname, col):
+            a = _col(log, uname, col, umask)[j[ok]]
+            acc[dst][ok] = np.where(a > 0, a, np.nan)
 
 
 def _build_mags(log: DataFlashLog, notes: Notes) -> tuple[MagData, ...]:
