@@ -98,3 +98,80 @@ def test_no_import_cycle(level):
         g = stage_graph(g)
     cycle = find_cycle(g)
     assert cycle is None, "import cycle: " + " -> ".join(cycle or [])
+
+
+# --------------------------------------------------------------------------------------------
+# Function length
+
+MAX_FUNCTION_LINES = 100
+NUMBA_DECORATORS = {"njit", "jit", "vectorize", "guvectorize"}
+# Long functions that other branches of issue 16 split (the pipeline's stages, the compiled
+# forward filter, the ROS 1 scan): expected to fail here until those land; then remove.
+PENDING_SPLIT = (
+    "sinsnav.pipeline.process_stream",
+    "sinsnav.nav.filter.run_forward",
+    "sinsnav.readers.ros.ros1.scan_ros1",
+)
+
+
+def _decorator_name(d: ast.expr) -> str:
+    """``njit`` for ``@njit``, ``@numba.njit``, ``@njit(cache=True)``, ..."""
+    if isinstance(d, ast.Call):
+        d = d.func
+    if isinstance(d, ast.Attribute):
+        return d.attr
+    return d.id if isinstance(d, ast.Name) else ""
+
+
+def function_lengths(source: str, module: str) -> dict[str, int]:
+    """Qualified name -> lines (``def`` to the last line, docstring included, decorators not)
+    of every function and method in the source, nested ones on their own, numba kernels
+    (decorated with njit, jit, vectorize or guvectorize) left out."""
+    out: dict[str, int] = {}
+
+    def visit(node: ast.AST, prefix: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                name = f"{prefix}.{child.name}"
+                if not {_decorator_name(d) for d in child.decorator_list} & NUMBA_DECORATORS:
+                    assert child.end_lineno is not None
+                    out[name] = child.end_lineno - child.lineno + 1
+                visit(child, name)
+            elif isinstance(child, ast.ClassDef):
+                visit(child, f"{prefix}.{child.name}")
+            else:
+                visit(child, prefix)
+
+    visit(ast.parse(source), module)
+    return out
+
+
+def long_functions() -> dict[str, int]:
+    """The functions of sinsnav/ and cli/ over MAX_FUNCTION_LINES that are not numba kernels."""
+    out: dict[str, int] = {}
+    for top in ("sinsnav", "cli"):
+        for path in sorted((ROOT / top).rglob("*.py")):
+            lengths = function_lengths(path.read_text(), _module_name(path))
+            out.update({k: n for k, n in lengths.items() if n > MAX_FUNCTION_LINES})
+    return out
+
+
+def test_function_lengths_counts_and_exempts():
+    body = "\n".join(f"    x{i} = {i}" for i in range(120))
+    src = (f"import numba\nfrom numba import njit\n\n@njit(cache=True)\ndef kernel():\n{body}\n\n"
+           f"@numba.jit\ndef kernel2():\n{body}\n\n"
+           f"class A:\n    def method(self):\n        def inner():\n            return 1\n"
+           f"        return inner\n\n@staticmethod\ndef plain():\n{body}\n")
+    got = function_lengths(src, "m")
+    assert got == {"m.A.method": 4, "m.A.method.inner": 2, "m.plain": 121}
+
+
+def test_no_function_over_100_lines():
+    long = {k: n for k, n in long_functions().items() if k not in PENDING_SPLIT}
+    assert not long, f"functions over {MAX_FUNCTION_LINES} lines (not numba kernels): {long}"
+
+
+@pytest.mark.xfail(strict=False, reason="split by another branch of issue 16")
+@pytest.mark.parametrize("name", PENDING_SPLIT)
+def test_pending_function_under_100_lines(name):
+    assert name not in long_functions()
