@@ -36,7 +36,9 @@ MAX_POINTS = 20000  # per line; longer series are strided (markers are never dro
 CHI2_3DOF_95 = 7.815
 C_SMO, C_FWD, C_GNSS, C_REJ, C_BAND = "#1f4e9c", "#999999", "#2ca02c", "#d62728", "#1f4e9c"
 C_CAM = "#ff7f0e"
+C_AXES = ("#1f77b4", "#ff7f0e", "#9467bd")  # x, y, z (or N, E, D)
 AXES3 = ("x", "y", "z")
+MPS2_PER_MG = 9.80665e-3
 
 
 class Skip(Exception):
@@ -68,19 +70,38 @@ def _png(fig: MplFigure) -> tuple[bytes, int, int]:
 
 
 def _done(key: str, title: str, caption: str, fig: MplFigure) -> Figure:
+    """The figure as PNG, with its caption as one line (the constants wrap it)."""
     png, w, h = _png(fig)
-    return Figure(key, title, caption, png, w, h)
+    return Figure(key, title, " ".join(caption.split()), png, w, h)
 
 
 def _s(n: int) -> slice:
     return slice(None, None, max(1, -(-n // MAX_POINTS)))
 
 
-def _band(ax, t, y, sd, color=C_BAND, label="smoothed", k=3.0):
+def _band(ax, t, y, sd, color=C_BAND, label="smoothed", k=3.0, alpha=0.2, band_label=True):
+    """A series and its ±k sd band (labelled in the legend where ``band_label``)."""
     s = _s(t.size)
     ax.plot(t[s], y[s], color=color, lw=1.0, label=label)
-    ax.fill_between(t[s], (y - k * sd)[s], (y + k * sd)[s], color=color, alpha=0.2, lw=0,
-                    label=f"±{k:g}σ")
+    kw = {"label": f"±{k:g}σ"} if band_label else {}
+    ax.fill_between(t[s], (y - k * sd)[s], (y + k * sd)[s], color=color, alpha=alpha, lw=0, **kw)
+
+
+def _used_rejected(ax, x, y, acc, used: str, rejected: str, ms=(2, 4), color=C_GNSS):
+    """Measurements the filter used (dots) and rejected (red crosses, where there are any)."""
+    ax.plot(x[acc], y[acc], ".", ms=ms[0], color=color, label=used)
+    if (~acc).any():
+        ax.plot(x[~acc], y[~acc], "x", ms=ms[1], color=C_REJ, label=rejected)
+
+
+def _shade(ax, t0, t1, mask):
+    """Shade the windows [t0, t1) where ``mask`` (unobservable heading)."""
+    for k in np.flatnonzero(mask):
+        ax.axvspan(t0[k], t1[k], color=C_REJ, alpha=0.08, lw=0)
+
+
+def _n_rejected(acc: np.ndarray) -> int:
+    return int((~acc).sum())
 
 
 def _logy(ax):
@@ -152,6 +173,16 @@ def gnss_fixes(out: FlightOutputs, ned_fwd: np.ndarray):
 # -- the figures ------------------------------------------------------------------------------
 
 
+CAPTION_TRACK = """\
+The smoothed track (blue) should run through the GNSS fixes used (green) and be smoother than
+the forward solution (grey). Red crosses are fixes the chi-square gate rejected: isolated ones
+far off the track are glitches; a run of them beside a track that drifts away means the inertial
+solution, not the GNSS, was wrong. Fixes are drawn as the filter saw them (the forward solution
+minus the innovation; the lever arm, centimetres, neglected). Orange triangles, where the log
+has camera triggers: the camera at each trigger.
+"""
+
+
 def fig_track(out: FlightOutputs) -> Figure:
     ned = local_ned(out, out.trajectory)
     ned_f = local_ned(out, out.forward)
@@ -162,10 +193,8 @@ def fig_track(out: FlightOutputs) -> Figure:
     a.plot(ned_f[s, 1], ned_f[s, 0], color=C_FWD, lw=0.8, label="forward")
     a.plot(ned[s, 1], ned[s, 0], color=C_SMO, lw=1.2, label="smoothed")
     if tf.size:
-        a.plot(fix[acc, 1], fix[acc, 0], ".", ms=3, color=C_GNSS, label="GNSS fix used")
-        if (~acc).any():
-            a.plot(fix[~acc, 1], fix[~acc, 0], "x", ms=6, color=C_REJ,
-                   label=f"GNSS fix rejected ({int((~acc).sum())})")
+        _used_rejected(a, fix[:, 1], fix[:, 0], acc, "GNSS fix used",
+                       f"GNSS fix rejected ({_n_rejected(acc)})", ms=(3, 6))
     if out.events is not None and out.events["time_s"].size:  # issue 8: the camera triggers
         cam = local_ned(out, out.events)
         a.plot(cam[:, 1], cam[:, 0], "^", ms=4, color=C_CAM, mfc="none",
@@ -177,15 +206,15 @@ def fig_track(out: FlightOutputs) -> Figure:
     a.set_ylabel("north (m)")
     a.legend(loc="best", fontsize=8)
     _grid(ax)
-    return _done("track", "Track map",
-                 "The smoothed track (blue) should run through the GNSS fixes used (green) "
-                 "and be smoother than the forward solution (grey). Red crosses are fixes the "
-                 "chi-square gate rejected: isolated ones far off the track are glitches; a "
-                 "run of them beside a track that drifts away means the inertial solution, "
-                 "not the GNSS, was wrong. Fixes are drawn as the filter saw them (the forward "
-                 "solution minus the innovation; the lever arm, centimetres, neglected). "
-                 "Orange triangles, where the log has camera triggers: the camera at each "
-                 "trigger.", fig)
+    return _done("track", "Track map", CAPTION_TRACK, fig)
+
+
+CAPTION_EVENTS = """\
+{solved} camera triggers solved{outside}: the 1-sigma of the camera's smoothed position and
+attitude at each. A tight cluster is a steady survey; a tail means triggers where the solution
+was weak (far from GNSS fixes, heading not yet observed). NAME.geotags.csv hands these sigmas
+to the photogrammetry tool as the accuracies.
+"""
 
 
 def fig_events(out: FlightOutputs) -> Figure:
@@ -223,14 +252,16 @@ def fig_events(out: FlightOutputs) -> Figure:
     b.legend(fontsize=8)
     _grid(ax)
     n_out = int((~ok).sum())
+    outside = f" ({n_out} outside the solved time span)" if n_out else ""
     return _done("events", "Camera events",
-                 f"{int(ok.sum())} camera triggers solved"
-                 + (f" ({n_out} outside the solved time span)" if n_out else "")
-                 + ": the 1-sigma of the camera's smoothed position and attitude at each. "
-                 "A tight cluster is a steady survey; a tail means triggers where the "
-                 "solution was weak (far from GNSS fixes, heading not yet observed). "
-                 "NAME.geotags.csv hands these sigmas to the photogrammetry tool as the "
-                 "accuracies.", fig)
+                 CAPTION_EVENTS.format(solved=int(ok.sum()), outside=outside), fig)
+
+
+CAPTION_ALTITUDE = """\
+The smoothed altitude with its ±3σ band should follow the GNSS heights without steps; a step
+where GNSS jumps is a glitch let through, a slow divergence with many rejections an inertial
+(vertical accelerometer bias) problem. GNSS vertical noise is 1.5-3 times the horizontal.
+"""
 
 
 def fig_altitude(out: FlightOutputs) -> Figure:
@@ -243,19 +274,19 @@ def fig_altitude(out: FlightOutputs) -> Figure:
     p = pivot(out, "gnss_pos")
     if p["t"].size:
         h = _at_prior(out, p["t"], fw["alt_m"]) + p["nu"][:, 2]
-        acc = p["accepted"]
-        a.plot(p["t"][acc], h[acc], ".", ms=3, color=C_GNSS, label="GNSS used")
-        if (~acc).any():
-            a.plot(p["t"][~acc], h[~acc], "x", ms=5, color=C_REJ, label="GNSS rejected")
+        _used_rejected(a, p["t"], h, p["accepted"], "GNSS used", "GNSS rejected", ms=(3, 5))
     a.set_ylabel(f"altitude (m, {out.summary.get('height_datum', 'log datum').split(' ')[0]})")
     _tlabel(a)
     a.legend(loc="best", fontsize=8)
     _grid(ax)
-    return _done("altitude", "Altitude",
-                 "The smoothed altitude with its ±3σ band should follow the GNSS heights "
-                 "without steps; a step where GNSS jumps is a glitch let through, a slow "
-                 "divergence with many rejections an inertial (vertical accelerometer bias) "
-                 "problem. GNSS vertical noise is 1.5-3 times the horizontal.", fig)
+    return _done("altitude", "Altitude", CAPTION_ALTITUDE, fig)
+
+
+CAPTION_VELOCITY = """\
+NED velocity with ±3σ bands and the GNSS velocities. The band should be a few cm/s to dm/s and
+hold the GNSS points; spikes in the GNSS velocity that the solution ignores were rightly
+rejected.
+"""
 
 
 def fig_velocity(out: FlightOutputs) -> Figure:
@@ -270,18 +301,12 @@ def fig_velocity(out: FlightOutputs) -> Figure:
         _band(a, t, tr[c], tr[sc])
         if p["t"].size:
             v = _at_prior(out, p["t"], fw[c]) - p["nu"][:, j]
-            acc = p["accepted"]
-            a.plot(p["t"][acc], v[acc], ".", ms=2, color=C_GNSS, label="GNSS used")
-            if (~acc).any():
-                a.plot(p["t"][~acc], v[~acc], "x", ms=4, color=C_REJ, label="GNSS rejected")
+            _used_rejected(a, p["t"], v, p["accepted"], "GNSS used", "GNSS rejected")
         a.set_ylabel(f"v {lab} (m/s)")
     ax[0, 0].legend(loc="best", fontsize=8, ncols=4)
     _tlabel(ax[-1, 0])
     _grid(ax)
-    return _done("velocity", "Velocity",
-                 "NED velocity with ±3σ bands and the GNSS velocities. The band should be a "
-                 "few cm/s to dm/s and hold the GNSS points; spikes in the GNSS velocity that "
-                 "the solution ignores were rightly rejected.", fig)
+    return _done("velocity", "Velocity", CAPTION_VELOCITY, fig)
 
 
 def _unwrap_deg(y: np.ndarray) -> np.ndarray:
@@ -289,6 +314,13 @@ def _unwrap_deg(y: np.ndarray) -> np.ndarray:
     out = y.copy()
     out[ok] = np.degrees(np.unwrap(np.radians(y[ok])))
     return out
+
+
+CAPTION_ATTITUDE = """\
+Roll, pitch and yaw (unwrapped) with ±3σ bands. Roll and pitch bands should be a fraction of a
+degree; the yaw band widens where the heading is unobservable (hover, straight and level flight)
+and narrows after turns and accelerations.
+"""
 
 
 def fig_attitude(out: FlightOutputs) -> Figure:
@@ -304,11 +336,14 @@ def fig_attitude(out: FlightOutputs) -> Figure:
     ax[0, 0].legend(loc="best", fontsize=8)
     _tlabel(ax[-1, 0])
     _grid(ax)
-    return _done("attitude", "Attitude",
-                 "Roll, pitch and yaw (unwrapped) with ±3σ bands. Roll and pitch bands should "
-                 "be a fraction of a degree; the yaw band widens where the heading is "
-                 "unobservable (hover, straight and level flight) and narrows after turns "
-                 "and accelerations.", fig)
+    return _done("attitude", "Attitude", CAPTION_ATTITUDE, fig)
+
+
+CAPTION_SIGMAS = """\
+Each solid (smoothed) sigma must lie on or below its dashed (forward) counterpart: the smoother
+only adds information. Smoothed sigmas are smallest mid-flight and meet the forward ones at the
+end. A solid curve above a dashed one is an estimator defect (the forward-vs-smoothed check).
+"""
 
 
 def fig_sigmas(out: FlightOutputs) -> Figure:
@@ -320,10 +355,9 @@ def fig_sigmas(out: FlightOutputs) -> Figure:
               (("sd_vn_mps", "N"), ("sd_ve_mps", "E"), ("sd_vd_mps", "D"), "velocity sd (m/s)"),
               (("sd_roll_deg", "roll"), ("sd_pitch_deg", "pitch"), ("sd_yaw_deg", "yaw"),
                "attitude sd (deg)"))
-    colors = ("#1f77b4", "#ff7f0e", "#9467bd")
     for r, g in enumerate(groups):
         a = ax[r, 0]
-        for (c, lab), col in zip(g[:3], colors):
+        for (c, lab), col in zip(g[:3], C_AXES):
             a.plot(t[s], fw[c][s], color=col, lw=0.8, ls="--", alpha=0.8)
             a.plot(t[s], tr[c][s], color=col, lw=1.2, label=lab)
         a.set_ylabel(g[3])
@@ -332,31 +366,28 @@ def fig_sigmas(out: FlightOutputs) -> Figure:
     ax[0, 0].set_title("solid: smoothed, dashed: forward", fontsize=9)
     _tlabel(ax[-1, 0])
     _grid(ax)
-    return _done("sigmas", "Uncertainties: forward vs smoothed",
-                 "Each solid (smoothed) sigma must lie on or below its dashed (forward) "
-                 "counterpart: the smoother only adds information. Smoothed sigmas are "
-                 "smallest mid-flight and meet the forward ones at the end. A solid curve "
-                 "above a dashed one is an estimator defect (the forward-vs-smoothed check).",
-                 fig)
+    return _done("sigmas", "Uncertainties: forward vs smoothed", CAPTION_SIGMAS, fig)
+
+
+CAPTION_BIASES = """\
+Accelerometer biases and gyro drifts (body axes) with ±3σ bands, and the IMU temperature.
+Estimates should settle within their bands and stay within the sensor's specification; a band
+that never shrinks means that error was not observable in this flight (the vertical gyro drift
+without manoeuvres). Drifts that follow the temperature are what the network of issue 5 learns.
+"""
 
 
 def fig_biases(out: FlightOutputs) -> Figure:
     st = out.states
     t = st["time_s"]
     fig, ax = _new(5.6, 2, 1, sharex=True)
-    colors = ("#1f77b4", "#ff7f0e", "#9467bd")
-    for k, col in enumerate(colors):
-        s = _s(t.size)
-        ba = st[f"accel_bias_{AXES3[k]}_mps2"] / 9.80665e-3
-        sba = st[f"sd_accel_bias_{AXES3[k]}_mps2"] / 9.80665e-3
-        ax[0, 0].plot(t[s], ba[s], color=col, lw=1.0, label=AXES3[k])
-        ax[0, 0].fill_between(t[s], (ba - 3 * sba)[s], (ba + 3 * sba)[s], color=col, alpha=0.15,
-                              lw=0)
+    for k, col in enumerate(C_AXES):
+        ba = st[f"accel_bias_{AXES3[k]}_mps2"] / MPS2_PER_MG
+        sba = st[f"sd_accel_bias_{AXES3[k]}_mps2"] / MPS2_PER_MG
+        _band(ax[0, 0], t, ba, sba, col, AXES3[k], alpha=0.15, band_label=False)
         bg = st[f"gyro_drift_{AXES3[k]}_deg_h"]
         sbg = st[f"sd_gyro_drift_{AXES3[k]}_deg_h"]
-        ax[1, 0].plot(t[s], bg[s], color=col, lw=1.0, label=AXES3[k])
-        ax[1, 0].fill_between(t[s], (bg - 3 * sbg)[s], (bg + 3 * sbg)[s], color=col, alpha=0.15,
-                              lw=0)
+        _band(ax[1, 0], t, bg, sbg, col, AXES3[k], alpha=0.15, band_label=False)
     ax[0, 0].set_ylabel("accelerometer bias (mg)")
     ax[1, 0].set_ylabel("gyro drift (deg/h)")
     ax[0, 0].legend(loc="upper right", fontsize=8, ncols=3, title="body axis (FRD)",
@@ -368,13 +399,14 @@ def fig_biases(out: FlightOutputs) -> Figure:
         tw.set_ylabel("IMU temperature (°C)", color="#d62728")
     _tlabel(ax[-1, 0])
     _grid(ax)
-    return _done("biases", "Estimated sensor errors over time",
-                 "Accelerometer biases and gyro drifts (body axes) with ±3σ bands, and the IMU "
-                 "temperature. Estimates should settle within their bands and stay within the "
-                 "sensor's specification; a band that never shrinks means that error was not "
-                 "observable in this flight (the vertical gyro drift without manoeuvres). "
-                 "Drifts that follow the temperature are what the network of issue 5 learns.",
-                 fig)
+    return _done("biases", "Estimated sensor errors over time", CAPTION_BIASES, fig)
+
+
+CAPTION_BIAS_TEMPERATURE = """\
+Each estimate against the IMU temperature (dot: the start). A clear trend (a line, the same on
+warm-up and cool-down) is a temperature coefficient worth calibrating; a loop or scatter means
+the drift wanders independently of temperature, where no temperature model can help.
+"""
 
 
 def fig_bias_temperature(out: FlightOutputs) -> Figure:
@@ -388,9 +420,8 @@ def fig_bias_temperature(out: FlightOutputs) -> Figure:
     fig, ax = _new(3.8, 1, 2)
     s = _s(int(ok.sum()))
     tt = temp[ok][s]
-    colors = ("#1f77b4", "#ff7f0e", "#9467bd")
-    for k, col in enumerate(colors):
-        ba = st[f"accel_bias_{AXES3[k]}_mps2"][ok][s] / 9.80665e-3
+    for k, col in enumerate(C_AXES):
+        ba = st[f"accel_bias_{AXES3[k]}_mps2"][ok][s] / MPS2_PER_MG
         bg = st[f"gyro_drift_{AXES3[k]}_deg_h"][ok][s]
         for a, y in ((ax[0, 0], ba), (ax[0, 1], bg)):
             a.plot(tt, y, color=col, lw=1.0, label=AXES3[k])
@@ -402,10 +433,16 @@ def fig_bias_temperature(out: FlightOutputs) -> Figure:
         a.legend(loc="best", fontsize=8, title="body axis (dot: start)", title_fontsize=8)
     _grid(ax)
     return _done("bias_temperature", "Estimated sensor errors against temperature",
-                 "Each estimate against the IMU temperature (dot: the start). A clear trend "
-                 "(a line, the same on warm-up and cool-down) is a temperature coefficient "
-                 "worth calibrating; a loop or scatter means the drift wanders independently "
-                 "of temperature, where no temperature model can help.", fig)
+                 CAPTION_BIAS_TEMPERATURE, fig)
+
+
+CAPTION_INNOVATIONS = """\
+Innovations should scatter around zero inside the ±3 sd envelope the filter predicts (black),
+with no trend: a bias means a lever arm, latency or sensor-model error; points well inside a
+wide envelope mean pessimistic noise. Rejected events (red) lie outside; runs of them mark GNSS
+glitches or a diverging inertial solution. The axis is clipped at 1.3 times the 99.5th
+percentile.
+"""
 
 
 def fig_innovations(out: FlightOutputs) -> Figure:
@@ -421,10 +458,8 @@ def fig_innovations(out: FlightOutputs) -> Figure:
             a = ax[j, c]
             a.plot(p["t"], 3 * p["sd"][:, j], color="k", lw=0.6, alpha=0.6, label="±3 sd")
             a.plot(p["t"], -3 * p["sd"][:, j], color="k", lw=0.6, alpha=0.6)
-            a.plot(p["t"][acc], p["nu"][acc, j], ".", ms=2, color=C_SMO, label="accepted")
-            if (~acc).any():
-                a.plot(p["t"][~acc], p["nu"][~acc, j], "x", ms=4, color=C_REJ,
-                       label=f"rejected ({int((~acc).sum())})")
+            _used_rejected(a, p["t"], p["nu"][:, j], acc, "accepted",
+                           f"rejected ({_n_rejected(acc)})", color=C_SMO)
             a.set_ylabel(f"{comp} ({units[src]})")
             lim = np.nanpercentile(np.abs(p["nu"][:, j]), 99.5) if p["t"].size else 1.0
             lim = max(lim, float(np.nanmax(3 * p["sd"][:, j])) if p["t"].size else 1.0)
@@ -434,13 +469,17 @@ def fig_innovations(out: FlightOutputs) -> Figure:
         ax[0, c].legend(loc="upper right", fontsize=7)
         _tlabel(ax[-1, c])
     _grid(ax)
-    return _done("innovations", "Innovations (INS minus measurement)",
-                 "Innovations should scatter around zero inside the ±3 sd envelope the filter "
-                 "predicts (black), with no trend: a bias means a lever arm, latency or "
-                 "sensor-model error; points well inside a wide envelope mean pessimistic "
-                 "noise. Rejected events (red) lie outside; runs of them mark GNSS glitches or "
-                 "a diverging inertial solution. The axis is clipped at 1.3 times the 99.5th "
-                 "percentile.", fig)
+    return _done("innovations", "Innovations (INS minus measurement)", CAPTION_INNOVATIONS, fig)
+
+
+CAPTION_NORMALISED = """\
+Per update, the sum of the squared normalised innovations of its three components (each
+innovation divided by its predicted sd). For a consistent filter it follows a chi-square
+distribution with 3 degrees of freedom: mean 3, 95 % below the dotted line. Points above the
+dashed gate were rejected (red; the gate uses the full innovation covariance, so a few points
+near the line can fall on either side). A cloud well above 3 is an over-confident filter, well
+below a pessimistic one.
+"""
 
 
 def fig_normalised(out: FlightOutputs) -> Figure:
@@ -454,10 +493,8 @@ def fig_normalised(out: FlightOutputs) -> Figure:
         q = np.nansum(p["z"] ** 2, axis=1)
         q = np.maximum(q, 1e-4)
         acc = p["accepted"]
-        a.plot(p["t"][acc], q[acc], ".", ms=2, color=C_SMO, label="accepted")
-        if (~acc).any():
-            a.plot(p["t"][~acc], q[~acc], "x", ms=4, color=C_REJ,
-                   label=f"rejected ({int((~acc).sum())})")
+        _used_rejected(a, p["t"], q, acc, "accepted", f"rejected ({_n_rejected(acc)})",
+                       color=C_SMO)
         a.axhline(GATE_3DOF, color=C_REJ, lw=1.0, ls="--",
                   label=f"gate χ²₃ (1-1e-4) = {GATE_3DOF:g}")
         a.axhline(CHI2_3DOF_95, color="k", lw=0.8, ls=":", label=f"χ²₃ 95 % = {CHI2_3DOF_95:g}")
@@ -468,13 +505,16 @@ def fig_normalised(out: FlightOutputs) -> Figure:
     _tlabel(ax[-1, 0])
     _grid(ax)
     return _done("normalised", "Normalised innovations and the chi-square bound",
-                 "Per update, the sum of the squared normalised innovations of its three "
-                 "components (each innovation divided by its predicted sd). For a consistent "
-                 "filter it follows a chi-square distribution with 3 degrees of freedom: mean "
-                 "3, 95 % below the dotted line. Points above the dashed gate were rejected "
-                 "(red; the gate uses the full innovation covariance, so a few points near "
-                 "the line can fall on either side). A cloud well above 3 is an "
-                 "over-confident filter, well below a pessimistic one.", fig)
+                 CAPTION_NORMALISED, fig)
+
+
+CAPTION_OBSERVABILITY = """\
+Top: per window, how well the flight made the heading observable (the paper's model; {method}).
+Bottom: the heading sd of the forward filter and the smoother, with the unobservable windows
+shaded. The forward sd grows through shaded windows and drops after manoeuvres; the smoother
+carries the information back, so its curve should stay low except in long unobservable
+stretches.
+"""
 
 
 def fig_observability(out: FlightOutputs, obs: dict[str, Any] | None) -> Figure:
@@ -493,8 +533,7 @@ def fig_observability(out: FlightOutputs, obs: dict[str, Any] | None) -> Figure:
     else:
         y = obs["fh_change"]
         a.set_ylabel("horizontal accel.\nchange (m/s²)")
-    for k in np.flatnonzero(un):
-        a.axvspan(t0[k], t1[k], color=C_REJ, alpha=0.08, lw=0)
+    _shade(a, t0, t1, un)
     cols = np.where(un, C_REJ, C_GNSS)
     a.bar(t0, y, width=t1 - t0, align="edge", color=cols, alpha=0.6, edgecolor="k", lw=0.4)
     if obs.get("rank") is not None:
@@ -504,8 +543,7 @@ def fig_observability(out: FlightOutputs, obs: dict[str, Any] | None) -> Figure:
     a.set_title("red: heading unobservable, green: observable; numbers: rank of 15",
                 fontsize=9)
     b = ax[1, 0]
-    for k in np.flatnonzero(un):
-        b.axvspan(t0[k], t1[k], color=C_REJ, alpha=0.08, lw=0)
+    _shade(b, t0, t1, un)
     s = _s(t.size)
     b.plot(t[s], fw["sd_yaw_deg"][s], color=C_FWD, lw=0.9, ls="--", label="forward")
     b.plot(t[s], tr["sd_yaw_deg"][s], color=C_SMO, lw=1.2, label="smoothed")
@@ -519,12 +557,7 @@ def fig_observability(out: FlightOutputs, obs: dict[str, Any] | None) -> Figure:
     _tlabel(b)
     _grid(ax)
     return _done("observability", "Observability timeline and heading uncertainty",
-                 "Top: per window, how well the flight made the heading observable (the "
-                 f"paper's model; {obs['method']}). Bottom: the heading sd of the forward filter "
-                 "and the smoother, with the unobservable windows shaded. The forward sd "
-                 "grows through shaded windows and drops after manoeuvres; the smoother "
-                 "carries the information back, so its curve should stay low except in long "
-                 "unobservable stretches.", fig)
+                 CAPTION_OBSERVABILITY.format(method=obs["method"]), fig)
 
 
 def _interp_angle(t_ref: np.ndarray, a_deg: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -532,6 +565,14 @@ def _interp_angle(t_ref: np.ndarray, a_deg: np.ndarray, t: np.ndarray) -> np.nda
     c = np.interp(t, t_ref, np.cos(r))
     s = np.interp(t, t_ref, np.sin(r))
     return np.degrees(np.arctan2(s, c))
+
+
+CAPTION_ONBOARD = """\
+The smoothed attitude minus the autopilot's own estimate. Differences within the ±3σ band are
+agreement; a constant roll/pitch offset is usually the autopilot's board-level trim (AHRS_TRIM),
+a yaw offset its magnetometer (declination, interference); differences growing in manoeuvres
+point at one of the two estimators lagging.
+"""
 
 
 def fig_onboard(out: FlightOutputs, att_ref) -> Figure:
@@ -563,11 +604,14 @@ def fig_onboard(out: FlightOutputs, att_ref) -> Figure:
     _tlabel(ax[-1, 0])
     _grid(ax)
     return _done("onboard", f"Differences from the onboard estimator ({att_ref.name})",
-                 "The smoothed attitude minus the autopilot's own estimate. Differences within "
-                 "the ±3σ band are agreement; a constant roll/pitch offset is usually the "
-                 "autopilot's board-level trim (AHRS_TRIM), a yaw offset its magnetometer "
-                 "(declination, interference); differences growing in manoeuvres point at one "
-                 "of the two estimators lagging.", fig)
+                 CAPTION_ONBOARD, fig)
+
+
+CAPTION_IMU_HEALTH = """\
+The autopilot's vibration metric per axis. Below 30 m/s² is normally fine, above 60 m/s²
+degrades position and altitude estimates; clipping (the accelerometer at its range limit)
+corrupts the integrated velocity.
+"""
 
 
 def fig_imu_health(health: ImuHealth | None) -> Figure:
@@ -580,7 +624,7 @@ def fig_imu_health(health: ImuHealth | None) -> Figure:
     for r, (k, v) in enumerate(health.vibe.items()):
         a = ax[r, 0]
         t = health.vibe_t[k]
-        for j, col in enumerate(("#1f77b4", "#ff7f0e", "#9467bd")):
+        for j, col in enumerate(C_AXES):
             a.plot(t, v[:, j], color=col, lw=0.8, label=f"Vibe{'XYZ'[j]}")
         a.axhline(VIBE_PASS, color="#e6a000", ls="--", lw=0.9, label=f"{VIBE_PASS:g} m/s²")
         a.axhline(VIBE_WARN, color=C_REJ, ls="--", lw=0.9, label=f"{VIBE_WARN:g} m/s²")
@@ -591,10 +635,15 @@ def fig_imu_health(health: ImuHealth | None) -> Figure:
         a.legend(loc="upper right", fontsize=7, ncols=5)
     _tlabel(ax[-1, 0])
     _grid(ax)
-    return _done("imu_health", "IMU vibration",
-                 "The autopilot's vibration metric per axis. Below 30 m/s² is normally fine, "
-                 "above 60 m/s² degrades position and altitude estimates; clipping (the "
-                 "accelerometer at its range limit) corrupts the integrated velocity.", fig)
+    return _done("imu_health", "IMU vibration", CAPTION_IMU_HEALTH, fig)
+
+
+CAPTION_NETWORK = """\
+The heading correction the network (paper eq. 11) applied where the heading was unobservable
+(shaded), and the corrected yaw. It should be small and smooth, and zero where the heading was
+observable; the paper's network is a reproducible demonstration, not a calibrated correction for
+this IMU.
+"""
 
 
 def fig_network(out: FlightOutputs) -> Figure:
@@ -623,8 +672,4 @@ def fig_network(out: FlightOutputs) -> Figure:
     ax[1, 0].legend(loc="best", fontsize=8)
     _tlabel(ax[-1, 0])
     _grid(ax)
-    return _done("network", "The network's heading correction",
-                 "The heading correction the network (paper eq. 11) applied where the heading "
-                 "was unobservable (shaded), and the corrected yaw. It should be small and "
-                 "smooth, and zero where the heading was observable; the paper's network is a "
-                 "reproducible demonstration, not a calibrated correction for this IMU.", fig)
+    return _done("network", "The network's heading correction", CAPTION_NETWORK, fig)
