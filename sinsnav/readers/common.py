@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +23,31 @@ def read_head(path: Path, n: int) -> bytes:
     if not head:
         raise LogReadError("the file is empty", path)
     return head
+
+
+@contextmanager
+def reading(path: Path, what: str) -> Iterator[None]:
+    """Turn the OS errors of reading a log into a LogReadError naming it (``what`` the kind of
+    file expected, for a folder given instead: "a ULog file")."""
+    try:
+        yield
+    except FileNotFoundError:
+        raise LogReadError("no such file", path) from None
+    except IsADirectoryError:
+        raise LogReadError(f"is a folder, not {what}", path) from None
+    except OSError as err:
+        raise LogReadError(f"cannot read: {err.strerror or err}", path) from err
+
+
+def finish_stream(stream, notes: Notes, nav_params, imu: int | None):
+    """A reader's last step: its navigation parameters (``nav_params(stream)``) into the
+    stream's metadata, its warnings said once, and the IMU instance asked for checked
+    (MissingDataError naming the instances the log has)."""
+    stream.meta["nav_params"] = nav_params(stream)
+    notes.emit()
+    if imu is not None:
+        stream.imu(imu)
+    return stream
 
 
 class Notes:

@@ -61,7 +61,7 @@ from ..types import (
     PositionRef,
     find_gaps,
 )
-from .common import Notes
+from .common import Notes, finish_stream, reading
 
 FORMAT_NAME = "ardupilot-dataflash"
 
@@ -531,14 +531,8 @@ def index_log(path: str | Path) -> DataFlashLog:
     Raises LogReadError when the file is missing, empty or holds no FMT record.
     """
     p = Path(path)
-    try:
+    with reading(p, "a DataFlash log"):
         buf = np.fromfile(p, dtype=np.uint8)
-    except FileNotFoundError:
-        raise LogReadError("no such file", p) from None
-    except IsADirectoryError:
-        raise LogReadError("is a folder, not a DataFlash log", p) from None
-    except OSError as err:
-        raise LogReadError(f"cannot read: {err.strerror or err}", p) from err
     if buf.size == 0:
         raise LogReadError("the file is empty", p)
     lengths = np.full(256, -1, np.int64)
@@ -1008,11 +1002,7 @@ def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
         params=params, firmware=firmware, vehicle_type=vehicle, gaps=tuple(gaps),
         warnings=notes.prefixed(), truncated=truncated,
         meta=meta, imu_to_vehicle_rpy_deg=_board_trim(params))
-    meta["nav_params"] = nav_params(stream)
-    notes.emit()
-    if imu is not None:
-        stream.imu(imu)  # raises MissingDataError naming the instances the log has
-    return stream
+    return finish_stream(stream, notes, nav_params, imu)
 
 
 CLOCK_RATE_TOLERANCE = 1e-3  # 1000 ppm: far above crystal error, far below a broken clock

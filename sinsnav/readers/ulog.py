@@ -135,7 +135,7 @@ _MAV_TYPE_VEHICLE = {
 
 
 from ..time import gps_minus_utc_s, utc_us_to_gps
-from .common import Notes, order_by_time, quat_to_euler_deg
+from .common import Notes, finish_stream, order_by_time, quat_to_euler_deg, reading
 
 
 @njit(cache=True)
@@ -211,14 +211,8 @@ def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
     reader).
     """
     p = Path(path)
-    try:
+    with reading(p, "a ULog file"):
         buf = p.read_bytes()
-    except FileNotFoundError:
-        raise LogReadError("no such file", p) from None
-    except IsADirectoryError:
-        raise LogReadError("is a folder, not a ULog file", p) from None
-    except OSError as err:
-        raise LogReadError(f"cannot read: {err.strerror or err}", p) from err
     if not buf:
         raise LogReadError("the file is empty", p)
     if not buf.startswith(ULOG_MAGIC):
@@ -565,23 +559,26 @@ def _build_gnss(tp: _Topics, path: Path, notes: Notes, meta: dict) -> tuple[Gnss
     return tuple(out)
 
 
-def _build_mags(tp: _Topics, path: Path, notes: Notes) -> tuple[MagData, ...]:
+def _vectors(tp: _Topics, topic: str, fields: tuple[str, str, str]) -> list[tuple]:
+    """(stamps, (n, 3) values, instance, name) of each instance of a topic with the fields."""
     out = []
-    for k in tp.instances("vehicle_magnetometer"):
-        d = tp.get("vehicle_magnetometer", k)
+    for k in tp.instances(topic):
+        d = tp.get(topic, k)
         assert d is not None
-        v = _vec(d, ("magnetometer_ga[0]", "magnetometer_ga[1]", "magnetometer_ga[2]"))
+        v = _vec(d, fields)
         if v is not None:
-            out.append((_stamp(d), v, k, f"vehicle_magnetometer[{k}]"))
+            out.append((_stamp(d), v, k, f"{topic}[{k}]"))
+    return out
+
+
+def _build_mags(tp: _Topics, path: Path, notes: Notes) -> tuple[MagData, ...]:
+    out = _vectors(tp, "vehicle_magnetometer",
+                   ("magnetometer_ga[0]", "magnetometer_ga[1]", "magnetometer_ga[2]"))
     if not out:
-        for k in tp.instances("sensor_mag"):
-            d = tp.get("sensor_mag", k)
-            assert d is not None
-            v = _vec(d, ("x", "y", "z"))
-            if v is not None:
-                out.append((_stamp(d), v, k, f"sensor_mag[{k}]"))
-                notes.add(f"sensor_mag[{k}]: magnetometer without calibration "
-                          "(no vehicle_magnetometer logged)")
+        out = _vectors(tp, "sensor_mag", ("x", "y", "z"))
+        for _, _, _, name in out:
+            notes.add(f"{name}: magnetometer without calibration (no vehicle_magnetometer "
+                      "logged)")
     if not out:
         sc = tp.get("sensor_combined")
         if sc is not None:
@@ -884,11 +881,7 @@ def _build(p: Path, buf: bytes, ulog, notes: Notes, imu: int | None) -> LogStrea
         position_ref=_build_position(tp, p, notes), params=params, firmware=_firmware(info),
         vehicle_type=vehicle, gaps=tuple(gaps), warnings=notes.prefixed(), truncated=truncated,
         meta=meta)
-    meta["nav_params"] = nav_params(stream)
-    notes.emit()
-    if imu is not None:
-        stream.imu(imu)
-    return stream
+    return finish_stream(stream, notes, nav_params, imu)
 
 
 def nav_params(stream: LogStream) -> dict[str, Any]:

@@ -168,23 +168,9 @@ def write_bag(stream: LogStream, path: str | Path, log_config: dict | None = Non
     from rosbags.rosbag1 import Writer
     from rosbags.typesys import Stores, get_typestore
 
-    path = Path(path)
     ts = get_typestore(Stores.ROS1_NOETIC)
-    tp = {**_DEFAULT_TOPICS, **(topics or {})}
-    msgs = _ros_messages(stream, ts, True, log_config, tp)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent)) / path.name
-    try:
-        with Writer(tmp) as w:
-            conns: dict[str, Any] = {}
-            for topic, typ, tns, msg in msgs:
-                if topic not in conns:
-                    conns[topic] = w.add_connection(topic, typ, typestore=ts)
-                w.write(conns[topic], max(tns, 1), ts.serialize_ros1(msg, typ))
-        _replace_into(tmp, path)
-    finally:
-        shutil.rmtree(tmp.parent, ignore_errors=True)
-    return path
+    msgs = _ros_messages(stream, ts, True, log_config, {**_DEFAULT_TOPICS, **(topics or {})})
+    return _write_atomically(Path(path), Writer, ts, ts.serialize_ros1, msgs)
 
 
 def write_ros2_bag(stream: LogStream, path: str | Path, storage: str = "sqlite3",
@@ -194,21 +180,26 @@ def write_ros2_bag(stream: LogStream, path: str | Path, storage: str = "sqlite3"
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
-    path = Path(path)
     plugin = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}[storage]
     ts = get_typestore(Stores.ROS2_HUMBLE)
-    tp = {**_DEFAULT_TOPICS, **(topics or {})}
-    msgs = _ros_messages(stream, ts, False, log_config, tp)
+    msgs = _ros_messages(stream, ts, False, log_config, {**_DEFAULT_TOPICS, **(topics or {})})
+    return _write_atomically(Path(path), lambda p: Writer(p, version=9, storage_plugin=plugin),
+                             ts, ts.serialize_cdr, msgs)
+
+
+def _write_atomically(path: Path, writer, ts, serialize, msgs) -> Path:
+    """The messages (topic, type, stamp ns, message) through a rosbags ``writer(path)``
+    into a temporary bag beside ``path``, then renamed to it."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmpd = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     tmp = tmpd / path.name
     try:
-        with Writer(tmp, version=9, storage_plugin=plugin) as w:
+        with writer(tmp) as w:
             conns: dict[str, Any] = {}
             for topic, typ, tns, msg in msgs:
                 if topic not in conns:
                     conns[topic] = w.add_connection(topic, typ, typestore=ts)
-                w.write(conns[topic], max(tns, 1), ts.serialize_cdr(msg, typ))
+                w.write(conns[topic], max(tns, 1), serialize(msg, typ))
         _replace_into(tmp, path)
     finally:
         shutil.rmtree(tmpd, ignore_errors=True)

@@ -27,7 +27,7 @@ from ...types import (
     MagData,
     find_gaps,
 )
-from ..common import Notes, order_by_time
+from ..common import Notes, finish_stream, order_by_time
 from .decode import (
     DAMAGE_ERRORS,
     EPOCH_2000_NS,
@@ -129,6 +129,18 @@ def _info(topics: dict[str, RawTopic], notes: Notes) -> dict[str, Any]:
     return {}
 
 
+def _decoded(chosen: list[RawTopic], notes: Notes):
+    """(topic, its decoded columns, their stamps in us) for each chosen topic that has
+    messages and decodes; the others are noted."""
+    for t in chosen:
+        if not t.offs.size:
+            notes.add(f"{t.topic}: no messages")
+            continue
+        c = decode(t, notes)
+        if c:
+            yield t, c, _times(c, t.topic, notes)
+
+
 def _build_imus(topics, path, notes, options, info, meta):
     imus: list[ImuData] = []
     atts: list[AttitudeRef] = []
@@ -141,15 +153,8 @@ def _build_imus(topics, path, notes, options, info, meta):
     temps = [t for t in topics.values() if t.msgtype == TEMP_T]
     chosen = _pick(topics, (IMU_T,), options.get("imu_topic"), "IMU", path)
     frames = {}
-    for t in chosen:
-        if not t.offs.size:
-            notes.add(f"{t.topic}: no messages")
-            continue
-        c = decode(t, notes)
-        if not c:
-            continue
+    for t, c, tu in _decoded(chosen, notes):
         frames[t.topic] = str(c["frame_id"][0])
-        tu = _times(c, t.topic, notes)
         gyro = flu_to_frd(c["gyro"])
         acc = flu_to_frd(c["acc"])
         has = (c["gcov"][:, 0] != -1) & (c["acov"][:, 0] != -1)
@@ -231,14 +236,7 @@ def _build_gnss(topics, path, notes, options, info, meta) -> tuple[GnssData, ...
                                f"{datum_opt!r}", path) from None
     out = []
     vel_used = None
-    for t in chosen:
-        if not t.offs.size:
-            notes.add(f"{t.topic}: no messages")
-            continue
-        c = decode(t, notes)
-        if not c:
-            continue
-        tu = _times(c, t.topic, notes)
+    for t, c, tu in _decoded(chosen, notes):
         idx = order_by_time(tu, t.topic, notes)
         tu = tu[idx]
         c = {k: (v[idx] if k != "frame_id" else v) for k, v in c.items()}
@@ -363,8 +361,4 @@ def build_stream(path: Path, fmt: str, topics: dict[str, RawTopic], meta: dict, 
                        vehicle_type=str(info.get("vehicle_type", "")), gaps=tuple(gaps),
                        warnings=notes.prefixed(), truncated=bool(meta.get("truncated")),
                        meta=meta)
-    meta["nav_params"] = nav_params(stream)
-    notes.emit()
-    if imu is not None:
-        stream.imu(imu)
-    return stream
+    return finish_stream(stream, notes, nav_params, imu)
