@@ -32,6 +32,13 @@ VEL_SD_FLOOR_MPS = 0.03
 GATE_3DOF = 21.11
 
 
+def _picks(block: slice) -> np.ndarray:
+    """H (3, 15) of a measurement of the three states of ``block`` (further columns added)."""
+    H = np.zeros((3, N_STATES))
+    H[:, block] = np.eye(3)
+    return H
+
+
 @dataclass
 class EpochContext:
     t: float  # epoch time, s
@@ -68,11 +75,9 @@ class GnssPosition:
             -(h - self.h[j]),
         ])
         nu = pred + lever_n - v * dt
-        H = np.zeros((3, N_STATES))
-        H[:, POS] = np.eye(3)
+        H = _picks(POS)
         H[:, ATT] = -skew(lever_n)
-        R = np.diag(self.sd[j] ** 2)
-        return nu, H, R
+        return nu, H, np.diag(self.sd[j] ** 2)
 
 
 class GnssVelocity:
@@ -93,12 +98,10 @@ class GnssVelocity:
         wxl = np.cross(ctx.omega_b, self.lever)
         lever_v = ctx.mat_nb @ wxl
         nu = ctx.nav[3:6] - ctx.accel_n * dt + lever_v - self.vel[j]
-        H = np.zeros((3, N_STATES))
-        H[:, VEL] = np.eye(3)
+        H = _picks(VEL)
         H[:, ATT] = -skew(lever_v)
         H[:, BG] = -ctx.mat_nb @ skew(self.lever)
-        R = np.diag(self.sd[j] ** 2)
-        return nu, H, R
+        return nu, H, np.diag(self.sd[j] ** 2)
 
 
 class ZeroVelocity:
@@ -113,9 +116,7 @@ class ZeroVelocity:
         self.sd_mps = sd_mps
 
     def evaluate(self, j: int, ctx: EpochContext):
-        H = np.zeros((3, N_STATES))
-        H[:, VEL] = np.eye(3)
-        return ctx.nav[3:6].copy(), H, np.eye(3) * self.sd_mps**2
+        return ctx.nav[3:6].copy(), _picks(VEL), np.eye(3) * self.sd_mps**2
 
 
 # chi-square 1-dof at 1 - 1e-4

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from ..config import PRESETS
 from ..errors import ConfigError
 from .trajectory import Planner, Trajectory
 
@@ -465,11 +466,9 @@ _PAPER = Scenario(
 
 _MEMS_SENSORS: dict[str, Any] = {
     "imu_rate_hz": 400.0, "gnss_rate_hz": 5.0,
-    # = sinsnav.config.PRESETS["mems"]
-    "gyro_arw_deg_rt_h": 0.3, "gyro_bias_sd_deg_h": 20.0, "gyro_bias_tau_s": 300.0,
-    "gyro_turn_on_sd_deg_h": 50.0, "accel_vrw_m_s_rt_h": 0.1, "accel_bias_sd_mg": 2.0,
-    "accel_bias_tau_s": 300.0, "accel_turn_on_sd_mg": 20.0,
-    "gnss_pos_sd_m": (1.5, 1.5, 3.0), "gnss_vel_sd_m_s": 0.1,
+    **PRESETS["mems"]["imu"],  # the sensor model the estimator is told
+    "gnss_pos_sd_m": tuple(PRESETS["mems"]["gnss"]["pos_sd_m"]),
+    "gnss_vel_sd_m_s": PRESETS["mems"]["gnss"]["vel_sd_m_s"],
     "temp_start_c": 20.0, "temp_rise_c": 15.0, "temp_tau_s": 400.0,
     "temp_coef_deg_h_c": (0.4, -0.5, 0.6),
     "lever_arm_m": (0.10, 0.02, -0.15), "delay_s": 0.12,
