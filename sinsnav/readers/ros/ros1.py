@@ -26,6 +26,7 @@ from .decode import (
     ROS1_MAGIC,
     SQLITE_MAGIC,
     RawTopic,
+    _ros2_name,
 )
 from .stream import _wanted, build_stream
 
