@@ -25,10 +25,10 @@ from ..config import ImuModel
 from ..geo import earth
 from ..geo.rotations import euler_to_mat, mat_to_euler, mat_to_quat, quat_to_mat
 from ..types import AttitudeRef, BoolArray, GnssData, MagData
-from .aiding import Aiding
 from . import gsf
-from .initial import TILT_SD_FLIGHT_DEG, gyro_bias_at_rest, initial_covariance
+from .aiding import Aiding
 from .filter import ImuArrays, run_forward
+from .initial import TILT_SD_FLIGHT_DEG, gyro_bias_at_rest, initial_covariance
 
 # heading sigma assumed for each source (1 sigma, deg)
 YAW_SD_ONBOARD_DEG = 5.0

@@ -42,7 +42,7 @@ import numpy as np
 from numba import njit
 
 from ..geo import earth
-from ..geo.rotations import euler_to_mat
+from ..geo.rotations import euler_to_mat, skew3
 from . import initial as al
 from .states import ATT, BA, BG, POS, VEL
 
@@ -68,21 +68,9 @@ _MAIN_IDX = np.r_[np.arange(15)[VEL][:2], np.arange(15)[ATT], np.arange(15)[BA],
 
 
 @njit(cache=True)
-def _skew3(v):
-    m = np.zeros((3, 3))
-    m[0, 1] = -v[2]
-    m[0, 2] = v[1]
-    m[1, 0] = v[2]
-    m[1, 2] = -v[0]
-    m[2, 0] = -v[1]
-    m[2, 1] = v[0]
-    return m
-
-
-@njit(cache=True)
 def _rotvec_mat(v):
     th = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    k = _skew3(v)
+    k = skew3(v)
     if th < 1e-8:
         return np.eye(3) + k + 0.5 * (k @ k)
     return np.eye(3) + (math.sin(th) / th) * k + ((1.0 - math.cos(th)) / (th * th)) * (k @ k)
@@ -178,7 +166,7 @@ def _gsf_kernel(t, gyro, accel, average, i0, i1, lat, c0, v0, pos0, ba0, bg0, p0
                 cn = _orthonormalise(cn)
             c[k] = cn
             phi = np.eye(N_X)
-            sk = _skew3(dvn)
+            sk = skew3(dvn)
             for r in range(2):
                 phi[_IPOS + r, _IV + r] = tt
                 for q in range(3):

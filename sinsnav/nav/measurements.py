@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from ..geo import earth
-from .error_model import _skew
+from ..geo.rotations import skew3
 from .states import N_STATES
 
 # Floors on receiver-reported accuracies: receivers (u-blox in particular) report optimistic
@@ -177,7 +177,7 @@ def _gnss_pos(row, par, t_ep, nav, c_nb):
     H = np.zeros((3, N_STATES))
     for k in range(3):
         H[k, k] = 1.0
-    H[:, 6:9] = -_skew(lever_n)
+    H[:, 6:9] = -skew3(lever_n)
     return nu, H, np.diag(row[4:7] ** 2)
 
 
@@ -194,8 +194,8 @@ def _gnss_vel(row, par, t_ep, nav, c_nb, omega_b, accel_n):
     H = np.zeros((3, N_STATES))
     for k in range(3):
         H[k, 3 + k] = 1.0
-    H[:, 6:9] = -_skew(lever_v)
-    H[:, 12:15] = -(c_nb @ _skew(lever))
+    H[:, 6:9] = -skew3(lever_v)
+    H[:, 12:15] = -(c_nb @ skew3(lever))
     return nu, H, np.diag(row[4:7] ** 2)
 
 

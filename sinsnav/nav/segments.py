@@ -183,17 +183,14 @@ class SegmentSolution:
 
 
 def _nav_rate_at_samples(t, i0, i1, hist: FilterHistory) -> np.ndarray:
+    """The navigation frame's rate (Earth rate + transport rate, NED) at samples i0..i1."""
     ts = t[i0:i1 + 1]
     et = hist.epoch_t
     lat = np.interp(ts, et, hist.nav[:, 0])
     h = np.interp(ts, et, hist.nav[:, 2])
-    vn = np.interp(ts, et, hist.nav[:, 3])
-    ve = np.interp(ts, et, hist.nav[:, 4])
-    rm, rn = earth.radii(lat)
+    vel = np.stack([np.interp(ts, et, hist.nav[:, 3 + k]) for k in range(3)], -1)
     w = np.zeros((t.size, 3))
-    w[i0:i1 + 1, 0] = earth.OMEGA_IE * np.cos(lat) + ve / (rn + h)
-    w[i0:i1 + 1, 1] = -vn / (rm + h)
-    w[i0:i1 + 1, 2] = -earth.OMEGA_IE * np.sin(lat) - ve * np.tan(lat) / (rn + h)
+    w[i0:i1 + 1] = earth.earth_rate_n(lat) + earth.transport_rate_n(lat, h, vel)
     return w
 
 

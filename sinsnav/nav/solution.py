@@ -15,7 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geo import earth
-from ..geo.rotations import euler_error_jacobian, mat_to_euler, quat_to_mat, rotvec_to_mat
+from ..geo.rotations import (
+    euler_error_jacobian,
+    mat_to_euler,
+    quat_to_mat,
+    rotvec_to_mat,
+)
 from ..time import gps_offset_s, week_tow
 from ..types import FloatArray, IntArray
 from .filter import FilterHistory, ImuArrays

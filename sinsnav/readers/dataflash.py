@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import math
 import re
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -62,6 +61,7 @@ from ..types import (
     PositionRef,
     find_gaps,
 )
+from .common import Notes, finish_stream, reading
 
 FORMAT_NAME = "ardupilot-dataflash"
 
@@ -531,14 +531,8 @@ def index_log(path: str | Path) -> DataFlashLog:
     Raises LogReadError when the file is missing, empty or holds no FMT record.
     """
     p = Path(path)
-    try:
+    with reading(p, "a DataFlash log"):
         buf = np.fromfile(p, dtype=np.uint8)
-    except FileNotFoundError:
-        raise LogReadError("no such file", p) from None
-    except IsADirectoryError:
-        raise LogReadError("is a folder, not a DataFlash log", p) from None
-    except OSError as err:
-        raise LogReadError(f"cannot read: {err.strerror or err}", p) from err
     if buf.size == 0:
         raise LogReadError("the file is empty", p)
     lengths = np.full(256, -1, np.int64)
@@ -575,23 +569,7 @@ def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
 # --------------------------------------------------------------------------------------------
 
 
-class _Notes:
-    """Collects the reader's warnings (one line each) and emits them once, at the end."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.lines: list[str] = []
-
-    def add(self, line: str) -> None:
-        if line not in self.lines:  # AHR2 feeds both references: say it once
-            self.lines.append(line)
-
-    def emit(self) -> None:
-        for line in self.lines:
-            warnings.warn(f"{self.path}: {line}", stacklevel=3)
-
-
-def _clean_time(t: np.ndarray, what: str, notes: _Notes) -> np.ndarray:
+def _clean_time(t: np.ndarray, what: str, notes: Notes) -> np.ndarray:
     """Mask keeping a strictly increasing subsequence of stamps.
 
     Duplicates and backwards stamps are dropped (keeping the first); a single stamp far ahead
@@ -662,7 +640,7 @@ def _time(log: DataFlashLog, name: str, mask: np.ndarray | None) -> np.ndarray:
     return t if mask is None else t[mask]
 
 
-def _build_imus(log: DataFlashLog, notes: _Notes) -> tuple[ImuData, ...]:
+def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
     out = []
     for name, inst, series, mask in _instances(log, "IMU", ("IMU", "IMU2", "IMU3"), "I"):
         if not all(log.has(name, c) for c in ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ")):
@@ -733,7 +711,7 @@ def _match_rows(t_a: np.ndarray, t_b: np.ndarray) -> np.ndarray:
     return out
 
 
-def _build_gnss(log: DataFlashLog, notes: _Notes) -> tuple[GnssData, ...]:
+def _build_gnss(log: DataFlashLog, notes: Notes) -> tuple[GnssData, ...]:
     out = []
     gps_inst = _instances(log, "GPS", ("GPS", "GPS2", "GPS3"), "I")
     gpa_inst = {inst: (n, m) for n, inst, _, m in _instances(log, "GPA", ("GPA", "GPA2"), "I")}
@@ -753,71 +731,14 @@ def _build_gnss(log: DataFlashLog, notes: _Notes) -> tuple[GnssData, ...]:
         alt = _col(log, name, "Alt", mask)
         fix = _col(log, name, "Status", mask, np.int64)
         sats = _col(log, name, "NSats", mask, np.int64) if f.has("NSats") else None
-        vel = np.full((n, 3), np.nan)
-        if f.has("Spd") and f.has("GCrs"):
-            spd = _col(log, name, "Spd", mask)
-            crs = np.radians(_col(log, name, "GCrs", mask))
-            vel[:, 0] = spd * np.cos(crs)
-            vel[:, 1] = spd * np.sin(crs)
-            vel[:, 2] = _col(log, name, "VZ", mask) if f.has("VZ") else np.nan
+        vel = _gps_velocity(log, name, mask, n)
         vel_valid = (fix >= 3) & np.isfinite(vel).all(axis=1)
-        if f.has("GWk"):
-            week = _col(log, name, "GWk", mask, np.int64)
-            tow = _col(log, name, "GMS", mask, np.int64)
-        elif f.has("Week"):
-            week = _col(log, name, "Week", mask, np.int64)
-            tow = _col(log, name, "TimeMS", mask, np.int64)
-        else:
-            week = np.full(n, -1, np.int64)
-            tow = np.full(n, -1, np.int64)
-        # week 0 is what the driver logs before it has GPS time: not a time.
-        nogps = week <= 0
-        week = np.where(nogps, -1, week)
-        tow = np.where(nogps, -1, tow)
-        hacc = np.full(n, np.nan)
-        vacc = np.full(n, np.nan)
-        sacc = np.full(n, np.nan)
-        und = np.full(n, np.nan)
-        yaw = np.full(n, np.nan)
+        week, tow = _gps_time(log, name, mask, n)
+        acc = {k: np.full(n, np.nan) for k in ("hacc", "vacc", "sacc", "und", "yaw")}
         if inst in gpa_inst:
-            gname, gmask = gpa_inst[inst]
-            # GPA is written right after its GPS record with the same stamp.
-            j = _match_rows(t, _time(log, gname, gmask))
-            ok = j >= 0
-            jj = j[ok]
-            gf = log.formats[gname]
-            for dst, col in ((hacc, "HAcc"), (vacc, "VAcc"), (sacc, "SAcc")):
-                if gf.has(col):
-                    a = _col(log, gname, col, gmask)[jj]
-                    # the driver logs 0 when the receiver gives no accuracy (SITL SAcc too)
-                    dst[ok] = np.where(a > 0, a, np.nan)
-            if gf.has("Und"):
-                u = _col(log, gname, "Und", gmask)[jj]
-                und[ok] = np.where(u == 0.0, np.nan, u)  # 0 is logged when not known
-            elif gf.has("AEl"):
-                ael = _col(log, gname, "AEl", gmask)[jj]
-                und[ok] = np.where(ael == 0.0, np.nan, ael - alt[ok])
-            if gf.has("YAcc") and f.has("Yaw"):
-                yacc = _col(log, gname, "YAcc", gmask)[jj]
-                y = _col(log, name, "Yaw", mask)[ok]
-                # GPS yaw is meaningful only when the receiver reports its accuracy
-                yaw[ok] = np.where(yacc > 0, y, np.nan)
+            _accuracy_from_gpa(log, name, mask, t, alt, *gpa_inst[inst], acc)
         elif inst in ubx_inst and f.has("T"):
-            uname, umask = ubx_inst[inst]
-            # UBX3 is written just before its GPS record, its ms stamp 0 or 1 ms earlier
-            uo = log.offsets(uname) if umask is None else log.offsets(uname)[umask]
-            go = log.offsets(name) if mask is None else log.offsets(name)[mask]
-            ut = _time(log, uname, umask)
-            j = np.searchsorted(uo, go) - 1
-            jc = np.clip(j, 0, None)
-            ok = (j >= 0) & (t - ut[jc] >= 0) & (t - ut[jc] <= 5000)
-            if ok.any():
-                ok[1:] &= j[1:] != j[:-1]  # one UBX3 per GPS record
-            j = np.where(ok, j, -1)
-            for dst, col in ((hacc, "hAcc"), (vacc, "vAcc"), (sacc, "sAcc")):
-                if log.has(uname, col):
-                    a = _col(log, uname, col, umask)[j[ok]]
-                    dst[ok] = np.where(a > 0, a, np.nan)
+            _accuracy_from_ubx3(log, name, mask, t, *ubx_inst[inst], acc)
         keep = _clean_time(t, series, notes)
         bad_pos = (fix >= 3) & ~(np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt))
         if (bad_pos & keep).any():
@@ -828,14 +749,91 @@ def _build_gnss(log: DataFlashLog, notes: _Notes) -> tuple[GnssData, ...]:
             time_us=t[keep], lat_deg=lat[keep], lon_deg=lon[keep], height_m=alt[keep],
             vel_ned=vel[keep], vel_valid=vel_valid[keep], fix_type=fix[keep],
             num_sats=None if sats is None else sats[keep], height_datum=HeightDatum.MSL,
-            undulation_m=und[keep], h_acc_m=hacc[keep], v_acc_m=vacc[keep],
-            s_acc_mps=sacc[keep], yaw_deg=yaw[keep], gps_week=week[keep],
-            gps_tow_ms=tow[keep], instance=inst, name=series, source=str(log.path)))
+            undulation_m=acc["und"][keep], h_acc_m=acc["hacc"][keep],
+            v_acc_m=acc["vacc"][keep], s_acc_mps=acc["sacc"][keep], yaw_deg=acc["yaw"][keep],
+            gps_week=week[keep], gps_tow_ms=tow[keep], instance=inst, name=series,
+            source=str(log.path)))
     out.sort(key=lambda d: d.instance)
     return tuple(out)
 
 
-def _build_mags(log: DataFlashLog, notes: _Notes) -> tuple[MagData, ...]:
+def _gps_velocity(log: DataFlashLog, name: str, mask, n: int) -> np.ndarray:
+    """NED velocity (n, 3) from ground speed, course and vertical speed; NaN where absent."""
+    f = log.formats[name]
+    vel = np.full((n, 3), np.nan)
+    if f.has("Spd") and f.has("GCrs"):
+        spd = _col(log, name, "Spd", mask)
+        crs = np.radians(_col(log, name, "GCrs", mask))
+        vel[:, 0] = spd * np.cos(crs)
+        vel[:, 1] = spd * np.sin(crs)
+        vel[:, 2] = _col(log, name, "VZ", mask) if f.has("VZ") else np.nan
+    return vel
+
+
+def _gps_time(log: DataFlashLog, name: str, mask, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """GPS week and time of week (ms) per record, -1 where the log has no GPS time."""
+    f = log.formats[name]
+    if f.has("GWk"):
+        week = _col(log, name, "GWk", mask, np.int64)
+        tow = _col(log, name, "GMS", mask, np.int64)
+    elif f.has("Week"):
+        week = _col(log, name, "Week", mask, np.int64)
+        tow = _col(log, name, "TimeMS", mask, np.int64)
+    else:
+        week = np.full(n, -1, np.int64)
+        tow = np.full(n, -1, np.int64)
+    # week 0 is what the driver logs before it has GPS time: not a time.
+    nogps = week <= 0
+    return np.where(nogps, -1, week), np.where(nogps, -1, tow)
+
+
+def _accuracy_from_gpa(log: DataFlashLog, name: str, mask, t: np.ndarray, alt: np.ndarray,
+                       gname: str, gmask, acc: dict[str, np.ndarray]) -> None:
+    """Accuracies, undulation and GPS yaw of a GPS series from its GPA records (in place)."""
+    f = log.formats[name]
+    # GPA is written right after its GPS record with the same stamp.
+    j = _match_rows(t, _time(log, gname, gmask))
+    ok = j >= 0
+    jj = j[ok]
+    gf = log.formats[gname]
+    for dst, col in (("hacc", "HAcc"), ("vacc", "VAcc"), ("sacc", "SAcc")):
+        if gf.has(col):
+            a = _col(log, gname, col, gmask)[jj]
+            # the driver logs 0 when the receiver gives no accuracy (SITL SAcc too)
+            acc[dst][ok] = np.where(a > 0, a, np.nan)
+    if gf.has("Und"):
+        u = _col(log, gname, "Und", gmask)[jj]
+        acc["und"][ok] = np.where(u == 0.0, np.nan, u)  # 0 is logged when not known
+    elif gf.has("AEl"):
+        ael = _col(log, gname, "AEl", gmask)[jj]
+        acc["und"][ok] = np.where(ael == 0.0, np.nan, ael - alt[ok])
+    if gf.has("YAcc") and f.has("Yaw"):
+        yacc = _col(log, gname, "YAcc", gmask)[jj]
+        y = _col(log, name, "Yaw", mask)[ok]
+        # GPS yaw is meaningful only when the receiver reports its accuracy
+        acc["yaw"][ok] = np.where(yacc > 0, y, np.nan)
+
+
+def _accuracy_from_ubx3(log: DataFlashLog, name: str, mask, t: np.ndarray, uname: str, umask,
+                        acc: dict[str, np.ndarray]) -> None:
+    """Accuracies of a GPS series from the u-blox UBX3 records (in place)."""
+    # UBX3 is written just before its GPS record, its ms stamp 0 or 1 ms earlier
+    uo = log.offsets(uname) if umask is None else log.offsets(uname)[umask]
+    go = log.offsets(name) if mask is None else log.offsets(name)[mask]
+    ut = _time(log, uname, umask)
+    j = np.searchsorted(uo, go) - 1
+    jc = np.clip(j, 0, None)
+    ok = (j >= 0) & (t - ut[jc] >= 0) & (t - ut[jc] <= 5000)
+    if ok.any():
+        ok[1:] &= j[1:] != j[:-1]  # one UBX3 per GPS record
+    j = np.where(ok, j, -1)
+    for dst, col in (("hacc", "hAcc"), ("vacc", "vAcc"), ("sacc", "sAcc")):
+        if log.has(uname, col):
+            a = _col(log, uname, col, umask)[j[ok]]
+            acc[dst][ok] = np.where(a > 0, a, np.nan)
+
+
+def _build_mags(log: DataFlashLog, notes: Notes) -> tuple[MagData, ...]:
     out = []
     for name, inst, series, mask in _instances(log, "MAG", ("MAG", "MAG2", "MAG3"), "I"):
         if not all(log.has(name, c) for c in ("MagX", "MagY", "MagZ")):
@@ -848,7 +846,7 @@ def _build_mags(log: DataFlashLog, notes: _Notes) -> tuple[MagData, ...]:
     return tuple(sorted(out, key=lambda d: d.instance))
 
 
-def _build_baros(log: DataFlashLog, notes: _Notes) -> tuple[BaroData, ...]:
+def _build_baros(log: DataFlashLog, notes: Notes) -> tuple[BaroData, ...]:
     out = []
     for name, inst, series, mask in _instances(log, "BARO", ("BARO", "BAR2", "BAR3"), "I"):
         if not log.has(name, "Alt"):
@@ -865,7 +863,7 @@ def _build_baros(log: DataFlashLog, notes: _Notes) -> tuple[BaroData, ...]:
     return tuple(sorted(out, key=lambda d: d.instance))
 
 
-def _build_camera(log: DataFlashLog, notes: _Notes) -> CameraEvents | None:
+def _build_camera(log: DataFlashLog, notes: Notes) -> CameraEvents | None:
     # CAM is the camera's feedback (the shutter really fired) where wired, TRIG the command;
     # prefer CAM.
     for name in ("CAM", "TRIG"):
@@ -897,7 +895,7 @@ def _core0(log: DataFlashLog, name: str) -> np.ndarray | None:
     return None
 
 
-def _build_attitude(log: DataFlashLog, notes: _Notes) -> tuple[AttitudeRef, ...]:
+def _build_attitude(log: DataFlashLog, notes: Notes) -> tuple[AttitudeRef, ...]:
     out = []
     for name in ("ATT", "AHR2", "NKF1", "XKF1", "EKF1"):
         if name not in log or not all(log.has(name, c) for c in ("Roll", "Pitch", "Yaw")):
@@ -914,7 +912,7 @@ def _build_attitude(log: DataFlashLog, notes: _Notes) -> tuple[AttitudeRef, ...]
     return tuple(out)
 
 
-def _build_position(log: DataFlashLog, notes: _Notes) -> tuple[PositionRef, ...]:
+def _build_position(log: DataFlashLog, notes: Notes) -> tuple[PositionRef, ...]:
     out = []
     for name in ("POS", "AHR2"):
         if name not in log or not all(log.has(name, c) for c in ("Lat", "Lng", "Alt")):
@@ -987,7 +985,7 @@ def _firmware(log: DataFlashLog, messages: list[tuple[int, str]]) -> tuple[str, 
 def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
     """The common stream from an indexed log (see :func:`read`)."""
     path = log.path
-    notes = _Notes(path)
+    notes = Notes(path)
     for line in log.notes:
         notes.add(line)
     truncated = log.truncated_at is not None
@@ -1037,13 +1035,9 @@ def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
         baros=_build_baros(log, notes), camera=_build_camera(log, notes),
         attitude_ref=_build_attitude(log, notes), position_ref=_build_position(log, notes),
         params=params, firmware=firmware, vehicle_type=vehicle, gaps=tuple(gaps),
-        warnings=tuple(f"{path}: {line}" for line in notes.lines), truncated=truncated,
+        warnings=notes.prefixed(), truncated=truncated,
         meta=meta, imu_to_vehicle_rpy_deg=_board_trim(params))
-    meta["nav_params"] = nav_params(stream)
-    notes.emit()
-    if imu is not None:
-        stream.imu(imu)  # raises MissingDataError naming the instances the log has
-    return stream
+    return finish_stream(stream, notes, nav_params, imu)
 
 
 CLOCK_RATE_TOLERANCE = 1e-3  # 1000 ppm: far above crystal error, far below a broken clock
