@@ -78,7 +78,7 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
     model there."""
     t0 = time.perf_counter()
     pick = imu_choice.choose(stream, imu_instance)  # the best-scored IMU unless --imu
-    inp = inputs.prepare(stream, cfg, pick.instance, rate_hz)
+    inp = inputs.prepare(stream, cfg, pick.instance, rate_hz, pick.saturation_ranges())
     t1 = time.perf_counter()
     solved = segments.solve_all(inp, cfg, filter_dt, progress)
     t2 = time.perf_counter()

@@ -145,6 +145,20 @@ class ImuChoice:
     def stretches(self, imu: ImuData) -> list[list[float]]:
         return mask_stretches(imu.time_us, self.chosen.mask)
 
+    def saturation_ranges(self) -> np.ndarray | None:
+        """(N, 2) per sample of the chosen instance: the gyro (rad/s) and accelerometer
+        (m/s^2) range where the sample is in a saturation stretch, 0 elsewhere (the filter
+        widens its process noise there, :func:`sinsnav.nav.filter.saturation_noise`); None
+        without any. A range not reached (a stretch of stuck samples, or only the other
+        sensor clipped) is taken as the common one (2000 deg/s, 16 g)."""
+        s = self.chosen
+        if not s.mask.any():
+            return None
+        out = np.zeros((s.mask.size, 2))
+        out[s.mask, 0] = s.gyro_fs if s.gyro_fs is not None else GYRO_FS[1]
+        out[s.mask, 1] = s.accel_fs if s.accel_fs is not None else ACCEL_FS[1]
+        return out
+
     def to_dict(self, imu: ImuData) -> dict[str, Any]:
         st = self.stretches(imu)
         return {

@@ -30,6 +30,15 @@ ZUPT_SD_MPS = 0.02
 # Without GNSS velocity the rest detection rests on the IMU alone (a slowly creeping ground
 # robot looks quiet too): a wider sigma.
 ZUPT_SD_IMU_ONLY_MPS = 0.1
+# Fixes consistent with each other (:func:`consistent_fixes`): the step from the previous fix
+# agrees with the trapezoid of the two fixes' velocities within STEP_TOL_M plus 3 sigma of the
+# velocity noise over the interval (receiver position noise is strongly correlated from fix
+# to fix: steps agree to decimetres while hAcc says metres, so hAcc is no measure here);
+# without velocities, with the step predicted from the previous one within twice that plus
+# STEP_ACCEL_MAX over the intervals (a smooth track). Farther apart than STEP_GAP_S, no test.
+STEP_TOL_M = 1.0
+STEP_ACCEL_MAX = 5.0
+STEP_GAP_S = 2.0
 
 
 @dataclass
@@ -90,6 +99,36 @@ def gnss_sigmas(gnss: GnssData, cfg: SensorConfig) -> tuple[FloatArray, FloatArr
     return pos, vel, src
 
 
+def consistent_fixes(t: FloatArray, lat_rad: FloatArray, lon_rad: FloatArray, h_m: FloatArray,
+                     vel: FloatArray, vel_ok: BoolArray, vel_sd: FloatArray) -> BoolArray:
+    """(M,) per fix: its step from the previous fix is consistent (see :data:`STEP_TOL_M`).
+    The first fix and the first after a gap are not (nothing to test them against). A fix
+    that jumps fails, and so does the one after it (the step back)."""
+    m = t.size
+    out = np.zeros(m, bool)
+    if m < 2:
+        return out
+    ned = np.column_stack([(lat_rad - lat_rad[0]) * 6.371e6,
+                           (lon_rad - lon_rad[0]) * 6.371e6 * np.cos(lat_rad[0]),
+                           -(h_m - h_m[0])])
+    dt = np.diff(t)
+    step = np.diff(ned, axis=0)
+    # with velocities: the trapezoid of the two fixes' velocities
+    both = vel_ok[1:] & vel_ok[:-1]
+    vsd = np.sqrt(vel_sd[1:] ** 2 + vel_sd[:-1] ** 2) * 0.5 * dt[:, None]
+    r = np.abs(step - 0.5 * (vel[1:] + vel[:-1]) * dt[:, None])
+    ok_v = both & np.all(r <= STEP_TOL_M + 3.0 * vsd, axis=1)
+    # without: the step predicted from the previous step
+    ok_p = np.zeros(m - 1, bool)
+    if m > 2:
+        ratio = dt[1:] / np.maximum(dt[:-1], 1e-9)
+        rp = np.abs(step[1:] - step[:-1] * ratio[:, None])
+        tol = 2.0 * STEP_TOL_M + STEP_ACCEL_MAX * 0.5 * dt[1:] * (dt[1:] + dt[:-1])
+        ok_p[1:] = np.all(rp <= tol[:, None], axis=1) & (dt[:-1] <= STEP_GAP_S)
+    out[1:] = np.where(both, ok_v, ok_p) & (dt <= STEP_GAP_S) & (dt > 0)
+    return out
+
+
 def baro_source(baros: tuple[BaroData, ...], t_fix: FloatArray, h_fix: FloatArray,
                 v_acc_fix: FloatArray) -> BaroHeight | None:
     """The first barometer at :data:`BARO_DT_S`, offset to the GNSS heights of the fixes
@@ -115,9 +154,11 @@ def build(gnss: GnssData, baros: tuple[BaroData, ...], cfg: SensorConfig) -> Aid
     fix = gnss.has_fix
     tg = gnss.t - delay
     h_ell = gnss.height_m + und
-    pos = GnssPosition(tg[fix], np.radians(gnss.lat_deg[fix]), np.radians(gnss.lon_deg[fix]),
-                       h_ell[fix], pos_sd[fix], lever)
     vv = fix & gnss.vel_valid
+    lat, lon = np.radians(gnss.lat_deg[fix]), np.radians(gnss.lon_deg[fix])
+    agree = consistent_fixes(tg[fix], lat, lon, h_ell[fix], gnss.vel_ned[fix], vv[fix],
+                             vel_sd[fix])
+    pos = GnssPosition(tg[fix], lat, lon, h_ell[fix], pos_sd[fix], lever, agree)
     vel = GnssVelocity(tg[vv], gnss.vel_ned[vv], vel_sd[vv], lever)
     baro = baro_source(baros, tg[fix], h_ell[fix], gnss.v_acc_m[fix])
     return Aiding(gnss, und, delay, pos_sd, vel_sd, noise_src, fix, vv, pos, vel, baro)

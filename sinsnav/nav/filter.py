@@ -34,6 +34,12 @@ from .strapdown import propagate_epochs, quat_mat, quat_mult, rotvec_quat
 # the inertial solution, not the receiver, has drifted: the position and velocity covariance is
 # inflated to the innovation and the fix accepted (a "reset", counted and reported).
 RESET_AFTER_S = 10.0
+# Recovery (issue 12): sooner, after this long, when every fix since the last accepted one is
+# consistent with the one before it (``GnssPosition.consistent``: steps against the receiver's
+# own velocities, or a smooth track): the receiver has not jumped, so the inertial solution has
+# drifted. A chain broken by a jump leaves only the rule above.
+RECOVER_AFTER_S = 3.0
+ROW_CONSISTENT = 7  # the column of a gnss_pos row holding that flag
 
 
 RESET_CONSISTENT_FIXES = 5
@@ -67,6 +73,25 @@ class ImuArrays:
     gyro: np.ndarray  # (N, 3) rad/s
     accel: np.ndarray  # (N, 3) m/s^2
     average: bool  # True for interval averages, False for instantaneous samples
+    # (N, 2) or None: per sample, the gyro (rad/s) and accelerometer (m/s^2) range of a sample
+    # that is saturated (0 where not): its error is unknown up to the range, so the process
+    # noise of its interval is widened by (range * dt)^2 (saturation_noise) instead of the
+    # sample being trusted
+    sat_range: np.ndarray | None = None
+
+
+def saturation_noise(imu: ImuArrays, epoch_idx: np.ndarray) -> np.ndarray:
+    """(E, 2) attitude and velocity variance per axis to add to the process noise of each
+    epoch interval e -> e+1: the sum over its saturated samples of (range * dt)^2."""
+    out = np.zeros((epoch_idx.size, 2))
+    if imu.sat_range is None or not np.any(imu.sat_range):
+        return out
+    dt = np.diff(imu.t, prepend=imu.t[0])
+    var = (np.asarray(imu.sat_range, float) * dt[:, None]) ** 2
+    cs = np.concatenate([np.zeros((1, 2)), np.cumsum(var, axis=0)])
+    # samples i0+1 .. i1 belong to the interval (i0, i1]
+    out[:-1] = cs[epoch_idx[1:] + 1] - cs[epoch_idx[:-1] + 1]
+    return out
 
 
 @dataclass
@@ -134,16 +159,17 @@ def apply_correction(nav: np.ndarray, ba: np.ndarray, bg: np.ndarray, dx: np.nda
 # status codes of _forward_kernel
 _GO_ON, _DONE, _NONFINITE_PROP, _NONFINITE_UPD, _NOT_PD = 0, 1, 2, 3, 4
 # slots of the kernel's integer state
-_S_EPOCH, _S_EVENT, _S_OUT, _S_INNOV, _S_REJ, _S_AT_EPOCH, _S_AT_SRC = range(7)
+_S_EPOCH, _S_EVENT, _S_OUT, _S_INNOV, _S_REJ, _S_AT_EPOCH, _S_AT_SRC, _S_CHAIN = range(8)
 
 
 @njit(cache=True)
-def _reset(P, nu, R):
-    """Re-anchor: inflate position/velocity uncertainty to what the fix says."""
+def _reset(P, nu, R, since):
+    """Re-anchor: inflate position/velocity uncertainty to what the fix says; the velocity by
+    the offset over the time it took to build up (``since`` the last accepted fix)."""
     infl = np.maximum(nu**2 - np.diag(R), 0.0) * 4.0
     for k in range(nu.size):
         P[k, k] += infl[k]
-    dv = max(np.sum(infl) / RESET_AFTER_S**2, 1.0)
+    dv = max(np.sum(infl) / max(since, 1.0) ** 2, 1.0)
     for k in range(3, 6):
         P[k, k] += dv
 
@@ -187,8 +213,12 @@ def _update_epoch(st, fs, t, gyro, epoch_idx, ee, es, ev_rows, kinds, pars, gate
             rej[n, :m] = nu
             rej[n, half:half + m] = np.sqrt(np.diag(R))
             st[_S_REJ] = n + 1
-            if t[i] - fs[0] > RESET_AFTER_S and _fixes_agree(rej, st[_S_REJ]):
-                _reset(P, nu, R)
+            if row[ROW_CONSISTENT] == 0.0:
+                st[_S_CHAIN] = 0
+            since = t[i] - fs[0]
+            if (since > RECOVER_AFTER_S and st[_S_CHAIN] == 1) or (
+                    since > RESET_AFTER_S and _fixes_agree(rej, st[_S_REJ])):
+                _reset(P, nu, R, since)
                 # The inflation is process noise of the interval ending here: the prior must
                 # say so, or the RTS pass (which divides by the prior) is no longer valid.
                 p_prior[e] = P
@@ -218,6 +248,7 @@ def _update_epoch(st, fs, t, gyro, epoch_idx, ee, es, ev_rows, kinds, pars, gate
         if resets[s]:
             fs[0] = t[i]
             st[_S_REJ] = 0
+            st[_S_CHAIN] = 1
         K = P @ H.T @ Sinv
         dx = K @ nu
         IKH = np.eye(N_STATES) - K @ H
@@ -245,7 +276,7 @@ def _update_epoch(st, fs, t, gyro, epoch_idx, ee, es, ev_rows, kinds, pars, gate
 def _forward_kernel(st, fs, e_stop, t, gyro, accel, average, epoch_idx, ee, es, ev_rows, kinds,
                     pars, gates, resets, nav, ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior,
                     p_post, hist_nav, dx_hist, hba, hbg, out_t, out_nav, out_epoch, out_alpha,
-                    rej, counts, inn_f, inn_i):
+                    rej, counts, inn_f, inn_i, q_sat):
     """The forward filter from the state in ``st`` (epoch, next event, next output row, ...)
     until the epoch e_stop is reached or passed; returns a status code."""
     n_ep = epoch_idx.size
@@ -258,7 +289,7 @@ def _forward_kernel(st, fs, e_stop, t, gyro, accel, average, epoch_idx, ee, es, 
             st[_S_OUT] = propagate_epochs(t, gyro, accel, average, epoch_idx, e_cur, e_next, nav,
                                           ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior,
                                           p_post, hist_nav, out_t, st[_S_OUT], out_nav,
-                                          out_epoch, out_alpha)
+                                          out_epoch, out_alpha, q_sat)
             for e in range(e_cur + 1, e_next + 1):
                 hba[e] = ba
                 hbg[e] = bg
@@ -383,7 +414,8 @@ def run_forward(imu: ImuArrays, i_start: int, i_end: int, nav0: np.ndarray, p0: 
     out_nav = np.full((n_out, 10), np.nan)
     out_epoch = np.zeros(n_out, dtype=np.int64)
     out_alpha = np.zeros(n_out)
-    st = np.zeros(7, dtype=np.int64)
+    st = np.zeros(8, dtype=np.int64)
+    st[_S_CHAIN] = 1  # the alignment anchored the start on the fixes
     # an output time exactly at the start belongs to epoch 0
     while st[_S_OUT] < n_out and out_t[st[_S_OUT]] <= t[i_start]:
         out_nav[st[_S_OUT]] = nav
@@ -402,7 +434,7 @@ def run_forward(imu: ImuArrays, i_start: int, i_end: int, nav0: np.ndarray, p0: 
     args = (t, imu.gyro, imu.accel, bool(imu.average), epoch_idx, ee, es, ev_rows, kinds, pars,
             gates, resets, nav, ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior, p_post,
             hist_nav, dx_hist, hba, hbg, out_t, out_nav, out_epoch, out_alpha, rej, counts_a,
-            inn_f, inn_i)
+            inn_f, inn_i, saturation_noise(imu, epoch_idx))
     code = _GO_ON
     while code == _GO_ON:
         try:

@@ -58,9 +58,10 @@ def choose_imu(stream: LogStream, instance: int | None) -> ImuData:
 
 
 def prepare(stream: LogStream, cfg: SensorConfig, imu_instance: int | None = None,
-            rate_hz: float | None = None) -> NavInputs:
+            rate_hz: float | None = None, sat_range: FloatArray | None = None) -> NavInputs:
     """The inputs of a log's navigation. Raises MissingDataError without an IMU, a GNSS fix
-    or an output rate."""
+    or an output rate. sat_range : (N, 2) per sample of the IMU, the gyro and accelerometer
+    range of saturated samples (0 elsewhere; ``ImuChoice.saturation_ranges``), or None."""
     imu_log = choose_imu(stream, imu_instance)
     gnss_log = stream.primary_gnss()
     clock = LogClock.of(stream, int(imu_log.time_us[0]))
@@ -70,7 +71,8 @@ def prepare(stream: LogStream, cfg: SensorConfig, imu_instance: int | None = Non
     if len(imu) < MIN_IMU_SAMPLES:
         raise MissingDataError(f"{imu.name} has only {len(imu)} samples", stream.source)
     arr = ImuArrays(t=imu.t, gyro=np.ascontiguousarray(imu.gyro),
-                    accel=np.ascontiguousarray(imu.accel), average=imu.kind == ImuKind.AVERAGE)
+                    accel=np.ascontiguousarray(imu.accel), average=imu.kind == ImuKind.AVERAGE,
+                    sat_range=sat_range)
     rate = rate_hz if rate_hz else min(OUTPUT_RATE_MAX_HZ, imu_log.rate_hz)
     rpy = stream.imu_to_vehicle_rpy_deg
     mat_bv = None if rpy is None else euler_to_mat(*np.radians(rpy))

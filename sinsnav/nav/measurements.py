@@ -58,16 +58,21 @@ class GnssPosition:
     gate = GATE_3DOF
     kind = KIND_GNSS_POS
 
-    def __init__(self, t_valid, lat_rad, lon_rad, h_m, sd_ned, lever_arm_b):
+    def __init__(self, t_valid, lat_rad, lon_rad, h_m, sd_ned, lever_arm_b, consistent=None):
         self.times = np.asarray(t_valid, float)
         self.lat = np.asarray(lat_rad, float)
         self.lon = np.asarray(lon_rad, float)
         self.h = np.asarray(h_m, float)
         self.sd = np.asarray(sd_ned, float)  # (M, 3)
         self.lever = np.asarray(lever_arm_b, float)
+        # (M,) the step from the previous fix agrees with the receiver's own velocities (or a
+        # smooth track): what lets the filter re-anchor on fixes it rejects (see filter.py)
+        self.consistent = (np.zeros(self.times.size, bool) if consistent is None
+                           else np.asarray(consistent, bool))
 
     def rows(self) -> np.ndarray:
-        return np.column_stack([self.times, self.lat, self.lon, self.h, self.sd])
+        return np.column_stack([self.times, self.lat, self.lon, self.h, self.sd,
+                                self.consistent.astype(float)])
 
     def params(self) -> np.ndarray:
         return self.lever.copy()
@@ -165,7 +170,8 @@ def _evaluate(src, j: int, ctx: EpochContext):
 
 @njit(cache=True)
 def _gnss_pos(row, par, t_ep, nav, c_nb):
-    """INS minus GNSS antenna position (row: t, lat, lon, h, sd_n, sd_e, sd_d; par: lever)."""
+    """INS minus GNSS antenna position (row: t, lat, lon, h, sd_n, sd_e, sd_d, consistent;
+    par: lever)."""
     lat, lon, h = nav[0], nav[1], nav[2]
     rm, rn = earth.radii(lat)
     dt = t_ep - row[0]  # the epoch is dt after the fix's instant

@@ -179,7 +179,7 @@ def _interp_nav(a, b, w):
 @njit(cache=True)
 def propagate_epochs(t, gyro, accel, average, epoch_idx, e0, e1, nav, ba, bg, P, qdiag,
                      tau_a, tau_g, hist_phi, hist_pprior, hist_ppost, hist_nav, out_t, out_k,
-                     out_nav, out_epoch, out_alpha):
+                     out_nav, out_epoch, out_alpha, q_sat):
     """Strapdown from epoch e0 to epoch e1 with covariance propagation per epoch.
 
     epoch_idx : (E,) IMU sample index of each filter epoch.  nav, ba, bg, P : modified in place
@@ -187,7 +187,9 @@ def propagate_epochs(t, gyro, accel, average, epoch_idx, e0, e1, nav, ba, bg, P,
     hist_pprior[e+1] and hist_ppost[e+1] the prior covariance at e+1 (the filter overwrites
     the posterior where it updates), hist_nav[e+1] the nominal state. Output rows (times out_t, from index out_k)
     falling in (t[epoch e], t[epoch e+1]] get the interpolated nominal state, the epoch e and
-    the fraction alpha of the interval. Returns the next output index.
+    the fraction alpha of the interval. q_sat : (E, 2) extra attitude (rad^2) and velocity
+    ((m/s)^2) variance per axis of the interval e -> e+1 (saturated samples, see
+    :func:`sinsnav.nav.filter.saturation_noise`). Returns the next output index.
     """
     n_out = out_t.size
     for e in range(e0, e1):
@@ -212,6 +214,9 @@ def propagate_epochs(t, gyro, accel, average, epoch_idx, e0, e1, nav, ba, bg, P,
         F = continuous_f(nav[0], nav[2], nav[3:6], c_nb, f_n, tau_a, tau_g, True)
         phi, q = discretize(F, span, qdiag)
         Pn = phi @ P @ phi.T + q
+        for k in range(3):
+            Pn[6 + k, 6 + k] += q_sat[e, 0]
+            Pn[3 + k, 3 + k] += q_sat[e, 1]
         Pn = 0.5 * (Pn + Pn.T)
         P[:, :] = Pn
         hist_phi[e] = phi

@@ -13,11 +13,13 @@ from sinsnav.geo import earth
 from sinsnav.geo.rotations import skew
 from sinsnav.nav.error_model import noise_psd
 from sinsnav.nav.filter import (
+    RECOVER_AFTER_S,
     RESET_AFTER_S,
     RESET_CONSISTENT_FIXES,
     RESET_MAX_SD_M,
     FilterHistory,
     build_epochs,
+    saturation_noise,
 )
 from sinsnav.nav.states import ATT, BA, BG, N_STATES, POS, VEL
 from sinsnav.nav.strapdown import propagate_epochs, quat_mat, quat_mult, rotvec_quat
@@ -91,10 +93,15 @@ def _event(f, src, j, e):
     if not accept and src.name == "gnss_pos":
         f["rejected"].append((nu.copy(), np.sqrt(np.diag(R))))
         del f["rejected"][:-RESET_CONSISTENT_FIXES]
-        if t[i] - f["last_pos"] > RESET_AFTER_S and _fixes_agree(f["rejected"]):
+        # recovery (issue 12): every fix since the last accepted one consistent with the one
+        # before it, and rejected for RECOVER_AFTER_S
+        f["chain"] = f["chain"] and bool(src.consistent[j])
+        since = t[i] - f["last_pos"]
+        if (since > RECOVER_AFTER_S and f["chain"]) or (
+                since > RESET_AFTER_S and _fixes_agree(f["rejected"])):
             infl = np.maximum(nu**2 - np.diag(R), 0.0) * 4.0
             P[POS, POS] += np.diag(infl)
-            P[VEL, VEL] += np.eye(3) * max(float(np.sum(infl)) / RESET_AFTER_S**2, 1.0)
+            P[VEL, VEL] += np.eye(3) * max(float(np.sum(infl)) / max(since, 1.0) ** 2, 1.0)
             f["p_prior"][e] = P
             if e == 0:
                 f["p_post"][0] = P
@@ -114,6 +121,7 @@ def _event(f, src, j, e):
     if src.name == "gnss_pos":
         f["last_pos"] = t[i]
         f["rejected"].clear()
+        f["chain"] = True
     K = P @ H.T @ Sinv
     dx = K @ nu
     IKH = np.eye(N_STATES) - K @ H
@@ -143,7 +151,7 @@ def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, so
          "ba": ba0.astype(float).copy(), "bg": bg0.astype(float).copy(),
          "P": p0.astype(float).copy(), "hist_nav": np.empty((n_ep, 10)), "p_prior": z.copy(),
          "p_post": z.copy(), "dx": np.zeros((n_ep, N_STATES)), "innov": [], "rejected": [],
-         "last_pos": ep_t[0],
+         "last_pos": ep_t[0], "chain": True,
          "counts": {s.name: {"used": 0, "rejected": 0, "resets": 0} for s in sources}}
     phi = z
     phi[-1] = np.eye(N_STATES)
@@ -158,6 +166,7 @@ def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, so
         out_nav[out_k] = f["nav"]
         out_k += 1
     qdiag = noise_psd(imu_model)
+    q_sat = saturation_noise(imu, epoch_idx)
     e_cur = 0
     by_epoch: dict[int, list] = {}
     for ee, si, j in ev:
@@ -169,7 +178,7 @@ def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, so
                                      imu_model.accel_bias_tau_eff_s,
                                      imu_model.gyro_bias_tau_eff_s, phi, f["p_prior"],
                                      f["p_post"], f["hist_nav"], out_t, out_k, out_nav,
-                                     out_epoch, out_alpha)
+                                     out_epoch, out_alpha, q_sat)
             if not np.isfinite(f["P"]).all() or not np.isfinite(f["nav"]).all():
                 raise EstimationError(f"non-finite before t={ep_t[e]:.3f} s", source_path)
             hba[e_cur + 1:e + 1], hbg[e_cur + 1:e + 1] = f["ba"], f["bg"]
