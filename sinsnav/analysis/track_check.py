@@ -24,7 +24,8 @@ SIGMA_LIMIT = 5.0
 
 @dataclass
 class OffTrack:
-    """Stretches [start, end] (log clock, s) of consecutive consistent fixes more than
+    """Stretches [start, end] (log clock, s) of consecutive consistent fixes (no inconsistent
+    one between them) more than
     ``limit`` sigma from the track, each with its largest normalised distance (sigma) and
     its largest distance (m); ``fixes`` is how many consistent fixes were compared."""
 
@@ -54,8 +55,11 @@ def off_track(stream: LogStream, sol: Solution, cfg: SensorConfig,
     inside = (t_log >= ts[0]) & (t_log <= ts[-1])
     k = np.clip(np.searchsorted(ts, t_log), 1, max(ts.size - 1, 1))
     near = np.minimum(np.abs(ts[k - 1] - t_log), np.abs(ts[np.minimum(k, ts.size - 1)] - t_log))
+    # a run of consecutive consistent fixes: an inconsistent one ends it
+    run = np.cumsum(~ok)
     ok &= inside & (near <= 0.5)
     t_ok = t_log[ok]
+    run = run[ok]
     lat0 = np.radians(np.interp(t_ok, ts, sol.lat_deg))
     lon0 = np.radians(np.interp(t_ok, ts, sol.lon_deg))
     h0 = np.interp(t_ok, ts, sol.alt_m)
@@ -70,7 +74,8 @@ def off_track(stream: LogStream, sol: Solution, cfg: SensorConfig,
     start = -1
     for j in range(t_ok.size + 1):
         bad = j < t_ok.size and zmax[j] > limit
-        gap = j < t_ok.size and start >= 0 and t_ok[j] - t_ok[j - 1] > STEP_GAP_S
+        gap = j < t_ok.size and start >= 0 and (t_ok[j] - t_ok[j - 1] > STEP_GAP_S
+                                                or run[j] != run[j - 1])
         if start >= 0 and (not bad or gap):
             a, b = start, j - 1
             out.append((float(t_ok[a]), float(t_ok[b]), float(zmax[a:b + 1].max()),

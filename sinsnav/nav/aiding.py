@@ -32,11 +32,14 @@ ZUPT_SD_MPS = 0.02
 ZUPT_SD_IMU_ONLY_MPS = 0.1
 # Fixes consistent with each other (:func:`consistent_fixes`): the step from the previous fix
 # agrees with the trapezoid of the two fixes' velocities within STEP_TOL_M plus 3 sigma of the
-# velocity noise over the interval (receiver position noise is strongly correlated from fix
-# to fix: steps agree to decimetres while hAcc says metres, so hAcc is no measure here);
+# velocity noise over the interval, that noise capped at STEP_VEL_SD_MAX (receiver position
+# noise is strongly correlated from fix to fix: on the real logs here healthy steps agree to
+# 0.3 m (p99) while hAcc says metres, so hAcc is no measure; a glitching receiver claims
+# 5-20 m/s sAcc, and its steps miss its velocities by 3-8 m, p50-p90);
 # without velocities, with the step predicted from the previous one within twice that plus
 # STEP_ACCEL_MAX over the intervals (a smooth track). Farther apart than STEP_GAP_S, no test.
 STEP_TOL_M = 1.0
+STEP_VEL_SD_MAX = 0.5
 STEP_ACCEL_MAX = 5.0
 STEP_GAP_S = 2.0
 
@@ -104,10 +107,19 @@ def consistent_fixes(t: FloatArray, lat_rad: FloatArray, lon_rad: FloatArray, h_
     """(M,) per fix: its step from the previous fix is consistent (see :data:`STEP_TOL_M`).
     The first fix and the first after a gap are not (nothing to test them against). A fix
     that jumps fails, and so does the one after it (the step back)."""
+    return step_checks(t, lat_rad, lon_rad, h_m, vel, vel_ok, vel_sd)[0]
+
+
+def step_checks(t: FloatArray, lat_rad: FloatArray, lon_rad: FloatArray, h_m: FloatArray,
+                vel: FloatArray, vel_ok: BoolArray, vel_sd: FloatArray,
+                ) -> tuple[BoolArray, BoolArray]:
+    """(consistent, tested), (M,) each: the step into each fix passed, and it was tested
+    (not the first fix, nor the first after a gap, nor the second without velocities)."""
     m = t.size
     out = np.zeros(m, bool)
+    tested = np.zeros(m, bool)
     if m < 2:
-        return out
+        return out, tested
     ned = np.column_stack([(lat_rad - lat_rad[0]) * 6.371e6,
                            (lon_rad - lon_rad[0]) * 6.371e6 * np.cos(lat_rad[0]),
                            -(h_m - h_m[0])])
@@ -115,7 +127,8 @@ def consistent_fixes(t: FloatArray, lat_rad: FloatArray, lon_rad: FloatArray, h_
     step = np.diff(ned, axis=0)
     # with velocities: the trapezoid of the two fixes' velocities
     both = vel_ok[1:] & vel_ok[:-1]
-    vsd = np.sqrt(vel_sd[1:] ** 2 + vel_sd[:-1] ** 2) * 0.5 * dt[:, None]
+    vsd_c = np.minimum(vel_sd, STEP_VEL_SD_MAX)
+    vsd = np.sqrt(vsd_c[1:] ** 2 + vsd_c[:-1] ** 2) * 0.5 * dt[:, None]
     r = np.abs(step - 0.5 * (vel[1:] + vel[:-1]) * dt[:, None])
     ok_v = both & np.all(r <= STEP_TOL_M + 3.0 * vsd, axis=1)
     # without: the step predicted from the previous step
@@ -124,9 +137,11 @@ def consistent_fixes(t: FloatArray, lat_rad: FloatArray, lon_rad: FloatArray, h_
         ratio = dt[1:] / np.maximum(dt[:-1], 1e-9)
         rp = np.abs(step[1:] - step[:-1] * ratio[:, None])
         tol = 2.0 * STEP_TOL_M + STEP_ACCEL_MAX * 0.5 * dt[1:] * (dt[1:] + dt[:-1])
-        ok_p[1:] = np.all(rp <= tol[:, None], axis=1) & (dt[:-1] <= STEP_GAP_S)
-    out[1:] = np.where(both, ok_v, ok_p) & (dt <= STEP_GAP_S) & (dt > 0)
-    return out
+        ok_p[1:] = np.all(rp <= tol[:, None], axis=1)
+    near = (dt <= STEP_GAP_S) & (dt > 0)
+    tested[1:] = near & (both | np.concatenate([[False], near[:-1]]))
+    out[1:] = np.where(both, ok_v, ok_p) & tested[1:]
+    return out, tested
 
 
 def baro_source(baros: tuple[BaroData, ...], t_fix: FloatArray, h_fix: FloatArray,
@@ -156,9 +171,16 @@ def build(gnss: GnssData, baros: tuple[BaroData, ...], cfg: SensorConfig) -> Aid
     h_ell = gnss.height_m + und
     vv = fix & gnss.vel_valid
     lat, lon = np.radians(gnss.lat_deg[fix]), np.radians(gnss.lon_deg[fix])
-    agree = consistent_fixes(tg[fix], lat, lon, h_ell[fix], gnss.vel_ned[fix], vv[fix],
-                             vel_sd[fix])
+    agree, tested = step_checks(tg[fix], lat, lon, h_ell[fix], gnss.vel_ned[fix], vv[fix],
+                                vel_sd[fix])
     pos = GnssPosition(tg[fix], lat, lon, h_ell[fix], pos_sd[fix], lever, agree)
+    # A velocity the receiver's own position steps contradict (into or out of its fix) is a
+    # glitch's: a glitching receiver reports the speed of its wandering (30-70 m/s on the
+    # glitch log) and, accepted within its wide sAcc, it drags the solution along.
+    bad = tested & ~agree
+    bad[:-1] |= bad[1:]
+    ix = np.flatnonzero(fix)
+    vv[ix[bad]] = False
     vel = GnssVelocity(tg[vv], gnss.vel_ned[vv], vel_sd[vv], lever)
     baro = baro_source(baros, tg[fix], h_ell[fix], gnss.v_acc_m[fix])
     return Aiding(gnss, und, delay, pos_sd, vel_sd, noise_src, fix, vv, pos, vel, baro)
