@@ -171,16 +171,9 @@ def build(gnss: GnssData, baros: tuple[BaroData, ...], cfg: SensorConfig) -> Aid
     h_ell = gnss.height_m + und
     vv = fix & gnss.vel_valid
     lat, lon = np.radians(gnss.lat_deg[fix]), np.radians(gnss.lon_deg[fix])
-    agree, tested = step_checks(tg[fix], lat, lon, h_ell[fix], gnss.vel_ned[fix], vv[fix],
-                                vel_sd[fix])
+    agree, _ = step_checks(tg[fix], lat, lon, h_ell[fix], gnss.vel_ned[fix], vv[fix],
+                           vel_sd[fix])
     pos = GnssPosition(tg[fix], lat, lon, h_ell[fix], pos_sd[fix], lever, agree)
-    # A velocity the receiver's own position steps contradict (into or out of its fix) is a
-    # glitch's: a glitching receiver reports the speed of its wandering (30-70 m/s on the
-    # glitch log) and, accepted within its wide sAcc, it drags the solution along.
-    bad = tested & ~agree
-    bad[:-1] |= bad[1:]
-    ix = np.flatnonzero(fix)
-    vv[ix[bad]] = False
     vel = GnssVelocity(tg[vv], gnss.vel_ned[vv], vel_sd[vv], lever)
     baro = baro_source(baros, tg[fix], h_ell[fix], gnss.v_acc_m[fix])
     return Aiding(gnss, und, delay, pos_sd, vel_sd, noise_src, fix, vv, pos, vel, baro)
