@@ -20,6 +20,7 @@ from .measurements import (
     BaroHeight,
     GnssPosition,
     GnssVelocity,
+    ZeroRate,
     ZeroVelocity,
     baro_offset,
 )
@@ -30,6 +31,9 @@ ZUPT_SD_MPS = 0.02
 # Without GNSS velocity the rest detection rests on the IMU alone (a slowly creeping ground
 # robot looks quiet too): a wider sigma.
 ZUPT_SD_IMU_ONLY_MPS = 0.1
+# Heading hold at rest: the gyro averaged over windows of this length, its sd floored
+ZERO_RATE_WINDOW_S = 1.0
+ZERO_RATE_SD_FLOOR_RAD_S = np.radians(0.5) / 3600.0
 
 
 @dataclass
@@ -141,3 +145,49 @@ def ground_zupt(t: FloatArray, rest: BoolArray, i0: int, i1: int,
     if not zt.size:
         return None
     return ZeroVelocity(zt, ZUPT_SD_MPS if has_velocity else ZUPT_SD_IMU_ONLY_MPS)
+
+
+def _ground_runs(rest: BoolArray, i0: int, i1: int) -> list[tuple[int, int]]:
+    """The rest runs of samples i0..i1 that touch its start or its end (on the ground:
+    before take-off, after landing), as (first, last) sample indices."""
+    r = rest[i0:i1 + 1]
+    if not r.size or not r.any():
+        return []
+    if r.all():
+        return [(i0, i1)]
+    runs = []
+    if r[0]:
+        runs.append((i0, i0 + int(np.argmin(r)) - 1))
+    if r[-1]:
+        runs.append((i1 - int(np.argmin(r[::-1])) + 1, i1))
+    return runs
+
+
+def ground_rest(t: FloatArray, rest: BoolArray, i0: int, i1: int) -> BoolArray:
+    """(N,) the samples of i0..i1 on the ground at rest (see :func:`_ground_runs`)."""
+    out = np.zeros(t.size, bool)
+    for a, b in _ground_runs(rest, i0, i1):
+        out[a:b + 1] = True
+    return out
+
+
+def ground_zero_rate(t: FloatArray, gyro: FloatArray, rest: BoolArray, i0: int, i1: int,
+                     gyro_psd: float) -> ZeroRate | None:
+    """Heading hold on the ground: one event per :data:`ZERO_RATE_WINDOW_S` of the rest
+    stretches before take-off and after landing (non-overlapping windows, so the events'
+    noises are independent), each at the window's last sample."""
+    ends, dg, sd = [], [], []
+    for a, b in _ground_runs(rest, i0, i1):
+        if b - a < 2:
+            continue
+        dt = float(np.median(np.diff(t[a:b + 1])))
+        n = max(2, int(round(ZERO_RATE_WINDOW_S / dt)))
+        for k in range(a + n - 1, b + 1, n):
+            w = gyro[k - n + 1:k + 1]
+            ends.append(k)
+            dg.append(w.mean(axis=0) - gyro[k])
+            sd.append(max(np.sqrt(gyro_psd / (t[k] - t[k - n + 1] + dt)),
+                          ZERO_RATE_SD_FLOOR_RAD_S))
+    if not ends:
+        return None
+    return ZeroRate(t[np.asarray(ends)], np.asarray(dg), np.asarray(sd))

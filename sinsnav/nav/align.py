@@ -40,6 +40,8 @@ HEADING_WINDOW_S = 60.0  # of motion, for the yaw hypothesis bank
 HEADING_MARGIN_WEAK = 10.0  # bank score margin below which the heading from motion is weak
 # A rest detection is trusted only where GNSS agrees (m/s).
 ZUPT_GNSS_SPEED_MAX = 0.3
+REST_GNSS_WINDOW_S = 1.0  # GNSS velocities averaged over this for the rest test
+REST_GNSS_CHI2 = 21.11  # chi-square 3 dof at 1 - 1e-4
 
 # (end time s, accelerometer bias, gyro bias, their (6, 6) covariance) of the previous segment
 BiasCarry = tuple[float, np.ndarray, np.ndarray, np.ndarray]
@@ -176,14 +178,40 @@ def carry_biases(carry, t0: float, imu_model, p0: np.ndarray):
     return ba * fa, bg * fg
 
 
+def gnss_at_rest(t: np.ndarray, vel: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """Per fix: the GNSS velocity is consistent with standing still. The fixes within
+    :data:`REST_GNSS_WINDOW_S` around each are averaged (several consecutive epochs, so one
+    noisy fix does not end a rest stretch) and their mean tested against the receiver's own
+    speed accuracy (chi-square, 3 dof at 1e-4), and never above :data:`ZUPT_GNSS_SPEED_MAX`."""
+    n = t.size
+    if n == 0:
+        return np.zeros(0, bool)
+    c = np.vstack([np.zeros((1, 3)), np.cumsum(vel, 0)])
+    c2 = np.concatenate([[0.0], np.cumsum(np.mean(sd**2, 1))])
+    lo = np.searchsorted(t, t - 0.5 * REST_GNSS_WINDOW_S, "left")
+    hi = np.searchsorted(t, t + 0.5 * REST_GNSS_WINDOW_S, "right")
+    cnt = (hi - lo).astype(float)
+    mean = (c[hi] - c[lo]) / cnt[:, None]
+    var = (c2[hi] - c2[lo]) / cnt**2  # of the mean, per axis
+    nis = np.sum(mean**2, 1) / var
+    return (nis < REST_GNSS_CHI2) & (np.linalg.norm(mean, axis=1) < ZUPT_GNSS_SPEED_MAX)
+
+
 def rest_mask(imu: ImuArrays, aiding: Aiding) -> BoolArray:
     """Per IMU sample: at rest by the IMU (:func:`stationary_mask`), confirmed by the GNSS
-    speed where the receiver logs velocity."""
+    velocity (:func:`gnss_at_rest`) where the receiver logs velocity: each sample takes the
+    nearest fix's verdict."""
     rest = stationary_mask(imu.t, imu.gyro, imu.accel)
     if aiding.has_velocity:
         g, vv = aiding.gnss, aiding.vel_ok
-        spd = np.linalg.norm(g.vel_ned[vv], axis=1)
-        rest &= np.interp(imu.t, g.t[vv] - aiding.delay_s, spd) < ZUPT_GNSS_SPEED_MAX
+        tg = g.t[vv] - aiding.delay_s
+        ok = gnss_at_rest(tg, g.vel_ned[vv], aiding.vel_sd[vv])
+        k = np.clip(np.searchsorted(tg, imu.t), 1, max(tg.size - 1, 1))
+        if tg.size > 1:
+            k = np.where(np.abs(tg[k - 1] - imu.t) <= np.abs(tg[k] - imu.t), k - 1, k)
+        else:
+            k = np.zeros(imu.t.size, np.int64)
+        rest &= ok[k]
     return rest
 
 
@@ -349,6 +377,7 @@ __all__ = [
     "mag_heading",
     "make_nav",
     "onboard_attitude_at",
+    "gnss_at_rest",
     "rest_mask",
     "stationary_mask",
 ]

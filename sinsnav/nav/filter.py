@@ -245,7 +245,7 @@ def _update_epoch(st, fs, t, gyro, epoch_idx, ee, es, ev_rows, kinds, pars, gate
 def _forward_kernel(st, fs, e_stop, t, gyro, accel, average, epoch_idx, ee, es, ev_rows, kinds,
                     pars, gates, resets, nav, ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior,
                     p_post, hist_nav, dx_hist, hba, hbg, out_t, out_nav, out_epoch, out_alpha,
-                    rej, counts, inn_f, inn_i):
+                    rej, counts, inn_f, inn_i, hold, c_hold):
     """The forward filter from the state in ``st`` (epoch, next event, next output row, ...)
     until the epoch e_stop is reached or passed; returns a status code."""
     n_ep = epoch_idx.size
@@ -258,7 +258,7 @@ def _forward_kernel(st, fs, e_stop, t, gyro, accel, average, epoch_idx, ee, es, 
             st[_S_OUT] = propagate_epochs(t, gyro, accel, average, epoch_idx, e_cur, e_next, nav,
                                           ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior,
                                           p_post, hist_nav, out_t, st[_S_OUT], out_nav,
-                                          out_epoch, out_alpha)
+                                          out_epoch, out_alpha, hold, c_hold)
             for e in range(e_cur + 1, e_next + 1):
                 hba[e] = ba
                 hbg[e] = bg
@@ -317,6 +317,15 @@ def _event_table(sources: list, ep_t: np.ndarray):
     return ee, es, rows, kinds, pars, gates, resets
 
 
+def hold_epochs(hold: np.ndarray | None, epoch_idx: np.ndarray) -> np.ndarray:
+    """(E,) bool: the interval e -> e+1 lies at rest (both its ends held samples)."""
+    out = np.zeros(epoch_idx.size, dtype=np.bool_)
+    if hold is not None and epoch_idx.size > 1:
+        h = np.asarray(hold, bool)[epoch_idx]
+        out[:-1] = h[:-1] & h[1:]
+    return out
+
+
 def _raise(code: int, st: np.ndarray, ep_t: np.ndarray, source_path: str) -> None:
     tm = float(ep_t[st[_S_AT_EPOCH]])
     if code == _NONFINITE_PROP:
@@ -346,12 +355,15 @@ def _innovation_rows(sources: list, inn_f: np.ndarray, inn_i: np.ndarray) -> lis
 def run_forward(imu: ImuArrays, i_start: int, i_end: int, nav0: np.ndarray, p0: np.ndarray,
                 ba0: np.ndarray, bg0: np.ndarray, imu_model, sources: list,
                 out_t: np.ndarray, filter_dt: float = 0.2, source_path: str = "",
-                progress=None) -> FilterHistory:
+                progress=None, hold: np.ndarray | None = None) -> FilterHistory:
     """Run the forward filter from sample i_start to i_end.
 
     sources : measurement plug-ins (see :mod:`sinsnav.nav.measurements`).
     out_t : (K,) increasing output times within [t[i_start], t[i_end]].
     progress : optional callable(fraction) for a progress bar.
+    hold : optional (N,) bool per IMU sample, at rest on the ground: F is linearised at a
+    fixed attitude over the filter intervals whose both ends are at rest (see
+    :func:`~sinsnav.nav.strapdown.propagate_epochs`).
 
     Python sets up and collects; the epoch loop is :func:`_forward_kernel` (compiled), run in
     chunks of about 2 % of the epochs so that ``progress`` is called between them.
@@ -398,11 +410,13 @@ def run_forward(imu: ImuArrays, i_start: int, i_end: int, nav0: np.ndarray, p0: 
     inn_i = np.empty((n_inn, 3), dtype=np.int64)
     qdiag = noise_psd(imu_model)
     tau_a, tau_g = float(imu_model.accel_bias_tau_eff_s), float(imu_model.gyro_bias_tau_eff_s)
+    hold_ep = hold_epochs(hold, epoch_idx)
+    c_hold = np.eye(3)
     chunk = max(1, n_ep // 50) if progress is not None else n_ep
     args = (t, imu.gyro, imu.accel, bool(imu.average), epoch_idx, ee, es, ev_rows, kinds, pars,
             gates, resets, nav, ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior, p_post,
             hist_nav, dx_hist, hba, hbg, out_t, out_nav, out_epoch, out_alpha, rej, counts_a,
-            inn_f, inn_i)
+            inn_f, inn_i, hold_ep, c_hold)
     code = _GO_ON
     while code == _GO_ON:
         try:

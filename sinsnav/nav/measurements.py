@@ -39,6 +39,7 @@ GATE_3DOF = 21.11
 
 # the compiled models of measure(), by kind
 KIND_GNSS_POS, KIND_GNSS_VEL, KIND_ZUPT, KIND_BARO = 0, 1, 2, 3
+KIND_ZERO_RATE = 20  # heading hold at rest (numbered apart from the other kinds)
 
 
 @dataclass
@@ -154,6 +155,37 @@ class BaroHeight:
         return _evaluate(self, j, ctx)
 
 
+class ZeroRate:
+    """Heading hold at rest: on the ground the heading does not change, so the vertical (NED)
+    component of the bias-corrected gyro, averaged over a window, equals the Earth rate's.
+    It observes the vertical gyro bias and stops the nominal heading from wandering (which
+    would rotate the body-fixed accelerometer bias in the filter's eyes).
+
+    Each event is at an IMU sample instant (the filter's epoch is then that sample) and its
+    row holds the window's mean raw gyro minus that sample's raw gyro, so the compiled model
+    rebuilds the bias-corrected window mean from the epoch's rate alone. sd : (M,) rad/s, the
+    white noise of the window mean (gyro PSD over the window), floored."""
+
+    name = "zero_rate"
+    components = ("wd",)
+    gate = GATE_1DOF
+    kind = KIND_ZERO_RATE
+
+    def __init__(self, times, dgyro, sd):
+        self.times = np.asarray(times, float)
+        self.dgyro = np.asarray(dgyro, float)  # (M, 3) window mean minus the epoch's sample
+        self.sd = np.asarray(sd, float)  # (M,)
+
+    def rows(self) -> np.ndarray:
+        return np.column_stack([self.times, self.dgyro, self.sd])
+
+    def params(self) -> np.ndarray:
+        return np.zeros(1)
+
+    def evaluate(self, j: int, ctx: EpochContext):
+        return _evaluate(self, j, ctx)
+
+
 def _evaluate(src, j: int, ctx: EpochContext):
     row = np.ascontiguousarray(src.rows()[j], dtype=float)
     return measure(src.kind, row, np.ascontiguousarray(src.params(), dtype=float), ctx.t,
@@ -217,6 +249,17 @@ def _baro(row, par, t_ep, nav):
 
 
 @njit(cache=True)
+def _zero_rate(row, nav, c_nb, omega_b):
+    """Vertical NED rate of the window mean minus the Earth rate's (row: t, dgyro(3), sd)."""
+    w_n = c_nb @ (omega_b + row[1:4])
+    w_ie_d = -earth.OMEGA_IE * np.sin(nav[0])
+    H = np.zeros((1, N_STATES))
+    H[0, 12:15] = c_nb[2, :]  # the gyro drift residual, body axes
+    H[0, 6:9] = -_skew(w_n)[2, :]  # (I + [psi x]) rotates the rate
+    return np.array([w_n[2] - w_ie_d]), H, np.full((1, 1), row[4] ** 2)
+
+
+@njit(cache=True)
 def measure(kind, row, par, t_ep, nav, c_nb, omega_b, accel_n):
     """(nu, H, R) of one event of a source of this ``kind`` (its ``rows()[j]`` and
     ``params()``) at an epoch at time t_ep with nominal ``nav``, mat_nb ``c_nb``, the
@@ -230,6 +273,8 @@ def measure(kind, row, par, t_ep, nav, c_nb, omega_b, accel_n):
         return _zupt(par, nav)
     if kind == KIND_BARO:
         return _baro(row, par, t_ep, nav)
+    if kind == KIND_ZERO_RATE:
+        return _zero_rate(row, nav, c_nb, omega_b)
     return np.zeros(0), np.zeros((0, N_STATES)), np.zeros((0, 0))
 
 

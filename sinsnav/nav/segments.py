@@ -200,9 +200,11 @@ def _nav_rate_at_samples(t, i0, i1, hist: FilterHistory) -> np.ndarray:
 def solve(window: Window, alignment: Alignment, sources: list, imu: ImuArrays,
           imu_model: ImuModel, rate_hz: float, clock: LogClock, cam_t: FloatArray,
           filter_dt: float, source_path: str = "",
-          progress: Callable[[float], None] | None = None) -> SegmentSolution:
+          progress: Callable[[float], None] | None = None,
+          hold: np.ndarray | None = None) -> SegmentSolution:
     """Forward filter and smoother over a window, with output rows at ``rate_hz`` on the log
-    clock and the camera triggers ``cam_t`` (solve clock) recorded exactly."""
+    clock and the camera triggers ``cam_t`` (solve clock) recorded exactly. hold : (N,) the
+    samples at rest on the ground (F at a fixed attitude there), or None."""
     t = imu.t
     i0, i1 = window.i0, window.i1
     out_t = output_times(t[i0], t[i1], rate_hz, clock)
@@ -211,7 +213,7 @@ def solve(window: Window, alignment: Alignment, sources: list, imu: ImuArrays,
     out_t, cam_src = merge_output_times(out_t, cam_t, t[i0], t[i1])
     tf = time.perf_counter()
     hist = run_forward(imu, i0, i1, alignment.nav0, alignment.p0, alignment.ba0, alignment.bg0,
-                       imu_model, sources, out_t, filter_dt, source_path, progress)
+                       imu_model, sources, out_t, filter_dt, source_path, progress, hold)
     ts = time.perf_counter()
     xs, ps = rts_backward(hist.phi, hist.p_prior, hist.p_post, hist.dx)
     # free-running attitude (no corrections, raw gyro) for the attitude-error signals
@@ -247,14 +249,16 @@ def solve_all(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,
                            cfg.imu, filter_dt, carry)
         notes += al.notes
         zupt = aid.ground_zupt(t, inp.rest, w.i0, w.i1, inp.aiding.has_velocity)
-        sources = inp.aiding.sources() + ([zupt] if zupt else [])
+        zr = aid.ground_zero_rate(t, inp.imu.gyro, inp.rest, w.i0, w.i1, cfg.imu.gyro_psd)
+        sources = inp.aiding.sources() + [s for s in (zupt, zr) if s is not None]
+        hold = aid.ground_rest(t, inp.rest, w.i0, w.i1)
 
         def prog(f: float, _w: Window = w) -> None:
             if progress:
                 progress("forward", (_w.s0 + f * (_w.i1 - _w.i0)) / max(t.size, 1))
 
         solved.append(solve(w, al, sources, inp.imu, cfg.imu, inp.rate_hz, inp.clock,
-                            inp.cam_t, filter_dt, inp.log.source, prog))
+                            inp.cam_t, filter_dt, inp.log.source, prog, hold))
     if not solved:
         reasons = "; ".join(f"{s.start_s:.1f}-{s.end_s:.1f} s: {s.reason}"
                             for s in skipped) or "no data"

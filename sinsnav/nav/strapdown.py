@@ -179,7 +179,7 @@ def _interp_nav(a, b, w):
 @njit(cache=True)
 def propagate_epochs(t, gyro, accel, average, epoch_idx, e0, e1, nav, ba, bg, P, qdiag,
                      tau_a, tau_g, hist_phi, hist_pprior, hist_ppost, hist_nav, out_t, out_k,
-                     out_nav, out_epoch, out_alpha):
+                     out_nav, out_epoch, out_alpha, hold, c_hold):
     """Strapdown from epoch e0 to epoch e1 with covariance propagation per epoch.
 
     epoch_idx : (E,) IMU sample index of each filter epoch.  nav, ba, bg, P : modified in place
@@ -188,9 +188,17 @@ def propagate_epochs(t, gyro, accel, average, epoch_idx, e0, e1, nav, ba, bg, P,
     the posterior where it updates), hist_nav[e+1] the nominal state. Output rows (times out_t, from index out_k)
     falling in (t[epoch e], t[epoch e+1]] get the interpolated nominal state, the epoch e and
     the fraction alpha of the interval. Returns the next output index.
+
+    hold : (E,) bool, the interval e -> e+1 is at rest on the ground: F is then linearised at
+    the attitude the nominal had where the rest stretch began (kept in ``c_hold`` (3, 3),
+    across calls), not at the nominal's wandering one. The vehicle does not turn, so a
+    nominal heading that drifts must not rotate the body-fixed accelerometer bias in F and
+    invent information separating tilt from accelerometer bias.
     """
     n_out = out_t.size
     for e in range(e0, e1):
+        if hold[e] and (e == 0 or not hold[e - 1]):
+            c_hold[:, :] = quat_mat(nav[6:10])
         i0 = epoch_idx[e]
         i1 = epoch_idx[e + 1]
         t0 = t[i0]
@@ -208,7 +216,7 @@ def propagate_epochs(t, gyro, accel, average, epoch_idx, e0, e1, nav, ba, bg, P,
                     out_alpha[out_k] = (out_t[out_k] - t0) / span
                 out_k += 1
         f_n = fsum / span
-        c_nb = quat_mat(nav[6:10])
+        c_nb = c_hold if hold[e] else quat_mat(nav[6:10])
         F = continuous_f(nav[0], nav[2], nav[3:6], c_nb, f_n, tau_a, tau_g, True)
         phi, q = discretize(F, span, qdiag)
         Pn = phi @ P @ phi.T + q

@@ -18,6 +18,7 @@ from sinsnav.nav.filter import (
     RESET_MAX_SD_M,
     FilterHistory,
     build_epochs,
+    hold_epochs,
 )
 from sinsnav.nav.states import ATT, BA, BG, N_STATES, POS, VEL
 from sinsnav.nav.strapdown import propagate_epochs, quat_mat, quat_mult, rotvec_quat
@@ -46,6 +47,12 @@ def _evaluate(src, j, t, nav, c_nb, omega_b, acc):
     if src.name == "zupt":
         H[:, VEL] = np.eye(3)
         return nav[3:6].copy(), H, np.eye(3) * src.sd_mps**2
+    if src.name == "zero_rate":  # heading hold at rest: the window's mean rate, vertical
+        w_n = c_nb @ (omega_b + src.dgyro[j])
+        H[0, BG] = c_nb[2]
+        H[0, ATT] = -skew(w_n)[2]
+        return (np.array([w_n[2] + earth.OMEGA_IE * np.sin(nav[0])]), H,
+                np.array([[src.sd[j] ** 2]]))
     assert src.name == "baro"
     h_ins = nav[2] + nav[5] * (t - src.times[j])
     H[0, POS.start + 2] = 1.0
@@ -125,7 +132,8 @@ def _event(f, src, j, e):
 
 
 def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, sources, out_t,
-                          filter_dt=0.2, source_path="", progress=None) -> FilterHistory:
+                          filter_dt=0.2, source_path="", progress=None,
+                          hold=None) -> FilterHistory:
     t = imu.t
     epoch_idx = build_epochs(t, i_start, i_end, filter_dt, [s.times for s in sources])
     n_ep = epoch_idx.size
@@ -158,6 +166,7 @@ def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, so
         out_nav[out_k] = f["nav"]
         out_k += 1
     qdiag = noise_psd(imu_model)
+    hold_ep, c_hold = hold_epochs(hold, epoch_idx), np.eye(3)
     e_cur = 0
     by_epoch: dict[int, list] = {}
     for ee, si, j in ev:
@@ -169,7 +178,7 @@ def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, so
                                      imu_model.accel_bias_tau_eff_s,
                                      imu_model.gyro_bias_tau_eff_s, phi, f["p_prior"],
                                      f["p_post"], f["hist_nav"], out_t, out_k, out_nav,
-                                     out_epoch, out_alpha)
+                                     out_epoch, out_alpha, hold_ep, c_hold)
             if not np.isfinite(f["P"]).all() or not np.isfinite(f["nav"]).all():
                 raise EstimationError(f"non-finite before t={ep_t[e]:.3f} s", source_path)
             hba[e_cur + 1:e + 1], hbg[e_cur + 1:e + 1] = f["ba"], f["bg"]
