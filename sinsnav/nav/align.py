@@ -42,6 +42,7 @@ HEADING_MARGIN_WEAK = 10.0  # bank score margin below which the heading from mot
 ZUPT_GNSS_SPEED_MAX = 0.3
 REST_GNSS_WINDOW_S = 1.0  # GNSS velocities averaged over this for the rest test
 REST_GNSS_CHI2 = 21.11  # chi-square 3 dof at 1 - 1e-4
+REST_EDGE_S = 1.0  # a rest stretch is trusted from this long after it starts to before it ends
 
 # (end time s, accelerometer bias, gyro bias, their (6, 6) covariance) of the previous segment
 BiasCarry = tuple[float, np.ndarray, np.ndarray, np.ndarray]
@@ -212,7 +213,18 @@ def rest_mask(imu: ImuArrays, aiding: Aiding) -> BoolArray:
         else:
             k = np.zeros(imu.t.size, np.int64)
         rest &= ok[k]
-    return rest
+    return _erode(imu.t, rest, REST_EDGE_S)
+
+
+def _erode(t: np.ndarray, mask: np.ndarray, margin_s: float) -> np.ndarray:
+    """mask where it holds for ``margin_s`` on both sides: the averaging windows of the
+    tests blur where motion starts (a gentle lift-off looks quiet for a second)."""
+    if t.size < 2:
+        return mask
+    bad = np.concatenate([[0], np.cumsum(~mask)])
+    lo = np.searchsorted(t, t - margin_s, "left")
+    hi = np.searchsorted(t, t + margin_s, "right")
+    return mask & (bad[hi] - bad[lo] == 0)
 
 
 def heading_bank(imu: ImuArrays, i0: int, i_w: int, base_nav: np.ndarray, p0: np.ndarray,
