@@ -225,6 +225,34 @@ def solve(window: Window, alignment: Alignment, sources: list, imu: ImuArrays,
     return SegmentSolution(window, alignment, sources, hist, xs, ps, q_free, cam_rows, seconds)
 
 
+# A smoothed bias this many times its configured stationary sd (Gauss-Markov sd and turn-on
+# together) is not an estimate but a model failure (the prior gives it odds below 1e-6).
+MODEL_FAILURE_SIGMAS = 5.0
+_BIAS_STATES = (("bax", "bay", "baz"), ("bgx", "bgy", "bgz"))
+
+
+def model_failures(segments: list[SegmentSolution], imu_model: ImuModel,
+                   clock: LogClock) -> list[dict[str, Any]]:
+    """The bias states whose smoothed estimate leaves its configured bound (the stationary
+    sd times :data:`MODEL_FAILURE_SIGMAS`), one entry per segment and state at its largest
+    excursion: state, value, bound, unit, time (log clock), segment."""
+    out: list[dict[str, Any]] = []
+    ba_sd = math.hypot(imu_model.accel_bias_sd_mg, imu_model.accel_turn_on_sd_mg)
+    bg_sd = math.hypot(imu_model.gyro_bias_sd_deg_h, imu_model.gyro_turn_on_sd_deg_h)
+    for k, sg in enumerate(segments):
+        h, xs = sg.hist, sg.xs
+        est = ((h.ba + xs[:, BA]) / 9.80665e-3, np.degrees(h.bg + xs[:, BG]) * 3600.0)
+        for names, val, sd, unit in zip(_BIAS_STATES, est, (ba_sd, bg_sd), ("mg", "deg/h")):
+            bound = MODEL_FAILURE_SIGMAS * sd
+            for c, name in enumerate(names):
+                j = int(np.argmax(np.abs(val[:, c])))
+                if abs(val[j, c]) > bound:
+                    out.append({"state": name, "value": round(float(val[j, c]), 3),
+                                "bound": round(bound, 3), "unit": unit,
+                                "time_s": clock.log_s(float(h.epoch_t[j])), "segment": k})
+    return out
+
+
 @dataclass
 class Solved:
     """Every window solved, the stretches skipped, and the alignments' notes."""

@@ -14,7 +14,7 @@ from .. import __version__
 from ..config import SensorConfig
 from ..files import atomic_write, file_sha256
 from ..nav.inputs import NavInputs
-from ..nav.segments import SegmentSolution, Solved
+from ..nav.segments import MODEL_FAILURE_SIGMAS, SegmentSolution, Solved, model_failures
 from ..nav.solution import Joined, Solution
 from ..time import LogClock
 
@@ -120,7 +120,12 @@ def build(inp: NavInputs, solved: Solved, joined: Joined, cfg: SensorConfig,
     n_ep = gp["used"] + gp["rejected"]
     speed = speed_check(joined.smoothed, stream.vehicle_type, inp.rate_hz)
     note = speed_note(speed)
-    return {
+    failures = model_failures(segments, cfg.imu, inp.clock)
+    fail_notes = [f"model failure: {f['state']} reaches {f['value']:g} {f['unit']} (bound "
+                  f"{f['bound']:g} {f['unit']}, {MODEL_FAILURE_SIGMAS:g} configured sd) at "
+                  f"t={f['time_s']:.1f} s: the sensor model does not fit this log, and the "
+                  "states it couples to (heading, tilt) are not to be trusted"
+                  for f in failures]
         "sinsnav_version": __version__,
         "input": {"path": str(Path(stream.source).resolve()) if stream.source else "",
                   "format": stream.format, "firmware": stream.firmware},
@@ -145,7 +150,8 @@ def build(inp: NavInputs, solved: Solved, joined: Joined, cfg: SensorConfig,
         "gaps": [{"series": g.series, "start_s": g.start_us * 1e-6, "end_s": g.end_us * 1e-6}
                  for g in stream.gaps],
         "notes": (solved.notes + joined.notes + ([note] if note else [])
-                  + list(stream.warnings)),
+                  + list(stream.warnings) + fail_notes),
+        "model_failures": failures,
         "forward": _stats(joined.forward),
         "smoothed": _stats(joined.smoothed),
         "speed": speed,
