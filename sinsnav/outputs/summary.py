@@ -126,6 +126,7 @@ def build(inp: NavInputs, solved: Solved, joined: Joined, cfg: SensorConfig,
                   f"t={f['time_s']:.1f} s: the sensor model does not fit this log, and the "
                   "states it couples to (heading, tilt) are not to be trusted"
                   for f in failures]
+    return {
         "sinsnav_version": __version__,
         "input": {"path": str(Path(stream.source).resolve()) if stream.source else "",
                   "format": stream.format, "firmware": stream.firmware},

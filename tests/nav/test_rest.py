@@ -74,7 +74,7 @@ def test_gnss_rest_test_scales_with_the_receiver_accuracy():
     assert gnss_at_rest(t, v, sd).mean() > 0.99
     creep = v.copy()
     creep[:, 0] += 0.25  # 0.25 m/s forward, well above the mean's sd (0.036 m/s)
-    assert not gnss_at_rest(t, creep, sd).any()
+    assert gnss_at_rest(t, creep, sd).mean() < 0.01  # the last fix has a half window
     # the same creep with a receiver claiming 0.5 m/s is still capped at 0.3 m/s mean speed
     fast = v.copy()
     fast[:, 0] += 0.4
@@ -90,24 +90,26 @@ def test_rest_covers_the_ground_stretch():
     inp = prepare(res.stream, resolve(res.config))
     t = inp.imu.t
     first_motion = t[np.argmin(inp.rest)]
-    assert 63.0 <= first_motion <= 65.0, first_motion
+    tt = res.truth.time_us * 1e-6
+    moving = tt[np.argmax(np.linalg.norm(res.truth.vel_ned, axis=1) > 0.05)]  # 65.8 s
+    # rest to within 2 s of lift-off (65 s), and ended before the true speed reaches 5 cm/s
+    assert 63.0 <= first_motion <= moving, (first_motion, moving)
 
 
 def test_model_failure_reported():
-    """A gyro bias far outside its configured bound: reported, with state, value, bound."""
+    """A vertical gyro bias of 3000 deg/h on a MEMS IMU configured for 54 deg/h (the Husky
+    case): reported with state, value and bound, not passed off as an estimate."""
     res = simulate_flight("short", 1, duration_s=180)
-    cfg = dict(res.config)
-    imu = dict(cfg["imu"])
-    # a config that claims a near-perfect gyro on this MEMS IMU (turn-on 50 deg/h)
-    imu.update(gyro_bias_sd_deg_h=0.05, gyro_turn_on_sd_deg_h=0.05)
-    cfg["imu"] = imu
-    r = process_stream(res.stream, resolve(cfg))
     ok = process_stream(res.stream, resolve(res.config))
     assert ok.summary["model_failures"] == []
+    res.stream.imus[0].gyro[:, 2] += math.radians(3000.0) / 3600.0
+    r = process_stream(res.stream, resolve(res.config))
     f = r.summary["model_failures"]
     assert f, r.summary["notes"]
     assert {"state", "value", "bound", "unit", "time_s", "segment"} <= set(f[0])
     assert all(abs(x["value"]) > x["bound"] for x in f)
+    bgz = [x for x in f if x["state"] == "bgz"]
+    assert bgz and bgz[0]["unit"] == "deg/h", f
     assert any(n.startswith("model failure") for n in r.summary["notes"])
 
 
