@@ -14,16 +14,15 @@ from sinsnav.nav.aiding import consistent_fixes
 from sinsnav.pipeline import process_stream, resolve_config
 from sinsnav.readers import read_log
 
-from conftest import shared_logs
+import corpus
 
-LOGS = [p for p in sorted(shared_logs().glob("*/*")) if p.suffix.lower() in (".bin", ".ulg",
-                                                                             ".bag")]
-CASES = [(p, None) for p in LOGS] + [
-    (shared_logs() / "px4" / "cubeorange_px4v1.15_hover_rtk_ascend.ulg", 0)]
+LOGS = corpus.names(suffixes=(".bin", ".ulg", ".bag"))
+CASES = [(n, None) for n in LOGS] + [("px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg", 0)]
 
 
-@pytest.mark.parametrize("log,imu", CASES, ids=[f"{p.name}-imu{i}" for p, i in CASES])
-def test_track_stays_with_consistent_fixes(log, imu):
+@pytest.mark.parametrize("name,imu", CASES, ids=[f"{n.rsplit('/', 1)[-1]}-imu{i}" for n, i in CASES])
+def test_track_stays_with_consistent_fixes(real_log, name, imu):
+    log = real_log(name)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         s = read_log(log)

@@ -197,9 +197,11 @@ def _nav_rate_at_samples(t, i0, i1, hist: FilterHistory) -> np.ndarray:
 def solve(window: Window, alignment: Alignment, sources: list, imu: ImuArrays,
           imu_model: ImuModel, rate_hz: float, clock: LogClock, cam_t: FloatArray,
           filter_dt: float, source_path: str = "",
-          progress: Callable[[float], None] | None = None) -> SegmentSolution:
+          progress: Callable[[float], None] | None = None,
+          hold: np.ndarray | None = None) -> SegmentSolution:
     """Forward filter and smoother over a window, with output rows at ``rate_hz`` on the log
-    clock and the camera triggers ``cam_t`` (solve clock) recorded exactly."""
+    clock and the camera triggers ``cam_t`` (solve clock) recorded exactly. hold : (N,) the
+    samples at rest on the ground (F at a fixed attitude there), or None."""
     t = imu.t
     i0, i1 = window.i0, window.i1
     out_t = output_times(t[i0], t[i1], rate_hz, clock)
@@ -208,7 +210,7 @@ def solve(window: Window, alignment: Alignment, sources: list, imu: ImuArrays,
     out_t, cam_src = merge_output_times(out_t, cam_t, t[i0], t[i1])
     tf = time.perf_counter()
     hist = run_forward(imu, i0, i1, alignment.nav0, alignment.p0, alignment.ba0, alignment.bg0,
-                       imu_model, sources, out_t, filter_dt, source_path, progress)
+                       imu_model, sources, out_t, filter_dt, source_path, progress, hold)
     ts = time.perf_counter()
     xs, ps = rts_backward(hist.phi, hist.p_prior, hist.p_post, hist.dx)
     # free-running attitude (no corrections, raw gyro) for the attitude-error signals
@@ -218,6 +220,34 @@ def solve(window: Window, alignment: Alignment, sources: list, imu: ImuArrays,
     seconds = {"forward": ts - tf, "smooth": time.perf_counter() - ts}
     hist, q_free, cam_rows = split_outputs(hist, q_free, cam_src)
     return SegmentSolution(window, alignment, sources, hist, xs, ps, q_free, cam_rows, seconds)
+
+
+# A smoothed bias this many times its configured stationary sd (Gauss-Markov sd and turn-on
+# together) is not an estimate but a model failure (the prior gives it odds below 1e-6).
+MODEL_FAILURE_SIGMAS = 5.0
+_BIAS_STATES = (("bax", "bay", "baz"), ("bgx", "bgy", "bgz"))
+
+
+def model_failures(segments: list[SegmentSolution], imu_model: ImuModel,
+                   clock: LogClock) -> list[dict[str, Any]]:
+    """The bias states whose smoothed estimate leaves its configured bound (the stationary
+    sd times :data:`MODEL_FAILURE_SIGMAS`), one entry per segment and state at its largest
+    excursion: state, value, bound, unit, time (log clock), segment."""
+    out: list[dict[str, Any]] = []
+    ba_sd = math.hypot(imu_model.accel_bias_sd_mg, imu_model.accel_turn_on_sd_mg)
+    bg_sd = math.hypot(imu_model.gyro_bias_sd_deg_h, imu_model.gyro_turn_on_sd_deg_h)
+    for k, sg in enumerate(segments):
+        h, xs = sg.hist, sg.xs
+        est = ((h.ba + xs[:, BA]) / 9.80665e-3, np.degrees(h.bg + xs[:, BG]) * 3600.0)
+        for names, val, sd, unit in zip(_BIAS_STATES, est, (ba_sd, bg_sd), ("mg", "deg/h")):
+            bound = MODEL_FAILURE_SIGMAS * sd
+            for c, name in enumerate(names):
+                j = int(np.argmax(np.abs(val[:, c])))
+                if abs(val[j, c]) > bound:
+                    out.append({"state": name, "value": round(float(val[j, c]), 3),
+                                "bound": round(bound, 3), "unit": unit,
+                                "time_s": clock.log_s(float(h.epoch_t[j])), "segment": k})
+    return out
 
 
 @dataclass
@@ -244,14 +274,16 @@ def solve_all(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,
                            cfg.imu, filter_dt, carry)
         notes += al.notes
         zupt = aid.ground_zupt(t, inp.rest, w.i0, w.i1, inp.aiding.has_velocity)
-        sources = inp.aiding.sources() + ([zupt] if zupt else [])
+        zr = aid.ground_zero_rate(t, inp.imu.gyro, inp.rest, w.i0, w.i1, cfg.imu.gyro_psd)
+        sources = inp.aiding.sources() + [s for s in (zupt, zr) if s is not None]
+        hold = aid.ground_rest(t, inp.rest, w.i0, w.i1)
 
         def prog(f: float, _w: Window = w) -> None:
             if progress:
                 progress("forward", (_w.s0 + f * (_w.i1 - _w.i0)) / max(t.size, 1))
 
         solved.append(solve(w, al, sources, inp.imu, cfg.imu, inp.rate_hz, inp.clock,
-                            inp.cam_t, filter_dt, inp.log.source, prog))
+                            inp.cam_t, filter_dt, inp.log.source, prog, hold))
     if not solved:
         reasons = "; ".join(f"{s.start_s:.1f}-{s.end_s:.1f} s: {s.reason}"
                             for s in skipped) or "no data"
