@@ -89,6 +89,7 @@ class Job:
     out_dir: str
     stem: str
     output: str
+    root: str = ""  # the batch's output folder: out_dir must resolve inside it (symlinks too)
 
 
 @dataclass(frozen=True)
@@ -150,6 +151,19 @@ def _is_bag(p: Path) -> bool:
 
 def _stem(p: Path) -> str:
     return p.name if p.is_dir() else p.stem
+
+
+def _target(log: Path, base: Path) -> Path:
+    """The outputs' prefix relative to the output folder: the log's folder relative to
+    ``base`` (nothing where it does not lie under it: a pattern with ``..``, ``.`` inside a
+    bag folder), then its name, each part a safe file name (:func:`files.safe_name`)."""
+    from .files import safe_name
+
+    try:
+        rel = log.parent.relative_to(base)
+    except ValueError:
+        rel = Path()
+    return Path(*[safe_name(x) for x in rel.parts], safe_name(_stem(log)))
 
 
 def _scan(top: Path, skip: str) -> list[Path]:
@@ -247,11 +261,12 @@ def plan(inputs: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[st
         raise BatchInputError("no logs found in " + ", ".join(os.fspath(a) for a in inputs))
 
     def targets(bases: list[Path]) -> list[Path]:
-        return [log.parent.relative_to(b) / _stem(log) for (log, _, _), b in zip(unique, bases)]
+        return [_target(log, b) for (log, _, _), b in zip(unique, bases)]
 
     rel = targets([b for _, b, _ in unique])
     if _collisions(rel):
-        common = Path(os.path.commonpath([str(b) for _, b, _ in unique]))
+        common = Path(os.path.commonpath([str(b) for _, b, _ in unique]
+                                         + [str(log.parent) for log, _, _ in unique]))
         rel = targets([common] * len(unique))
         clash = _collisions(rel)
         if clash:
@@ -259,7 +274,8 @@ def plan(inputs: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[st
             raise BatchInputError(
                 f"{unique[i][2]} and {unique[j][2]} would both write "
                 f"{Path(out_abs, rel[i])}.*: rename one, or process them in separate runs")
-    jobs = tuple(Job(str(log), disp, str(Path(out_abs, r).parent), r.name, r.as_posix())
+    jobs = tuple(Job(str(log), disp, str(Path(out_abs, r).parent), r.name, r.as_posix(),
+                     out_abs)
                  for (log, _, disp), r in zip(unique, rel))
     return Plan(jobs, out_abs, batch or len(jobs) > 1)
 
@@ -328,7 +344,7 @@ def up_to_date(job: Job, options: Mapping[str, Any]) -> dict[str, Any] | None:
     if (summary.get("sinsnav_version") != __version__
             or summary.get("options") != recorded
             or not isinstance(outputs, list)
-            or not all(Path(job.out_dir, str(n)).is_file() for n in outputs)
+            or not _outputs_intact(job, outputs, summary.get("output_sha256"))
             or summary.get("input", {}).get("sha256") != file_sha256(job.path)):
         return None
     try:
@@ -338,10 +354,31 @@ def up_to_date(job: Job, options: Mapping[str, Any]) -> dict[str, Any] | None:
     return summary if summary.get("config_sha256") == cfg.hash() else None
 
 
+def _outputs_intact(job: Job, outputs: list[Any], hashes: Any) -> bool:
+    """Every output the summary lists exists and has the SHA-256 the summary recorded (a run
+    killed half way through rewriting an output set leaves files of two runs side by side)."""
+    from .pipeline import file_sha256
+
+    if not isinstance(hashes, dict):
+        return False
+    summary_name = _summary_path(job).name
+    for n in outputs:
+        p = Path(job.out_dir, str(n))
+        if str(n) == summary_name:
+            if not p.is_file():
+                return False
+            continue
+        if not p.is_file() or hashes.get(str(n)) != file_sha256(p):
+            return False
+    return True
+
+
 def _remove_leftovers(job: Job) -> None:
     """Remove a stale summary (so that a half-rewritten output set is never marked complete)
-    and temporary files a killed run left behind (``.<stem>.<kind>.<ext>.<random>.tmp``)."""
-    d = Path(job.out_dir)
+    and the temporary files a killed run left behind (:func:`files.leftover_pattern`). Only
+    while holding the prefix's lock: a concurrent run's files are never touched."""
+    from .files import remove_leftovers
+
     try:
         _summary_path(job).unlink()
     except FileNotFoundError:
@@ -349,14 +386,17 @@ def _remove_leftovers(job: Job) -> None:
     except OSError as err:
         raise SinsnavError(f"cannot remove the old summary: {err.strerror}",
                            _summary_path(job)) from err
-    tmp = re.compile(rf"\.{re.escape(job.stem)}\.[^.]+\.[^.]+\.[^.]+\.tmp")
-    if d.is_dir():
-        for f in d.iterdir():
-            if tmp.fullmatch(f.name):
-                try:
-                    f.unlink()
-                except OSError:
-                    pass
+    remove_leftovers(job.out_dir, job.stem)
+
+
+def _check_out_dir(job: Job) -> None:
+    """The job's output folder lies inside the batch's (resolved: a mirrored folder that is
+    a symlink to elsewhere is refused)."""
+    from .files import is_inside
+
+    if job.root and not is_inside(job.root, job.out_dir):
+        raise SinsnavError(f"the output folder {job.out_dir} lies outside {job.root} "
+                           f"(it resolves to {os.path.realpath(job.out_dir)}): refused")
 
 
 def _from_summary(rec: LogRecord, summary: Mapping[str, Any]) -> None:
@@ -409,6 +449,7 @@ def process_one(job: Job, options: Mapping[str, Any] | None = None, force: bool 
     options : keyword arguments of :func:`sinsnav.pipeline.process_file` (``config_file``,
         ``preset``, ``imu_instance``, ``rate_hz``, ``formats``, ...).
     """
+    from .files import PrefixLock
     from .pipeline import process_file
 
     opts = normalise_options(options or {})
@@ -417,19 +458,22 @@ def process_one(job: Job, options: Mapping[str, Any] | None = None, force: bool 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            summary = None if force else up_to_date(job, opts)
-            if summary is not None:
-                rec.status, rec.reason = SKIPPED, "outputs up to date"
-            else:
-                _remove_leftovers(job)
-                summary = process_file(job.path, job.out_dir, progress=progress, name=job.stem,
-                                       **opts)
-                rec.status = OK
+            _check_out_dir(job)
+            with PrefixLock(job.out_dir, job.stem):
+                summary = None if force else up_to_date(job, opts)
+                if summary is not None:
+                    rec.status, rec.reason = SKIPPED, "outputs up to date"
+                else:
+                    _remove_leftovers(job)
+                    summary = process_file(job.path, job.out_dir, progress=progress,
+                                           name=job.stem, **opts)
+                    rec.status = OK
             _from_summary(rec, summary)
         except SinsnavError as err:
             rec.reason = _one_line(_reason(err, job))
         except MemoryError:
-            rec.reason = "out of memory (run fewer logs at once: -j)"
+            rec.reason = "out of memory while processing this log" + (
+                " (run fewer logs at once: -j)" if _several_at_once else "")
         except Exception as err:  # noqa: BLE001 - one log's bug must not stop the batch
             rec.reason = _one_line(f"unexpected {type(err).__name__}: {err} "
                                    "(a bug in sinsnav: please report it with this log)")
@@ -445,10 +489,18 @@ def process_one(job: Job, options: Mapping[str, Any] | None = None, force: bool 
 # --------------------------------------------------------------------------------------------
 
 
+DEFAULT_BATCH_TIMEOUT_S = 3600.0  # per log in a batch; a 1-hour 400 Hz log takes ~12 s
+
+# True in a worker process of a batch that runs several logs at once (for the hint on
+# running out of memory)
+_several_at_once = False
+
+
 def run(the_plan: Plan, options: Mapping[str, Any] | None = None, *, workers: int | None = None,
         dask: str | None = None, force: bool = False,
         on_record: Callable[[LogRecord], None] | None = None,
-        progress: Callable[[str, float], None] | None = None) -> list[LogRecord]:
+        progress: Callable[[str, float], None] | None = None,
+        timeout: float | None = None) -> list[LogRecord]:
     """Process every job of the plan; returns the records in plan order, and writes
     ``batch.csv`` into the plan's output folder when the plan is a batch.
 
@@ -461,6 +513,9 @@ def run(the_plan: Plan, options: Mapping[str, Any] | None = None, *, workers: in
     :class:`BatchInterrupted`.
 
     options : keyword arguments of :func:`sinsnav.pipeline.process_file`.
+    timeout : seconds a log may take (None or 0: no limit; ignored on Dask, whose workers
+        have their own limits). A log past it is stopped (its worker process killed) and
+        recorded as failed. A single log with a timeout runs in a worker process too.
     """
     opts = normalise_options(options or {})
     jobs = list(the_plan.jobs)
@@ -475,10 +530,10 @@ def run(the_plan: Plan, options: Mapping[str, Any] | None = None, *, workers: in
     try:
         if dask:
             _run_dask(jobs, opts, force, dask, finish)
-        elif len(jobs) == 1:
+        elif len(jobs) == 1 and not timeout:
             finish(0, process_one(jobs[0], opts, force, progress))
         else:
-            _run_local(jobs, opts, force, workers or default_workers(), finish)
+            _run_local(jobs, opts, force, workers or default_workers(), finish, timeout or None)
     except KeyboardInterrupt:
         records = [done[i] for i in sorted(done)]
         if the_plan.batch:
@@ -508,10 +563,20 @@ def _interrupt_once(signum: int, frame: Any) -> None:
 _EXIT_INTERRUPTED = 130
 
 
-def _worker_main(conn: Any) -> None:
+def _terminated(signum: int, frame: Any) -> None:
+    # SIGTERM (a timeout, the parent's clean-up): unwind, so that the lock and temporary
+    # files go (a worker stuck in compiled code is killed after a grace period instead)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    raise SystemExit(128 + signal.SIGTERM)
+
+
+def _worker_main(conn: Any, several: bool = False) -> None:
+    global _several_at_once
+    _several_at_once = several
     # a parent started with SIGINT ignored (a background job) passes that on: keep it
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         signal.signal(signal.SIGINT, _interrupt_once)
+    signal.signal(signal.SIGTERM, _terminated)
     try:
         while True:
             task = conn.recv()
@@ -530,6 +595,22 @@ class _Slot:
     proc: Any
     conn: Any
     task: tuple[int, Job] | None = None
+    started: float = 0.0  # time.monotonic() when the task was sent
+
+
+def _clean_after(job: Job, pid: int | None) -> None:
+    """What a worker killed under a log leaves: its lock (held by that dead process) and its
+    temporary files; the summary was removed before processing began."""
+    from .files import PrefixLock, remove_leftovers
+
+    lock = PrefixLock(job.out_dir, job.stem)
+    holder = lock._holder()
+    if holder is not None and pid is not None and holder[0] == pid:
+        try:
+            lock.path.unlink()
+        except OSError:
+            return
+        remove_leftovers(job.out_dir, job.stem)
 
 
 def _death(exitcode: int | None) -> str:
@@ -545,16 +626,18 @@ def _death(exitcode: int | None) -> str:
 
 
 def _run_local(jobs: list[Job], options: dict[str, Any], force: bool, workers: int,
-               finish: Callable[[int, LogRecord], None]) -> None:
+               finish: Callable[[int, LogRecord], None], timeout: float | None = None) -> None:
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
     ctx = mp.get_context("spawn")  # no fork of a parent that may hold threads or locks
     pending = deque(enumerate(jobs))
     slots: list[_Slot] = []
+    several = min(workers, len(jobs)) > 1
 
     def feed(slot: _Slot) -> None:
         slot.task = pending.popleft() if pending else None
+        slot.started = time.monotonic()
         try:
             slot.conn.send(None if slot.task is None
                            else (slot.task[0], slot.task[1], options, force))
@@ -563,7 +646,7 @@ def _run_local(jobs: list[Job], options: dict[str, Any], force: bool, workers: i
 
     def start() -> None:
         here, there = ctx.Pipe()
-        proc = ctx.Process(target=_worker_main, args=(there,), name="sinsnav-worker",
+        proc = ctx.Process(target=_worker_main, args=(there, several), name="sinsnav-worker",
                            daemon=True)
         proc.start()
         there.close()
@@ -571,17 +654,24 @@ def _run_local(jobs: list[Job], options: dict[str, Any], force: bool, workers: i
         slots.append(slot)
         feed(slot)
 
-    def died(slot: _Slot) -> None:
+    def died(slot: _Slot, reason: str | None = None) -> None:
         slot.proc.join(1)
         assert slot.task is not None
         i, job = slot.task
-        finish(i, LogRecord(job.display, FAILED, output=job.output, reason=(
+        _clean_after(job, slot.proc.pid)
+        finish(i, LogRecord(job.display, FAILED, output=job.output, reason=reason or (
             f"the worker process died while processing this log ({_death(slot.proc.exitcode)})")))
         slot.task = None
         slot.conn.close()
         slots.remove(slot)
         if pending:
             start()
+
+    def overdue(now: float) -> None:
+        for s in [s for s in slots if s.task is not None]:
+            if timeout and now - s.started > timeout:
+                _stop(s.proc)
+                died(s, f"timed out: still running after {timeout:g} s (--timeout); stopped")
 
     try:
         for _ in range(min(workers, len(jobs))):
@@ -590,7 +680,13 @@ def _run_local(jobs: list[Job], options: dict[str, Any], force: bool, workers: i
             busy = [s for s in slots if s.task is not None]
             if not busy:
                 break
-            ready = wait([s.conn for s in busy] + [s.proc.sentinel for s in busy])
+            wait_s = None
+            if timeout:
+                wait_s = max(0.05, min(s.started + timeout for s in busy) - time.monotonic())
+            ready = wait([s.conn for s in busy] + [s.proc.sentinel for s in busy], wait_s)
+            if not ready:
+                overdue(time.monotonic())
+                continue
             for s in busy:
                 if s.conn in ready or s.proc.sentinel in ready:
                     try:
@@ -614,6 +710,17 @@ def _run_local(jobs: list[Job], options: dict[str, Any], force: bool, workers: i
         _reap(slots, 10.0)
         raise
     _reap(slots, 10.0)
+
+
+def _stop(proc: Any, grace: float = 3.0) -> None:
+    """SIGTERM (the worker unwinds, removing its lock and temporary files), then SIGKILL for
+    one stuck in compiled code."""
+    if proc.is_alive():
+        proc.terminate()
+        proc.join(grace)
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
 
 
 def _reap(slots: Iterable[_Slot], timeout: float) -> None:
@@ -701,7 +808,7 @@ def _cell(v: Any) -> str:
 def write_batch_csv(records: Iterable[LogRecord], path: str | os.PathLike[str]) -> Path:
     """``batch.csv`` (atomic): :data:`BATCH_COLUMNS`, one row per log; empty cells where a
     value does not apply (a failed log has no epochs)."""
-    from .files import atomic_write
+    from .files import PrefixLock, atomic_write, remove_leftovers
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -710,6 +817,11 @@ def write_batch_csv(records: Iterable[LogRecord], path: str | os.PathLike[str]) 
         d = asdict(r)
         w.writerow([_cell(d[c]) for c in BATCH_COLUMNS])
     p = Path(path)
-    atomic_write(p, buf.getvalue())
+    name = p.name
+    # two batches on one folder take turns (the write takes a moment); a killed one's
+    # temporary file goes
+    with PrefixLock(p.parent, name).acquire(wait_s=30.0):
+        remove_leftovers(p.parent, name)
+        atomic_write(p, buf.getvalue())
     return p
 

@@ -769,11 +769,15 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
                                          **topics, nn_model=nn_model, images=images,
                                          match=match)
     res.summary["timing_s"] = {"read": round(t_read, 4), **res.summary["timing_s"]}
-    stem = name or (Path(path).stem if Path(path).is_file() else Path(path).name)
+    from .files import safe_name
+
+    stem = safe_name(name or (Path(path).stem if Path(path).is_file() else Path(path).name))
     tw = time.perf_counter()
     written = outputs.write_all(res, Path(out_dir), stem, formats)
-    # the summary is written last: its presence, with this list, marks a complete output set
+    # the summary is written last: its presence, with this list and the outputs' hashes,
+    # marks a complete output set (resumption compares the hashes)
     res.summary["outputs"] = [p.name for p in written] + [f"{stem}.summary.json"]
+    res.summary["output_sha256"] = {p.name: file_sha256(p) for p in written}
     res.summary["timing_s"]["write"] = round(time.perf_counter() - tw, 4)
     res.summary["timing_s"]["total"] = round(time.perf_counter() - t0, 4)
     out_summary.write_summary(res.summary, Path(out_dir), stem)
