@@ -12,9 +12,31 @@ import click
 from sinsnav.errors import SinsnavError
 
 
+def say(text: str) -> None:
+    """One line on stderr, control characters escaped (a log's name may hold a newline or an
+    escape sequence: it must not break or drive the terminal)."""
+    from sinsnav.files import terminal_safe
+
+    click.echo(terminal_safe(text), err=True)
+
+
 def fail(message: str, code: int = 1) -> None:
-    click.echo(f"sinsnav: error: {message}", err=True)
+    say(f"sinsnav: error: {message}")
     sys.exit(code)
+
+
+def on_sigterm() -> None:
+    """SIGTERM unwinds like an error (locks released, temporary files removed), exit 143."""
+    import signal
+
+    def handler(signum: int, frame: Any) -> None:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        raise SystemExit(128 + signal.SIGTERM)
+
+    try:
+        signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread (tests calling the command in a thread)
+        pass
 
 
 def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -24,7 +46,7 @@ def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001
-            click.echo(f"sinsnav: warning: {message}", err=True)
+            say(f"sinsnav: warning: {message}")
 
         old = warnings.showwarning
         warnings.showwarning = show

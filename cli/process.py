@@ -17,7 +17,7 @@ from pathlib import Path
 
 import click
 
-from sinsnav.cli.common import fail, handle_errors
+from sinsnav.cli.common import fail, handle_errors, on_sigterm, say
 from sinsnav.config import PRESETS
 
 
@@ -86,22 +86,22 @@ def _report(rec, quiet: bool, single: bool) -> None:
     """The line for one finished log (failures also with --quiet)."""
     if not quiet:
         for w in rec.warnings:
-            click.echo(f"sinsnav: warning: {rec.log}: {w}", err=True)
+            say(f"sinsnav: warning: {rec.log}: {w}")
     if rec.status == "failed":
-        click.echo(f"sinsnav: error: {rec.log}: {rec.reason}" if single
-                   else f"{rec.log}: failed: {rec.reason}", err=True)
+        say(f"sinsnav: error: {rec.log}: {rec.reason}" if single
+            else f"{rec.log}: failed: {rec.reason}")
         if rec.traceback:
-            click.echo(rec.traceback.rstrip(), err=True)
+            for line in rec.traceback.rstrip().splitlines():
+                say(line)
     elif quiet:
         return
     elif rec.status == "skipped":
-        click.echo(f"{rec.log}: skipped ({rec.reason})", err=True)
+        say(f"{rec.log}: skipped ({rec.reason})")
     else:
-        click.echo(
-            f"{rec.log}: ok, {_fmt(rec.duration_s, '.0f')} s solved with {rec.imu} + "
+        say(f"{rec.log}: ok, {_fmt(rec.duration_s, '.0f')} s solved with {rec.imu} + "
             f"{rec.gnss}, {rec.gnss_epochs} GNSS epochs ({rec.rejected_epochs} rejected), "
             f"NIS rms pos {_fmt(rec.nis_rms_pos, '.2f')} vel {_fmt(rec.nis_rms_vel, '.2f')}; "
-            f"{rec.time_s:.1f} s", err=True)
+            f"{rec.time_s:.1f} s")
 
 
 @click.command("process")
@@ -147,12 +147,17 @@ def _report(rec, quiet: bool, single: bool) -> None:
 @click.option("--dask", "dask_address", metavar="ADDRESS", default=None,
               help="Send the logs to this running dask.distributed scheduler "
                    "(tcp://host:8786) instead; needs the 'dask' extra.")
+@click.option("--timeout", "timeout_s", type=click.FloatRange(min=0), default=None,
+              metavar="S",
+              help="Stop a log still running after S seconds and record it as failed "
+                   "(default: none for one log, 3600 s per log in a batch; 0: no "
+                   "limit). Not applied on --dask.")
 @click.option("--force", is_flag=True,
               help="Reprocess logs whose outputs are up to date (default: skip them).")
 @click.option("-q", "--quiet", is_flag=True, help="Print only errors: no progress, no per-log "
               "lines.")
 @handle_errors
-def command(logs, out_dir, jobs, dask_address, force, quiet, **process_options):
+def command(logs, out_dir, jobs, dask_address, timeout_s, force, quiet, **process_options):
     """Smooth each LOG (forward Kalman filter + RTS smoother) and write, per log,
     NAME.trajectory.csv, NAME.forward.csv, NAME.states.csv, NAME.innovations.csv and
     NAME.summary.json (written last) into the output folder; for a log with camera
@@ -175,7 +180,9 @@ def command(logs, out_dir, jobs, dask_address, force, quiet, **process_options):
     2 usage error, 130 interrupted.
     """
     from sinsnav import batch
+    from sinsnav.files import terminal_safe
 
+    on_sigterm()
     if jobs is not None and dask_address:
         raise click.UsageError("give -j or --dask, not both (Dask workers set their own "
                                "parallelism)")
@@ -185,17 +192,21 @@ def command(logs, out_dir, jobs, dask_address, force, quiet, **process_options):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # each log's run warns (paper-table1)
             load_model(process_options["nn_model"])
+    if process_options.get("config_file"):  # a bad config: one error, not one per log
+        from sinsnav.config import load_toml
+
+        load_toml(process_options["config_file"])
     try:
         with warnings.catch_warnings():
             if quiet:  # "a folder without logs" is not an error
                 warnings.simplefilter("ignore")
             plan = batch.plan(logs, out_dir)
     except batch.BatchInputError as err:
-        raise click.UsageError(str(err)) from None
+        raise click.UsageError(terminal_safe(str(err))) from None
     if process_options.get("images") and len(plan.jobs) > 1:
         raise click.UsageError("--images names the photos of one flight: give one log")
     single = len(plan.jobs) == 1 and not dask_address
-    prog = _Progress(plan.jobs[0].display, not quiet) if single else None
+    prog = _Progress(terminal_safe(plan.jobs[0].display), not quiet) if single else None
     bar = _BatchBar(len(plan.jobs), not quiet and not single)
 
     def on_record(rec) -> None:
@@ -207,8 +218,11 @@ def command(logs, out_dir, jobs, dask_address, force, quiet, **process_options):
     bar.draw()
     stopped = None
     try:
+        if timeout_s is None and plan.batch:
+            timeout_s = batch.DEFAULT_BATCH_TIMEOUT_S
         records = batch.run(plan, process_options, workers=jobs, dask=dask_address,
-                            force=force, on_record=on_record, progress=prog)
+                            force=force, on_record=on_record, progress=prog,
+                            timeout=timeout_s or None)
     except batch.BatchInterrupted as exc:
         stopped = exc
     finally:
@@ -223,7 +237,7 @@ def command(logs, out_dir, jobs, dask_address, force, quiet, **process_options):
     if plan.batch and not quiet:
         skipped = sum(r.status == "skipped" for r in records)
         n = len(records)
-        click.echo(f"{n} log{'s' * (n != 1)}: {n - failed - skipped} ok, {skipped} "
-                   f"skipped, {failed} failed; {Path(plan.out_dir, 'batch.csv')}", err=True)
+        say(f"{n} log{'s' * (n != 1)}: {n - failed - skipped} ok, {skipped} "
+            f"skipped, {failed} failed; {Path(plan.out_dir, 'batch.csv')}")
     if failed:
         sys.exit(1)

@@ -16,7 +16,7 @@ from .common import handle_errors
 @click.argument("inputs", nargs=-1, required=True)
 @click.option("-o", "--output", "output", required=True, type=click.Path(dir_okay=False),
               metavar="MODEL", help="Model file to write (JSON).")  # fmt: skip
-@click.option("--hidden", "n_hidden", type=click.IntRange(min=1), default=10, show_default=True,
+@click.option("--hidden", "n_hidden", type=click.IntRange(min=1, max=1000), default=10, show_default=True,
               metavar="N", help="Hidden units.")  # fmt: skip
 @click.option("--activation", type=click.Choice(["tanh", "logistic"]), default="tanh",
               show_default=True, help="Hidden activation.")  # fmt: skip

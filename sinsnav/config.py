@@ -255,12 +255,14 @@ def validate(data: dict[str, Any], path: str | None = None) -> dict[str, dict[st
 
 def load_toml(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read and validate a config file."""
+    from .files import read_regular
+    from .limits import MAX_TEXT_FILE_BYTES
+
     p = Path(path)
     try:
-        text = p.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise ConfigError("config file not found", p) from None
-    except (OSError, UnicodeDecodeError) as err:
+        # a regular file of bounded size: not a FIFO (blocks), not /dev/zero (never ends)
+        text = read_regular(p, MAX_TEXT_FILE_BYTES, ConfigError, "config file").decode("utf-8")
+    except UnicodeDecodeError as err:
         raise ConfigError(f"cannot read config file: {err}", p) from err
     try:
         data = tomllib.loads(text)

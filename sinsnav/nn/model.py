@@ -40,12 +40,15 @@ import numpy as np
 
 from .. import __version__
 from ..errors import ModelError
+from ..limits import MAX_HIDDEN_UNITS  # the paper uses 10
 
 FORMAT = "sinsnav-nn"
 FORMAT_VERSION = 1
 ACTIVATIONS = ("tanh", "logistic")
 UNITS = ("rad", "arcmin", "unknown")
 ARCMIN = math.pi / (180.0 * 60.0)  # rad per arc-minute
+SCALE_RANGE = (1e-12, 1e12)  # |in_scale|, |out_scale|: rad signals are ~1e-6..1e-1
+MAX_WEIGHT = 1e9  # |weights|, |offsets| (training gives values of order 1-10)
 
 
 def activate(u: np.ndarray, activation: str) -> np.ndarray:
@@ -106,9 +109,17 @@ class NNModel:
 
     def net(self, x_scaled) -> np.ndarray:
         """eq. 11 on the scaled input: sum_j W2_j act(W1_j x + b1_j) + b2, same shape as x."""
+        from ..limits import NN_CHUNK_SAMPLES
+
         x = np.asarray(x_scaled, dtype=float)
-        hidden = activate(np.multiply.outer(x, self.w1) + self.b1, self.activation)
-        return hidden @ self.w2 + self.b2
+        flat = x.ravel()
+        out = np.empty(flat.size)
+        # in chunks: the hidden layer of every sample at once would be (samples, units)
+        for a in range(0, flat.size, NN_CHUNK_SAMPLES):
+            xs = flat[a:a + NN_CHUNK_SAMPLES]
+            hidden = activate(np.multiply.outer(xs, self.w1) + self.b1, self.activation)
+            out[a:a + xs.size] = hidden @ self.w2 + self.b2
+        return out.reshape(x.shape)
 
     def predict(self, x) -> np.ndarray:
         """dphi_z from dphi_y, both in the model's units; any shape, returned alike."""
@@ -202,6 +213,24 @@ def _validate(m: NNModel, source) -> None:
             raise ModelError(f"{name} must be a finite number, got {v!r}", source)
     if m.in_scale == 0 or m.out_scale == 0:
         raise ModelError("in_scale and out_scale must be nonzero", source)
+    if n > MAX_HIDDEN_UNITS:
+        raise ModelError(f"the model has {n} hidden units, more than the {MAX_HIDDEN_UNITS} "
+                         "a model may have: refused", source)
+    for name in ("in_scale", "out_scale"):
+        v = abs(getattr(m, name))
+        if not SCALE_RANGE[0] <= v <= SCALE_RANGE[1]:
+            raise ModelError(f"{name} is {getattr(m, name)!r}, outside the sane range "
+                             f"{SCALE_RANGE[0]:g} .. {SCALE_RANGE[1]:g} (in magnitude): refused",
+                             source)
+    for name in ("w1", "b1", "w2"):
+        a = np.abs(getattr(m, name))
+        if a.max() > MAX_WEIGHT:
+            raise ModelError(f"weights.{name} has a value of magnitude {a.max():g} at index "
+                             f"{int(np.argmax(a))}, more than {MAX_WEIGHT:g}: refused", source)
+    for name in ("b2", "in_offset", "out_offset"):
+        if abs(getattr(m, name)) > MAX_WEIGHT:
+            raise ModelError(f"{name} is {getattr(m, name)!r}, of magnitude more than "
+                             f"{MAX_WEIGHT:g}: refused", source)
     for name in ("input_unit", "output_unit"):
         if getattr(m, name) not in UNITS:
             raise ModelError(
@@ -250,6 +279,9 @@ def _from_dict(d: Any, source) -> NNModel:
     n = _get(d, "n_hidden", source)
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ModelError(f"n_hidden must be a positive integer, got {n!r}", source)
+    if n > MAX_HIDDEN_UNITS:
+        raise ModelError(f"n_hidden is {n}, more than the {MAX_HIDDEN_UNITS} hidden units a "
+                         "model may have: refused", source)
     act = _get(d, "activation", source)
     if act not in ACTIVATIONS:
         raise ModelError(f"unknown activation {act!r}; known: {', '.join(ACTIVATIONS)}", source)
@@ -324,14 +356,17 @@ def load_model(path_or_name: str | Path) -> NNModel:
     if name in BUILTIN_MODELS and not Path(name).exists():
         warnings.warn(PAPER_TABLE1_WARNING, stacklevel=2)
         return BUILTIN_MODELS[name]()
+    from ..files import read_regular
+    from ..limits import MAX_MODEL_FILE_BYTES
+
     path = Path(path_or_name)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
+    if not path.exists():
         raise ModelError(
             f"no such model file (built-in models: {', '.join(BUILTIN_MODELS)})", path
-        ) from None
-    except (OSError, UnicodeDecodeError) as err:
+        )
+    try:
+        text = read_regular(path, MAX_MODEL_FILE_BYTES, ModelError, "model file").decode("utf-8")
+    except UnicodeDecodeError as err:
         raise ModelError(f"cannot read model file: {err}", path) from err
     return NNModel.from_json(text, path)
 
