@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import LogReadError, UnknownFormatError
+from ..files import check_regular
 from ..types import LogStream
 from .common import read_head
 
@@ -43,7 +44,8 @@ def find_reader(path: str | Path) -> ReaderSpec:
     if not p.exists():
         raise LogReadError("no such file or folder", p)
     head = b""
-    if p.is_file():
+    if not p.is_dir():
+        check_regular(p, LogReadError, "log file")  # a FIFO would block, a device never end
         head = read_head(p, 4096)
     for spec in REGISTRY:
         mod = spec.load()

@@ -6,7 +6,6 @@ package docstring for messages, frames and clocks.
 
 from __future__ import annotations
 
-import bz2
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -15,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from ...errors import LogReadError, SinsnavError
+from ...limits import Budget, decompress
 from ...types import (
     LogStream,
 )
@@ -26,6 +26,7 @@ from .decode import (
     ROS1_MAGIC,
     SQLITE_MAGIC,
     RawTopic,
+    _ros2_name,
 )
 from .stream import _wanted, build_stream
 
@@ -143,19 +144,136 @@ def _fields(raw: bytes) -> dict[str, bytes]:
 
 
 
+class _Scan:
+    """What the walk over a ROS 1 bag collects: connections, message counts and the wanted
+    payloads (gathered per chunk into compact arrays)."""
+
+    def __init__(self, path: Path, notes: Notes, wanted: Callable[[str, str], bool] | None,
+                 budget: Budget) -> None:
+        self.path, self.notes, self.wanted, self.budget = path, notes, wanted, budget
+        self.conns: dict[int, dict[str, Any]] = {}
+        self.counts: dict[int, int] = {}  # messages per connection, kept or not
+        self.pieces: list[np.ndarray] = []  # data arrays the message offsets refer to
+        self.parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.compressed: dict[str, int] = {}
+        self.lost = 0
+
+    def add_conn(self, h: dict[str, bytes], data: bytes) -> None:
+        if "conn" not in h:
+            return
+        cid = int.from_bytes(h["conn"][:4], "little")
+        f = _fields(data)
+        if cid in self.conns:
+            return
+        self.conns[cid] = {
+            "topic": (h.get("topic") or f.get("topic") or b"").decode("utf-8", "replace"),
+            "type": f.get("type", b"").decode("utf-8", "replace"),
+            "md5": f.get("md5sum", b"").decode("ascii", "replace"),
+            "msgdef": f.get("message_definition", b"").decode("utf-8", "replace"),
+        }
+
+    def chunk_bytes(self, buf: np.ndarray, h: dict[str, bytes], at: int, d0: int, end: int
+                    ) -> np.ndarray | None:
+        """A chunk's records, decompressed within the limits; None for a chunk skipped."""
+        comp = h.get("compression", b"none").decode("ascii", "replace")
+        if comp == "none":
+            return buf[d0:end]
+        self.compressed[comp] = self.compressed.get(comp, 0) + 1
+        if comp not in ("bz2", "lz4"):
+            self.notes.add(f"chunk compression {comp!r} is not supported: chunk skipped")
+            self.lost += 1
+            return None
+        size = int.from_bytes(h.get("size", b"\0\0\0\0")[:4], "little")
+        try:
+            out = decompress(comp, buf[d0:end].tobytes(), self.path, f"chunk at byte {at}",
+                             self.budget, expected=size)
+        except (OSError, ValueError, RuntimeError, EOFError) as err:
+            self.notes.add(f"a {comp} chunk at byte {at} cannot be decompressed ({err}): "
+                           "skipped")
+            self.lost += 1
+            return None
+        return np.frombuffer(out, np.uint8)
+
+    def add_chunk(self, chunk: np.ndarray, at: int) -> None:
+        irec, _reach, ist = _walk_ros1(chunk, 0, chunk.size)
+        iop, icn, isec, insec, ihoff, ihlen, idoff, idlen = irec.T
+        if ist == 1:
+            self.notes.add(f"malformed record inside the chunk at byte {at}: rest of the chunk "
+                           "skipped")
+        for q in np.flatnonzero(iop == 7).tolist():
+            a, b = int(idoff[q]), int(idlen[q])
+            if a + b <= chunk.size:
+                self.add_conn(_fields(chunk[int(ihoff[q]):int(ihoff[q] + ihlen[q])].tobytes()),
+                              chunk[a:a + b].tobytes())
+        m = (iop == 2) & (idoff + idlen <= chunk.size)
+        self.budget.add_messages(int(m.sum()))
+        for c in np.unique(icn[m]).tolist():
+            self.counts[c] = self.counts.get(c, 0) + int((icn[m] == c).sum())
+        if self.wanted is not None:
+            keep_ids = np.array([c for c, info in self.conns.items()
+                                 if self.wanted(info["topic"], _ros2_name(info["type"]))],
+                                np.int64)
+            m &= np.isin(icn, keep_ids)
+        if m.any():
+            # only the wanted payloads, gathered into one compact array
+            starts, lens = idoff[m], idlen[m]
+            new_off = np.concatenate([[0], np.cumsum(lens)[:-1]])
+            gather = np.repeat(starts - new_off, lens) + np.arange(int(lens.sum()))
+            self.parts.append((len(self.pieces), icn[m], isec[m] * 10**9 + insec[m], new_off,
+                               lens))
+            self.pieces.append(np.asarray(chunk)[gather])
+
+    def topics(self) -> dict[str, RawTopic]:
+        """The collected messages by topic (one data array for all of them)."""
+        conns, counts = self.conns, self.counts
+        if not self.parts:
+            out: dict[str, RawTopic] = {}
+            for c, info in conns.items():
+                t0 = out.setdefault(info["topic"], RawTopic(
+                    topic=info["topic"], msgtype=_ros2_name(info["type"]), dialect="ros1",
+                    md5=info["md5"], msgdef=info["msgdef"]))
+                t0.count += counts.get(c, 0)
+            return out
+        bases = np.cumsum([0] + [p.size for p in self.pieces])
+        data = np.concatenate(self.pieces)
+        cid = np.concatenate([p[1] for p in self.parts])
+        tns = np.concatenate([p[2] for p in self.parts])
+        offs = np.concatenate([p[3] + bases[p[0]] for p in self.parts])
+        lens = np.concatenate([p[4] for p in self.parts])
+        unknown = np.setdiff1d(np.unique(cid), np.array(sorted(conns), np.int64))
+        if unknown.size:
+            self.notes.add(f"{int(np.isin(cid, unknown).sum())} messages of {unknown.size} "
+                           "connections without a connection record: skipped")
+        by_topic: dict[str, list[int]] = {}
+        for c, info in conns.items():
+            by_topic.setdefault(info["topic"], []).append(c)
+        topics: dict[str, RawTopic] = {}
+        for topic, cids in by_topic.items():
+            sel = np.flatnonzero(np.isin(cid, np.array(cids, np.int64)))
+            info = conns[cids[0]]
+            topics[topic] = RawTopic(
+                topic=topic, msgtype=_ros2_name(info["type"]), dialect="ros1",
+                count=sum(counts.get(c, 0) for c in cids), md5=info["md5"],
+                msgdef=info["msgdef"], data=data, offs=offs[sel], lens=lens[sel],
+                recv_ns=tns[sel])
+        return topics
+
+
 def scan_ros1(path: Path, buf: np.ndarray, notes: Notes,
-              wanted: Callable[[str, str], bool] | None = None
-              ) -> tuple[dict[str, RawTopic], dict]:
+              wanted: Callable[[str, str], bool] | None = None,
+              budget: Budget | None = None) -> tuple[dict[str, RawTopic], dict]:
     """Every message of a ROS 1 (v2.0) bag by a linear walk over its records.
 
     buf : (n,) uint8, the file (a memory map does: only the chunks walked are paged in).
     wanted : (topic, ROS 2 type name) -> keep its payloads; the others are counted only (a bag
         of camera images keeps none of them in memory). None keeps everything.
-    Returns ({topic: RawTopic}, meta). Raises LogReadError where no record can be read.
+    budget : the log's decompression and message budget (:mod:`sinsnav.limits`; a new one by
+        default): compressed chunks are decompressed within the limits.
+    Returns ({topic: RawTopic}, meta). Raises LogReadError where no record can be read,
+    :class:`~sinsnav.limits.LimitError` past a limit.
     """
     n = buf.size
-    start = len(ROS1_MAGIC)
-    rec, reached, status = _walk_ros1(buf, start, n)
+    rec, reached, status = _walk_ros1(buf, len(ROS1_MAGIC), n)
     op, hoff, hlen, doff, dlen = rec[:, 0], rec[:, 4], rec[:, 5], rec[:, 6], rec[:, 7]
     meta: dict[str, Any] = {"chunks": 0, "truncated_at": None}
     if not op.size:
@@ -165,129 +283,27 @@ def scan_ros1(path: Path, buf: np.ndarray, notes: Notes,
         notes.add(f"malformed record at byte {reached}: the rest of the bag is ignored")
     if truncated:
         meta["truncated_at"] = int(reached if doff[-1] + dlen[-1] <= n else hoff[-1] - 4)
-    conns: dict[int, dict[str, Any]] = {}
-    counts: dict[int, int] = {}  # messages per connection, kept or not
-    pieces: list[np.ndarray] = []  # data arrays the message offsets refer to
-    msg_parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
-    compressed: dict[str, int] = {}
-    lost = 0
-
-    def add_conn(h: dict[str, bytes], data: bytes) -> None:
-        if "conn" not in h:
-            return
-        cid = int.from_bytes(h["conn"][:4], "little")
-        f = _fields(data)
-        if cid in conns:
-            return
-        conns[cid] = {
-            "topic": (h.get("topic") or f.get("topic") or b"").decode("utf-8", "replace"),
-            "type": f.get("type", b"").decode("utf-8", "replace"),
-            "md5": f.get("md5sum", b"").decode("ascii", "replace"),
-            "msgdef": f.get("message_definition", b"").decode("utf-8", "replace"),
-        }
-
+    scan = _Scan(path, notes, wanted, budget or Budget(path))
     for r in range(op.size):
         o = int(op[r])
         h0, hl, d0, dl = int(hoff[r]), int(hlen[r]), int(doff[r]), int(dlen[r])
-        cut = d0 + dl > n
         if o == 7:
-            if not cut:
-                add_conn(_fields(buf[h0:h0 + hl].tobytes()), buf[d0:d0 + dl].tobytes())
-            continue
-        if o != 5:
-            continue
-        meta["chunks"] += 1
-        h = _fields(buf[h0:h0 + hl].tobytes())
-        comp = h.get("compression", b"none").decode("ascii", "replace")
-        size = int.from_bytes(h.get("size", b"\0\0\0\0")[:4], "little")
-        end = min(d0 + dl, n)
-        if comp == "none":
-            chunk = buf[d0:end]
-        else:
-            compressed[comp] = compressed.get(comp, 0) + 1
-            raw = buf[d0:end].tobytes()
-            try:
-                if comp == "bz2":
-                    dec = bz2.BZ2Decompressor()
-                    out = dec.decompress(raw, max_length=max(size, 1))
-                elif comp == "lz4":
-                    import lz4.frame
-
-                    out = lz4.frame.decompress(raw)
-                else:
-                    notes.add(f"chunk compression {comp!r} is not supported: chunk skipped")
-                    lost += 1
-                    continue
-            except (OSError, ValueError, RuntimeError, EOFError) as err:
-                notes.add(f"a {comp} chunk at byte {h0 - 4} cannot be decompressed ({err}): "
-                          "skipped")
-                lost += 1
-                continue
-            chunk = np.frombuffer(out, np.uint8)
-        irec, _reach, ist = _walk_ros1(chunk, 0, chunk.size)
-        iop, icn, isec, insec, ihoff, ihlen, idoff, idlen = irec.T
-        if ist == 1:
-            notes.add(f"malformed record inside the chunk at byte {h0 - 4}: rest of the chunk "
-                      "skipped")
-        for q in np.flatnonzero(iop == 7).tolist():
-            a, b = int(idoff[q]), int(idlen[q])
-            if a + b <= chunk.size:
-                add_conn(_fields(chunk[int(ihoff[q]):int(ihoff[q] + ihlen[q])].tobytes()),
-                         chunk[a:a + b].tobytes())
-        m = (iop == 2) & (idoff + idlen <= chunk.size)
-        for c in np.unique(icn[m]).tolist():
-            counts[c] = counts.get(c, 0) + int((icn[m] == c).sum())
-        if wanted is not None:
-            keep_ids = np.array([c for c, info in conns.items()
-                                 if wanted(info["topic"], _ros2_name(info["type"]))], np.int64)
-            m &= np.isin(icn, keep_ids)
-        if m.any():
-            # only the wanted payloads, gathered into one compact array
-            starts, lens = idoff[m], idlen[m]
-            new_off = np.concatenate([[0], np.cumsum(lens)[:-1]])
-            gather = np.repeat(starts - new_off, lens) + np.arange(int(lens.sum()))
-            msg_parts.append((len(pieces), icn[m], isec[m] * 10**9 + insec[m], new_off, lens,
-                              np.zeros(0)))
-            pieces.append(np.asarray(chunk)[gather])
-    meta["compression"] = compressed
-    if lost:
-        meta["lost_chunks"] = lost
+            if d0 + dl <= n:
+                scan.add_conn(_fields(buf[h0:h0 + hl].tobytes()), buf[d0:d0 + dl].tobytes())
+        elif o == 5:
+            meta["chunks"] += 1
+            chunk = scan.chunk_bytes(buf, _fields(buf[h0:h0 + hl].tobytes()), h0 - 4, d0,
+                                     min(d0 + dl, n))
+            if chunk is not None:
+                scan.add_chunk(chunk, h0 - 4)
+    meta["compression"] = scan.compressed
+    if scan.lost:
+        meta["lost_chunks"] = scan.lost
     if truncated:
-        at = meta["truncated_at"]
-        notes.add(f"truncated: the bag ends inside a record at byte {at} (file size {n}); "
-                  "using the messages before the cut")
+        notes.add(f"truncated: the bag ends inside a record at byte {meta['truncated_at']} "
+                  f"(file size {n}); using the messages before the cut")
     meta["truncated"] = truncated
-    # one data array for everything (uncompressed chunks are views of the file)
-    bases = np.cumsum([0] + [p.size for p in pieces])
-    data = np.concatenate(pieces) if pieces else np.empty(0, np.uint8)
-    if not msg_parts:
-        topics0: dict[str, RawTopic] = {}
-        for c, info in conns.items():
-            t0 = topics0.setdefault(info["topic"], RawTopic(
-                topic=info["topic"], msgtype=_ros2_name(info["type"]), dialect="ros1",
-                md5=info["md5"], msgdef=info["msgdef"]))
-            t0.count += counts.get(c, 0)
-        return topics0, {**meta, "connections": conns}
-    cid = np.concatenate([p[1] for p in msg_parts])
-    tns = np.concatenate([p[2] for p in msg_parts])
-    offs = np.concatenate([p[3] + bases[p[0]] for p in msg_parts])
-    lens = np.concatenate([p[4] for p in msg_parts])
-    topics: dict[str, RawTopic] = {}
-    unknown = np.setdiff1d(np.unique(cid), np.array(sorted(conns), np.int64))
-    if unknown.size:
-        notes.add(f"{int(np.isin(cid, unknown).sum())} messages of {unknown.size} connections "
-                  "without a connection record: skipped")
-    by_topic: dict[str, list[int]] = {}
-    for c, info in conns.items():
-        by_topic.setdefault(info["topic"], []).append(c)
-    for topic, cids in by_topic.items():
-        sel = np.flatnonzero(np.isin(cid, np.array(cids, np.int64)))
-        info = conns[cids[0]]
-        topics[topic] = RawTopic(topic=topic, msgtype=_ros2_name(info["type"]), dialect="ros1",
-                                 count=sum(counts.get(c, 0) for c in cids), md5=info["md5"],
-                                 msgdef=info["msgdef"], data=data, offs=offs[sel],
-                                 lens=lens[sel], recv_ns=tns[sel])
-    return topics, {**meta, "connections": conns}
+    return scan.topics(), {**meta, "connections": scan.conns}
 
 
 
