@@ -67,7 +67,7 @@ def check_regular(path: str | os.PathLike[str], error: type[SinsnavError] = Sins
     try:
         st = os.stat(p)
     except FileNotFoundError:
-        raise error(f"no such {what}", p) from None
+        raise error("no such file", p) from None
     except OSError as err:
         raise error(f"cannot read: {err.strerror or err}", p) from err
     if not stat.S_ISREG(st.st_mode):

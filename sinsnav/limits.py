@@ -20,8 +20,8 @@ network hidden units       1,000                        (fixed)
 =========================  ===========================  =====================================
 
 For scale: a ROS 1 bag chunk is 768 KiB by default and an MCAP chunk a few MiB; sensor data
-compress 2-20:1; an hour of a 400 Hz IMU is 1.4 million messages; PX4's deepest format nests 3
-levels and its widest topic expands to a few hundred fields.
+compress 2-20:1; an hour of a 400 Hz IMU is 1.4 million messages; PX4's formats nest 2
+levels and its widest format expands to ~260 fields (the PX4 logs in ../shared/logs: depth 2).
 """
 
 from __future__ import annotations
@@ -181,3 +181,41 @@ def _decompressor(kind: str):
 
         return zstd.ZstdDecompressor()
     raise ValueError(f"unsupported compression {kind!r}")
+
+
+def decompress_file(kind: str, src: Path, dst: Path, budget: Budget) -> Path:
+    """Decompress a whole file (rosbag2's "file" compression mode) into ``dst``, in steps,
+    within the log's budget and the ratio limit (checked against the input read so far):
+    a small file can never fill the temporary folder. Returns ``dst``."""
+    from .files import check_regular
+
+    check_regular(src, LogReadError, "storage file")
+    ratio = max_ratio()
+    dec = _decompressor(kind)
+    read = written = 0
+    try:
+        with open(src, "rb") as fin, open(dst, "wb") as fout:
+            pending = b""
+            while True:
+                if dec.needs_input and not pending:
+                    pending = fin.read(MIB)
+                    read += len(pending)
+                    if not pending:
+                        break
+                piece = dec.decompress(pending, max_length=4 * MIB)
+                pending = b""
+                if dec.eof:
+                    pending = dec.unused_data
+                    dec = _decompressor(kind)
+                if not piece:
+                    continue
+                written += len(piece)
+                budget.add_bytes(len(piece))
+                if written > RATIO_FREE_BYTES and written > ratio * max(read, 1):
+                    raise LimitError(f"the {kind}-compressed file decompresses to more than "
+                                     f"{written} bytes from {read} (ratio above {ratio:.0f}:1, "
+                                     "limit SINSNAV_MAX_RATIO): a decompression bomb", src)
+                fout.write(piece)
+    except (OSError, ValueError, EOFError) as err:
+        raise LogReadError(f"cannot decompress the {kind} storage file: {err}", src) from err
+    return dst

@@ -38,6 +38,7 @@ Field versions handled (see ../shared/logs/README.md)
 from __future__ import annotations
 
 import math
+import mmap
 import re
 import warnings
 from dataclasses import dataclass
@@ -155,17 +156,20 @@ def _is_start(buf: np.ndarray, i: int, lengths: np.ndarray) -> bool:
 
 
 @njit(cache=True)
-def _walk(buf: np.ndarray, lengths0: np.ndarray, fmt_type: int):
-    """Walk the records of a DataFlash byte stream.
+def _walk(buf: np.ndarray, lengths: np.ndarray, fmt_type: int, start: int, stop: int):
+    """Walk the records of a DataFlash byte stream that start in ``buf[start:stop]``.
 
-    buf : (n,) uint8, the whole file.   lengths0 : (256,) int64 record lengths known at start
-    (-1 unknown).   Returns (offsets (k,) int64 of the record starts in file order,
+    buf : (n,) uint8, the whole file (a memory map).   lengths : (256,) int64 record lengths
+    known (-1 unknown), updated in place by the FMT records met (so that a walk in windows
+    carries them on). Returns (offsets (k,) int64 of the record starts in file order,
     truncated_at: offset of a record cut by the end of the file or -1, skip_start (m,) int64,
-    skip_len (m,) int64: byte ranges skipped as garbage).
+    skip_len (m,) int64: byte ranges skipped as garbage, the offset reached).
+    An FMT record never redefines FMT itself (ArduPilot writes FMT as 89 bytes): one that
+    tries is walked as an ordinary record, so that no FMT record is ever shorter than the
+    89 bytes its fields are read from.
     """
     n = buf.size
-    lengths = lengths0.copy()
-    cap = max(1024, n // 32)
+    cap = min(max(1024, (stop - start) // 64), 1 << 22)
     offs = np.empty(cap, np.int64)
     k = 0
     scap = 16
@@ -173,8 +177,9 @@ def _walk(buf: np.ndarray, lengths0: np.ndarray, fmt_type: int):
     sk_len = np.empty(scap, np.int64)
     ns = 0
     trunc = -1
-    i = 0
-    while i < n:
+    i = start
+    lim = n if stop >= n else stop + 4096  # how far a resynchronisation looks in this window
+    while i < stop:
         if _is_start(buf, i, lengths):
             t = buf[i + 2]
             ln = lengths[t]
@@ -182,7 +187,7 @@ def _walk(buf: np.ndarray, lengths0: np.ndarray, fmt_type: int):
                 trunc = i
                 break
             # FMT records define a type's length: honour them as the walk meets them.
-            if t == fmt_type and ln >= 5 and buf[i + 4] >= 3:
+            if t == fmt_type and ln >= 5 and buf[i + 4] >= 3 and buf[i + 3] != fmt_type:
                 lengths[buf[i + 3]] = buf[i + 4]
             if k == cap:
                 cap *= 2
@@ -201,7 +206,7 @@ def _walk(buf: np.ndarray, lengths0: np.ndarray, fmt_type: int):
         # record start, or which ends at (or is cut by) the end of the file.
         j = i + 1
         found = -1
-        while j + 2 < n:
+        while j + 2 < lim:
             if _is_start(buf, j, lengths):
                 e = j + lengths[buf[j + 2]]
                 if e >= n or _is_start(buf, e, lengths):
@@ -213,7 +218,7 @@ def _walk(buf: np.ndarray, lengths0: np.ndarray, fmt_type: int):
                     found = j
                     break
             j += 1
-        end = n if found < 0 else found
+        end = lim if found < 0 else found
         if ns == scap:
             scap *= 2
             g1 = np.empty(scap, np.int64)
@@ -226,7 +231,7 @@ def _walk(buf: np.ndarray, lengths0: np.ndarray, fmt_type: int):
         sk_len[ns] = end - i
         ns += 1
         i = end
-    return offs[:k], trunc, sk_start[:ns], sk_len[:ns]
+    return offs[:k], trunc, sk_start[:ns], sk_len[:ns], i
 
 
 @njit(cache=True)
@@ -238,6 +243,52 @@ def _gather(buf: np.ndarray, offs: np.ndarray, start: int, width: int) -> np.nda
         for c in range(width):
             out[r, c] = buf[o + c]
     return out
+
+
+def _checked_gather(buf: np.ndarray, offs: np.ndarray, start: int, width: int,
+                    path: Path) -> np.ndarray:
+    """:func:`_gather`, after checking in Python that every record lies inside the buffer
+    (the compiled loop does not check: a bad length must never read past the file)."""
+    if width < 0 or (offs.size and (int(offs.min()) < 0
+                                    or int(offs.max()) + start + width > buf.size)):
+        raise LogReadError(f"a record of {width + start} bytes would run past the end of the "
+                           f"file ({buf.size} bytes): damaged format definitions", path)
+    return _gather(buf, offs, start, width)
+
+
+WALK_WINDOW = 64 << 20  # bytes walked between two releases of the pages already walked
+
+
+def _walk_file(buf: np.ndarray, lengths: np.ndarray):
+    """:func:`_walk` over the whole buffer in windows; for a memory map, the pages walked are
+    released after each window, so that even a file of gigabytes of garbage (a sparse file)
+    never holds more than a window in memory."""
+    n = buf.size
+    mm = getattr(buf, "_mmap", None)
+    parts: list[tuple] = []
+    i = 0
+    trunc = -1
+    while i < n:
+        offs, trunc, sk_s, sk_l, i = _walk(buf, lengths, FMT_TYPE, i, min(n, i + WALK_WINDOW))
+        parts.append((offs, sk_s, sk_l))
+        if trunc >= 0:
+            break
+        if mm is not None and i < n:
+            done = (i // mmap.PAGESIZE) * mmap.PAGESIZE
+            try:
+                mm.madvise(mmap.MADV_DONTNEED, 0, done)
+            except (OSError, ValueError, AttributeError):
+                mm = None
+    offsets = np.concatenate([p[0] for p in parts]) if parts else np.empty(0, np.int64)
+    sk_s = np.concatenate([p[1] for p in parts]) if parts else np.empty(0, np.int64)
+    sk_l = np.concatenate([p[2] for p in parts]) if parts else np.empty(0, np.int64)
+    if sk_s.size > 1:  # a skip split by a window boundary is one skip
+        ends = sk_s + sk_l
+        new = np.r_[True, sk_s[1:] != ends[:-1]]
+        grp = np.cumsum(new) - 1
+        sk_l = np.bincount(grp, weights=sk_l).astype(np.int64)
+        sk_s = sk_s[new]
+    return offsets, trunc, sk_s, sk_l
 
 
 # --------------------------------------------------------------------------------------------
@@ -348,9 +399,12 @@ class DataFlashLog:
         # (type -> list of (offset from which the definition holds, Format)), in file order
         defs: dict[int, list[tuple[int, Format]]] = {FMT_TYPE: [(0, fmt_fmt)]}
         if fmt_offs.size:
-            rec = _gather(buf, fmt_offs, 3, FMT_LEN - 3).view(fmt_fmt.dtype).reshape(-1)
+            rec = _checked_gather(buf, fmt_offs, 3, FMT_LEN - 3, self.path)
+            rec = rec.view(fmt_fmt.dtype).reshape(-1)
             for off, r in zip(fmt_offs.tolist(), rec.tolist()):
                 mtype, length, name, fmt, cols = r
+                if mtype == FMT_TYPE:
+                    continue  # FMT is fixed (the walk ignores such a record too)
                 f = Format.build(int(mtype), _fmt_str(name), int(length), _fmt_str(fmt),
                                  _fmt_str(cols))
                 lst = defs.setdefault(int(mtype), [])
@@ -421,7 +475,7 @@ class DataFlashLog:
             if f.dtype is None:
                 raise LogReadError(f"cannot decode message {name}: {f.problem}", self.path)
             offs = self._offsets[name]
-            b = _gather(self.buf, offs, 3, f.length - 3)
+            b = _checked_gather(self.buf, offs, 3, f.length - 3, self.path)
             self._raw[name] = b.view(f.dtype).reshape(-1)
         return self._raw[name]
 
@@ -530,20 +584,22 @@ def index_log(path: str | Path) -> DataFlashLog:
 
     Raises LogReadError when the file is missing, empty or holds no FMT record.
     """
+    from ..files import check_regular
+
     p = Path(path)
-    try:
-        buf = np.fromfile(p, dtype=np.uint8)
-    except FileNotFoundError:
-        raise LogReadError("no such file", p) from None
-    except IsADirectoryError:
-        raise LogReadError("is a folder, not a DataFlash log", p) from None
-    except OSError as err:
-        raise LogReadError(f"cannot read: {err.strerror or err}", p) from err
-    if buf.size == 0:
+    if p.is_dir():
+        raise LogReadError("is a folder, not a DataFlash log", p)
+    st = check_regular(p, LogReadError, "log file")
+    if st.st_size == 0:
         raise LogReadError("the file is empty", p)
+    try:
+        # memory-mapped, not read: only the pages walked and decoded are paged in
+        buf = np.memmap(p, dtype=np.uint8, mode="r")
+    except (OSError, ValueError) as err:
+        raise LogReadError(f"cannot read: {getattr(err, 'strerror', None) or err}", p) from err
     lengths = np.full(256, -1, np.int64)
     lengths[FMT_TYPE] = FMT_LEN
-    offsets, trunc, sk_s, sk_l = _walk(buf, lengths, FMT_TYPE)
+    offsets, trunc, sk_s, sk_l = _walk_file(buf, lengths)
     types = buf[offsets + 2] if offsets.size else np.empty(0, np.uint8)
     if not np.any(types == FMT_TYPE):
         raise LogReadError("not an ArduPilot DataFlash log (no FMT record found)", p)

@@ -187,8 +187,76 @@ class _SeekSafeBytes(io.BytesIO):
         return super().seek(offset, whence)
 
 
+_ULOG_BASE_TYPES = frozenset((
+    "int8_t", "uint8_t", "int16_t", "uint16_t", "int32_t", "uint32_t", "int64_t", "uint64_t",
+    "float", "double", "bool", "char",
+))  # fmt: skip
+
+
+def check_formats(path: Path, buf: bytes) -> int:
+    """Refuse a ULog whose format definitions nest too deeply or fan out too widely, before
+    pyulog expands them (it expands every format, wanted or not: 139 crafted bytes took
+    minutes and gigabytes). Parses the definitions section (the ``F`` messages up to the
+    first ``A``/``L``/``C`` message) itself; returns the number of formats."""
+    from ..limits import LimitError, max_ulog_depth, max_ulog_fields
+
+    formats: dict[str, list[tuple[str, int]]] = {}
+    i, n = HEADER_LEN, len(buf)
+    while i + 3 <= n:
+        size = buf[i] | (buf[i + 1] << 8)
+        t = buf[i + 2]
+        if t in b"ALC" or i + 3 + size > n:
+            break
+        if t == ord("F"):
+            text = buf[i + 3:i + 3 + size].split(b"\0", 1)[0].decode("utf-8", "replace")
+            name, _, body = text.partition(":")
+            fields = []
+            for f in body.split(";"):
+                typ = f.strip().split(" ", 1)[0]
+                count = 1
+                if "[" in typ and typ.endswith("]"):
+                    typ, _, num = typ[:-1].partition("[")
+                    count = int(num) if num.isdigit() else 1
+                if typ:
+                    fields.append((typ, count))
+            formats[name] = fields
+        i += 3 + size
+    depth_max, fields_max = max_ulog_depth(), max_ulog_fields()
+    memo: dict[str, tuple[int, int]] = {}
+
+    def expand(name: str, depth: int) -> tuple[int, int]:
+        """(flattened field count, nesting depth) of a format."""
+        if depth > depth_max:
+            raise LimitError(f"ULog format {name!r} nests more than {depth_max} levels deep "
+                             "(limit SINSNAV_MAX_ULOG_DEPTH): refused", path)
+        if name in memo:
+            return memo[name]
+        memo[name] = (fields_max + 1, depth_max + 1)  # a cycle: refused below
+        total, deep = 0, 1
+        for typ, count in formats[name]:
+            if typ in formats and typ not in _ULOG_BASE_TYPES:
+                f, d = expand(typ, depth + 1)
+                total += count * f
+                deep = max(deep, d + 1)
+            else:
+                total += count
+            if total > fields_max or deep > depth_max:
+                raise LimitError(
+                    f"ULog format {name!r} expands to more than {fields_max} fields or "
+                    f"{depth_max} levels of nested types (limits SINSNAV_MAX_ULOG_FIELDS, "
+                    "SINSNAV_MAX_ULOG_DEPTH): refused", path)
+        memo[name] = (total, deep)
+        return memo[name]
+
+    for name in formats:
+        expand(name, 1)
+    return len(formats)
+
+
 def _parse(path: Path, buf: bytes, notes: Notes):
     from pyulog import ULog
+
+    check_formats(path, buf)
 
     out = io.StringIO()
     try:
@@ -210,13 +278,16 @@ def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
     Other options are accepted and ignored (the registry passes the same options to every
     reader).
     """
+    from ..files import check_regular
+
     p = Path(path)
+    if p.is_dir():
+        raise LogReadError("is a folder, not a ULog file", p)
+    check_regular(p, LogReadError, "log file")
     try:
         buf = p.read_bytes()
     except FileNotFoundError:
         raise LogReadError("no such file", p) from None
-    except IsADirectoryError:
-        raise LogReadError("is a folder, not a ULog file", p) from None
     except OSError as err:
         raise LogReadError(f"cannot read: {err.strerror or err}", p) from err
     if not buf:
