@@ -649,6 +649,7 @@ def _summary(stream, cfg, imu, gnss, segs, skipped, notes, innovations, fwd, smo
         "gaps": [{"series": g.series, "start_s": g.start_us * 1e-6, "end_s": g.end_us * 1e-6}
                  for g in stream.gaps],
         "notes": notes + list(stream.warnings),
+        "refused_samples": dict(stream.meta.get("refused_samples") or {}),  # impossible values
         "forward": stats(fwd),
         "smoothed": stats(smo),
         "timing_s": {k: round(v, 4) for k, v in timing.items()},

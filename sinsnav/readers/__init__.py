@@ -14,7 +14,7 @@ from typing import Any
 from ..errors import LogReadError, UnknownFormatError
 from ..files import check_regular
 from ..types import LogStream
-from .common import read_head
+from .common import read_head, refuse_implausible
 
 
 @dataclass(frozen=True)
@@ -65,4 +65,6 @@ def find_reader(path: str | Path) -> ReaderSpec:
 def read_log(path: str | Path, **options: Any) -> LogStream:
     """Read any supported log into the common stream."""
     spec = find_reader(path)
-    return spec.load().read(Path(path), **options)
+    # impossible values (latitude 214 deg, 21,000 km heights, 10 km/s) are refused here, once
+    # for every format, per sample and counted, never passed on
+    return refuse_implausible(spec.load().read(Path(path), **options))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -115,3 +116,94 @@ def quat_to_euler_deg(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     r, p, y = mat_to_euler(quat_to_mat(q))
     return np.degrees(r), np.degrees(p), np.mod(np.degrees(y), 360.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Plausibility: values no receiver or sensor can produce are refused, per sample, once for
+# every format (the registry's read_log applies it), never passed to the filter
+# --------------------------------------------------------------------------------------------
+
+HEIGHT_RANGE_M = (-500.0, 50_000.0)  # the Dead Sea shore is -430 m; balloons reach 40-50 km
+MAX_GNSS_SPEED_MPS = 600.0  # receivers stop reporting at 515 m/s (export rules); jets ~300
+MAX_GYRO_RAD_S = 100.0  # 5730 deg/s; the widest MEMS gyros measure 4000 deg/s (70 rad/s)
+MAX_ACCEL_MPS2 = 4000.0  # ~408 g; the widest MEMS accelerometers measure 400 g
+
+
+def _gnss_bad(g: Any) -> tuple[np.ndarray, str]:
+    """Samples of a receiver with a fix whose position or speed is impossible, and the first
+    offending value (for the note)."""
+    fix = g.has_fix
+    with np.errstate(invalid="ignore"):
+        tests = (
+            ("latitude", g.lat_deg, "deg", np.abs(g.lat_deg) > 90.0),
+            ("longitude", g.lon_deg, "deg", np.abs(g.lon_deg) > 180.0),
+            ("height", g.height_m, "m", (g.height_m < HEIGHT_RANGE_M[0])
+             | (g.height_m > HEIGHT_RANGE_M[1])),
+            ("speed", np.linalg.norm(g.vel_ned, axis=1), "m/s",
+             g.vel_valid & (np.linalg.norm(g.vel_ned, axis=1) > MAX_GNSS_SPEED_MPS)),
+        )
+    bad = np.zeros(len(g), bool)
+    first = ""
+    for name, v, unit, b in tests:
+        b = b & fix
+        if b.any() and not first:
+            first = f"{name} {float(v[np.argmax(b)]):.6g} {unit}"
+        bad |= b
+    return bad, first
+
+
+def _imu_bad(imu: Any) -> tuple[np.ndarray, str]:
+    g = np.abs(imu.gyro).max(axis=1) > MAX_GYRO_RAD_S
+    a = np.abs(imu.accel).max(axis=1) > MAX_ACCEL_MPS2
+    first = ""
+    if g.any():
+        first = f"rate {float(np.abs(imu.gyro[np.argmax(g)]).max()):.6g} rad/s"
+    elif a.any():
+        first = f"specific force {float(np.abs(imu.accel[np.argmax(a)]).max()):.6g} m/s^2"
+    return g | a, first
+
+
+def refuse_implausible(stream: Any) -> Any:
+    """The stream without the GNSS samples (with a fix) outside WGS-84 ranges (latitude,
+    longitude), outside :data:`HEIGHT_RANGE_M`, or faster than :data:`MAX_GNSS_SPEED_MPS`, and
+    without the IMU samples beyond :data:`MAX_GYRO_RAD_S` or :data:`MAX_ACCEL_MPS2`; an IMU
+    left empty is dropped. Counts per series in ``meta["refused_samples"]`` (the summary
+    shows them) and one warning each. Raises MissingDataError (saying why) where nothing
+    usable is left: every IMU sample, or every GNSS fix, impossible."""
+    import dataclasses
+
+    refused: dict[str, int] = {}
+    lines: list[str] = []
+
+    def keep(series: Any, bad: np.ndarray, first: str, label: str) -> Any:
+        n = int(bad.sum())
+        if not n:
+            return series
+        refused[label] = n
+        lines.append(f"{label}: {n} of {len(series)} samples refused as impossible (first: "
+                     f"{first})")
+        return series.select(~bad)
+
+    imus = []
+    for imu in stream.imus:
+        out = keep(imu, *_imu_bad(imu), f"{imu.name}[{imu.instance}]" if not
+                   imu.name.endswith("]") else imu.name)
+        if len(out):
+            imus.append(out)
+    gnss = tuple(keep(g, *_gnss_bad(g), f"{g.name}[{g.instance}]" if not g.name.endswith("]")
+                      else g.name) for g in stream.gnss)
+    if not refused:
+        return stream
+    from ..errors import MissingDataError
+
+    had_fix = any(g.has_fix.any() for g in stream.gnss)
+    if stream.imus and not imus:
+        raise MissingDataError("no usable IMU sample: " + "; ".join(lines), stream.source)
+    if had_fix and not any(g.has_fix.any() for g in gnss):
+        raise MissingDataError("no usable GNSS fix: " + "; ".join(lines), stream.source)
+    for line in lines:
+        warnings.warn(f"{stream.source}: {line}", stacklevel=3)
+    return dataclasses.replace(
+        stream, imus=tuple(imus), gnss=gnss,
+        warnings=tuple(stream.warnings) + tuple(f"{stream.source}: {x}" for x in lines),
+        meta={**stream.meta, "refused_samples": refused})

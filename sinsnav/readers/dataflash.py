@@ -37,8 +37,10 @@ Field versions handled (see ../shared/logs/README.md)
 
 from __future__ import annotations
 
+import errno
 import math
 import mmap
+import os
 import re
 import warnings
 from dataclasses import dataclass
@@ -155,11 +157,18 @@ def _is_start(buf: np.ndarray, i: int, lengths: np.ndarray) -> bool:
             and lengths[buf[i + 2]] >= 3)
 
 
+_HEAD1_X8 = np.uint64(0xA3A3A3A3A3A3A3A3)
+_ONES_X8 = np.uint64(0x0101010101010101)
+_HIGH_X8 = np.uint64(0x8080808080808080)
+
+
 @njit(cache=True)
-def _walk(buf: np.ndarray, lengths: np.ndarray, fmt_type: int, start: int, stop: int):
+def _walk(buf: np.ndarray, words: np.ndarray, lengths: np.ndarray, fmt_type: int, start: int,
+          stop: int):
     """Walk the records of a DataFlash byte stream that start in ``buf[start:stop]``.
 
-    buf : (n,) uint8, the whole file (a memory map).   lengths : (256,) int64 record lengths
+    buf : (n,) uint8, the whole file (a memory map); words: the same bytes as uint64 (the
+    first n // 8 * 8), to skip garbage 8 bytes at a time.   lengths : (256,) int64 record lengths
     known (-1 unknown), updated in place by the FMT records met (so that a walk in windows
     carries them on). Returns (offsets (k,) int64 of the record starts in file order,
     truncated_at: offset of a record cut by the end of the file or -1, skip_start (m,) int64,
@@ -207,6 +216,14 @@ def _walk(buf: np.ndarray, lengths: np.ndarray, fmt_type: int, start: int, stop:
         j = i + 1
         found = -1
         while j + 2 < lim:
+            if buf[j] != HEAD1:  # the common case in garbage: skip 8 bytes at a time
+                if j & 7 == 0 and j + 8 <= lim and (j >> 3) < words.size:
+                    w = words[j >> 3] ^ _HEAD1_X8
+                    if ((w - _ONES_X8) & ~w & _HIGH_X8) == 0:  # no byte of the 8 is HEAD1
+                        j += 8
+                        continue
+                j += 1
+                continue
             if _is_start(buf, j, lengths):
                 e = j + lengths[buf[j + 2]]
                 if e >= n or _is_start(buf, e, lengths):
@@ -259,17 +276,42 @@ def _checked_gather(buf: np.ndarray, offs: np.ndarray, start: int, width: int,
 WALK_WINDOW = 64 << 20  # bytes walked between two releases of the pages already walked
 
 
-def _walk_file(buf: np.ndarray, lengths: np.ndarray):
+def _next_data(path: Path | None, i: int, n: int) -> int:
+    """Where the file's next data (not a hole) starts at or after ``i`` (``n``: none); ``i``
+    where the file system cannot say. A hole reads as zeros, which hold no record."""
+    if path is None or not hasattr(os, "SEEK_DATA"):
+        return i
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return i
+    try:
+        return os.lseek(fd, i, os.SEEK_DATA)
+    except OSError as err:
+        return n if err.errno == errno.ENXIO else i
+    finally:
+        os.close(fd)
+
+
+def _walk_file(buf: np.ndarray, lengths: np.ndarray, path: Path | None = None):
     """:func:`_walk` over the whole buffer in windows; for a memory map, the pages walked are
-    released after each window, so that even a file of gigabytes of garbage (a sparse file)
-    never holds more than a window in memory."""
+    released after each window, so that even a file of gigabytes of garbage never holds more
+    than a window in memory, and holes of a sparse file are skipped, not read."""
     n = buf.size
     mm = getattr(buf, "_mmap", None)
     parts: list[tuple] = []
     i = 0
     trunc = -1
+    words = np.asarray(buf[: n - n % 8]).view(np.uint64)
     while i < n:
-        offs, trunc, sk_s, sk_l, i = _walk(buf, lengths, FMT_TYPE, i, min(n, i + WALK_WINDOW))
+        nxt = _next_data(path, i, n) if i else 0
+        if nxt > i:  # a hole: zeros, garbage to the walk
+            parts.append((np.empty(0, np.int64), np.array([i], np.int64),
+                          np.array([nxt - i], np.int64)))
+            i = nxt
+            continue
+        offs, trunc, sk_s, sk_l, i = _walk(buf, words, lengths, FMT_TYPE, i,
+                                           min(n, i + WALK_WINDOW))
         parts.append((offs, sk_s, sk_l))
         if trunc >= 0:
             break
@@ -599,7 +641,7 @@ def index_log(path: str | Path) -> DataFlashLog:
         raise LogReadError(f"cannot read: {getattr(err, 'strerror', None) or err}", p) from err
     lengths = np.full(256, -1, np.int64)
     lengths[FMT_TYPE] = FMT_LEN
-    offsets, trunc, sk_s, sk_l = _walk_file(buf, lengths)
+    offsets, trunc, sk_s, sk_l = _walk_file(buf, lengths, p)
     types = buf[offsets + 2] if offsets.size else np.empty(0, np.uint8)
     if not np.any(types == FMT_TYPE):
         raise LogReadError("not an ArduPilot DataFlash log (no FMT record found)", p)

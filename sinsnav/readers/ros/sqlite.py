@@ -78,6 +78,11 @@ def _read(db: _Db, wanted: Callable[[str, str], bool], budget: Budget,
         if kinds.get(name) != "table":
             what = f"is a {kinds[name]}, not a table" if name in kinds else "is missing"
             raise LogReadError(f"not a rosbag2 database: its {name!r} {what}", db.path)
+        # computed columns would run the file's own expressions on every row read
+        cols = db.query(f"PRAGMA table_xinfo({name})").fetchall()
+        if any(c[6] for c in cols):
+            raise LogReadError(f"not a rosbag2 database: its {name!r} table has generated "
+                               "columns", db.path)
     names = {}
     for tid, name, typ, fmt in db.query("SELECT id, name, type, serialization_format "
                                         "FROM topics"):
