@@ -51,11 +51,13 @@ def command(target: Path, out_dir: Path | None, quiet: bool) -> None:
         if out_dir is None:
             raise SinsnavError("is a log: give -o DIR for its processed outputs and report",
                                target)
+        from sinsnav.files import PrefixLock, safe_name
         from sinsnav.pipeline import process_file
 
         say(f"processing {target} into {out_dir}")
-        process_file(target, out_dir)
-        stem = target.stem if target.is_file() else target.name
+        stem = safe_name(target.stem if target.is_file() else target.name)
+        with PrefixLock(out_dir, stem):  # one run per output prefix
+            process_file(target, out_dir, name=stem)
         prefix = out_dir / stem
     html = None if out_dir is None else out_dir / f"{prefix.name}{REPORT_SUFFIX}"
     result = make_report(prefix, html, progress=say)
