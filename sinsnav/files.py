@@ -11,6 +11,7 @@ import stat
 import tempfile
 import time
 from pathlib import Path
+from typing import Self
 
 from .errors import SinsnavError
 
@@ -241,7 +242,7 @@ class PrefixLock:
             return False
         return time.time() - mtime > self.stale_s or pid <= 0 and time.time() - mtime > 60
 
-    def acquire(self, wait_s: float = 0.0) -> PrefixLock:
+    def acquire(self, wait_s: float = 0.0) -> Self:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         end = time.monotonic() + wait_s
         while True:
@@ -301,7 +302,7 @@ class PrefixLock:
             except OSError:
                 pass
 
-    def __enter__(self) -> PrefixLock:
+    def __enter__(self) -> Self:
         return self if self.held else self.acquire()
 
     def __exit__(self, *exc: object) -> None:

@@ -107,18 +107,28 @@ class Budget:
         if self.decompressed > self.max_log:
             raise LimitError(
                 f"more than {self.max_log // MIB} MiB decompressed from this log: refused "
-                "(limit SINSNAV_MAX_LOG_DECOMPRESSED_MB)", self.path)
+                "(limit SINSNAV_MAX_LOG_DECOMPRESSED_MB)",
+                self.path,
+            )
 
     def add_messages(self, n: int) -> None:
         self.messages += n
         if self.messages > self.max_messages:
             raise LimitError(
                 f"more than {self.max_messages} messages in this log: refused "
-                "(limit SINSNAV_MAX_MESSAGES)", self.path)
+                "(limit SINSNAV_MAX_MESSAGES)",
+                self.path,
+            )
 
 
-def decompress(kind: str, data: bytes | memoryview, path: Path, where: str,
-               budget: Budget | None = None, expected: int | None = None) -> bytes:
+def decompress(
+    kind: str,
+    data: bytes | memoryview,
+    path: Path,
+    where: str,
+    budget: Budget | None = None,
+    expected: int | None = None,
+) -> bytes:
     """Decompress one chunk (``bz2``, ``lz4`` frame or ``zstd``) without ever holding more
     than the limits allow: output is produced in steps and checked against the chunk limit,
     the ratio (past :data:`RATIO_FREE_BYTES`) and the log's budget as it grows.
@@ -130,8 +140,11 @@ def decompress(kind: str, data: bytes | memoryview, path: Path, where: str,
     cap = max_chunk_bytes()
     ratio = max_ratio()
     if expected is not None and expected > cap:
-        raise LimitError(f"{where}: a {kind} chunk claims {expected} bytes decompressed, more "
-                         f"than the {cap // MIB} MiB limit (SINSNAV_MAX_CHUNK_MB)", path)
+        raise LimitError(
+            f"{where}: a {kind} chunk claims {expected} bytes decompressed, more "
+            f"than the {cap // MIB} MiB limit (SINSNAV_MAX_CHUNK_MB)",
+            path,
+        )
     stop = cap if expected is None else expected
     raw = bytes(data)
     dec = _decompressor(kind)
@@ -142,13 +155,19 @@ def decompress(kind: str, data: bytes | memoryview, path: Path, where: str,
         pending = b""
         out += piece
         if len(out) > stop:
-            what = (f"more than the {expected} bytes it claims" if expected is not None
-                    else f"more than {cap // MIB} MiB (limit SINSNAV_MAX_CHUNK_MB)")
+            what = (
+                f"more than the {expected} bytes it claims"
+                if expected is not None
+                else f"more than {cap // MIB} MiB (limit SINSNAV_MAX_CHUNK_MB)"
+            )
             raise LimitError(f"{where}: a {kind} chunk decompresses to {what}", path)
         if len(out) > RATIO_FREE_BYTES and len(out) > ratio * max(len(raw), 1):
-            raise LimitError(f"{where}: a {kind} chunk of {len(raw)} bytes decompresses to more "
-                             f"than {len(out)} bytes (ratio above {ratio:.0f}:1, limit "
-                             "SINSNAV_MAX_RATIO): a decompression bomb", path)
+            raise LimitError(
+                f"{where}: a {kind} chunk of {len(raw)} bytes decompresses to more "
+                f"than {len(out)} bytes (ratio above {ratio:.0f}:1, limit "
+                "SINSNAV_MAX_RATIO): a decompression bomb",
+                path,
+            )
         if dec.eof:
             rest = dec.unused_data
             if not rest:
@@ -212,9 +231,12 @@ def decompress_file(kind: str, src: Path, dst: Path, budget: Budget) -> Path:
                 written += len(piece)
                 budget.add_bytes(len(piece))
                 if written > RATIO_FREE_BYTES and written > ratio * max(read, 1):
-                    raise LimitError(f"the {kind}-compressed file decompresses to more than "
-                                     f"{written} bytes from {read} (ratio above {ratio:.0f}:1, "
-                                     "limit SINSNAV_MAX_RATIO): a decompression bomb", src)
+                    raise LimitError(
+                        f"the {kind}-compressed file decompresses to more than "
+                        f"{written} bytes from {read} (ratio above {ratio:.0f}:1, "
+                        "limit SINSNAV_MAX_RATIO): a decompression bomb",
+                        src,
+                    )
                 fout.write(piece)
     except (OSError, ValueError, EOFError) as err:
         raise LogReadError(f"cannot decompress the {kind} storage file: {err}", src) from err

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import hostile  # noqa: E402
+import hostile
 
 SHORT = hostile.SHORT
 CONFIG = SHORT.with_suffix(".toml")
@@ -65,8 +65,7 @@ def test_crafted_file(corpus, name: str) -> None:
     out = d / "out" / name
     before = _tree(d / "in")
     args = [a.replace("{out}", str(out)) for a in case.args]
-    r = hostile.run_limited(hostile.sinsnav_argv(args), case.as_gb, case.env, timeout=60,
-                            cwd=d)
+    r = hostile.run_limited(hostile.sinsnav_argv(args), case.as_gb, case.env, timeout=60, cwd=d)
     MEASURED[name] = (r["wall_s"], r["peak_mb"])
     lines = r["stderr"].strip().splitlines()
     assert r["rc"] == 1, r
@@ -86,11 +85,13 @@ def test_dataflash_fmt_redefining_fmt_reads_nothing_out_of_bounds(corpus, tmp_pa
     """With numba's bounds checks on (a fresh cache: the kernels recompiled with checks),
     the walk and every gather stay inside the buffer."""
     d, _ = corpus
-    code = ("import sys\nfrom sinsnav.readers import dataflash as df\n"
-            "from sinsnav.errors import LogReadError\n"
-            "for p in sys.argv[1:]:\n"
-            "    try:\n        df.read(p)\n        print('read')\n    except LogReadError as e:\n"
-            "        print(e)\n")
+    code = (
+        "import sys\nfrom sinsnav.readers import dataflash as df\n"
+        "from sinsnav.errors import LogReadError\n"
+        "for p in sys.argv[1:]:\n"
+        "    try:\n        df.read(p)\n        print('read')\n    except LogReadError as e:\n"
+        "        print(e)\n"
+    )
     crafted = tmp_path / "fmt_then_records.bin"
     # FMT redefining FMT as 5 bytes, then valid FMT records near the end of the file (the
     # old index gathered 86 bytes per FMT record past the buffer)
@@ -99,8 +100,14 @@ def test_dataflash_fmt_redefining_fmt_reads_nothing_out_of_bounds(corpus, tmp_pa
     data += hostile._fmt(0x81, 7, b"X", b"BBBB", b"a,b,c,d") * 3
     crafted.write_bytes(data[:-40])
     env = {**os.environ, "NUMBA_BOUNDSCHECK": "1", "NUMBA_CACHE_DIR": str(tmp_path / "nc")}
-    p = subprocess.run([sys.executable, "-c", code, str(d / "in" / "fmtfmt.bin"),
-                        str(crafted)], capture_output=True, text=True, env=env, timeout=600)
+    p = subprocess.run(
+        [sys.executable, "-c", code, str(d / "in" / "fmtfmt.bin"), str(crafted)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+        check=False,
+    )
     assert p.returncode == 0, p.stderr
     assert "IndexError" not in p.stderr and "Traceback" not in p.stderr
     lines = p.stdout.splitlines()
@@ -110,8 +117,11 @@ def test_dataflash_fmt_redefining_fmt_reads_nothing_out_of_bounds(corpus, tmp_pa
 def test_partly_impossible_gps_is_refused_per_sample_and_counted(tmp_path) -> None:
     log = hostile.dataflash_impossible_gps(tmp_path / "some.bin", every=10)
     out = tmp_path / "out"
-    r = hostile.run_limited(hostile.sinsnav_argv(["process", str(log), "--config", str(CONFIG),
-                                                  "-o", str(out)]), 1.5, timeout=120)
+    r = hostile.run_limited(
+        hostile.sinsnav_argv(["process", str(log), "--config", str(CONFIG), "-o", str(out)]),
+        1.5,
+        timeout=120,
+    )
     assert r["rc"] == 0, r["stderr"]
     assert "GPS[0]: 90 of 895 samples refused as impossible" in r["stderr"]
     summary = json.loads((out / "some.summary.json").read_text())
@@ -125,10 +135,17 @@ def test_partly_impossible_gps_is_refused_per_sample_and_counted(tmp_path) -> No
 # ---- names ---------------------------------------------------------------------------------
 
 
-def _process(*args: str, cwd: Path | None = None, timeout: float = 300
-             ) -> subprocess.CompletedProcess:
-    return subprocess.run(hostile.sinsnav_argv(["process", *args]), capture_output=True,
-                          text=True, cwd=cwd, timeout=timeout)
+def _process(
+    *args: str, cwd: Path | None = None, timeout: float = 300
+) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        hostile.sinsnav_argv(["process", *args]),
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=timeout,
+        check=False,
+    )
 
 
 def test_names_never_leave_the_output_folder(tmp_path) -> None:
@@ -141,8 +158,9 @@ def test_names_never_leave_the_output_folder(tmp_path) -> None:
     assert p.returncode == 0, p.stderr
     assert (tmp_path / ".summary.json").read_text() == "keep"
     assert _tree(tmp_path) == {"logs", "logs/..bin", ".summary.json", "o"} | {
-        f"o/__.{k}" for k in ("trajectory.csv", "forward.csv", "states.csv", "innovations.csv",
-                              "summary.json")}
+        f"o/__.{k}"
+        for k in ("trajectory.csv", "forward.csv", "states.csv", "innovations.csv", "summary.json")
+    }
 
 
 def test_mirrored_folder_that_is_a_symlink_out_is_refused(tmp_path) -> None:
@@ -196,11 +214,10 @@ def _wait_for(path: Path, timeout: float = 60.0) -> None:
 
 def test_two_runs_on_one_prefix_and_a_kill_between(tmp_path) -> None:
     out = tmp_path / "o"
-    argv = hostile.sinsnav_argv(["process", str(SHORT), "--config", str(CONFIG), "-o",
-                                 str(out)])
+    argv = hostile.sinsnav_argv(["process", str(SHORT), "--config", str(CONFIG), "-o", str(out)])
     first = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
     _wait_for(out / ".short.lock")
-    second = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    second = subprocess.run(argv, capture_output=True, text=True, timeout=120, check=False)
     assert second.returncode == 1 and "busy: another sinsnav run" in second.stderr
     assert first.wait(120) == 0
     assert not (out / ".short.lock").exists()
@@ -211,7 +228,7 @@ def test_two_runs_on_one_prefix_and_a_kill_between(tmp_path) -> None:
     time.sleep(1.0)
     third.send_signal(signal.SIGKILL)
     third.wait()
-    again = subprocess.run(argv5, capture_output=True, text=True, timeout=120)
+    again = subprocess.run(argv5, capture_output=True, text=True, timeout=120, check=False)
     assert again.returncode == 0 and "ok," in again.stderr, again.stderr
     assert "skipped" not in again.stderr  # the stale lock was taken over and the log redone
     summary = json.loads((out / "short.summary.json").read_text())
@@ -238,8 +255,11 @@ def test_leftover_temporary_files_are_cleaned(tmp_path) -> None:
     logs.mkdir()
     shutil.copy(SHORT, logs / "short.bin")
     out.mkdir()
-    left = [".short.mcap.abcd1234.tmp", ".short.trajectory.csv.x1y2z3w4.tmp",
-            ".batch.csv.q1w2e3r4.tmp"]
+    left = [
+        ".short.mcap.abcd1234.tmp",
+        ".short.trajectory.csv.x1y2z3w4.tmp",
+        ".batch.csv.q1w2e3r4.tmp",
+    ]
     keep = [".short.x.trajectory.csv.abcd1234.tmp", "notes.tmp"]  # not ours to delete
     for f in left + keep:
         (out / f).write_text("half")
@@ -255,8 +275,7 @@ def test_timeout_per_log_records_it_as_failed(tmp_path) -> None:
         shutil.copy(SHORT, logs / f"f{k}.bin")
     out = tmp_path / "o"
     t0 = time.monotonic()
-    p = _process(str(logs), "--config", str(CONFIG), "-o", str(out), "-j", "2",
-                 "--timeout", "0.5")
+    p = _process(str(logs), "--config", str(CONFIG), "-o", str(out), "-j", "2", "--timeout", "0.5")
     assert time.monotonic() - t0 < 60
     assert p.returncode == 1
     rows = (out / "batch.csv").read_text().splitlines()[1:]

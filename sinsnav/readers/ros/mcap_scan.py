@@ -78,17 +78,23 @@ def walk(buf: np.ndarray, start: int, end: int) -> tuple[np.ndarray, int, int]:
 
 
 def _string(b: bytes, i: int) -> tuple[str, int]:
-    n = int.from_bytes(b[i:i + 4], "little")
+    n = int.from_bytes(b[i : i + 4], "little")
     if i + 4 + n > len(b):
         raise ValueError("a string runs past its record")
-    return b[i + 4:i + 4 + n].decode("utf-8", "replace"), i + 4 + n
+    return b[i + 4 : i + 4 + n].decode("utf-8", "replace"), i + 4 + n
 
 
 class McapScan:
     """Schemas, channels and the wanted messages of one or more MCAP files."""
 
-    def __init__(self, path: Path, notes: Notes, wanted: Callable[[str, str], bool],
-                 budget: Budget, message_compression: str | None = None) -> None:
+    def __init__(
+        self,
+        path: Path,
+        notes: Notes,
+        wanted: Callable[[str, str], bool],
+        budget: Budget,
+        message_compression: str | None = None,
+    ) -> None:
         self.path, self.notes, self.wanted, self.budget = path, notes, wanted, budget
         self.message_compression = message_compression  # rosbag2 "message" mode: zstd
         self.schemas: dict[int, tuple[str, str, str]] = {}  # id -> name, encoding, text
@@ -103,8 +109,8 @@ class McapScan:
             sid = int.from_bytes(body[0:2], "little")
             name, i = _string(body, 2)
             enc, i = _string(body, i)
-            n = int.from_bytes(body[i:i + 4], "little")
-            self.schemas[sid] = (name, enc, body[i + 4:i + 4 + n].decode("utf-8", "replace"))
+            n = int.from_bytes(body[i : i + 4], "little")
+            self.schemas[sid] = (name, enc, body[i + 4 : i + 4 + n].decode("utf-8", "replace"))
         elif op == OP_CHANNEL:
             cid = int.from_bytes(body[0:2], "little")
             sid = int.from_bytes(body[2:4], "little")
@@ -120,13 +126,13 @@ class McapScan:
         ops = rows[:, 0]
         for r in np.flatnonzero((ops == OP_SCHEMA) | (ops == OP_CHANNEL)).tolist():
             b0, ln = int(rows[r, 1]), int(rows[r, 2])
-            self._meta_record(int(ops[r]), buf[b0:b0 + ln].tobytes())
+            self._meta_record(int(ops[r]), buf[b0 : b0 + ln].tobytes())
         msg = rows[(ops == OP_MESSAGE) & (rows[:, 2] >= MESSAGE_HEAD)]
         self.budget.add_messages(len(msg))
         self._messages(buf, msg)
         for r in np.flatnonzero(ops == OP_CHUNK).tolist():
             b0, ln = int(rows[r, 1]), int(rows[r, 2])
-            self._chunk(buf[b0:b0 + ln].tobytes(), f"{where}chunk at byte {b0 - 9}")
+            self._chunk(buf[b0 : b0 + ln].tobytes(), f"{where}chunk at byte {b0 - 9}")
         return reached, status
 
     def _messages(self, buf: np.ndarray, msg: np.ndarray) -> None:
@@ -140,21 +146,26 @@ class McapScan:
                 continue
             raws = self.raws.setdefault(ch[0], [])
             for b0, ln in zip(sel[:, 1].tolist(), sel[:, 2].tolist()):
-                raws.append(buf[b0 + MESSAGE_HEAD:b0 + ln].tobytes())
+                raws.append(buf[b0 + MESSAGE_HEAD : b0 + ln].tobytes())
             self.times.setdefault(ch[0], []).extend(sel[:, 4].tolist())
             if self.message_compression:
                 k = len(raws) - len(sel)
                 for j in range(k, len(raws)):
-                    raws[j] = decompress(self.message_compression, raws[j], self.path,
-                                         f"a message of {ch[0]}", self.budget)
+                    raws[j] = decompress(
+                        self.message_compression,
+                        raws[j],
+                        self.path,
+                        f"a message of {ch[0]}",
+                        self.budget,
+                    )
 
     def _chunk(self, body: bytes, where: str) -> None:
         if len(body) < 28:
             raise ValueError(f"{where}: a chunk record of {len(body)} bytes")
         size = int.from_bytes(body[16:24], "little")
         comp, i = _string(body, 28)
-        n = int.from_bytes(body[i:i + 8], "little")
-        data = body[i + 8:i + 8 + n]
+        n = int.from_bytes(body[i : i + 8], "little")
+        data = body[i + 8 : i + 8 + n]
         if comp:
             if comp not in ("zstd", "lz4"):
                 self.notes.add(f"chunk compression {comp!r} is not supported: chunk skipped")
@@ -165,24 +176,32 @@ class McapScan:
         chunk = np.frombuffer(data, np.uint8)
         reached, status = self.records_of(chunk, 0, chunk.size, "")
         if status in (1, 2):
-            self.notes.add(f"{where}: damaged records inside the chunk at byte {reached}: "
-                           "rest of the chunk skipped")
+            self.notes.add(
+                f"{where}: damaged records inside the chunk at byte {reached}: "
+                "rest of the chunk skipped"
+            )
 
     def scan_file(self, path: Path) -> dict[str, Any]:
         """Read one MCAP file; returns its meta (truncated, records)."""
         from ...files import check_regular
 
         check_regular(path, ValueError, "MCAP file")
-        buf = np.memmap(path, dtype=np.uint8, mode="r") if path.stat().st_size else \
-            np.zeros(0, np.uint8)
+        buf = (
+            np.memmap(path, dtype=np.uint8, mode="r")
+            if path.stat().st_size
+            else np.zeros(0, np.uint8)
+        )
         if buf[:8].tobytes() != MCAP_MAGIC:
             raise ValueError("not an MCAP file (no magic)")
         problem = None
         try:
             reached, status = self.records_of(buf, 8, buf.size, "")
             if status != 3:
-                problem = ("cut off: no footer" if status == 2 or reached >= buf.size
-                           else f"damaged record at byte {reached}")
+                problem = (
+                    "cut off: no footer"
+                    if status == 2 or reached >= buf.size
+                    else f"damaged record at byte {reached}"
+                )
         except LimitError:
             raise
         except (ValueError, IndexError) as err:
@@ -190,8 +209,10 @@ class McapScan:
         if problem and not self.records:
             raise ValueError(f"no MCAP record could be read ({problem})")
         if problem:
-            self.notes.add(f"the MCAP file is damaged or cut off after {self.records} records "
-                           f"({problem}): read record by record, using the messages before")
+            self.notes.add(
+                f"the MCAP file is damaged or cut off after {self.records} records "
+                f"({problem}): read record by record, using the messages before"
+            )
         return {"truncated": problem is not None, "mcap_records": self.records}
 
     def topics(self) -> dict[str, RawTopic]:
@@ -201,8 +222,12 @@ class McapScan:
         for topic, typ, enc in self.channels.values():
             if topic in topics:
                 continue
-            t = RawTopic(topic=topic, msgtype=typ, dialect="cdr" if enc == "cdr" else enc,
-                         count=self.counts.get(topic, 0))
+            t = RawTopic(
+                topic=topic,
+                msgtype=typ,
+                dialect="cdr" if enc == "cdr" else enc,
+                count=self.counts.get(topic, 0),
+            )
             if topic in self.raws:
                 _fill(t, self.raws[topic], self.times[topic])
                 t.count = self.counts.get(topic, 0)
@@ -211,8 +236,11 @@ class McapScan:
 
     def msgdefs(self) -> list[tuple[str, str]]:
         """(type, ros2msg text) of the schemas (to register in a type store)."""
-        return [(_ros2_name(n), text) for n, enc, text in self.schemas.values()
-                if enc == "ros2msg" and text]
+        return [
+            (_ros2_name(n), text)
+            for n, enc, text in self.schemas.values()
+            if enc == "ros2msg" and text
+        ]
 
 
 def record_size_limit() -> int:

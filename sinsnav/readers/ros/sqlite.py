@@ -42,14 +42,19 @@ class _Db:
 
     def check(self, err: BaseException) -> None:
         if self.steps > self.limit:
-            raise LimitError(f"reading the database took more than {self.limit:.3g} SQLite "
-                             "steps (limit SINSNAV_MAX_SQLITE_STEPS): refused",
-                             self.path) from err
+            raise LimitError(
+                f"reading the database took more than {self.limit:.3g} SQLite "
+                "steps (limit SINSNAV_MAX_SQLITE_STEPS): refused",
+                self.path,
+            ) from err
 
 
-def read_db3(path: Path, wanted: Callable[[str, str], bool], budget: Budget,
-             message_compression: str | None = None
-             ) -> tuple[dict[str, RawTopic], list[tuple[str, str]]]:
+def read_db3(
+    path: Path,
+    wanted: Callable[[str, str], bool],
+    budget: Budget,
+    message_compression: str | None = None,
+) -> tuple[dict[str, RawTopic], list[tuple[str, str]]]:
     """The wanted topics of one .db3 file and the message definitions it carries.
 
     Returns ({topic: RawTopic}, [(type, ros2msg text)]). Raises LogReadError for a file that
@@ -64,16 +69,22 @@ def read_db3(path: Path, wanted: Callable[[str, str], bool], budget: Budget,
         raise
     except sqlite3.Error as err:
         db.check(err)
-        raise LogReadError(f"cannot read the rosbag2 database: {type(err).__name__}: {err}",
-                           path) from err
+        raise LogReadError(
+            f"cannot read the rosbag2 database: {type(err).__name__}: {err}", path
+        ) from err
     finally:
         db.con.close()
 
 
-def _read(db: _Db, wanted: Callable[[str, str], bool], budget: Budget,
-          message_compression: str | None) -> tuple[dict[str, RawTopic], list[tuple[str, str]]]:
-    kinds = dict(db.query("SELECT name, type FROM sqlite_master WHERE name IN "
-                          "('topics', 'messages', 'message_definitions')").fetchall())
+def _read(
+    db: _Db, wanted: Callable[[str, str], bool], budget: Budget, message_compression: str | None
+) -> tuple[dict[str, RawTopic], list[tuple[str, str]]]:
+    kinds = dict(
+        db.query(
+            "SELECT name, type FROM sqlite_master WHERE name IN "
+            "('topics', 'messages', 'message_definitions')"
+        ).fetchall()
+    )
     for name in ("topics", "messages"):
         if kinds.get(name) != "table":
             what = f"is a {kinds[name]}, not a table" if name in kinds else "is missing"
@@ -81,11 +92,11 @@ def _read(db: _Db, wanted: Callable[[str, str], bool], budget: Budget,
         # computed columns would run the file's own expressions on every row read
         cols = db.query(f"PRAGMA table_xinfo({name})").fetchall()
         if any(c[6] for c in cols):
-            raise LogReadError(f"not a rosbag2 database: its {name!r} table has generated "
-                               "columns", db.path)
+            raise LogReadError(
+                f"not a rosbag2 database: its {name!r} table has generated columns", db.path
+            )
     names = {}
-    for tid, name, typ, fmt in db.query("SELECT id, name, type, serialization_format "
-                                        "FROM topics"):
+    for tid, name, typ, fmt in db.query("SELECT id, name, type, serialization_format FROM topics"):
         names[int(tid)] = (str(name), str(typ), str(fmt))
     counts = dict(db.query("SELECT topic_id, count(*) FROM messages GROUP BY topic_id"))
     budget.add_messages(sum(int(c) for c in counts.values()))
@@ -93,21 +104,23 @@ def _read(db: _Db, wanted: Callable[[str, str], bool], budget: Budget,
     for tid, (name, typ, fmt) in names.items():
         t = topics.get(name)
         if t is None:
-            t = topics[name] = RawTopic(topic=name, msgtype=typ,
-                                        dialect="cdr" if fmt == "cdr" else fmt)
+            t = topics[name] = RawTopic(
+                topic=name, msgtype=typ, dialect="cdr" if fmt == "cdr" else fmt
+            )
         t.count += int(counts.get(tid, 0))
     keep = [tid for tid, (name, typ, fmt) in names.items() if fmt == "cdr" and wanted(name, typ)]
     raws: dict[str, list[bytes]] = {}
     times: dict[str, list[int]] = {}
     if keep:
-        q = (f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN "
-             f"({','.join('?' * len(keep))}) ORDER BY timestamp")
+        q = (
+            f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN "
+            f"({','.join('?' * len(keep))}) ORDER BY timestamp"
+        )
         for tid, stamp, data in db.query(q, tuple(keep)):
             name = names[int(tid)][0]
             raw = bytes(data) if data is not None else b""
             if message_compression:
-                raw = decompress(message_compression, raw, db.path, f"a message of {name}",
-                                 budget)
+                raw = decompress(message_compression, raw, db.path, f"a message of {name}", budget)
             raws.setdefault(name, []).append(raw)
             times.setdefault(name, []).append(int(stamp) if stamp is not None else 0)
     for name, r in raws.items():
@@ -116,8 +129,9 @@ def _read(db: _Db, wanted: Callable[[str, str], bool], budget: Budget,
         topics[name].count = count
     defs: list[tuple[str, str]] = []
     if kinds.get("message_definitions") == "table":
-        for typ, enc, text in db.query("SELECT topic_type, encoding, encoded_message_definition "
-                                       "FROM message_definitions"):
+        for typ, enc, text in db.query(
+            "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions"
+        ):
             if enc == "ros2msg" and text:
                 defs.append((str(typ), str(text)))
     return topics, defs
