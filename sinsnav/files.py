@@ -215,6 +215,7 @@ class PrefixLock:
         self.path = Path(folder, f".{name}.lock")
         self.stale_s = stale_s
         self.held = False
+        self._made: list[Path] = []  # folders created for the lock, removed again if empty
 
     def _holder(self) -> tuple[int, str, float] | None:
         try:
@@ -243,7 +244,9 @@ class PrefixLock:
         return time.time() - mtime > self.stale_s or pid <= 0 and time.time() - mtime > 60
 
     def acquire(self, wait_s: float = 0.0) -> Self:
+        missing = [p for p in (self.path.parent, *self.path.parent.parents) if not p.exists()]
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._made = missing
         end = time.monotonic() + wait_s
         while True:
             try:
@@ -262,6 +265,10 @@ class PrefixLock:
                         f"outputs ({self.path.name}); run again when it has finished", self.path
                     ) from None
                 time.sleep(0.2)
+                continue
+            except FileNotFoundError:
+                # the folder was removed meanwhile (another run's failed log, empty): again
+                self.path.parent.mkdir(parents=True, exist_ok=True)
                 continue
             except OSError as err:
                 raise SinsnavError(f"cannot create the lock file: {err.strerror}",
@@ -301,6 +308,12 @@ class PrefixLock:
                 os.unlink(self.path)
             except OSError:
                 pass
+        for d in self._made:  # deepest first: a failed log leaves no empty folder behind
+            try:
+                d.rmdir()
+            except OSError:
+                break
+        self._made = []
 
     def __enter__(self) -> Self:
         return self if self.held else self.acquire()

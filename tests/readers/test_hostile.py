@@ -77,8 +77,7 @@ def test_crafted_file(corpus, name: str) -> None:
     # nothing written beside the inputs or the output folder, no temporary file left
     assert _tree(d / "in") == before
     assert set(os.listdir(d)) <= {"in", "out"}
-    left = [p for p in out.rglob("*")] if out.exists() else []
-    assert not left, left
+    assert not out.exists(), list(out.rglob("*"))  # not even an empty folder
 
 
 def test_dataflash_fmt_redefining_fmt_reads_nothing_out_of_bounds(corpus, tmp_path) -> None:
