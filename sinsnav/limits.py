@@ -27,7 +27,7 @@ levels and its widest format expands to ~260 fields (the PX4 logs in ../shared/l
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import LogReadError
@@ -96,7 +96,6 @@ class Budget:
     path: Path
     decompressed: int = 0
     messages: int = 0
-    limits: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.max_log = max_log_decompressed_bytes()

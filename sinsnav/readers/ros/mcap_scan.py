@@ -132,6 +132,13 @@ class McapScan:
         self._messages(buf, msg)
         for r in np.flatnonzero(ops == OP_CHUNK).tolist():
             b0, ln = int(rows[r, 1]), int(rows[r, 2])
+            if ln > max_chunk_bytes():
+                raise LimitError(
+                    f"{where}chunk at byte {b0 - 9}: a chunk record of {ln} bytes, "
+                    f"more than the {max_chunk_bytes() >> 20} MiB limit "
+                    "(SINSNAV_MAX_CHUNK_MB)",
+                    self.path,
+                )
             self._chunk(buf[b0 : b0 + ln].tobytes(), f"{where}chunk at byte {b0 - 9}")
         return reached, status
 
@@ -241,7 +248,3 @@ class McapScan:
             for n, enc, text in self.schemas.values()
             if enc == "ros2msg" and text
         ]
-
-
-def record_size_limit() -> int:
-    return max_chunk_bytes()
