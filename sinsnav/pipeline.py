@@ -164,6 +164,8 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
                                          **topics, nn_model=nn_model, images=images,
                                          match=match)
     res.summary["timing_s"] = {"read": round(t_read, 4), **res.summary["timing_s"]}
-    stem = name or (Path(path).stem if Path(path).is_file() else Path(path).name)
+    from .files import safe_name
+
+    stem = safe_name(name or (Path(path).stem if Path(path).is_file() else Path(path).name))
     outputs.write_run(res, Path(out_dir), stem, formats, t0)
     return res.summary

@@ -21,7 +21,7 @@ from __future__ import annotations
 from pathlib import Path
 
 
-from ..files import atomic_write
+from ..files import atomic_write, file_sha256
 from .csv import innovations_table, nn_columns, states_table, trajectory_table
 
 
@@ -62,8 +62,10 @@ def write_run(res, out_dir: Path, stem: str, formats: tuple[str, ...], started: 
 
     tw = time.perf_counter()
     written = write_all(res, out_dir, stem, formats)
-    # the summary is written last: its presence, with this list, marks a complete output set
+    # the summary is written last: its presence, with this list and the outputs' hashes,
+    # marks a complete output set (resumption compares the hashes)
     res.summary["outputs"] = [p.name for p in written] + [f"{stem}.summary.json"]
+    res.summary["output_sha256"] = {p.name: file_sha256(p) for p in written}
     res.summary["timing_s"]["write"] = round(time.perf_counter() - tw, 4)
     res.summary["timing_s"]["total"] = round(time.perf_counter() - started, 4)
     write_summary(res.summary, out_dir, stem)

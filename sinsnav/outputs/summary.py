@@ -153,6 +153,7 @@ def build(inp: NavInputs, solved: Solved, joined: Joined, cfg: SensorConfig,
         "notes": (solved.notes + joined.notes + ([note] if note else [])
                   + list(stream.warnings) + fail_notes),
         "model_failures": failures,
+        "refused_samples": dict(stream.meta.get("refused_samples") or {}),  # impossible values
         "forward": _stats(joined.forward),
         "smoothed": _stats(joined.smoothed),
         "speed": speed,

@@ -12,8 +12,9 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import LogReadError, UnknownFormatError
+from ..files import check_regular
 from ..types import LogStream
-from .common import read_head
+from .common import read_head, refuse_implausible
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,8 @@ def find_reader(path: str | Path) -> ReaderSpec:
     if not p.exists():
         raise LogReadError("no such file or folder", p)
     head = b""
-    if p.is_file():
+    if not p.is_dir():
+        check_regular(p, LogReadError, "log file")  # a FIFO would block, a device never end
         head = read_head(p, 4096)
     for spec in REGISTRY:
         mod = spec.load()
@@ -63,4 +65,6 @@ def find_reader(path: str | Path) -> ReaderSpec:
 def read_log(path: str | Path, **options: Any) -> LogStream:
     """Read any supported log into the common stream."""
     spec = find_reader(path)
-    return spec.load().read(Path(path), **options)
+    # impossible values (latitude 214 deg, 21,000 km heights, 10 km/s) are refused here, once
+    # for every format, per sample and counted, never passed on
+    return refuse_implausible(spec.load().read(Path(path), **options))
