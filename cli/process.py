@@ -141,6 +141,11 @@ def _report(rec, quiet: bool, single: bool) -> None:
               help="Pair photos with triggers: order (the k-th photo by name is the k-th "
                    "trigger) or exif (by EXIF capture time, the camera clock's offset "
                    "estimated; see sinsnav/events.py).")
+@click.option("--passes", type=click.IntRange(min=1, max=5), default=2, show_default=True,
+              help="Forward filter and smoother this many times: each pass after the first "
+                   "starts from the previous pass's smoothed start state and covariance and "
+                   "uses the GNSS noise learned from its innovations (the summary's "
+                   "gnss_noise_scale); 1 for a single pass (faster).")
 @click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
               help="Logs processed at once, each in its own process (default: the cores "
                    "available).")

@@ -1,7 +1,8 @@
 """Processing one log: named stages, each in the module of its kind, taking and giving typed
 values (docs/ARCHITECTURE.md has the map):
 
-    LogStream --nav.inputs.prepare--> NavInputs --nav.segments.solve_all--> Solved
+    LogStream --nav.inputs.prepare--> NavInputs --nav.passes.solve--> Solved (segments.solve_all,
+      once per pass)
       --nav.solution.join--> Joined (+ outputs.events.camera_at_triggers: CameraSolution)
       --outputs.summary.build--> ProcessResult --apply_network--> --outputs.write_run-->
 
@@ -24,7 +25,7 @@ from . import config as _config
 from .analysis import imu_choice, sensor_model
 from .config import SensorConfig
 from .files import file_sha256
-from .nav import inputs, segments, solution
+from .nav import inputs, passes as nav_passes, solution
 from .nav.filter import FilterHistory
 from .nav.solution import Solution
 from .nn.model import NNModel, load_model
@@ -70,8 +71,13 @@ def apply_network(res: ProcessResult, model: NNModel, label: str | None) -> Proc
 def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | None = None,
                    rate_hz: float | None = None, filter_dt: float = 0.2,
                    progress: Progress | None = None, nn_model: NNModel | None = None,
-                   nn_label: str | None = None) -> ProcessResult:
+                   nn_label: str | None = None, passes: int = nav_passes.PASSES_DEFAULT,
+                   ) -> ProcessResult:
     """Smooth one log's stream. Raises MissingDataError when it has no IMU or no GNSS fix.
+
+    ``passes``: forward filter and smoother this many times, each pass after the first from
+    the previous one's smoothed start with the GNSS noise learned from its innovations
+    (:mod:`sinsnav.nav.passes`).
 
     ``nn_model``: also correct the heading with the paper's network where it is unobservable
     (:mod:`sinsnav.nn.apply`): ``result.nn`` and ``summary["nn"]``; ``nn_label`` names the
@@ -80,15 +86,19 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
     pick = imu_choice.choose(stream, imu_instance)  # the best-scored IMU unless --imu
     inp = inputs.prepare(stream, cfg, pick.instance, rate_hz)
     t1 = time.perf_counter()
-    solved = segments.solve_all(inp, cfg, filter_dt, progress)
+    solve = nav_passes.solve(inp, cfg, filter_dt, progress, passes)
+    inp, solved = solve.inputs, solve.solved
     t2 = time.perf_counter()
     joined = solution.join(inp, solved)
     camera = events.camera_at_triggers(inp, solved, cfg.camera, joined.gps_offset_s)
     timing = {"prepare": t1 - t0,
-              "forward": sum(sg.seconds["forward"] for sg in solved.segments),
-              "smooth": sum(sg.seconds["smooth"] for sg in solved.segments),
+              "forward": sum(s["forward"] for s in solve.seconds),
+              "smooth": sum(s["smooth"] for s in solve.seconds),
               "compose": time.perf_counter() - t2}
     summary = out_summary.build(inp, solved, joined, cfg, timing)
+    summary["passes"] = solve.summary()
+    if solve.noise is not None:
+        summary["gnss_noise_scale"] = solve.noise.to_dict()
     summary["imu_choice"] = pick.to_dict(inp.imu_log)
     summary["sensor_model_learned"] = cfg.learned
     if camera is not None:
@@ -131,18 +141,21 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
                  progress: Progress | None = None, name: str | None = None,
                  imu_topic: str | None = None, gnss_topic: str | None = None,
                  nn_model: str | Path | None = None, images: str | Path | None = None,
-                 match: str = "order") -> dict[str, Any]:
+                 match: str = "order", passes: int = nav_passes.PASSES_DEFAULT,
+                 ) -> dict[str, Any]:
     """Read, process and write one log; returns its summary. ``imu_topic`` / ``gnss_topic``
     choose the topics of a ROS bag (other readers ignore them). ``nn_model``: a model file
     of ``train-nn`` or a built-in name (``paper-table1``) to apply the network with.
     ``images``: a folder of the flight's photos, named in the camera-event exports, matched
-    to the triggers by ``match`` (``order`` or ``exif``; :mod:`sinsnav.outputs.events`)."""
+    to the triggers by ``match`` (``order`` or ``exif``; :mod:`sinsnav.outputs.events`).
+    ``passes``: see :func:`process_stream`."""
     from . import outputs
     from .readers import read_log
 
     t0 = time.perf_counter()
     topics = {k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v}
     model = None if nn_model is None else load_model(nn_model)  # a bad one fails first
+    nav_passes.check_passes(passes)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         stream = read_log(path, **topics)
@@ -151,7 +164,8 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
     t_read = time.perf_counter() - t0
     cfg = resolve_config(stream, config_file, preset, imu_instance=imu_instance)
     res = process_stream(stream, cfg, imu_instance, rate_hz, progress=progress,
-                         nn_model=model, nn_label=None if nn_model is None else str(nn_model))
+                         nn_model=model, nn_label=None if nn_model is None else str(nn_model),
+                         passes=passes)
     if images is not None:
         if res.camera is None:
             warnings.warn(f"{path}: the log has no camera triggers: the photos in {images} "
@@ -162,7 +176,7 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
     res.summary["input"]["sha256"] = file_sha256(path)
     res.summary["options"] = run_options(config_file, preset, imu_instance, rate_hz, formats,
                                          **topics, nn_model=nn_model, images=images,
-                                         match=match)
+                                         match=match, passes=passes)
     res.summary["timing_s"] = {"read": round(t_read, 4), **res.summary["timing_s"]}
     stem = name or (Path(path).stem if Path(path).is_file() else Path(path).name)
     outputs.write_run(res, Path(out_dir), stem, formats, t0)

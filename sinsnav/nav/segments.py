@@ -3,7 +3,10 @@
 A recording gap splits the flight (:func:`split`); a stretch is solved over the span its GNSS
 fixes cover, or skipped with a reason (:func:`plan`). :func:`solve` aligns a span, runs the
 forward filter and the smoother over it and records the free-running attitude;
-:func:`solve_all` does so for every span, carrying the biases across the gaps.
+:func:`solve_all` does so for every span, carrying the biases across the gaps; given the
+:class:`Solved` of a previous pass, it solves the same spans again, each started from that
+pass's smoothed start (:func:`restart`: position, velocity, attitude, biases and their
+covariance) instead of a new alignment.
 
 The forward filter records its nominal state at the output rows (:func:`output_times`) and
 at the camera triggers, which ride along as extra output times (:func:`merge_output_times`)
@@ -28,7 +31,7 @@ from ..time import LogClock
 from ..types import FloatArray
 from . import aiding as aid
 from .align import Alignment, BiasCarry, align_segment
-from .filter import FilterHistory, ImuArrays, run_forward
+from .filter import FilterHistory, ImuArrays, apply_correction, run_forward
 from .inputs import NavInputs
 from .smoother import rts_backward
 from .states import BA, BG
@@ -232,20 +235,39 @@ class Solved:
     notes: list[str]
 
 
+def restart(sg: SegmentSolution) -> Alignment:
+    """A segment's alignment for another pass: its start state and covariance replaced by
+    the smoothed ones at its first epoch (the nominal corrected by the smoothed error)."""
+    h = sg.hist
+    nav, ba, bg = h.nav[0].copy(), h.ba[0].copy(), h.bg[0].copy()
+    apply_correction(nav, ba, bg, sg.xs[0])
+    return dataclasses.replace(sg.alignment, nav0=nav, p0=sg.ps[0].copy(), ba0=ba, bg0=bg)
+
+
 def solve_all(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,
-              progress: Callable[[str, float], None] | None = None) -> Solved:
+              progress: Callable[[str, float], None] | None = None,
+              start: Solved | None = None) -> Solved:
     """Each window of the log aligned, filtered forward and smoothed, the biases carried
-    across recording gaps. Raises MissingDataError where no window can be solved."""
+    across recording gaps; with ``start`` (a previous pass), its windows again, each from
+    its smoothed start (:func:`restart`). Raises MissingDataError where no window can be
+    solved."""
     t = inp.imu.t
-    windows, skipped = plan(t, inp.aiding.position.times, inp.clock)
+    if start is None:
+        windows, skipped = plan(t, inp.aiding.position.times, inp.clock)
+        notes: list[str] = []
+    else:
+        windows = [sg.window for sg in start.segments]
+        skipped, notes = start.skipped, list(start.notes)
     solved: list[SegmentSolution] = []
-    notes: list[str] = []
-    for w in windows:
-        carry = solved[-1].carry() if solved else None
-        al = align_segment(inp.imu, inp.imu_rate_hz, w.i0, w.i1, inp.rest, inp.aiding,
-                           inp.stream.attitude_ref, inp.heading_resets, inp.stream.mags,
-                           cfg.imu, filter_dt, carry)
-        notes += al.notes
+    for k, w in enumerate(windows):
+        if start is None:
+            carry = solved[-1].carry() if solved else None
+            al = align_segment(inp.imu, inp.imu_rate_hz, w.i0, w.i1, inp.rest, inp.aiding,
+                               inp.stream.attitude_ref, inp.heading_resets, inp.stream.mags,
+                               cfg.imu, filter_dt, carry)
+            notes += al.notes
+        else:
+            al = restart(start.segments[k])
         zupt = aid.ground_zupt(t, inp.rest, w.i0, w.i1, inp.aiding.has_velocity)
         sources = inp.aiding.sources() + ([zupt] if zupt else [])
 

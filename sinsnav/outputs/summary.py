@@ -158,18 +158,19 @@ def run_options(config_file: str | Path | None = None, preset: str | None = None
                 formats: tuple[str, ...] = ("csv",), imu_topic: str | None = None,
                 gnss_topic: str | None = None, nn_model: str | Path | None = None,
                 images: str | Path | None = None, match: str = "order",
-                ) -> dict[str, Any]:
+                passes: int = 2) -> dict[str, Any]:
     """The processing options as :func:`sinsnav.pipeline.process_file` records them
     (``summary["options"]``).
 
     With the log's hash, the config's hash and the version, they decide whether a log's
     outputs are up to date (batch resumption). Options that only some runs use (ROS topics,
     a network, photos) are recorded only when given, so that the summaries of runs without
-    them stay as they were.
+    them stay as they were. ``passes`` is always recorded: its default changed the outputs
+    (a second pass, issue 11), so summaries made before it are out of date.
     """
     out: dict[str, Any] = {"config_file": str(config_file) if config_file else None,
                            "preset": preset, "imu": imu_instance, "rate_hz": rate_hz,
-                           "formats": list(formats)}
+                           "formats": list(formats), "passes": passes}
     out.update({k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v})
     if nn_model is not None:  # the model, and its content, decide the network's outputs
         p = Path(nn_model)
