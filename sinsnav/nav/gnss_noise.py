@@ -3,12 +3,15 @@ receiver's position (N, E, D) and velocity (N, E, D) sds, for the next pass.
 
 Receivers' accuracy fields are rarely right: u-blox hAcc is conservative (real logs show
 normalised position innovations of 0.0-0.5), and a config's or the defaults' sds are guesses.
-A forward innovation of component c has the predicted variance ``S = HPH' + R``, R the
-receiver's variance. If the true noise is ``s^2 R``, then ``nu^2 / (S - R + s^2 R)`` is
-chi-square with one degree of freedom: :func:`scale_of` solves for the ``s`` that puts the
-median of that ratio at the chi-square median (0.455), over the accepted innovations (a
-median, so that glitches and the time-correlated tails do not decide), and bounds it to
-:data:`SCALE_BOUNDS`.
+The estimate is the expectation-maximisation step for R of a linear-Gaussian smoother
+(Shumway and Stoffer): ``E[v^2 | all data] = r^2 + H Ps H'``, r the residual of the fix
+against the smoothed state, Ps the smoothed covariance, so ``s^2 = mean((r^2 + H Ps H') /
+R)`` over the fixes the forward filter accepted (the gate keeps the glitches out), bounded
+to :data:`SCALE_BOUNDS`. Unlike the forward innovations (``S = HPH' + R``), it does not
+blame the receiver for a pessimistic IMU model: with the tactical IMU of the ``paper``
+flights and the autopilot defaults, the forward innovations are small because HPH' is too
+large, not R; the smoothed residuals are small because the trajectory is good.
+The RMS of the first pass's normalised forward innovations is reported beside it.
 
 Where the config file or the command line sets the receiver noise (``[gnss] pos_sd_m``,
 ``vel_sd_m_s``), the scale is still measured and reported but not used (source ``config``).
@@ -21,37 +24,20 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from .aiding import Aiding
+from .filter import apply_correction
 from .inputs import NavInputs
-from .measurements import GnssPosition, GnssVelocity
+from .measurements import GnssPosition, GnssVelocity, measure
+from .segments import SegmentSolution, Solved
+from .strapdown import quat_mat
 
 SCALE_BOUNDS = (0.3, 3.0)
 MIN_INNOVATIONS = 20  # fewer accepted innovations of a component: not learned (scale 1)
-CHI2_1_MEDIAN = 0.454936
 COMPONENTS = {"gnss_pos": ("pn", "pe", "pd"), "gnss_vel": ("vn", "ve", "vd")}
 CONFIG_KEY = {"gnss_pos": "gnss.pos_sd_m", "gnss_vel": "gnss.vel_sd_m_s"}
 EXPLICIT = ("option", "config")  # config sources that set the receiver noise on purpose
-
-
-def scale_of(nu: np.ndarray, s_pred: np.ndarray, r: np.ndarray) -> float:
-    """The noise scale s (on sds) with median(nu^2 / (S - R + s^2 R)) = chi-square median.
-
-    nu : (n,) innovations.  s_pred : (n,) their predicted variances S.  r : (n,) the
-    measurement variances R in them. Unbounded here, searched over 1e-3..1e3."""
-    hph = np.maximum(s_pred - r, 0.0)
-    lo, hi = np.log(1e-3), np.log(1e3)
-
-    def med(log_s: float) -> float:
-        return float(np.median(nu**2 / (hph + np.exp(2 * log_s) * r)))
-
-    for _ in range(60):  # the median falls as s grows: bisection
-        mid = 0.5 * (lo + hi)
-        if med(mid) > CHI2_1_MEDIAN:
-            lo = mid
-        else:
-            hi = mid
-    return float(np.exp(0.5 * (lo + hi)))
 
 
 @dataclass
@@ -84,33 +70,83 @@ class GnssNoise:
                 "innovations": self.n, "source": self.source, "bounds": list(SCALE_BOUNDS)}
 
 
-def _rows(innovations: list[tuple], name: str, comp: str):
-    sel = [r for r in innovations if r[1] == name and r[2] == comp and r[6]]
-    if not sel:
-        return np.zeros(0), np.zeros(0), np.zeros(0)
-    a = np.array([(r[0], r[3], r[4]) for r in sel], float)
-    return a[:, 0], a[:, 1], a[:, 2]
+@njit(cache=True)
+def _residuals(kind, rows, par, ek, t_ep, nav_post, hba, hbg, xs, ps, gyro_ep):
+    """Per event (rows (M, D), at epochs ``ek``): the residual against the smoothed state,
+    H Ps H' and R on the diagonal, (M, m) each."""
+    m = 3
+    res, hph, rr = np.zeros((rows.shape[0], m)), np.zeros((rows.shape[0], m)), np.zeros(
+        (rows.shape[0], m))
+    for j in range(rows.shape[0]):
+        k = ek[j]
+        nav = nav_post[k].copy()
+        ba, bg = hba[k].copy(), hbg[k].copy()
+        apply_correction(nav, ba, bg, xs[k])
+        acc = np.zeros(3)
+        if k > 0 and t_ep[k] > t_ep[k - 1]:
+            prev = nav_post[k - 1].copy()
+            apply_correction(prev, hba[k - 1].copy(), hbg[k - 1].copy(), xs[k - 1])
+            acc = (nav[3:6] - prev[3:6]) / (t_ep[k] - t_ep[k - 1])
+        nu, H, R = measure(kind, rows[j], par, t_ep[k], nav, quat_mat(nav[6:10]),
+                           gyro_ep[k] - bg, acc)
+        hp = H @ ps[k] @ H.T
+        for c in range(m):
+            res[j, c] = nu[c]
+            hph[j, c] = hp[c, c]
+            rr[j, c] = R[c, c]
+    return res, hph, rr
 
 
-def learn(innovations: list[tuple], aiding: Aiding, sources: dict[str, str]) -> GnssNoise:
-    """The scales from one pass's innovation rows (see
-    :data:`sinsnav.nav.filter.INNOVATION_COLUMNS`), over the sds ``aiding`` gave them;
-    ``sources``: the config's sources by key (``SensorConfig.sources``)."""
+def _accepted_times(innovations: list[tuple], name: str) -> np.ndarray:
+    return np.array(sorted({r[0] for r in innovations if r[1] == name and r[6]}), float)
+
+
+def _forward_nis(innovations: list[tuple], name: str, comp: str) -> float | None:
+    z = np.array([r[5] for r in innovations if r[1] == name and r[2] == comp and r[6]], float)
+    z = z[np.isfinite(z)]
+    return float(np.sqrt(np.mean(z**2))) if z.size >= MIN_INNOVATIONS else None
+
+
+def segment_terms(sg: SegmentSolution, gyro: np.ndarray, name: str):
+    """(r^2 + H Ps H') / R per accepted fix and component of the source ``name`` in one
+    solved segment, (M, 3); None where the segment has no such source."""
+    src = next((s for s in sg.sources if s.name == name), None)
+    if src is None or not src.times.size:
+        return None
+    h = sg.hist
+    acc_t = _accepted_times(h.innovations, name)
+    ok = np.isin(src.times, acc_t) & (src.times >= h.epoch_t[0]) & (src.times <= h.epoch_t[-1])
+    if not ok.any():
+        return None
+    mt, et = src.times[ok], h.epoch_t
+    k = np.clip(np.searchsorted(et, mt), 1, max(et.size - 1, 1))
+    k = np.where(np.abs(et[k - 1] - mt) <= np.abs(et[k] - mt), k - 1, k).astype(np.int64)
+    rows = np.ascontiguousarray(src.rows()[ok], dtype=float)
+    res, hph, rr = _residuals(src.kind, rows, np.ascontiguousarray(src.params(), float), k,
+                              et, h.nav, h.ba, h.bg, sg.xs, sg.ps,
+                              np.ascontiguousarray(gyro[h.epoch_idx]))
+    return (res**2 + hph) / rr
+
+
+def learn(solved: Solved, gyro: np.ndarray, sources: dict[str, str]) -> GnssNoise:
+    """The scales from one pass (its smoothed segments, over the sds they were solved with);
+    ``gyro``: the IMU's rates (N, 3); ``sources``: the config's sources by key
+    (``SensorConfig.sources``)."""
     scale, raw, nis, n, src = {}, {}, {}, {}, {}
-    for name, meas in (("gnss_pos", aiding.position), ("gnss_vel", aiding.velocity)):
+    innov = [row for sg in solved.segments for row in sg.hist.innovations]
+    for name, comps in COMPONENTS.items():
         explicit = sources.get(CONFIG_KEY[name]) in EXPLICIT
-        for k, c in enumerate(COMPONENTS[name]):
-            t, nu, sd = _rows(innovations, name, c)
-            j = np.clip(np.searchsorted(meas.times, t), 0, max(meas.times.size - 1, 0))
-            ok = meas.times.size > 0 and np.isfinite(nu) & (sd > 0)
-            ok = ok & (np.abs(meas.times[j] - t) < 1e-9) if meas.times.size else ok
-            n[c] = int(np.count_nonzero(ok))
+        parts = [x for sg in solved.segments
+                 if (x := segment_terms(sg, gyro, name)) is not None]
+        terms = np.concatenate(parts) if parts else np.zeros((0, 3))
+        terms = terms[np.isfinite(terms).all(axis=1)]
+        for k, c in enumerate(comps):
+            n[c] = int(terms.shape[0])
+            nis[c] = _forward_nis(innov, name, c)
             if n[c] < MIN_INNOVATIONS:
-                scale[c], raw[c], nis[c], src[c] = 1.0, None, None, "default"
+                scale[c], raw[c], src[c] = 1.0, None, "default"
                 continue
-            r = meas.sd[j[ok], k] ** 2
-            raw[c] = scale_of(nu[ok], sd[ok] ** 2, r)
-            nis[c] = float(np.sqrt(np.mean((nu[ok] / sd[ok]) ** 2)))
+            raw[c] = float(np.sqrt(np.mean(terms[:, k])))
             src[c] = "config" if explicit else "learned"
             scale[c] = 1.0 if explicit else float(np.clip(raw[c], *SCALE_BOUNDS))
     return GnssNoise(scale, raw, nis, n, src)

@@ -54,10 +54,6 @@ def _seconds(solved: Solved) -> dict[str, float]:
     return {k: sum(sg.seconds[k] for sg in solved.segments) for k in ("forward", "smooth")}
 
 
-def _innovations(solved: Solved) -> list[tuple]:
-    return [row for sg in solved.segments for row in sg.hist.innovations]
-
-
 def solve(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,
           progress: Callable[[str, float], None] | None = None,
           passes: int = PASSES_DEFAULT) -> Passes:
@@ -67,7 +63,7 @@ def solve(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,
     out = Passes(inp, solved, None, [_seconds(solved)])
     base = inp.aiding
     for _ in range(passes - 1):
-        learned = gnss_noise.learn(_innovations(out.solved), out.inputs.aiding, cfg.sources)
+        learned = gnss_noise.learn(out.solved, inp.imu.gyro, cfg.sources)
         noise = learned if out.noise is None else learned.compose(out.noise)
         nxt = gnss_noise.apply(inp, base, noise)
         solved = segments.solve_all(nxt, cfg, filter_dt, progress, start=out.solved)
