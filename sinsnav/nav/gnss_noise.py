@@ -33,7 +33,9 @@ from .measurements import GnssPosition, GnssVelocity, measure
 from .segments import SegmentSolution, Solved
 from .strapdown import quat_mat
 
-SCALE_BOUNDS = (0.3, 3.0)
+# Real receivers (u-blox hAcc) overstate their position noise 5-9 times (raw scales 0.12-0.22
+# measured on the real logs of ../shared/logs): 0.1 lets them be learned, not hit a bound.
+SCALE_BOUNDS = (0.1, 3.0)
 MIN_INNOVATIONS = 20  # fewer accepted innovations of a component: not learned (scale 1)
 COMPONENTS = {"gnss_pos": ("pn", "pe", "pd"), "gnss_vel": ("vn", "ve", "vd")}
 CONFIG_KEY = {"gnss_pos": "gnss.pos_sd_m", "gnss_vel": "gnss.vel_sd_m_s"}

@@ -146,6 +146,9 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
             if z.size >= NIS_MIN_SAMPLES:
                 rms[c] = float(np.sqrt(np.mean(z**2)))
                 stat[c] = _band(rms[c], *bands)
+        learned = _learned_low(out, src, rms, bands[1][0])
+        for c in learned:
+            stat[c] = WARN  # pessimistic only below what the learned noise can reach
         status = worst(stat.values())
         if not rms:
             checks.append(Check(f"nis_{src}", f"Innovation consistency: {title}", NA,
@@ -171,6 +174,11 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
                 parts.append(f"{', '.join(lo)} smaller than predicted: the filter is "
                              "pessimistic (noise set too high; its sigmas are too large)")
             detail = "; ".join(parts)
+            if learned:
+                detail += (f" ({', '.join(learned)}: the receiver's noise was learned from the "
+                           "first pass (summary gnss_noise_scale) and is smaller still than "
+                           "its bound or the accuracy floors allow: a warning, not a failure)")
+
         def lim(v: float) -> float:
             return bands[1][1] if v > bands[1][1] else bands[1][0]
 
@@ -184,6 +192,17 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
                             detail, crit_z if src == "zupt" else crit, {"rms": rms},
                             reason))
     return checks
+
+
+def _learned_low(out: FlightOutputs, src: str, rms: dict[str, float], low: float) -> list[str]:
+    """The components of ``src`` whose RMS is below ``low`` although their GNSS noise was
+    learned (issue 12): the scale reached its lower bound, or the accuracy floors keep the
+    sds above the receiver's true noise (a simulator's perfect fixes). The smoothed
+    residuals, not the forward innovations, judged that noise; too small an RMS then says
+    the sds are conservative by construction, not that the run went wrong."""
+    g = (out.summary or {}).get("gnss_noise_scale") or {}
+    source = g.get("source") or {}
+    return [c for c, v in rms.items() if v < low and source.get(c) == "learned"]
 
 
 def rejected_fraction(out: FlightOutputs) -> Check:
