@@ -235,13 +235,22 @@ class Solved:
     notes: list[str]
 
 
+# The smoothed start covariance holds the information of every measurement of the pass;
+# starting the next pass from it counts them twice: pooled over 5 seeds of paper and mems,
+# yaw was inside 3 sd in only 95.6 % of epochs (tests/nav/test_estimator.py wants 98 %).
+# Hence the alignment's covariance, no smaller than the smoothed one, with the smoothed state.
+RESTART_SMOOTHED_COVARIANCE = False
+
+
 def restart(sg: SegmentSolution) -> Alignment:
-    """A segment's alignment for another pass: its start state and covariance replaced by
-    the smoothed ones at its first epoch (the nominal corrected by the smoothed error)."""
+    """A segment's alignment for another pass: its start state replaced by the smoothed one
+    at its first epoch (the nominal corrected by the smoothed error); the covariance is the
+    alignment's (see :data:`RESTART_SMOOTHED_COVARIANCE`)."""
     h = sg.hist
     nav, ba, bg = h.nav[0].copy(), h.ba[0].copy(), h.bg[0].copy()
     apply_correction(nav, ba, bg, sg.xs[0])
-    return dataclasses.replace(sg.alignment, nav0=nav, p0=sg.ps[0].copy(), ba0=ba, bg0=bg)
+    p0 = sg.ps[0].copy() if RESTART_SMOOTHED_COVARIANCE else sg.alignment.p0.copy()
+    return dataclasses.replace(sg.alignment, nav0=nav, p0=p0, ba0=ba, bg0=bg)
 
 
 def solve_all(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,
