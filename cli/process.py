@@ -143,7 +143,7 @@ def _report(rec, quiet: bool, single: bool) -> None:
                    "estimated; see sinsnav/events.py).")
 @click.option("--passes", type=click.IntRange(min=1, max=5), default=2, show_default=True,
               help="Forward filter and smoother this many times: each pass after the first "
-                   "starts from the previous pass's smoothed start state and covariance and "
+                   "starts from the previous pass's smoothed start state and "
                    "uses the GNSS noise learned from its innovations (the summary's "
                    "gnss_noise_scale); 1 for a single pass (faster).")
 @click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
