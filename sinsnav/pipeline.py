@@ -96,7 +96,7 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
               "smooth": sum(s["smooth"] for s in solve.seconds),
               "compose": time.perf_counter() - t2}
     summary = out_summary.build(inp, solved, joined, cfg, timing)
-    summary["passes"] = solve.summary()
+    summary["passes"] = len(solve.seconds)
     if solve.noise is not None:
         summary["gnss_noise_scale"] = solve.noise.to_dict()
     summary["imu_choice"] = pick.to_dict(inp.imu_log)

@@ -10,6 +10,7 @@ import pytest
 
 from sinsnav.config import resolve
 from sinsnav.nav import inputs, segments, solution
+from sinsnav.nav import passes as nav_passes
 from sinsnav.nav.solution import Joined, Solution
 from sinsnav.pipeline import ProcessResult, process_stream
 from sinsnav.sim import simulate_flight
@@ -57,10 +58,11 @@ def test_the_stages_chained_are_process_stream(flight):
     inp = inputs.prepare(s, cfg)
     assert isinstance(inp, inputs.NavInputs) and not inp.clock.corrected
     assert inp.stream is s and inp.aiding.baro is not None
-    solved = segments.solve_all(inp, cfg)
+    two = nav_passes.solve(inp, cfg)  # segments.solve_all, twice
+    solved = two.solved
     assert isinstance(solved, segments.Solved) and len(solved.segments) == 1
     assert not solved.skipped
-    joined = solution.join(inp, solved)
+    joined = solution.join(two.inputs, solved)
     assert isinstance(joined, Joined) and isinstance(joined.smoothed, Solution)
     res = flight["res"]
     assert isinstance(res, ProcessResult) and res.camera is None and res.nn is None

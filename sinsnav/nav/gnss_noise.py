@@ -29,7 +29,13 @@ from numba import njit
 from .aiding import Aiding
 from .filter import apply_correction
 from .inputs import NavInputs
-from .measurements import GnssPosition, GnssVelocity, measure
+from .measurements import (
+    POS_SD_FLOOR_M,
+    VEL_SD_FLOOR_MPS,
+    GnssPosition,
+    GnssVelocity,
+    measure,
+)
 from .segments import SegmentSolution, Solved
 from .strapdown import quat_mat
 
@@ -155,11 +161,19 @@ def learn(solved: Solved, gyro: np.ndarray, sources: dict[str, str]) -> GnssNois
 
 
 def apply(inp: NavInputs, base: Aiding, noise: GnssNoise) -> NavInputs:
-    """The inputs with the GNSS sds of ``base`` (the receiver's) scaled by ``noise``."""
+    """The inputs with the GNSS sds of ``base`` (the receiver's) scaled by ``noise``, no
+    lower than the floors on receiver accuracies."""
     p, v = base.position, base.velocity
     fp, fv = noise.factors("gnss_pos"), noise.factors("gnss_vel")
-    pos = GnssPosition(p.times, p.lat, p.lon, p.h, p.sd * fp, p.lever)
-    vel = GnssVelocity(v.times, v.vel, v.sd * fv, v.lever)
-    aiding = dataclasses.replace(base, pos_sd=base.pos_sd * fp, vel_sd=base.vel_sd * fv,
+
+    def sd_p(sd: np.ndarray) -> np.ndarray:  # the floors still hold (an RTK fix's 1 cm)
+        return np.maximum(sd * fp, POS_SD_FLOOR_M)
+
+    def sd_v(sd: np.ndarray) -> np.ndarray:
+        return np.maximum(sd * fv, VEL_SD_FLOOR_MPS)
+
+    pos = GnssPosition(p.times, p.lat, p.lon, p.h, sd_p(p.sd), p.lever)
+    vel = GnssVelocity(v.times, v.vel, sd_v(v.sd), v.lever)
+    aiding = dataclasses.replace(base, pos_sd=sd_p(base.pos_sd), vel_sd=sd_v(base.vel_sd),
                                  position=pos, velocity=vel)
     return dataclasses.replace(inp, aiding=aiding)

@@ -36,11 +36,6 @@ class Passes:
     noise: GnssNoise | None
     seconds: list[dict[str, float]] = field(default_factory=list)
 
-    def summary(self) -> dict[str, Any]:
-        return {"passes": len(self.seconds),
-                "seconds": [{k: round(v, 4) for k, v in s.items()} for s in self.seconds]}
-
-
 def check_passes(passes: int, source: str = "") -> int:
     """``passes`` as an int in 1..PASSES_MAX, or a ConfigError naming it."""
     if isinstance(passes, bool) or not isinstance(passes, int) or not (

@@ -238,19 +238,23 @@ class Solved:
 # The smoothed start covariance holds the information of every measurement of the pass;
 # starting the next pass from it counts them twice: pooled over 5 seeds of paper and mems,
 # yaw was inside 3 sd in only 95.6 % of epochs (tests/nav/test_estimator.py wants 98 %).
-# Hence the alignment's covariance, no smaller than the smoothed one, with the smoothed state.
-RESTART_SMOOTHED_COVARIANCE = False
+# Hence the alignment's covariance, with the smoothed state where the pass observed it: a
+# state whose smoothed variance at the start fell below this fraction of the alignment's.
+# One it did not observe (the heading of a hover) keeps the alignment's value: moved by
+# weak information and counted again, the Ascend hover's yaw went from 2.4 to 8.1 deg off
+# the onboard estimate.
+RESTART_OBSERVED_VAR_RATIO = 0.25
 
 
 def restart(sg: SegmentSolution) -> Alignment:
-    """A segment's alignment for another pass: its start state replaced by the smoothed one
-    at its first epoch (the nominal corrected by the smoothed error); the covariance is the
-    alignment's (see :data:`RESTART_SMOOTHED_COVARIANCE`)."""
-    h = sg.hist
+    """A segment's alignment for another pass: its start state corrected by the smoothed
+    error at its first epoch, in the states the pass observed (see
+    :data:`RESTART_OBSERVED_VAR_RATIO`); the covariance stays the alignment's."""
+    h, al = sg.hist, sg.alignment
     nav, ba, bg = h.nav[0].copy(), h.ba[0].copy(), h.bg[0].copy()
-    apply_correction(nav, ba, bg, sg.xs[0])
-    p0 = sg.ps[0].copy() if RESTART_SMOOTHED_COVARIANCE else sg.alignment.p0.copy()
-    return dataclasses.replace(sg.alignment, nav0=nav, p0=p0, ba0=ba, bg0=bg)
+    observed = np.diag(sg.ps[0]) < RESTART_OBSERVED_VAR_RATIO * np.diag(al.p0)
+    apply_correction(nav, ba, bg, np.where(observed, sg.xs[0], 0.0))
+    return dataclasses.replace(al, nav0=nav, p0=al.p0.copy(), ba0=ba, bg0=bg)
 
 
 def solve_all(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,

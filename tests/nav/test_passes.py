@@ -45,14 +45,13 @@ def mems_short():
 def test_summary_keys(mems_short):
     res = mems_short
     r = process_stream(res.stream, resolve_config(res.stream, None, None), passes=2)
-    assert r.summary["passes"]["passes"] == 2
-    assert len(r.summary["passes"]["seconds"]) == 2
+    assert r.summary["passes"] == 2
     g = r.summary["gnss_noise_scale"]
     assert set(g["scale"]) == set(COMPS) == set(g["raw_scale"]) == set(g["raw_nis_rms"])
     assert all(g["source"][c] == "learned" for c in COMPS)
     assert all(0.3 <= g["scale"][c] <= 3.0 for c in COMPS)
     one = process_stream(res.stream, resolve_config(res.stream, None, None), passes=1)
-    assert one.summary["passes"]["passes"] == 1 and "gnss_noise_scale" not in one.summary
+    assert one.summary["passes"] == 1 and "gnss_noise_scale" not in one.summary
 
 
 def test_config_noise_wins(mems_short):
