@@ -1,13 +1,15 @@
 """WGS-84 Earth model: radii of curvature, normal gravity, Earth and transport rates.
 
-Functions take latitude in radians and height in metres above the ellipsoid, work on scalars
-and on numpy arrays, and are compiled by numba so the strapdown kernel can call them.
+Functions take latitude in radians and height in metres above the ellipsoid and work on
+scalars and on numpy arrays. :func:`radii` and :func:`gravity` are also compiled into the
+numba kernels that call them (``register_jitable``: plain numpy from Python, so no compiled
+specialisation per array type).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba.extending import register_jitable
 
 A = 6378137.0  # semi-major axis, m
 F = 1.0 / 298.257223563  # flattening
@@ -22,7 +24,7 @@ K_SOM = (B * GAMMA_P - A * GAMMA_E) / (A * GAMMA_E)
 M_GRAV = OMEGA_IE**2 * A**2 * B / GM
 
 
-@njit(cache=True)
+@register_jitable
 def radii(lat):
     """Meridian (north-south) and prime-vertical (east-west) radii of curvature, m."""
     s2 = np.sin(lat) ** 2
@@ -32,7 +34,7 @@ def radii(lat):
     return rm, rn
 
 
-@njit(cache=True)
+@register_jitable
 def gravity(lat, h):
     """Normal gravity magnitude (Somigliana, with the second-order height term), m/s^2.
 

@@ -23,13 +23,15 @@ with G = diag(-g/R, -g/R, +2g/R) (the paper's G_m = eps r r^T - nu^2 I in NED).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from ..jit import njit
+from numba.extending import register_jitable
 
 from .. import earth
+from .linalg import mat_mul
 from .states import ATT, BA, BG, N_STATES, POS, VEL
 
 
-@njit(cache=True)
+@njit
 def _skew(v):
     m = np.zeros((3, 3))
     m[0, 1] = -v[2]
@@ -41,7 +43,7 @@ def _skew(v):
     return m
 
 
-@njit(cache=True)
+@njit
 def nav_rates(lat, h, vn, ve):
     """Earth rate and transport rate in NED (rad/s) at a point moving with (vn, ve)."""
     rm, rn = earth.radii(lat)
@@ -50,7 +52,15 @@ def nav_rates(lat, h, vn, ve):
     return w_ie, w_en
 
 
-@njit(cache=True)
+@register_jitable
+def _put(F, r, c, m, sign):
+    """F[r:r+3, c:c+3] = sign * m for a 3x3 m (in place, without a slice assignment)."""
+    for i in range(3):
+        for j in range(3):
+            F[r + i, c + j] = sign * m[i, j]
+
+
+@njit
 def continuous_f(lat, h, vel, mat_nb, f_n, tau_a, tau_g, earth_rates):
     """F (15x15) at a nominal state. earth_rates=False drops Earth and transport rate."""
     F = np.zeros((15, 15))
@@ -62,16 +72,17 @@ def continuous_f(lat, h, vel, mat_nb, f_n, tau_a, tau_g, earth_rates):
     else:
         w_ie = np.zeros(3)
         w_en = np.zeros(3)
-    F[0:3, 0:3] = -_skew(w_en)
-    F[0:3, 3:6] = np.eye(3)
+    _put(F, 0, 0, _skew(w_en), -1.0)
+    for i in range(3):
+        F[i, 3 + i] = 1.0
     F[3, 0] = -g / r
     F[4, 1] = -g / r
     F[5, 2] = 2.0 * g / r
-    F[3:6, 3:6] = -_skew(2.0 * w_ie + w_en)
-    F[3:6, 6:9] = -_skew(f_n)
-    F[3:6, 9:12] = mat_nb
-    F[6:9, 6:9] = -_skew(w_ie + w_en)
-    F[6:9, 12:15] = mat_nb
+    _put(F, 3, 3, _skew(2.0 * w_ie + w_en), -1.0)
+    _put(F, 3, 6, _skew(f_n), -1.0)
+    _put(F, 3, 9, mat_nb, 1.0)
+    _put(F, 6, 6, _skew(w_ie + w_en), -1.0)
+    _put(F, 6, 12, mat_nb, 1.0)
     for i in range(9, 12):
         F[i, i] = -1.0 / tau_a
     for i in range(12, 15):
@@ -79,7 +90,7 @@ def continuous_f(lat, h, vel, mat_nb, f_n, tau_a, tau_g, earth_rates):
     return F
 
 
-@njit(cache=True)
+@njit
 def discretize(F, dt, qdiag):
     """Transition Phi = expm(F dt) to second order and process noise Q (trapezoidal).
 
@@ -87,10 +98,21 @@ def discretize(F, dt, qdiag):
     attitude rows: gyro noise, bias rows: 2 sigma^2 / tau). Isotropic sensor noise is invariant
     under the body-to-NED rotation, so the input matrix is the identity.
     """
+    n = F.shape[0]
     Fdt = F * dt
-    phi = np.eye(15) + Fdt + 0.5 * (Fdt @ Fdt)
-    qc = np.diag(qdiag) * dt
-    q = 0.5 * (phi @ qc @ phi.T + qc)
+    phi = Fdt + 0.5 * mat_mul(Fdt, Fdt)
+    for i in range(n):
+        phi[i, i] += 1.0
+    # Q = (Phi Qc Phi^T + Qc) / 2 with Qc = diag(qdiag) dt
+    qc = qdiag * dt
+    q = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += phi[i, k] * qc[k] * phi[j, k]
+            q[i, j] = 0.5 * acc
+        q[i, i] += 0.5 * qc[i]
     return phi, q
 
 

@@ -18,10 +18,12 @@ the prior nominal at k+1 is xs_k+1 + dx_k+1, with the same covariance Ps_k+1.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from ..jit import njit
+
+from .linalg import copy1, copy2, mat_mul, mat_vec, solve, transpose
 
 
-@njit(cache=True)
+@njit
 def rts_backward(phi, p_prior, p_post, dx):
     """Smoothed error states and covariances.
 
@@ -33,13 +35,13 @@ def rts_backward(phi, p_prior, p_post, dx):
     m = phi.shape[1]
     xs = np.zeros((n, m))
     ps = np.empty_like(p_post)
-    ps[n - 1] = p_post[n - 1]
+    copy2(ps[n - 1], p_post[n - 1])
     for k in range(n - 2, -1, -1):
         pm = p_prior[k + 1]
         # C = P+ Phi^T Pm^-1  <=>  Pm C^T = Phi P+  (Pm symmetric)
-        ct = np.linalg.solve(pm, phi[k] @ p_post[k])
-        c = ct.T
-        xs[k] = c @ (xs[k + 1] + dx[k + 1])
-        pk = p_post[k] + c @ (ps[k + 1] - pm) @ ct
-        ps[k] = 0.5 * (pk + pk.T)
+        ct = solve(pm, mat_mul(phi[k], p_post[k]))
+        c = transpose(ct)
+        copy1(xs[k], mat_vec(c, xs[k + 1] + dx[k + 1]))
+        pk = p_post[k] + mat_mul(mat_mul(c, ps[k + 1] - pm), ct)
+        copy2(ps[k], 0.5 * (pk + pk.T))
     return xs, ps

@@ -22,15 +22,16 @@ Earth rate alone is ~15 deg/h of apparent drift.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from ..jit import njit
 
 from .. import earth
 from .error_model import _skew, continuous_f, discretize, nav_rates
+from .linalg import copy1, copy2, mat_mul, mat_mul_bt, mat_vec
 
 NAV_SIZE = 10
 
 
-@njit(cache=True)
+@njit
 def quat_mult(p, q):
     return np.array([
         p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3],
@@ -40,7 +41,7 @@ def quat_mult(p, q):
     ])
 
 
-@njit(cache=True)
+@njit
 def rotvec_quat(v):
     th = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if th < 1e-9:
@@ -52,7 +53,7 @@ def rotvec_quat(v):
     return np.array([c, s * v[0], s * v[1], s * v[2]])
 
 
-@njit(cache=True)
+@njit
 def quat_mat(q):
     w, x, y, z = q[0], q[1], q[2], q[3]
     m = np.empty((3, 3))
@@ -68,13 +69,13 @@ def quat_mat(q):
     return m
 
 
-@njit(cache=True)
+@njit
 def _cross(a, b):
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                      a[0] * b[1] - a[1] * b[0]])
 
 
-@njit(cache=True)
+@njit
 def _rotation_increment(t, gyro, average, i, bg):
     """Body rotation vector for step i (the attitude part of :func:`_increments`)."""
     dt = t[i] - t[i - 1]
@@ -87,7 +88,7 @@ def _rotation_increment(t, gyro, average, i, bg):
     return dt, th + _cross(thp, th) / 12.0
 
 
-@njit(cache=True)
+@njit
 def _increments(t, gyro, accel, average, i, bg, ba):
     """Body rotation vector and velocity increment (body frame at sample i-1) for step i."""
     dt = t[i] - t[i - 1]
@@ -118,7 +119,7 @@ def _increments(t, gyro, accel, average, i, bg, ba):
     return dt, rot, dv
 
 
-@njit(cache=True)
+@njit
 def step(nav, t, gyro, accel, average, i, bg, ba):
     """Advance ``nav`` in place from sample i-1 to sample i. Returns (dt, dv_n) where dv_n is
     the specific-force velocity increment in NED (for the mean specific force of F)."""
@@ -129,7 +130,7 @@ def step(nav, t, gyro, accel, average, i, bg, ba):
     w_ie, w_en = nav_rates(lat, h, v[0], v[1])
     w_in = w_ie + w_en
     c_nb = quat_mat(q)
-    dv_n = c_nb @ dv_b
+    dv_n = mat_vec(c_nb, dv_b)
     dv_n = dv_n - 0.5 * _cross(w_in * dt, dv_n)
     g = earth.gravity(lat, h)
     cor = _cross(2.0 * w_ie + w_en, v)
@@ -150,33 +151,36 @@ def step(nav, t, gyro, accel, average, i, bg, ba):
     nav[0] = lat_new
     nav[1] = lon_new
     nav[2] = h_new
-    nav[3:6] = v_new
-    nav[6:10] = q_new
+    for j in range(3):
+        nav[3 + j] = v_new[j]
+    for j in range(4):
+        nav[6 + j] = q_new[j]
     return dt, dv_n
 
 
-@njit(cache=True)
+@njit
 def integrate(nav0, t, gyro, accel, average, bg, ba):
     """Free-inertial integration over all samples; returns (N, 10) navigation states."""
     n = t.size
     out = np.empty((n, 10))
     nav = nav0.copy()
-    out[0] = nav
+    copy1(out[0], nav)
     for i in range(1, n):
         step(nav, t, gyro, accel, average, i, bg, ba)
-        out[i] = nav
+        copy1(out[i], nav)
     return out
 
 
-@njit(cache=True)
+@njit
 def _interp_nav(a, b, w):
     out = (1.0 - w) * a + w * b
     qn = np.sqrt(np.sum(out[6:10] * out[6:10]))
-    out[6:10] = out[6:10] / qn
+    for j in range(6, 10):
+        out[j] /= qn
     return out
 
 
-@njit(cache=True)
+@njit
 def propagate_epochs(t, gyro, accel, average, epoch_idx, e0, e1, nav, ba, bg, P, qdiag,
                      tau_a, tau_g, hist_phi, hist_pprior, hist_ppost, hist_nav, out_t, out_k,
                      out_nav, out_epoch, out_alpha):
@@ -203,7 +207,7 @@ def propagate_epochs(t, gyro, accel, average, epoch_idx, e0, e1, nav, ba, bg, P,
             while out_k < n_out and out_t[out_k] <= t[i]:
                 if out_t[out_k] > t[i - 1]:
                     w = (out_t[out_k] - t[i - 1]) / dt
-                    out_nav[out_k] = _interp_nav(prev, nav, w)
+                    copy1(out_nav[out_k], _interp_nav(prev, nav, w))
                     out_epoch[out_k] = e
                     out_alpha[out_k] = (out_t[out_k] - t0) / span
                 out_k += 1
@@ -211,22 +215,22 @@ def propagate_epochs(t, gyro, accel, average, epoch_idx, e0, e1, nav, ba, bg, P,
         c_nb = quat_mat(nav[6:10])
         F = continuous_f(nav[0], nav[2], nav[3:6], c_nb, f_n, tau_a, tau_g, True)
         phi, q = discretize(F, span, qdiag)
-        Pn = phi @ P @ phi.T + q
+        Pn = mat_mul_bt(mat_mul(phi, P), phi) + q
         Pn = 0.5 * (Pn + Pn.T)
-        P[:, :] = Pn
-        hist_phi[e] = phi
-        hist_pprior[e + 1] = Pn
-        hist_ppost[e + 1] = Pn
-        hist_nav[e + 1] = nav
+        copy2(P, Pn)
+        copy2(hist_phi[e], phi)
+        copy2(hist_pprior[e + 1], Pn)
+        copy2(hist_ppost[e + 1], Pn)
+        copy1(hist_nav[e + 1], nav)
     return out_k
 
 
-@njit(cache=True)
+@njit
 def skew(v):
     return _skew(v)
 
 
-@njit(cache=True)
+@njit
 def free_attitude_at(t, gyro, average, i0, i1, q0, w_in, out_t):
     """Attitude of a free-running gyro integration (raw rates, no bias compensation, no
     corrections) from q0 at sample i0, with the navigation-frame rate w_in (N, 3) supplied
@@ -237,7 +241,7 @@ def free_attitude_at(t, gyro, average, i0, i1, q0, w_in, out_t):
     zero = np.zeros(3)
     k = 0
     while k < n_out and out_t[k] <= t[i0]:
-        out[k] = q
+        copy1(out[k], q)
         k += 1
     for i in range(i0 + 1, i1 + 1):
         dt, rot = _rotation_increment(t, gyro, average, i, zero)
@@ -247,10 +251,10 @@ def free_attitude_at(t, gyro, average, i0, i1, q0, w_in, out_t):
         while k < n_out and out_t[k] <= t[i]:
             w = (out_t[k] - t[i - 1]) / dt
             qi = (1.0 - w) * q + w * q_new
-            out[k] = qi / np.sqrt(np.sum(qi * qi))
+            copy1(out[k], qi / np.sqrt(np.sum(qi * qi)))
             k += 1
         q = q_new
     while k < n_out:
-        out[k] = q
+        copy1(out[k], q)
         k += 1
     return out

@@ -45,7 +45,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import njit
+from ..jit import njit
 
 from ..errors import LogReadError
 from ..types import (
@@ -147,14 +147,14 @@ _FIRMWARE_RE = re.compile(
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit
 def _is_start(buf: np.ndarray, i: int, lengths: np.ndarray) -> bool:
     """A header with a message id whose length is known, starting at i."""
     return (i + 2 < buf.size and buf[i] == HEAD1 and buf[i + 1] == HEAD2
             and lengths[buf[i + 2]] >= 3)
 
 
-@njit(cache=True)
+@njit
 def _walk(buf: np.ndarray, lengths0: np.ndarray, fmt_type: int):
     """Walk the records of a DataFlash byte stream.
 
@@ -187,7 +187,8 @@ def _walk(buf: np.ndarray, lengths0: np.ndarray, fmt_type: int):
             if k == cap:
                 cap *= 2
                 grown = np.empty(cap, np.int64)
-                grown[:k] = offs[:k]
+                for r in range(k):  # a loop, not a slice copy: see sinsnav/nav/linalg.py
+                    grown[r] = offs[r]
                 offs = grown
             offs[k] = i
             k += 1
@@ -218,8 +219,9 @@ def _walk(buf: np.ndarray, lengths0: np.ndarray, fmt_type: int):
             scap *= 2
             g1 = np.empty(scap, np.int64)
             g2 = np.empty(scap, np.int64)
-            g1[:ns] = sk_start[:ns]
-            g2[:ns] = sk_len[:ns]
+            for r in range(ns):
+                g1[r] = sk_start[r]
+                g2[r] = sk_len[r]
             sk_start = g1
             sk_len = g2
         sk_start[ns] = i
@@ -229,7 +231,7 @@ def _walk(buf: np.ndarray, lengths0: np.ndarray, fmt_type: int):
     return offs[:k], trunc, sk_start[:ns], sk_len[:ns]
 
 
-@njit(cache=True)
+@njit
 def _gather(buf: np.ndarray, offs: np.ndarray, start: int, width: int) -> np.ndarray:
     """Bytes ``buf[o + start : o + start + width]`` of each record o: (len(offs), width) uint8."""
     out = np.empty((offs.size, width), np.uint8)

@@ -69,7 +69,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import njit
+from ..jit import njit
 
 from ..errors import LogReadError, MissingDataError, SinsnavError
 from ..rotations import euler_to_mat, mat_to_euler, mat_to_quat, quat_to_mat
@@ -156,7 +156,7 @@ def mat_nb_to_ros_quat(mat_nb: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit
 def _rd32(buf: np.ndarray, i: int) -> int:
     return (np.int64(buf[i]) | (np.int64(buf[i + 1]) << 8) | (np.int64(buf[i + 2]) << 16)
             | (np.int64(buf[i + 3]) << 24))
@@ -178,7 +178,7 @@ def _walk_ros1(buf: np.ndarray, start: int, end: int) -> tuple[np.ndarray, int, 
     return out[:k], int(reached), int(status)
 
 
-@njit(cache=True)
+@njit
 def _walk_ros1_pass(buf: np.ndarray, start: int, end: int, out: np.ndarray, fill: bool):
     k = 0
     i = start

@@ -69,7 +69,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import njit
+from ..jit import njit
 
 from ..errors import LogReadError
 from ..types import (
@@ -130,7 +130,7 @@ from .common import (  # noqa: E402  (shared with the other readers; re-exported
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit
 def _walk(buf: np.ndarray, start: int, types: np.ndarray):
     """Step over ULog messages (uint16 size, uint8 type, body) from ``start``.
 

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
-from numba import njit
+from ..jit import njit
 
 from .. import earth
 from ..rotations import euler_to_mat
@@ -108,7 +108,7 @@ def hermite_coefficients(start: np.ndarray, end: np.ndarray, duration: float) ->
     return c
 
 
-@njit(cache=True)
+@njit
 def _horner(c, s, ch, x):
     """Polynomial c[s, ch, :] (ascending powers) at x."""
     m = c.shape[2]
@@ -118,7 +118,7 @@ def _horner(c, s, ch, x):
     return acc
 
 
-@njit(cache=True)
+@njit
 def _channels_kernel(c0, c1, c2, seg, tau):
     """Channel values (n, 6), d/dt of the position and yaw channels (n, 4) and d2/dt2 of the
     position channels (n, 3) at (seg, tau). c0 : (nseg, 6, 10) coefficients in tau; c1, c2 :
@@ -139,7 +139,7 @@ def _channels_kernel(c0, c1, c2, seg, tau):
     return p, dp, ddp
 
 
-@njit(cache=True)
+@njit
 def _tilt_rates_kernel(c0, c1, c2, seg, tau, dtau, offsets, weights, lat0, h0,
                        rho_n, rho_e, omega_ie):
     """Weighted sums over the stencil of roll and pitch (the same chain as

@@ -1,0 +1,118 @@
+"""The numba kernels' compilation: one decorator, where the compiled code is cached, and a hook
+that says when a compilation happens.
+
+Every kernel is declared with :func:`njit` (``numba.njit(cache=True)``): compiled on its first
+call for the argument types it meets, then cached on disk, so a later run loads it instead
+of compiling (a cold cache costs seconds, see ``benchmarks/bench_first_run.py``).
+
+Where the cache lives: numba's default is a ``__pycache__`` folder beside each source file.
+When the installed package's folders are not writable (a system-wide or read-only install),
+:func:`configure_cache` (run when :mod:`sinsnav` is imported, before any kernel module
+imports numba) points ``NUMBA_CACHE_DIR`` at a user cache folder instead,
+``$XDG_CACHE_HOME/sinsnav/numba`` (default ``~/.cache/sinsnav/numba``; on macOS
+``~/Library/Caches/sinsnav/numba``, on Windows ``%LOCALAPPDATA%\\sinsnav\\numba``). A
+``NUMBA_CACHE_DIR`` the user set is always kept.
+
+:func:`on_compile` registers a callback called once per process when numba starts compiling
+one of sinsnav's kernels (a cache miss); the command line prints one line for it.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+# the folders that hold kernels (their __pycache__ receives numba's cache files)
+KERNEL_DIRS = ("nav", "readers", "sim")
+
+_callbacks: list[Callable[[], None]] = []
+_state = {"listening": False, "fired": False}
+
+
+def user_cache_dir(environ: Mapping[str, str] | None = None,
+                   platform: str | None = None) -> Path:
+    """The per-user cache folder for sinsnav (XDG on Linux and other Unixes)."""
+    env = os.environ if environ is None else environ
+    plat = sys.platform if platform is None else platform
+    if plat == "win32":
+        base = Path(env.get("LOCALAPPDATA") or Path.home() / "AppData" / "Local")
+    elif plat == "darwin":
+        base = Path.home() / "Library" / "Caches"
+    else:
+        base = Path(env.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "sinsnav"
+
+
+def _writable(folder: Path) -> bool:
+    """Whether numba can keep its cache files in ``folder/__pycache__``."""
+    cache = folder / "__pycache__"
+    target = cache if cache.exists() else folder
+    return os.access(target, os.W_OK)
+
+
+def cache_dir_for(environ: Mapping[str, str], package_dir: Path = PACKAGE_DIR,
+                  writable: Callable[[Path], bool] = _writable) -> str | None:
+    """The ``NUMBA_CACHE_DIR`` to set, or None to leave numba's choice alone: None when the
+    user set one, or when every kernel folder of the package is writable."""
+    if environ.get("NUMBA_CACHE_DIR"):
+        return None
+    if all(writable(package_dir / d) for d in KERNEL_DIRS):
+        return None
+    return str(user_cache_dir(environ) / "numba")
+
+
+def configure_cache() -> None:
+    """Set ``NUMBA_CACHE_DIR`` to the user cache folder when the package folder is not
+    writable (see the module docstring); also for numba when it is imported already."""
+    path = cache_dir_for(os.environ)
+    if path is None:
+        return
+    os.environ["NUMBA_CACHE_DIR"] = path
+    numba = sys.modules.get("numba")
+    if numba is not None:  # imported before sinsnav: its config has been read already
+        numba.config.CACHE_DIR = path
+
+
+def on_compile(callback: Callable[[], None]) -> None:
+    """Call ``callback()`` (once per process) when numba starts compiling a sinsnav kernel,
+    that is when a kernel is not in the cache yet. Registering does not import numba."""
+    _callbacks.append(callback)
+
+
+def _fire() -> None:
+    if _state["fired"]:
+        return
+    _state["fired"] = True
+    for cb in list(_callbacks):
+        cb()
+
+
+def _listen() -> None:
+    if _state["listening"]:
+        return
+    _state["listening"] = True
+    from numba.core import event
+
+    class _Listener(event.Listener):
+        def on_start(self, ev: Any) -> None:
+            disp = (ev.data or {}).get("dispatcher")
+            mod = getattr(getattr(disp, "py_func", None), "__module__", "") or ""
+            if mod.startswith("sinsnav."):
+                _fire()
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    event.register("numba:compile", _Listener())
+
+
+def njit(func: Callable[..., Any]) -> Any:
+    """``numba.njit(cache=True)``, with the compile hook listening."""
+    import numba
+
+    _listen()
+    return numba.njit(cache=True)(func)
