@@ -129,6 +129,7 @@ def log_info(stream: LogStream) -> dict[str, Any]:
         "file": stream.source,
         "file_size": meta.get("file_size"),
         "format": stream.format,
+        "decoder": meta.get("decoder", "sinsnav"),
         "firmware": stream.firmware,
         "vehicle_type": stream.vehicle_type,
         "frame": meta.get("frame"),
@@ -183,6 +184,8 @@ def format_info(d: dict[str, Any]) -> str:
     extra = ", ".join(x for x in (d.get("vehicle_type"), d.get("frame") and
                                   f"frame {d['frame']}") if x)
     put("Format", f"{d['format']}, {fw}" + (f" ({extra})" if extra else ""))
+    if d.get("decoder", "sinsnav") != "sinsnav":  # --reader, or the fallback (a warning says)
+        put("Decoder", f"{d['decoder']}'s")
     if d["duration_s"] is None:
         put("Duration", "no time-stamped data")
     else:

@@ -176,7 +176,7 @@ def test_installed_command_on_the_truncated_log() -> None:
 def test_user_mistakes_are_one_line_errors(tmp_path: Path) -> None:
     for path, msg in ((tmp_path / "missing.bin", "no such file"),
                       (tmp_path / "empty.bin", "empty"),
-                      (tmp_path / "text.bin", "not a ardupilot-dataflash log")):
+                      (tmp_path / "text.bin", "not an ArduPilot DataFlash log")):
         if path.name == "empty.bin":
             path.write_bytes(b"")
         elif path.name == "text.bin":

@@ -21,20 +21,30 @@ class ReaderSpec:
     name: str  # the format name reported by ``info`` and in summaries
     module: str  # module under sinsnav.readers
     suffixes: tuple[str, ...]  # lower-case, with the dot
+    title: str = ""  # the format for people, with its article: "an ArduPilot DataFlash log"
+    # who decodes: "sinsnav" (the reader picked by sniffing), or another decoder of the same
+    # format, used only when asked for by name (read_log(..., reader=...)) or as a fallback
+    decoder: str = "sinsnav"
 
     def load(self):
         return importlib.import_module(f"{__name__}.{self.module}")
 
 
 REGISTRY: tuple[ReaderSpec, ...] = (
-    ReaderSpec("ardupilot-dataflash", "dataflash", (".bin",)),
-    ReaderSpec("px4-ulog", "ulog", (".ulg",)),
-    ReaderSpec("ros1-bag", "rosbag", (".bag",)),
-    ReaderSpec("ros2-bag", "mcap_ros2", (".db3", ".mcap")),
+    ReaderSpec("ardupilot-dataflash", "dataflash", (".bin",), "an ArduPilot DataFlash log"),
+    ReaderSpec("px4-ulog", "ulog", (".ulg",), "a PX4 ULog log"),
+    ReaderSpec("ros1-bag", "rosbag", (".bag",), "a ROS 1 bag"),
+    ReaderSpec("ros2-bag", "mcap_ros2", (".db3", ".mcap"), "a ROS 2 bag (sqlite3 or MCAP)"),
+    # pymavlink's DFReader: the reference decoder of DataFlash logs (--reader pymavlink)
+    ReaderSpec("ardupilot-dataflash", "dataflash_pymavlink", (".bin",),
+               "an ArduPilot DataFlash log", decoder="pymavlink"),
 )
 
+# The decoders a caller may name (read_log's ``reader``).
+DECODERS = tuple(dict.fromkeys(spec.decoder for spec in REGISTRY))
+
 # Suffixes a folder scan picks up (batch processing).
-KNOWN_SUFFIXES = tuple(s for spec in REGISTRY for s in spec.suffixes)
+KNOWN_SUFFIXES = tuple(dict.fromkeys(s for spec in REGISTRY for s in spec.suffixes))
 
 
 def find_reader(path: str | Path) -> ReaderSpec:
@@ -45,22 +55,34 @@ def find_reader(path: str | Path) -> ReaderSpec:
     head = b""
     if p.is_file():
         head = read_head(p, 4096)
-    for spec in REGISTRY:
+    primary = [spec for spec in REGISTRY if spec.decoder == "sinsnav"]
+    for spec in primary:
         mod = spec.load()
         if mod.sniff(p, head):
             return spec
     suffix = p.suffix.lower()
-    for spec in REGISTRY:
+    for spec in primary:
         if suffix in spec.suffixes:
             raise LogReadError(
-                f"the file has the suffix {p.suffix} but its content is not a {spec.name} log",
-                p,
-            )
+                f"the file has the suffix {p.suffix} but its content is not {spec.title}", p)
     known = ", ".join(KNOWN_SUFFIXES)
     raise UnknownFormatError(f"unknown log format (sinsnav reads {known})", p)
 
 
-def read_log(path: str | Path, **options: Any) -> LogStream:
-    """Read any supported log into the common stream."""
-    spec = find_reader(path)
+def read_log(path: str | Path, reader: str = "sinsnav", **options: Any) -> LogStream:
+    """Read any supported log into the common stream.
+
+    reader : ``"sinsnav"`` (default): the format's reader, found by sniffing the content;
+        another decoder by name (:data:`DECODERS`; ``"pymavlink"``: the file is read as a
+        DataFlash log by pymavlink's DFReader, whatever its content looks like).
+    """
+    if reader == "sinsnav":
+        spec = find_reader(path)
+    else:
+        spec = next((s for s in REGISTRY if s.decoder == reader), None)
+        if spec is None:
+            raise LogReadError(f"unknown reader {reader!r} (known: {', '.join(DECODERS)})",
+                               path)
+        if not Path(path).exists():
+            raise LogReadError("no such file or folder", path)
     return spec.load().read(Path(path), **options)

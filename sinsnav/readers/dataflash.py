@@ -323,6 +323,8 @@ class DataFlashLog:
     column, in file order. Build it with :func:`index_log`.
     """
 
+    decoder = "sinsnav"  # who decoded the records (see sinsnav.readers.dataflash_pymavlink)
+
     def __init__(self, path: Path, buf: np.ndarray, offsets: np.ndarray, truncated_at: int,
                  skipped: list[tuple[int, int]]) -> None:
         self.path = path
@@ -513,6 +515,15 @@ def _is_old_gps(f: Format) -> bool:
 # --------------------------------------------------------------------------------------------
 
 
+# records that only describe other records
+_FORMAT_RECORDS = {"FMT", "FMTU", "UNIT", "MULT"}
+
+
+class RefusedLog(LogReadError):
+    """The file was read but sinsnav's decoder does not take it for a DataFlash log (no FMT
+    record, mostly bytes that are not records); :func:`read` tries pymavlink's then."""
+
+
 def sniff(path: str | Path, head: bytes) -> bool:
     """True if the first bytes look like a DataFlash log: an FMT record (header, id 0x80)
     whose name field is printable text."""
@@ -548,12 +559,12 @@ def index_log(path: str | Path) -> DataFlashLog:
     offsets, trunc, sk_s, sk_l = _walk(buf, lengths, FMT_TYPE)
     types = buf[offsets + 2] if offsets.size else np.empty(0, np.uint8)
     if not np.any(types == FMT_TYPE):
-        raise LogReadError("not an ArduPilot DataFlash log (no FMT record found)", p)
+        raise RefusedLog("not an ArduPilot DataFlash log (no FMT record found)", p)
     skipped = list(zip(sk_s.tolist(), sk_l.tolist()))
     if 2 * int(sk_l.sum()) > buf.size:
         # A few FMT-looking bytes in some other binary file: refuse rather than return noise.
-        raise LogReadError(f"not an ArduPilot DataFlash log ({int(sk_l.sum())} of {buf.size} "
-                           "bytes are not DataFlash records)", p)
+        raise RefusedLog(f"not an ArduPilot DataFlash log ({int(sk_l.sum())} of {buf.size} "
+                         "bytes are not DataFlash records)", p)
     return DataFlashLog(p, buf, offsets, int(trunc), skipped)
 
 
@@ -567,8 +578,24 @@ def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
 
     Warnings (``warnings.warn`` and ``stream.warnings``): truncation (file and byte offset),
     skipped garbage, dropped duplicate or backwards time stamps (with counts).
+
+    A file this decoder refuses (:class:`RefusedLog`) is given to pymavlink's DFReader
+    (:mod:`sinsnav.readers.dataflash_pymavlink`); when that reads it, the stream says so in
+    its warnings and ``meta["decoder"]``; when it does not, the first refusal is raised.
     """
-    log = index_log(path)
+    try:
+        log = index_log(path)
+    except RefusedLog as err:
+        from . import dataflash_pymavlink
+
+        try:
+            log = dataflash_pymavlink.index_log(path)
+        except LogReadError:
+            raise err from None
+        if not set(log.names()) - _FORMAT_RECORDS:  # no data at all: the refusal stands
+            raise err from None
+        log.notes.insert(0, f"sinsnav's DataFlash decoder refused this file ({err.detail}); "
+                            "decoded with pymavlink's DFReader instead")
     return build_stream(log, imu=imu)
 
 
@@ -998,6 +1025,7 @@ def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
         "truncated_at": log.truncated_at,
         "clock_rate_vs_gps": clock,
         "skipped_bytes": [list(s) for s in log.skipped],
+        "decoder": log.decoder,
     })
     stream = LogStream(
         source=str(path), format=FORMAT_NAME, imus=imus, gnss=gnss, mags=_build_mags(log, notes),

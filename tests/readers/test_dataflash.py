@@ -312,7 +312,7 @@ def test_inserted_garbage_resyncs(tmp_path: Path) -> None:
 def test_not_a_log_and_empty_file(tmp_path: Path) -> None:
     text = tmp_path / "notes.bin"
     text.write_text("this is not a flight log\n" * 100)
-    with pytest.raises(LogReadError, match=rf"{text}.*not a ardupilot-dataflash log"):
+    with pytest.raises(LogReadError, match=rf"{text}.*not an ArduPilot DataFlash log"):
         read_log(text)
     with pytest.raises(LogReadError, match=rf"{text}.*not an ArduPilot DataFlash log"):
         df.read(text)
