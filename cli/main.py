@@ -8,6 +8,8 @@ import importlib
 import click
 
 from sinsnav import __version__
+from sinsnav.cli.common import TERMINAL
+from sinsnav.cli.options import Group
 
 # command name -> module under sinsnav.cli that defines ``command``
 COMMANDS = {
@@ -20,7 +22,7 @@ COMMANDS = {
 }
 
 
-class LazyGroup(click.Group):
+class LazyGroup(Group):
     def list_commands(self, ctx: click.Context) -> list[str]:
         return [name for name in COMMANDS if self._available(name)]
 
@@ -40,7 +42,9 @@ class LazyGroup(click.Group):
 def main() -> None:
     """sinsnav: offline INS/GNSS smoothing of drone and robot flight logs.
 
-    Reads ArduPilot DataFlash logs (and more formats as they land), runs a strapdown
-    INS with a 15-state error-state Kalman filter and an RTS smoother, and writes the
-    corrected trajectory, attitude and sensor errors with their uncertainties.
+    Reads ArduPilot DataFlash logs (.bin), PX4 ULog logs (.ulg), ROS 1 bags (.bag) and ROS 2
+    bags (sqlite3 .db3 or MCAP .mcap), runs a strapdown INS with a 15-state error-state
+    Kalman filter and an RTS smoother, and writes the corrected trajectory, attitude and
+    sensor errors with their uncertainties.
     """
+    TERMINAL.__init__()  # one invocation's state (tests run many in one process)

@@ -17,32 +17,8 @@ from pathlib import Path
 
 import click
 
-from sinsnav.cli.common import fail, handle_errors
-from sinsnav.config import PRESETS
-
-
-class _Progress:
-    """A one-line progress bar on stderr (only on a terminal, never with --quiet)."""
-
-    def __init__(self, label: str, enabled: bool):
-        self.label = label
-        self.enabled = enabled and sys.stderr.isatty()
-        self.last = -1
-
-    def __call__(self, stage: str, fraction: float) -> None:
-        if not self.enabled:
-            return
-        pct = int(fraction * 100)
-        if pct == self.last:
-            return
-        self.last = pct
-        bar = "#" * (pct // 4)
-        sys.stderr.write(f"\r{self.label} {stage:8s} [{bar:25s}] {pct:3d}%")
-        sys.stderr.flush()
-
-    def done(self) -> None:
-        if self.enabled and self.last >= 0:
-            sys.stderr.write("\n")
+from sinsnav.cli import options as opt
+from sinsnav.cli.common import TERMINAL, StageProgress, fail, handle_errors
 
 
 class _BatchBar:
@@ -70,12 +46,15 @@ class _BatchBar:
             f"{el // 3600}:{el // 60 % 60:02d}:{el % 60:02d}\x1b[K")
         sys.stderr.flush()
         self.shown = True
+        TERMINAL.line = self
 
     def clear(self) -> None:
         if self.shown:
             sys.stderr.write("\r\x1b[K")
             sys.stderr.flush()
             self.shown = False
+        if TERMINAL.line is self:
+            TERMINAL.line = None
 
 
 def _fmt(v: float | None, spec: str) -> str:
@@ -104,27 +83,20 @@ def _report(rec, quiet: bool, single: bool) -> None:
             f"{rec.time_s:.1f} s", err=True)
 
 
-@click.command("process")
+@opt.command("process", short_help="Smooth logs and write the corrected trajectory.")
 @click.argument("logs", nargs=-1, required=True)
-@click.option("-o", "--output", "out_dir", required=True, type=click.Path(path_type=Path),
-              help="Output folder (created if missing).")
-@click.option("--config", "config_file", type=click.Path(path_type=Path),
-              help="Sensor-model TOML ([imu], [gnss], [camera]; see the README).")
-@click.option("--preset", type=click.Choice(sorted(PRESETS)),
-              help="Named sensor model used for what neither the config nor the log gives.")
-@click.option("--imu", "imu_instance", type=int, default=None,
-              help="IMU instance to use, numbered as the log numbers them (default: the first).")
+@opt.output_folder("Output folder (created if missing).")
+@opt.config()
+@opt.preset()
+@opt.imu()
 @click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Output rate in Hz (default: min(50, IMU rate)).")
 @click.option("--format", "formats", multiple=True, type=click.Choice(["csv", "mcap"]),
               default=("csv",), show_default=True,
               help="Output format (repeatable): csv, and/or mcap (NAME.mcap for Foxglove).")
-@click.option("--imu-topic", default=None, metavar="TOPIC",
-              help="ROS bags: the sensor_msgs/Imu topic to use (default: the one with most "
-                   "messages).")
-@click.option("--gnss-topic", default=None, metavar="TOPIC",
-              help="ROS bags: the sensor_msgs/NavSatFix topic to use (default: the one with "
-                   "most messages).")
+@opt.imu_topic()
+@opt.gnss_topic()
+@opt.reader()
 @click.option("--nn", "nn_model", metavar="MODEL", default=None,
               help="Correct the heading with the paper's network where it is unobservable: a "
                    "model file of 'sinsnav train-nn', or paper-table1 (the paper's weights, a "
@@ -149,8 +121,7 @@ def _report(rec, quiet: bool, single: bool) -> None:
                    "(tcp://host:8786) instead; needs the 'dask' extra.")
 @click.option("--force", is_flag=True,
               help="Reprocess logs whose outputs are up to date (default: skip them).")
-@click.option("-q", "--quiet", is_flag=True, help="Print only errors: no progress, no per-log "
-              "lines.")
+@opt.quiet()
 @handle_errors
 def command(logs, out_dir, jobs, dask_address, force, quiet, **process_options):
     """Smooth each LOG (forward Kalman filter + RTS smoother) and write, per log,
@@ -195,11 +166,11 @@ def command(logs, out_dir, jobs, dask_address, force, quiet, **process_options):
     if process_options.get("images") and len(plan.jobs) > 1:
         raise click.UsageError("--images names the photos of one flight: give one log")
     single = len(plan.jobs) == 1 and not dask_address
-    prog = _Progress(plan.jobs[0].display, not quiet) if single else None
+    prog = StageProgress(plan.jobs[0].display, not quiet) if single else None
     bar = _BatchBar(len(plan.jobs), not quiet and not single)
 
     def on_record(rec) -> None:
-        bar.clear()
+        TERMINAL.clear()  # the progress line goes before the log's own line
         _report(rec, quiet, not plan.batch)
         bar.count(rec.status)
         bar.draw()
@@ -208,13 +179,12 @@ def command(logs, out_dir, jobs, dask_address, force, quiet, **process_options):
     stopped = None
     try:
         records = batch.run(plan, process_options, workers=jobs, dask=dask_address,
-                            force=force, on_record=on_record, progress=prog)
+                            force=force, on_record=on_record, progress=prog,
+                            on_notice=lambda text: TERMINAL.note(text, once=True))
     except batch.BatchInterrupted as exc:
         stopped = exc
     finally:
-        if prog:
-            prog.done()
-        bar.clear()
+        TERMINAL.clear()
     if stopped is not None:
         fail("interrupted" if stopped.total == 1 else
              f"interrupted: {len(stopped.records)} of {stopped.total} logs finished; run the "

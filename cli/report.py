@@ -5,16 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+
+from sinsnav.cli import options as opt
 from sinsnav.cli.common import handle_errors
 
 
-@click.command("report")
+@opt.command("report", short_help="The HTML report of a processed flight.")
 @click.argument("target", type=click.Path(path_type=Path))
-@click.option("-o", "--output", "out_dir", type=click.Path(path_type=Path), default=None,
-              help="Folder for the report (default: the prefix's folder). Required when "
-                   "TARGET is a log: its outputs of `process` go there too.")
-@click.option("-q", "--quiet", is_flag=True,
-              help="No progress lines on stderr (the key numbers still go to stdout).")
+@opt.output_folder("Folder for the report (default: the prefix's folder). Required when "
+                   "TARGET is a log: its outputs of `process` go there too.", required=False)
+@opt.quiet("No progress lines on stderr (the key numbers still go to stdout).")
 @handle_errors
 def command(target: Path, out_dir: Path | None, quiet: bool) -> None:
     """Write NAME.report.html for TARGET and print its key numbers and verdicts.
@@ -49,14 +49,18 @@ def command(target: Path, out_dir: Path | None, quiet: bool) -> None:
             raise SinsnavError("no such file: neither an output prefix of `sinsnav process` "
                                f"({target}.summary.json is missing) nor a log", target)
         if out_dir is None:
-            raise SinsnavError("is a log: give -o DIR for its processed outputs and report",
-                               target)
+            raise click.UsageError(f"{target} is a log: give -o DIR for its processed outputs "
+                                   "and report")
         from sinsnav.pipeline import process_file
 
         say(f"processing {target} into {out_dir}")
         process_file(target, out_dir)
         stem = target.stem if target.is_file() else target.name
         prefix = out_dir / stem
+    else:
+        why = None if out_dir is not None else opt.check_output_folder(prefix.parent)
+        if why:  # before drawing anything
+            raise SinsnavError(f"cannot write the report: {why}; give -o DIR", target)
     html = None if out_dir is None else out_dir / f"{prefix.name}{REPORT_SUFFIX}"
     result = make_report(prefix, html, progress=say)
     click.echo(format_result(result))

@@ -10,35 +10,37 @@ from typing import Any
 
 import click
 
-from sinsnav.errors import ConfigError
+from sinsnav.errors import ConfigError, SinsnavError
 
-from .common import fail, handle_errors
-
-
-class _OneLineErrors(click.Command):
-    """Usage errors (a bad option value, a missing argument) as one line, exit status 2."""
-
-    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
-        try:
-            return super().parse_args(ctx, args)
-        except click.UsageError as err:
-            fail(err.format_message(), 2)
-            raise  # not reached
+from . import options as opt
+from .common import handle_errors
 
 
-def _parse_set(items: tuple[str, ...]) -> dict[str, Any]:
+def _parse_set(ctx: click.Context, param: click.Parameter,
+               items: tuple[str, ...]) -> dict[str, Any]:
     """KEY=VALUE pairs, values in TOML syntax (5, 0.2, true, [0.1, 0, -0.2], [[300, 20]])."""
     out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise ConfigError(f"--set wants KEY=VALUE, got {item!r}")
+            raise click.BadParameter(f"wants KEY=VALUE, got {item!r}", ctx, param)
         try:
             out[key] = tomllib.loads(f"v = {value.strip()}")["v"]
         except tomllib.TOMLDecodeError:
-            raise ConfigError(f"--set {key}: {value!r} is not a TOML value (quote strings: "
-                              f"{key}='\"text\"')") from None
+            raise click.BadParameter(f"{key}: {value!r} is not a TOML value (quote strings: "
+                                     f"{key}='\"text\"')", ctx, param) from None
+    return out
+
+
+def _check_out(ctx: click.Context, param: click.Parameter, out: Path | None) -> Path | None:
+    if out is not None:
+        from sinsnav.sim.output import check_output
+
+        try:
+            check_output(out)
+        except SinsnavError as err:
+            raise click.BadParameter(str(err), ctx, param) from None
     return out
 
 
@@ -50,24 +52,26 @@ def _list_scenarios() -> None:
                    f"{sc.gnss_rate_hz:g} Hz  {sc.description}")
 
 
-@click.command(cls=_OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
-@click.argument("out", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@opt.command("simulate", short_help="Write a simulated flight log with its truth.")
+@click.argument("out", required=False, type=click.Path(dir_okay=False, path_type=Path),
+                callback=_check_out)
 @click.option("--scenario", "-s", default="paper", show_default=True, metavar="NAME",
               help="Scenario name (see --list).")
-@click.option("--seed", type=int, default=0, show_default=True,
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Seed: the flight is a pure function of scenario, seed and options.")
-@click.option("--duration", type=float, default=None, metavar="S",
-              help="Flight length in seconds (default: the scenario's).")
-@click.option("--imu-rate", type=float, default=None, metavar="HZ",
-              help="IMU sample rate (a whole number of microseconds per sample).")
-@click.option("--gnss-rate", type=float, default=None, metavar="HZ",
-              help="GNSS fix rate (a whole number of milliseconds per fix).")
+@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None,
+              metavar="S", help="Flight length in seconds (default: the scenario's).")
+@click.option("--imu-rate", type=click.FloatRange(min=0, min_open=True), default=None,
+              metavar="HZ", help="IMU sample rate (a whole number of microseconds per sample).")
+@click.option("--gnss-rate", type=click.FloatRange(min=0, min_open=True), default=None,
+              metavar="HZ", help="GNSS fix rate (a whole number of milliseconds per fix).")
 @click.option("--no-mag", is_flag=True, help="Do not write MAG records.")
 @click.option("--no-att", is_flag=True, help="Do not write the onboard attitude (ATT).")
-@click.option("--truth-rate", type=float, default=50.0, show_default=True, metavar="HZ",
+@click.option("--truth-rate", type=click.FloatRange(min=0), default=50.0, show_default=True,
+              metavar="HZ",
               help="Rows per second of OUT.truth.csv (the IMU rate divided by a whole "
                    "number); 0 = every IMU sample.")
-@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", callback=_parse_set,
               help="Override any scenario parameter, value in TOML syntax, e.g. "
                    "--set temp_ratio=5 --set 'outages=[[300, 20]]'. Repeatable.")
 @click.option("--format", "fmt", type=click.Choice(["bin", "ulg", "bag", "db3", "mcap"]),
@@ -75,11 +79,11 @@ def _list_scenarios() -> None:
               help="Log format: ArduPilot DataFlash, PX4 ULog, ROS 1 bag, ROS 2 bag folder "
                    "(sqlite3) or MCAP with ROS 2 messages. The truth and TOML are the same.")
 @click.option("--list", "list_", is_flag=True, help="List the scenarios and exit.")
-@click.option("--quiet", "-q", is_flag=True, help="Print nothing on success.")
+@opt.quiet("Print nothing on success.")
 @handle_errors
 def command(out: Path | None, scenario: str, seed: int, duration: float | None,
             imu_rate: float | None, gnss_rate: float | None, no_mag: bool, no_att: bool,
-            truth_rate: float, sets: tuple[str, ...], fmt: str, list_: bool,
+            truth_rate: float, sets: dict[str, Any], fmt: str, list_: bool,
             quiet: bool) -> None:
     """Simulate a multicopter flight and write OUT (an ArduPilot DataFlash .bin log), its
     truth OUT.truth.csv and its sensor model OUT.toml (with the true error sources in a
@@ -95,12 +99,11 @@ def command(out: Path | None, scenario: str, seed: int, duration: float | None,
         _list_scenarios()
         return
     if out is None:
-        fail("missing argument OUT (the .bin file to write); see sinsnav simulate --help", 2)
-        return
+        raise click.UsageError("missing argument OUT (the .bin file to write)")
     from sinsnav.sim import simulate_flight, write_simulation
-    from sinsnav.sim.output import check_output
+    from sinsnav.sim.scenarios import build_trajectory, resolve_scenario
 
-    overrides = _parse_set(sets)
+    overrides = dict(sets)
     if imu_rate is not None:
         overrides["imu_rate_hz"] = imu_rate
     if gnss_rate is not None:
@@ -109,9 +112,10 @@ def command(out: Path | None, scenario: str, seed: int, duration: float | None,
         overrides["mag"] = False
     if no_att:
         overrides["att"] = False
-    if truth_rate < 0:
-        raise ConfigError(f"--truth-rate must not be negative, got {truth_rate:g}")
-    check_output(out)
+    try:  # the scenario, every parameter and the flight plan checked before any work
+        build_trajectory(resolve_scenario(scenario, duration, **overrides))
+    except ConfigError as err:
+        raise click.UsageError(str(err)) from None
     t0 = time.perf_counter()
     result = simulate_flight(scenario, seed, duration_s=duration, **overrides)
     paths = write_simulation(result, out, truth_rate_hz=truth_rate, fmt=fmt)

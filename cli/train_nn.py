@@ -7,15 +7,13 @@ import sys
 
 import click
 
-from sinsnav.config import PRESETS
-
+from . import options as opt
 from .common import handle_errors
 
 
-@click.command("train-nn")
+@opt.command("train-nn", short_help="Train the heading network (paper eq. 11); needs torch.")
 @click.argument("inputs", nargs=-1, required=True)
-@click.option("-o", "--output", "output", required=True, type=click.Path(dir_okay=False),
-              metavar="MODEL", help="Model file to write (JSON).")  # fmt: skip
+@opt.output_file("Model file to write (JSON).", metavar="MODEL")
 @click.option("--hidden", "n_hidden", type=click.IntRange(min=1), default=10, show_default=True,
               metavar="N", help="Hidden units.")  # fmt: skip
 @click.option("--activation", type=click.Choice(["tanh", "logistic"]), default="tanh",
@@ -25,10 +23,8 @@ from .common import handle_errors
 @click.option("--val-fraction", type=click.FloatRange(0.0, 1.0, max_open=True), default=0.25,
               show_default=True, metavar="F",
               help="Fraction of the segments held out (whole) for validation.")  # fmt: skip
-@click.option("--config", "config_file", type=click.Path(dir_okay=False),
-              help="Sensor-model TOML for processing the logs (give the same to process).")
-@click.option("--preset", type=click.Choice(sorted(PRESETS)), default=None,
-              help="Named sensor model for processing the logs (give the same to process).")
+@opt.config("Sensor-model TOML for processing the logs (give the same to process).")
+@opt.preset("Named sensor model for processing the logs (give the same to process).")
 @click.option("--min-temp-rate", type=click.FloatRange(min=0.0, min_open=True), default=0.1,
               show_default=True, metavar="C_PER_MIN",
               help="A warm-up: |dT/dt| of the IMU temperature (averaged over 60 s) at least "
@@ -37,7 +33,7 @@ from .common import handle_errors
               show_default=True, metavar="DEG",
               help="Without truth: use the filter's heading where its smoothed sd is at most "
                    "this, deg.")  # fmt: skip
-@click.option("-q", "--quiet", is_flag=True, help="No progress, no table and no summary.")
+@opt.quiet("No progress, no table and no summary.")
 @handle_errors
 def command(inputs, output, n_hidden, activation, seed, val_fraction, config_file, preset,
             min_temp_rate, max_heading_sd, quiet):

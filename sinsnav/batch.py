@@ -448,14 +448,17 @@ def process_one(job: Job, options: Mapping[str, Any] | None = None, force: bool 
 def run(the_plan: Plan, options: Mapping[str, Any] | None = None, *, workers: int | None = None,
         dask: str | None = None, force: bool = False,
         on_record: Callable[[LogRecord], None] | None = None,
-        progress: Callable[[str, float], None] | None = None) -> list[LogRecord]:
+        progress: Callable[[str, float], None] | None = None,
+        on_notice: Callable[[str], None] | None = None) -> list[LogRecord]:
     """Process every job of the plan; returns the records in plan order, and writes
     ``batch.csv`` into the plan's output folder when the plan is a batch.
 
     One job runs in this process (with the per-log ``progress`` callback). Several run in
     ``workers`` (default: :func:`default_workers`) spawned processes, or, with ``dask`` (a
     scheduler address such as ``tcp://host:8786``), as tasks of that scheduler (then even a
-    single job). ``on_record`` is called here, in completion order, as each log finishes.
+    single job). ``on_record`` is called here, in completion order, as each log finishes;
+    ``on_notice(text)`` with what local workers have to say that is not a record (that they
+    are compiling the numerical kernels).
     Ctrl-C stops the workers (the logs in progress are abandoned: their outputs are atomic,
     their summary absent), writes ``batch.csv`` with the logs that finished and raises
     :class:`BatchInterrupted`.
@@ -478,7 +481,7 @@ def run(the_plan: Plan, options: Mapping[str, Any] | None = None, *, workers: in
         elif len(jobs) == 1:
             finish(0, process_one(jobs[0], opts, force, progress))
         else:
-            _run_local(jobs, opts, force, workers or default_workers(), finish)
+            _run_local(jobs, opts, force, workers or default_workers(), finish, on_notice)
     except KeyboardInterrupt:
         records = [done[i] for i in sorted(done)]
         if the_plan.batch:
@@ -508,10 +511,17 @@ def _interrupt_once(signum: int, frame: Any) -> None:
 _EXIT_INTERRUPTED = 130
 
 
+NOTICE = "notice"  # a worker's message to the parent that is not a record: (NOTICE, text)
+
+
 def _worker_main(conn: Any) -> None:
     # a parent started with SIGINT ignored (a background job) passes that on: keep it
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         signal.signal(signal.SIGINT, _interrupt_once)
+    from .jit import COMPILE_MESSAGE, on_compile
+
+    # a cold numba cache: the worker compiles, the parent says so (once)
+    on_compile(lambda: conn.send((NOTICE, COMPILE_MESSAGE)))
     try:
         while True:
             task = conn.recv()
@@ -545,7 +555,8 @@ def _death(exitcode: int | None) -> str:
 
 
 def _run_local(jobs: list[Job], options: dict[str, Any], force: bool, workers: int,
-               finish: Callable[[int, LogRecord], None]) -> None:
+               finish: Callable[[int, LogRecord], None],
+               on_notice: Callable[[str], None] | None = None) -> None:
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
@@ -600,6 +611,10 @@ def _run_local(jobs: list[Job], options: dict[str, Any], force: bool, workers: i
                     if got is None:
                         if not s.proc.is_alive():
                             died(s)
+                        continue
+                    if got[0] == NOTICE:
+                        if on_notice:
+                            on_notice(got[1])
                         continue
                     finish(*got)
                     feed(s)

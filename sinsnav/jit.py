@@ -29,6 +29,8 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 # the folders that hold kernels (their __pycache__ receives numba's cache files)
 KERNEL_DIRS = ("nav", "readers", "sim")
 
+COMPILE_MESSAGE = "compiling the numerical kernels (first run only)"
+
 _callbacks: list[Callable[[], None]] = []
 _state = {"listening": False, "fired": False}
 
@@ -79,8 +81,10 @@ def configure_cache() -> None:
 
 def on_compile(callback: Callable[[], None]) -> None:
     """Call ``callback()`` (once per process) when numba starts compiling a sinsnav kernel,
-    that is when a kernel is not in the cache yet. Registering does not import numba."""
-    _callbacks.append(callback)
+    that is when a kernel is not in the cache yet. Registering does not import numba; the same
+    callback registered twice is called once."""
+    if callback not in _callbacks:
+        _callbacks.append(callback)
 
 
 def _fire() -> None:

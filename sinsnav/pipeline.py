@@ -470,6 +470,8 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
         q_free = free_attitude_at(t, imu_arr.gyro, imu_arr.average, i0, i1, nav0[6:10].copy(),
                                   w_in, out_t)
         t_smo += time.perf_counter() - ts
+        if progress:
+            progress("smooth", (s1 + 1) / max(t.size, 1))
         hist, q_free, cam_rows = events.split_outputs(hist, q_free, cam_src)  # issue 8
         alignment = al.Alignment(i0, nav0, p0, stationary, tilt_src, head_src, yaw_sd_deg)
         segs.append(_Seg(hist, xs, ps, alignment, seg_sources, i0, i1, q_free))
@@ -482,6 +484,8 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
         raise MissingDataError(f"nothing to process ({reasons})", stream.source)
     timing["forward"] = t_fwd
     timing["smooth"] = t_smo
+    if progress:
+        progress("compose", 0.0)
     tc = time.perf_counter()
     fw_parts, sm_parts = [], []
     for sg in segs:
@@ -619,7 +623,8 @@ def _summary(stream, cfg, imu, gnss, segs, skipped, notes, innovations, fwd, smo
     return {
         "sinsnav_version": __version__,
         "input": {"path": str(Path(stream.source).resolve()) if stream.source else "",
-                  "format": stream.format, "firmware": stream.firmware},
+                  "format": stream.format, "firmware": stream.firmware,
+                  "decoder": stream.meta.get("decoder", "sinsnav")},
         "config": cfg.to_dict(),
         "config_sources": cfg.sources,
         "config_sha256": cfg.hash(),
@@ -675,10 +680,11 @@ def resolve_config(stream: LogStream, config_file: str | Path | None, preset: st
     file_cfg = load_toml(config_file) if config_file else None
     log_cfg: dict = {}
     for spec in REGISTRY:
-        if spec.name == stream.format:
+        if spec.name == stream.format:  # the format's own reader (the first listed)
             mod = spec.load()
             if hasattr(mod, "log_config"):
                 log_cfg = mod.log_config(stream)
+            break
     return resolve(file_cfg, log_cfg, preset, overrides)
 
 
@@ -687,7 +693,7 @@ def run_options(config_file: str | Path | None = None, preset: str | None = None
                 formats: tuple[str, ...] = ("csv",), imu_topic: str | None = None,
                 gnss_topic: str | None = None, nn_model: str | Path | None = None,
                 images: str | Path | None = None, match: str = "order",
-                ) -> dict[str, Any]:
+                reader: str = "sinsnav") -> dict[str, Any]:
     """The processing options as :func:`process_file` records them (``summary["options"]``).
 
     With the log's hash, the config's hash and the version, they decide whether a log's
@@ -703,12 +709,14 @@ def run_options(config_file: str | Path | None = None, preset: str | None = None
                      "sha256": file_sha256(p) if p.is_file() else None}
     if images is not None:  # issue 8: photos named in the geotags, recorded only when given
         out["images"] = {"folder": str(images), "match": match}
+    if reader != "sinsnav":  # the decoder, recorded only when not the default
+        out["reader"] = reader
     return out
 
 
 def file_config(path: str | Path, config_file: str | Path | None = None,
                 preset: str | None = None, imu_topic: str | None = None,
-                gnss_topic: str | None = None) -> SensorConfig:
+                gnss_topic: str | None = None, reader: str = "sinsnav") -> SensorConfig:
     """The configuration :func:`process_file` would use for the log at ``path``, without
     processing it: reads the log (with the same reader options) for its parameters; its
     warnings are dropped here, processing reports them. ``file_config(...).hash()`` is the
@@ -718,7 +726,7 @@ def file_config(path: str | Path, config_file: str | Path | None = None,
     topics = {k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        stream = read_log(path, **topics)
+        stream = read_log(path, reader=reader, **topics)
     return resolve_config(stream, config_file, preset)
 
 
@@ -729,9 +737,11 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
                  name: str | None = None, imu_topic: str | None = None,
                  gnss_topic: str | None = None,
                  nn_model: str | Path | None = None, images: str | Path | None = None,
-                 match: str = "order") -> dict[str, Any]:
+                 match: str = "order", reader: str = "sinsnav") -> dict[str, Any]:
     """Read, process and write one log; returns its summary. ``imu_topic`` / ``gnss_topic``
-    choose the topics of a ROS bag (other readers ignore them). ``nn_model``: a model file
+    choose the topics of a ROS bag (other readers ignore them); ``reader`` the decoder of a
+    DataFlash log (:func:`sinsnav.readers.read_log`). ``progress(stage, fraction)`` is
+    called as the stages go: read, forward, smooth, compose, write. ``nn_model``: a model file
     of ``train-nn`` or a built-in name (``paper-table1``) to apply the network with.
     ``images`` (issue 8): a folder of the flight's photos, named in the camera-event exports,
     matched to the triggers by ``match`` (``order`` or ``exif``; :mod:`sinsnav.events`)."""
@@ -745,12 +755,16 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
         from .nn.model import load_model
 
         model = load_model(nn_model)
+    if progress:
+        progress("read", 0.0)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        stream = read_log(path, **topics)
+        stream = read_log(path, reader=reader, **topics)
     for w in caught:
         warnings.warn(str(w.message), stacklevel=2)
     t_read = time.perf_counter() - t0
+    if progress:
+        progress("read", 1.0)
     cfg = resolve_config(stream, config_file, preset)
     res = process_stream(stream, cfg, imu_instance, rate_hz, progress=progress,
                          nn_model=model, nn_label=None if nn_model is None else str(nn_model))
@@ -764,9 +778,11 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
     res.summary["input"]["sha256"] = file_sha256(path)
     res.summary["options"] = run_options(config_file, preset, imu_instance, rate_hz, formats,
                                          **topics, nn_model=nn_model, images=images,
-                                         match=match)
+                                         match=match, reader=reader)
     res.summary["timing_s"] = {"read": round(t_read, 4), **res.summary["timing_s"]}
     stem = name or (Path(path).stem if Path(path).is_file() else Path(path).name)
+    if progress:
+        progress("write", 0.0)
     tw = time.perf_counter()
     written = outputs.write_all(res, Path(out_dir), stem, formats)
     # the summary is written last: its presence, with this list, marks a complete output set
@@ -774,4 +790,6 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
     res.summary["timing_s"]["write"] = round(time.perf_counter() - tw, 4)
     res.summary["timing_s"]["total"] = round(time.perf_counter() - t0, 4)
     outputs.write_summary(res.summary, Path(out_dir), stem)
+    if progress:
+        progress("write", 1.0)
     return res.summary

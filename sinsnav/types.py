@@ -409,8 +409,11 @@ class LogStream:
         for imu in self.imus:
             if imu.instance == instance:
                 return imu
+        n = len(self.imus)
         have = ", ".join(str(i.instance) for i in self.imus)
-        raise MissingDataError(f"no IMU instance {instance} (the log has {have})", self.source)
+        raise MissingDataError(f"no IMU instance {instance}: the log has {n} IMU"
+                               f"{'s' * (n != 1)} (instance{'s' * (n != 1)} {have})",
+                               self.source)
 
     def primary_gnss(self) -> GnssData:
         from .errors import MissingDataError

@@ -170,6 +170,9 @@ class NNModel:
         path = Path(path)
         fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent or ".")
         try:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a model is an ordinary file
             with os.fdopen(fd, "w", encoding="utf-8") as fh:
                 fh.write(self.to_json())
             os.replace(tmp, path)

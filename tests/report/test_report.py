@@ -188,7 +188,7 @@ def test_a_log_needs_an_output_folder_and_nonsense_is_refused(tmp_path) -> None:
     log = tmp_path / "x.bin"
     log.write_bytes(b"\x00" * 16)
     res = CliRunner().invoke(main, ["report", str(log)])
-    assert res.exit_code == 1 and "give -o DIR" in res.output
+    assert res.exit_code == 2 and "give -o DIR" in res.output  # a usage error
     res = CliRunner().invoke(main, ["report", str(tmp_path / "nothing")])
     assert res.exit_code == 1 and "no such file" in res.output
 

@@ -50,16 +50,19 @@ def _one_line_error(args, code, text):
 
 
 def test_errors_are_one_line(tmp_path):
+    """Every bad option value, argument or scenario parameter is a usage error (exit 2),
+    found before any simulation work, and nothing is written."""
     out = str(tmp_path / "x.bin")
-    _one_line_error([out, "--scenario", "nope"], 1, "unknown scenario 'nope'")
+    _one_line_error([out, "--scenario", "nope"], 2, "unknown scenario 'nope'")
     _one_line_error([out, "--seed", "abc"], 2, "'abc' is not a valid integer")
-    _one_line_error([out, "-s", "short", "--duration", "30"], 1, "too short")
-    _one_line_error([out, "-s", "short", "--set", "gyro_arw=1"], 1,
+    _one_line_error([out, "--seed", "-1"], 2, "--seed")
+    _one_line_error([out, "-s", "short", "--duration", "30"], 2, "too short")
+    _one_line_error([out, "-s", "short", "--set", "gyro_arw=1"], 2,
                     "unknown scenario parameter 'gyro_arw'")
-    _one_line_error([out, "-s", "short", "--set", "oops"], 1, "KEY=VALUE")
-    _one_line_error([out, "-s", "short", "--truth-rate", "-5"], 1, "--truth-rate")
-    _one_line_error([out, "-s", "short", "--imu-rate", "300"], 1, "microseconds")
-    _one_line_error([str(tmp_path / "no" / "x.bin"), "-s", "short"], 1,
+    _one_line_error([out, "-s", "short", "--set", "oops"], 2, "KEY=VALUE")
+    _one_line_error([out, "-s", "short", "--truth-rate", "-5"], 2, "--truth-rate")
+    _one_line_error([out, "-s", "short", "--imu-rate", "300"], 2, "microseconds")
+    _one_line_error([str(tmp_path / "no" / "x.bin"), "-s", "short"], 2,
                     "the folder does not exist")
     _one_line_error([], 2, "missing argument OUT")
     _one_line_error([out, "--bogus"], 2, "No such option")
