@@ -57,11 +57,12 @@ def _writable(folder: Path) -> bool:
 
 
 def cache_dir_for(environ: Mapping[str, str], package_dir: Path = PACKAGE_DIR,
-                  writable: Callable[[Path], bool] = _writable) -> str | None:
+                  writable: Callable[[Path], bool] | None = None) -> str | None:
     """The ``NUMBA_CACHE_DIR`` to set, or None to leave numba's choice alone: None when the
     user set one, or when every kernel folder of the package is writable."""
     if environ.get("NUMBA_CACHE_DIR"):
         return None
+    writable = writable or _writable
     if all(writable(package_dir / d) for d in KERNEL_DIRS):
         return None
     return str(user_cache_dir(environ) / "numba")

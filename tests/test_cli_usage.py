@@ -77,8 +77,9 @@ def test_unwritable_output_folder(here, no_reading, monkeypatch):
     ro = here / "ro"
     ro.mkdir()
     real = os.access
-    monkeypatch.setattr(options.os, "access",
-                        lambda p, mode: False if Path(p) == ro else real(p, mode))
+    monkeypatch.setattr(options.os, "access",  # a folder nobody may write into, even root
+                        lambda p, mode: False if Path(p) == ro and mode & os.W_OK
+                        else real(p, mode))
     usage_error(["process", str(SHORT), "-o", str(ro)], "'-o'", "permission denied", str(ro),
                 cwd=here)
     usage_error(["process", str(SHORT), "-o", str(ro / "new")], "'-o'", "not writable",

@@ -1,0 +1,105 @@
+"""The first run on a machine: where the compiled kernels are cached, and the one line that says
+they are being compiled (a cold numba cache), from a single log and from batch workers."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sinsnav import jit
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = ROOT / "sample_logs" / "short.bin"
+SINSNAV = shutil.which("sinsnav") or str(Path(sys.executable).parent / "sinsnav")
+NOTICE = "sinsnav: compiling the numerical kernels (first run only)"
+
+
+def test_cache_folder_choice(tmp_path):
+    pkg = tmp_path / "sinsnav"
+    home = Path.home()
+    # the user's choice always stands
+    assert jit.cache_dir_for({"NUMBA_CACHE_DIR": "/x"}, pkg, lambda p: False) is None
+    # a writable package: numba's own __pycache__ folders
+    assert jit.cache_dir_for({}, pkg, lambda p: True) is None
+    # one kernel folder not writable: the user cache folder, XDG first
+    only_nav = lambda p: p.name != "nav"  # noqa: E731
+    assert jit.cache_dir_for({"XDG_CACHE_HOME": str(tmp_path / "xdg")}, pkg, only_nav) == \
+        str(tmp_path / "xdg" / "sinsnav" / "numba")
+    assert jit.cache_dir_for({}, pkg, only_nav) == str(home / ".cache" / "sinsnav" / "numba")
+    assert jit.user_cache_dir({}, "darwin") == home / "Library" / "Caches" / "sinsnav"
+    assert jit.user_cache_dir({"LOCALAPPDATA": "C:/u"}, "win32") == Path("C:/u") / "sinsnav"
+
+
+def test_configure_cache_reaches_numba(monkeypatch, tmp_path):
+    import numba
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(jit, "_writable", lambda p: False)
+    monkeypatch.setattr(numba.config, "CACHE_DIR", numba.config.CACHE_DIR)
+    jit.configure_cache()
+    want = str(tmp_path / "sinsnav" / "numba")
+    assert os.environ["NUMBA_CACHE_DIR"] == want and numba.config.CACHE_DIR == want
+    # set by the user: kept
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine"))
+    jit.configure_cache()
+    assert os.environ["NUMBA_CACHE_DIR"] == str(tmp_path / "mine")
+
+
+def test_package_folders_are_writable_here():
+    """In a checkout the cache stays beside the sources (numba's default)."""
+    assert jit.cache_dir_for({}) is None
+
+
+def _process(cache: Path, out: Path, *logs: Path, jobs: int | None = None):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    cmd = [SINSNAV, "process", *map(str, logs), "-o", str(out), "--force"]
+    if jobs:
+        cmd += ["-j", str(jobs)]
+    return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=900)
+
+
+def test_a_cold_cache_says_once_that_it_compiles(tmp_path):
+    cold = tmp_path / "numba"
+    cold.mkdir()
+    r = _process(cold, tmp_path / "out", SHORT)
+    assert r.returncode == 0, r.stderr
+    lines = r.stderr.splitlines()
+    assert lines.count(NOTICE) == 1, r.stderr
+    assert lines.index(NOTICE) < len(lines) - 1  # before the log's own line
+    assert any(f.suffix == ".nbi" for f in cold.rglob("*"))  # the cache was filled
+    warm = _process(cold, tmp_path / "out", SHORT)
+    assert warm.returncode == 0 and NOTICE not in warm.stderr, warm.stderr
+    # Batch workers compile in their own processes; the parent says it once. One kernel
+    # dropped from a copy of the warm cache is enough to make both workers compile.
+    part = tmp_path / "numba-part"
+    shutil.copytree(cold, part)
+    dropped = [f for f in part.rglob("strapdown.free_attitude_at-*")]
+    assert dropped
+    for f in dropped:
+        f.unlink()
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for name in ("a.bin", "b.bin"):
+        shutil.copy(SHORT, logs / name)
+    b = _process(part, tmp_path / "batch", logs, jobs=2)
+    assert b.returncode == 0, b.stderr
+    assert b.stderr.splitlines().count(NOTICE) == 1, b.stderr
+
+
+@pytest.mark.parametrize("quiet", [True, False])
+def test_notice_respects_quiet(quiet, capsys):
+    from sinsnav.cli.common import TERMINAL, compile_notice
+
+    TERMINAL.__init__()
+    TERMINAL.quiet = quiet
+    compile_notice()
+    compile_notice()
+    err = capsys.readouterr().err
+    assert err.count("compiling the numerical kernels") == (0 if quiet else 1)
+    TERMINAL.__init__()
