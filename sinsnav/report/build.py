@@ -107,7 +107,8 @@ def _meta(out: FlightOutputs) -> list[tuple[str, str]]:
 
 
 def make_report(prefix: Path, out: Path | None = None,
-                progress: Callable[[str], None] | None = None) -> ReportResult:
+                progress: Callable[[str], None] | None = None,
+                jobs: int | None = None) -> ReportResult:
     """Write the HTML report of a processed flight.
 
     Parameters
@@ -116,12 +117,16 @@ def make_report(prefix: Path, out: Path | None = None,
         ``DIR/<name>.trajectory.csv`` etc. must exist).
     out : the HTML file to write; default ``DIR/<name>.report.html``.
     progress : called with one line per stage.
+    jobs : processes drawing the figures (:mod:`sinsnav.report.parallel`); default: as many
+        as pays on this machine; 1: all in this process. The page is the same either way.
 
     Raises
     ------
     SinsnavError : a file of the prefix is missing or malformed (the message names it), or
         matplotlib is not installed.
     """
+    from . import parallel
+
     say = progress or (lambda _msg: None)
     prefix = Path(prefix)
     say(f"reading {prefix}.*")
@@ -135,16 +140,10 @@ def make_report(prefix: Path, out: Path | None = None,
     notes: list[str] = [str(n) for n in flight.summary.get("notes", [])]
     if flight.time_base_note():
         notes.insert(0, flight.time_base_note())
-    say("reading the log again for the onboard attitude and IMU health")
-    extras = load_extras(flight.summary)
-    notes += extras.notes
     say("observability timeline")
     obs, obs_note = flight_timeline(flight)
-    if obs_note:
-        notes.append(obs_note)
-    health_note = "; ".join(extras.notes) if extras.health is None else ""
-    checks = run_checks(flight, obs, extras.health, health_note)
-    overall = worst(c.status for c in checks)
+    # the figures that need only the outputs: drawn (in child processes where that pays)
+    # while the log is read again for the others
     makers: list[tuple[str, Callable[[], Any]]] = [
         ("Track map", lambda: F.fig_track(flight)),
         ("Altitude", lambda: F.fig_altitude(flight)),
@@ -157,19 +156,41 @@ def make_report(prefix: Path, out: Path | None = None,
         ("Innovations", lambda: F.fig_innovations(flight)),
         ("Normalised innovations", lambda: F.fig_normalised(flight)),
         ("Observability timeline", lambda: F.fig_observability(flight, obs)),
+    ]
+    drawing = parallel.start(makers, F.Skip, jobs)
+    if drawing is not None:
+        say(f"drawing {len(makers)} figures in {len(drawing.children)} processes")
+    say("reading the log again for the onboard attitude and IMU health")
+    extras = load_extras(flight.summary)
+    notes += extras.notes
+    if obs_note:
+        notes.append(obs_note)
+    health_note = "; ".join(extras.notes) if extras.health is None else ""
+    checks = run_checks(flight, obs, extras.health, health_note)
+    overall = worst(c.status for c in checks)
+    late: list[tuple[str, Callable[[], Any]]] = [
         ("Differences from the onboard estimator", lambda: F.fig_onboard(flight,
                                                                          extras.attitude_ref)),
         ("IMU vibration", lambda: F.fig_imu_health(extras.health)),
         ("The network's correction", lambda: F.fig_network(flight)),
     ]
+    outcomes = []
+    if drawing is None:
+        for title, make in makers:
+            say(f"figure: {title}")
+            outcomes.append(parallel.draw(make, F.Skip))
+    for title, make in late:
+        say(f"figure: {title}")
+        outcomes.append(parallel.draw(make, F.Skip))
+    if drawing is not None:
+        outcomes = drawing.collect() + outcomes
     figs = []
     skipped = []
-    for title, make in makers:
-        say(f"figure: {title}")
-        try:
-            figs.append(make())
-        except F.Skip as why:
-            skipped.append((title, str(why)))
+    for (title, _), (kind, value) in zip(makers + late, outcomes):
+        if kind == "ok":
+            figs.append(value)
+        else:
+            skipped.append((title, value))
     page = render_page(flight, overall, checks, figs, skipped, notes)
     say(f"writing {target}")
     atomic_write(target, page)

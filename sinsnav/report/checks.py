@@ -250,7 +250,7 @@ def unobservable_spans(obs: dict[str, Any] | None, duration_s: float) -> Check:
              f"({100 * total / duration_s if duration_s else 0:.0f} %)")
     detail = ("the heading was observable most of the time" if status == PASS else
               "long stretches without horizontal acceleration change: the heading drifted "
-              "with the vertical gyro there (where the network of issue 5 applies)")
+              "with the vertical gyro there (where the heading network, process --nn, applies)")
     return Check("unobservable", "Unobservable heading spans", status, value, detail, crit,
                  {"spans": spans, "longest_s": longest, "method": obs.get("method", "")})
 

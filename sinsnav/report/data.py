@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import io
 import json
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,7 +24,6 @@ OUTPUT_SUFFIXES = (".trajectory.csv", ".forward.csv", ".states.csv", ".innovatio
                    ".summary.json")
 REPORT_SUFFIX = ".report.html"
 
-_EMPTY_FIELD = re.compile(r"(?<=,)(?=,|$)|^(?=,)", re.MULTILINE)
 
 Columns = dict[str, np.ndarray]
 
@@ -51,6 +49,20 @@ def output_path(prefix: Path, suffix: str) -> Path:
     return prefix.with_name(prefix.name + suffix)
 
 
+def _fill_empty(body: str) -> str:
+    """CSV text with every empty field written ``nan`` (plain string replacement: a regular
+    expression over an hour of rows took longer than parsing them)."""
+    body = body.rstrip("\n")
+    # between two commas (twice: ",,," holds two), at a line's start or end
+    body = body.replace(",,", ",nan,").replace(",,", ",nan,")
+    body = body.replace("\n,", "\nnan,").replace(",\n", ",nan\n")
+    if body.startswith(","):
+        body = "nan" + body
+    if body.endswith(","):
+        body += "nan"
+    return body
+
+
 def _read_numeric(path: Path, required: tuple[str, ...]) -> Columns:
     """A CSV of numbers (empty field = NaN) into columns; the columns in ``required`` must be
     there. Vectorised (``np.loadtxt``): an hour at 50 Hz is 180 000 rows."""
@@ -64,9 +76,8 @@ def _read_numeric(path: Path, required: tuple[str, ...]) -> Columns:
     if missing:
         raise SinsnavError(f"not an output of `sinsnav process`: lacks the columns "
                            f"{', '.join(missing)}", path)
-    body = _EMPTY_FIELD.sub("nan", body)
     try:
-        data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
+        data = np.loadtxt(io.StringIO(_fill_empty(body)), delimiter=",", ndmin=2)
     except ValueError as err:
         raise SinsnavError(f"not numeric CSV: {err}", path) from err
     if data.shape[0] == 0:

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure as MplFigure
-from matplotlib.ticker import FormatStrFormatter
+from matplotlib.ticker import FormatStrFormatter, LogLocator, MaxNLocator
 
 from ..nav.measurements import GATE_3DOF
 from .checks import GROUPS
@@ -32,13 +32,21 @@ from .sources import ImuHealth
 
 DPI = 96
 WIDTH_IN = 10.0
-MAX_POINTS = 20000  # per line; longer series are strided (markers are never dropped)
+# What a figure can show: a plot 10 in wide at 96 dpi has under 1000 pixel columns, so a line
+# needs no more than a couple of points per column. Longer series are reduced to the minimum
+# and the maximum of each of ENVELOPE_BINS bins (in time order), so spikes stay visible;
+# bands to the lowest lower and highest upper bound per bin. Markers are never dropped.
+ENVELOPE_BINS = 1500
+XY_POINTS = 5000  # a path drawn in the plane (the track) is strided to this many points
 CHI2_3DOF_95 = 7.815
+TICKS = 6  # at most this many intervals per axis: each tick is a costly object to draw
 C_SMO, C_FWD, C_GNSS, C_REJ, C_BAND = "#1f4e9c", "#999999", "#2ca02c", "#d62728", "#1f4e9c"
 C_CAM = "#ff7f0e"
 AXES3 = ("x", "y", "z")
-
-
+# Margins (inches): fixed, not computed per figure by a layout engine (constrained layout
+# drew every figure twice and cost as much as the drawing itself). Left room for two-line
+# axis labels and tick labels such as -0.025; right room for a second y axis where asked.
+MARGIN_IN = {"left": 1.0, "right": 0.25, "top": 0.4, "bottom": 0.55}
 class Skip(Exception):
     """The figure cannot be drawn for this flight; the message says why."""
 
@@ -53,16 +61,32 @@ class Figure:
     height: int
 
 
-def _new(h_in: float, rows: int = 1, cols: int = 1, **kw: Any):
-    fig = MplFigure(figsize=(WIDTH_IN, h_in), dpi=DPI, layout="constrained")
+def _new(h_in: float, rows: int = 1, cols: int = 1, hgap: float = 0.15, wgap: float = 0.9,
+         right: float | None = None, **kw: Any):
+    """A figure WIDTH_IN x h_in inches with rows x cols axes and fixed margins; ``hgap`` and
+    ``wgap`` are the gaps between axes in inches (more where the axes have titles)."""
+    fig = MplFigure(figsize=(WIDTH_IN, h_in), dpi=DPI)
     FigureCanvasAgg(fig)
-    axes = fig.subplots(rows, cols, squeeze=False, **kw)
+    m = dict(MARGIN_IN)
+    if right is not None:
+        m["right"] = right
+    ax_h = (h_in - m["top"] - m["bottom"] - (rows - 1) * hgap) / rows
+    ax_w = (WIDTH_IN - m["left"] - m["right"] - (cols - 1) * wgap) / cols
+    grid = {"left": m["left"] / WIDTH_IN, "right": 1 - m["right"] / WIDTH_IN,
+            "bottom": m["bottom"] / h_in, "top": 1 - m["top"] / h_in,
+            "hspace": hgap / ax_h, "wspace": wgap / ax_w}
+    grid.update(kw.pop("gridspec_kw", {}))
+    if "height_ratios" in kw:
+        grid["height_ratios"] = kw.pop("height_ratios")
+    axes = fig.subplots(rows, cols, squeeze=False, gridspec_kw=grid, **kw)
     return fig, axes
 
 
 def _png(fig: MplFigure) -> tuple[bytes, int, int]:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
+    # zlib level 1: a third of the default's encoding time, files ~20 % larger
+    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None},
+                pil_kwargs={"compress_level": 1})
     w, h = fig.canvas.get_width_height()
     return buf.getvalue(), int(w), int(h)
 
@@ -73,20 +97,79 @@ def _done(key: str, title: str, caption: str, fig: MplFigure) -> Figure:
 
 
 def _s(n: int) -> slice:
-    return slice(None, None, max(1, -(-n // MAX_POINTS)))
+    """A stride for a path in the plane (not a time series: see :func:`envelope`)."""
+    return slice(None, None, max(1, -(-n // XY_POINTS)))
+
+
+def _bins(n: int, bins: int) -> int:
+    return -(-n // bins)  # samples per bin
+
+
+def envelope(t: np.ndarray, y: np.ndarray, bins: int = ENVELOPE_BINS
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """A time series reduced to the minimum and the maximum of each of ``bins`` bins of
+    consecutive samples, in time order (2 points per bin): what a line of a plot ``bins``
+    pixels wide shows, spikes included. NaN (a gap) is kept where a whole bin is NaN."""
+    n = t.size
+    if n <= 2 * bins:
+        return t, y
+    k = _bins(n, bins)
+    rows = -(-n // k)
+    pad = np.full(rows * k, np.nan)
+    pad[:n] = y
+    blk = pad.reshape(rows, k)
+    nan = np.isnan(blk)
+    lo = np.where(nan, np.inf, blk).argmin(axis=1)
+    hi = np.where(nan, -np.inf, blk).argmax(axis=1)
+    base = np.arange(rows) * k
+    idx = np.stack([base + np.minimum(lo, hi), base + np.maximum(lo, hi)], 1).ravel()
+    idx = np.minimum(idx, n - 1)
+    return t[idx], y[idx]
+
+
+def band_envelope(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, bins: int = ENVELOPE_BINS
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A band (lo <= y <= hi) reduced to ``bins`` bins, each spanning its first to its last
+    sample time with the lowest ``lo`` and the highest ``hi`` in it: it covers the band."""
+    n = t.size
+    if n <= 2 * bins:
+        return t, lo, hi
+    k = _bins(n, bins)
+    rows = -(-n // k)
+
+    def blocks(v: np.ndarray, fill: float) -> np.ndarray:
+        pad = np.full(rows * k, fill)
+        pad[:n] = v
+        return pad.reshape(rows, k)
+
+    lo_b = np.fmin.reduce(blocks(lo, np.nan), axis=1)
+    hi_b = np.fmax.reduce(blocks(hi, np.nan), axis=1)
+    first = np.arange(rows) * k
+    last = np.minimum(first + k - 1, n - 1)
+    tb = np.stack([t[first], t[last]], 1).ravel()
+    return tb, np.repeat(lo_b, 2), np.repeat(hi_b, 2)
+
+
+def _line(ax, t: np.ndarray, y: np.ndarray, *args: Any, **kw: Any):
+    return ax.plot(*envelope(t, y), *args, **kw)
+
+
+def _fill(ax, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, **kw: Any):
+    return ax.fill_between(*band_envelope(t, lo, hi), **kw)
 
 
 def _band(ax, t, y, sd, color=C_BAND, label="smoothed", k=3.0):
-    s = _s(t.size)
-    ax.plot(t[s], y[s], color=color, lw=1.0, label=label)
-    ax.fill_between(t[s], (y - k * sd)[s], (y + k * sd)[s], color=color, alpha=0.2, lw=0,
-                    label=f"±{k:g}σ")
+    _line(ax, t, y, color=color, lw=1.0, label=label)
+    _fill(ax, t, y - k * sd, y + k * sd, color=color, alpha=0.2, lw=0, label=f"±{k:g}σ")
 
 
 def _logy(ax):
-    """Log y axis with plain tick labels (0.5, 2, 10, not 5x10^-1)."""
+    """Log y axis with plain tick labels (0.5, 2, 10, not 5x10^-1); minor ticks at 2 and 5
+    only (eight per decade are dozens of tick objects on a wide axis, the costliest part of
+    drawing it, and no easier to read)."""
     ax.set_yscale("log")
     ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+    ax.yaxis.set_minor_locator(LogLocator(base=10.0, subs=(2.0, 5.0)))
     ax.yaxis.set_minor_formatter(FormatStrFormatter(""))
 
 
@@ -97,6 +180,9 @@ def _tlabel(ax):
 def _grid(axes):
     for ax in np.ravel(axes):
         ax.grid(True, lw=0.4, alpha=0.5)
+        for axis in (ax.xaxis, ax.yaxis):
+            if axis.get_scale() == "linear":
+                axis.set_major_locator(MaxNLocator(nbins=TICKS, steps=[1, 2, 2.5, 5, 10]))
 
 
 # -- helpers on the outputs -------------------------------------------------------------------
@@ -239,7 +325,7 @@ def fig_altitude(out: FlightOutputs) -> Figure:
     fig, ax = _new(3.6)
     a = ax[0, 0]
     _band(a, t, tr["alt_m"], tr["sd_d_m"])
-    a.plot(t[_s(t.size)], fw["alt_m"][_s(t.size)], color=C_FWD, lw=0.8, ls="--", label="forward")
+    _line(a, t, fw["alt_m"], color=C_FWD, lw=0.8, ls="--", label="forward")
     p = pivot(out, "gnss_pos")
     if p["t"].size:
         h = _at_prior(out, p["t"], fw["alt_m"]) + p["nu"][:, 2]
@@ -314,7 +400,6 @@ def fig_attitude(out: FlightOutputs) -> Figure:
 def fig_sigmas(out: FlightOutputs) -> Figure:
     tr, fw = out.trajectory, out.forward
     t = tr["time_s"]
-    s = _s(t.size)
     fig, ax = _new(6.6, 3, 1, sharex=True)
     groups = ((("sd_n_m", "N"), ("sd_e_m", "E"), ("sd_d_m", "D"), "position sd (m)"),
               (("sd_vn_mps", "N"), ("sd_ve_mps", "E"), ("sd_vd_mps", "D"), "velocity sd (m/s)"),
@@ -324,8 +409,8 @@ def fig_sigmas(out: FlightOutputs) -> Figure:
     for r, g in enumerate(groups):
         a = ax[r, 0]
         for (c, lab), col in zip(g[:3], colors):
-            a.plot(t[s], fw[c][s], color=col, lw=0.8, ls="--", alpha=0.8)
-            a.plot(t[s], tr[c][s], color=col, lw=1.2, label=lab)
+            _line(a, t, fw[c], color=col, lw=0.8, ls="--", alpha=0.8)
+            _line(a, t, tr[c], color=col, lw=1.2, label=lab)
         a.set_ylabel(g[3])
         _logy(a)
         a.legend(loc="upper right", fontsize=8, ncols=3)
@@ -343,20 +428,17 @@ def fig_sigmas(out: FlightOutputs) -> Figure:
 def fig_biases(out: FlightOutputs) -> Figure:
     st = out.states
     t = st["time_s"]
-    fig, ax = _new(5.6, 2, 1, sharex=True)
+    fig, ax = _new(5.6, 2, 1, sharex=True, right=0.8)
     colors = ("#1f77b4", "#ff7f0e", "#9467bd")
     for k, col in enumerate(colors):
-        s = _s(t.size)
         ba = st[f"accel_bias_{AXES3[k]}_mps2"] / 9.80665e-3
         sba = st[f"sd_accel_bias_{AXES3[k]}_mps2"] / 9.80665e-3
-        ax[0, 0].plot(t[s], ba[s], color=col, lw=1.0, label=AXES3[k])
-        ax[0, 0].fill_between(t[s], (ba - 3 * sba)[s], (ba + 3 * sba)[s], color=col, alpha=0.15,
-                              lw=0)
+        _line(ax[0, 0], t, ba, color=col, lw=1.0, label=AXES3[k])
+        _fill(ax[0, 0], t, ba - 3 * sba, ba + 3 * sba, color=col, alpha=0.15, lw=0)
         bg = st[f"gyro_drift_{AXES3[k]}_deg_h"]
         sbg = st[f"sd_gyro_drift_{AXES3[k]}_deg_h"]
-        ax[1, 0].plot(t[s], bg[s], color=col, lw=1.0, label=AXES3[k])
-        ax[1, 0].fill_between(t[s], (bg - 3 * sbg)[s], (bg + 3 * sbg)[s], color=col, alpha=0.15,
-                              lw=0)
+        _line(ax[1, 0], t, bg, color=col, lw=1.0, label=AXES3[k])
+        _fill(ax[1, 0], t, bg - 3 * sbg, bg + 3 * sbg, color=col, alpha=0.15, lw=0)
     ax[0, 0].set_ylabel("accelerometer bias (mg)")
     ax[1, 0].set_ylabel("gyro drift (deg/h)")
     ax[0, 0].legend(loc="upper right", fontsize=8, ncols=3, title="body axis (FRD)",
@@ -364,7 +446,7 @@ def fig_biases(out: FlightOutputs) -> Figure:
     temp = st["temp_c"]
     if np.isfinite(temp).any():
         tw = ax[1, 0].twinx()
-        tw.plot(t[_s(t.size)], temp[_s(t.size)], color="#d62728", lw=0.8, alpha=0.7)
+        _line(tw, t, temp, color="#d62728", lw=0.8, alpha=0.7)
         tw.set_ylabel("IMU temperature (°C)", color="#d62728")
     _tlabel(ax[-1, 0])
     _grid(ax)
@@ -373,7 +455,8 @@ def fig_biases(out: FlightOutputs) -> Figure:
                  "temperature. Estimates should settle within their bands and stay within the "
                  "sensor's specification; a band that never shrinks means that error was not "
                  "observable in this flight (the vertical gyro drift without manoeuvres). "
-                 "Drifts that follow the temperature are what the network of issue 5 learns.",
+                 "Drifts that follow the temperature are what the heading network (train-nn) "
+                 "learns.",
                  fig)
 
 
@@ -413,14 +496,14 @@ def fig_innovations(out: FlightOutputs) -> Figure:
     if not sources:
         raise Skip("no innovations were recorded")
     units = {"gnss_pos": "m", "gnss_vel": "m/s", "zupt": "m/s"}
-    fig, ax = _new(6.8, 3, len(sources), sharex=True)
+    fig, ax = _new(6.8, 3, len(sources), sharex=True, wgap=0.95)
     for c, src in enumerate(sources):
         p = pivot(out, src)
         acc = p["accepted"]
         for j, comp in enumerate(GROUPS[src][1]):
             a = ax[j, c]
-            a.plot(p["t"], 3 * p["sd"][:, j], color="k", lw=0.6, alpha=0.6, label="±3 sd")
-            a.plot(p["t"], -3 * p["sd"][:, j], color="k", lw=0.6, alpha=0.6)
+            _line(a, p["t"], 3 * p["sd"][:, j], color="k", lw=0.6, alpha=0.6, label="±3 sd")
+            _line(a, p["t"], -3 * p["sd"][:, j], color="k", lw=0.6, alpha=0.6)
             a.plot(p["t"][acc], p["nu"][acc, j], ".", ms=2, color=C_SMO, label="accepted")
             if (~acc).any():
                 a.plot(p["t"][~acc], p["nu"][~acc, j], "x", ms=4, color=C_REJ,
@@ -482,7 +565,7 @@ def fig_observability(out: FlightOutputs, obs: dict[str, Any] | None) -> Figure:
         raise Skip("the trajectory is too short for an observability timeline")
     tr, fw = out.trajectory, out.forward
     t = tr["time_s"]
-    fig, ax = _new(5.4, 2, 1, sharex=True, height_ratios=(1, 1.4))
+    fig, ax = _new(5.4, 2, 1, sharex=True, hgap=0.3, height_ratios=(1, 1.4))
     a = ax[0, 0]
     t0, t1 = obs["t_start"], np.minimum(obs["t_end"], obs["t_last"])
     un = obs["unobservable"]
@@ -506,9 +589,8 @@ def fig_observability(out: FlightOutputs, obs: dict[str, Any] | None) -> Figure:
     b = ax[1, 0]
     for k in np.flatnonzero(un):
         b.axvspan(t0[k], t1[k], color=C_REJ, alpha=0.08, lw=0)
-    s = _s(t.size)
-    b.plot(t[s], fw["sd_yaw_deg"][s], color=C_FWD, lw=0.9, ls="--", label="forward")
-    b.plot(t[s], tr["sd_yaw_deg"][s], color=C_SMO, lw=1.2, label="smoothed")
+    _line(b, t, fw["sd_yaw_deg"], color=C_FWD, lw=0.9, ls="--", label="forward")
+    _line(b, t, tr["sd_yaw_deg"], color=C_SMO, lw=1.2, label="smoothed")
     if obs.get("heading_sd_deg") is not None:
         b.step(np.append(t0, t1[-1]), np.append(obs["heading_sd_deg"], obs["heading_sd_deg"][-1]),
                where="post", color="#ff7f0e", lw=0.9,
@@ -552,10 +634,9 @@ def fig_onboard(out: FlightOutputs, att_ref) -> Figure:
         ref = _interp_angle(tref, getattr(att_ref, rc), tt)
         d = (tr[c][inside] - ref + 180.0) % 360.0 - 180.0
         a = ax[j, 0]
-        s = _s(tt.size)
-        a.fill_between(tt[s], -3 * tr[sc][inside][s], 3 * tr[sc][inside][s], color=C_BAND,
-                       alpha=0.15, lw=0, label="±3σ smoothed")
-        a.plot(tt[s], d[s], color="k", lw=0.8, label=f"sinsnav - {att_ref.name}")
+        _fill(a, tt, -3 * tr[sc][inside], 3 * tr[sc][inside], color=C_BAND, alpha=0.15, lw=0,
+              label="±3σ smoothed")
+        _line(a, tt, d, color="k", lw=0.8, label=f"sinsnav - {att_ref.name}")
         a.set_ylabel(f"Δ {c.split('_')[0]} (deg)")
         stats.append(f"{c.split('_')[0]} {np.median(d):+.2f}")
     ax[0, 0].legend(loc="upper right", fontsize=8)
@@ -576,12 +657,12 @@ def fig_imu_health(health: ImuHealth | None) -> Figure:
     if health is None or not health.vibe:
         raise Skip("the log has no vibration records")
     n = len(health.vibe)
-    fig, ax = _new(1.6 + 1.8 * n, n, 1, sharex=True)
+    fig, ax = _new(1.6 + 1.8 * n, n, 1, sharex=True, hgap=0.35)
     for r, (k, v) in enumerate(health.vibe.items()):
         a = ax[r, 0]
         t = health.vibe_t[k]
         for j, col in enumerate(("#1f77b4", "#ff7f0e", "#9467bd")):
-            a.plot(t, v[:, j], color=col, lw=0.8, label=f"Vibe{'XYZ'[j]}")
+            _line(a, t, v[:, j], color=col, lw=0.8, label=f"Vibe{'XYZ'[j]}")
         a.axhline(VIBE_PASS, color="#e6a000", ls="--", lw=0.9, label=f"{VIBE_PASS:g} m/s²")
         a.axhline(VIBE_WARN, color=C_REJ, ls="--", lw=0.9, label=f"{VIBE_WARN:g} m/s²")
         clip = health.clip.get(k)
@@ -604,17 +685,15 @@ def fig_network(out: FlightOutputs) -> Figure:
     t = tr["time_s"]
     d = (tr["yaw_nn_deg"] - tr["yaw_deg"] + 180.0) % 360.0 - 180.0
     fig, ax = _new(4.2, 2, 1, sharex=True)
-    s = _s(t.size)
-    ax[0, 0].plot(t[s], _unwrap_deg(tr["yaw_deg"])[s], color=C_SMO, lw=1.0, label="smoothed")
-    ax[0, 0].plot(t[s], (_unwrap_deg(tr["yaw_deg"]) + d)[s], color="#ff7f0e", lw=1.0,
-                  label="with the network's correction")
+    yaw = _unwrap_deg(tr["yaw_deg"])
+    _line(ax[0, 0], t, yaw, color=C_SMO, lw=1.0, label="smoothed")
+    _line(ax[0, 0], t, yaw + d, color="#ff7f0e", lw=1.0, label="with the network's correction")
     ax[0, 0].set_ylabel("yaw (deg)")
     ax[0, 0].legend(loc="best", fontsize=8)
-    ax[1, 0].plot(t[s], d[s], color="#ff7f0e", lw=1.0, label="correction")
+    _line(ax[1, 0], t, d, color="#ff7f0e", lw=1.0, label="correction")
     if "sd_yaw_nn_deg" in tr:
-        ax[1, 0].fill_between(t[s], (d - 3 * tr["sd_yaw_nn_deg"])[s],
-                              (d + 3 * tr["sd_yaw_nn_deg"])[s], color="#ff7f0e", alpha=0.2, lw=0,
-                              label="±3σ")
+        _fill(ax[1, 0], t, d - 3 * tr["sd_yaw_nn_deg"], d + 3 * tr["sd_yaw_nn_deg"],
+              color="#ff7f0e", alpha=0.2, lw=0, label="±3σ")
     if "nn_applied" in tr:
         on = tr["nn_applied"] > 0.5
         ax[1, 0].fill_between(t, 0, 1, where=on, transform=ax[1, 0].get_xaxis_transform(),

@@ -9,6 +9,7 @@ The browser tests skip only where no ``chromium`` is installed (``.ci/run`` inst
 from __future__ import annotations
 
 import html
+import os
 import re
 import subprocess
 import sys
@@ -159,13 +160,43 @@ def test_page_is_self_contained(sim) -> None:
 def test_make_report_result(sim, tmp_path) -> None:
     out = tmp_path / "r.html"
     stages: list[str] = []
-    res = make_report(sim["prefix"], out, progress=stages.append)
+    res = make_report(sim["prefix"], out, progress=stages.append, jobs=1)
     assert res.path == out and out.is_file()
     assert "figure: Track map" in stages and stages[-1] == f"writing {out}"
     assert res.overall == "pass"
     assert res.check("rejected").status == "pass"
     assert "track" in res.figures and "network" not in res.figures
     assert any(k == "The network's correction" for k, _ in res.skipped)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork") or sys.platform == "darwin",
+                    reason="figures are drawn in forked processes only where fork is safe")
+def test_figures_drawn_in_child_processes_give_the_same_page(sim, tmp_path) -> None:
+    one = make_report(sim["prefix"], tmp_path / "one.html", jobs=1)
+    stages: list[str] = []
+    two = make_report(sim["prefix"], tmp_path / "two.html", jobs=2, progress=stages.append)
+    assert any(s.startswith("drawing 11 figures in 2 processes") for s in stages), stages
+    assert (tmp_path / "one.html").read_bytes() == (tmp_path / "two.html").read_bytes()
+    assert one.figures == two.figures and one.skipped == two.skipped
+
+
+def test_a_failing_child_costs_only_time(sim, tmp_path, monkeypatch) -> None:
+    """A figure whose child process dies is drawn by the parent: same page."""
+    from sinsnav.report import parallel
+
+    one = make_report(sim["prefix"], tmp_path / "one.html", jobs=1)
+    real = parallel.draw
+    parent = os.getpid()
+
+    def dying(make, skip):
+        if os.getpid() != parent:
+            os._exit(3)  # the child dies before answering
+        return real(make, skip)
+
+    monkeypatch.setattr(parallel, "draw", dying)
+    two = make_report(sim["prefix"], tmp_path / "two.html", jobs=2)
+    assert (tmp_path / "one.html").read_bytes() == (tmp_path / "two.html").read_bytes()
+    assert one.figures == two.figures
 
 
 @pytest.mark.parametrize("missing", [".trajectory.csv", ".summary.json", ".innovations.csv"])

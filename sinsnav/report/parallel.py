@@ -1,0 +1,133 @@
+"""Drawing the report's figures in forked processes, where that pays.
+
+A figure costs 0.1-0.3 s of matplotlib (ticks, text, rasterising, PNG encoding) and the
+figures are independent, so on a machine with several cores they are drawn by forked copies
+of the process (which share the loaded outputs, nothing to send), while the parent reads the
+log again for the figures that need it. Each child returns its figures (PNG bytes) or the
+reason a figure was skipped through a pipe.
+
+Used only where fork is safe and there is something to gain: POSIX but not macOS (forking a
+process that loaded Apple's frameworks is not), at least 2 cores available, at least
+:data:`MIN_FIGURES` figures. A child that fails or does not answer within
+:data:`CHILD_TIMEOUT_S` costs nothing but time: its figures are drawn here, and any error is
+then raised here, as without the children.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import select
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+MIN_FIGURES = 4
+CHILD_TIMEOUT_S = 300.0
+
+Maker = tuple[str, Callable[[], Any]]
+# a figure's outcome: ("ok", Figure) or ("skip", reason)
+Outcome = tuple[str, Any]
+
+
+def available_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def workers_for(n_figures: int, jobs: int | None = None) -> int:
+    """How many child processes to draw ``n_figures`` with (0: draw here). ``jobs``: the
+    caller's choice (1 = none), else the available cores."""
+    if jobs is not None and jobs <= 1:
+        return 0
+    if not hasattr(os, "fork") or sys.platform == "darwin" or n_figures < MIN_FIGURES:
+        return 0
+    cores = available_cores() if jobs is None else jobs
+    if cores < 2:
+        return 0
+    return min(cores, n_figures // 2)
+
+
+def draw(make: Callable[[], Any], skip: type[Exception]) -> Outcome:
+    try:
+        return ("ok", make())
+    except skip as why:
+        return ("skip", str(why))
+
+
+class Drawing:
+    """Figures being drawn by child processes (see the module docstring)."""
+
+    def __init__(self, makers: Sequence[Maker], skip: type[Exception], workers: int) -> None:
+        self.makers = list(makers)
+        self.skip = skip
+        self.children: list[tuple[int, int, list[int]]] = []  # (pid, read fd, indices)
+        for w in range(workers):
+            idx = list(range(w, len(self.makers), workers))
+            r, wfd = os.pipe()
+            sys.stdout.flush()
+            sys.stderr.flush()
+            pid = os.fork()
+            if pid == 0:  # the child: draw, send, leave without running the parent's exits
+                os.close(r)
+                code = 0
+                try:
+                    signal.signal(signal.SIGINT, signal.SIG_DFL)
+                    out = {}
+                    for i in idx:
+                        try:
+                            out[i] = draw(self.makers[i][1], skip)
+                        except Exception:  # noqa: BLE001 - the parent draws it and raises
+                            pass
+                    data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
+                    with os.fdopen(wfd, "wb") as fh:
+                        fh.write(data)
+                except BaseException:  # noqa: BLE001
+                    code = 1
+                finally:
+                    os._exit(code)
+            os.close(wfd)
+            self.children.append((pid, r, idx))
+
+    def collect(self) -> list[Outcome]:
+        """Every figure's outcome, in the makers' order; what a child did not deliver is
+        drawn here (raising here what drawing raises)."""
+        got: dict[int, Outcome] = {}
+        deadline = time.monotonic() + CHILD_TIMEOUT_S
+        for pid, fd, _ in self.children:
+            chunks = []
+            try:
+                while True:
+                    left = deadline - time.monotonic()
+                    if left <= 0 or not select.select([fd], [], [], left)[0]:
+                        os.kill(pid, signal.SIGKILL)  # hung: its figures are drawn here
+                        chunks = []
+                        break
+                    b = os.read(fd, 1 << 20)
+                    if not b:
+                        break
+                    chunks.append(b)
+            finally:
+                os.close(fd)
+                os.waitpid(pid, 0)
+            if chunks:
+                try:
+                    got.update(pickle.loads(b"".join(chunks)))
+                except Exception:  # noqa: BLE001 - a truncated answer: draw those here
+                    pass
+        return [got[i] if i in got else draw(m[1], self.skip)
+                for i, m in enumerate(self.makers)]
+
+
+def start(makers: Sequence[Maker], skip: type[Exception], jobs: int | None = None
+          ) -> Drawing | None:
+    """Start drawing ``makers`` in child processes; None where it does not pay (then the
+    caller draws them itself)."""
+    n = workers_for(len(makers), jobs)
+    if not n:
+        return None
+    return Drawing(makers, skip, n)
