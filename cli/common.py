@@ -11,7 +11,6 @@ from typing import IO, Any, Callable
 import click
 
 from sinsnav.errors import SinsnavError
-
 from sinsnav.jit import COMPILE_MESSAGE as COMPILE_NOTICE
 
 
@@ -82,7 +81,9 @@ def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
 
 def _clock(seconds: float) -> str:
     s = int(seconds)
-    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+    if s >= 3600:
+        return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+    return f"{s // 60}:{s % 60:02d}"
 
 
 class StageProgress:

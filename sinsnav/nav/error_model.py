@@ -23,10 +23,10 @@ with G = diag(-g/R, -g/R, +2g/R) (the paper's G_m = eps r r^T - nu^2 I in NED).
 from __future__ import annotations
 
 import numpy as np
-from ..jit import njit
 from numba.extending import register_jitable
 
 from .. import earth
+from ..jit import njit
 from .linalg import mat_mul
 from .states import ATT, BA, BG, N_STATES, POS, VEL
 

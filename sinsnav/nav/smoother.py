@@ -18,8 +18,8 @@ the prior nominal at k+1 is xs_k+1 + dx_k+1, with the same covariance Ps_k+1.
 from __future__ import annotations
 
 import numpy as np
-from ..jit import njit
 
+from ..jit import njit
 from .linalg import copy1, copy2, mat_mul, mat_vec, solve, transpose
 
 

@@ -45,9 +45,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from ..jit import njit
 
 from ..errors import LogReadError
+from ..jit import njit
 from ..types import (
     AttitudeRef,
     BaroData,

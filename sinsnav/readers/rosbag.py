@@ -69,9 +69,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from ..jit import njit
 
 from ..errors import LogReadError, MissingDataError, SinsnavError
+from ..jit import njit
 from ..rotations import euler_to_mat, mat_to_euler, mat_to_quat, quat_to_mat
 from ..types import (
     AttitudeRef,

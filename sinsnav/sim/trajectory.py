@@ -40,9 +40,9 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
-from ..jit import njit
 
 from .. import earth
+from ..jit import njit
 from ..rotations import euler_to_mat
 
 #: Channels of a segment's polynomial table.

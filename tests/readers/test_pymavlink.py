@@ -17,8 +17,8 @@ from conftest import shared_logs
 
 from sinsnav.cli.main import main
 from sinsnav.errors import LogReadError
-from sinsnav.readers import read_log
 from sinsnav.readers import dataflash as df
+from sinsnav.readers import read_log
 
 ARDU = shared_logs() / "ardupilot"
 C344 = ARDU / "discuss_copter344rc1_pixhawk_log0036.bin"
