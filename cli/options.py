@@ -156,6 +156,23 @@ def _config(ctx: click.Context, param: click.Parameter, value: Path | None) -> P
     return value
 
 
+def check_model(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    """A network model (``--nn``): a valid model file or a built-in name, checked once."""
+    if value is not None:
+        import warnings
+
+        from sinsnav.errors import ModelError
+        from sinsnav.nn.model import load_model
+
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # each log's run warns (paper-table1)
+                load_model(value)
+        except ModelError as err:
+            raise click.BadParameter(str(err), ctx, param) from None
+    return value
+
+
 def _quiet(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
     TERMINAL.quiet = bool(value)
     return value

@@ -97,7 +97,7 @@ def _report(rec, quiet: bool, single: bool) -> None:
 @opt.imu_topic()
 @opt.gnss_topic()
 @opt.reader()
-@click.option("--nn", "nn_model", metavar="MODEL", default=None,
+@click.option("--nn", "nn_model", metavar="MODEL", default=None, callback=opt.check_model,
               help="Correct the heading with the paper's network where it is unobservable: a "
                    "model file of 'sinsnav train-nn', or paper-table1 (the paper's weights, a "
                    "demonstration). Adds yaw_nn_deg, nn_applied to NAME.trajectory.csv, "
@@ -150,12 +150,6 @@ def command(logs, out_dir, jobs, dask_address, force, quiet, **process_options):
     if jobs is not None and dask_address:
         raise click.UsageError("give -j or --dask, not both (Dask workers set their own "
                                "parallelism)")
-    if process_options.get("nn_model"):  # a bad model file: one error, not one per log
-        from sinsnav.nn.model import load_model
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # each log's run warns (paper-table1)
-            load_model(process_options["nn_model"])
     try:
         with warnings.catch_warnings():
             if quiet:  # "a folder without logs" is not an error

@@ -234,7 +234,8 @@ def test_process_nn_bad_model_is_one_clear_error(tmp_path):
     bad.write_text('{"format": "pickle"}')
     r = CliRunner().invoke(main, ["process", str(SHORT), "--nn", str(bad), "-o",
                                   str(tmp_path / "o")])
-    assert r.exit_code == 1 and "sinsnav: error:" in r.output and "m.json" in r.output
+    assert r.exit_code == 2 and "sinsnav: error:" in r.output and "m.json" in r.output
+    assert "'--nn'" in r.output and len(r.stderr.strip().splitlines()) == 1  # a usage error
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
 
 
