@@ -7,9 +7,11 @@ import importlib
 
 import click
 
-from sinsnav import __version__
+from sinsnav import __version__, jit
 from sinsnav.cli.common import TERMINAL
 from sinsnav.cli.options import Group
+
+jit.prefer_fast_compile()  # before any command imports numba
 
 # command name -> module under sinsnav.cli that defines ``command``
 COMMANDS = {

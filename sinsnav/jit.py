@@ -14,7 +14,8 @@ imports numba) points ``NUMBA_CACHE_DIR`` at a user cache folder instead,
 ``NUMBA_CACHE_DIR`` the user set is always kept.
 
 :func:`on_compile` registers a callback called once per process when numba starts compiling
-one of sinsnav's kernels (a cache miss); the command line prints one line for it.
+one of sinsnav's kernels (a cache miss); the command line prints one line for it, and asks
+for a cheaper optimisation level (:func:`prefer_fast_compile`).
 """
 
 from __future__ import annotations
@@ -78,6 +79,20 @@ def configure_cache() -> None:
     numba = sys.modules.get("numba")
     if numba is not None:  # imported before sinsnav: its config has been read already
         numba.config.CACHE_DIR = path
+
+
+CLI_OPT_LEVEL = "1"
+
+
+def prefer_fast_compile() -> None:
+    """For the command line: numba's LLVM optimisation level 1 (``NUMBA_OPT``) unless the user
+    set one. Measured on this project's kernels: they run as fast as at numba's default level
+    3 (integrating 1.44 M IMU samples 0.77 s against 0.76 s; outputs identical to the byte:
+    neither level reorders floating point), and a cold cache compiles in about 25 % less CPU
+    time (benchmarks/bench_first_run.py). Effective only before numba is imported; a library
+    user's process keeps numba's own default."""
+    if "NUMBA_OPT" not in os.environ and "numba" not in sys.modules:
+        os.environ["NUMBA_OPT"] = CLI_OPT_LEVEL
 
 
 def on_compile(callback: Callable[[], None]) -> None:

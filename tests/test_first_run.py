@@ -103,3 +103,17 @@ def test_notice_respects_quiet(quiet, capsys):
     err = capsys.readouterr().err
     assert err.count("compiling the numerical kernels") == (0 if quiet else 1)
     TERMINAL.__init__()
+
+
+@pytest.mark.parametrize("given, want", [(None, "1"), ("3", "3")])
+def test_command_line_compiles_at_a_cheap_level_unless_told(given, want):
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_OPT"}
+    if given:
+        env["NUMBA_OPT"] = given
+    code = ("import os, sys, sinsnav.cli.main; import numba; "
+            "print(os.environ['NUMBA_OPT'], int(numba.config.OPT))")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    level, opt = r.stdout.split()
+    assert level == want and opt == want
