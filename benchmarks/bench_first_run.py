@@ -32,8 +32,13 @@ def run(cache: Path, out: Path) -> tuple[float, float, int]:
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    p = subprocess.run([SINSNAV, "process", str(LOG), "-o", str(out), "--force"], env=env,
-                       capture_output=True, text=True, check=True)
+    p = subprocess.run(
+        [SINSNAV, "process", str(LOG), "-o", str(out), "--force"],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -69,13 +74,17 @@ def main() -> None:
                 warm.append((w, c))
                 notices["warm"].append(n)
     load = os.getloadavg()
-    print(f"machine: {cpu_model()}, {len(os.sched_getaffinity(0))} cores, Python "
-          f"{platform.python_version()}, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}")
+    print(
+        f"machine: {cpu_model()}, {len(os.sched_getaffinity(0))} cores, Python "
+        f"{platform.python_version()}, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}"
+    )
     print(f"log: {LOG.relative_to(ROOT)}")
 
     def show(name: str, runs: list[tuple[float, float]]) -> None:
-        print(f"{name}: wall {', '.join(f'{w:.1f}' for w, _ in runs)} s; "
-              f"CPU {', '.join(f'{c:.1f}' for _, c in runs)} s")
+        print(
+            f"{name}: wall {', '.join(f'{w:.1f}' for w, _ in runs)} s; "
+            f"CPU {', '.join(f'{c:.1f}' for _, c in runs)} s"
+        )
 
     show("cold cache (first run)", cold)
     show("warm cache", warm)
@@ -83,8 +92,10 @@ def main() -> None:
     c_cold = min(c for _, c in cold)
     w_warm = min(w for w, _ in warm)
     c_warm = min(c for _, c in warm)
-    print(f"first-run extra (best cold - best warm): wall {w_cold - w_warm:.1f} s, "
-          f"CPU {c_cold - c_warm:.1f} s")
+    print(
+        f"first-run extra (best cold - best warm): wall {w_cold - w_warm:.1f} s, "
+        f"CPU {c_cold - c_warm:.1f} s"
+    )
     print(f"'{NOTICE}' lines: cold runs {notices['cold']}, warm runs {notices['warm']}")
 
 

@@ -23,8 +23,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-LOGS = [ROOT / "sample_logs" / "paper-6min.bin",
-        ROOT.parent / "shared" / "logs" / "ardupilot" / "discuss_copter344rc1_pixhawk_log0036.bin"]
+LOGS = [
+    ROOT / "sample_logs" / "paper-6min.bin",
+    ROOT.parent / "shared" / "logs" / "ardupilot" / "discuss_copter344rc1_pixhawk_log0036.bin",
+]
 SINSNAV = str(Path(sys.executable).parent / "sinsnav")  # the installed command
 
 
@@ -67,8 +69,10 @@ def main() -> None:
                 walls = [w for w, _ in r]
                 cpus = [c for _, c in r]
                 best[name] = min(walls)
-                print(f"  {name:8s} wall best {min(walls):5.2f} s, median "
-                      f"{statistics.median(walls):5.2f} s; CPU best {min(cpus):5.2f} s")
+                print(
+                    f"  {name:8s} wall best {min(walls):5.2f} s, median "
+                    f"{statistics.median(walls):5.2f} s; CPU best {min(cpus):5.2f} s"
+                )
             print(f"  report / process (best wall): {best['report'] / best['process']:.2f}")
 
 

@@ -186,30 +186,53 @@ def _quiet(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
 def output_folder(help: str, required: bool = True) -> Decorator:
     """``-o/--output DIR`` (into ``out_dir``): created if missing; must be writable."""
     # no explicit default: with click >= 8.3 a default of None satisfies required=True
-    return click.option("-o", "--output", "out_dir", required=required, metavar="DIR",
-                        type=click.Path(path_type=Path), callback=_out_folder, help=help)
+    return click.option(
+        "-o",
+        "--output",
+        "out_dir",
+        required=required,
+        metavar="DIR",
+        type=click.Path(path_type=Path),
+        callback=_out_folder,
+        help=help,
+    )
 
 
 def output_file(help: str, metavar: str = "FILE") -> Decorator:
     """``-o/--output FILE`` (into ``output``): its folder must exist and be writable."""
-    return click.option("-o", "--output", "output", required=True, metavar=metavar,
-                        type=click.Path(path_type=Path), callback=_out_file, help=help)
+    return click.option(
+        "-o",
+        "--output",
+        "output",
+        required=True,
+        metavar=metavar,
+        type=click.Path(path_type=Path),
+        callback=_out_file,
+        help=help,
+    )
 
 
-def config(help: str = "Sensor-model TOML ([imu], [gnss], [camera]; see the README).",
-           ) -> Decorator:
+def config(
+    help: str = "Sensor-model TOML ([imu], [gnss], [camera]; see the README).",
+) -> Decorator:
     """``--config FILE`` (into ``config_file``), read and validated while parsing."""
-    return click.option("--config", "config_file", default=None, metavar="FILE",
-                        type=click.Path(dir_okay=False, path_type=Path), callback=_config,
-                        help=help)
+    return click.option(
+        "--config",
+        "config_file",
+        default=None,
+        metavar="FILE",
+        type=click.Path(dir_okay=False, path_type=Path),
+        callback=_config,
+        help=help,
+    )
 
 
-def preset(help: str = "Named sensor model used for what neither the config nor the log "
-                       "gives.") -> Decorator:
+def preset(
+    help: str = "Named sensor model used for what neither the config nor the log gives.",
+) -> Decorator:
     from sinsnav.config import PRESETS
 
-    return click.option("--preset", default=None, type=click.Choice(sorted(PRESETS)),
-                        help=help)
+    return click.option("--preset", default=None, type=click.Choice(sorted(PRESETS)), help=help)
 
 
 def quiet(help: str = "Print only errors: no progress, no per-log lines.") -> Decorator:
@@ -218,22 +241,33 @@ def quiet(help: str = "Print only errors: no progress, no per-log lines.") -> De
 
 def imu() -> Decorator:
     """``--imu N`` (into ``imu_instance``): an instance number, as the log numbers them."""
-    return click.option("--imu", "imu_instance", type=click.IntRange(min=0), default=None,
-                        metavar="N",
-                        help="IMU instance to use, numbered as the log numbers them "
-                             "(default: the first).")
+    return click.option(
+        "--imu",
+        "imu_instance",
+        type=click.IntRange(min=0),
+        default=None,
+        metavar="N",
+        help="IMU instance to use, numbered as the log numbers them (default: the first).",
+    )
 
 
 def imu_topic() -> Decorator:
-    return click.option("--imu-topic", default=None, metavar="TOPIC",
-                        help="ROS bags: the sensor_msgs/Imu topic to use (default: the one "
-                             "with most messages).")
+    return click.option(
+        "--imu-topic",
+        default=None,
+        metavar="TOPIC",
+        help="ROS bags: the sensor_msgs/Imu topic to use (default: the one with most messages).",
+    )
 
 
 def gnss_topic() -> Decorator:
-    return click.option("--gnss-topic", default=None, metavar="TOPIC",
-                        help="ROS bags: the sensor_msgs/NavSatFix topic to use (default: the "
-                             "one with most messages).")
+    return click.option(
+        "--gnss-topic",
+        default=None,
+        metavar="TOPIC",
+        help="ROS bags: the sensor_msgs/NavSatFix topic to use (default: the "
+        "one with most messages).",
+    )
 
 
 READERS = ("sinsnav", "pymavlink")
@@ -241,9 +275,13 @@ READERS = ("sinsnav", "pymavlink")
 
 def reader() -> Decorator:
     """``--reader NAME``: which decoder reads an ArduPilot DataFlash log."""
-    return click.option("--reader", type=click.Choice(READERS), default="sinsnav",
-                        show_default=True,
-                        help="Decoder of ArduPilot DataFlash logs: sinsnav (the fast one) or "
-                             "pymavlink (its DFReader, the reference decoder; slower). When "
-                             "sinsnav's refuses a DataFlash log, pymavlink's is tried and the "
-                             "summary says so.")
+    return click.option(
+        "--reader",
+        type=click.Choice(READERS),
+        default="sinsnav",
+        show_default=True,
+        help="Decoder of ArduPilot DataFlash logs: sinsnav (the fast one) or "
+        "pymavlink (its DFReader, the reference decoder; slower). When "
+        "sinsnav's refuses a DataFlash log, pymavlink's is tried and the "
+        "summary says so.",
+    )

@@ -36,8 +36,7 @@ _callbacks: list[Callable[[], None]] = []
 _state = {"listening": False, "fired": False}
 
 
-def user_cache_dir(environ: Mapping[str, str] | None = None,
-                   platform: str | None = None) -> Path:
+def user_cache_dir(environ: Mapping[str, str] | None = None, platform: str | None = None) -> Path:
     """The per-user cache folder for sinsnav (XDG on Linux and other Unixes)."""
     env = os.environ if environ is None else environ
     plat = sys.platform if platform is None else platform
@@ -57,8 +56,11 @@ def _writable(folder: Path) -> bool:
     return os.access(target, os.W_OK)
 
 
-def cache_dir_for(environ: Mapping[str, str], package_dir: Path = PACKAGE_DIR,
-                  writable: Callable[[Path], bool] | None = None) -> str | None:
+def cache_dir_for(
+    environ: Mapping[str, str],
+    package_dir: Path = PACKAGE_DIR,
+    writable: Callable[[Path], bool] | None = None,
+) -> str | None:
     """The ``NUMBA_CACHE_DIR`` to set, or None to leave numba's choice alone: None when the
     user set one, or when every kernel folder of the package is writable."""
     if environ.get("NUMBA_CACHE_DIR"):

@@ -32,6 +32,7 @@ SINSNAV = shutil.which("sinsnav") or str(Path(sys.executable).parent / "sinsnav"
 @pytest.fixture
 def no_reading(monkeypatch):
     """Any attempt to read a log fails the test: the checks must come first."""
+
     def refuse(*args, **kwargs):
         raise AssertionError(f"a log was read: {args}")
 
@@ -66,8 +67,13 @@ def here(tmp_path):
 def test_process_output_is_checked_before_the_log(here, no_reading):
     f = str(here / "afile")
     # the log does not even exist: the error is about -o, not about the log
-    line = usage_error(["process", str(here / "missing.bin"), "-o", f], "'-o' / '--output'",
-                       "is a file, not a folder", f, cwd=here)
+    line = usage_error(
+        ["process", str(here / "missing.bin"), "-o", f],
+        "'-o' / '--output'",
+        "is a file, not a folder",
+        f,
+        cwd=here,
+    )
     assert "missing.bin" not in line
     usage_error(["process", str(SHORT), "-o", f + "/sub"], "'-o'", "is a file", cwd=here)
     usage_error(["process", str(SHORT)], "Missing option '-o'", cwd=here)
@@ -77,37 +83,51 @@ def test_unwritable_output_folder(here, no_reading, monkeypatch):
     ro = here / "ro"
     ro.mkdir()
     real = os.access
-    monkeypatch.setattr(options.os, "access",  # a folder nobody may write into, even root
-                        lambda p, mode: False if Path(p) == ro and mode & os.W_OK
-                        else real(p, mode))
-    usage_error(["process", str(SHORT), "-o", str(ro)], "'-o'", "permission denied", str(ro),
-                cwd=here)
-    usage_error(["process", str(SHORT), "-o", str(ro / "new")], "'-o'", "not writable",
-                cwd=here)
+    monkeypatch.setattr(
+        options.os,
+        "access",  # a folder nobody may write into, even root
+        lambda p, mode: False if Path(p) == ro and mode & os.W_OK else real(p, mode),
+    )
+    usage_error(
+        ["process", str(SHORT), "-o", str(ro)], "'-o'", "permission denied", str(ro), cwd=here
+    )
+    usage_error(["process", str(SHORT), "-o", str(ro / "new")], "'-o'", "not writable", cwd=here)
     usage_error(["report", str(SHORT), "-o", str(ro)], "'-o'", "permission denied", cwd=here)
 
 
-@pytest.mark.parametrize("cfg, needle", [
-    ("unknown.toml", "unknown key [imu] gyro_arw"),
-    ("broken.toml", "not valid TOML"),
-    ("badvalue.toml", "gyro_bias_tau_s must be positive, got -5.0"),
-    ("none.toml", "config file not found"),
-])
+@pytest.mark.parametrize(
+    "cfg, needle",
+    [
+        ("unknown.toml", "unknown key [imu] gyro_arw"),
+        ("broken.toml", "not valid TOML"),
+        ("badvalue.toml", "gyro_bias_tau_s must be positive, got -5.0"),
+        ("none.toml", "config file not found"),
+    ],
+)
 def test_config_is_checked_before_the_log(here, no_reading, cfg, needle):
-    usage_error(["process", str(SHORT), "-o", str(here / "out"), "--config", str(here / cfg)],
-                "'--config'", cfg, needle, cwd=here)
+    usage_error(
+        ["process", str(SHORT), "-o", str(here / "out"), "--config", str(here / cfg)],
+        "'--config'",
+        cfg,
+        needle,
+        cwd=here,
+    )
 
 
 def test_imu_must_be_an_instance_number(here, no_reading):
-    usage_error(["process", str(SHORT), "-o", str(here / "out"), "--imu", "-1"], "'--imu'",
-                "-1", cwd=here)
-    usage_error(["process", str(SHORT), "-o", str(here / "out"), "--imu", "one"], "'--imu'",
-                "'one'", cwd=here)
+    usage_error(
+        ["process", str(SHORT), "-o", str(here / "out"), "--imu", "-1"], "'--imu'", "-1", cwd=here
+    )
+    usage_error(
+        ["process", str(SHORT), "-o", str(here / "out"), "--imu", "one"],
+        "'--imu'",
+        "'one'",
+        cwd=here,
+    )
 
 
 def test_imu_not_in_the_log_says_how_many_it_has(tmp_path):
-    r = CliRunner().invoke(main, ["process", str(SHORT), "-o", str(tmp_path / "o"), "--imu",
-                                  "7"])
+    r = CliRunner().invoke(main, ["process", str(SHORT), "-o", str(tmp_path / "o"), "--imu", "7"])
     assert r.exit_code == 1
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1, r.stderr
@@ -115,32 +135,41 @@ def test_imu_not_in_the_log_says_how_many_it_has(tmp_path):
     assert not list((tmp_path / "o").glob("*.csv"))
 
 
-@pytest.mark.parametrize("args, needles", [
-    (["process", "{log}", "-o", "{out}", "--rate", "-3"], ["'--rate'", "-3"]),
-    (["process", "{log}", "-o", "{out}", "--preset", "nope"], ["'--preset'", "'nope'"]),
-    (["process", "{log}", "-o", "{out}", "--reader", "nope"], ["'--reader'", "'nope'"]),
-    (["process", "{log}", "-o", "{out}", "-j", "0"], ["'-j' / '--jobs'", "0"]),
-    (["process", "{log}", "-o", "{out}", "--nn", "{file}"], ["'--nn'", "afile"]),
-    (["process", "{log}", "-o", "{out}", "--images", "{here}/none"], ["'--images'"]),
-    (["process", "{log}", "-o", "{out}", "-j", "2", "--dask", "tcp://x:1"], ["-j or --dask"]),
-    (["info", "{log}", "--reader", "nope"], ["'--reader'"]),
-    (["report", "{log}"], ["is a log: give -o DIR"]),
-    (["report", "{log}", "-o", "{file}"], ["'-o'", "is a file"]),
-    (["train-nn", "x.csv", "-o", "{here}"], ["'-o'", "is a folder"]),
-    (["train-nn", "x.csv", "-o", "{here}/no/m.json"], ["'-o'", "does not exist"]),
-    (["train-nn", "x.csv", "-o", "{here}/m.json", "--config", "{here}/unknown.toml"],
-     ["'--config'", "gyro_arw"]),
-    (["simulate", "{file}/x.bin"], ["'[OUT]'", "does not exist"]),
-    (["simulate", "{here}/x.bin", "--duration", "-1"], ["'--duration'"]),
-    (["observability", "--tau-a", "0"], ["'--tau-a'", "0"]),
-    (["observability", "--window", "-30"], ["'--window'", "-30"]),
-    (["observability", "--tol", "2"], ["'--tol'", "2"]),
-    (["process", "{log}", "-o", "{out}", "--bogus"], ["No such option '--bogus'"]),
-    (["bogus"], ["No such command 'bogus'"]),
-])
+@pytest.mark.parametrize(
+    "args, needles",
+    [
+        (["process", "{log}", "-o", "{out}", "--rate", "-3"], ["'--rate'", "-3"]),
+        (["process", "{log}", "-o", "{out}", "--preset", "nope"], ["'--preset'", "'nope'"]),
+        (["process", "{log}", "-o", "{out}", "--reader", "nope"], ["'--reader'", "'nope'"]),
+        (["process", "{log}", "-o", "{out}", "-j", "0"], ["'-j' / '--jobs'", "0"]),
+        (["process", "{log}", "-o", "{out}", "--nn", "{file}"], ["'--nn'", "afile"]),
+        (["process", "{log}", "-o", "{out}", "--images", "{here}/none"], ["'--images'"]),
+        (["process", "{log}", "-o", "{out}", "-j", "2", "--dask", "tcp://x:1"], ["-j or --dask"]),
+        (["info", "{log}", "--reader", "nope"], ["'--reader'"]),
+        (["report", "{log}"], ["is a log: give -o DIR"]),
+        (["report", "{log}", "-o", "{file}"], ["'-o'", "is a file"]),
+        (["train-nn", "x.csv", "-o", "{here}"], ["'-o'", "is a folder"]),
+        (["train-nn", "x.csv", "-o", "{here}/no/m.json"], ["'-o'", "does not exist"]),
+        (
+            ["train-nn", "x.csv", "-o", "{here}/m.json", "--config", "{here}/unknown.toml"],
+            ["'--config'", "gyro_arw"],
+        ),
+        (["simulate", "{file}/x.bin"], ["'[OUT]'", "does not exist"]),
+        (["simulate", "{here}/x.bin", "--duration", "-1"], ["'--duration'"]),
+        (["observability", "--tau-a", "0"], ["'--tau-a'", "0"]),
+        (["observability", "--window", "-30"], ["'--window'", "-30"]),
+        (["observability", "--tol", "2"], ["'--tol'", "2"]),
+        (["process", "{log}", "-o", "{out}", "--bogus"], ["No such option '--bogus'"]),
+        (["bogus"], ["No such command 'bogus'"]),
+    ],
+)
 def test_every_command_checks_its_options_first(here, no_reading, args, needles):
-    sub = {"log": str(SHORT), "out": str(here / "out"), "file": str(here / "afile"),
-           "here": str(here)}
+    sub = {
+        "log": str(SHORT),
+        "out": str(here / "out"),
+        "file": str(here / "afile"),
+        "here": str(here),
+    }
     usage_error([a.format(**sub) for a in args], *needles, cwd=here)
 
 
@@ -150,8 +179,12 @@ def test_a_bad_output_with_a_large_log_returns_at_once(tmp_path):
     with big.open("wb") as fh:  # 2 GB, sparse: reading it would take minutes
         fh.truncate(2 << 30)
     (tmp_path / "afile").write_text("x")
-    r = subprocess.run([SINSNAV, "process", str(big), "-o", str(tmp_path / "afile")],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [SINSNAV, "process", str(big), "-o", str(tmp_path / "afile")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "'-o' / '--output'" in lines[0] and "big.bin" not in lines[0]
@@ -199,9 +232,17 @@ def test_progress_covers_every_stage_with_elapsed_and_eta():
     out = _Tty()
     p = StageProgress("x.bin", True, file=out, clock=lambda: now[0])
     seen = []
-    for stage, frac in [("read", 0.0), ("read", 1.0), ("forward", 0.3), ("smooth", 0.3),
-                        ("forward", 1.0), ("smooth", 1.0), ("compose", 0.0), ("write", 0.0),
-                        ("write", 1.0)]:
+    for stage, frac in [
+        ("read", 0.0),
+        ("read", 1.0),
+        ("forward", 0.3),
+        ("smooth", 0.3),
+        ("forward", 1.0),
+        ("smooth", 1.0),
+        ("compose", 0.0),
+        ("write", 0.0),
+        ("write", 1.0),
+    ]:
         now[0] += 1.0
         p(stage, frac)
         seen.append(p.fraction())
@@ -223,8 +264,7 @@ def test_progress_covers_every_stage_with_elapsed_and_eta():
 def _run_on_a_terminal(args: list[str], cwd: Path) -> tuple[int, str]:
     """Run the command with stderr on a pseudo-terminal; what it wrote there."""
     master, slave = pty.openpty()
-    proc = subprocess.Popen([SINSNAV, *args], stdout=subprocess.DEVNULL, stderr=slave,
-                            cwd=cwd)
+    proc = subprocess.Popen([SINSNAV, *args], stdout=subprocess.DEVNULL, stderr=slave, cwd=cwd)
     os.close(slave)
     chunks = []
     while True:
@@ -244,8 +284,9 @@ def _run_on_a_terminal(args: list[str], cwd: Path) -> tuple[int, str]:
 
 
 def test_progress_line_on_a_terminal_is_cleared_before_the_final_line(tmp_path):
-    code, text = _run_on_a_terminal(["process", str(SHORT), "-o", str(tmp_path), "--force"],
-                                    tmp_path)
+    code, text = _run_on_a_terminal(
+        ["process", str(SHORT), "-o", str(tmp_path), "--force"], tmp_path
+    )
     assert code == 0, text
     assert re.search(r"short\.bin forward +\[#*\.*\] +\d+% \d+:\d\d elapsed, ETA ", text), text
     assert "short.bin write" in text
@@ -253,6 +294,7 @@ def test_progress_line_on_a_terminal_is_cleared_before_the_final_line(tmp_path):
     # then stands alone as the last line
     m = re.search(r"\r\x1b\[K([^\r\n\x1b]*short\.bin): ok, [^\r\n\x1b]*\r?\n$", text)
     assert m, repr(text[-400:])
-    q_code, q_text = _run_on_a_terminal(["process", str(SHORT), "-o", str(tmp_path), "--force",
-                                         "-q"], tmp_path)
+    q_code, q_text = _run_on_a_terminal(
+        ["process", str(SHORT), "-o", str(tmp_path), "--force", "-q"], tmp_path
+    )
     assert q_code == 0 and q_text == "", repr(q_text)

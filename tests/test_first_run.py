@@ -28,8 +28,9 @@ def test_cache_folder_choice(tmp_path):
     assert jit.cache_dir_for({}, pkg, lambda p: True) is None
     # one kernel folder not writable: the user cache folder, XDG first
     only_nav = lambda p: p.name != "nav"  # noqa: E731
-    assert jit.cache_dir_for({"XDG_CACHE_HOME": str(tmp_path / "xdg")}, pkg, only_nav) == \
-        str(tmp_path / "xdg" / "sinsnav" / "numba")
+    assert jit.cache_dir_for({"XDG_CACHE_HOME": str(tmp_path / "xdg")}, pkg, only_nav) == str(
+        tmp_path / "xdg" / "sinsnav" / "numba"
+    )
     assert jit.cache_dir_for({}, pkg, only_nav) == str(home / ".cache" / "sinsnav" / "numba")
     assert jit.user_cache_dir({}, "darwin") == home / "Library" / "Caches" / "sinsnav"
     assert jit.user_cache_dir({"LOCALAPPDATA": "C:/u"}, "win32") == Path("C:/u") / "sinsnav"
@@ -110,10 +111,13 @@ def test_command_line_compiles_at_a_cheap_level_unless_told(given, want):
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_OPT"}
     if given:
         env["NUMBA_OPT"] = given
-    code = ("import os, sys, sinsnav.cli.main; import numba; "
-            "print(os.environ['NUMBA_OPT'], int(numba.config.OPT))")
-    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                       timeout=120)
+    code = (
+        "import os, sys, sinsnav.cli.main; import numba; "
+        "print(os.environ['NUMBA_OPT'], int(numba.config.OPT))"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+    )
     assert r.returncode == 0, r.stderr
     level, opt = r.stdout.split()
     assert level == want and opt == want

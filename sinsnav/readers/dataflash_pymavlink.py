@@ -119,8 +119,8 @@ class PymavlinkLog(df.DataFlashLog):
                             values[name] = []
                             seq[name] = []
                             self.formats[name] = df.Format.build(
-                                int(fmt.type), name, int(fmt.len), fmt.format,
-                                ",".join(fmt.columns))
+                                int(fmt.type), name, int(fmt.len), fmt.format, ",".join(fmt.columns)
+                            )
                         elif layout[name] != key:
                             others[name] = others.get(name, 0) + 1
                             continue
@@ -133,14 +133,20 @@ class PymavlinkLog(df.DataFlashLog):
         except LogReadError:
             raise
         except Exception as err:  # noqa: BLE001 - pymavlink raises anything on a bad file
-            raise LogReadError(f"pymavlink's DFReader cannot read it ({type(err).__name__}: "
-                               f"{' '.join(str(err).split())})", path) from err
+            raise LogReadError(
+                f"pymavlink's DFReader cannot read it ({type(err).__name__}: "
+                f"{' '.join(str(err).split())})",
+                path,
+            ) from err
         if n == 0 or "FMT" not in layout:
-            raise LogReadError("not an ArduPilot DataFlash log (pymavlink's DFReader found no "
-                               "records)", path)
+            raise LogReadError(
+                "not an ArduPilot DataFlash log (pymavlink's DFReader found no records)", path
+            )
         for name, k in others.items():
-            self.notes.append(f"message {name} is defined twice with different layouts; kept "
-                              f"the first ({layout[name][0]}), dropped {k} records of the other")
+            self.notes.append(
+                f"message {name} is defined twice with different layouts; kept "
+                f"the first ({layout[name][0]}), dropped {k} records of the other"
+            )
         self.size = size
         self.record_count = n
         self.fmt_count = len(values.get("FMT", []))
@@ -177,8 +183,7 @@ class PymavlinkLog(df.DataFlashLog):
             self._cols[(name, col)] = v
 
     def raw(self, name: str) -> np.ndarray:
-        raise LogReadError(f"raw bytes of {name} are not kept by the pymavlink decoder",
-                           self.path)
+        raise LogReadError(f"raw bytes of {name} are not kept by the pymavlink decoder", self.path)
 
     def column(self, name: str, column: str) -> np.ndarray:
         key = (name, column)

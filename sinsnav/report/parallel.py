@@ -99,7 +99,7 @@ class Drawing:
         got: dict[int, Outcome] = {}
         deadline = time.monotonic() + CHILD_TIMEOUT_S
         for pid, fd, _ in self.children:
-            chunks = []
+            chunks: list[bytes] = []
             try:
                 while True:
                     left = deadline - time.monotonic()
@@ -119,12 +119,12 @@ class Drawing:
                     got.update(pickle.loads(b"".join(chunks)))
                 except Exception:  # noqa: BLE001 - a truncated answer: draw those here
                     pass
-        return [got[i] if i in got else draw(m[1], self.skip)
-                for i, m in enumerate(self.makers)]
+        return [got[i] if i in got else draw(m[1], self.skip) for i, m in enumerate(self.makers)]
 
 
-def start(makers: Sequence[Maker], skip: type[Exception], jobs: int | None = None
-          ) -> Drawing | None:
+def start(
+    makers: Sequence[Maker], skip: type[Exception], jobs: int | None = None
+) -> Drawing | None:
     """Start drawing ``makers`` in child processes; None where it does not pay (then the
     caller draws them itself)."""
     n = workers_for(len(makers), jobs)

@@ -47,8 +47,9 @@ def _assert_same_series(a, b, same_file: bool = True) -> None:
         if isinstance(va, np.ndarray):
             assert va.shape == vb.shape and va.dtype == vb.dtype, where
             if va.dtype.kind == "f":
-                np.testing.assert_allclose(vb, va, rtol=1e-15, atol=0, equal_nan=True,
-                                           err_msg=where)
+                np.testing.assert_allclose(
+                    vb, va, rtol=1e-15, atol=0, equal_nan=True, err_msg=where
+                )
             else:
                 np.testing.assert_array_equal(vb, va, err_msg=where)
         else:
@@ -79,12 +80,15 @@ def test_process_with_pymavlink_gives_the_same_trajectory(tmp_path: Path) -> Non
         pytest.skip(f"{C344} not found")
     out = {}
     for reader in ("sinsnav", "pymavlink"):
-        r = CliRunner().invoke(main, ["process", str(C344), "-o", str(tmp_path / reader),
-                                      "--reader", reader, "-q"])
+        r = CliRunner().invoke(
+            main, ["process", str(C344), "-o", str(tmp_path / reader), "--reader", reader, "-q"]
+        )
         assert r.exit_code == 0, r.output
         prefix = tmp_path / reader / C344.stem
-        out[reader] = ((prefix.parent / f"{prefix.name}.trajectory.csv").read_text(),
-                       json.loads((prefix.parent / f"{prefix.name}.summary.json").read_text()))
+        out[reader] = (
+            (prefix.parent / f"{prefix.name}.trajectory.csv").read_text(),
+            json.loads((prefix.parent / f"{prefix.name}.summary.json").read_text()),
+        )
     assert out["pymavlink"][0] == out["sinsnav"][0]
     s = out["pymavlink"][1]
     assert s["input"]["decoder"] == "pymavlink" and s["options"]["reader"] == "pymavlink"
@@ -114,8 +118,10 @@ def test_fallback_to_pymavlink_when_refused(tmp_path: Path) -> None:
         warnings.simplefilter("always")
         stream = read_log(padded)
     said = [str(w.message) for w in caught]
-    assert any("refused this file" in w and "decoded with pymavlink's DFReader" in w
-               and "padded.bin" in w for w in said), said
+    assert any(
+        "refused this file" in w and "decoded with pymavlink's DFReader" in w and "padded.bin" in w
+        for w in said
+    ), said
     assert stream.meta["decoder"] == "pymavlink"
     assert any("refused this file" in w for w in stream.warnings)
     fast = _read(clean)
@@ -149,8 +155,10 @@ def test_refusal_stands_when_pymavlink_finds_no_data(tmp_path: Path) -> None:
 def test_reader_pymavlink_errors_are_one_line(tmp_path: Path) -> None:
     text = tmp_path / "notes.bin"
     text.write_text("not a flight log\n" * 50)
-    for path, needle in ((text, "not an ArduPilot DataFlash log"),
-                         (tmp_path / "none.bin", "no such file")):
+    for path, needle in (
+        (text, "not an ArduPilot DataFlash log"),
+        (tmp_path / "none.bin", "no such file"),
+    ):
         r = CliRunner().invoke(main, ["info", str(path), "--reader", "pymavlink"])
         assert r.exit_code == 1
         lines = r.stderr.strip().splitlines()
