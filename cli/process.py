@@ -169,12 +169,20 @@ def command(logs, out_dir, jobs, dask_address, force, quiet, **process_options):
         bar.count(rec.status)
         bar.draw()
 
+    def on_notice(text: str) -> None:
+        from sinsnav import jit
+
+        if text == jit.COMPILE_MESSAGE:  # a worker compiles: said once, as for this process
+            jit.compiling_elsewhere()
+        else:
+            TERMINAL.note(text, once=True)
+
     bar.draw()
     stopped = None
     try:
         records = batch.run(plan, process_options, workers=jobs, dask=dask_address,
                             force=force, on_record=on_record, progress=prog,
-                            on_notice=lambda text: TERMINAL.note(text, once=True))
+                            on_notice=on_notice)
     except batch.BatchInterrupted as exc:
         stopped = exc
     finally:

@@ -105,6 +105,19 @@ def on_compile(callback: Callable[[], None]) -> None:
         _callbacks.append(callback)
 
 
+def suppress_compile_callbacks() -> None:
+    """From now on in this process, compile callbacks are not called (for tests that compare
+    a command's stderr line by line: with a cold cache the line would land in whichever test
+    compiles first)."""
+    _state["fired"] = True
+
+
+def compiling_elsewhere() -> None:
+    """Another process (a batch worker) is compiling: the callbacks as if it were this one
+    (once per process, like a compilation here)."""
+    _fire()
+
+
 def _fire() -> None:
     if _state["fired"]:
         return

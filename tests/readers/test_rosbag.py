@@ -442,7 +442,7 @@ def test_info_command_with_topic_options(tmp_path: Path) -> None:
 def test_bad_files(tmp_path: Path) -> None:
     bad = tmp_path / "x.bag"
     bad.write_bytes(b"hello, not a bag" * 20)
-    with pytest.raises(LogReadError, match=rf"{bad}.*not a ros1-bag log"):
+    with pytest.raises(LogReadError, match=rf"{bad}.*not a ROS 1 bag"):
         read_log(bad)
     with pytest.raises(LogReadError, match="not a ROS bag"):
         rb.read(bad)

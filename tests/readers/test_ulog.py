@@ -380,7 +380,7 @@ def test_wrong_magic_empty_missing_and_folder(tmp_path: Path) -> None:
     bad.write_bytes(b"not a ulog at all" * 10)
     with pytest.raises(LogReadError, match=rf"{bad}.*not a PX4 ULog"):
         ul.read(bad)
-    with pytest.raises(LogReadError, match="not a px4-ulog log"):
+    with pytest.raises(LogReadError, match="not a PX4 ULog log"):
         read_log(bad)
     empty = tmp_path / "e.ulg"
     empty.write_bytes(b"")
