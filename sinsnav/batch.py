@@ -500,14 +500,17 @@ def run(the_plan: Plan, options: Mapping[str, Any] | None = None, *, workers: in
         dask: str | None = None, force: bool = False,
         on_record: Callable[[LogRecord], None] | None = None,
         progress: Callable[[str, float], None] | None = None,
-        timeout: float | None = None) -> list[LogRecord]:
+        timeout: float | None = None,
+        on_notice: Callable[[str], None] | None = None) -> list[LogRecord]:
     """Process every job of the plan; returns the records in plan order, and writes
     ``batch.csv`` into the plan's output folder when the plan is a batch.
 
     One job runs in this process (with the per-log ``progress`` callback). Several run in
     ``workers`` (default: :func:`default_workers`) spawned processes, or, with ``dask`` (a
     scheduler address such as ``tcp://host:8786``), as tasks of that scheduler (then even a
-    single job). ``on_record`` is called here, in completion order, as each log finishes.
+    single job). ``on_record`` is called here, in completion order, as each log finishes;
+    ``on_notice(text)`` with what local workers have to say that is not a record (that they
+    are compiling the numerical kernels).
     Ctrl-C stops the workers (the logs in progress are abandoned: their outputs are atomic,
     their summary absent), writes ``batch.csv`` with the logs that finished and raises
     :class:`BatchInterrupted`.
@@ -533,7 +536,8 @@ def run(the_plan: Plan, options: Mapping[str, Any] | None = None, *, workers: in
         elif len(jobs) == 1 and not timeout:
             finish(0, process_one(jobs[0], opts, force, progress))
         else:
-            _run_local(jobs, opts, force, workers or default_workers(), finish, timeout or None)
+            _run_local(jobs, opts, force, workers or default_workers(), finish, timeout or None,
+                       on_notice)
     except KeyboardInterrupt:
         records = [done[i] for i in sorted(done)]
         if the_plan.batch:
@@ -570,6 +574,9 @@ def _terminated(signum: int, frame: Any) -> None:
     raise SystemExit(128 + signal.SIGTERM)
 
 
+NOTICE = "notice"  # a worker's message to the parent that is not a record: (NOTICE, text)
+
+
 def _worker_main(conn: Any, several: bool = False) -> None:
     global _several_at_once
     _several_at_once = several
@@ -577,6 +584,10 @@ def _worker_main(conn: Any, several: bool = False) -> None:
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         signal.signal(signal.SIGINT, _interrupt_once)
     signal.signal(signal.SIGTERM, _terminated)
+    from .jit import COMPILE_MESSAGE, on_compile
+
+    # a cold numba cache: the worker compiles, the parent says so (once)
+    on_compile(lambda: conn.send((NOTICE, COMPILE_MESSAGE)))
     try:
         while True:
             task = conn.recv()
@@ -626,7 +637,8 @@ def _death(exitcode: int | None) -> str:
 
 
 def _run_local(jobs: list[Job], options: dict[str, Any], force: bool, workers: int,
-               finish: Callable[[int, LogRecord], None], timeout: float | None = None) -> None:
+               finish: Callable[[int, LogRecord], None], timeout: float | None = None,
+               on_notice: Callable[[str], None] | None = None) -> None:
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
@@ -696,6 +708,10 @@ def _run_local(jobs: list[Job], options: dict[str, Any], force: bool, workers: i
                     if got is None:
                         if not s.proc.is_alive():
                             died(s)
+                        continue
+                    if got[0] == NOTICE:
+                        if on_notice:
+                            on_notice(got[1])
                         continue
                     finish(*got)
                     feed(s)

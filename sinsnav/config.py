@@ -194,7 +194,7 @@ class CameraModel:
 @dataclass(frozen=True)
 class SensorConfig:
     """The resolved configuration, and where each value came from; ``learned``: what the log's
-    data said (raw figures, issue 12), whether or not used."""
+    data said (raw figures), whether or not used."""
 
     imu: ImuModel
     gnss: GnssModel
@@ -299,7 +299,7 @@ def resolve(
 
     log_params : the values the log's parameters give, in schema form, e.g.
         ``{"gnss": {"lever_arm_m": [...], "delay_s": 0.2}}`` (readers' job to translate).
-    learned : values learned from the log's data (issue 12: :mod:`sinsnav.analysis.
+    learned : values learned from the log's data (:mod:`sinsnav.analysis.
         sensor_model`), in schema form; below the log's parameters, above the preset
         (source ``learned``).
     """

@@ -121,7 +121,7 @@ def resolve_config(stream: LogStream, config_file: str | Path | None, preset: st
 def file_config(path: str | Path, config_file: str | Path | None = None,
                 preset: str | None = None, imu_topic: str | None = None,
                 gnss_topic: str | None = None, imu_instance: int | None = None,
-                ) -> SensorConfig:
+                reader: str = "sinsnav") -> SensorConfig:
     """The configuration :func:`process_file` would use for the log at ``path``, without
     processing it: reads the log (with the same reader options) for its parameters; its
     warnings are dropped here, processing reports them. ``file_config(...).hash()`` is the
@@ -131,7 +131,7 @@ def file_config(path: str | Path, config_file: str | Path | None = None,
     topics = {k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        stream = read_log(path, **topics)
+        stream = read_log(path, reader=reader, **topics)
     return resolve_config(stream, config_file, preset, imu_instance=imu_instance)
 
 
@@ -142,9 +142,11 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
                  imu_topic: str | None = None, gnss_topic: str | None = None,
                  nn_model: str | Path | None = None, images: str | Path | None = None,
                  match: str = "order", passes: int = nav_passes.PASSES_DEFAULT,
-                 ) -> dict[str, Any]:
+                 reader: str = "sinsnav") -> dict[str, Any]:
     """Read, process and write one log; returns its summary. ``imu_topic`` / ``gnss_topic``
-    choose the topics of a ROS bag (other readers ignore them). ``nn_model``: a model file
+    choose the topics of a ROS bag (other readers ignore them); ``reader`` the decoder of a
+    DataFlash log (:func:`sinsnav.readers.read_log`). ``progress(stage, fraction)`` is
+    called as the stages go: read, forward, smooth, compose, write. ``nn_model``: a model file
     of ``train-nn`` or a built-in name (``paper-table1``) to apply the network with.
     ``images``: a folder of the flight's photos, named in the camera-event exports, matched
     to the triggers by ``match`` (``order`` or ``exif``; :mod:`sinsnav.outputs.events`).
@@ -156,12 +158,16 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
     topics = {k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v}
     model = None if nn_model is None else load_model(nn_model)  # a bad one fails first
     nav_passes.check_passes(passes)
+    if progress:
+        progress("read", 0.0)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        stream = read_log(path, **topics)
+        stream = read_log(path, reader=reader, **topics)
     for w in caught:
         warnings.warn(str(w.message), stacklevel=2)
     t_read = time.perf_counter() - t0
+    if progress:
+        progress("read", 1.0)
     cfg = resolve_config(stream, config_file, preset, imu_instance=imu_instance)
     res = process_stream(stream, cfg, imu_instance, rate_hz, progress=progress,
                          nn_model=model, nn_label=None if nn_model is None else str(nn_model),
@@ -176,10 +182,14 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
     res.summary["input"]["sha256"] = file_sha256(path)
     res.summary["options"] = run_options(config_file, preset, imu_instance, rate_hz, formats,
                                          **topics, nn_model=nn_model, images=images,
-                                         match=match, passes=passes)
+                                         match=match, passes=passes, reader=reader)
     res.summary["timing_s"] = {"read": round(t_read, 4), **res.summary["timing_s"]}
     from .files import safe_name
 
     stem = safe_name(name or (Path(path).stem if Path(path).is_file() else Path(path).name))
+    if progress:
+        progress("write", 0.0)
     outputs.write_run(res, Path(out_dir), stem, formats, t0)
+    if progress:
+        progress("write", 1.0)
     return res.summary

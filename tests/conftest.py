@@ -9,6 +9,14 @@ from pathlib import Path
 import corpus
 import pytest
 
+from sinsnav import jit
+
+# In-process command tests compare stderr line by line; the one-time "compiling the numerical
+# kernels" line (a cold numba cache, as in a fresh clone) would land in whichever of them
+# compiles first. That line is tested in subprocesses (tests/test_first_run.py).
+jit.suppress_compile_callbacks()
+
+
 
 def real_log_path(name: str) -> Path:
     """The real log ``name`` (as in tests/data/corpus.txt), or skip the test saying how to get

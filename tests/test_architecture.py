@@ -105,15 +105,6 @@ def test_no_import_cycle(level):
 
 MAX_FUNCTION_LINES = 100
 NUMBA_DECORATORS = {"njit", "jit", "vectorize", "guvectorize"}
-# Long functions that other branches of issue 16 split (the pipeline's stages, the compiled
-# forward filter, the ROS 1 scan): expected to fail here until those land; then remove.
-PENDING_SPLIT = (
-    "sinsnav.pipeline.process_stream",
-    "sinsnav.nav.filter.run_forward",
-    "sinsnav.readers.ros.ros1.scan_ros1",
-)
-
-
 def _decorator_name(d: ast.expr) -> str:
     """``njit`` for ``@njit``, ``@numba.njit``, ``@njit(cache=True)``, ..."""
     if isinstance(d, ast.Call):
@@ -167,11 +158,16 @@ def test_function_lengths_counts_and_exempts():
 
 
 def test_no_function_over_100_lines():
-    long = {k: n for k, n in long_functions().items() if k not in PENDING_SPLIT}
+    long = long_functions()
     assert not long, f"functions over {MAX_FUNCTION_LINES} lines (not numba kernels): {long}"
 
 
-@pytest.mark.xfail(strict=False, reason="split by another branch of issue 16")
-@pytest.mark.parametrize("name", PENDING_SPLIT)
-def test_pending_function_under_100_lines(name):
-    assert name not in long_functions()
+def test_no_issue_numbers_in_code():
+    """Comments and docstrings say why, not which issue asked: no "issue N" in the code."""
+    import re
+
+    pat = re.compile(r"\bissues? \d+", re.IGNORECASE)
+    hits = [f"{p.relative_to(ROOT)}:{i}" for top in ("sinsnav", "cli")
+            for p in sorted((ROOT / top).rglob("*.py"))
+            for i, line in enumerate(p.read_text().splitlines(), 1) if pat.search(line)]
+    assert not hits, hits

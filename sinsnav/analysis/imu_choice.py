@@ -1,4 +1,4 @@
-"""Which IMU of a multi-IMU log to navigate with (issue 12, item 2).
+"""Which IMU of a multi-IMU log to navigate with.
 
 Each instance is scored on what can be seen without trusting it:
 

@@ -1,4 +1,4 @@
-"""The IMU's sensor model learned from the log (issue 12, item 1), for what the config and the
+"""The IMU's sensor model learned from the log, for what the config and the
 command line do not give.
 
 White noise: on the quietest rest stretch (:func:`sinsnav.nav.align.stationary_mask`, with

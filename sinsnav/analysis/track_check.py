@@ -1,4 +1,4 @@
-"""Where a solution leaves GNSS fixes that are consistent with each other (issue 12, done-when:
+"""Where a solution leaves GNSS fixes that are consistent with each other (the acceptance criterion:
 no stretch longer than 3 s where the smoothed track is more than 5 sigma from such fixes).
 
 A fix counts when its step from the previous fix agrees with the receiver's own velocities (or

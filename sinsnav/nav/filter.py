@@ -34,7 +34,7 @@ from .strapdown import propagate_epochs, quat_mat, quat_mult, rotvec_quat
 # the inertial solution, not the receiver, has drifted: the position and velocity covariance is
 # inflated to the innovation and the fix accepted (a "reset", counted and reported).
 RESET_AFTER_S = 10.0
-# Recovery (issue 12): sooner, after this long, when every fix since the last accepted one is
+# Recovery: sooner, after this long, when every fix since the last accepted one is
 # consistent with the one before it (``GnssPosition.consistent``: steps against the receiver's
 # own velocities, or a smooth track): the receiver has not jumped, so the inertial solution has
 # drifted. A chain broken by a jump leaves only the rule above.

@@ -1,4 +1,4 @@
-"""The GNSS noise learned from a pass's innovations (issue 12): one scale per component of the
+"""The GNSS noise learned from a pass's innovations: one scale per component of the
 receiver's position (N, E, D) and velocity (N, E, D) sds, for the next pass.
 
 Receivers' accuracy fields are rarely right: u-blox hAcc is conservative (real logs show

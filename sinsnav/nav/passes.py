@@ -1,4 +1,4 @@
-"""Solving a log in passes (issues 11 and 12): the first pass aligns each segment, filters
+"""Solving a log in passes: the first pass aligns each segment, filters
 forward and smooths (:func:`sinsnav.nav.segments.solve_all`); each further pass solves the
 same segments again, started from the previous pass's smoothed start (position, velocity,
 attitude, biases and their covariance), with the GNSS noise learned from the previous pass's

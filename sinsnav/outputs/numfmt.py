@@ -1,4 +1,4 @@
-"""Compiled fixed-point formatting of CSV tables (issue 15): the bytes ``"%.Nf" % x`` and
+"""Compiled fixed-point formatting of CSV tables: the bytes ``"%.Nf" % x`` and
 ``"%d" % i`` give, written by a numba kernel instead of one Python %-format per row.
 
 ``%.Nf`` rounds the exact binary value of x to N decimals (ties to even). The kernel computes

@@ -129,7 +129,8 @@ def build(inp: NavInputs, solved: Solved, joined: Joined, cfg: SensorConfig,
     return {
         "sinsnav_version": __version__,
         "input": {"path": str(Path(stream.source).resolve()) if stream.source else "",
-                  "format": stream.format, "firmware": stream.firmware},
+                  "format": stream.format, "firmware": stream.firmware,
+                  "decoder": stream.meta.get("decoder", "sinsnav")},
         "config": cfg.to_dict(),
         "config_sources": cfg.sources,
         "config_sha256": cfg.hash(),
@@ -166,15 +167,15 @@ def run_options(config_file: str | Path | None = None, preset: str | None = None
                 formats: tuple[str, ...] = ("csv",), imu_topic: str | None = None,
                 gnss_topic: str | None = None, nn_model: str | Path | None = None,
                 images: str | Path | None = None, match: str = "order",
-                passes: int = 2) -> dict[str, Any]:
+                passes: int = 1, reader: str = "sinsnav") -> dict[str, Any]:
     """The processing options as :func:`sinsnav.pipeline.process_file` records them
     (``summary["options"]``).
 
     With the log's hash, the config's hash and the version, they decide whether a log's
     outputs are up to date (batch resumption). Options that only some runs use (ROS topics,
     a network, photos) are recorded only when given, so that the summaries of runs without
-    them stay as they were. ``passes`` is always recorded: its default changed the outputs
-    (a second pass, issue 11), so summaries made before it are out of date.
+    them stay as they were. ``passes`` is always recorded (summaries from before the option
+    are out of date once); ``reader`` only when it is not the default decoder.
     """
     out: dict[str, Any] = {"config_file": str(config_file) if config_file else None,
                            "preset": preset, "imu": imu_instance, "rate_hz": rate_hz,
@@ -186,4 +187,6 @@ def run_options(config_file: str | Path | None = None, preset: str | None = None
                      "sha256": file_sha256(p) if p.is_file() else None}
     if images is not None:  # the photos are named in the geotags
         out["images"] = {"folder": str(images), "match": match}
+    if reader != "sinsnav":  # the decoder, recorded only when not the default
+        out["reader"] = reader
     return out

@@ -47,9 +47,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from ..errors import LogReadError
+from ..jit import njit
 from ..types import (
     AttitudeRef,
     BaroData,
@@ -150,7 +150,7 @@ _FIRMWARE_RE = re.compile(
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit
 def _is_start(buf: np.ndarray, i: int, lengths: np.ndarray) -> bool:
     """A header with a message id whose length is known, starting at i."""
     return (i + 2 < buf.size and buf[i] == HEAD1 and buf[i + 1] == HEAD2
@@ -201,7 +201,8 @@ def _walk(buf: np.ndarray, words: np.ndarray, lengths: np.ndarray, fmt_type: int
             if k == cap:
                 cap *= 2
                 grown = np.empty(cap, np.int64)
-                grown[:k] = offs[:k]
+                for r in range(k):  # a loop, not a slice copy: see sinsnav/nav/linalg.py
+                    grown[r] = offs[r]
                 offs = grown
             offs[k] = i
             k += 1
@@ -240,8 +241,9 @@ def _walk(buf: np.ndarray, words: np.ndarray, lengths: np.ndarray, fmt_type: int
             scap *= 2
             g1 = np.empty(scap, np.int64)
             g2 = np.empty(scap, np.int64)
-            g1[:ns] = sk_start[:ns]
-            g2[:ns] = sk_len[:ns]
+            for r in range(ns):
+                g1[r] = sk_start[r]
+                g2[r] = sk_len[r]
             sk_start = g1
             sk_len = g2
         sk_start[ns] = i
@@ -251,7 +253,7 @@ def _walk(buf: np.ndarray, words: np.ndarray, lengths: np.ndarray, fmt_type: int
     return offs[:k], trunc, sk_start[:ns], sk_len[:ns], i
 
 
-@njit(cache=True)
+@njit
 def _gather(buf: np.ndarray, offs: np.ndarray, start: int, width: int) -> np.ndarray:
     """Bytes ``buf[o + start : o + start + width]`` of each record o: (len(offs), width) uint8."""
     out = np.empty((offs.size, width), np.uint8)
@@ -413,6 +415,8 @@ class DataFlashLog:
     Values come out as pymavlink gives them (its scaling, its string rule), one numpy array per
     column, in file order. Build it with :func:`index_log`.
     """
+
+    decoder = "sinsnav"  # who decoded the records (see sinsnav.readers.dataflash_pymavlink)
 
     def __init__(self, path: Path, buf: np.ndarray, offsets: np.ndarray, truncated_at: int,
                  skipped: list[tuple[int, int]]) -> None:
@@ -607,6 +611,15 @@ def _is_old_gps(f: Format) -> bool:
 # --------------------------------------------------------------------------------------------
 
 
+# records that only describe other records
+_FORMAT_RECORDS = {"FMT", "FMTU", "UNIT", "MULT"}
+
+
+class RefusedLog(LogReadError):
+    """The file was read but sinsnav's decoder does not take it for a DataFlash log (no FMT
+    record, mostly bytes that are not records); the reader registry tries pymavlink's then."""
+
+
 def sniff(path: str | Path, head: bytes) -> bool:
     """True if the first bytes look like a DataFlash log: an FMT record (header, id 0x80)
     whose name field is printable text."""
@@ -644,12 +657,12 @@ def index_log(path: str | Path) -> DataFlashLog:
     offsets, trunc, sk_s, sk_l = _walk_file(buf, lengths, p)
     types = buf[offsets + 2] if offsets.size else np.empty(0, np.uint8)
     if not np.any(types == FMT_TYPE):
-        raise LogReadError("not an ArduPilot DataFlash log (no FMT record found)", p)
+        raise RefusedLog("not an ArduPilot DataFlash log (no FMT record found)", p)
     skipped = list(zip(sk_s.tolist(), sk_l.tolist()))
     if 2 * int(sk_l.sum()) > buf.size:
         # A few FMT-looking bytes in some other binary file: refuse rather than return noise.
-        raise LogReadError(f"not an ArduPilot DataFlash log ({int(sk_l.sum())} of {buf.size} "
-                           "bytes are not DataFlash records)", p)
+        raise RefusedLog(f"not an ArduPilot DataFlash log ({int(sk_l.sum())} of {buf.size} "
+                         "bytes are not DataFlash records)", p)
     return DataFlashLog(p, buf, offsets, int(trunc), skipped)
 
 
@@ -663,6 +676,9 @@ def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
 
     Warnings (``warnings.warn`` and ``stream.warnings``): truncation (file and byte offset),
     skipped garbage, dropped duplicate or backwards time stamps (with counts).
+
+    A file this decoder refuses raises :class:`RefusedLog`; the reader registry then gives
+    it to pymavlink's DFReader (:func:`sinsnav.readers.dataflash_pymavlink.read_refused`).
     """
     log = index_log(path)
     return build_stream(log, imu=imu)
@@ -776,7 +792,7 @@ def _rise(counter: np.ndarray) -> int:
 
 
 def _imu_counters(log: DataFlashLog) -> dict[int, dict[str, int]]:
-    """The IMU health counters the log keeps, per instance (issue 12, IMU choice): gyro and
+    """The IMU health counters the log keeps, per instance (for the IMU choice): gyro and
     accelerometer error counts (``EG``/``EA``, older ``ErrG``/``ErrA``) and accelerometer
     clipping events (``VIBE.Clip`` with an ``IMU`` field, older ``Clip0..2``)."""
     out: dict[int, dict[str, int]] = {}
@@ -1133,6 +1149,7 @@ def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
         "clock_rate_vs_gps": clock,
         "skipped_bytes": [list(s) for s in log.skipped],
         "imu_counters": _imu_counters(log),
+        "decoder": log.decoder,
     })
     stream = LogStream(
         source=str(path), format=FORMAT_NAME, imus=imus, gnss=gnss, mags=_build_mags(log, notes),

@@ -69,9 +69,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from ..errors import LogReadError
+from ..jit import njit
 from ..types import (
     AttitudeRef,
     BaroData,
@@ -138,7 +138,7 @@ from ..time import gps_minus_utc_s, utc_us_to_gps
 from .common import Notes, finish_stream, order_by_time, quat_to_euler_deg
 
 
-@njit(cache=True)
+@njit
 def _walk(buf: np.ndarray, start: int, types: np.ndarray):
     """Step over ULog messages (uint16 size, uint8 type, body) from ``start``.
 

@@ -48,7 +48,7 @@ IMU_GAP_WARN_S = 2.0
 GNSS_GAP_PASS_S = 2.0
 GNSS_GAP_WARN_S = 10.0
 SKIPPED_WARN_FRACTION = 0.10
-#: a logging pause between two flights (issue 12): an IMU gap with the vehicle at rest at both
+#: a logging pause between two flights: an IMU gap with the vehicle at rest at both
 #: ends (smoothed speed under PAUSE_REST_MPS over PAUSE_REST_S before and after, or the next
 #: segment aligned at rest) is a note, not a gap in a flight
 PAUSE_REST_MPS = 0.5
@@ -88,7 +88,7 @@ class Check:
     detail: str
     criterion: str
     data: dict[str, Any] = field(default_factory=dict)
-    #: for a fail, what crossed which threshold, in a few words (issue 12)
+    #: for a fail, what crossed which threshold, in a few words
     reason: str = ""
 
 
@@ -196,7 +196,7 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
 
 def _learned_low(out: FlightOutputs, src: str, rms: dict[str, float], low: float) -> list[str]:
     """The components of ``src`` whose RMS is below ``low`` although their GNSS noise was
-    learned (issue 12): the scale reached its lower bound, or the accuracy floors keep the
+    learned: the scale reached its lower bound, or the accuracy floors keep the
     sds above the receiver's true noise (a simulator's perfect fixes). The smoothed
     residuals, not the forward innovations, judged that noise; too small an RMS then says
     the sds are conservative by construction, not that the run went wrong."""
@@ -302,7 +302,7 @@ def unobservable_spans(obs: dict[str, Any] | None, duration_s: float) -> Check:
              f"({100 * total / duration_s if duration_s else 0:.0f} %)")
     detail = ("the heading was observable most of the time" if status == PASS else
               "long stretches without horizontal acceleration change: the heading drifted "
-              "with the vertical gyro there (where the heading network, --nn, applies)")
+              "with the vertical gyro there (where the heading network, process --nn, applies)")
     return Check("unobservable", "Unobservable heading spans", status, value, detail, crit,
                  {"spans": spans, "longest_s": longest, "method": obs.get("method", "")})
 

@@ -46,7 +46,7 @@ def test_speeds_beyond_the_vehicle_are_flagged():
 def test_options_recorded_only_when_given(tmp_path):
     base = run_options()
     assert base == {"config_file": None, "preset": None, "imu": None, "rate_hz": None,
-                    "formats": ["csv"]}
+                    "formats": ["csv"], "passes": 1}
     model = tmp_path / "m.json"
     model.write_text("{}")
     full = run_options("c.toml", "mems", 1, 25.0, ("csv", "mcap"), imu_topic="/imu",

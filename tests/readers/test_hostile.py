@@ -68,7 +68,10 @@ def test_crafted_file(corpus, name: str) -> None:
     r = hostile.run_limited(hostile.sinsnav_argv(args), case.as_gb, case.env, timeout=60, cwd=d)
     MEASURED[name] = (r["wall_s"], r["peak_mb"])
     lines = r["stderr"].strip().splitlines()
-    assert r["rc"] == 1, r
+    # a crafted --config or --nn file is a usage error, refused while the command line is
+    # parsed (exit 2, before any log is read); a crafted log is refused by its reader (exit 1)
+    usage = name in ("fifo_config", "dev_zero_config", "fifo_model") or name.startswith("model_")
+    assert r["rc"] == (2 if usage else 1), r
     assert len(lines) == 1 and lines[0].startswith("sinsnav: error: "), lines
     assert case.expect in lines[0], lines[0]
     assert "Traceback" not in r["stderr"]
