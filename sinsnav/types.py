@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 from enum import Enum
-from typing import Any
+from typing import TYPE_CHECKING, Any, Generic, Self, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -25,6 +25,23 @@ from .errors import StreamError
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
+
+_T = TypeVar("_T")
+
+if TYPE_CHECKING:
+
+    class _Filled(Generic[_T]):
+        """For the type checker only: an optional per-sample field. The constructor takes the
+        array or None (not logged); __post_init__ replaces None by an array of NaN or -1, so the
+        attribute is always the array (a dataclass field typed by a descriptor: the __init__
+        argument has __set__'s type, the attribute __get__'s)."""
+
+        def __get__(self, obj: object, owner: Any) -> _T: ...
+        def __set__(self, obj: object, value: _T | None) -> None: ...
+
+
+# the default of an optional per-sample field: not logged (see _Filled)
+_NOT_LOGGED: Any = None
 
 
 class ImuKind(str, Enum):
@@ -61,7 +78,9 @@ def _check_time(source: str, what: str, time_us: IntArray) -> None:
             )
 
 
-def _check_shape(source: str, what: str, name: str, a: np.ndarray, n: int, width: int | None):
+def _check_shape(
+    source: str, what: str, name: str, a: np.ndarray, n: int, width: int | None
+) -> None:
     want = (n,) if width is None else (n, width)
     if a.shape != want:
         raise _fail(source, f"{what}.{name}: shape {a.shape}, expected {want}")
@@ -105,9 +124,9 @@ class _Series:
     def __len__(self) -> int:
         return int(self.time_us.size)
 
-    def select(self, mask: BoolArray | IntArray):
+    def select(self, mask: BoolArray | IntArray) -> Self:
         """A copy holding only the samples picked by a boolean mask or index array."""
-        kw = {}
+        kw: dict[str, Any] = {}
         n = len(self)
         for f in fields(self):  # type: ignore[arg-type]
             v = getattr(self, f.name)
@@ -131,7 +150,7 @@ class ImuData(_Series):
     gyro: FloatArray
     accel: FloatArray
     kind: ImuKind = ImuKind.SAMPLE
-    temperature_c: FloatArray | None = None
+    temperature_c: _Filled[FloatArray] = _NOT_LOGGED
     instance: int = 0
     name: str = "IMU"
     source: str = ""
@@ -181,15 +200,15 @@ class GnssData(_Series):
     vel_ned: FloatArray
     vel_valid: BoolArray
     fix_type: IntArray
-    num_sats: IntArray | None = None
+    num_sats: _Filled[IntArray] = _NOT_LOGGED
     height_datum: HeightDatum = HeightDatum.MSL
-    undulation_m: FloatArray | None = None
-    h_acc_m: FloatArray | None = None
-    v_acc_m: FloatArray | None = None
-    s_acc_mps: FloatArray | None = None
-    yaw_deg: FloatArray | None = None
-    gps_week: IntArray | None = None
-    gps_tow_ms: IntArray | None = None
+    undulation_m: _Filled[FloatArray] = _NOT_LOGGED
+    h_acc_m: _Filled[FloatArray] = _NOT_LOGGED
+    v_acc_m: _Filled[FloatArray] = _NOT_LOGGED
+    s_acc_mps: _Filled[FloatArray] = _NOT_LOGGED
+    yaw_deg: _Filled[FloatArray] = _NOT_LOGGED
+    gps_week: _Filled[IntArray] = _NOT_LOGGED
+    gps_tow_ms: _Filled[IntArray] = _NOT_LOGGED
     instance: int = 0
     name: str = "GPS"
     source: str = ""
@@ -253,8 +272,8 @@ class BaroData(_Series):
 
     time_us: IntArray
     alt_m: FloatArray
-    pressure_pa: FloatArray | None = None
-    temperature_c: FloatArray | None = None
+    pressure_pa: _Filled[FloatArray] = _NOT_LOGGED
+    temperature_c: _Filled[FloatArray] = _NOT_LOGGED
     instance: int = 0
     name: str = "BARO"
     source: str = ""
@@ -281,12 +300,12 @@ class CameraEvents(_Series):
 
     time_us: IntArray
     seq: IntArray
-    lat_deg: FloatArray | None = None
-    lon_deg: FloatArray | None = None
-    alt_m: FloatArray | None = None
-    roll_deg: FloatArray | None = None
-    pitch_deg: FloatArray | None = None
-    yaw_deg: FloatArray | None = None
+    lat_deg: _Filled[FloatArray] = _NOT_LOGGED
+    lon_deg: _Filled[FloatArray] = _NOT_LOGGED
+    alt_m: _Filled[FloatArray] = _NOT_LOGGED
+    roll_deg: _Filled[FloatArray] = _NOT_LOGGED
+    pitch_deg: _Filled[FloatArray] = _NOT_LOGGED
+    yaw_deg: _Filled[FloatArray] = _NOT_LOGGED
     name: str = "CAM"
     source: str = ""
 
@@ -333,7 +352,7 @@ class PositionRef(_Series):
     lat_deg: FloatArray
     lon_deg: FloatArray
     height_m: FloatArray
-    vel_ned: FloatArray | None = None
+    vel_ned: _Filled[FloatArray] = _NOT_LOGGED
     height_datum: HeightDatum = HeightDatum.MSL
     name: str = "POS"
     source: str = ""
