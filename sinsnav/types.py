@@ -44,7 +44,7 @@ if TYPE_CHECKING:
 _NOT_LOGGED: Any = None
 
 
-class ImuKind(str, Enum):
+class ImuKind(str, Enum):  # noqa: UP042 (StrEnum changes str() and format() of members)
     """What a logged IMU value represents."""
 
     SAMPLE = "sample"  # instantaneous (filtered) value at the stamp (ArduPilot IMU)
@@ -52,7 +52,7 @@ class ImuKind(str, Enum):
     #                       delta angle / delta velocity divided by their dt)
 
 
-class HeightDatum(str, Enum):
+class HeightDatum(str, Enum):  # noqa: UP042 (as ImuKind)
     MSL = "msl"  # above mean sea level (geoid), ArduPilot GPS.Alt, PX4 alt/altitude_msl_m
     ELLIPSOID = "ellipsoid"  # above the WGS-84 ellipsoid (ROS NavSatFix by spec)
 

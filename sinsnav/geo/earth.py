@@ -7,7 +7,11 @@ and on numpy arrays, and are compiled by numba so the strapdown kernel can call 
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
+from numpy.typing import ArrayLike
+
+FloatArray = npt.NDArray[np.float64]
 
 A = 6378137.0  # semi-major axis, m
 F = 1.0 / 298.257223563  # flattening
@@ -68,14 +72,14 @@ def nav_rates(lat, h, vn, ve):
     return np.array([ie_n, 0.0, ie_d]), np.array([en_n, en_e, en_d])
 
 
-def earth_rate_n(lat):
+def earth_rate_n(lat: ArrayLike) -> FloatArray:
     """Earth rotation rate in NED, rad/s, shape (..., 3)."""
     lat = np.asarray(lat, dtype=float)
     north, down = _earth_rate(lat)
     return np.stack([north, np.zeros_like(lat), down], -1)
 
 
-def transport_rate_n(lat, h, vel_ned):
+def transport_rate_n(lat: ArrayLike, h: ArrayLike, vel_ned: FloatArray) -> FloatArray:
     """Transport rate (rotation of NED relative to the Earth) in NED, rad/s."""
     lat = np.asarray(lat, dtype=float)
     return np.stack(_transport_rate(lat, h, vel_ned[..., 0], vel_ned[..., 1]), -1)
@@ -95,7 +99,7 @@ def mat_en(lat, lon):
     """Rotation NED -> ECEF at (lat, lon): vec_e = mat_en @ vec_n. Shape (..., 3, 3)."""
     sl, cl = np.sin(lat), np.cos(lat)
     so, co = np.sin(lon), np.cos(lon)
-    m = np.empty(np.shape(lat) + (3, 3))
+    m = np.empty((*np.shape(lat), 3, 3))
     m[..., 0, 0] = -sl * co
     m[..., 0, 1] = -so
     m[..., 0, 2] = -cl * co

@@ -9,15 +9,19 @@ first, [w, x, y, z], representing the same rotation as mat_nb. All functions acc
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
+from numpy.typing import ArrayLike
+
+FloatArray = npt.NDArray[np.float64]
 
 
-def euler_to_mat(roll, pitch, yaw):
+def euler_to_mat(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> FloatArray:
     """mat_nb from Z-Y-X Euler angles, shape (..., 3, 3)."""
     cr, sr = np.cos(roll), np.sin(roll)
     cp, sp = np.cos(pitch), np.sin(pitch)
     cy, sy = np.cos(yaw), np.sin(yaw)
-    m = np.empty(np.shape(roll) + (3, 3))
+    m = np.empty((*np.shape(roll), 3, 3))
     m[..., 0, 0] = cp * cy
     m[..., 0, 1] = sr * sp * cy - cr * sy
     m[..., 0, 2] = cr * sp * cy + sr * sy
@@ -30,7 +34,7 @@ def euler_to_mat(roll, pitch, yaw):
     return m
 
 
-def mat_to_euler(m):
+def mat_to_euler(m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(roll, pitch, yaw) from mat_nb; yaw in (-pi, pi]."""
     roll = np.arctan2(m[..., 2, 1], m[..., 2, 2])
     pitch = -np.arcsin(np.clip(m[..., 2, 0], -1.0, 1.0))
@@ -38,11 +42,11 @@ def mat_to_euler(m):
     return roll, pitch, yaw
 
 
-def quat_to_mat(q):
+def quat_to_mat(q: ArrayLike) -> FloatArray:
     """mat_nb from quaternions [w, x, y, z], shape (..., 3, 3)."""
     q = np.asarray(q, dtype=float)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    m = np.empty(q.shape[:-1] + (3, 3))
+    m = np.empty((*q.shape[:-1], 3, 3))
     m[..., 0, 0] = 1 - 2 * (y * y + z * z)
     m[..., 0, 1] = 2 * (x * y - w * z)
     m[..., 0, 2] = 2 * (x * z + w * y)
@@ -55,13 +59,13 @@ def quat_to_mat(q):
     return m
 
 
-def mat_to_quat(m):
+def mat_to_quat(m: ArrayLike) -> FloatArray:
     """Quaternions [w, x, y, z] (w >= 0) from rotation matrices (Shepperd's method)."""
     m = np.asarray(m, dtype=float)
     tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
     cand = np.stack([tr, m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]], -1)
     k = np.argmax(cand, axis=-1)
-    q = np.empty(m.shape[:-2] + (4,))
+    q = np.empty((*m.shape[:-2], 4))
     r = np.sqrt(np.maximum(1.0 + 2.0 * np.take_along_axis(cand, k[..., None], -1)[..., 0] - tr, 0))
     # case 0: w largest
     w0 = 0.5 * r
@@ -99,14 +103,14 @@ def _skew_rows(v):
     return out
 
 
-def skew(v):
+def skew(v: ArrayLike) -> FloatArray:
     """Cross-product matrix [v x], shape (..., 3, 3) (:func:`skew3` for each vector)."""
     v = np.asarray(v, dtype=float)
     rows = np.ascontiguousarray(v.reshape(-1, 3))
-    return _skew_rows(rows).reshape(v.shape[:-1] + (3, 3))
+    return _skew_rows(rows).reshape((*v.shape[:-1], 3, 3))
 
 
-def rotvec_to_mat(rv):
+def rotvec_to_mat(rv: ArrayLike) -> FloatArray:
     """Rotation matrix exp([rv x]) (Rodrigues), shape (..., 3, 3)."""
     rv = np.asarray(rv, dtype=float)
     th = np.linalg.norm(rv, axis=-1)[..., None, None]
@@ -118,24 +122,24 @@ def rotvec_to_mat(rv):
     return np.eye(3) + a * k + b * (k @ k)
 
 
-def wrap_deg360(a):
+def wrap_deg360(a: ArrayLike) -> FloatArray:
     """Angles in degrees wrapped to [0, 360)."""
     return np.mod(a, 360.0)
 
 
-def wrap_pi(a):
+def wrap_pi(a: ArrayLike) -> FloatArray:
     """Angles in radians wrapped to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-def euler_error_jacobian(roll, pitch, yaw):
+def euler_error_jacobian(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> FloatArray:
     """M with d(roll, pitch, yaw) = M @ psi for a small NED rotation psi of the attitude
     (mat_nb_est = (I + [psi x]) mat_nb). Shape (..., 3, 3). Used to turn attitude-error
     covariances into Euler-angle sigmas."""
     cy, sy = np.cos(yaw), np.sin(yaw)
     cp = np.cos(pitch)
     tp = np.tan(pitch)
-    m = np.zeros(np.shape(yaw) + (3, 3))
+    m = np.zeros((*np.shape(yaw), 3, 3))
     m[..., 0, 0] = cy / cp
     m[..., 0, 1] = sy / cp
     m[..., 1, 0] = -sy
