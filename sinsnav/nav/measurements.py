@@ -22,9 +22,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 
 from ..geo import earth
 from ..geo.rotations import skew3
@@ -59,7 +61,16 @@ class GnssPosition:
     gate = GATE_3DOF
     kind = KIND_GNSS_POS
 
-    def __init__(self, t_valid, lat_rad, lon_rad, h_m, sd_ned, lever_arm_b, consistent=None):
+    def __init__(
+        self,
+        t_valid: ArrayLike,
+        lat_rad: ArrayLike,
+        lon_rad: ArrayLike,
+        h_m: ArrayLike,
+        sd_ned: ArrayLike,
+        lever_arm_b: ArrayLike,
+        consistent: ArrayLike | None = None,
+    ) -> None:
         self.times = np.asarray(t_valid, float)
         self.lat = np.asarray(lat_rad, float)
         self.lon = np.asarray(lon_rad, float)
@@ -78,7 +89,7 @@ class GnssPosition:
     def params(self) -> np.ndarray:
         return self.lever.copy()
 
-    def evaluate(self, j: int, ctx: EpochContext):
+    def evaluate(self, j: int, ctx: EpochContext) -> Model:
         return _evaluate(self, j, ctx)
 
 
@@ -90,7 +101,9 @@ class GnssVelocity:
     gate = GATE_3DOF
     kind = KIND_GNSS_VEL
 
-    def __init__(self, t_valid, vel_ned, sd, lever_arm_b):
+    def __init__(
+        self, t_valid: ArrayLike, vel_ned: ArrayLike, sd: ArrayLike, lever_arm_b: ArrayLike
+    ) -> None:
         self.times = np.asarray(t_valid, float)
         self.vel = np.asarray(vel_ned, float)
         self.sd = np.asarray(sd, float)  # (M, 3)
@@ -102,7 +115,7 @@ class GnssVelocity:
     def params(self) -> np.ndarray:
         return self.lever.copy()
 
-    def evaluate(self, j: int, ctx: EpochContext):
+    def evaluate(self, j: int, ctx: EpochContext) -> Model:
         return _evaluate(self, j, ctx)
 
 
@@ -114,7 +127,7 @@ class ZeroVelocity:
     gate = GATE_3DOF
     kind = KIND_ZUPT
 
-    def __init__(self, times, sd_mps: float = 0.02):
+    def __init__(self, times: ArrayLike, sd_mps: float = 0.02) -> None:
         self.times = np.asarray(times, float)
         self.sd_mps = sd_mps
 
@@ -124,7 +137,7 @@ class ZeroVelocity:
     def params(self) -> np.ndarray:
         return np.array([self.sd_mps], float)
 
-    def evaluate(self, j: int, ctx: EpochContext):
+    def evaluate(self, j: int, ctx: EpochContext) -> Model:
         return _evaluate(self, j, ctx)
 
 
@@ -145,7 +158,7 @@ class BaroHeight:
     gate = math.inf
     kind = KIND_BARO
 
-    def __init__(self, times, h_m, sd_m: float = 2.0):
+    def __init__(self, times: ArrayLike, h_m: ArrayLike, sd_m: float = 2.0) -> None:
         self.times = np.asarray(times, float)
         self.h = np.asarray(h_m, float)
         self.sd_m = sd_m
@@ -156,7 +169,7 @@ class BaroHeight:
     def params(self) -> np.ndarray:
         return np.array([self.sd_m], float)
 
-    def evaluate(self, j: int, ctx: EpochContext):
+    def evaluate(self, j: int, ctx: EpochContext) -> Model:
         return _evaluate(self, j, ctx)
 
 
@@ -176,7 +189,7 @@ class ZeroRate:
     gate = GATE_1DOF
     kind = KIND_ZERO_RATE
 
-    def __init__(self, times, dgyro, sd):
+    def __init__(self, times: ArrayLike, dgyro: ArrayLike, sd: ArrayLike) -> None:
         self.times = np.asarray(times, float)
         self.dgyro = np.asarray(dgyro, float)  # (M, 3) window mean minus the epoch's sample
         self.sd = np.asarray(sd, float)  # (M,)
@@ -187,21 +200,35 @@ class ZeroRate:
     def params(self) -> np.ndarray:
         return np.zeros(1)
 
-    def evaluate(self, j: int, ctx: EpochContext):
+    def evaluate(self, j: int, ctx: EpochContext) -> Model:
         return _evaluate(self, j, ctx)
 
 
-def _evaluate(src, j: int, ctx: EpochContext):
+# (nu, H, R) of one event: innovation, measurement matrix, measurement covariance
+Model = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+class _Source(Protocol):
+    kind: int
+
+    def rows(self) -> np.ndarray: ...
+    def params(self) -> np.ndarray: ...
+
+
+def _evaluate(src: _Source, j: int, ctx: EpochContext) -> Model:
     row = np.ascontiguousarray(src.rows()[j], dtype=float)
-    return measure(src.kind, row, np.ascontiguousarray(src.params(), dtype=float), ctx.t,
+    model: Model = measure(src.kind, row, np.ascontiguousarray(src.params(), dtype=float), ctx.t,
                    np.ascontiguousarray(ctx.nav, dtype=float),
                    np.ascontiguousarray(ctx.mat_nb, dtype=float),
                    np.ascontiguousarray(ctx.omega_b, dtype=float),
                    np.ascontiguousarray(ctx.accel_n, dtype=float))
+    return model
 
 
 @njit(cache=True)
-def _gnss_pos(row, par, t_ep, nav, c_nb):
+def _gnss_pos(
+    row: np.ndarray, par: np.ndarray, t_ep: float, nav: np.ndarray, c_nb: np.ndarray
+) -> Model:
     """INS minus GNSS antenna position (row: t, lat, lon, h, sd_n, sd_e, sd_d, consistent;
     par: lever)."""
     lat, lon, h = nav[0], nav[1], nav[2]
@@ -220,7 +247,15 @@ def _gnss_pos(row, par, t_ep, nav, c_nb):
 
 
 @njit(cache=True)
-def _gnss_vel(row, par, t_ep, nav, c_nb, omega_b, accel_n):
+def _gnss_vel(
+    row: np.ndarray,
+    par: np.ndarray,
+    t_ep: float,
+    nav: np.ndarray,
+    c_nb: np.ndarray,
+    omega_b: np.ndarray,
+    accel_n: np.ndarray,
+) -> Model:
     """INS minus GNSS antenna velocity (row: t, vn, ve, vd, sd(3); par: lever)."""
     dt = t_ep - row[0]
     lever = par[0:3].copy()
@@ -238,7 +273,7 @@ def _gnss_vel(row, par, t_ep, nav, c_nb, omega_b, accel_n):
 
 
 @njit(cache=True)
-def _zupt(par, nav):
+def _zupt(par: np.ndarray, nav: np.ndarray) -> Model:
     H = np.zeros((3, N_STATES))
     for k in range(3):
         H[k, 3 + k] = 1.0
@@ -246,7 +281,7 @@ def _zupt(par, nav):
 
 
 @njit(cache=True)
-def _baro(row, par, t_ep, nav):
+def _baro(row: np.ndarray, par: np.ndarray, t_ep: float, nav: np.ndarray) -> Model:
     dt = t_ep - row[0]
     h_ins = nav[2] + nav[5] * dt  # back to the sample's instant (vd is down)
     H = np.zeros((1, N_STATES))
@@ -255,7 +290,7 @@ def _baro(row, par, t_ep, nav):
 
 
 @njit(cache=True)
-def _zero_rate(row, nav, c_nb, omega_b):
+def _zero_rate(row: np.ndarray, nav: np.ndarray, c_nb: np.ndarray, omega_b: np.ndarray) -> Model:
     """Vertical NED rate of the window mean minus the Earth rate's (row: t, dgyro(3), sd)."""
     w_n = c_nb @ (omega_b + row[1:4])
     w_ie_d = -earth.OMEGA_IE * np.sin(nav[0])
@@ -266,7 +301,16 @@ def _zero_rate(row, nav, c_nb, omega_b):
 
 
 @njit(cache=True)
-def measure(kind, row, par, t_ep, nav, c_nb, omega_b, accel_n):
+def measure(
+    kind: int,
+    row: np.ndarray,
+    par: np.ndarray,
+    t_ep: float,
+    nav: np.ndarray,
+    c_nb: np.ndarray,
+    omega_b: np.ndarray,
+    accel_n: np.ndarray,
+) -> Model:
     """(nu, H, R) of one event of a source of this ``kind`` (its ``rows()[j]`` and
     ``params()``) at an epoch at time t_ep with nominal ``nav``, mat_nb ``c_nb``, the
     bias-corrected rate ``omega_b`` and the mean kinematic acceleration ``accel_n``. A model
@@ -284,7 +328,9 @@ def measure(kind, row, par, t_ep, nav, c_nb, omega_b, accel_n):
     return np.zeros(0), np.zeros((0, N_STATES)), np.zeros((0, 0))
 
 
-def baro_offset(t_gnss, h_gnss, v_acc, t_baro, alt_baro) -> float | None:
+def baro_offset(
+    t_gnss: ArrayLike, h_gnss: ArrayLike, v_acc: ArrayLike, t_baro: np.ndarray, alt_baro: np.ndarray
+) -> float | None:
     """GNSS height minus baro altitude: the median over the fixes whose vertical accuracy is
     no worse than 1.5 times the median (glitching fixes report large accuracies)."""
     t_gnss = np.asarray(t_gnss, float)
