@@ -8,13 +8,14 @@ import math
 
 import numpy as np
 
+from ..config import ImuModel
 from ..geo import earth
 from .states import ATT, BA, BG, N_STATES, POS, VEL
 
 TILT_SD_FLIGHT_DEG = 3.0  # roll/pitch from an onboard estimate or specific force in flight
 
 
-def initial_covariance(imu_model, pos_sd: np.ndarray, vel_sd: float, tilt_sd: float,
+def initial_covariance(imu_model: ImuModel, pos_sd: np.ndarray, vel_sd: float, tilt_sd: float,
                        yaw_sd: float, stationary: bool, mat_nb: np.ndarray) -> np.ndarray:
     P = np.zeros((N_STATES, N_STATES))
     P[POS, POS] = np.diag(np.asarray(pos_sd, float) ** 2)
@@ -40,7 +41,7 @@ def initial_covariance(imu_model, pos_sd: np.ndarray, vel_sd: float, tilt_sd: fl
 
 
 def gyro_bias_at_rest(gyro: np.ndarray, mat_nb: np.ndarray, lat: float, duration_s: float,
-                      imu_model, p0: np.ndarray) -> np.ndarray:
+                      imu_model: ImuModel, p0: np.ndarray) -> np.ndarray:
     """Gyro biases from a stationary stretch: the mean rate minus the Earth rate seen in the
     body, combined with the prior as a Bayesian update per axis (the "zero angular rate"
     information a ZUPT alone does not give for the vertical gyro). Updates p0's gyro block
@@ -54,4 +55,5 @@ def gyro_bias_at_rest(gyro: np.ndarray, mat_nb: np.ndarray, lat: float, duration
     k = prior / (prior + r)
     post = (1.0 - k) * prior
     p0[BG, BG] = np.diag(post)
-    return k * m
+    bias: np.ndarray = k * m
+    return bias

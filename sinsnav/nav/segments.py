@@ -75,7 +75,7 @@ def split(t: FloatArray) -> list[tuple[int, int]]:
     cuts = np.flatnonzero(d > thr)
     starts = np.concatenate([[0], cuts + 1])
     ends = np.concatenate([cuts, [t.size - 1]])
-    return list(zip(starts.tolist(), ends.tolist()))
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
 def plan(t: FloatArray, fix_t: FloatArray, clock: LogClock) -> tuple[list[Window], list[Skipped]]:
@@ -112,7 +112,7 @@ def output_times(t0: float, t1: float, rate_hz: float, clock: LogClock) -> Float
     tl0, tl1 = clock.to_log(np.array([t0, t1]))
     k0 = math.ceil(tl0 * rate_hz - 1e-9)
     k1 = math.floor(tl1 * rate_hz + 1e-9)
-    out_t = clock.to_gps(np.arange(k0, k1 + 1) / rate_hz)
+    out_t: FloatArray = clock.to_gps(np.arange(k0, k1 + 1) / rate_hz)
     return out_t[(out_t >= t0) & (out_t <= t1)]
 
 
@@ -170,7 +170,7 @@ class SegmentSolution:
 
     window: Window
     alignment: Alignment
-    sources: list
+    sources: list[Any]
     hist: FilterHistory
     xs: np.ndarray
     ps: np.ndarray
@@ -185,7 +185,7 @@ class SegmentSolution:
                 self.ps[-1][9:15, 9:15].copy())
 
 
-def _nav_rate_at_samples(t, i0, i1, hist: FilterHistory) -> np.ndarray:
+def _nav_rate_at_samples(t: np.ndarray, i0: int, i1: int, hist: FilterHistory) -> np.ndarray:
     """The navigation frame's rate (Earth rate + transport rate, NED) at samples i0..i1."""
     ts = t[i0:i1 + 1]
     et = hist.epoch_t
@@ -197,7 +197,7 @@ def _nav_rate_at_samples(t, i0, i1, hist: FilterHistory) -> np.ndarray:
     return w
 
 
-def solve(window: Window, alignment: Alignment, sources: list, imu: ImuArrays,
+def solve(window: Window, alignment: Alignment, sources: list[Any], imu: ImuArrays,
           imu_model: ImuModel, rate_hz: float, clock: LogClock, cam_t: FloatArray,
           filter_dt: float, source_path: str = "",
           progress: Callable[[float], None] | None = None,
@@ -242,7 +242,7 @@ def model_failures(segments: list[SegmentSolution], imu_model: ImuModel,
     for k, sg in enumerate(segments):
         h, xs = sg.hist, sg.xs
         est = ((h.ba + xs[:, BA]) / 9.80665e-3, np.degrees(h.bg + xs[:, BG]) * 3600.0)
-        for names, val, sd, unit in zip(_BIAS_STATES, est, (ba_sd, bg_sd), ("mg", "deg/h")):
+        for names, val, sd, unit in zip(_BIAS_STATES, est, (ba_sd, bg_sd), ("mg", "deg/h"), strict=True):
             bound = MODEL_FAILURE_SIGMAS * sd
             for c, name in enumerate(names):
                 j = int(np.argmax(np.abs(val[:, c])))

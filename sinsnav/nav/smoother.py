@@ -22,7 +22,9 @@ from numba import njit
 
 
 @njit(cache=True)
-def rts_backward(phi, p_prior, p_post, dx):
+def rts_backward(
+    phi: np.ndarray, p_prior: np.ndarray, p_post: np.ndarray, dx: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Smoothed error states and covariances.
 
     phi : (E, 15, 15) transition k -> k+1 (last unused).   p_prior, p_post : (E, 15, 15).

@@ -38,6 +38,7 @@ This mapping lives here and only here: use :func:`paper_axes` and :func:`psi_fro
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 POS = slice(0, 3)
 VEL = slice(3, 6)
@@ -74,7 +75,7 @@ PAPER_STATE_NAMES: tuple[str, ...] = (
 MAT_PAPER_OURS = np.diag([1.0, -1.0, -1.0])
 
 
-def paper_axes(psi_ned):
+def paper_axes(psi_ned: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The paper's attitude errors (dphi_x, dphi_y, dphi_z) from our psi-angle in NED.
 
     Parameters
@@ -91,7 +92,7 @@ def paper_axes(psi_ned):
     return d[..., 0], d[..., 1], d[..., 2]
 
 
-def psi_from_paper(dphi_x, dphi_y, dphi_z):
+def psi_from_paper(dphi_x: ArrayLike, dphi_y: ArrayLike, dphi_z: ArrayLike) -> np.ndarray:
     """Our psi-angle (NED), shape (..., 3), from the paper's (dphi_x, dphi_y, dphi_z).
 
     The inverse of :func:`paper_axes`; e.g. a network's dphi_z becomes ``psi_D = -dphi_z``.
