@@ -242,7 +242,9 @@ def model_failures(segments: list[SegmentSolution], imu_model: ImuModel,
     for k, sg in enumerate(segments):
         h, xs = sg.hist, sg.xs
         est = ((h.ba + xs[:, BA]) / 9.80665e-3, np.degrees(h.bg + xs[:, BG]) * 3600.0)
-        for names, val, sd, unit in zip(_BIAS_STATES, est, (ba_sd, bg_sd), ("mg", "deg/h"), strict=True):
+        for names, val, sd, unit in zip(
+            _BIAS_STATES, est, (ba_sd, bg_sd), ("mg", "deg/h"), strict=True
+        ):
             bound = MODEL_FAILURE_SIGMAS * sd
             for c, name in enumerate(names):
                 j = int(np.argmax(np.abs(val[:, c])))
