@@ -9,6 +9,7 @@ decides what feeds them. Every time here is on the clock the solution is solved 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -77,7 +78,7 @@ class Aiding:
     def has_velocity(self) -> bool:
         return bool(self.vel_ok.any())
 
-    def sources(self) -> list:
+    def sources(self) -> list[Any]:
         """The sources every segment uses: GNSS position and velocity, the barometer."""
         return [self.position, self.velocity] + ([self.baro] if self.baro else [])
 
@@ -237,7 +238,7 @@ def ground_zero_rate(t: FloatArray, gyro: FloatArray, rest: BoolArray, i0: int, 
         if b - a < 2:
             continue
         dt = float(np.median(np.diff(t[a:b + 1])))
-        n = max(2, int(round(ZERO_RATE_WINDOW_S / dt)))
+        n = max(2, round(ZERO_RATE_WINDOW_S / dt))
         for k in range(a + n - 1, b + 1, n):
             w = gyro[k - n + 1:k + 1]
             ends.append(k)

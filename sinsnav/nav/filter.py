@@ -18,11 +18,14 @@ epoch, not per IMU sample, so an hour at 400 Hz fits in memory.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numba import njit
 
+from ..config import ImuModel
 from ..errors import EstimationError
 from ..geo import earth
 from .error_model import noise_psd
@@ -47,7 +50,7 @@ RESET_MAX_SD_M = 5.0
 
 
 @njit(cache=True)
-def _fixes_agree(rej, n_rej):
+def _fixes_agree(rej: np.ndarray, n_rej: int) -> bool:
     """True when the last rejected fixes disagree with the inertial solution *consistently*:
     their innovations change from fix to fix by no more than the receiver noise allows. A
     drifting inertial solution gives a smooth innovation trend; a glitching receiver gives
@@ -109,8 +112,9 @@ class FilterHistory:
     out_nav: np.ndarray  # (K, 10) forward nominal at the output times
     out_epoch: np.ndarray  # (K,) epoch whose interval holds the output time
     out_alpha: np.ndarray  # (K,) fraction of that interval
-    innovations: list = field(default_factory=list)  # rows, see INNOVATION_COLUMNS
-    counts: dict = field(default_factory=dict)  # per source: used, rejected, resets
+    innovations: list[tuple[Any, ...]] = field(default_factory=list)  # rows, see INNOVATION_COLUMNS
+    # per source: used, rejected, resets
+    counts: dict[str, dict[str, int]] = field(default_factory=dict)
 
 
 INNOVATION_COLUMNS = ("time_s", "source", "component", "innovation", "sd", "normalised",
@@ -124,7 +128,7 @@ def build_epochs(t: np.ndarray, i_start: int, i_end: int, filter_dt: float,
     half a step to a measurement epoch are dropped: they would only cost time)."""
     n = i_end - i_start + 1
     med = float(np.median(np.diff(t[i_start:i_end + 1]))) if n > 1 else 1.0
-    step = max(1, int(round(filter_dt / med)))
+    step = max(1, round(filter_dt / med))
     grid = np.arange(i_start, i_end + 1, step)
     seg = t[i_start:i_end + 1]
     parts = [np.array([i_start, i_end])]
@@ -163,7 +167,7 @@ _S_EPOCH, _S_EVENT, _S_OUT, _S_INNOV, _S_REJ, _S_AT_EPOCH, _S_AT_SRC, _S_CHAIN =
 
 
 @njit(cache=True)
-def _reset(P, nu, R, since):
+def _reset(P: np.ndarray, nu: np.ndarray, R: np.ndarray, since: float) -> None:
     """Re-anchor: inflate position/velocity uncertainty to what the fix says; the velocity by
     the offset over the time it took to build up (``since`` the last accepted fix)."""
     infl = np.maximum(nu**2 - np.diag(R), 0.0) * 4.0
@@ -308,7 +312,9 @@ def _forward_kernel(st, fs, e_stop, t, gyro, accel, average, epoch_idx, ee, es, 
             return _GO_ON
 
 
-def _event_table(sources: list, ep_t: np.ndarray):
+def _event_table(
+    sources: list[Any], ep_t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Events per epoch, ordered (epoch, source, event): epoch, source index, the event's
     row of its source's spec; and the per-source spec arrays for the kernel."""
     n_ep = ep_t.size
@@ -368,7 +374,9 @@ def _raise(code: int, st: np.ndarray, ep_t: np.ndarray, source_path: str) -> Non
                           source_path)
 
 
-def _innovation_rows(sources: list, inn_f: np.ndarray, inn_i: np.ndarray) -> list[tuple]:
+def _innovation_rows(
+    sources: list[Any], inn_f: np.ndarray, inn_i: np.ndarray
+) -> list[tuple[Any, ...]]:
     """The kernel's innovation table as rows (see INNOVATION_COLUMNS)."""
     if not inn_f.shape[0]:
         return []
@@ -380,13 +388,14 @@ def _innovation_rows(sources: list, inn_f: np.ndarray, inn_i: np.ndarray) -> lis
     src, comp = inn_i[:, 0], inn_i[:, 1]
     return list(zip(inn_f[:, 0].tolist(), names[src].tolist(), comps[src, comp].tolist(),
                     inn_f[:, 1].tolist(), inn_f[:, 2].tolist(), inn_f[:, 3].tolist(),
-                    (inn_i[:, 2] != 0).tolist()))
+                    (inn_i[:, 2] != 0).tolist(), strict=True))
 
 
 def run_forward(imu: ImuArrays, i_start: int, i_end: int, nav0: np.ndarray, p0: np.ndarray,
-                ba0: np.ndarray, bg0: np.ndarray, imu_model, sources: list,
+                ba0: np.ndarray, bg0: np.ndarray, imu_model: ImuModel, sources: list[Any],
                 out_t: np.ndarray, filter_dt: float = 0.2, source_path: str = "",
-                progress=None, hold: np.ndarray | None = None) -> FilterHistory:
+                progress: Callable[[float], object] | None = None,
+                hold: np.ndarray | None = None) -> FilterHistory:
     """Run the forward filter from sample i_start to i_end.
 
     sources : measurement plug-ins (see :mod:`sinsnav.nav.measurements`).
