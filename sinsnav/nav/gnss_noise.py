@@ -79,7 +79,19 @@ class GnssNoise:
 
 
 @njit(cache=True)
-def _residuals(kind, rows, par, ek, t_ep, nav_post, hba, hbg, xs, ps, gyro_ep):
+def _residuals(
+    kind: int,
+    rows: np.ndarray,
+    par: np.ndarray,
+    ek: np.ndarray,
+    t_ep: np.ndarray,
+    nav_post: np.ndarray,
+    hba: np.ndarray,
+    hbg: np.ndarray,
+    xs: np.ndarray,
+    ps: np.ndarray,
+    gyro_ep: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per event (rows (M, D), at epochs ``ek``): the residual against the smoothed state,
     H Ps H' and R on the diagonal, (M, m) each."""
     m = 3
@@ -105,17 +117,17 @@ def _residuals(kind, rows, par, ek, t_ep, nav_post, hba, hbg, xs, ps, gyro_ep):
     return res, hph, rr
 
 
-def _accepted_times(innovations: list[tuple], name: str) -> np.ndarray:
+def _accepted_times(innovations: list[tuple[Any, ...]], name: str) -> np.ndarray:
     return np.array(sorted({r[0] for r in innovations if r[1] == name and r[6]}), float)
 
 
-def _forward_nis(innovations: list[tuple], name: str, comp: str) -> float | None:
+def _forward_nis(innovations: list[tuple[Any, ...]], name: str, comp: str) -> float | None:
     z = np.array([r[5] for r in innovations if r[1] == name and r[2] == comp and r[6]], float)
     z = z[np.isfinite(z)]
     return float(np.sqrt(np.mean(z**2))) if z.size >= MIN_INNOVATIONS else None
 
 
-def segment_terms(sg: SegmentSolution, gyro: np.ndarray, name: str):
+def segment_terms(sg: SegmentSolution, gyro: np.ndarray, name: str) -> np.ndarray | None:
     """(r^2 + H Ps H') / R per accepted fix and component of the source ``name`` in one
     solved segment, (M, 3); None where the segment has no such source."""
     src = next((s for s in sg.sources if s.name == name), None)
@@ -133,14 +145,19 @@ def segment_terms(sg: SegmentSolution, gyro: np.ndarray, name: str):
     res, hph, rr = _residuals(src.kind, rows, np.ascontiguousarray(src.params(), float), k,
                               et, h.nav, h.ba, h.bg, sg.xs, sg.ps,
                               np.ascontiguousarray(gyro[h.epoch_idx]))
-    return (res**2 + hph) / rr
+    terms: np.ndarray = (res**2 + hph) / rr
+    return terms
 
 
 def learn(solved: Solved, gyro: np.ndarray, sources: dict[str, str]) -> GnssNoise:
     """The scales from one pass (its smoothed segments, over the sds they were solved with);
     ``gyro``: the IMU's rates (N, 3); ``sources``: the config's sources by key
     (``SensorConfig.sources``)."""
-    scale, raw, nis, n, src = {}, {}, {}, {}, {}
+    scale: dict[str, float] = {}
+    raw: dict[str, float | None] = {}
+    nis: dict[str, float | None] = {}
+    n: dict[str, int] = {}
+    src: dict[str, str] = {}
     innov = [row for sg in solved.segments for row in sg.hist.innovations]
     for name, comps in COMPONENTS.items():
         explicit = sources.get(CONFIG_KEY[name]) in EXPLICIT
@@ -154,9 +171,9 @@ def learn(solved: Solved, gyro: np.ndarray, sources: dict[str, str]) -> GnssNois
             if n[c] < MIN_INNOVATIONS:
                 scale[c], raw[c], src[c] = 1.0, None, "default"
                 continue
-            raw[c] = float(np.sqrt(np.mean(terms[:, k])))
+            raw[c] = r = float(np.sqrt(np.mean(terms[:, k])))
             src[c] = "config" if explicit else "learned"
-            scale[c] = 1.0 if explicit else float(np.clip(raw[c], *SCALE_BOUNDS))
+            scale[c] = 1.0 if explicit else float(np.clip(r, *SCALE_BOUNDS))
     return GnssNoise(scale, raw, nis, n, src)
 
 
@@ -167,10 +184,12 @@ def apply(inp: NavInputs, base: Aiding, noise: GnssNoise) -> NavInputs:
     fp, fv = noise.factors("gnss_pos"), noise.factors("gnss_vel")
 
     def sd_p(sd: np.ndarray) -> np.ndarray:  # the floors still hold (an RTK fix's 1 cm)
-        return np.maximum(sd * fp, POS_SD_FLOOR_M)
+        out: np.ndarray = np.maximum(sd * fp, POS_SD_FLOOR_M)
+        return out
 
     def sd_v(sd: np.ndarray) -> np.ndarray:
-        return np.maximum(sd * fv, VEL_SD_FLOOR_MPS)
+        out: np.ndarray = np.maximum(sd * fv, VEL_SD_FLOOR_MPS)
+        return out
 
     pos = GnssPosition(p.times, p.lat, p.lon, p.h, sd_p(p.sd), p.lever)
     vel = GnssVelocity(v.times, v.vel, sd_v(v.sd), v.lever)

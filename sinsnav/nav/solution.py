@@ -11,6 +11,7 @@ the segments' solutions together, on the log clock.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -65,7 +66,8 @@ class Solution:
 def _euler_sd(rpy_rad: np.ndarray, p_att: np.ndarray) -> np.ndarray:
     M = euler_error_jacobian(rpy_rad[:, 0], rpy_rad[:, 1], rpy_rad[:, 2])
     cov = M @ p_att @ np.transpose(M, (0, 2, 1))
-    return np.degrees(np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0)))
+    sd: np.ndarray = np.degrees(np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0)))
+    return sd
 
 
 def compose(t_out: FloatArray, nav: np.ndarray, x: np.ndarray, pdiag: np.ndarray,
@@ -152,7 +154,7 @@ class Joined:
     temp_c: FloatArray
     gps_time: tuple[np.ndarray, np.ndarray] | None
     gps_offset_s: float | None
-    innovations: list[tuple]
+    innovations: list[tuple[Any, ...]]
     notes: list[str]
 
 
@@ -202,7 +204,8 @@ def body_rate_n(t_imu: np.ndarray, gyro: np.ndarray, t: np.ndarray, mat_nb: np.n
     """(k, 3) rad/s: the body's rate against the Earth in NED at times ``t``, from the gyro
     (interpolated), its drift estimate and the Earth rate."""
     w = np.column_stack([np.interp(t, t_imu, gyro[:, j]) for j in range(3)]) - gyro_drift
-    return np.einsum("kij,kj->ki", mat_nb, w) - earth.earth_rate_n(lat_rad)
+    rate: np.ndarray = np.einsum("kij,kj->ki", mat_nb, w) - earth.earth_rate_n(lat_rad)
+    return rate
 
 
 def event_part(rows: EventRows, hist: FilterHistory, xs: np.ndarray, ps: np.ndarray,
