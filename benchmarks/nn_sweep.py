@@ -46,9 +46,9 @@ import numpy as np
 
 from sinsnav.nav.states import paper_axes
 from sinsnav.nn.apply import RAD_TO_ARCMIN, anchor, evaluate, fit_temperature_baseline, increments
+from sinsnav.sim import simulate_flight
 from sinsnav.training.data import signals_from_simulation
 from sinsnav.training.train import train, train_from_signals
-from sinsnav.sim import simulate_flight
 
 SWEEP_COEF = (0.4, -0.5, 0.6)  # deg/h/°C
 PAPER_COEF = (0.04, -0.05, 0.06)

@@ -31,7 +31,6 @@ and the delay, the log's parameters; else the named preset (``--preset``); else 
 from __future__ import annotations
 
 import dataclasses
-
 import hashlib
 import json
 import math

@@ -260,7 +260,7 @@ class PrefixLock:
             except OSError:
                 return False
             return False
-        return time.time() - mtime > self.stale_s or pid <= 0 and time.time() - mtime > 60
+        return time.time() - mtime > self.stale_s or (pid <= 0 and time.time() - mtime > 60)
 
     def acquire(self, wait_s: float = 0.0) -> Self:
         missing = [p for p in (self.path.parent, *self.path.parent.parents) if not p.exists()]

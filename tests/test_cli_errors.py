@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sinsnav.config import resolve
 from sinsnav.errors import EstimationError
 from sinsnav.nav.filter import ImuArrays, run_forward
-from sinsnav.config import resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_logs" / "short.bin"

@@ -5,6 +5,7 @@ drifts, 23 s at 22 sigma before recovery) included."""
 
 import warnings
 
+import corpus
 import numpy as np
 import pytest
 
@@ -13,8 +14,6 @@ from sinsnav.errors import MissingDataError
 from sinsnav.nav.aiding import consistent_fixes
 from sinsnav.pipeline import process_stream, resolve_config
 from sinsnav.readers import read_log
-
-import corpus
 
 LOGS = corpus.names(suffixes=(".bin", ".ulg", ".bag"))
 CASES = [(n, None) for n in LOGS] + [("px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg", 0)]

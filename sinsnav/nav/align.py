@@ -381,6 +381,7 @@ __all__ = [
     "align_segment",
     "carry_biases",
     "earth",
+    "gnss_at_rest",
     "gnss_state_at",
     "gyro_bias_at_rest",
     "heading_bank",
@@ -389,7 +390,6 @@ __all__ = [
     "mag_heading",
     "make_nav",
     "onboard_attitude_at",
-    "gnss_at_rest",
     "rest_mask",
     "stationary_mask",
 ]

@@ -32,7 +32,7 @@ import json
 import math
 import warnings
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -375,7 +375,7 @@ def new_metadata(**extra: Any) -> dict[str, Any]:
     """Metadata common to every model written: sinsnav version and creation time (UTC)."""
     meta: dict[str, Any] = {
         "sinsnav_version": __version__,
-        "created": datetime.now(timezone.utc).replace(microsecond=0).isoformat(),
+        "created": datetime.now(UTC).replace(microsecond=0).isoformat(),
     }
     meta.update(extra)
     return meta

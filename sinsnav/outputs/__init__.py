@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-
 from ..files import atomic_write, file_sha256
 from .csv import innovations_table, nn_columns, states_table, trajectory_table
 

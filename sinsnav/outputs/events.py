@@ -115,8 +115,8 @@ from typing import Any
 
 import numpy as np
 
-from ..geo import earth
 from ..errors import SinsnavError
+from ..geo import earth
 from ..geo.rotations import euler_error_jacobian, euler_to_mat, mat_to_euler, skew
 from ..nav.inputs import NavInputs
 from ..nav.segments import Solved

@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from .csv import RAD_H_TO_DEG_H, RAD_TO_ARCMIN, STATES_COLUMNS, TRAJECTORY_COLUMNS
 from ..files import atomic_write
+from .csv import RAD_H_TO_DEG_H, RAD_TO_ARCMIN, STATES_COLUMNS, TRAJECTORY_COLUMNS
 
 _TIME = {"type": "object", "title": "time",
          "properties": {"sec": {"type": "integer", "minimum": 0},

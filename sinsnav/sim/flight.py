@@ -9,12 +9,12 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..geo import earth
 from ..errors import ConfigError
+from ..geo import earth
 from ..geo.rotations import euler_to_mat
 from ..types import AttitudeRef, GnssData, HeightDatum, ImuData, ImuKind, LogStream, MagData
-from . import camera as _camera
 from ..writers import dataflash as df
+from . import camera as _camera
 from . import sensors as sn
 from .scenarios import Scenario, build_trajectory, resolve_scenario
 from .trajectory import UNOBSERVABLE_KINDS, Segment, Trajectory

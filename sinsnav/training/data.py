@@ -260,8 +260,8 @@ def signals_from_outputs(prefix: str | Path) -> FlightSignals:
     """:class:`FlightSignals` read back from ``process`` outputs ``PREFIX.*``."""
     import json
 
-    from ..outputs.csv import read_csv
     from ..nn.apply import solution_bounds
+    from ..outputs.csv import read_csv
 
     prefix = Path(prefix)
     files = {k: Path(f"{prefix}.{k}") for k in ("trajectory.csv", "states.csv", "summary.json")}

@@ -11,15 +11,16 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigError, ModelError, SinsnavError
-from .data import read_training_csv, sha256_file
 from ..nn.model import ACTIVATIONS, NNModel, new_metadata
+from .data import read_training_csv, sha256_file
 
 # callback(epoch, max_epochs, train_loss, val_loss or None); losses are MSE in scaled units
 Progress = Callable[[int, int, float, "float | None"], None]

@@ -13,9 +13,9 @@ import corpus
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from sinsnav.cli.main import main
 
 from sinsnav.analysis.info import format_info, log_info
+from sinsnav.cli.main import main
 from sinsnav.readers import dataflash as df
 
 ARDU = "ardupilot/"  # the corpus's ArduPilot logs

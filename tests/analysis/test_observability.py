@@ -12,10 +12,6 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from sinsnav.cli.main import main
-from sinsnav.errors import MissingDataError
-from sinsnav.nav import states
-from sinsnav.nav.states import PAPER_STATE_NAMES, STATE_NAMES
 from sinsnav.analysis.observability import (
     G0,
     R_EARTH,
@@ -27,7 +23,11 @@ from sinsnav.analysis.observability import (
     read_trajectory,
     unobservable_mask,
 )
+from sinsnav.cli.main import main
+from sinsnav.errors import MissingDataError
 from sinsnav.geo.rotations import euler_to_mat
+from sinsnav.nav import states
+from sinsnav.nav.states import PAPER_STATE_NAMES, STATE_NAMES
 
 G = G0
 LEVEL = (0.0, 0.0, G)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 from click.testing import CliRunner
-from sinsnav.cli.main import main
 
+from sinsnav.cli.main import main
 from sinsnav.sim import simulate_flight
 
 QUICK = ["--duration", "115", "--imu-rate", "100", "--set", "ground_s=5", "--set",

@@ -19,8 +19,8 @@ from sinsnav.nav.filter import (
     RESET_MAX_SD_M,
     FilterHistory,
     build_epochs,
-    saturation_noise,
     hold_epochs,
+    saturation_noise,
 )
 from sinsnav.nav.states import ATT, BA, BG, N_STATES, POS, VEL
 from sinsnav.nav.strapdown import propagate_epochs, quat_mat, quat_mult, rotvec_quat

@@ -8,14 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from sinsnav.geo import earth
 from sinsnav.config import resolve
+from sinsnav.geo import earth
 from sinsnav.nav.align import make_nav
 from sinsnav.nav.strapdown import integrate
 from sinsnav.pipeline import process_stream
 from sinsnav.sim import simulate_flight
 from sinsnav.sim.evaluate import solution_errors
-
 
 truth_errors = solution_errors
 

@@ -21,9 +21,9 @@ from sinsnav.nav import gsf
 from sinsnav.nav.aiding import gnss_sigmas
 from sinsnav.nav.filter import ImuArrays
 from sinsnav.pipeline import process_stream
-from sinsnav.types import ImuKind
 from sinsnav.sim import simulate_flight
 from sinsnav.sim.evaluate import solution_errors
+from sinsnav.types import ImuKind
 
 SWEEP_S = 360.0
 YAWS = [7.5 + 15.0 * k for k in range(24)]

@@ -154,8 +154,8 @@ def test_baro_height():
 
 
 def test_gates_are_the_chi_square_quantiles():
-    assert GATE_3DOF == pytest.approx(chi2.isf(1e-4, 3), abs=0.01)
-    assert GATE_1DOF == pytest.approx(chi2.isf(1e-4, 1), abs=0.01)
+    assert GATE_3DOF == pytest.approx(chi2.isf(1e-4, 3), abs=0.01)  # noqa: SIM300 (pytest's form)
+    assert GATE_1DOF == pytest.approx(chi2.isf(1e-4, 1), abs=0.01)  # noqa: SIM300 (pytest's form)
     # a 50 m glitch against a 1.5 / 1.5 / 3 m fix is rejected; a 3-sigma one is not
     ctx = _ctx()
     src = _gnss_position(ctx, d_ned=(50.0, 0.0, 0.0))

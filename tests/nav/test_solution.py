@@ -60,7 +60,7 @@ def test_compose_corrects_as_the_filter_feeds_back():
         np.testing.assert_allclose(sol.gyro_drift[k], bgk, atol=1e-15)
     np.testing.assert_allclose(sol.sd_pos, np.sqrt(pdiag[:, :3]))
     np.testing.assert_allclose(sol.sd_gyro_drift, np.sqrt(pdiag[:, 12:15]))
-    assert ((0 <= sol.rpy_deg[:, 2]) & (sol.rpy_deg[:, 2] < 360)).all()
+    assert ((sol.rpy_deg[:, 2] >= 0) & (sol.rpy_deg[:, 2] < 360)).all()
 
 
 def test_compose_vehicle_attitude_and_free_attitude_error():

@@ -15,10 +15,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from sinsnav.cli.main import main
 
+from sinsnav.cli.main import main
 from sinsnav.geo import earth
+from sinsnav.geo.rotations import euler_to_mat, rotvec_to_mat
 from sinsnav.nn.apply import RAD_TO_ARCMIN, apply_network
+from sinsnav.nn.model import NNModel
+from sinsnav.outputs.csv import EXTRA_COLUMNS, STATES_COLUMNS, TRAJECTORY_COLUMNS
+from sinsnav.sim import simulate_flight
 from sinsnav.training.data import (
     MAX_HEADING_SD_DEG,
     load_input,
@@ -26,10 +30,6 @@ from sinsnav.training.data import (
     training_segments,
     true_dphi,
 )
-from sinsnav.nn.model import NNModel
-from sinsnav.outputs.csv import EXTRA_COLUMNS, STATES_COLUMNS, TRAJECTORY_COLUMNS
-from sinsnav.geo.rotations import euler_to_mat, rotvec_to_mat
-from sinsnav.sim import simulate_flight
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = ROOT / "sample_logs"

@@ -28,9 +28,9 @@ import pytest
 pytest.importorskip("torch", reason="training needs torch (pip install 'sinsnav[nn]')")
 
 from sinsnav.nn.apply import evaluate, fit_temperature_baseline
+from sinsnav.sim import simulate_flight
 from sinsnav.training.data import signals_from_simulation
 from sinsnav.training.train import train_from_signals
-from sinsnav.sim import simulate_flight
 
 # twelve 25-minute flights (the whole warm-up is the training signal): the full suite only
 pytestmark = pytest.mark.slow

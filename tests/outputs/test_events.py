@@ -16,14 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from sinsnav.cli.main import main
 
-from sinsnav.outputs import events
+from sinsnav.cli.main import main
 from sinsnav.config import resolve
 from sinsnav.geo.earth import ned_difference
-from sinsnav.outputs.exif import capture_time, minimal_jpeg
+from sinsnav.outputs import events, write_all
 from sinsnav.outputs.csv import read_csv
-from sinsnav.outputs import write_all
+from sinsnav.outputs.exif import capture_time, minimal_jpeg
 from sinsnav.pipeline import process_file, process_stream, resolve_config
 from sinsnav.readers import read_log
 from sinsnav.sim import simulate_flight, write_simulation

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from sinsnav.geo.earth import ned_offset
-from sinsnav.outputs.csv import STATES_COLUMNS, TRAJECTORY_COLUMNS, read_csv
-from sinsnav.readers import read_log
 from sinsnav.geo.frames import ros_quat_to_mat_nb
 from sinsnav.geo.rotations import mat_to_euler
+from sinsnav.outputs.csv import STATES_COLUMNS, TRAJECTORY_COLUMNS, read_csv
+from sinsnav.readers import read_log
 
 ASCEND = "px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg"  # of the corpus
 STEM = Path(ASCEND).stem
@@ -172,6 +172,7 @@ def test_own_schemas_carry_every_csv_column(run: Path) -> None:
 
 def test_command_line_format_mcap(tmp_path: Path, real_log) -> None:
     from click.testing import CliRunner
+
     from sinsnav.cli.main import main
 
     log = real_log(ASCEND)

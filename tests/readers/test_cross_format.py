@@ -7,8 +7,8 @@ import warnings
 import numpy as np
 import pytest
 
-from sinsnav.pipeline import process_file
 from sinsnav.outputs.csv import read_csv
+from sinsnav.pipeline import process_file
 from sinsnav.sim import simulate_flight, write_simulation
 
 FORMATS = {"bin": "flight.bin", "ulg": "flight.ulg", "bag": "flight.bag", "db3": "flight_db3",

@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sinsnav.readers.ros import ros1
-from sinsnav.writers import ros as wros
-from sinsnav.errors import SinsnavError
 from sinsnav.analysis.info import format_info, log_info
-from sinsnav.readers.ros import ros2 as mcap_ros2
+from sinsnav.errors import SinsnavError
 from sinsnav.readers import read_log
 from sinsnav.readers import ulog as ul
+from sinsnav.readers.ros import ros1
+from sinsnav.readers.ros import ros2 as mcap_ros2
+from sinsnav.writers import ros as wros
 
 # 30 seeded damaged copies per reader and log: the full suite only (not the inner loop)
 pytestmark = pytest.mark.slow
@@ -91,7 +91,7 @@ def fuzz(src: bytes, read, tmp_path: Path, name: str, base_seed: int, wrap=None)
             outcomes[run_case(read, path)] += 1
         except Hang:
             pytest.fail(f"seed {seed}: {name} hangs")
-        except Exception as err:  # noqa: BLE001 - the point of the test
+        except Exception as err:  # the point of the test
             pytest.fail(f"seed {seed}: {name}: {type(err).__name__}: {err}")
         shutil.rmtree(target.parent)
     return outcomes

@@ -12,18 +12,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sinsnav.analysis.info import format_info, log_info
+from sinsnav.errors import LogReadError, MissingDataError
 from sinsnav.geo import frames
+from sinsnav.geo.rotations import euler_to_mat, mat_to_euler
+from sinsnav.readers import find_reader, read_log
+from sinsnav.readers.common import Notes
 from sinsnav.readers.ros import decode as rdec
 from sinsnav.readers.ros import ros1
-from sinsnav.readers.ros import stream as rstream
-from sinsnav.writers import ros as wros
-from sinsnav.errors import LogReadError, MissingDataError
-from sinsnav.analysis.info import format_info, log_info
-from sinsnav.readers import find_reader, read_log
 from sinsnav.readers.ros import ros2 as mcap_ros2
-from sinsnav.readers.common import Notes
-from sinsnav.geo.rotations import euler_to_mat, mat_to_euler
+from sinsnav.readers.ros import stream as rstream
 from sinsnav.types import AttitudeRef, GnssData, HeightDatum, ImuData, ImuKind, LogStream, MagData
+from sinsnav.writers import ros as wros
 
 HUSKY = "rosbag1/robot_localization_test1_husky_imu_fix_odom.bag"  # of the corpus
 
@@ -428,6 +428,7 @@ def test_foreign_mcap_writer_and_damaged_mcap(tmp_path: Path) -> None:
 
 def test_info_command_with_topic_options(tmp_path: Path) -> None:
     from click.testing import CliRunner
+
     from sinsnav.cli.main import main
 
     msgs = [(t, rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False))

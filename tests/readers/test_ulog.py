@@ -13,14 +13,13 @@ import numpy as np
 import pytest
 
 from sinsnav import time as stime
-from sinsnav.readers import common as rcommon
-from sinsnav.writers import ulog as wul
+from sinsnav.analysis.info import log_info
 from sinsnav.config import resolve
 from sinsnav.errors import LogReadError, MissingDataError
-from sinsnav.analysis.info import log_info
+from sinsnav.geo.rotations import euler_to_mat, mat_to_quat
+from sinsnav.readers import common as rcommon
 from sinsnav.readers import find_reader, read_log
 from sinsnav.readers import ulog as ul
-from sinsnav.geo.rotations import euler_to_mat, mat_to_quat
 from sinsnav.types import (
     AttitudeRef,
     CameraEvents,
@@ -31,6 +30,7 @@ from sinsnav.types import (
     LogStream,
     MagData,
 )
+from sinsnav.writers import ulog as wul
 
 # the corpus's PX4 logs, by name (the real_log fixture gives the path)
 ASCEND = "px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg"

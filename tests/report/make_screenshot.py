@@ -11,6 +11,7 @@ import tempfile
 from pathlib import Path
 
 from click.testing import CliRunner
+
 from sinsnav.cli.main import main
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -16,8 +16,8 @@ import sys
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from sinsnav.cli.main import main
 
+from sinsnav.cli.main import main
 from sinsnav.errors import SinsnavError
 from sinsnav.report import make_report
 from sinsnav.report.data import load_outputs

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from sinsnav.geo import earth
 from sinsnav.errors import ConfigError
+from sinsnav.geo import earth
 from sinsnav.sim import SCENARIOS, resolve_scenario, simulate_flight
 from sinsnav.sim.sensors import DEG_H, G0, gauss_markov
 

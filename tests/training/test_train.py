@@ -12,10 +12,10 @@ from click.testing import CliRunner
 
 pytest.importorskip("torch", reason="training needs torch (pip install 'sinsnav[nn]')")
 
-from sinsnav.cli.main import main  # noqa: E402
-from sinsnav.errors import ModelError  # noqa: E402
-from sinsnav.nn.model import NNModel, load_model  # noqa: E402
-from sinsnav.training.train import split_segments, torch_forward, train, train_from_files  # noqa: E402
+from sinsnav.cli.main import main
+from sinsnav.errors import ModelError
+from sinsnav.nn.model import NNModel, load_model
+from sinsnav.training.train import split_segments, torch_forward, train, train_from_files
 
 ARCMIN = math.pi / 180 / 60
 

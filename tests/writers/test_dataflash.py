@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from pymavlink import DFReader
 
-from sinsnav.writers import dataflash as df
 from sinsnav.sim.output import log_bytes
+from sinsnav.writers import dataflash as df
 
 REAL_47 = "ardupilot/SITL_copter470dev_uavsysid_00000001.BIN"  # of the corpus
 
@@ -114,7 +114,7 @@ def test_the_stream_is_what_a_reader_returns(short_flight, short_files):
     readers = pytest.importorskip("sinsnav.readers")
     try:
         got = readers.read_log(short_files["bin"])
-    except Exception as err:  # noqa: BLE001 - the reader is developed alongside
+    except Exception as err:  # the reader is developed alongside
         pytest.skip(f"sinsnav's DataFlash reader is not usable here: {err}")
     want = short_flight.stream
     assert got.format == want.format and got.firmware == want.firmware

@@ -246,7 +246,7 @@ def decode(t: RawTopic, notes: Notes) -> dict[str, np.ndarray]:
     if deser is None and t.dialect == "ros1":
         try:
             deser = _ros1_deserializer(t)
-        except Exception:  # noqa: BLE001 - a damaged message definition: fast path alone
+        except Exception:  # a damaged message definition: fast path alone
             deser = None
     fast_ok = t.dialect in ("ros1", "cdr")
     cols: dict[str, np.ndarray] = {}
@@ -258,7 +258,7 @@ def decode(t: RawTopic, notes: Notes) -> dict[str, np.ndarray]:
             try:
                 ref = _obj_columns(t.msgtype, [deser(t.raw(i))])
                 fast_ok = _same(cols, ref, i)
-            except Exception:  # noqa: BLE001 - the deserialiser rejects it: layout stands
+            except Exception:  # the deserialiser rejects it: layout stands
                 fast_ok = True
             if not fast_ok:
                 notes.add(f"{t.topic}: not the standard {t.msgtype} layout; decoded message "
@@ -275,7 +275,7 @@ def decode(t: RawTopic, notes: Notes) -> dict[str, np.ndarray]:
             try:
                 msgs.append(deser(t.raw(i)))
                 idx.append(i)
-            except Exception:  # noqa: BLE001 - a damaged message: skipped, counted
+            except Exception:  # a damaged message: skipped, counted
                 bad += 1
         if bad:
             notes.add(f"{t.topic}: {bad} of {t.offs.size} messages cannot be decoded: skipped")

@@ -172,7 +172,7 @@ def read_ros2_topics(path: Path, notes: Notes, wanted: Callable[[str, str], bool
     for typ, text in [d for _, defs in parts for d in defs]:
         try:
             ts.register(get_types_from_msg(text, _ros2_name(typ)))
-        except Exception:  # noqa: BLE001, S110 - a damaged definition: the defaults stay
+        except Exception:  # a damaged definition: the defaults stay
             pass
     for t in topics.values():
         if t.offs.size:
