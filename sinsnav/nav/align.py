@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -46,6 +47,8 @@ REST_EDGE_S = 1.0  # a rest stretch is trusted from this long after it starts to
 
 # (end time s, accelerometer bias, gyro bias, their (6, 6) covariance) of the previous segment
 BiasCarry = tuple[float, np.ndarray, np.ndarray, np.ndarray]
+# an onboard attitude (roll, pitch, yaw rad) at the segment start, and the reference it is from
+Onboard = tuple[tuple[float, float, float], AttitudeRef]
 
 
 @dataclass
@@ -64,7 +67,7 @@ class Alignment:
     notes: list[str] = field(default_factory=list)
     ba0: np.ndarray = field(default_factory=lambda: np.zeros(3))
     bg0: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    gsf: dict | None = None  # the Gaussian-sum yaw bank's summary, where it ran
+    gsf: dict[str, Any] | None = None  # the Gaussian-sum yaw bank's summary, where it ran
 
     @property
     def heading_kind(self) -> str:
@@ -82,7 +85,7 @@ def stationary_mask(t: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
     if n < 3:
         return np.zeros(n, bool)
     dt = float(np.median(np.diff(t)))
-    w = max(3, int(round(window_s / dt)))
+    w = max(3, round(window_s / dt))
     fn = np.linalg.norm(accel, axis=1)
     wn = np.linalg.norm(gyro, axis=1)
     c1 = np.concatenate([[0.0], np.cumsum(fn)])
@@ -96,7 +99,9 @@ def stationary_mask(t: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
     var = np.maximum((c2[hi] - c2[lo]) / cnt - mean**2, 0.0)
     wmean = (cw[hi] - cw[lo]) / cnt
     g = 9.80665
-    return (np.sqrt(var) < accel_std_max) & (wmean < gyro_max) & (np.abs(mean - g) < 0.5)
+    rest: np.ndarray = (np.sqrt(var) < accel_std_max) & (wmean < gyro_max)
+    rest &= np.abs(mean - g) < 0.5
+    return rest
 
 
 def level(f_b: np.ndarray) -> tuple[float, float]:
@@ -145,7 +150,9 @@ def make_nav(lat: float, lon: float, h: float, vel: np.ndarray, roll: float, pit
     return nav
 
 
-def gnss_state_at(gnss: GnssData, t0: float, height_offset: float):
+def gnss_state_at(
+    gnss: GnssData, t0: float, height_offset: float
+) -> tuple[float, float, float, np.ndarray]:
     """GNSS position (rad, rad, m ellipsoidal) and velocity interpolated at t0."""
     ok = gnss.has_fix
     tg = gnss.t[ok]
@@ -162,7 +169,9 @@ def gnss_state_at(gnss: GnssData, t0: float, height_offset: float):
 
 
 
-def carry_biases(carry, t0: float, imu_model, p0: np.ndarray):
+def carry_biases(
+    carry: BiasCarry, t0: float, imu_model: ImuModel, p0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Start biases (accelerometer, gyro) from the previous segment's smoothed ones: a
     Gauss-Markov process relaxes towards zero over the gap. Updates p0's bias blocks."""
     t_end, ba, bg, pb = carry
@@ -195,7 +204,8 @@ def gnss_at_rest(t: np.ndarray, vel: np.ndarray, sd: np.ndarray) -> np.ndarray:
     mean = (c[hi] - c[lo]) / cnt[:, None]
     var = (c2[hi] - c2[lo]) / cnt**2  # of the mean, per axis
     nis = np.sum(mean**2, 1) / var
-    return (nis < REST_GNSS_CHI2) & (np.linalg.norm(mean, axis=1) < ZUPT_GNSS_SPEED_MAX)
+    rest: np.ndarray = (nis < REST_GNSS_CHI2) & (np.linalg.norm(mean, axis=1) < ZUPT_GNSS_SPEED_MAX)
+    return rest
 
 
 def rest_mask(imu: ImuArrays, aiding: Aiding) -> BoolArray:
@@ -224,11 +234,12 @@ def _erode(t: np.ndarray, mask: np.ndarray, margin_s: float) -> np.ndarray:
     bad = np.concatenate([[0], np.cumsum(~mask)])
     lo = np.searchsorted(t, t - margin_s, "left")
     hi = np.searchsorted(t, t + margin_s, "right")
-    return mask & (bad[hi] - bad[lo] == 0)
+    held: np.ndarray = mask & (bad[hi] - bad[lo] == 0)
+    return held
 
 
 def heading_bank(imu: ImuArrays, i0: int, i_w: int, base_nav: np.ndarray, p0: np.ndarray,
-                 imu_model: ImuModel, sources: list, filter_dt: float,
+                 imu_model: ImuModel, sources: list[Any], filter_dt: float,
                  n_hyp: int = 12) -> tuple[float, float]:
     """Yaw (rad) by a bank of short forward runs (samples i0..i_w) over n_hyp hypotheses,
     scored by the negative log-likelihood of their innovations (no gating); with the score
@@ -260,7 +271,7 @@ def heading_bank(imu: ImuArrays, i0: int, i_w: int, base_nav: np.ndarray, p0: np
 
 
 def _onboard(refs: tuple[AttitudeRef, ...], t0: float, resets: list[tuple[float, float]],
-             notes: list[str]) -> tuple[tuple[float, float, float], AttitudeRef] | None:
+             notes: list[str]) -> Onboard | None:
     """The first onboard attitude that covers t0, with the heading corrected by the
     estimator's later heading resets (they say how wrong its heading was at t0)."""
     for ref in refs:
@@ -277,24 +288,24 @@ def _onboard(refs: tuple[AttitudeRef, ...], t0: float, resets: list[tuple[float,
 
 
 def _tilt(imu: ImuArrays, rate_hz: float, i0: int, seg_rest: BoolArray, stationary: bool,
-          onboard) -> tuple[float, float, float, str, int]:
+          onboard: Onboard | None) -> tuple[float, float, float, str, int]:
     """(roll, pitch, tilt sd rad, source, samples levelled)."""
     if stationary:
         nq = int(np.argmin(seg_rest)) if not seg_rest.all() else seg_rest.size
-        nq = max(1, min(nq, int(round(LEVEL_MAX_S * rate_hz))))
+        nq = max(1, min(nq, int(round(LEVEL_MAX_S * rate_hz))))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
         roll, pitch = level(imu.accel[i0:i0 + nq].mean(axis=0))
         return roll, pitch, math.radians(0.05), f"accelerometers at rest ({nq / rate_hz:.1f} s)", nq
     if onboard is not None:
         (roll, pitch, _), ref = onboard
         return (roll, pitch, math.radians(TILT_SD_FLIGHT_DEG), f"onboard estimate ({ref.name})",
                 0)
-    nq = max(1, int(round(1.0 * rate_hz)))
+    nq = max(1, int(round(1.0 * rate_hz)))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
     roll, pitch = level(imu.accel[i0:i0 + nq].mean(axis=0))
     return (roll, pitch, math.radians(TILT_SD_FLIGHT_DEG),
             "mean specific force (in flight, no onboard estimate)", nq)
 
 
-def _heading(onboard, mags: tuple[MagData, ...], t0: float, roll: float,
+def _heading(onboard: Onboard | None, mags: tuple[MagData, ...], t0: float, roll: float,
              pitch: float) -> tuple[float, float, str] | None:
     """(yaw rad, sd deg, source) from the onboard estimate or the magnetometer, or None.
 
@@ -325,7 +336,8 @@ def align_segment(imu: ImuArrays, rate_hz: float, i0: int, i1: int, rest: BoolAr
     t0 = float(t[i0])
     notes: list[str] = []
     seg_rest = rest[i0:i1 + 1]
-    stationary = bool(seg_rest[: max(1, int(round(STATIONARY_START_S * rate_hz)))].all())
+    n_start = int(round(STATIONARY_START_S * rate_hz))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
+    stationary = bool(seg_rest[: max(1, n_start)].all())
     lat0, lon0, h0, v0 = gnss_state_at(aiding.gnss, t0 + aiding.delay_s, aiding.undulation_m)
     onboard = _onboard(attitude_refs, t0, heading_resets, notes)
     roll, pitch, tilt_sd, tilt_src, nq = _tilt(imu, rate_hz, i0, seg_rest, stationary, onboard)

@@ -128,7 +128,7 @@ def build_epochs(t: np.ndarray, i_start: int, i_end: int, filter_dt: float,
     half a step to a measurement epoch are dropped: they would only cost time)."""
     n = i_end - i_start + 1
     med = float(np.median(np.diff(t[i_start:i_end + 1]))) if n > 1 else 1.0
-    step = max(1, round(filter_dt / med))
+    step = max(1, int(round(filter_dt / med)))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
     grid = np.arange(i_start, i_end + 1, step)
     seg = t[i_start:i_end + 1]
     parts = [np.array([i_start, i_end])]
