@@ -37,14 +37,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 
 from ..geo import earth
 from ..geo.rotations import euler_to_mat, skew3
 from . import initial as al
 from .states import ATT, BA, BG, POS, VEL
+
+if TYPE_CHECKING:
+    from ..config import ImuModel
+    from .filter import ImuArrays
+    from .measurements import GnssPosition, GnssVelocity
 
 N_MODELS = 16
 DT_COV_S = 0.05  # covariance step (s); the increments are summed per IMU sample
@@ -68,29 +75,55 @@ _MAIN_IDX = np.r_[np.arange(15)[VEL][:2], np.arange(15)[ATT], np.arange(15)[BA],
 
 
 @njit(cache=True)
-def _rotvec_mat(v):
+def _rotvec_mat(v: np.ndarray) -> np.ndarray:
     th = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     k = skew3(v)
     if th < 1e-8:
-        return np.eye(3) + k + 0.5 * (k @ k)
-    return np.eye(3) + (math.sin(th) / th) * k + ((1.0 - math.cos(th)) / (th * th)) * (k @ k)
+        m: np.ndarray = np.eye(3) + k + 0.5 * (k @ k)
+    else:
+        m = np.eye(3) + (math.sin(th) / th) * k + ((1.0 - math.cos(th)) / (th * th)) * (k @ k)
+    return m
 
 
 @njit(cache=True)
-def _orthonormalise(c):
+def _orthonormalise(c: np.ndarray) -> np.ndarray:
     # one symmetric correction step: enough for the small drift of a few thousand products
-    return 1.5 * c - 0.5 * (c @ c.T @ c)
+    out: np.ndarray = 1.5 * c - 0.5 * (c @ c.T @ c)
+    return out
 
 
 @njit(cache=True)
-def _gsf_kernel(t, gyro, accel, average, i0, i1, lat, c0, v0, pos0, ba0, bg0, p0, tm, kind,
-                vm, sdm, lever, q_v, q_att, q_ba, q_bg, dt_cov):
+def _gsf_kernel(
+    t: np.ndarray,
+    gyro: np.ndarray,
+    accel: np.ndarray,
+    average: bool,
+    i0: int,
+    i1: int,
+    lat: float,
+    c0: np.ndarray,
+    v0: np.ndarray,
+    pos0: np.ndarray,
+    ba0: np.ndarray,
+    bg0: np.ndarray,
+    p0: np.ndarray,
+    tm: np.ndarray,
+    kind: np.ndarray,
+    vm: np.ndarray,
+    sdm: np.ndarray,
+    lever: np.ndarray,
+    q_v: float,
+    q_att: float,
+    q_ba: float,
+    q_bg: float,
+    dt_cov: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Run the bank from sample i0 to i1. Models: c0 (N,3,3) attitudes, v0 (2,) horizontal
     velocity, pos0 (2,) horizontal position (m from a reference point), ba0/bg0 (N,3) bias
     compensations, p0 (N,13,13). Measurements: tm (M,) s, kind (M,) MEAS_VEL or MEAS_POS,
-    vm (M,2) NE velocity (m/s) or position (m), sdm (M,2) sd. Returns, per epoch m and model k: log-weight
-    (normalised), yaw (rad), yaw variance, start-yaw estimate, its variance; and per epoch
-    whether it was used."""
+    vm (M,2) NE velocity (m/s) or position (m), sdm (M,2) sd. Returns, per epoch m and model k:
+    log-weight (normalised), yaw (rad), yaw variance, start-yaw estimate, its variance; and per
+    epoch whether it was used."""
     n_mod = c0.shape[0]
     n_m = tm.size
     logw_out = np.full((n_m, n_mod), np.nan)
@@ -267,7 +300,7 @@ def _gsf_kernel(t, gyro, accel, average, i0, i1, lat, c0, v0, pos0, ba0, bg0, p0
     return logw_out, yaw_out, vyaw_out, y0_out, vy0_out, used
 
 
-def _merge(logw, ang, var):
+def _merge(logw: np.ndarray, ang: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Weighted circular mean (M,) of angles (M,N) and the mixture's variance (rad^2)."""
     w = np.exp(logw)
     w = w / w.sum(axis=1, keepdims=True)
@@ -301,8 +334,8 @@ class GsfResult:
     def converged(self) -> bool:
         return self.pick is not None
 
-    def summary(self) -> dict:
-        d: dict = {"models": int(self.weights.shape[1]), "converged": self.converged,
+    def summary(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"models": int(self.weights.shape[1]), "converged": self.converged,
                    "weak": self.weak, "t_accel_s": self.t_accel}
         if self.pick is not None:
             k = self.pick
@@ -359,9 +392,10 @@ def first_motion_time(t: np.ndarray, pos_ne: np.ndarray, sd_ne: np.ndarray,
 
 def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: bool, i0: int,
             i1: int, lat: float, roll: float, pitch: float, vel0_ne: np.ndarray,
-            imu_model, t_vel: np.ndarray, vel_ne: np.ndarray,
+            imu_model: ImuModel, t_vel: np.ndarray, vel_ne: np.ndarray,
             sd_ne: np.ndarray, lever_arm: np.ndarray, stationary: bool, rest_n: int = 0,
-            tilt_sd: float | None = None, vel0_sd: float = 0.1, pos_sd=(1.0, 1.0, 1.0),
+            tilt_sd: float | None = None, vel0_sd: float = 0.1,
+            pos_sd: ArrayLike = (1.0, 1.0, 1.0),
             n_models: int = N_MODELS, sd_converged_deg: float = SD_CONVERGED_DEG,
             positions: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
             ) -> GsfResult:
@@ -397,7 +431,7 @@ def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: boo
         p0[k] = pk[np.ix_(_MAIN_IDX, _MAIN_IDX)]
     sel = (t_vel >= imu_t[i0]) & (t_vel <= imu_t[i1])
     use_pos = sel.sum() < MIN_VEL_EPOCHS and positions is not None
-    if use_pos:
+    if use_pos and positions is not None:  # (use_pos says positions is not None)
         t_vel, vel_ne, sd_ne = positions
         sel = (t_vel >= imu_t[i0]) & (t_vel <= imu_t[i1])
     tm = np.ascontiguousarray(t_vel[sel], float)
@@ -418,10 +452,7 @@ def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: boo
     w = w / w.sum(axis=1, keepdims=True) if w.size else w
     m_yaw, v_yaw = _merge(logw, yaw, vyaw) if tm.size else (np.zeros(0), np.zeros(0))
     m_y0, v_y0 = _merge(logw, y0, vy0) if tm.size else (np.zeros(0), np.zeros(0))
-    if use_pos:
-        t_acc = first_motion_time(tm, vm, sdm)
-    else:
-        t_acc = first_accel_time(tm, vm, sdm)
+    t_acc = first_motion_time(tm, vm, sdm) if use_pos else first_accel_time(tm, vm, sdm)
     pick, weak = None, False
     if t_acc is not None:
         after = tm >= t_acc
@@ -439,10 +470,11 @@ def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: boo
 
 
 
-def segment_start_heading(imu_arr, i0: int, i1: int, lat: float, lon: float, roll: float,
-                          pitch: float, vel0: np.ndarray, imu_model, vel_src, pos_src,
+def segment_start_heading(imu_arr: ImuArrays, i0: int, i1: int, lat: float, lon: float,
+                          roll: float, pitch: float, vel0: np.ndarray, imu_model: ImuModel,
+                          vel_src: GnssVelocity, pos_src: GnssPosition,
                           stationary: bool, rest_n: int, tilt_sd: float, vel0_sd: float,
-                          pos_sd) -> GsfResult:
+                          pos_sd: ArrayLike) -> GsfResult:
     """:func:`run_gsf` over one segment of the pipeline: ``imu_arr`` an
     :class:`~sinsnav.nav.filter.ImuArrays`, ``vel_src`` / ``pos_src`` the
     :class:`~sinsnav.nav.measurements.GnssVelocity` / ``GnssPosition`` sources (their times,
