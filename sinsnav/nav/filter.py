@@ -179,9 +179,34 @@ def _reset(P: np.ndarray, nu: np.ndarray, R: np.ndarray, since: float) -> None:
 
 
 @njit(cache=True)
-def _update_epoch(st, fs, t, gyro, epoch_idx, ee, es, ev_rows, kinds, pars, gates, resets, nav,
-                  ba, bg, P, p_prior, p_post, hist_nav, dx_hist, hba, hbg, rej, counts, inn_f,
-                  inn_i):
+def _update_epoch(
+    st: np.ndarray,
+    fs: np.ndarray,
+    t: np.ndarray,
+    gyro: np.ndarray,
+    epoch_idx: np.ndarray,
+    ee: np.ndarray,
+    es: np.ndarray,
+    ev_rows: np.ndarray,
+    kinds: np.ndarray,
+    pars: np.ndarray,
+    gates: np.ndarray,
+    resets: np.ndarray,
+    nav: np.ndarray,
+    ba: np.ndarray,
+    bg: np.ndarray,
+    P: np.ndarray,
+    p_prior: np.ndarray,
+    p_post: np.ndarray,
+    hist_nav: np.ndarray,
+    dx_hist: np.ndarray,
+    hba: np.ndarray,
+    hbg: np.ndarray,
+    rej: np.ndarray,
+    counts: np.ndarray,
+    inn_f: np.ndarray,
+    inn_i: np.ndarray,
+) -> int:
     """All events at the current epoch, in turn: gate, reset, Joseph update, feedback."""
     e = st[_S_EPOCH]
     i = epoch_idx[e]
@@ -277,10 +302,48 @@ def _update_epoch(st, fs, t, gyro, epoch_idx, ee, es, ev_rows, kinds, pars, gate
 
 
 @njit(cache=True)
-def _forward_kernel(st, fs, e_stop, t, gyro, accel, average, epoch_idx, ee, es, ev_rows, kinds,
-                    pars, gates, resets, nav, ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior,
-                    p_post, hist_nav, dx_hist, hba, hbg, out_t, out_nav, out_epoch, out_alpha,
-                    rej, counts, inn_f, inn_i, q_sat, hold, c_hold):
+def _forward_kernel(
+    st: np.ndarray,
+    fs: np.ndarray,
+    e_stop: int,
+    t: np.ndarray,
+    gyro: np.ndarray,
+    accel: np.ndarray,
+    average: bool,
+    epoch_idx: np.ndarray,
+    ee: np.ndarray,
+    es: np.ndarray,
+    ev_rows: np.ndarray,
+    kinds: np.ndarray,
+    pars: np.ndarray,
+    gates: np.ndarray,
+    resets: np.ndarray,
+    nav: np.ndarray,
+    ba: np.ndarray,
+    bg: np.ndarray,
+    P: np.ndarray,
+    qdiag: np.ndarray,
+    tau_a: float,
+    tau_g: float,
+    hist_phi: np.ndarray,
+    p_prior: np.ndarray,
+    p_post: np.ndarray,
+    hist_nav: np.ndarray,
+    dx_hist: np.ndarray,
+    hba: np.ndarray,
+    hbg: np.ndarray,
+    out_t: np.ndarray,
+    out_nav: np.ndarray,
+    out_epoch: np.ndarray,
+    out_alpha: np.ndarray,
+    rej: np.ndarray,
+    counts: np.ndarray,
+    inn_f: np.ndarray,
+    inn_i: np.ndarray,
+    q_sat: np.ndarray,
+    hold: np.ndarray,
+    c_hold: np.ndarray,
+) -> int:
     """The forward filter from the state in ``st`` (epoch, next event, next output row, ...)
     until the epoch e_stop is reached or passed; returns a status code."""
     n_ep = epoch_idx.size
