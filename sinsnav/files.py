@@ -79,7 +79,7 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
-def check_regular(path: str | os.PathLike[str], error: type[SinsnavError] = SinsnavError,
+def check_regular(path: str | os.PathLike[str], error: type[Exception] = SinsnavError,
                   what: str = "file") -> os.stat_result:
     """The file's stat if it is a regular file (symlinks followed); else ``error`` naming
     it: a FIFO would block a reader forever, a device (``/dev/zero``) never ends."""

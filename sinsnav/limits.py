@@ -195,7 +195,8 @@ def _decompressor(kind: str):
         try:
             from compression import zstd  # type: ignore[import-not-found]  # Python >= 3.14
         except ImportError:
-            from backports import zstd  # type: ignore[import-not-found,no-redef]  # rosbags'
+            # rosbags' backport (unused-ignore: where it is installed, mypy finds it)
+            from backports import zstd  # type: ignore[import-not-found,no-redef,unused-ignore]
 
         return zstd.ZstdDecompressor()
     raise ValueError(f"unsupported compression {kind!r}")

@@ -115,6 +115,7 @@ class _Series:
 
     time_us: IntArray
     source: str
+    name: str
 
     @property
     def t(self) -> FloatArray:

@@ -294,8 +294,8 @@ def score(stream: LogStream) -> list[ImuScore]:
             for j in range(i + 1, len(imus)):
                 pair[i, j] = pair[j, i] = _agreement(imus[i], imus[j], t0)
         for i, s in enumerate(out):
-            gs = [pair[i, j][0] for j in range(len(imus)) if j != i and pair[i, j][0] is not None]
-            acs = [pair[i, j][1] for j in range(len(imus)) if j != i and pair[i, j][1] is not None]
+            gs = [g for j in range(len(imus)) if j != i and (g := pair[i, j][0]) is not None]
+            acs = [a for j in range(len(imus)) if j != i and (a := pair[i, j][1]) is not None]
             s.agree_gyro_rad_s = float(np.median(gs)) if gs else None
             s.agree_accel_m_s2 = float(np.median(acs)) if acs else None
         if sum(s.usable for s in out) >= 3:

@@ -632,7 +632,7 @@ def _window_ranks(t, f_n, mat_nb, n_win, nb, seg, tau_a, tau_w, min_change, min_
     cos_min = math.cos(math.radians(min_rot_deg))
     cond = np.full(n_bins, -1, dtype=np.int64)
     reps: list[tuple[np.ndarray, np.ndarray]] = []
-    for i in np.flatnonzero(ok):  # greedy, in time order: one loop over sub-segments
+    for i in np.flatnonzero(ok).tolist():  # greedy, in time order: one loop over sub-segments
         f, c = fb[i].copy(), _polar(cb[i])
         if reps:
             # each part that changed less than its threshold keeps the current value, so that

@@ -90,7 +90,8 @@ def _parse(ifd0: Any, exif: Any) -> ExifTime | None:
         if not m:
             continue
         try:
-            wall = datetime(*(int(x) for x in m.groups()))
+            y, mo, d, h, mi, s = (int(x) for x in m.groups())
+            wall = datetime(y, mo, d, h, mi, s)
         except ValueError:
             continue
         digits = _text(exif.get(sub)).strip()

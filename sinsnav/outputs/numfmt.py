@@ -110,7 +110,9 @@ def _spec(data: list[np.ndarray], fmts: list[str]):
     """The kernel's column spec, or None where a column is not one it writes (then the
     caller keeps Python's formatting for the table)."""
     kinds, src, dec = [], [], []
-    fcols, icols, strings = [], [], {}
+    fcols: list[np.ndarray] = []
+    icols: list[np.ndarray] = []
+    strings: dict[str, int] = {}
     for col, fmt in zip(data, fmts):
         col = np.asarray(col)
         m = _FLOAT_FMT.fullmatch(fmt or "")

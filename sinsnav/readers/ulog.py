@@ -151,7 +151,7 @@ def _walk(buf: np.ndarray, start: int, types: np.ndarray):
     while i < n:
         if i + 3 > n:
             return k, i, 2
-        size = np.int64(buf[i]) | (np.int64(buf[i + 1]) << 8)
+        size = int(buf[i]) | (int(buf[i + 1]) << 8)
         if not types[buf[i + 2]]:
             return k, i, 1
         if i + 3 + size > n:
@@ -175,7 +175,7 @@ class _SeekSafeBytes(io.BytesIO):
 
     _short = 0
 
-    def read(self, n: int | None = -1) -> bytes:  # type: ignore[override]
+    def read(self, n: int | None = -1) -> bytes:
         data = super().read(n)
         self._short = n - len(data) if n is not None and n >= 0 else 0
         return data

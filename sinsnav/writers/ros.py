@@ -132,13 +132,13 @@ def _ros_messages(stream: LogStream, ts, ros1: bool, log_config: dict | None,
                                  angular=V3(x=0.0, y=0.0, z=0.0)), covariance=vc))))
     if stream.mags:
         m = stream.mags[0]
-        f = flu_to_frd(m.field_ut) / TESLA_TO_UT
+        f_t = flu_to_frd(m.field_ut) / TESLA_TO_UT
         Mag = T[MAG_T]
         for i in range(len(m)):
             tns = int(m.time_us[i]) * 1000
             out.append((topics["mag"], MAG_T, tns, Mag(
                 header=header(tns, "imu_link"),
-                magnetic_field=V3(x=float(f[i, 0]), y=float(f[i, 1]), z=float(f[i, 2])),
+                magnetic_field=V3(x=float(f_t[i, 0]), y=float(f_t[i, 1]), z=float(f_t[i, 2])),
                 magnetic_field_covariance=zeros9)))
     out.sort(key=lambda r: r[2])
     return out

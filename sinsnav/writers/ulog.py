@@ -62,11 +62,11 @@ def ulog_bytes(topics: list[Topic],
         formats_done.add(name)
         spec = ";".join(f"{t}[{n}] {f}" if n else f"{t} {f}" for t, f, n in fields) + ";"
         out.append(_msg(b"F", f"{name}:{spec}".encode()))
-    for k, v in (params or {}).items():
-        if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
-            out.append(_msg(b"P", _kv("int32_t", k, int(v))))
+    for k, pv in (params or {}).items():
+        if isinstance(pv, (int, np.integer)) and not isinstance(pv, bool):
+            out.append(_msg(b"P", _kv("int32_t", k, int(pv))))
         else:
-            out.append(_msg(b"P", _kv("float", k, float(v))))
+            out.append(_msg(b"P", _kv("float", k, float(pv))))
     for msg_id, (name, mid, fields, cols) in enumerate(topics):
         out.append(_msg(b"A", bytes([mid]) + msg_id.to_bytes(2, "little") + name.encode()))
         dt = []
@@ -84,9 +84,9 @@ def ulog_bytes(topics: list[Topic],
         body = rec.view(np.uint8).reshape(rec.size, rec.itemsize)
         full = np.concatenate([np.broadcast_to(head, (rec.size, head.size)), body], axis=1)
         # merge key: the running maximum, so that a topic's own order is kept as given
-        key = np.maximum.accumulate(np.asarray(cols["timestamp"], np.int64)) if rec.size \
+        merge_key = np.maximum.accumulate(np.asarray(cols["timestamp"], np.int64)) if rec.size \
             else np.empty(0, np.int64)
-        rows.append((key, [r.tobytes() for r in full]))
+        rows.append((merge_key, [r.tobytes() for r in full]))
     if rows:
         t_all = np.concatenate([r[0] for r in rows])
         msgs = [m for r in rows for m in r[1]]

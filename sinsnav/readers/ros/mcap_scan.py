@@ -31,7 +31,7 @@ def _u64(buf: np.ndarray, i: int) -> int:
     v = np.int64(0)
     for k in range(7, -1, -1):
         v = (v << 8) | np.int64(buf[i + k])
-    return v
+    return int(v)
 
 
 @njit(cache=True)

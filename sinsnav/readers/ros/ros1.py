@@ -33,8 +33,8 @@ from .stream import _wanted, build_stream
 
 @njit(cache=True)
 def _rd32(buf: np.ndarray, i: int) -> int:
-    return (np.int64(buf[i]) | (np.int64(buf[i + 1]) << 8) | (np.int64(buf[i + 2]) << 16)
-            | (np.int64(buf[i + 3]) << 24))
+    return int(np.int64(buf[i]) | (np.int64(buf[i + 1]) << 8) | (np.int64(buf[i + 2]) << 16)
+               | (np.int64(buf[i + 3]) << 24))
 
 
 def _walk_ros1(buf: np.ndarray, start: int, end: int) -> tuple[np.ndarray, int, int]:
@@ -95,7 +95,7 @@ def _walk_ros1_pass(buf: np.ndarray, start: int, end: int, out: np.ndarray, fill
             nl = e - f0
             v0 = e + 1
             if nl == 2 and buf[f0] == 111 and buf[f0 + 1] == 112 and v0 < f1:
-                o = np.int64(buf[v0])
+                o = int(buf[v0])
             elif nl == 4 and buf[f0] == 99 and buf[f0 + 1] == 111 and buf[f0 + 2] == 110 \
                     and buf[f0 + 3] == 110 and v0 + 4 <= f1:
                 c = _rd32(buf, v0)

@@ -234,7 +234,7 @@ def _build_gnss(topics, path, notes, options, info, meta) -> tuple[GnssData, ...
     except ValueError:
         raise MissingDataError(f"gnss_height_datum must be 'ellipsoid' or 'msl', not "
                                f"{datum_opt!r}", path) from None
-    out = []
+    out: list[GnssData] = []
     vel_used = None
     for t, c, tu in _decoded(chosen, notes):
         idx = order_by_time(tu, t.topic, notes)
@@ -312,7 +312,7 @@ def _build_gnss(topics, path, notes, options, info, meta) -> tuple[GnssData, ...
 
 
 def _build_mags(topics, path, notes, options) -> tuple[MagData, ...]:
-    out = []
+    out: list[MagData] = []
     for t in _pick(topics, (MAG_T,), options.get("mag_topic"), "magnetometer", path):
         if not t.offs.size:
             continue
