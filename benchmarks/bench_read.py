@@ -112,7 +112,7 @@ def tile(path: Path, n: int, out: Path) -> int:
     def take(offs: np.ndarray, lens: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         order = np.argsort(offs)
         offs, lens = offs[order], lens[order]
-        idx = np.concatenate([np.arange(o, o + ln) for o, ln in zip(offs, lens)])
+        idx = np.concatenate([np.arange(o, o + ln) for o, ln in zip(offs, lens, strict=True)])
         return buf[idx], offs
 
     h_offs = np.concatenate([o for o, _ in head_parts])
@@ -191,7 +191,8 @@ def main() -> int:
                 print(f"  {'pymavlink DFReader, every field':36s} {t_pm:8.3f} s  "
                       f"{nt / t_pm / 1e3:10.0f} k records/s")
             else:
-                print(f"  pymavlink at its real-log rates would take about {nt / (n / t_pm0):.0f} s "
+                print(f"  pymavlink at its real-log rates would take about "
+                      f"{nt / (n / t_pm0):.0f} s "
                       f"(messages only) to {nt / (n / t_pm):.0f} s (every field)")
     return 0
 

@@ -25,7 +25,8 @@ by least squares to the same training targets; it predicts dphi_z by integrating
 free-running solution (the literal reading of the paper) instead of the body-frame input.
 
 Figures: heading RMS (arc-minutes) over all the samples where
-:func:`sinsnav.analysis.observability.unobservable_mask` says heading is unobservable, pooled over the
+:func:`sinsnav.analysis.observability.unobservable_mask` says heading is unobservable, pooled over
+the
 two test flights (root mean square of the per-flight RMS); where the network's input leaves
 its training range it is not applied and the smoothed heading counts ("network applied").
 Approximation error: |dphi_z_nn - dphi_z_true| over the unobservable samples where the network
@@ -97,7 +98,7 @@ def nav_frame_rms(train_flights, test_flights, evals) -> float:
         m, _ = train(xs, ys, seed=0)
     lo, hi = float(min(x.min() for x in xs)), float(max(x.max() for x in xs))
     out = []
-    for f, e in zip(test_flights, evals):
+    for f, e in zip(test_flights, evals, strict=False):
         u = e["U"]
         z_f = e["dphi_z_filter"]
         x = _nav_input(f)

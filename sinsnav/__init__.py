@@ -15,7 +15,8 @@ Names
 Units (SI unless the name says otherwise)
     time: integer microseconds on the log clock (``time_us``; every stream field whose name
     ends in ``_us`` is such a stamp, and :func:`sinsnav.time.rescale_stamps` moves them all
-    where a log is solved on GPS time); float seconds (``t``) for computation. Angles: radians inside the library, ``*_deg`` in names and files.
+    where a log is solved on GPS time); float seconds (``t``) for computation. Angles: radians
+    inside the library, ``*_deg`` in names and files.
     Angular rate rad/s, specific force m/s^2 (gravity excluded: at rest, level, an FRD
     accelerometer reads (0, 0, -g)). Latitude/longitude in radians internally, degrees in
     streams and files (``lat_deg``). Heights in metres with the datum stated.

@@ -184,7 +184,8 @@ _TMP_RANDOM = r"[a-z0-9_]+"
 def leftover_pattern(name: str) -> re.Pattern[str]:
     """Temporary files that :func:`atomic_write` makes for ``<name>.<anything>`` (and for
     ``name`` itself): ``.<name>.<kind>.<ext>.<random>.tmp``, ``.<name>.mcap.<random>.tmp``,
-    ``.batch.csv.<random>.tmp`` (for ``name`` = ``batch.csv``). Only names made from ``name`` and an output suffix (no
+    ``.batch.csv.<random>.tmp`` (for ``name`` = ``batch.csv``). Only names made from ``name`` and an
+    output suffix (no
     further dot-separated name part), so that a log ``a`` never matches ``a.b``'s files."""
     suffix = r"(?:(?:trajectory|forward|states|innovations|events|geotags)\.csv|summary\.json" \
              r"|report\.html|geo\.txt|mcap)"

@@ -77,7 +77,7 @@ class LogClock:
         if not self.corrected or not rows:
             return rows
         tl = self.to_log(np.array([r[0] for r in rows]))
-        return [(float(x),) + r[1:] for x, r in zip(tl, rows)]
+        return [(float(x),) + r[1:] for x, r in zip(tl, rows, strict=True)]
 
     def stamps_to_gps(self, time_us: Any) -> Any:
         """Log-clock microsecond stamps (an int64 array or an int) on GPS time, rounded."""
@@ -104,7 +104,7 @@ def rescale_stamps(obj: T, clock: LogClock) -> T:
 def _rescale(obj: Any, clock: LogClock) -> Any:
     if isinstance(obj, tuple):
         new = tuple(_rescale(x, clock) for x in obj)
-        return obj if all(a is b for a, b in zip(new, obj)) else new
+        return obj if all(a is b for a, b in zip(new, obj, strict=True)) else new
     if not dataclasses.is_dataclass(obj) or isinstance(obj, type):
         return obj
     changes: dict[str, Any] = {}

@@ -19,7 +19,9 @@ LOGS = corpus.names(suffixes=(".bin", ".ulg", ".bag"))
 CASES = [(n, None) for n in LOGS] + [("px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg", 0)]
 
 
-@pytest.mark.parametrize("name,imu", CASES, ids=[f"{n.rsplit('/', 1)[-1]}-imu{i}" for n, i in CASES])
+@pytest.mark.parametrize(
+    "name,imu", CASES, ids=[f"{n.rsplit('/', 1)[-1]}-imu{i}" for n, i in CASES]
+)
 def test_track_stays_with_consistent_fixes(real_log, name, imu):
     log = real_log(name)
     with warnings.catch_warnings():

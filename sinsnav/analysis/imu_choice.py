@@ -204,7 +204,7 @@ def _stuck(x: np.ndarray) -> np.ndarray:
     # run starts where same goes False; run length of identical values
     start = np.flatnonzero(~same)
     ends = np.append(start[1:], n)
-    for a, b in zip(start[ends - start >= STUCK_RUN], ends[ends - start >= STUCK_RUN]):
+    for a, b in zip(start[ends - start >= STUCK_RUN], ends[ends - start >= STUCK_RUN], strict=True):
         out[a:b] = True
     return out
 
@@ -227,7 +227,7 @@ def mask_stretches(time_us: np.ndarray, m: np.ndarray) -> list[list[float]]:
     d = np.diff(np.concatenate([[0], m.astype(np.int8), [0]]))
     a, b = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
     t = time_us * 1e-6
-    return [[round(float(t[i]), 3), round(float(t[j]), 3)] for i, j in zip(a, b)]
+    return [[round(float(t[i]), 3), round(float(t[j]), 3)] for i, j in zip(a, b, strict=True)]
 
 
 def _bins(imu: ImuData, t0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

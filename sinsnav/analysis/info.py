@@ -78,7 +78,7 @@ def _gnss_info(g: GnssData) -> dict[str, Any]:
     return {
         "name": g.name, "instance": g.instance, "samples": len(g), "rate_hz": med,
         "mean_rate_hz": mean,
-        "fix_types": {str(int(k)): int(c) for k, c in zip(types, counts)},
+        "fix_types": {str(int(k)): int(c) for k, c in zip(types, counts, strict=True)},
         "fixes_3d_or_better": int(fix.sum()),
         "sats": _range(sats, 0) if sats.size else None,
         "sats_with_fix": _range(num_sats[fix & (num_sats >= 0)], 0),

@@ -255,7 +255,7 @@ class Observability:
             "singular_values_relative": self.singular_values.tolist(),
             "tolerance_relative": self.tol,
             "time_unit_s": self.time_unit,
-            "state_scale": dict(zip(self.names, self.scale.tolist())),
+            "state_scale": dict(zip(self.names, self.scale.tolist(), strict=False)),
             "states": list(self.names),
         }
 

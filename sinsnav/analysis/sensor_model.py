@@ -70,7 +70,7 @@ def rest_stretches(
     rate = imu.rate_hz
     trim = round(REST_TRIM_S * rate) if math.isfinite(rate) else 0
     out = []
-    for i, j in zip(a, b):
+    for i, j in zip(a, b, strict=True):
         i2, j2 = i + trim, j - trim
         if j2 - i2 < 3 or t[j2 - 1] - t[i2] < min_s:
             continue

@@ -143,7 +143,8 @@ def increments(z: np.ndarray, bounds) -> np.ndarray:
 
 
 def heading_unobservable(t, vel, lat_deg, alt_m, rpy_deg, bounds) -> np.ndarray:
-    """:func:`sinsnav.analysis.observability.unobservable_mask` of the solution, per segment (K,) bool.
+    """:func:`sinsnav.analysis.observability.unobservable_mask` of the solution, per segment (K,)
+    bool.
 
     The specific force is that of the solution (derivative of its NED velocity minus gravity,
     :func:`sinsnav.analysis.observability.trajectory_specific_force`).
@@ -241,7 +242,7 @@ def _runs(t: np.ndarray, mask: np.ndarray) -> list[dict[str, float]]:
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
     starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
     return [{"start_s": round(float(t[a]), 3), "end_s": round(float(t[b]), 3)}
-            for a, b in zip(starts, ends)]
+            for a, b in zip(starts, ends, strict=True)]
 
 
 def apply_network(model: NNModel, t, dphi, gyro_drift, rpy_deg, vel, lat_deg, alt_m,

@@ -13,7 +13,8 @@ Files per log (``<name>`` = the log's file name without its suffix):
   and :data:`NN_STATES_COLUMNS` after the states' (``<name>.forward.csv`` unchanged).
 * ``<name>.innovations.csv`` one row per measurement event and component.
 * ``<name>.summary.json``.
-* ``<name>.mcap`` with ``--format mcap``: the same results for Foxglove (:mod:`sinsnav.outputs.mcap`).
+* ``<name>.mcap`` with ``--format mcap``: the same results for Foxglove
+  (:mod:`sinsnav.outputs.mcap`).
 """
 
 from __future__ import annotations

@@ -77,7 +77,7 @@ def format_table(columns: list[str], data: list, fmts: list[str]) -> str:
     else:
         rows = [[] for _ in range(n)]
     for j in text:  # ascending: each lands at its own column
-        for row, v in zip(rows, data[j]):
+        for row, v in zip(rows, data[j], strict=False):
             row.insert(j, "" if v is None else str(v))
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -94,7 +94,7 @@ def _numeric_lines(data: list[np.ndarray], fmts: list[str]) -> str:
     body = format_body([np.asarray(c) for c in data], fmts)
     if body is None:  # a column type the kernel does not format: one %-format per row
         fmt = ",".join(fmts)
-        rows = zip(*[np.asarray(c).tolist() for c in data])
+        rows = zip(*[np.asarray(c).tolist() for c in data], strict=False)
         body = "\n".join(map(fmt.__mod__, rows)) + "\n"
     return body.replace("nan", "")  # numbers only here: "nan" is always a whole field
 
@@ -157,7 +157,7 @@ def innovations_table(rows: list[tuple]) -> str:
     if not rows:
         return ",".join(INNOVATION_COLUMNS) + "\n"
     rows = sorted(rows, key=lambda r: (r[0], r[1], r[2]))
-    cols = list(zip(*rows))
+    cols = list(zip(*rows, strict=True))
     data = [np.asarray(cols[0], float), np.asarray(cols[1], dtype=object),
             np.asarray(cols[2], dtype=object), np.asarray(cols[3], float),
             np.asarray(cols[4], float), np.asarray(cols[5], float),

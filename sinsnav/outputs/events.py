@@ -582,7 +582,7 @@ def match_images(cs: CameraSolution, folder: str | Path, how: str = "order") -> 
         return dataclasses.replace(cs, images=names, image_match=info)
     times = [capture_time(p) for p in photos]
     photo_t = np.array([np.nan if x is None else x.seconds for x in times])
-    missing = [p.name for p, x in zip(photos, times) if x is None]
+    missing = [p.name for p, x in zip(photos, times, strict=True) if x is None]
     trig_t, base = trigger_utc_s(cs)
     gaps = np.diff(np.sort(trig_t))
     interval = float(np.median(gaps)) if gaps.size else 2.0 * EXIF_TOL_MAX_S
@@ -599,7 +599,7 @@ def match_images(cs: CameraSolution, folder: str | Path, how: str = "order") -> 
         "camera_clock_offset_s": None if not math.isfinite(offset) else round(offset, 3),
         "residual_rms_s": round(float(np.sqrt(np.mean(resid**2))), 4) if resid.size else None,
         "photos_without_time": missing[:20], "photos_without_time_count": len(missing),
-        "unmatched_photos": [p.name for p, m in zip(photos, ok) if not m][:20],
+        "unmatched_photos": [p.name for p, m in zip(photos, ok, strict=False) if not m][:20],
         "unmatched_triggers": int(n_t - ok.sum()),
     })
     if missing:

@@ -113,7 +113,7 @@ def _spec(data: list[np.ndarray], fmts: list[str]):
     fcols: list[np.ndarray] = []
     icols: list[np.ndarray] = []
     strings: dict[str, int] = {}
-    for col, fmt in zip(data, fmts):
+    for col, fmt in zip(data, fmts, strict=False):
         col = np.asarray(col)
         m = _FLOAT_FMT.fullmatch(fmt or "")
         if m and int(m.group(1)) < _POW10.size and col.dtype.kind in "fiub":

@@ -95,7 +95,7 @@ def order_by_time(t: np.ndarray, what: str, notes: Notes, glitches: bool = False
         if bad.any():
             parts.append(f"{int(bad.sum())} isolated stamps out of sequence dropped")
             drop = np.zeros(t.size, bool)
-            for a, b in zip(first[bad], np.r_[first[1:], t.size][bad]):
+            for a, b in zip(first[bad], np.r_[first[1:], t.size][bad], strict=True):
                 drop[a:b] = True
             idx = idx[~drop]
     ts0 = t[idx]

@@ -978,7 +978,7 @@ def nav_params(stream: LogStream) -> dict[str, Any]:
         "antenna_pos_m": ant, "antenna_param": "EKF2_GPS_POS_*" if ant is not None else None,
         "imu_pos_m": ins, "imu_param": "EKF2_IMU_POS_*" if ins is not None else None,
         "lever_arm_m": None if ant is None else
-        [a - b for a, b in zip(ant, ins if ins is not None else [0.0, 0.0, 0.0])],
+        [a - b for a, b in zip(ant, ins if ins is not None else [0.0, 0.0, 0.0], strict=True)],
     }
     if "EKF2_GPS_DELAY" in p and math.isfinite(p["EKF2_GPS_DELAY"]) and p["EKF2_GPS_DELAY"] >= 0:
         out.update(delay_s=p["EKF2_GPS_DELAY"] * 1e-3,

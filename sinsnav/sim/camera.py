@@ -141,7 +141,7 @@ def events_from_records(rec: np.ndarray, source: str) -> CameraEvents:
     DataFlash reader decodes the file's CAM records (scaled fields divided by 1/mult, as
     pymavlink does)."""
     _, _, fmt, cols, _, _ = df.FORMATS["CAM"]
-    code = dict(zip(cols.split(","), fmt))
+    code = dict(zip(cols.split(","), fmt, strict=True))
 
     def d(col: str) -> np.ndarray:
         return rec[col].astype(np.float64) / (1.0 / df._SCALE[code[col]])

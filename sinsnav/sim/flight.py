@@ -336,7 +336,8 @@ def _stream(records: dict[str, list[np.ndarray]], source: str, sc: Scenario,
                            pitch_deg=d(a, "Pitch"), yaw_deg=d(a, "Yaw"), name="ATT",
                            source=source),)
     parm = records["PARM"][0]
-    params = dict(zip(df.decode(parm, "Name").tolist(), df.decode(parm, "Value").tolist()))
+    names, values = df.decode(parm, "Name").tolist(), df.decode(parm, "Value").tolist()
+    params = dict(zip(names, values, strict=True))
     return LogStream(
         source=source, format="ardupilot-dataflash", imus=imus, gnss=gnss, mags=mags,
         attitude_ref=att, params=params, firmware=FIRMWARE, vehicle_type="copter",

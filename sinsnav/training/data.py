@@ -410,7 +410,7 @@ def _temp_rate(t: np.ndarray, temp: np.ndarray, width_s: float = TEMP_SMOOTH_S) 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
 def _row(fs: FlightSignals, seg: int, i0: int, i1: int, source: str, status: str,
@@ -559,7 +559,9 @@ def load_input(path: str | Path, config_file: str | Path | None = None,
         return segs, InputReport(name, "csv", [p], rows, len(segs))
     if prefix is not None:
         fs = signals_from_outputs(prefix)
-        truth = truth_beside(prefix, prefix=True) or (truth_beside(fs.log_path) if fs.log_path else None)
+        truth = truth_beside(prefix, prefix=True) or (
+            truth_beside(fs.log_path) if fs.log_path else None
+        )
         kind = "outputs"
     else:
         if not p.exists():

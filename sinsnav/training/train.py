@@ -207,7 +207,7 @@ def _checked_segments(x_segments, y_segments) -> tuple[list[np.ndarray], list[np
         )
     xs = [np.asarray(x, dtype=float).ravel() for x in x_segments]
     ys = [np.asarray(y, dtype=float).ravel() for y in y_segments]
-    for i, (x, y) in enumerate(zip(xs, ys)):
+    for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
         if x.shape != y.shape or x.size == 0:
             raise ModelError(f"segment {i}: dphi_y has {x.size} samples, dphi_z {y.size}")
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):

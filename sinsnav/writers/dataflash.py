@@ -81,7 +81,7 @@ def dtype(name: str) -> np.dtype:
     """Packed structured dtype of a whole record (3 header bytes, then the fields)."""
     _, length, fmt, cols, _, _ = FORMATS[name]
     fields = [("_h1", "u1"), ("_h2", "u1"), ("_type", "u1")]
-    fields += [(c, _CODES[f]) for c, f in zip(cols.split(","), fmt)]
+    fields += [(c, _CODES[f]) for c, f in zip(cols.split(","), fmt, strict=True)]
     dt = np.dtype(fields)
     if dt.itemsize != length:  # the table above is wrong if this ever fires
         raise AssertionError(f"{name}: record length {dt.itemsize} != {length}")

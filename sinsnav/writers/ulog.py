@@ -77,7 +77,7 @@ def ulog_bytes(topics: list[Topic],
                 dt.append((key, ULOG_TYPES[t]))
                 vals.append(cols[key])
         rec = np.zeros(len(cols["timestamp"]), dtype=np.dtype(dt))
-        for (key, _), v in zip(dt, vals):
+        for (key, _), v in zip(dt, vals, strict=True):
             rec[key] = v
         head = np.frombuffer((rec.itemsize + 2).to_bytes(2, "little") + b"D"
                              + msg_id.to_bytes(2, "little"), np.uint8)
@@ -224,7 +224,7 @@ def _params(stream: LogStream, log_config: dict | None) -> dict[str, float | int
                                       "EKF2_IMU_POS_Z": 0.0}
     g_cfg = (log_config or {}).get("gnss", {})
     lever = g_cfg.get("lever_arm_m") or [0.0, 0.0, 0.0]
-    for axis, v in zip("XYZ", lever):
+    for axis, v in zip("XYZ", lever, strict=False):
         params[f"EKF2_GPS_POS_{axis}"] = float(v)
     if g_cfg.get("delay_s") is not None:
         params["EKF2_GPS_DELAY"] = float(g_cfg["delay_s"]) * 1e3

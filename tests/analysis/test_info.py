@@ -114,9 +114,9 @@ def test_info_json_facts(name: str, real_log) -> None:
     got = [(m["name"], m["instance"], m["samples"], m["rate_hz"], m["temperature_c"] is not None)
            for m in d["imus"]]
     assert [g[:3] for g in got] == [e[:3] for e in f.imus]
-    for g, e in zip(got, f.imus):
+    for g, e in zip(got, f.imus, strict=True):
         assert g[3] == pytest.approx(e[3], abs=0.05) and g[4] is e[4]
-    for m, t in zip(d["imus"], f.temps):
+    for m, t in zip(d["imus"], f.temps, strict=True):
         if t is None:
             assert m["temperature_c"] is None
         else:

@@ -152,7 +152,7 @@ def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, so
         k = np.clip(np.searchsorted(ep_t, s.times[ok]), 1, n_ep - 1)
         k = np.where(np.abs(ep_t[k - 1] - s.times[ok]) <= np.abs(ep_t[k] - s.times[ok]), k - 1,
                      k)
-        ev += list(zip(k.tolist(), [si] * ok.size, ok.tolist()))
+        ev += list(zip(k.tolist(), [si] * ok.size, ok.tolist(), strict=True))
     ev.sort()
     z = np.zeros((n_ep, N_STATES, N_STATES))
     f = {"t": t, "gyro": imu.gyro, "epoch_idx": epoch_idx, "nav": nav0.astype(float).copy(),

@@ -67,7 +67,7 @@ def test_smoothed_no_worse_than_forward(paper1):
     res, r = paper1
     fwd = [rms(e) for e in truth_errors(r.forward, res.truth)]
     smo = [rms(e) for e in truth_errors(r.smoothed, res.truth)]
-    for f, s in zip(fwd, smo):
+    for f, s in zip(fwd, smo, strict=True):
         assert np.all(s <= f)
     # and the smoothed sigma never exceeds the forward one
     assert np.all(r.smoothed.sd_pos <= r.forward.sd_pos * (1 + 1e-9))

@@ -38,7 +38,7 @@ def assert_within_printed(ref: Path, new: Path) -> int:
     for name, col in a.items():
         other = b[name]
         assert len(col) == len(other), f"{new.name}: {name} has {len(other)} rows, not {len(col)}"
-        for k, (x, y) in enumerate(zip(col, other)):
+        for k, (x, y) in enumerate(zip(col, other, strict=True)):
             if x == y:
                 continue
             dec = _decimals(x)

@@ -83,5 +83,5 @@ def test_second_pass_no_worse(name):
     cfg = resolve(res.config)
     one = _rms(process_stream(res.stream, cfg, passes=1), res.truth)
     two = _rms(process_stream(res.stream, cfg, passes=2), res.truth)
-    for a, b in zip(one, two):
+    for a, b in zip(one, two, strict=True):
         assert b <= a * 1.05, (one, two)

@@ -67,7 +67,8 @@ def _line(e):
     return (f"{e['name']}: heading RMS smoothed {e['rms_smoothed']:.2f}, network "
             f"{e['rms_nn']:.2f}, baseline {e['rms_baseline']:.2f} arcmin; approximation error "
             f"RMS {e['approx_rms_pct']:.2f} %, max {e['approx_max_pct']:.2f} % of "
-            f"{e['range_arcmin']:.0f} arcmin; unobservable {100 * e['unobservable_fraction']:.0f} %")
+            f"{e['range_arcmin']:.0f} arcmin; "
+            f"unobservable {100 * e['unobservable_fraction']:.0f} %")
 
 
 def test_premise_holds_paper_targets(premise):

@@ -147,7 +147,7 @@ def _decimals(path: Path) -> dict[str, int]:
     """Decimals each CSV column is written with (from its first row)."""
     head, row = path.read_text().splitlines()[:2]
     return {c: len(v.split(".")[1]) if "." in v else 0
-            for c, v in zip(head.split(","), row.split(","))}
+            for c, v in zip(head.split(","), row.split(","), strict=True)}
 
 
 def test_own_schemas_carry_every_csv_column(run: Path) -> None:

@@ -116,7 +116,7 @@ def test_stream_imus_and_gnss_are_pymavlinks(path: Path) -> None:
         cols = columns[name]
         if name in ("IMU", "IMU2", "IMU3"):
             for row in rows:
-                rec = dict(zip(cols, row))
+                rec = dict(zip(cols, row, strict=True))
                 inst = rec["I"] if "I" in rec else {"IMU": 0, "IMU2": 1, "IMU3": 2}[name]
                 t = rec["TimeUS"] if "TimeUS" in rec else rec["TimeMS"] * 1000
                 expect_imus.setdefault(inst, []).append(
@@ -132,7 +132,7 @@ def test_stream_imus_and_gnss_are_pymavlinks(path: Path) -> None:
         np.testing.assert_array_equal(d.temperature_c, e[:, 7])
     gps = values["GPS"]
     cols = columns["GPS"]
-    recs = [dict(zip(cols, r)) for r in gps]
+    recs = [dict(zip(cols, r, strict=True)) for r in gps]
     recs = [r for r in recs if r.get("I", 0) == 0]
     g = s.gnss[0]
     t = [r["TimeUS"] if "TimeUS" in r else r["T"] * 1000 for r in recs]
@@ -154,7 +154,7 @@ def test_stream_imus_and_gnss_are_pymavlinks(path: Path) -> None:
     # parameters: last value wins
     params = {}
     for row in values.get("PARM", []):
-        rec = dict(zip(columns["PARM"], row))
+        rec = dict(zip(columns["PARM"], row, strict=True))
         params[rec["Name"]] = rec["Value"]
     assert s.params == params
 

@@ -87,7 +87,7 @@ def test_real_log_facts(name: str, real_log) -> None:
     fw, vehicle, imus, gnss, duration = FACTS[name]
     assert s.format == "px4-ulog" and s.firmware == fw and s.vehicle_type == vehicle
     assert [(d.name, d.instance, len(d)) for d in s.imus] == [x[:3] for x in imus]
-    for d, (_, _, _, rate, temp) in zip(s.imus, imus):
+    for d, (_, _, _, rate, temp) in zip(s.imus, imus, strict=True):
         assert d.kind == ImuKind.AVERAGE
         assert d.rate_hz == pytest.approx(rate, abs=0.1)
         if temp is None:
@@ -192,7 +192,8 @@ def test_sitl_temperature_zero_is_not_logged_and_epoch_clock(real_log) -> None:
     assert any("exactly 0 throughout (SITL)" in w for w in s.warnings)
     assert s.imus[0].time_us[0] > 1_700_000_000 * 10**6  # the simulation clock is epoch us
     g = s.primary_gnss()
-    assert dict(zip(*np.unique(g.fix_type, return_counts=True))) == {0: 146, 2: 14, 3: 423}
+    fix_counts = dict(zip(*np.unique(g.fix_type, return_counts=True), strict=True))
+    assert fix_counts == {0: 146, 2: 14, 3: 423}
     assert (g.gps_week[g.gps_week >= 0] == 2306).all()
 
 

@@ -96,7 +96,8 @@ def test_browser_probe_catches_broken_images_external_resources_and_scripts(tmp_
     page = tmp_path / "bad.html"
     page.write_text(
         f'<!DOCTYPE html><html><head><meta http-equiv="Content-Security-Policy" '
-        f'content="{html.escape(CSP)}"></head><body><img alt="broken" src="data:image/png;base64,AAAA">'
+        f'content="{html.escape(CSP)}"></head><body>'
+        '<img alt="broken" src="data:image/png;base64,AAAA">'
         '<img alt="external" src="https://example.invalid/x.png"><script>nope()</script>'
         "</body></html>")
     r = render(page)
@@ -203,7 +204,8 @@ def test_network_figure_appears_when_its_columns_exist(sim) -> None:
 
 
 def test_process_and_info_do_not_import_matplotlib() -> None:
-    code = ("import sys, sinsnav.pipeline, sinsnav.outputs, sinsnav.analysis.info, sinsnav.cli.process, "
+    code = ("import sys, sinsnav.pipeline, sinsnav.outputs, sinsnav.analysis.info, "
+            "sinsnav.cli.process, "
             "sinsnav.cli.info, sinsnav.cli.report, sinsnav.readers.dataflash\n"
             "from sinsnav.cli.main import main\n"
             "assert main.get_command(None, 'report') is not None\n"

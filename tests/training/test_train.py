@@ -112,7 +112,7 @@ def _write_csv(path, segments):
         w = csv.writer(fh)
         w.writerow(["time_s", "dphi_y", "dphi_z", "segment", "note"])
         for label, (x, y) in segments.items():
-            for i, (a, b) in enumerate(zip(x, y)):
+            for i, (a, b) in enumerate(zip(x, y, strict=True)):
                 w.writerow([f"{i * 0.1:.1f}", repr(float(a)), repr(float(b)), label, "x"])
 
 

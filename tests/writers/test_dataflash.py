@@ -96,7 +96,7 @@ def test_pymavlink_reads_the_values_written(short_flight, readback):
     assert np.allclose(np.array(cols["MAG"]["MagX"]) * 0.1, mag.field_ut[:, 0], atol=1e-12)
     att = s.attitude_ref[0]
     assert np.array_equal(np.array(cols["ATT"]["Yaw"]), att.yaw_deg)
-    params = dict(zip(cols["PARM"]["Name"], cols["PARM"]["Value"]))
+    params = dict(zip(cols["PARM"]["Name"], cols["PARM"]["Value"], strict=True))
     assert params == s.params
     assert params["GPS1_DELAY_MS"] == pytest.approx(1000 * short_flight.scenario.delay_s)
     assert params["INS_POS1_X"] == 0 and params["AHRS_ORIENTATION"] == 0

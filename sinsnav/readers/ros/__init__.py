@@ -3,7 +3,8 @@
 ``ros2-bag``) -> the common stream.
 
 Sources of messages
-    ROS 1 (format 2.0): our own scanner (:func:`~sinsnav.readers.ros.ros1.scan_ros1`), a compiled walk over the records
+    ROS 1 (format 2.0): our own scanner (:func:`~sinsnav.readers.ros.ros1.scan_ros1`), a compiled
+    walk over the records
     that does not need the bag's index, so that a bag cut off by a crash (or an unindexed
     ``.bag.active``) still gives everything before the cut; uncompressed, bz2 and lz4 chunks.
     The file is memory-mapped and only the payloads of the types read are kept (a bag full

@@ -152,7 +152,7 @@ class McapScan:
             if ch[2] != "cdr" or not self.wanted(ch[0], ch[1]):
                 continue
             raws = self.raws.setdefault(ch[0], [])
-            for b0, ln in zip(sel[:, 1].tolist(), sel[:, 2].tolist()):
+            for b0, ln in zip(sel[:, 1].tolist(), sel[:, 2].tolist(), strict=True):
                 raws.append(buf[b0 + MESSAGE_HEAD : b0 + ln].tobytes())
             self.times.setdefault(ch[0], []).extend(sel[:, 4].tolist())
             if self.message_compression:

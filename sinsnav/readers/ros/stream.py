@@ -54,7 +54,9 @@ VEL_MATCH_MAX_S = 0.1
 _NAVSAT_FIX = {-1: 1, 0: 3, 1: 4, 2: 4}
 
 
-_VEL_NAME = re.compile(r"(gps|gnss|fix|navsat|ublox|nmea|novatel|septentrio|rtk|vel)", re.IGNORECASE)
+_VEL_NAME = re.compile(
+    r"(gps|gnss|fix|navsat|ublox|nmea|novatel|septentrio|rtk|vel)", re.IGNORECASE
+)
 
 
 def _size(p: Path) -> int:
