@@ -77,7 +77,7 @@ class LogClock:
         if not self.corrected or not rows:
             return rows
         tl = self.to_log(np.array([r[0] for r in rows]))
-        return [(float(x),) + r[1:] for x, r in zip(tl, rows, strict=True)]
+        return [(float(x), *r[1:]) for x, r in zip(tl, rows, strict=True)]
 
     def stamps_to_gps(self, time_us: Any) -> Any:
         """Log-clock microsecond stamps (an int64 array or an int) on GPS time, rounded."""

@@ -155,7 +155,7 @@ def test_plan_glob_expanded_relative_to_its_fixed_part(tmp_path, monkeypatch):
 def test_plan_errors_and_duplicates(tmp_path):
     a = _touch(tmp_path / "a" / "x.bin")
     _touch(tmp_path / "a" / "x.BIN")
-    with pytest.raises(batch.BatchInputError, match="would both write .*x"):
+    with pytest.raises(batch.BatchInputError, match=r"would both write .*x"):
         batch.plan([tmp_path / "a"], tmp_path / "out")
     with pytest.raises(batch.BatchInputError, match="no such file or folder"):
         batch.plan([tmp_path / "missing.bin"], tmp_path / "out")

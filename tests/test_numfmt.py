@@ -25,7 +25,7 @@ def test_format_table_matches_percent_formatting():
     cols[5][:10] = [np.inf, -np.inf, 1e20, -1e17, 0.5, 1.5, 2.5, -0.5, 123456.78905, 5e-7]
     ints = rng.integers(-(10**12), 10**12, n)
     strs = np.array(rng.choice(["gnss_pos", "zupt", "baro"], n), dtype=object)
-    data = cols + [ints, strs, ints > 0]
+    data = [*cols, ints, strs, ints > 0]
     names = [f"c{k}" for k in range(len(data))]
     for decs in [(6, 10, 2, 5, 7, 4), (0, 1, 3, 8, 9, 12)]:
         fmts = [f"%.{d}f" for d in decs] + ["%d", "", "%d"]

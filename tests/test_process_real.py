@@ -166,7 +166,7 @@ def test_readers_state_board_trim_and_untrusted_headings(real_log):
         ap = read_log(ap_log)
         ros = read_log(ros_log)
     # AHRS_TRIM_Y = -0.0287 rad: the vehicle is the board pitched up by 1.64 deg
-    roll, pitch, yaw = ap.imu_to_vehicle_rpy_deg
+    _roll, pitch, yaw = ap.imu_to_vehicle_rpy_deg
     assert abs(pitch - np.degrees(0.0287)) < 0.01 and yaw == 0.0
     assert all(r.heading_valid for r in ap.attitude_ref)
     assert [r.heading_valid for r in ros.attitude_ref] == [False]

@@ -20,7 +20,7 @@ def _gnss(fix_type) -> GnssData:
 
 
 def test_no_gnss_logged_and_no_3d_fix_are_told_apart():
-    with pytest.raises(MissingDataError, match="x.bin: no GNSS logged"):
+    with pytest.raises(MissingDataError, match=r"x\.bin: no GNSS logged"):
         LogStream("x.bin", "test", (_imu(),)).primary_gnss()
     two_d = LogStream("x.bin", "test", (_imu(),), gnss=(_gnss([0, 1, 2, 2]),))
     with pytest.raises(MissingDataError, match=r"no 3D fix in the log's 4 GNSS records "

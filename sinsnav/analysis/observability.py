@@ -442,7 +442,7 @@ def _bin_means(t, values, t0, width, n_bins):
     )
     with np.errstate(invalid="ignore", divide="ignore"):
         means = sums / counts[:, None]
-    return means.reshape((n_bins,) + values.shape[1:]), counts > 0
+    return means.reshape((n_bins, *values.shape[1:])), counts > 0
 
 
 def _windows(t, window_s, segment_s):
@@ -460,7 +460,7 @@ def _fh_change(t, f_n, window_s, segment_s):
     """Per window: the largest distance between horizontal sub-segment means over the window
     and the one before it, and the mean horizontal specific-force magnitude."""
     n_win, nb, seg = _windows(t, window_s, segment_s)
-    fh, ok = _bin_means(t, f_n[:, :2], t[0], seg, n_win * nb)
+    fh, _ok = _bin_means(t, f_n[:, :2], t[0], seg, n_win * nb)
     fh = fh.reshape(n_win, nb, 2)
     prev = np.concatenate([np.full((1, nb, 2), np.nan), fh[:-1]], 0)
     pair = np.concatenate([prev, fh], 1)  # (n_win, 2 nb, 2)

@@ -65,5 +65,5 @@ def solve(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,
         noise = learned if out.noise is None else learned.compose(out.noise)
         nxt = gnss_noise.apply(inp, base, noise)
         solved = segments.solve_all(nxt, cfg, filter_dt, progress, start=out.solved)
-        out = Passes(nxt, solved, noise, out.seconds + [_seconds(solved)])
+        out = Passes(nxt, solved, noise, [*out.seconds, _seconds(solved)])
     return out

@@ -88,9 +88,9 @@ def _own_schema(title: str, columns: tuple[str, ...], description: str) -> dict[
             "properties": props, "required": ["timestamp"]}
 
 
-TRAJECTORY_FIELDS = tuple(c for c in TRAJECTORY_COLUMNS if c != "time_s") + ("temp_c",)
+TRAJECTORY_FIELDS = (*tuple(c for c in TRAJECTORY_COLUMNS if c != "time_s"), "temp_c")
 STATES_FIELDS = tuple(c for c in STATES_COLUMNS if c != "time_s")
-TRAJECTORY_SCHEMA = _own_schema("sinsnav.Trajectory", ("time_s",) + TRAJECTORY_FIELDS,
+TRAJECTORY_SCHEMA = _own_schema("sinsnav.Trajectory", ("time_s", *TRAJECTORY_FIELDS),
                                 "The smoothed trajectory: the columns of NAME.trajectory.csv")
 STATES_SCHEMA = _own_schema("sinsnav.States", STATES_COLUMNS,
                             "Smoothed sensor errors: the columns of NAME.states.csv")

@@ -72,6 +72,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import LogReadError
+from ..time import gps_minus_utc_s, utc_us_to_gps
 from ..types import (
     AttitudeRef,
     BaroData,
@@ -86,6 +87,7 @@ from ..types import (
     PositionRef,
     find_gaps,
 )
+from .common import Notes, finish_stream, order_by_time, quat_to_euler_deg
 
 FORMAT_NAME = "px4-ulog"
 
@@ -132,10 +134,6 @@ _MAV_TYPE_VEHICLE = {
     11: "boat", 12: "sub", 13: "copter", 14: "copter", 15: "copter", 19: "vtol", 20: "vtol",
     21: "vtol", 22: "vtol", 23: "vtol", 29: "copter",
 }  # fmt: skip
-
-
-from ..time import gps_minus_utc_s, utc_us_to_gps
-from .common import Notes, finish_stream, order_by_time, quat_to_euler_deg
 
 
 @njit(cache=True)

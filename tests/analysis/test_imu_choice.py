@@ -102,7 +102,7 @@ def test_stuck_samples_are_faults():
     n = 400
     rng = np.random.default_rng(1)
     g = rng.normal(0, 0.01, (n, 3))
-    a = rng.normal(0, 0.05, (n, 3)) + [0, 0, -9.8]
+    a = rng.normal(0, 0.05, (n, 3)) + [0, 0, -9.8]  # noqa: RUF005 (numpy addition)
     g[100:110] = g[100]  # 10 samples frozen
     m = imu_choice._stuck(g)
     assert m.sum() == 10 and m[100:110].all()

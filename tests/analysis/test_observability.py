@@ -149,7 +149,7 @@ def test_ned_model_is_paper_model_in_our_axes():
     t15 = states.paper_state_transform()
     t = states.MAT_PAPER_OURS
     for _ in range(5):
-        f_n = rng.normal(0, 3, 3) + (0, 0, -G)
+        f_n = rng.normal(0, 3, 3) + (0, 0, -G)  # noqa: RUF005 (numpy addition)
         c = euler_to_mat(*rng.uniform(-1, 1, 3))
         f_ned, h_ned = ned_model(f_n, 150.0, 2000.0, mat_nb=c)
         f_pap, h_pap = paper_model(t @ f_n, 150.0, 2000.0, mat_nb=t @ c @ t)
@@ -295,9 +295,9 @@ def test_command_json_and_segments():
     assert len(d["singular_values_relative"]) == 15
     args = ["observability", "--tau-a", "300", "--tau-w", "300", "--accel", "0", "0", str(G),
             "--accel", "2", "0", str(G)]  # fmt: skip
-    r = CliRunner().invoke(main, args + ["--json"])
+    r = CliRunner().invoke(main, [*args, "--json"])
     assert json.loads(r.output)["rank"] == 14
-    r = CliRunner().invoke(main, args + ["--accel", "0", "2", str(G)])
+    r = CliRunner().invoke(main, [*args, "--accel", "0", "2", str(G)])
     assert "Rank: 15 of 15" in r.output and "none (fully observable)" in r.output
 
 

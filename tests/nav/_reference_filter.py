@@ -180,7 +180,7 @@ def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, so
     by_epoch: dict[int, list] = {}
     for ee, si, j in ev:
         by_epoch.setdefault(ee, []).append((si, j))
-    for e in sorted(by_epoch) + [n_ep - 1]:
+    for e in [*sorted(by_epoch), n_ep - 1]:
         if e > e_cur:
             out_k = propagate_epochs(t, imu.gyro, imu.accel, imu.average, epoch_idx, e_cur, e,
                                      f["nav"], f["ba"], f["bg"], f["P"], qdiag,

@@ -22,8 +22,10 @@ IMU_MODEL = SimpleNamespace(
     gyro_bias_sd=math.radians(20.0) / 3600, gyro_psd=math.radians(0.3 / 60) ** 2,
 )  # fmt: skip
 
+_ZERO3 = np.zeros(3)  # a default, never written to
 
-def _static(roll, pitch, yaw, ba=np.zeros(3), bg=np.zeros(3), seconds=30.0, seed=0,
+
+def _static(roll, pitch, yaw, ba=_ZERO3, bg=_ZERO3, seconds=30.0, seed=0,
             accel_noise=0.02, gyro_noise=1e-4):
     """IMU samples at rest: gravity and the Earth rate seen in the body, plus biases and
     white noise."""
@@ -60,7 +62,7 @@ def test_stationary_mask_finds_the_static_stretch():
 @pytest.mark.parametrize("rpy_deg", [(0.0, 0.0, 0.0), (5.0, -3.0, 120.0), (-20.0, 15.0, -60.0)])
 def test_level_recovers_a_known_tilt(rpy_deg):
     roll, pitch, yaw = np.radians(rpy_deg)
-    t, gyro, accel, c_nb = _static(roll, pitch, yaw, accel_noise=0.0)
+    _t, _gyro, accel, _c_nb = _static(roll, pitch, yaw, accel_noise=0.0)
     r, p = align.level(accel.mean(axis=0))
     assert (r, p) == pytest.approx((roll, pitch), abs=1e-12)
 
@@ -70,7 +72,7 @@ def test_level_with_a_bias_tilts_as_the_initial_covariance_says():
     attitude error psi = J b_a that the stationary initial covariance correlates."""
     roll, pitch, yaw = math.radians(4.0), math.radians(-2.0), math.radians(35.0)
     ba = np.array([0.08, 0.06, 0.02])
-    t, gyro, accel, c_nb = _static(roll, pitch, yaw, ba=ba, accel_noise=0.0)
+    _t, _gyro, accel, c_nb = _static(roll, pitch, yaw, ba=ba, accel_noise=0.0)
     r, p = align.level(accel.mean(axis=0))
     c_est = euler_to_mat(r, p, yaw)
     psi = _psi(c_est, c_nb)
@@ -88,7 +90,7 @@ def test_level_with_a_bias_tilts_as_the_initial_covariance_says():
 def test_gyro_bias_at_rest_is_recovered():
     roll, pitch, yaw = math.radians(2.0), math.radians(1.0), math.radians(200.0)
     bg = np.radians([30.0, -45.0, 60.0]) / 3600.0  # deg/h
-    t, gyro, accel, c_nb = _static(roll, pitch, yaw, bg=bg, seconds=60.0, seed=2,
+    _t, gyro, _accel, c_nb = _static(roll, pitch, yaw, bg=bg, seconds=60.0, seed=2,
                                    gyro_noise=math.radians(0.3 / 60) * math.sqrt(RATE_HZ))
     p0 = np.zeros((15, 15))
     p0[BG, BG] = np.eye(3) * (math.radians(100.0) / 3600.0) ** 2  # a wide prior

@@ -68,7 +68,7 @@ def test_a_slow_log_clock_puts_every_input_on_gps_time():
 
 def test_what_is_missing_is_said():
     s = _stream()
-    with pytest.raises(MissingDataError, match="x.bin: IMU has only 5 samples"):
+    with pytest.raises(MissingDataError, match=r"x\.bin: IMU has only 5 samples"):
         prepare(dataclasses.replace(s, imus=(s.imus[0].select(np.arange(5)),)), CFG)
     with pytest.raises(MissingDataError, match="no IMU instance 4"):
         prepare(s, CFG, imu_instance=4)

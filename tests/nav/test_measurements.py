@@ -113,7 +113,7 @@ def _gnss_velocity(ctx, fix_dt=0.0, d_ned=(0.0, 0.0, 0.0)):
 def test_gnss_velocity_innovation_and_lever_arm_rate():
     ctx = _ctx(omega=(0.0, 0.0, 1.0), rpy=(0.0, 0.0, 0.0))
     # turning at 1 rad/s about down, an antenna 1 m forward moves 1 m/s to the right (east)
-    src = GnssVelocity([ctx.t], [ctx.nav[3:6] + [0.0, 1.0, 0.0]], [[0.1, 0.1, 0.2]],
+    src = GnssVelocity([ctx.t], [ctx.nav[3:6] + [0.0, 1.0, 0.0]], [[0.1, 0.1, 0.2]],  # noqa: RUF005 (numpy addition)
                        [1.0, 0.0, 0.0])
     nu, _, R = src.evaluate(0, ctx)
     np.testing.assert_allclose(nu, 0.0, atol=1e-12)

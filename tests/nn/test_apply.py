@@ -206,12 +206,12 @@ def test_process_nn_writes_both_solutions(processed_short):
     out, output = processed_short
     assert "demonstration" in output
     plain, nn = out / "plain", out / "nn"
-    pinned_t = list(TRAJECTORY_COLUMNS) + ["gps_week", "gps_tow_s"] + list(EXTRA_COLUMNS)
+    pinned_t = [*TRAJECTORY_COLUMNS, "gps_week", "gps_tow_s", *EXTRA_COLUMNS]
     assert _header(plain / "short.trajectory.csv") == pinned_t
-    assert _header(nn / "short.trajectory.csv") == pinned_t + ["yaw_nn_deg", "nn_applied"]
+    assert _header(nn / "short.trajectory.csv") == [*pinned_t, "yaw_nn_deg", "nn_applied"]
     assert _header(nn / "short.forward.csv") == pinned_t
-    assert _header(nn / "short.states.csv") == list(STATES_COLUMNS) + [
-        "dphi_y_body_arcmin", "dphi_z_nn_arcmin", "nn_applied"]
+    assert _header(nn / "short.states.csv") == [
+        *STATES_COLUMNS, "dphi_y_body_arcmin", "dphi_z_nn_arcmin", "nn_applied"]
     # the pinned columns are the same as without --nn
     a = np.genfromtxt(plain / "short.trajectory.csv", delimiter=",", skip_header=1)
     b = np.genfromtxt(nn / "short.trajectory.csv", delimiter=",", skip_header=1)

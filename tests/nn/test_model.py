@@ -111,10 +111,10 @@ def test_invalid_model_files(tmp_path, edit, message):
 def test_non_finite_and_not_json(tmp_path):
     path = tmp_path / "nan.json"
     path.write_text(_good_text().replace('"b2": 0.93935', '"b2": NaN'))
-    with pytest.raises(ModelError, match="weights.b2 is not finite"):
+    with pytest.raises(ModelError, match=r"weights\.b2 is not finite"):
         load_model(path)
     path.write_text(_good_text().replace("-0.30639", "Infinity"))
-    with pytest.raises(ModelError, match="weights.w1 has a non-finite value"):
+    with pytest.raises(ModelError, match=r"weights\.w1 has a non-finite value"):
         load_model(path)
     path.write_text("\x80 not json")
     with pytest.raises(ModelError, match=re.escape(str(path))):
@@ -122,7 +122,7 @@ def test_non_finite_and_not_json(tmp_path):
     path.write_text("[1, 2]")
     with pytest.raises(ModelError, match="must be a JSON object"):
         load_model(path)
-    with pytest.raises(ModelError, match="no such model file.*paper-table1"):
+    with pytest.raises(ModelError, match=r"no such model file.*paper-table1"):
         load_model(tmp_path / "missing.json")
 
 

@@ -154,7 +154,7 @@ def test_own_schemas_carry_every_csv_column(run: Path) -> None:
     _, _, msgs, _ = read_mcap(run / f"{STEM}.mcap")
     for topic, csv, columns in (("/sinsnav/states", "states", STATES_COLUMNS),
                                 ("/sinsnav/trajectory", "trajectory",
-                                 TRAJECTORY_COLUMNS + ("temp_c",))):
+                                 (*TRAJECTORY_COLUMNS, "temp_c"))):
         tab = read_csv(run / f"{STEM}.{csv}.csv")
         dec = _decimals(run / f"{STEM}.{csv}.csv")
         rows = [m for _, m in msgs[topic]]

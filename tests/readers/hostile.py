@@ -334,7 +334,7 @@ def build(d: Path) -> dict[str, Case]:
     cases: dict[str, Case] = {}
 
     def log(name: str, path: Path, expect: str, *extra: str, **kw) -> None:
-        cases[name] = Case(P + [str(path), *o, *extra], expect, **kw)
+        cases[name] = Case([*P, str(path), *o, *extra], expect, **kw)
 
     bz = bz2.compress(zeros[: 20 * MIB])  # 49 bytes
     log(

@@ -221,7 +221,7 @@ def test_two_runs_on_one_prefix_and_a_kill_between(tmp_path) -> None:
     assert first.wait(120) == 0
     assert not (out / ".short.lock").exists()
     # a kill in the middle of a rewrite at another rate: the re-run must not skip
-    argv5 = argv + ["--rate", "5"]
+    argv5 = [*argv, "--rate", "5"]
     third = subprocess.Popen(argv5, stderr=subprocess.DEVNULL)
     _wait_for(out / ".short.lock")
     time.sleep(0.2)  # inside the run (a warm run of this log takes about a second)

@@ -454,7 +454,7 @@ def test_bad_files(tmp_path: Path) -> None:
         mcap_ros2.read(bad)
     old = tmp_path / "old.bag"
     old.write_bytes(b"#ROSBAG V1.2\n" + bytes(100))
-    with pytest.raises(LogReadError, match="version 1.2 is not supported"):
+    with pytest.raises(LogReadError, match=r"version 1\.2 is not supported"):
         read_log(old)
     head_only = tmp_path / "h.bag"
     head_only.write_bytes(rdec.ROS1_MAGIC + bytes(3))

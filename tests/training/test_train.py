@@ -54,7 +54,7 @@ def test_reproducible_bit_for_bit(trained):
 
 
 def test_fits_a_smooth_function(trained):
-    (m, r), (xs, ys) = trained
+    (m, r), (_xs, ys) = trained
     assert r.val_segments and not set(r.val_segments) & set(r.train_segments)
     y_range = np.ptp(np.concatenate(ys))
     assert r.val_rmse < 1e-3 * y_range
@@ -66,7 +66,7 @@ def test_fits_a_smooth_function(trained):
 
 
 def test_scaling_stored_and_round_trip(trained, tmp_path):
-    (m, _), (xs, ys) = trained
+    (m, _), (xs, _ys) = trained
     x_tr = np.concatenate([xs[i] for i in split_segments(6, 0.25, 3)[0]])
     assert m.in_offset == float(np.mean(x_tr)) and m.in_scale == float(np.std(x_tr))
     assert (m.input_unit, m.output_unit) == ("rad", "rad")
