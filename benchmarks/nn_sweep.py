@@ -147,10 +147,7 @@ def run_case(label: str, ratio: float, coef=SWEEP_COEF, nav_variant: bool = True
 
 def verdict(r: dict) -> str:
     nn, sm, bl = r["rms_nn"], r["rms_smoothed"], r["rms_baseline"]
-    if nn < sm:
-        s = f"yes ({sm / nn:.1f}x lower)"
-    else:
-        s = f"no ({nn / sm:.1f}x higher)"
+    s = f"yes ({sm / nn:.1f}x lower)" if nn < sm else f"no ({nn / sm:.1f}x higher)"
     return s + ("; baseline better" if bl < nn else "; network better than baseline")
 
 

@@ -5,6 +5,7 @@ and files' content hashes (whether outputs are up to date).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import re
@@ -36,10 +37,8 @@ def atomic_write(path: Path, data: bytes | str) -> None:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
-        except OSError:
-            pass
         raise
 
 
@@ -312,22 +311,16 @@ class PrefixLock:
         except (OSError, ValueError):
             moved = -1
         if moved != stale[0]:
-            try:
-                os.link(grave, self.path)  # fails if a third run holds it now: it wins
-            except OSError:
-                pass
-        try:
+            with contextlib.suppress(OSError):  # fails if a third run holds it now: it wins
+                os.link(grave, self.path)
+        with contextlib.suppress(OSError):
             os.unlink(grave)
-        except OSError:
-            pass
 
     def release(self) -> None:
         if self.held:
             self.held = False
-            try:
+            with contextlib.suppress(OSError):
                 os.unlink(self.path)
-            except OSError:
-                pass
         for d in self._made:  # deepest first: a failed log leaves no empty folder behind
             try:
                 d.rmdir()

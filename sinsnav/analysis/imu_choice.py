@@ -107,7 +107,9 @@ class ImuScore:
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        r = lambda v, n: None if v is None else round(float(v), n)
+        def r(v: Any, n: int) -> float | None:
+            return None if v is None else round(float(v), n)
+
         return {
             "instance": self.instance,
             "name": self.name,

@@ -344,7 +344,7 @@ def paper_case(
     Default: one segment of level flight, a = (0, 0, g), tau_a = 100 s, tau_w = 3600 s: rank 13,
     unobservable {dphi_z, m_wz}.
     """
-    accels = [(0.0, 0.0, G0)] if not accels else accels
+    accels = accels if accels else [(0.0, 0.0, G0)]
     segs = [paper_model(a, tau_a, tau_w) for a in accels]
     return observability_rank(segs, time_unit=time_unit, tol=tol, names=PAPER_STATE_NAMES)
 
@@ -450,7 +450,7 @@ def _windows(t, window_s, segment_s):
         raise ConfigError(
             f"window and segment lengths must be positive, got {window_s}, {segment_s}"
         )
-    nb = max(1, int(round(window_s / segment_s)))
+    nb = max(1, int(round(window_s / segment_s)))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
     seg = window_s / nb
     n_win = int((t[-1] - t[0]) // window_s) + 1
     return n_win, nb, seg
@@ -674,7 +674,7 @@ def _window_ranks(t, f_n, mat_nb, n_win, nb, seg, tau_a, tau_w, min_change, min_
 
 def _heading_gramian(t, f_n, mat_nb, window_s, n_win, nb, seg, tau_a, tau_w, step_s, pos_sd,
                      vel_sd, prior):
-    m = max(1, int(round(window_s / step_s)))
+    m = max(1, int(round(window_s / step_s)))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
     dt = window_s / m
     n_steps = n_win * m
     # the model's conditions: sub-segment means (as for the rank), so that vibration left in

@@ -20,6 +20,7 @@ Foxglove's schemas: :mod:`sinsnav.outputs.mcap`.)
 
 from __future__ import annotations
 
+import contextlib
 import tempfile
 from collections.abc import Callable
 from pathlib import Path, PurePath
@@ -170,10 +171,8 @@ def read_ros2_topics(path: Path, notes: Notes, wanted: Callable[[str, str], bool
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     for typ, text in [d for _, defs in parts for d in defs]:
-        try:
+        with contextlib.suppress(Exception):  # a damaged definition: the defaults stay
             ts.register(get_types_from_msg(text, _ros2_name(typ)))
-        except Exception:  # a damaged definition: the defaults stay
-            pass
     for t in topics.values():
         if t.offs.size:
             t.deserialize = _cdr_deserializer(ts, t.msgtype)
