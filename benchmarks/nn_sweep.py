@@ -25,7 +25,8 @@ by least squares to the same training targets; it predicts dphi_z by integrating
 free-running solution (the literal reading of the paper) instead of the body-frame input.
 
 Figures: heading RMS (arc-minutes) over all the samples where
-:func:`sinsnav.analysis.observability.unobservable_mask` says heading is unobservable, pooled over the
+:func:`sinsnav.analysis.observability.unobservable_mask` says heading is unobservable, pooled over
+the
 two test flights (root mean square of the per-flight RMS); where the network's input leaves
 its training range it is not applied and the smoothed heading counts ("network applied").
 Approximation error: |dphi_z_nn - dphi_z_true| over the unobservable samples where the network
@@ -46,9 +47,9 @@ import numpy as np
 
 from sinsnav.nav.states import paper_axes
 from sinsnav.nn.apply import RAD_TO_ARCMIN, anchor, evaluate, fit_temperature_baseline, increments
+from sinsnav.sim import simulate_flight
 from sinsnav.training.data import signals_from_simulation
 from sinsnav.training.train import train, train_from_signals
-from sinsnav.sim import simulate_flight
 
 SWEEP_COEF = (0.4, -0.5, 0.6)  # deg/h/°C
 PAPER_COEF = (0.04, -0.05, 0.06)
@@ -97,7 +98,7 @@ def nav_frame_rms(train_flights, test_flights, evals) -> float:
         m, _ = train(xs, ys, seed=0)
     lo, hi = float(min(x.min() for x in xs)), float(max(x.max() for x in xs))
     out = []
-    for f, e in zip(test_flights, evals):
+    for f, e in zip(test_flights, evals, strict=False):
         u = e["U"]
         z_f = e["dphi_z_filter"]
         x = _nav_input(f)
@@ -146,10 +147,7 @@ def run_case(label: str, ratio: float, coef=SWEEP_COEF, nav_variant: bool = True
 
 def verdict(r: dict) -> str:
     nn, sm, bl = r["rms_nn"], r["rms_smoothed"], r["rms_baseline"]
-    if nn < sm:
-        s = f"yes ({sm / nn:.1f}x lower)"
-    else:
-        s = f"no ({nn / sm:.1f}x higher)"
+    s = f"yes ({sm / nn:.1f}x lower)" if nn < sm else f"no ({nn / sm:.1f}x higher)"
     return s + ("; baseline better" if bl < nn else "; network better than baseline")
 
 

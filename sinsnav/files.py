@@ -5,6 +5,7 @@ and files' content hashes (whether outputs are up to date).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import re
@@ -36,10 +37,8 @@ def atomic_write(path: Path, data: bytes | str) -> None:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
-        except OSError:
-            pass
         raise
 
 
@@ -79,7 +78,7 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
-def check_regular(path: str | os.PathLike[str], error: type[SinsnavError] = SinsnavError,
+def check_regular(path: str | os.PathLike[str], error: type[Exception] = SinsnavError,
                   what: str = "file") -> os.stat_result:
     """The file's stat if it is a regular file (symlinks followed); else ``error`` naming
     it: a FIFO would block a reader forever, a device (``/dev/zero``) never ends."""
@@ -184,7 +183,8 @@ _TMP_RANDOM = r"[a-z0-9_]+"
 def leftover_pattern(name: str) -> re.Pattern[str]:
     """Temporary files that :func:`atomic_write` makes for ``<name>.<anything>`` (and for
     ``name`` itself): ``.<name>.<kind>.<ext>.<random>.tmp``, ``.<name>.mcap.<random>.tmp``,
-    ``.batch.csv.<random>.tmp`` (for ``name`` = ``batch.csv``). Only names made from ``name`` and an output suffix (no
+    ``.batch.csv.<random>.tmp`` (for ``name`` = ``batch.csv``). Only names made from ``name`` and an
+    output suffix (no
     further dot-separated name part), so that a log ``a`` never matches ``a.b``'s files."""
     suffix = r"(?:(?:trajectory|forward|states|innovations|events|geotags)\.csv|summary\.json" \
              r"|report\.html|geo\.txt|mcap)"
@@ -260,7 +260,7 @@ class PrefixLock:
             except OSError:
                 return False
             return False
-        return time.time() - mtime > self.stale_s or pid <= 0 and time.time() - mtime > 60
+        return time.time() - mtime > self.stale_s or (pid <= 0 and time.time() - mtime > 60)
 
     def acquire(self, wait_s: float = 0.0) -> Self:
         missing = [p for p in (self.path.parent, *self.path.parent.parents) if not p.exists()]
@@ -311,22 +311,16 @@ class PrefixLock:
         except (OSError, ValueError):
             moved = -1
         if moved != stale[0]:
-            try:
-                os.link(grave, self.path)  # fails if a third run holds it now: it wins
-            except OSError:
-                pass
-        try:
+            with contextlib.suppress(OSError):  # fails if a third run holds it now: it wins
+                os.link(grave, self.path)
+        with contextlib.suppress(OSError):
             os.unlink(grave)
-        except OSError:
-            pass
 
     def release(self) -> None:
         if self.held:
             self.held = False
-            try:
+            with contextlib.suppress(OSError):
                 os.unlink(self.path)
-            except OSError:
-                pass
         for d in self._made:  # deepest first: a failed log leaves no empty folder behind
             try:
                 d.rmdir()

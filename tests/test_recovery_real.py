@@ -5,6 +5,7 @@ drifts, 23 s at 22 sigma before recovery) included."""
 
 import warnings
 
+import corpus
 import numpy as np
 import pytest
 
@@ -14,13 +15,13 @@ from sinsnav.nav.aiding import consistent_fixes
 from sinsnav.pipeline import process_stream, resolve_config
 from sinsnav.readers import read_log
 
-import corpus
-
 LOGS = corpus.names(suffixes=(".bin", ".ulg", ".bag"))
 CASES = [(n, None) for n in LOGS] + [("px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg", 0)]
 
 
-@pytest.mark.parametrize("name,imu", CASES, ids=[f"{n.rsplit('/', 1)[-1]}-imu{i}" for n, i in CASES])
+@pytest.mark.parametrize(
+    "name,imu", CASES, ids=[f"{n.rsplit('/', 1)[-1]}-imu{i}" for n, i in CASES]
+)
 def test_track_stays_with_consistent_fixes(real_log, name, imu):
     log = real_log(name)
     with warnings.catch_warnings():

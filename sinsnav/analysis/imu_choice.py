@@ -107,7 +107,9 @@ class ImuScore:
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        r = lambda v, n: None if v is None else round(float(v), n)
+        def r(v: Any, n: int) -> float | None:
+            return None if v is None else round(float(v), n)
+
         return {
             "instance": self.instance,
             "name": self.name,
@@ -204,7 +206,7 @@ def _stuck(x: np.ndarray) -> np.ndarray:
     # run starts where same goes False; run length of identical values
     start = np.flatnonzero(~same)
     ends = np.append(start[1:], n)
-    for a, b in zip(start[ends - start >= STUCK_RUN], ends[ends - start >= STUCK_RUN]):
+    for a, b in zip(start[ends - start >= STUCK_RUN], ends[ends - start >= STUCK_RUN], strict=True):
         out[a:b] = True
     return out
 
@@ -227,7 +229,7 @@ def mask_stretches(time_us: np.ndarray, m: np.ndarray) -> list[list[float]]:
     d = np.diff(np.concatenate([[0], m.astype(np.int8), [0]]))
     a, b = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
     t = time_us * 1e-6
-    return [[round(float(t[i]), 3), round(float(t[j]), 3)] for i, j in zip(a, b)]
+    return [[round(float(t[i]), 3), round(float(t[j]), 3)] for i, j in zip(a, b, strict=True)]
 
 
 def _bins(imu: ImuData, t0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -294,8 +296,8 @@ def score(stream: LogStream) -> list[ImuScore]:
             for j in range(i + 1, len(imus)):
                 pair[i, j] = pair[j, i] = _agreement(imus[i], imus[j], t0)
         for i, s in enumerate(out):
-            gs = [pair[i, j][0] for j in range(len(imus)) if j != i and pair[i, j][0] is not None]
-            acs = [pair[i, j][1] for j in range(len(imus)) if j != i and pair[i, j][1] is not None]
+            gs = [g for j in range(len(imus)) if j != i and (g := pair[i, j][0]) is not None]
+            acs = [a for j in range(len(imus)) if j != i and (a := pair[i, j][1]) is not None]
             s.agree_gyro_rad_s = float(np.median(gs)) if gs else None
             s.agree_accel_m_s2 = float(np.median(acs)) if acs else None
         if sum(s.usable for s in out) >= 3:

@@ -46,9 +46,10 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -254,7 +255,7 @@ class Observability:
             "singular_values_relative": self.singular_values.tolist(),
             "tolerance_relative": self.tol,
             "time_unit_s": self.time_unit,
-            "state_scale": dict(zip(self.names, self.scale.tolist())),
+            "state_scale": dict(zip(self.names, self.scale.tolist(), strict=False)),
             "states": list(self.names),
         }
 
@@ -343,7 +344,7 @@ def paper_case(
     Default: one segment of level flight, a = (0, 0, g), tau_a = 100 s, tau_w = 3600 s: rank 13,
     unobservable {dphi_z, m_wz}.
     """
-    accels = [(0.0, 0.0, G0)] if not accels else accels
+    accels = accels if accels else [(0.0, 0.0, G0)]
     segs = [paper_model(a, tau_a, tau_w) for a in accels]
     return observability_rank(segs, time_unit=time_unit, tol=tol, names=PAPER_STATE_NAMES)
 
@@ -441,7 +442,7 @@ def _bin_means(t, values, t0, width, n_bins):
     )
     with np.errstate(invalid="ignore", divide="ignore"):
         means = sums / counts[:, None]
-    return means.reshape((n_bins,) + values.shape[1:]), counts > 0
+    return means.reshape((n_bins, *values.shape[1:])), counts > 0
 
 
 def _windows(t, window_s, segment_s):
@@ -449,7 +450,7 @@ def _windows(t, window_s, segment_s):
         raise ConfigError(
             f"window and segment lengths must be positive, got {window_s}, {segment_s}"
         )
-    nb = max(1, int(round(window_s / segment_s)))
+    nb = max(1, int(round(window_s / segment_s)))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
     seg = window_s / nb
     n_win = int((t[-1] - t[0]) // window_s) + 1
     return n_win, nb, seg
@@ -459,7 +460,7 @@ def _fh_change(t, f_n, window_s, segment_s):
     """Per window: the largest distance between horizontal sub-segment means over the window
     and the one before it, and the mean horizontal specific-force magnitude."""
     n_win, nb, seg = _windows(t, window_s, segment_s)
-    fh, ok = _bin_means(t, f_n[:, :2], t[0], seg, n_win * nb)
+    fh, _ok = _bin_means(t, f_n[:, :2], t[0], seg, n_win * nb)
     fh = fh.reshape(n_win, nb, 2)
     prev = np.concatenate([np.full((1, nb, 2), np.nan), fh[:-1]], 0)
     pair = np.concatenate([prev, fh], 1)  # (n_win, 2 nb, 2)
@@ -631,7 +632,7 @@ def _window_ranks(t, f_n, mat_nb, n_win, nb, seg, tau_a, tau_w, min_change, min_
     cos_min = math.cos(math.radians(min_rot_deg))
     cond = np.full(n_bins, -1, dtype=np.int64)
     reps: list[tuple[np.ndarray, np.ndarray]] = []
-    for i in np.flatnonzero(ok):  # greedy, in time order: one loop over sub-segments
+    for i in np.flatnonzero(ok).tolist():  # greedy, in time order: one loop over sub-segments
         f, c = fb[i].copy(), _polar(cb[i])
         if reps:
             # each part that changed less than its threshold keeps the current value, so that
@@ -673,7 +674,7 @@ def _window_ranks(t, f_n, mat_nb, n_win, nb, seg, tau_a, tau_w, min_change, min_
 
 def _heading_gramian(t, f_n, mat_nb, window_s, n_win, nb, seg, tau_a, tau_w, step_s, pos_sd,
                      vel_sd, prior):
-    m = max(1, int(round(window_s / step_s)))
+    m = max(1, int(round(window_s / step_s)))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
     dt = window_s / m
     n_steps = n_win * m
     # the model's conditions: sub-segment means (as for the rank), so that vibration left in

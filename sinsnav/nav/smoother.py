@@ -24,7 +24,9 @@ from .linalg import copy1, copy2, mat_mul, mat_vec, solve, transpose
 
 
 @njit
-def rts_backward(phi, p_prior, p_post, dx):
+def rts_backward(
+    phi: np.ndarray, p_prior: np.ndarray, p_post: np.ndarray, dx: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Smoothed error states and covariances.
 
     phi : (E, 15, 15) transition k -> k+1 (last unused).   p_prior, p_post : (E, 15, 15).

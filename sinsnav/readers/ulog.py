@@ -72,6 +72,7 @@ import numpy as np
 
 from ..errors import LogReadError
 from ..jit import njit
+from ..time import gps_minus_utc_s, utc_us_to_gps
 from ..types import (
     AttitudeRef,
     BaroData,
@@ -86,6 +87,7 @@ from ..types import (
     PositionRef,
     find_gaps,
 )
+from .common import Notes, finish_stream, order_by_time, quat_to_euler_deg
 
 FORMAT_NAME = "px4-ulog"
 
@@ -134,10 +136,6 @@ _MAV_TYPE_VEHICLE = {
 }  # fmt: skip
 
 
-from ..time import gps_minus_utc_s, utc_us_to_gps
-from .common import Notes, finish_stream, order_by_time, quat_to_euler_deg
-
-
 @njit
 def _walk(buf: np.ndarray, start: int, types: np.ndarray):
     """Step over ULog messages (uint16 size, uint8 type, body) from ``start``.
@@ -151,7 +149,7 @@ def _walk(buf: np.ndarray, start: int, types: np.ndarray):
     while i < n:
         if i + 3 > n:
             return k, i, 2
-        size = np.int64(buf[i]) | (np.int64(buf[i + 1]) << 8)
+        size = int(buf[i]) | (int(buf[i + 1]) << 8)
         if not types[buf[i + 2]]:
             return k, i, 1
         if i + 3 + size > n:
@@ -175,7 +173,7 @@ class _SeekSafeBytes(io.BytesIO):
 
     _short = 0
 
-    def read(self, n: int | None = -1) -> bytes:  # type: ignore[override]
+    def read(self, n: int | None = -1) -> bytes:
         data = super().read(n)
         self._short = n - len(data) if n is not None and n >= 0 else 0
         return data
@@ -978,7 +976,7 @@ def nav_params(stream: LogStream) -> dict[str, Any]:
         "antenna_pos_m": ant, "antenna_param": "EKF2_GPS_POS_*" if ant is not None else None,
         "imu_pos_m": ins, "imu_param": "EKF2_IMU_POS_*" if ins is not None else None,
         "lever_arm_m": None if ant is None else
-        [a - b for a, b in zip(ant, ins if ins is not None else [0.0, 0.0, 0.0])],
+        [a - b for a, b in zip(ant, ins if ins is not None else [0.0, 0.0, 0.0], strict=True)],
     }
     if "EKF2_GPS_DELAY" in p and math.isfinite(p["EKF2_GPS_DELAY"]) and p["EKF2_GPS_DELAY"] >= 0:
         out.update(delay_s=p["EKF2_GPS_DELAY"] * 1e-3,

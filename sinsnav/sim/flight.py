@@ -9,12 +9,12 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..geo import earth
 from ..errors import ConfigError
+from ..geo import earth
 from ..geo.rotations import euler_to_mat
 from ..types import AttitudeRef, GnssData, HeightDatum, ImuData, ImuKind, LogStream, MagData
-from . import camera as _camera
 from ..writers import dataflash as df
+from . import camera as _camera
 from . import sensors as sn
 from .scenarios import Scenario, build_trajectory, resolve_scenario
 from .trajectory import UNOBSERVABLE_KINDS, Segment, Trajectory
@@ -336,7 +336,8 @@ def _stream(records: dict[str, list[np.ndarray]], source: str, sc: Scenario,
                            pitch_deg=d(a, "Pitch"), yaw_deg=d(a, "Yaw"), name="ATT",
                            source=source),)
     parm = records["PARM"][0]
-    params = dict(zip(df.decode(parm, "Name").tolist(), df.decode(parm, "Value").tolist()))
+    names, values = df.decode(parm, "Name").tolist(), df.decode(parm, "Value").tolist()
+    params = dict(zip(names, values, strict=True))
     return LogStream(
         source=source, format="ardupilot-dataflash", imus=imus, gnss=gnss, mags=mags,
         attitude_ref=att, params=params, firmware=FIRMWARE, vehicle_type="copter",

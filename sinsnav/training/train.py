@@ -11,15 +11,16 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigError, ModelError, SinsnavError
-from .data import read_training_csv, sha256_file
 from ..nn.model import ACTIVATIONS, NNModel, new_metadata
+from .data import read_training_csv, sha256_file
 
 # callback(epoch, max_epochs, train_loss, val_loss or None); losses are MSE in scaled units
 Progress = Callable[[int, int, float, "float | None"], None]
@@ -206,7 +207,7 @@ def _checked_segments(x_segments, y_segments) -> tuple[list[np.ndarray], list[np
         )
     xs = [np.asarray(x, dtype=float).ravel() for x in x_segments]
     ys = [np.asarray(y, dtype=float).ravel() for y in y_segments]
-    for i, (x, y) in enumerate(zip(xs, ys)):
+    for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
         if x.shape != y.shape or x.size == 0:
             raise ModelError(f"segment {i}: dphi_y has {x.size} samples, dphi_z {y.size}")
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):

@@ -19,8 +19,8 @@ from sinsnav.nav.filter import (
     RESET_MAX_SD_M,
     FilterHistory,
     build_epochs,
-    saturation_noise,
     hold_epochs,
+    saturation_noise,
 )
 from sinsnav.nav.states import ATT, BA, BG, N_STATES, POS, VEL
 from sinsnav.nav.strapdown import propagate_epochs, quat_mat, quat_mult, rotvec_quat
@@ -152,7 +152,7 @@ def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, so
         k = np.clip(np.searchsorted(ep_t, s.times[ok]), 1, n_ep - 1)
         k = np.where(np.abs(ep_t[k - 1] - s.times[ok]) <= np.abs(ep_t[k] - s.times[ok]), k - 1,
                      k)
-        ev += list(zip(k.tolist(), [si] * ok.size, ok.tolist()))
+        ev += list(zip(k.tolist(), [si] * ok.size, ok.tolist(), strict=True))
     ev.sort()
     z = np.zeros((n_ep, N_STATES, N_STATES))
     f = {"t": t, "gyro": imu.gyro, "epoch_idx": epoch_idx, "nav": nav0.astype(float).copy(),
@@ -180,7 +180,7 @@ def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, so
     by_epoch: dict[int, list] = {}
     for ee, si, j in ev:
         by_epoch.setdefault(ee, []).append((si, j))
-    for e in sorted(by_epoch) + [n_ep - 1]:
+    for e in [*sorted(by_epoch), n_ep - 1]:
         if e > e_cur:
             out_k = propagate_epochs(t, imu.gyro, imu.accel, imu.average, epoch_idx, e_cur, e,
                                      f["nav"], f["ba"], f["bg"], f["P"], qdiag,

@@ -8,14 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from sinsnav.geo import earth
 from sinsnav.config import resolve
+from sinsnav.geo import earth
 from sinsnav.nav.align import make_nav
 from sinsnav.nav.strapdown import integrate
 from sinsnav.pipeline import process_stream
 from sinsnav.sim import simulate_flight
 from sinsnav.sim.evaluate import solution_errors
-
 
 truth_errors = solution_errors
 
@@ -68,7 +67,7 @@ def test_smoothed_no_worse_than_forward(paper1):
     res, r = paper1
     fwd = [rms(e) for e in truth_errors(r.forward, res.truth)]
     smo = [rms(e) for e in truth_errors(r.smoothed, res.truth)]
-    for f, s in zip(fwd, smo):
+    for f, s in zip(fwd, smo, strict=True):
         assert np.all(s <= f)
     # and the smoothed sigma never exceeds the forward one
     assert np.all(r.smoothed.sd_pos <= r.forward.sd_pos * (1 + 1e-9))

@@ -15,10 +15,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from sinsnav.cli.main import main
 
+from sinsnav.cli.main import main
 from sinsnav.geo import earth
+from sinsnav.geo.rotations import euler_to_mat, rotvec_to_mat
 from sinsnav.nn.apply import RAD_TO_ARCMIN, apply_network
+from sinsnav.nn.model import NNModel
+from sinsnav.outputs.csv import EXTRA_COLUMNS, STATES_COLUMNS, TRAJECTORY_COLUMNS
+from sinsnav.sim import simulate_flight
 from sinsnav.training.data import (
     MAX_HEADING_SD_DEG,
     load_input,
@@ -26,10 +30,6 @@ from sinsnav.training.data import (
     training_segments,
     true_dphi,
 )
-from sinsnav.nn.model import NNModel
-from sinsnav.outputs.csv import EXTRA_COLUMNS, STATES_COLUMNS, TRAJECTORY_COLUMNS
-from sinsnav.geo.rotations import euler_to_mat, rotvec_to_mat
-from sinsnav.sim import simulate_flight
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = ROOT / "sample_logs"
@@ -206,12 +206,12 @@ def test_process_nn_writes_both_solutions(processed_short):
     out, output = processed_short
     assert "demonstration" in output
     plain, nn = out / "plain", out / "nn"
-    pinned_t = list(TRAJECTORY_COLUMNS) + ["gps_week", "gps_tow_s"] + list(EXTRA_COLUMNS)
+    pinned_t = [*TRAJECTORY_COLUMNS, "gps_week", "gps_tow_s", *EXTRA_COLUMNS]
     assert _header(plain / "short.trajectory.csv") == pinned_t
-    assert _header(nn / "short.trajectory.csv") == pinned_t + ["yaw_nn_deg", "nn_applied"]
+    assert _header(nn / "short.trajectory.csv") == [*pinned_t, "yaw_nn_deg", "nn_applied"]
     assert _header(nn / "short.forward.csv") == pinned_t
-    assert _header(nn / "short.states.csv") == list(STATES_COLUMNS) + [
-        "dphi_y_body_arcmin", "dphi_z_nn_arcmin", "nn_applied"]
+    assert _header(nn / "short.states.csv") == [
+        *STATES_COLUMNS, "dphi_y_body_arcmin", "dphi_z_nn_arcmin", "nn_applied"]
     # the pinned columns are the same as without --nn
     a = np.genfromtxt(plain / "short.trajectory.csv", delimiter=",", skip_header=1)
     b = np.genfromtxt(nn / "short.trajectory.csv", delimiter=",", skip_header=1)

@@ -28,9 +28,9 @@ import pytest
 pytest.importorskip("torch", reason="training needs torch (pip install 'sinsnav[nn]')")
 
 from sinsnav.nn.apply import evaluate, fit_temperature_baseline
+from sinsnav.sim import simulate_flight
 from sinsnav.training.data import signals_from_simulation
 from sinsnav.training.train import train_from_signals
-from sinsnav.sim import simulate_flight
 
 # twelve 25-minute flights (the whole warm-up is the training signal): the full suite only
 pytestmark = pytest.mark.slow
@@ -67,7 +67,8 @@ def _line(e):
     return (f"{e['name']}: heading RMS smoothed {e['rms_smoothed']:.2f}, network "
             f"{e['rms_nn']:.2f}, baseline {e['rms_baseline']:.2f} arcmin; approximation error "
             f"RMS {e['approx_rms_pct']:.2f} %, max {e['approx_max_pct']:.2f} % of "
-            f"{e['range_arcmin']:.0f} arcmin; unobservable {100 * e['unobservable_fraction']:.0f} %")
+            f"{e['range_arcmin']:.0f} arcmin; "
+            f"unobservable {100 * e['unobservable_fraction']:.0f} %")
 
 
 def test_premise_holds_paper_targets(premise):

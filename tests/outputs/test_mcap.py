@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from sinsnav.geo.earth import ned_offset
-from sinsnav.outputs.csv import STATES_COLUMNS, TRAJECTORY_COLUMNS, read_csv
-from sinsnav.readers import read_log
 from sinsnav.geo.frames import ros_quat_to_mat_nb
 from sinsnav.geo.rotations import mat_to_euler
+from sinsnav.outputs.csv import STATES_COLUMNS, TRAJECTORY_COLUMNS, read_csv
+from sinsnav.readers import read_log
 
 ASCEND = "px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg"  # of the corpus
 STEM = Path(ASCEND).stem
@@ -147,14 +147,14 @@ def _decimals(path: Path) -> dict[str, int]:
     """Decimals each CSV column is written with (from its first row)."""
     head, row = path.read_text().splitlines()[:2]
     return {c: len(v.split(".")[1]) if "." in v else 0
-            for c, v in zip(head.split(","), row.split(","))}
+            for c, v in zip(head.split(","), row.split(","), strict=True)}
 
 
 def test_own_schemas_carry_every_csv_column(run: Path) -> None:
     _, _, msgs, _ = read_mcap(run / f"{STEM}.mcap")
     for topic, csv, columns in (("/sinsnav/states", "states", STATES_COLUMNS),
                                 ("/sinsnav/trajectory", "trajectory",
-                                 TRAJECTORY_COLUMNS + ("temp_c",))):
+                                 (*TRAJECTORY_COLUMNS, "temp_c"))):
         tab = read_csv(run / f"{STEM}.{csv}.csv")
         dec = _decimals(run / f"{STEM}.{csv}.csv")
         rows = [m for _, m in msgs[topic]]
@@ -172,6 +172,7 @@ def test_own_schemas_carry_every_csv_column(run: Path) -> None:
 
 def test_command_line_format_mcap(tmp_path: Path, real_log) -> None:
     from click.testing import CliRunner
+
     from sinsnav.cli.main import main
 
     log = real_log(ASCEND)

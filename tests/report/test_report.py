@@ -17,8 +17,8 @@ import sys
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from sinsnav.cli.main import main
 
+from sinsnav.cli.main import main
 from sinsnav.errors import SinsnavError
 from sinsnav.report import make_report
 from sinsnav.report.data import load_outputs
@@ -97,7 +97,8 @@ def test_browser_probe_catches_broken_images_external_resources_and_scripts(tmp_
     page = tmp_path / "bad.html"
     page.write_text(
         f'<!DOCTYPE html><html><head><meta http-equiv="Content-Security-Policy" '
-        f'content="{html.escape(CSP)}"></head><body><img alt="broken" src="data:image/png;base64,AAAA">'
+        f'content="{html.escape(CSP)}"></head><body>'
+        '<img alt="broken" src="data:image/png;base64,AAAA">'
         '<img alt="external" src="https://example.invalid/x.png"><script>nope()</script>'
         "</body></html>")
     r = render(page)
@@ -234,7 +235,8 @@ def test_network_figure_appears_when_its_columns_exist(sim) -> None:
 
 
 def test_process_and_info_do_not_import_matplotlib() -> None:
-    code = ("import sys, sinsnav.pipeline, sinsnav.outputs, sinsnav.analysis.info, sinsnav.cli.process, "
+    code = ("import sys, sinsnav.pipeline, sinsnav.outputs, sinsnav.analysis.info, "
+            "sinsnav.cli.process, "
             "sinsnav.cli.info, sinsnav.cli.report, sinsnav.readers.dataflash\n"
             "from sinsnav.cli.main import main\n"
             "assert main.get_command(None, 'report') is not None\n"

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from pymavlink import DFReader
 
-from sinsnav.writers import dataflash as df
 from sinsnav.sim.output import log_bytes
+from sinsnav.writers import dataflash as df
 
 REAL_47 = "ardupilot/SITL_copter470dev_uavsysid_00000001.BIN"  # of the corpus
 
@@ -96,7 +96,7 @@ def test_pymavlink_reads_the_values_written(short_flight, readback):
     assert np.allclose(np.array(cols["MAG"]["MagX"]) * 0.1, mag.field_ut[:, 0], atol=1e-12)
     att = s.attitude_ref[0]
     assert np.array_equal(np.array(cols["ATT"]["Yaw"]), att.yaw_deg)
-    params = dict(zip(cols["PARM"]["Name"], cols["PARM"]["Value"]))
+    params = dict(zip(cols["PARM"]["Name"], cols["PARM"]["Value"], strict=True))
     assert params == s.params
     assert params["GPS1_DELAY_MS"] == pytest.approx(1000 * short_flight.scenario.delay_s)
     assert params["INS_POS1_X"] == 0 and params["AHRS_ORIENTATION"] == 0
@@ -114,7 +114,7 @@ def test_the_stream_is_what_a_reader_returns(short_flight, short_files):
     readers = pytest.importorskip("sinsnav.readers")
     try:
         got = readers.read_log(short_files["bin"])
-    except Exception as err:  # noqa: BLE001 - the reader is developed alongside
+    except Exception as err:  # the reader is developed alongside
         pytest.skip(f"sinsnav's DataFlash reader is not usable here: {err}")
     want = short_flight.stream
     assert got.format == want.format and got.firmware == want.firmware

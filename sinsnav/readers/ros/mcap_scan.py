@@ -31,7 +31,7 @@ def _u64(buf: np.ndarray, i: int) -> int:
     v = np.int64(0)
     for k in range(7, -1, -1):
         v = (v << 8) | np.int64(buf[i + k])
-    return v
+    return int(v)
 
 
 @njit(cache=True)
@@ -152,7 +152,7 @@ class McapScan:
             if ch[2] != "cdr" or not self.wanted(ch[0], ch[1]):
                 continue
             raws = self.raws.setdefault(ch[0], [])
-            for b0, ln in zip(sel[:, 1].tolist(), sel[:, 2].tolist()):
+            for b0, ln in zip(sel[:, 1].tolist(), sel[:, 2].tolist(), strict=True):
                 raws.append(buf[b0 + MESSAGE_HEAD : b0 + ln].tobytes())
             self.times.setdefault(ch[0], []).extend(sel[:, 4].tolist())
             if self.message_compression:

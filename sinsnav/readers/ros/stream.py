@@ -54,7 +54,9 @@ VEL_MATCH_MAX_S = 0.1
 _NAVSAT_FIX = {-1: 1, 0: 3, 1: 4, 2: 4}
 
 
-_VEL_NAME = re.compile(r"(gps|gnss|fix|navsat|ublox|nmea|novatel|septentrio|rtk|vel)", re.IGNORECASE)
+_VEL_NAME = re.compile(
+    r"(gps|gnss|fix|navsat|ublox|nmea|novatel|septentrio|rtk|vel)", re.IGNORECASE
+)
 
 
 def _size(p: Path) -> int:
@@ -234,7 +236,7 @@ def _build_gnss(topics, path, notes, options, info, meta) -> tuple[GnssData, ...
     except ValueError:
         raise MissingDataError(f"gnss_height_datum must be 'ellipsoid' or 'msl', not "
                                f"{datum_opt!r}", path) from None
-    out = []
+    out: list[GnssData] = []
     vel_used = None
     for t, c, tu in _decoded(chosen, notes):
         idx = order_by_time(tu, t.topic, notes)
@@ -312,7 +314,7 @@ def _build_gnss(topics, path, notes, options, info, meta) -> tuple[GnssData, ...
 
 
 def _build_mags(topics, path, notes, options) -> tuple[MagData, ...]:
-    out = []
+    out: list[MagData] = []
     for t in _pick(topics, (MAG_T,), options.get("mag_topic"), "magnetometer", path):
         if not t.offs.size:
             continue
