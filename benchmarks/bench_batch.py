@@ -57,8 +57,12 @@ def run_cli(args: list[str]) -> tuple[float, float, int]:
     """Wall time, CPU time (the command and its workers, user + system) and exit status."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", CLI, "process", *args], check=False,
-                          stderr=subprocess.PIPE, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-c", CLI, "process", *args],
+        check=False,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
@@ -87,12 +91,15 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--jobs", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--repeat", type=int, default=1, help="runs per -j, interleaved; best kept")
-    ap.add_argument("--work", type=Path,
-                    default=Path(tempfile.gettempdir()) / "sinsnav-bench-batch")
+    ap.add_argument(
+        "--work", type=Path, default=Path(tempfile.gettempdir()) / "sinsnav-bench-batch"
+    )
     a = ap.parse_args()
     logs_dir = a.work / "logs"
-    print(f"fleet: {a.logs} x {a.minutes:g} min, scenario mems (400 Hz IMU, 5 Hz GNSS) in "
-          f"{logs_dir}", flush=True)
+    print(
+        f"fleet: {a.logs} x {a.minutes:g} min, scenario mems (400 Hz IMU, 5 Hz GNSS) in {logs_dir}",
+        flush=True,
+    )
     logs = simulate_fleet(logs_dir, a.logs, a.minutes)
     size = sum(p.stat().st_size for p in logs) / 2**20
     # one warm-up on a single log: numba's kernels compiled into its cache, files in the page
@@ -101,9 +108,12 @@ def main() -> None:
     shutil.rmtree(warm, ignore_errors=True)
     run_cli([str(logs[0]), "-o", str(warm), "-q", "--force"])
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    print(f"machine: {platform.processor() or platform.machine()}, {cores} cores available, "
-          f"Python {platform.python_version()}; {size:.0f} MiB of logs; load average "
-          f"{os.getloadavg()[0]:.2f} (other work on the machine slows -j 2 most)", flush=True)
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {cores} cores available, "
+        f"Python {platform.python_version()}; {size:.0f} MiB of logs; load average "
+        f"{os.getloadavg()[0]:.2f} (other work on the machine slows -j 2 most)",
+        flush=True,
+    )
     best: dict[int, tuple[float, float, float]] = {}
     snaps = {}
     for rep in range(a.repeat):  # interleaved, so that a burst of other load hits both
@@ -111,18 +121,23 @@ def main() -> None:
             out = a.work / f"out-j{j}"
             shutil.rmtree(out, ignore_errors=True)
             load = os.getloadavg()[0]
-            wall, cpu, code = run_cli([str(logs_dir), "-o", str(out), "-j", str(j), "-q",
-                                       "--force"])
+            wall, cpu, code = run_cli(
+                [str(logs_dir), "-o", str(out), "-j", str(j), "-q", "--force"]
+            )
             if code != 0:
                 raise SystemExit(f"-j {j}: exit status {code}")
             snaps[j] = snapshot(out)
             if j not in best or wall < best[j][0]:
                 best[j] = (wall, cpu, load)
-            print(f"  run {rep + 1}, -j {j}: {wall:6.1f} s wall, {cpu:6.1f} s CPU "
-                  f"(load average before: {load:.2f})", flush=True)
+            print(
+                f"  run {rep + 1}, -j {j}: {wall:6.1f} s wall, {cpu:6.1f} s CPU "
+                f"(load average before: {load:.2f})",
+                flush=True,
+            )
     j0 = a.jobs[-1]
-    resume, _, code = run_cli([str(logs_dir), "-o", str(a.work / f"out-j{j0}"), "-j", str(j0),
-                               "-q"])
+    resume, _, code = run_cli(
+        [str(logs_dir), "-o", str(a.work / f"out-j{j0}"), "-j", str(j0), "-q"]
+    )
     same = all(s == snaps[a.jobs[0]] for s in snaps.values())
     print()
     print(f"best of {a.repeat}:")
@@ -131,10 +146,11 @@ def main() -> None:
     base = best[a.jobs[0]][0]
     for j in a.jobs:
         wall, cpu, _ = best[j]
-        print(f"| {j} | {wall:.1f} | {cpu:.1f} | {cpu / wall:.2f} | {60 * a.logs / wall:.1f} "
-              f"| {base / wall:.2f} |")
-    print(f"\nresumed run, all {a.logs} logs up to date (-j {j0}): {resume:.1f} s "
-          f"(exit {code})")
+        print(
+            f"| {j} | {wall:.1f} | {cpu:.1f} | {cpu / wall:.2f} | {60 * a.logs / wall:.1f} "
+            f"| {base / wall:.2f} |"
+        )
+    print(f"\nresumed run, all {a.logs} logs up to date (-j {j0}): {resume:.1f} s (exit {code})")
     print(f"outputs identical across -j (timing fields aside): {same}")
     print(f"load average at the end: {os.getloadavg()[0]:.2f}")
 

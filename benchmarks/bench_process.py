@@ -24,27 +24,46 @@ from pathlib import Path
 OUT = Path(__file__).resolve().parent / "out"
 SINSNAV = str(Path(sys.executable).parent / "sinsnav")  # the installed command
 FLIGHTS = {"15m": 900, "1h": 3600, "4h": 14400}
-READ = ("import sys\nfrom pymavlink import mavutil\n"
-        "m = mavutil.mavlink_connection(sys.argv[1])\nn = 0\n"
-        "while m.recv_match() is not None:\n    n += 1\nprint(n)\n")
-TIMED = ("import resource, subprocess, sys, time\nt0 = time.perf_counter()\n"
-         "subprocess.run(sys.argv[1:], check=True, stdout=subprocess.DEVNULL)\n"
-         "dt = time.perf_counter() - t0\n"
-         "print(dt, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)\n")
+READ = (
+    "import sys\nfrom pymavlink import mavutil\n"
+    "m = mavutil.mavlink_connection(sys.argv[1])\nn = 0\n"
+    "while m.recv_match() is not None:\n    n += 1\nprint(n)\n"
+)
+TIMED = (
+    "import resource, subprocess, sys, time\nt0 = time.perf_counter()\n"
+    "subprocess.run(sys.argv[1:], check=True, stdout=subprocess.DEVNULL)\n"
+    "dt = time.perf_counter() - t0\n"
+    "print(dt, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)\n"
+)
 
 
 def _timed(cmd: list[str]) -> tuple[float, float]:
     """(wall s, max RSS MB) of cmd run in a fresh process of its own."""
-    out = subprocess.run([sys.executable, "-c", TIMED, *cmd], check=True, capture_output=True,
-                         text=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", TIMED, *cmd], check=True, capture_output=True, text=True
+    ).stdout.split()
     return float(out[0]), float(out[1])
 
 
 def bench(label: str, runs: int) -> dict:
     log = OUT / f"bench-{label}.bin"
     if not log.exists():
-        subprocess.run([SINSNAV, "simulate", str(log), "--scenario", "bench-1h", "--seed", "1",
-                        "--duration", str(FLIGHTS[label]), "--truth-rate", "1"], check=True)
+        subprocess.run(
+            [
+                SINSNAV,
+                "simulate",
+                str(log),
+                "--scenario",
+                "bench-1h",
+                "--seed",
+                "1",
+                "--duration",
+                str(FLIGHTS[label]),
+                "--truth-rate",
+                "1",
+            ],
+            check=True,
+        )
     out = OUT / f"process-{label}"
     cmd = [SINSNAV, "process", str(log), "-o", str(out), "-q", "--force"]
     subprocess.run(cmd, check=True)  # warm-up: numba's cache is compiled on the first run
@@ -55,13 +74,23 @@ def bench(label: str, runs: int) -> dict:
         peaks.append(peak)
         theirs.append(_timed([sys.executable, "-c", READ, str(log)])[0])
     timing = json.loads((out / f"bench-{label}.summary.json").read_text())["timing_s"]
-    r = {"flight": label, "mb": log.stat().st_size / 1e6, "sinsnav_s": min(ours),
-         "pymavlink_s": min(theirs), "ratio": min(ours) / min(theirs), "peak_mb": max(peaks),
-         "runs": [round(x, 1) for x in ours], "read_runs": [round(x, 1) for x in theirs],
-         "timing_s": timing}
-    print(f"{label}: {r['mb']:.0f} MB log; sinsnav {r['sinsnav_s']:.1f} s (runs {r['runs']}), "
-          f"pymavlink read {r['pymavlink_s']:.1f} s (runs {r['read_runs']}), "
-          f"ratio {r['ratio']:.2f}, peak {r['peak_mb']:.0f} MB", flush=True)
+    r = {
+        "flight": label,
+        "mb": log.stat().st_size / 1e6,
+        "sinsnav_s": min(ours),
+        "pymavlink_s": min(theirs),
+        "ratio": min(ours) / min(theirs),
+        "peak_mb": max(peaks),
+        "runs": [round(x, 1) for x in ours],
+        "read_runs": [round(x, 1) for x in theirs],
+        "timing_s": timing,
+    }
+    print(
+        f"{label}: {r['mb']:.0f} MB log; sinsnav {r['sinsnav_s']:.1f} s (runs {r['runs']}), "
+        f"pymavlink read {r['pymavlink_s']:.1f} s (runs {r['read_runs']}), "
+        f"ratio {r['ratio']:.2f}, peak {r['peak_mb']:.0f} MB",
+        flush=True,
+    )
     split = ", ".join(f"{k} {v:.2f}" for k, v in timing.items())
     print(f"  stages (s, last run): {split}", flush=True)
     return r
@@ -73,9 +102,12 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
-    print(f"machine: {platform.processor() or platform.machine()}, "
-          f"{len(os.sched_getaffinity(0))} cores, Python {platform.python_version()}, "
-          f"load average {os.getloadavg()[0]:.1f}", flush=True)
+    print(
+        f"machine: {platform.processor() or platform.machine()}, "
+        f"{len(os.sched_getaffinity(0))} cores, Python {platform.python_version()}, "
+        f"load average {os.getloadavg()[0]:.1f}",
+        flush=True,
+    )
     res = [bench(f, args.runs if f != "4h" else 1) for f in args.flights.split(",")]
     by = {r["flight"]: r for r in res}
     if "1h" in by and "4h" in by:

@@ -125,9 +125,12 @@ def tile(path: Path, n: int, out: Path) -> int:
     block, _ = take(d_offs, d_lens)
     starts = np.concatenate([[0], np.cumsum(d_lens)[:-1]])
     # byte positions of TimeUS (uint64 right after the header) in the data block
-    has_us = np.array([log.formats[log_name].has("TimeUS") and
-                       log.formats[log_name].format[0] == "Q"
-                       for log_name in (_name_of(log, o) for o in d_offs)])
+    has_us = np.array(
+        [
+            log.formats[log_name].has("TimeUS") and log.formats[log_name].format[0] == "Q"
+            for log_name in (_name_of(log, o) for o in d_offs)
+        ]
+    )
     pos = starts[has_us] + 3
     cols = pos[:, None] + np.arange(8)
     t0 = block[cols].copy().view("<u8").reshape(-1)
@@ -167,13 +170,19 @@ def main() -> int:
     t_str = best_of(lambda: ours_stream(path))
     t_pm = best_of(lambda: pymavlink_pass(path), 1)
     t_pm0 = best_of(lambda: pymavlink_messages(path), 1)
-    rows = [("sinsnav index (walk records)", t_idx), ("sinsnav index + decode every type", t_all),
-            ("sinsnav read() -> LogStream", t_str), ("pymavlink DFReader, every field", t_pm),
-            ("pymavlink DFReader, messages only", t_pm0)]
+    rows = [
+        ("sinsnav index (walk records)", t_idx),
+        ("sinsnav index + decode every type", t_all),
+        ("sinsnav read() -> LogStream", t_str),
+        ("pymavlink DFReader, every field", t_pm),
+        ("pymavlink DFReader, messages only", t_pm0),
+    ]
     for label, t in rows:
         print(f"  {label:36s} {t:8.3f} s  {n / t / 1e3:10.0f} k records/s")
-    print(f"  speed-up, decode every type vs pymavlink every field: {t_pm / t_all:.0f}x, vs "
-          f"messages only: {t_pm0 / t_all:.0f}x")
+    print(
+        f"  speed-up, decode every type vs pymavlink every field: {t_pm / t_all:.0f}x, vs "
+        f"messages only: {t_pm0 / t_all:.0f}x"
+    )
     if a.tile > 1:
         with tempfile.TemporaryDirectory() as tmp:
             big = Path(tmp) / "tiled.bin"
@@ -182,18 +191,26 @@ def main() -> int:
             print(f"tiled x{a.tile}: {size:.1f} MB, {nt} records")
             t_all = best_of(lambda: ours_decode_all(big))
             t_str = best_of(lambda: ours_stream(big))
-            print(f"  {'sinsnav index + decode every type':36s} {t_all:8.3f} s  "
-                  f"{nt / t_all / 1e3:10.0f} k records/s")
-            print(f"  {'sinsnav read() -> LogStream':36s} {t_str:8.3f} s  "
-                  f"{nt / t_str / 1e3:10.0f} k records/s")
+            print(
+                f"  {'sinsnav index + decode every type':36s} {t_all:8.3f} s  "
+                f"{nt / t_all / 1e3:10.0f} k records/s"
+            )
+            print(
+                f"  {'sinsnav read() -> LogStream':36s} {t_str:8.3f} s  "
+                f"{nt / t_str / 1e3:10.0f} k records/s"
+            )
             if a.pymavlink_tiled:
                 t_pm = best_of(lambda: pymavlink_pass(big), 1)
-                print(f"  {'pymavlink DFReader, every field':36s} {t_pm:8.3f} s  "
-                      f"{nt / t_pm / 1e3:10.0f} k records/s")
+                print(
+                    f"  {'pymavlink DFReader, every field':36s} {t_pm:8.3f} s  "
+                    f"{nt / t_pm / 1e3:10.0f} k records/s"
+                )
             else:
-                print(f"  pymavlink at its real-log rates would take about "
-                      f"{nt / (n / t_pm0):.0f} s "
-                      f"(messages only) to {nt / (n / t_pm):.0f} s (every field)")
+                print(
+                    f"  pymavlink at its real-log rates would take about "
+                    f"{nt / (n / t_pm0):.0f} s "
+                    f"(messages only) to {nt / (n / t_pm):.0f} s (every field)"
+                )
     return 0
 
 

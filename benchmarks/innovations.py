@@ -22,8 +22,9 @@ def logs(args: list[str]) -> list[Path]:
     roots = [Path(a) for a in args] or [Path(__file__).parents[1] / ".." / "shared" / "logs"]
     out = []
     for r in roots:
-        out += [r] if r.is_file() else sorted(p for p in r.rglob("*")
-                                               if p.suffix.lower() in SUFFIXES)
+        out += (
+            [r] if r.is_file() else sorted(p for p in r.rglob("*") if p.suffix.lower() in SUFFIXES)
+        )
     return out
 
 
@@ -46,9 +47,16 @@ def main(args: list[str]) -> None:
             continue
         nis = r.summary["nis_rms"]
         g = r.summary.get("gnss_noise_scale", {})
-        print(f"| {p.name} | " + " / ".join(fmt(nis, c) for c in COMPS) + " | "
-              + " / ".join(fmt(g.get("raw_nis_rms", {}), c) for c in COMPS) + " | "
-              + " / ".join(fmt(g.get("scale", {}), c) for c in COMPS) + " |", flush=True)
+        print(
+            f"| {p.name} | "
+            + " / ".join(fmt(nis, c) for c in COMPS)
+            + " | "
+            + " / ".join(fmt(g.get("raw_nis_rms", {}), c) for c in COMPS)
+            + " | "
+            + " / ".join(fmt(g.get("scale", {}), c) for c in COMPS)
+            + " |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

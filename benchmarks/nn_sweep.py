@@ -61,8 +61,11 @@ IMU_RATE_HZ = 100.0
 
 
 def case_overrides(ratio: float, coef=SWEEP_COEF) -> dict:
-    return {"temp_coef_deg_h_c": tuple(coef), "temp_ratio": float(ratio),
-            "imu_rate_hz": IMU_RATE_HZ}
+    return {
+        "temp_coef_deg_h_c": tuple(coef),
+        "temp_ratio": float(ratio),
+        "imu_rate_hz": IMU_RATE_HZ,
+    }
 
 
 def flights(ratio: float, coef=SWEEP_COEF, seeds=TRAIN_SEEDS, other_track: bool = False):
@@ -125,19 +128,22 @@ def run_case(label: str, ratio: float, coef=SWEEP_COEF, nav_variant: bool = True
         return float(np.sqrt(np.mean([e[key] ** 2 for e in evals])))
 
     row = {
-        "label": label, "ratio": ratio,
+        "label": label,
+        "ratio": ratio,
         "temp_drift_deg_h": float(np.sqrt(np.mean(np.square(coef))) * 20.0),
         "independent_deg_h": float(np.sqrt(np.mean(np.square(coef))) * 20.0 / ratio),
         "unobservable_pct": 100.0 * float(np.mean([e["unobservable_fraction"] for e in evals])),
         "applied_pct": 100.0 * float(np.mean([e["applied_fraction"] for e in evals])),
-        "rms_smoothed": pooled("rms_smoothed"), "rms_nn": pooled("rms_nn"),
+        "rms_smoothed": pooled("rms_smoothed"),
+        "rms_nn": pooled("rms_nn"),
         "rms_baseline": pooled("rms_baseline"),
         "approx_rms_pct": max(e["approx_rms_pct"] for e in evals),
         "approx_max_pct": max(e["approx_max_pct"] for e in evals),
         "range_arcmin": float(np.mean([e["range_arcmin"] for e in evals])),
         "val_rmse_arcmin": None if report.val_rmse is None else report.val_rmse * RAD_TO_ARCMIN,
         "baseline_k_deg_h_c": base.k * 180.0 / math.pi * 3600.0,
-        "evals": evals, "model": model,
+        "evals": evals,
+        "model": model,
     }
     if nav_variant:
         row["rms_nn_nav"] = nav_frame_rms(tr, te, evals)
@@ -152,9 +158,11 @@ def verdict(r: dict) -> str:
 
 
 def markdown(rows: list[dict]) -> str:
-    head = ("| gyro (deg/h/°C) | temp_ratio | temp-driven / independent drift (deg/h) "
-            "| unobservable / network applied | heading RMS smoothed (arcmin) | network "
-            "| baseline | network, nav-frame input | approx. error RMS / max | network helps? |")
+    head = (
+        "| gyro (deg/h/°C) | temp_ratio | temp-driven / independent drift (deg/h) "
+        "| unobservable / network applied | heading RMS smoothed (arcmin) | network "
+        "| baseline | network, nav-frame input | approx. error RMS / max | network helps? |"
+    )
     lines = [head, "|" + "---|" * 10]
     for r in rows:
         nav = f"{r['rms_nn_nav']:.1f}" if "rms_nn_nav" in r else "-"
@@ -163,7 +171,8 @@ def markdown(rows: list[dict]) -> str:
             f"{r['independent_deg_h']:.2f} | {r['unobservable_pct']:.0f} / "
             f"{r['applied_pct']:.0f} % "
             f"| {r['rms_smoothed']:.2f} | {r['rms_nn']:.2f} | {r['rms_baseline']:.2f} | {nav} "
-            f"| {r['approx_rms_pct']:.2f} / {r['approx_max_pct']:.2f} % | {verdict(r)} |")
+            f"| {r['approx_rms_pct']:.2f} / {r['approx_max_pct']:.2f} % | {verdict(r)} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -179,9 +188,11 @@ def figures(rows: list[dict], folder: Path) -> list[Path]:
     if sweep:
         fig, ax = plt.subplots(figsize=(7, 4))
         x = [r["ratio"] for r in sweep]
-        for key, lab, st in (("rms_smoothed", "smoothed (no network)", "o-"),
-                             ("rms_nn", "network", "s-"), ("rms_baseline", "physical baseline",
-                                                           "^-")):
+        for key, lab, st in (
+            ("rms_smoothed", "smoothed (no network)", "o-"),
+            ("rms_nn", "network", "s-"),
+            ("rms_baseline", "physical baseline", "^-"),
+        ):
             ax.plot(x, [r[key] for r in sweep], st, label=lab)
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -217,17 +228,22 @@ def figures(rows: list[dict], folder: Path) -> list[Path]:
         ax[1].axhline(-2, color="grey", ls="--", lw=0.8)
         ax[1].set_ylabel("approximation error\n(% of range)")
         ax[1].legend(fontsize=8)
-        for key, lab in (("err_smoothed", "smoothed"), ("err_baseline", "baseline"),
-                         ("err_nn", "network")):
+        for key, lab in (
+            ("err_smoothed", "smoothed"),
+            ("err_baseline", "baseline"),
+            ("err_nn", "network"),
+        ):
             ax[2].plot(t, e[key], label=lab, lw=0.9)
-        ax[2].fill_between(t, -20, 20, where=u, color="y", alpha=0.25, lw=0,
-                           label="heading unobservable")
+        ax[2].fill_between(
+            t, -20, 20, where=u, color="y", alpha=0.25, lw=0, label="heading unobservable"
+        )
         ax[2].set_ylim(-15, 15)
         ax[2].set_ylabel("heading error (arcmin)")
         ax[2].set_xlabel("time (min)")
         ax[2].legend(fontsize=8, ncol=4)
-        fig.suptitle(f"{e['name']}, temp_ratio {premise['ratio']:g} (not used in training)",
-                     fontsize=10)
+        fig.suptitle(
+            f"{e['name']}, temp_ratio {premise['ratio']:g} (not used in training)", fontsize=10
+        )
         fig.tight_layout()
         p = folder / "nn-fig2.png"
         fig.savefig(p, dpi=110)
@@ -241,8 +257,11 @@ def main(argv=None) -> int:
     ap.add_argument("--ratios", type=float, nargs="*", default=list(RATIOS))
     ap.add_argument("--out", type=Path, default=None, help="write the Markdown table here")
     ap.add_argument("--figures", type=Path, default=None, help="write PNG figures here")
-    ap.add_argument("--no-paper-gyro", action="store_true",
-                    help="skip the two rows with the paper scenario's own gyro")
+    ap.add_argument(
+        "--no-paper-gyro",
+        action="store_true",
+        help="skip the two rows with the paper scenario's own gyro",
+    )
     a = ap.parse_args(argv)
     rows = []
     for ratio in a.ratios:

@@ -119,12 +119,22 @@ class StageProgress:
     line, a warning or an error), the next call draws it again.
     """
 
-    STAGES = (("read", 0.25), ("forward", 0.40), ("smooth", 0.07), ("compose", 0.05),
-              ("write", 0.23))
+    STAGES = (
+        ("read", 0.25),
+        ("forward", 0.40),
+        ("smooth", 0.07),
+        ("compose", 0.05),
+        ("write", 0.23),
+    )
     WIDTH = 24
 
-    def __init__(self, label: str, enabled: bool, file: IO[str] | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        label: str,
+        enabled: bool,
+        file: IO[str] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.file = sys.stderr if file is None else file
         self.enabled = enabled and self.file.isatty()
         self.label = label
@@ -156,8 +166,10 @@ class StageProgress:
         el = self.clock() - self.t0
         fill = int(round(self.WIDTH * f))
         eta = _clock(el / f * (1.0 - f)) if f >= 0.05 and el >= 0.5 else "--:--"
-        return (f"{self.label} {self.stage:8s} [{'#' * fill}{'.' * (self.WIDTH - fill)}] "
-                f"{100 * f:3.0f}% {_clock(el)} elapsed, ETA {eta}")
+        return (
+            f"{self.label} {self.stage:8s} [{'#' * fill}{'.' * (self.WIDTH - fill)}] "
+            f"{100 * f:3.0f}% {_clock(el)} elapsed, ETA {eta}"
+        )
 
     def draw(self) -> None:
         now = self.clock()

@@ -89,24 +89,38 @@ def _flight_text(res) -> str:
 _POSITIVE = click.FloatRange(min=0, min_open=True)
 
 
-@opt.command("observability", short_help="Rank and unobservable directions of the error "
-             "model.")
+@opt.command("observability", short_help="Rank and unobservable directions of the error model.")
 @click.argument("flight", required=False, metavar="[FLIGHT]")
 @click.option("--tau-a", type=_POSITIVE, default=None, metavar="S",
               help="Accelerometer-bias correlation time, s (paper's case: 100; a flight: its "
                    "summary's config, else the defaults).")  # fmt: skip
-@click.option("--tau-w", type=_POSITIVE, default=None, metavar="S",
-              help="Gyro-drift correlation time, s (paper's case: 3600).")
+@click.option(
+    "--tau-w",
+    type=_POSITIVE,
+    default=None,
+    metavar="S",
+    help="Gyro-drift correlation time, s (paper's case: 3600).",
+)
 @click.option("--accel", "accels", type=float, nargs=3, multiple=True, metavar="AX AY AZ",
               help="Specific force of one segment in the paper's frame (zeta up), m/s^2; "
                    "repeat for a piecewise-constant sequence. Default: level flight "
                    "(0, 0, g).")  # fmt: skip
-@click.option("--tol", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=None,
-              metavar="REL",
-              help="Relative rank tolerance (default 1e-8).")
-@click.option("--window", "window_s", type=_POSITIVE, default=30.0, show_default=True,
-              metavar="S",
-              help="Window length for a flight, s.")
+@click.option(
+    "--tol",
+    type=click.FloatRange(0, 1, min_open=True, max_open=True),
+    default=None,
+    metavar="REL",
+    help="Relative rank tolerance (default 1e-8).",
+)
+@click.option(
+    "--window",
+    "window_s",
+    type=_POSITIVE,
+    default=30.0,
+    show_default=True,
+    metavar="S",
+    help="Window length for a flight, s.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
 @handle_errors
 def command(flight, tau_a, tau_w, accels, tol, window_s, as_json):

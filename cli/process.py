@@ -43,7 +43,8 @@ class _BatchBar:
         sys.stderr.write(
             f"\r[{'#' * fill:25s}] {n}/{self.total} logs: {self.counts['ok']} ok, "
             f"{self.counts['skipped']} skipped, {self.counts['failed']} failed "
-            f"{el // 3600}:{el // 60 % 60:02d}:{el % 60:02d}\x1b[K")
+            f"{el // 3600}:{el // 60 % 60:02d}:{el % 60:02d}\x1b[K"
+        )
         sys.stderr.flush()
         self.shown = True
         TERMINAL.line = self
@@ -67,8 +68,11 @@ def _report(rec, quiet: bool, single: bool) -> None:
         for w in rec.warnings:
             say(f"sinsnav: warning: {rec.log}: {w}")
     if rec.status == "failed":
-        say(f"sinsnav: error: {rec.log}: {rec.reason}" if single
-            else f"{rec.log}: failed: {rec.reason}")
+        say(
+            f"sinsnav: error: {rec.log}: {rec.reason}"
+            if single
+            else f"{rec.log}: failed: {rec.reason}"
+        )
         if rec.traceback:
             for line in rec.traceback.rstrip().splitlines():
                 say(line)
@@ -77,10 +81,12 @@ def _report(rec, quiet: bool, single: bool) -> None:
     elif rec.status == "skipped":
         say(f"{rec.log}: skipped ({rec.reason})")
     else:
-        say(f"{rec.log}: ok, {_fmt(rec.duration_s, '.0f')} s solved with {rec.imu} + "
+        say(
+            f"{rec.log}: ok, {_fmt(rec.duration_s, '.0f')} s solved with {rec.imu} + "
             f"{rec.gnss}, {rec.gnss_epochs} GNSS epochs ({rec.rejected_epochs} rejected), "
             f"NIS rms pos {_fmt(rec.nis_rms_pos, '.2f')} vel {_fmt(rec.nis_rms_vel, '.2f')}; "
-            f"{rec.time_s:.1f} s")
+            f"{rec.time_s:.1f} s"
+        )
 
 
 @opt.command("process", short_help="Smooth logs and write the corrected trajectory.")
@@ -89,48 +95,95 @@ def _report(rec, quiet: bool, single: bool) -> None:
 @opt.config()
 @opt.preset()
 @opt.imu()
-@click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="Output rate in Hz (default: min(50, IMU rate)).")
-@click.option("--format", "formats", multiple=True, type=click.Choice(["csv", "mcap"]),
-              default=("csv",), show_default=True,
-              help="Output format (repeatable): csv, and/or mcap (NAME.mcap for Foxglove).")
+@click.option(
+    "--rate",
+    "rate_hz",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="Output rate in Hz (default: min(50, IMU rate)).",
+)
+@click.option(
+    "--format",
+    "formats",
+    multiple=True,
+    type=click.Choice(["csv", "mcap"]),
+    default=("csv",),
+    show_default=True,
+    help="Output format (repeatable): csv, and/or mcap (NAME.mcap for Foxglove).",
+)
 @opt.imu_topic()
 @opt.gnss_topic()
 @opt.reader()
-@click.option("--nn", "nn_model", metavar="MODEL", default=None, callback=opt.check_model,
-              help="Correct the heading with the paper's network where it is unobservable: a "
-                   "model file of 'sinsnav train-nn', or paper-table1 (the paper's weights, a "
-                   "demonstration). Adds yaw_nn_deg, nn_applied to NAME.trajectory.csv, "
-                   "dphi_y_body_arcmin, dphi_z_nn_arcmin, nn_applied to NAME.states.csv and "
-                   "an \"nn\" block to the summary.")
-@click.option("--images", type=click.Path(exists=True, file_okay=False, resolve_path=True,
-                                          path_type=Path), default=None, metavar="DIR",
-              help="A folder of the flight's photos (one log only): their file names go "
-                   "into NAME.geotags.csv and NAME.events.csv, paired with the camera "
-                   "triggers by --match; also writes NAME.geo.txt (OpenDroneMap).")
-@click.option("--match", type=click.Choice(["order", "exif"]), default="order",
-              show_default=True,
-              help="Pair photos with triggers: order (the k-th photo by name is the k-th "
-                   "trigger) or exif (by EXIF capture time, the camera clock's offset "
-                   "estimated; see sinsnav/events.py).")
-@click.option("--passes", type=click.IntRange(min=1, max=5), default=1, show_default=True,
-              help="Forward filter and smoother this many times: each pass after the first "
-                   "starts from the previous pass's smoothed start state and "
-                   "uses the GNSS noise learned from its innovations (the summary's "
-                   "gnss_noise_scale).")
-@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
-              help="Logs processed at once, each in its own process (default: the cores "
-                   "available).")
-@click.option("--dask", "dask_address", metavar="ADDRESS", default=None,
-              help="Send the logs to this running dask.distributed scheduler "
-                   "(tcp://host:8786) instead; needs the 'dask' extra.")
-@click.option("--timeout", "timeout_s", type=click.FloatRange(min=0), default=None,
-              metavar="S",
-              help="Stop a log still running after S seconds and record it as failed "
-                   "(default: none for one log, 3600 s per log in a batch; 0: no "
-                   "limit). Not applied on --dask.")
-@click.option("--force", is_flag=True,
-              help="Reprocess logs whose outputs are up to date (default: skip them).")
+@click.option(
+    "--nn",
+    "nn_model",
+    metavar="MODEL",
+    default=None,
+    callback=opt.check_model,
+    help="Correct the heading with the paper's network where it is unobservable: a "
+    "model file of 'sinsnav train-nn', or paper-table1 (the paper's weights, a "
+    "demonstration). Adds yaw_nn_deg, nn_applied to NAME.trajectory.csv, "
+    "dphi_y_body_arcmin, dphi_z_nn_arcmin, nn_applied to NAME.states.csv and "
+    'an "nn" block to the summary.',
+)
+@click.option(
+    "--images",
+    type=click.Path(exists=True, file_okay=False, resolve_path=True, path_type=Path),
+    default=None,
+    metavar="DIR",
+    help="A folder of the flight's photos (one log only): their file names go "
+    "into NAME.geotags.csv and NAME.events.csv, paired with the camera "
+    "triggers by --match; also writes NAME.geo.txt (OpenDroneMap).",
+)
+@click.option(
+    "--match",
+    type=click.Choice(["order", "exif"]),
+    default="order",
+    show_default=True,
+    help="Pair photos with triggers: order (the k-th photo by name is the k-th "
+    "trigger) or exif (by EXIF capture time, the camera clock's offset "
+    "estimated; see sinsnav/events.py).",
+)
+@click.option(
+    "--passes",
+    type=click.IntRange(min=1, max=5),
+    default=1,
+    show_default=True,
+    help="Forward filter and smoother this many times: each pass after the first "
+    "starts from the previous pass's smoothed start state and "
+    "uses the GNSS noise learned from its innovations (the summary's "
+    "gnss_noise_scale).",
+)
+@click.option(
+    "-j",
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Logs processed at once, each in its own process (default: the cores available).",
+)
+@click.option(
+    "--dask",
+    "dask_address",
+    metavar="ADDRESS",
+    default=None,
+    help="Send the logs to this running dask.distributed scheduler "
+    "(tcp://host:8786) instead; needs the 'dask' extra.",
+)
+@click.option(
+    "--timeout",
+    "timeout_s",
+    type=click.FloatRange(min=0),
+    default=None,
+    metavar="S",
+    help="Stop a log still running after S seconds and record it as failed "
+    "(default: none for one log, 3600 s per log in a batch; 0: no "
+    "limit). Not applied on --dask.",
+)
+@click.option(
+    "--force",
+    is_flag=True,
+    help="Reprocess logs whose outputs are up to date (default: skip them).",
+)
 @opt.quiet()
 @handle_errors
 def command(logs, out_dir, jobs, dask_address, timeout_s, force, quiet, **process_options):
@@ -160,8 +213,9 @@ def command(logs, out_dir, jobs, dask_address, timeout_s, force, quiet, **proces
 
     on_sigterm()
     if jobs is not None and dask_address:
-        raise click.UsageError("give -j or --dask, not both (Dask workers set their own "
-                               "parallelism)")
+        raise click.UsageError(
+            "give -j or --dask, not both (Dask workers set their own parallelism)"
+        )
     try:
         with warnings.catch_warnings():
             if quiet:  # "a folder without logs" is not an error
@@ -194,22 +248,36 @@ def command(logs, out_dir, jobs, dask_address, timeout_s, force, quiet, **proces
     try:
         if timeout_s is None and plan.batch:
             timeout_s = batch.DEFAULT_BATCH_TIMEOUT_S
-        records = batch.run(plan, process_options, workers=jobs, dask=dask_address,
-                            force=force, on_record=on_record, progress=prog,
-                            timeout=timeout_s or None, on_notice=on_notice)
+        records = batch.run(
+            plan,
+            process_options,
+            workers=jobs,
+            dask=dask_address,
+            force=force,
+            on_record=on_record,
+            progress=prog,
+            timeout=timeout_s or None,
+            on_notice=on_notice,
+        )
     except batch.BatchInterrupted as exc:
         stopped = exc
     finally:
         TERMINAL.clear()
     if stopped is not None:
-        fail("interrupted" if stopped.total == 1 else
-             f"interrupted: {len(stopped.records)} of {stopped.total} logs finished; run the "
-             "same command again to process the rest", 130)
+        fail(
+            "interrupted"
+            if stopped.total == 1
+            else f"interrupted: {len(stopped.records)} of {stopped.total} logs finished; run the "
+            "same command again to process the rest",
+            130,
+        )
     failed = sum(r.status == "failed" for r in records)
     if plan.batch and not quiet:
         skipped = sum(r.status == "skipped" for r in records)
         n = len(records)
-        say(f"{n} log{'s' * (n != 1)}: {n - failed - skipped} ok, {skipped} "
-            f"skipped, {failed} failed; {Path(plan.out_dir, 'batch.csv')}")
+        say(
+            f"{n} log{'s' * (n != 1)}: {n - failed - skipped} ok, {skipped} "
+            f"skipped, {failed} failed; {Path(plan.out_dir, 'batch.csv')}"
+        )
     if failed:
         sys.exit(1)

@@ -12,8 +12,11 @@ from sinsnav.cli.common import handle_errors
 
 @opt.command("report", short_help="The HTML report of a processed flight.")
 @click.argument("target", type=click.Path(path_type=Path))
-@opt.output_folder("Folder for the report (default: the prefix's folder). Required when "
-                   "TARGET is a log: its outputs of `process` go there too.", required=False)
+@opt.output_folder(
+    "Folder for the report (default: the prefix's folder). Required when "
+    "TARGET is a log: its outputs of `process` go there too.",
+    required=False,
+)
 @opt.quiet("No progress lines on stderr (the key numbers still go to stdout).")
 @handle_errors
 def command(target: Path, out_dir: Path | None, quiet: bool) -> None:
@@ -46,11 +49,15 @@ def command(target: Path, out_dir: Path | None, quiet: bool) -> None:
     prefix = split_prefix(target)
     if prefix is None:
         if not target.exists():
-            raise SinsnavError("no such file: neither an output prefix of `sinsnav process` "
-                               f"({target}.summary.json is missing) nor a log", target)
+            raise SinsnavError(
+                "no such file: neither an output prefix of `sinsnav process` "
+                f"({target}.summary.json is missing) nor a log",
+                target,
+            )
         if out_dir is None:
-            raise click.UsageError(f"{target} is a log: give -o DIR for its processed outputs "
-                                   "and report")
+            raise click.UsageError(
+                f"{target} is a log: give -o DIR for its processed outputs and report"
+            )
         from sinsnav.files import PrefixLock, safe_name
         from sinsnav.pipeline import process_file
 

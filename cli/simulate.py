@@ -16,8 +16,9 @@ from . import options as opt
 from .common import handle_errors
 
 
-def _parse_set(ctx: click.Context, param: click.Parameter,
-               items: tuple[str, ...]) -> dict[str, Any]:
+def _parse_set(
+    ctx: click.Context, param: click.Parameter, items: tuple[str, ...]
+) -> dict[str, Any]:
     """KEY=VALUE pairs, values in TOML syntax (5, 0.2, true, [0.1, 0, -0.2], [[300, 20]])."""
     out: dict[str, Any] = {}
     for item in items:
@@ -28,8 +29,11 @@ def _parse_set(ctx: click.Context, param: click.Parameter,
         try:
             out[key] = tomllib.loads(f"v = {value.strip()}")["v"]
         except tomllib.TOMLDecodeError:
-            raise click.BadParameter(f"{key}: {value!r} is not a TOML value (quote strings: "
-                                     f"{key}='\"text\"')", ctx, param) from None
+            raise click.BadParameter(
+                f"{key}: {value!r} is not a TOML value (quote strings: {key}='\"text\"')",
+                ctx,
+                param,
+            ) from None
     return out
 
 
@@ -48,43 +52,99 @@ def _list_scenarios() -> None:
     from sinsnav.sim import SCENARIOS
 
     for name, sc in SCENARIOS.items():
-        click.echo(f"{name:16s} {sc.duration_s:6.0f} s  IMU {sc.imu_rate_hz:g} Hz  GNSS "
-                   f"{sc.gnss_rate_hz:g} Hz  {sc.description}")
+        click.echo(
+            f"{name:16s} {sc.duration_s:6.0f} s  IMU {sc.imu_rate_hz:g} Hz  GNSS "
+            f"{sc.gnss_rate_hz:g} Hz  {sc.description}"
+        )
 
 
 @opt.command("simulate", short_help="Write a simulated flight log with its truth.")
-@click.argument("out", required=False, type=click.Path(dir_okay=False, path_type=Path),
-                callback=_check_out)
-@click.option("--scenario", "-s", default="paper", show_default=True, metavar="NAME",
-              help="Scenario name (see --list).")
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Seed: the flight is a pure function of scenario, seed and options.")
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None,
-              metavar="S", help="Flight length in seconds (default: the scenario's).")
-@click.option("--imu-rate", type=click.FloatRange(min=0, min_open=True), default=None,
-              metavar="HZ", help="IMU sample rate (a whole number of microseconds per sample).")
-@click.option("--gnss-rate", type=click.FloatRange(min=0, min_open=True), default=None,
-              metavar="HZ", help="GNSS fix rate (a whole number of milliseconds per fix).")
+@click.argument(
+    "out", required=False, type=click.Path(dir_okay=False, path_type=Path), callback=_check_out
+)
+@click.option(
+    "--scenario",
+    "-s",
+    default="paper",
+    show_default=True,
+    metavar="NAME",
+    help="Scenario name (see --list).",
+)
+@click.option(
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Seed: the flight is a pure function of scenario, seed and options.",
+)
+@click.option(
+    "--duration",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    metavar="S",
+    help="Flight length in seconds (default: the scenario's).",
+)
+@click.option(
+    "--imu-rate",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    metavar="HZ",
+    help="IMU sample rate (a whole number of microseconds per sample).",
+)
+@click.option(
+    "--gnss-rate",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    metavar="HZ",
+    help="GNSS fix rate (a whole number of milliseconds per fix).",
+)
 @click.option("--no-mag", is_flag=True, help="Do not write MAG records.")
 @click.option("--no-att", is_flag=True, help="Do not write the onboard attitude (ATT).")
-@click.option("--truth-rate", type=click.FloatRange(min=0), default=50.0, show_default=True,
-              metavar="HZ",
-              help="Rows per second of OUT.truth.csv (the IMU rate divided by a whole "
-                   "number); 0 = every IMU sample.")
-@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", callback=_parse_set,
-              help="Override any scenario parameter, value in TOML syntax, e.g. "
-                   "--set temp_ratio=5 --set 'outages=[[300, 20]]'. Repeatable.")
-@click.option("--format", "fmt", type=click.Choice(["bin", "ulg", "bag", "db3", "mcap"]),
-              default="bin", show_default=True,
-              help="Log format: ArduPilot DataFlash, PX4 ULog, ROS 1 bag, ROS 2 bag folder "
-                   "(sqlite3) or MCAP with ROS 2 messages. The truth and TOML are the same.")
+@click.option(
+    "--truth-rate",
+    type=click.FloatRange(min=0),
+    default=50.0,
+    show_default=True,
+    metavar="HZ",
+    help="Rows per second of OUT.truth.csv (the IMU rate divided by a whole "
+    "number); 0 = every IMU sample.",
+)
+@click.option(
+    "--set",
+    "sets",
+    multiple=True,
+    metavar="KEY=VALUE",
+    callback=_parse_set,
+    help="Override any scenario parameter, value in TOML syntax, e.g. "
+    "--set temp_ratio=5 --set 'outages=[[300, 20]]'. Repeatable.",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["bin", "ulg", "bag", "db3", "mcap"]),
+    default="bin",
+    show_default=True,
+    help="Log format: ArduPilot DataFlash, PX4 ULog, ROS 1 bag, ROS 2 bag folder "
+    "(sqlite3) or MCAP with ROS 2 messages. The truth and TOML are the same.",
+)
 @click.option("--list", "list_", is_flag=True, help="List the scenarios and exit.")
 @opt.quiet("Print nothing on success.")
 @handle_errors
-def command(out: Path | None, scenario: str, seed: int, duration: float | None,
-            imu_rate: float | None, gnss_rate: float | None, no_mag: bool, no_att: bool,
-            truth_rate: float, sets: dict[str, Any], fmt: str, list_: bool,
-            quiet: bool) -> None:
+def command(
+    out: Path | None,
+    scenario: str,
+    seed: int,
+    duration: float | None,
+    imu_rate: float | None,
+    gnss_rate: float | None,
+    no_mag: bool,
+    no_att: bool,
+    truth_rate: float,
+    sets: dict[str, Any],
+    fmt: str,
+    list_: bool,
+    quiet: bool,
+) -> None:
     """Simulate a multicopter flight and write OUT (an ArduPilot DataFlash .bin log), its
     truth OUT.truth.csv and its sensor model OUT.toml (with the true error sources in a
     [truth] table).
@@ -123,10 +183,14 @@ def command(out: Path | None, scenario: str, seed: int, duration: float | None,
         sc = result.scenario
         n = len(result.stream.imus[0])
         lp = paths["bin"]
-        size = (sum(f.stat().st_size for f in lp.rglob("*")) if lp.is_dir()
-                else lp.stat().st_size) / 1e6
-        click.echo(f"sinsnav: {sc.name} seed {seed}: {sc.duration_s:g} s, {n} IMU samples at "
-                   f"{sc.imu_rate_hz:g} Hz, {len(result.stream.gnss[0])} GNSS fixes; wrote "
-                   f"{paths['bin']} ({size:.1f} MB), {paths['truth']}, {paths['toml']} in "
-                   f"{time.perf_counter() - t0:.1f} s", err=True)
+        size = (
+            sum(f.stat().st_size for f in lp.rglob("*")) if lp.is_dir() else lp.stat().st_size
+        ) / 1e6
+        click.echo(
+            f"sinsnav: {sc.name} seed {seed}: {sc.duration_s:g} s, {n} IMU samples at "
+            f"{sc.imu_rate_hz:g} Hz, {len(result.stream.gnss[0])} GNSS fixes; wrote "
+            f"{paths['bin']} ({size:.1f} MB), {paths['truth']}, {paths['toml']} in "
+            f"{time.perf_counter() - t0:.1f} s",
+            err=True,
+        )
     sys.stdout.flush()

@@ -35,8 +35,19 @@ from .common import handle_errors
                    "this, deg.")  # fmt: skip
 @opt.quiet("No progress, no table and no summary.")
 @handle_errors
-def command(inputs, output, n_hidden, activation, seed, val_fraction, config_file, preset,
-            min_temp_rate, max_heading_sd, quiet):
+def command(
+    inputs,
+    output,
+    n_hidden,
+    activation,
+    seed,
+    val_fraction,
+    config_file,
+    preset,
+    min_temp_rate,
+    max_heading_sd,
+    quiet,
+):
     """Train the network of the paper's eq. 11 (dphi_y -> dphi_z) and write MODEL.
 
     \b

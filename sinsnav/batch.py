@@ -184,8 +184,9 @@ def _scan(top: Path, skip: str) -> list[Path]:
             else:
                 keep.append(d)
         dirs[:] = keep
-        found.extend(rp / f for f in files
-                     if not f.startswith(".") and Path(f).suffix.lower() in suffixes)
+        found.extend(
+            rp / f for f in files if not f.startswith(".") and Path(f).suffix.lower() in suffixes
+        )
     return sorted(found)
 
 
@@ -230,9 +231,11 @@ def plan(inputs: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[st
                 batch = True
                 logs = _scan(p, out_real)
                 if not logs:
-                    warnings.warn(f"{s}: no logs found in this folder (looked for "
-                                  f"{', '.join(_known_suffixes())} and ROS 2 bag folders)",
-                                  stacklevel=2)
+                    warnings.warn(
+                        f"{s}: no logs found in this folder (looked for "
+                        f"{', '.join(_known_suffixes())} and ROS 2 bag folders)",
+                        stacklevel=2,
+                    )
                 entries += [(lg, p, str(lg)) for lg in logs]
             else:
                 entries.append((p, p.parent, s))
@@ -265,18 +268,23 @@ def plan(inputs: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[st
 
     rel = targets([b for _, b, _ in unique])
     if _collisions(rel):
-        common = Path(os.path.commonpath([str(b) for _, b, _ in unique]
-                                         + [str(log.parent) for log, _, _ in unique]))
+        common = Path(
+            os.path.commonpath(
+                [str(b) for _, b, _ in unique] + [str(log.parent) for log, _, _ in unique]
+            )
+        )
         rel = targets([common] * len(unique))
         clash = _collisions(rel)
         if clash:
             i, j = clash[0]
             raise BatchInputError(
                 f"{unique[i][2]} and {unique[j][2]} would both write "
-                f"{Path(out_abs, rel[i])}.*: rename one, or process them in separate runs")
-    jobs = tuple(Job(str(log), disp, str(Path(out_abs, r).parent), r.name, r.as_posix(),
-                     out_abs)
-                 for (log, _, disp), r in zip(unique, rel))
+                f"{Path(out_abs, rel[i])}.*: rename one, or process them in separate runs"
+            )
+    jobs = tuple(
+        Job(str(log), disp, str(Path(out_abs, r).parent), r.name, r.as_posix(), out_abs)
+        for (log, _, disp), r in zip(unique, rel)
+    )
     return Plan(jobs, out_abs, batch or len(jobs) > 1)
 
 
@@ -302,8 +310,7 @@ def normalise_options(options: Mapping[str, Any]) -> dict[str, Any]:
     """``process_file`` keyword arguments with paths made absolute (workers may run in another
     folder, or on another machine with the same paths): ``config_file``, and every value that
     is a path object (a string may be a name, such as a built-in network model's)."""
-    out = {k: os.path.abspath(v) if isinstance(v, os.PathLike) else v
-           for k, v in options.items()}
+    out = {k: os.path.abspath(v) if isinstance(v, os.PathLike) else v for k, v in options.items()}
     if out.get("config_file"):
         out["config_file"] = os.path.abspath(out["config_file"])
     nn = out.get("nn_model")
@@ -335,17 +342,20 @@ def up_to_date(job: Job, options: Mapping[str, Any]) -> dict[str, Any] | None:
         return None
     if not isinstance(summary, dict):
         return None
+
     def accepted(fn: Callable[..., Any]) -> dict[str, Any]:
         keys = inspect.signature(fn).parameters
         return {k: v for k, v in options.items() if k in keys}
 
     recorded = run_options(**accepted(run_options))
     outputs = summary.get("outputs")
-    if (summary.get("sinsnav_version") != __version__
-            or summary.get("options") != recorded
-            or not isinstance(outputs, list)
-            or not _outputs_intact(job, outputs, summary.get("output_sha256"))
-            or summary.get("input", {}).get("sha256") != file_sha256(job.path)):
+    if (
+        summary.get("sinsnav_version") != __version__
+        or summary.get("options") != recorded
+        or not isinstance(outputs, list)
+        or not _outputs_intact(job, outputs, summary.get("output_sha256"))
+        or summary.get("input", {}).get("sha256") != file_sha256(job.path)
+    ):
         return None
     try:
         cfg = file_config(job.path, **accepted(file_config))
@@ -384,8 +394,9 @@ def _remove_leftovers(job: Job) -> None:
     except FileNotFoundError:
         pass
     except OSError as err:
-        raise SinsnavError(f"cannot remove the old summary: {err.strerror}",
-                           _summary_path(job)) from err
+        raise SinsnavError(
+            f"cannot remove the old summary: {err.strerror}", _summary_path(job)
+        ) from err
     remove_leftovers(job.out_dir, job.stem)
 
 
@@ -395,8 +406,10 @@ def _check_out_dir(job: Job) -> None:
     from .files import is_inside
 
     if job.root and not is_inside(job.root, job.out_dir):
-        raise SinsnavError(f"the output folder {job.out_dir} lies outside {job.root} "
-                           f"(it resolves to {os.path.realpath(job.out_dir)}): refused")
+        raise SinsnavError(
+            f"the output folder {job.out_dir} lies outside {job.root} "
+            f"(it resolves to {os.path.realpath(job.out_dir)}): refused"
+        )
 
 
 def _from_summary(rec: LogRecord, summary: Mapping[str, Any]) -> None:
@@ -437,8 +450,12 @@ def _one_line(text: str) -> str:
     return " ".join(text.split())
 
 
-def process_one(job: Job, options: Mapping[str, Any] | None = None, force: bool = False,
-                progress: Callable[[str, float], None] | None = None) -> LogRecord:
+def process_one(
+    job: Job,
+    options: Mapping[str, Any] | None = None,
+    force: bool = False,
+    progress: Callable[[str, float], None] | None = None,
+) -> LogRecord:
     """Process one log (or skip it when up to date, unless ``force``) and return its record.
 
     Never raises for anything a log can cause: a :class:`SinsnavError` becomes a failed record
@@ -465,18 +482,22 @@ def process_one(job: Job, options: Mapping[str, Any] | None = None, force: bool 
                     rec.status, rec.reason = SKIPPED, "outputs up to date"
                 else:
                     _remove_leftovers(job)
-                    summary = process_file(job.path, job.out_dir, progress=progress,
-                                           name=job.stem, **opts)
+                    summary = process_file(
+                        job.path, job.out_dir, progress=progress, name=job.stem, **opts
+                    )
                     rec.status = OK
             _from_summary(rec, summary)
         except SinsnavError as err:
             rec.reason = _one_line(_reason(err, job))
         except MemoryError:
             rec.reason = "out of memory while processing this log" + (
-                " (run fewer logs at once: -j)" if _several_at_once else "")
+                " (run fewer logs at once: -j)" if _several_at_once else ""
+            )
         except Exception as err:  # noqa: BLE001 - one log's bug must not stop the batch
-            rec.reason = _one_line(f"unexpected {type(err).__name__}: {err} "
-                                   "(a bug in sinsnav: please report it with this log)")
+            rec.reason = _one_line(
+                f"unexpected {type(err).__name__}: {err} "
+                "(a bug in sinsnav: please report it with this log)"
+            )
             rec.traceback = traceback.format_exc()
     prefix = f"{job.path}: "  # the library's messages name the file: the record does
     rec.warnings = [_one_line(str(w.message).removeprefix(prefix)) for w in caught]
@@ -496,12 +517,18 @@ DEFAULT_BATCH_TIMEOUT_S = 3600.0  # per log in a batch; a 1-hour 400 Hz log take
 _several_at_once = False
 
 
-def run(the_plan: Plan, options: Mapping[str, Any] | None = None, *, workers: int | None = None,
-        dask: str | None = None, force: bool = False,
-        on_record: Callable[[LogRecord], None] | None = None,
-        progress: Callable[[str, float], None] | None = None,
-        timeout: float | None = None,
-        on_notice: Callable[[str], None] | None = None) -> list[LogRecord]:
+def run(
+    the_plan: Plan,
+    options: Mapping[str, Any] | None = None,
+    *,
+    workers: int | None = None,
+    dask: str | None = None,
+    force: bool = False,
+    on_record: Callable[[LogRecord], None] | None = None,
+    progress: Callable[[str, float], None] | None = None,
+    timeout: float | None = None,
+    on_notice: Callable[[str], None] | None = None,
+) -> list[LogRecord]:
     """Process every job of the plan; returns the records in plan order, and writes
     ``batch.csv`` into the plan's output folder when the plan is a batch.
 
@@ -536,8 +563,9 @@ def run(the_plan: Plan, options: Mapping[str, Any] | None = None, *, workers: in
         elif len(jobs) == 1 and not timeout:
             finish(0, process_one(jobs[0], opts, force, progress))
         else:
-            _run_local(jobs, opts, force, workers or default_workers(), finish, timeout or None,
-                       on_notice)
+            _run_local(
+                jobs, opts, force, workers or default_workers(), finish, timeout or None, on_notice
+            )
     except KeyboardInterrupt:
         records = [done[i] for i in sorted(done)]
         if the_plan.batch:
@@ -636,9 +664,15 @@ def _death(exitcode: int | None) -> str:
     return f"exit status {exitcode}: crashed"
 
 
-def _run_local(jobs: list[Job], options: dict[str, Any], force: bool, workers: int,
-               finish: Callable[[int, LogRecord], None], timeout: float | None = None,
-               on_notice: Callable[[str], None] | None = None) -> None:
+def _run_local(
+    jobs: list[Job],
+    options: dict[str, Any],
+    force: bool,
+    workers: int,
+    finish: Callable[[int, LogRecord], None],
+    timeout: float | None = None,
+    on_notice: Callable[[str], None] | None = None,
+) -> None:
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
@@ -651,15 +685,17 @@ def _run_local(jobs: list[Job], options: dict[str, Any], force: bool, workers: i
         slot.task = pending.popleft() if pending else None
         slot.started = time.monotonic()
         try:
-            slot.conn.send(None if slot.task is None
-                           else (slot.task[0], slot.task[1], options, force))
+            slot.conn.send(
+                None if slot.task is None else (slot.task[0], slot.task[1], options, force)
+            )
         except OSError:
             pass  # dead already: its sentinel says so
 
     def start() -> None:
         here, there = ctx.Pipe()
-        proc = ctx.Process(target=_worker_main, args=(there, several), name="sinsnav-worker",
-                           daemon=True)
+        proc = ctx.Process(
+            target=_worker_main, args=(there, several), name="sinsnav-worker", daemon=True
+        )
         proc.start()
         there.close()
         slot = _Slot(proc, here)
@@ -671,8 +707,18 @@ def _run_local(jobs: list[Job], options: dict[str, Any], force: bool, workers: i
         assert slot.task is not None
         i, job = slot.task
         _clean_after(job, slot.proc.pid)
-        finish(i, LogRecord(job.display, FAILED, output=job.output, reason=reason or (
-            f"the worker process died while processing this log ({_death(slot.proc.exitcode)})")))
+        finish(
+            i,
+            LogRecord(
+                job.display,
+                FAILED,
+                output=job.output,
+                reason=reason
+                or (
+                    f"the worker process died while processing this log ({_death(slot.proc.exitcode)})"
+                ),
+            ),
+        )
         slot.task = None
         slot.conn.close()
         slots.remove(slot)
@@ -759,8 +805,13 @@ def _worker_version() -> str:
     return __version__
 
 
-def _run_dask(jobs: list[Job], options: dict[str, Any], force: bool, address: str,
-              finish: Callable[[int, LogRecord], None]) -> None:
+def _run_dask(
+    jobs: list[Job],
+    options: dict[str, Any],
+    force: bool,
+    address: str,
+    finish: Callable[[int, LogRecord], None],
+) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError as err:
@@ -768,29 +819,41 @@ def _run_dask(jobs: list[Job], options: dict[str, Any], force: bool, address: st
     try:
         client = Client(address)  # connect timeout: dask's distributed.comm.timeouts.connect
     except (OSError, TimeoutError, ValueError) as err:
-        raise SinsnavError(f"cannot connect to the Dask scheduler at {address}: "
-                           f"{_one_line(str(err)) or type(err).__name__}") from err
+        raise SinsnavError(
+            f"cannot connect to the Dask scheduler at {address}: "
+            f"{_one_line(str(err)) or type(err).__name__}"
+        ) from err
     with client:
         try:
             client.wait_for_workers(1, timeout=60)
         except TimeoutError as err:
-            raise SinsnavError(f"no Dask workers joined the scheduler at {address} "
-                               "within 60 s") from err
+            raise SinsnavError(
+                f"no Dask workers joined the scheduler at {address} within 60 s"
+            ) from err
         try:
             versions = client.run(_worker_version)
         except Exception as err:
-            raise SinsnavError(f"the Dask workers cannot run sinsnav ({type(err).__name__}: "
-                               f"{_one_line(str(err))}): install sinsnav {__version__} on "
-                               "every worker") from err
+            raise SinsnavError(
+                f"the Dask workers cannot run sinsnav ({type(err).__name__}: "
+                f"{_one_line(str(err))}): install sinsnav {__version__} on "
+                "every worker"
+            ) from err
         other = {w: v for w, v in versions.items() if v != __version__}
         if other:
             w, v = next(iter(other.items()))
-            raise SinsnavError(f"{len(other)} Dask worker(s) run another sinsnav version "
-                               f"({w}: {v}; here: {__version__}): install the same version "
-                               "on every worker")
-        futures = client.map(process_one, jobs, options=options, force=force, pure=False,
-                             key=[f"sinsnav-process-{i}-{os.getpid()}-{time.time_ns()}"
-                                  for i in range(len(jobs))])
+            raise SinsnavError(
+                f"{len(other)} Dask worker(s) run another sinsnav version "
+                f"({w}: {v}; here: {__version__}): install the same version "
+                "on every worker"
+            )
+        futures = client.map(
+            process_one,
+            jobs,
+            options=options,
+            force=force,
+            pure=False,
+            key=[f"sinsnav-process-{i}-{os.getpid()}-{time.time_ns()}" for i in range(len(jobs))],
+        )
         index = {f.key: i for i, f in enumerate(futures)}
         try:
             for fut in as_completed(futures):
@@ -799,8 +862,14 @@ def _run_dask(jobs: list[Job], options: dict[str, Any], force: bool, address: st
                     rec = fut.result()
                 else:  # the task itself failed: a worker died under it (KilledWorker), ...
                     exc = fut.exception()
-                    rec = LogRecord(jobs[i].display, FAILED, output=jobs[i].output, reason=(
-                        f"the Dask task failed: {type(exc).__name__}: {_one_line(str(exc))}"))
+                    rec = LogRecord(
+                        jobs[i].display,
+                        FAILED,
+                        output=jobs[i].output,
+                        reason=(
+                            f"the Dask task failed: {type(exc).__name__}: {_one_line(str(exc))}"
+                        ),
+                    )
                 fut.release()
                 finish(i, rec)
         except BaseException:
@@ -840,4 +909,3 @@ def write_batch_csv(records: Iterable[LogRecord], path: str | os.PathLike[str]) 
         remove_leftovers(p.parent, name)
         atomic_write(p, buf.getvalue())
     return p
-

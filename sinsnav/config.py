@@ -70,26 +70,43 @@ SCHEMA: dict[str, dict[str, str]] = {
 # Values that must be strictly positive (standard deviations may be zero, times may not).
 _POSITIVE = {"gyro_bias_tau_s", "accel_bias_tau_s"}
 _NONNEGATIVE = {
-    "gyro_arw_deg_rt_h", "gyro_bias_sd_deg_h", "gyro_turn_on_sd_deg_h", "accel_vrw_m_s_rt_h",
-    "accel_bias_sd_mg", "accel_turn_on_sd_mg", "vel_sd_m_s", "delay_s", "pos_sd_m",
+    "gyro_arw_deg_rt_h",
+    "gyro_bias_sd_deg_h",
+    "gyro_turn_on_sd_deg_h",
+    "accel_vrw_m_s_rt_h",
+    "accel_bias_sd_mg",
+    "accel_turn_on_sd_mg",
+    "vel_sd_m_s",
+    "delay_s",
+    "pos_sd_m",
 }
 
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # The paper's simulated conditions (tactical-grade gyros, 1 Hz GNSS of 5-10 m).
     "paper": {
         "imu": {
-            "gyro_arw_deg_rt_h": 0.05, "gyro_bias_sd_deg_h": 1.0, "gyro_bias_tau_s": 3600.0,
-            "gyro_turn_on_sd_deg_h": 0.5, "accel_vrw_m_s_rt_h": 0.03, "accel_bias_sd_mg": 0.3,
-            "accel_bias_tau_s": 600.0, "accel_turn_on_sd_mg": 0.5,
+            "gyro_arw_deg_rt_h": 0.05,
+            "gyro_bias_sd_deg_h": 1.0,
+            "gyro_bias_tau_s": 3600.0,
+            "gyro_turn_on_sd_deg_h": 0.5,
+            "accel_vrw_m_s_rt_h": 0.03,
+            "accel_bias_sd_mg": 0.3,
+            "accel_bias_tau_s": 600.0,
+            "accel_turn_on_sd_mg": 0.5,
         },
         "gnss": {"pos_sd_m": [6.0, 5.0, 10.0], "vel_sd_m_s": 0.05},
     },
     # Consumer MEMS IMU of a hobby or survey drone (ICM-42688 / BMI088 class), u-blox M8/M9.
     "mems": {
         "imu": {
-            "gyro_arw_deg_rt_h": 0.3, "gyro_bias_sd_deg_h": 20.0, "gyro_bias_tau_s": 300.0,
-            "gyro_turn_on_sd_deg_h": 50.0, "accel_vrw_m_s_rt_h": 0.1, "accel_bias_sd_mg": 2.0,
-            "accel_bias_tau_s": 300.0, "accel_turn_on_sd_mg": 20.0,
+            "gyro_arw_deg_rt_h": 0.3,
+            "gyro_bias_sd_deg_h": 20.0,
+            "gyro_bias_tau_s": 300.0,
+            "gyro_turn_on_sd_deg_h": 50.0,
+            "accel_vrw_m_s_rt_h": 0.1,
+            "accel_bias_sd_mg": 2.0,
+            "accel_bias_tau_s": 300.0,
+            "accel_turn_on_sd_mg": 20.0,
         },
         "gnss": {"pos_sd_m": [1.5, 1.5, 3.0], "vel_sd_m_s": 0.1},
     },
@@ -100,9 +117,14 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         # are seen in real ArduPilot logs (e.g. the erle PXF logs); vibration and the logged
         # values' filtering make the effective white noise far above a datasheet's.
         "imu": {
-            "gyro_arw_deg_rt_h": 6.0, "gyro_bias_sd_deg_h": 300.0, "gyro_bias_tau_s": 300.0,
-            "gyro_turn_on_sd_deg_h": 1000.0, "accel_vrw_m_s_rt_h": 1.5,
-            "accel_bias_sd_mg": 20.0, "accel_bias_tau_s": 300.0, "accel_turn_on_sd_mg": 50.0,
+            "gyro_arw_deg_rt_h": 6.0,
+            "gyro_bias_sd_deg_h": 300.0,
+            "gyro_bias_tau_s": 300.0,
+            "gyro_turn_on_sd_deg_h": 1000.0,
+            "accel_vrw_m_s_rt_h": 1.5,
+            "accel_bias_sd_mg": 20.0,
+            "accel_bias_tau_s": 300.0,
+            "accel_turn_on_sd_mg": 50.0,
         },
         "gnss": {"pos_sd_m": [2.0, 2.0, 4.0], "vel_sd_m_s": 0.2},
     },
@@ -111,7 +133,9 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
 DEFAULTS: dict[str, dict[str, Any]] = {
     "imu": dict(PRESETS["autopilot"]["imu"]),
     "gnss": {
-        "pos_sd_m": [2.0, 2.0, 4.0], "vel_sd_m_s": 0.2, "lever_arm_m": [0.0, 0.0, 0.0],
+        "pos_sd_m": [2.0, 2.0, 4.0],
+        "vel_sd_m_s": 0.2,
+        "lever_arm_m": [0.0, 0.0, 0.0],
         "delay_s": 0.0,
     },
     "camera": {"lever_arm_m": [0.0, 0.0, 0.0], "mount_rpy_deg": [0.0, 0.0, 0.0]},
@@ -224,8 +248,11 @@ def _check_value(path: str | None, section: str, key: str, value: Any) -> Any:
         value = float(value)
         vals = [value]
     else:
-        if (not isinstance(value, (list, tuple)) or len(value) != 3
-                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
+        if (
+            not isinstance(value, (list, tuple))
+            or len(value) != 3
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)
+        ):
             raise ConfigError(f"{where} must be a list of three numbers, got {value!r}", path)
         value = [float(v) for v in value]
         vals = value
@@ -320,23 +347,28 @@ def resolve(
         for key in keys:
             for name, layer in layers:
                 if key in layer.get(section, {}):
-                    resolved[section][key] = _check_value(None, section, key,
-                                                          layer[section][key])
+                    resolved[section][key] = _check_value(None, section, key, layer[section][key])
                     sources[f"{section}.{key}"] = name
                     break
     g = resolved["gnss"]
     c = resolved["camera"]
     return SensorConfig(
         imu=ImuModel(**resolved["imu"]),
-        gnss=GnssModel(tuple(g["pos_sd_m"]), g["vel_sd_m_s"], tuple(g["lever_arm_m"]),
-                       g["delay_s"]),
+        gnss=GnssModel(
+            tuple(g["pos_sd_m"]), g["vel_sd_m_s"], tuple(g["lever_arm_m"]), g["delay_s"]
+        ),
         camera=CameraModel(tuple(c["lever_arm_m"]), tuple(c["mount_rpy_deg"])),
         sources=sources,
     )
 
 
-def resolve_config(stream: LogStream, config_file: str | Path | None, preset: str | None,
-                   overrides: dict | None = None, learned: dict | None = None) -> SensorConfig:
+def resolve_config(
+    stream: LogStream,
+    config_file: str | Path | None,
+    preset: str | None,
+    overrides: dict | None = None,
+    learned: dict | None = None,
+) -> SensorConfig:
     """The configuration of a log: :func:`resolve` with the config file, the log's own
     parameters (its reader's ``log_config``), the values learned from its data (``learned``:
     :func:`sinsnav.analysis.sensor_model.learn`'s result), the preset and the options."""

@@ -78,8 +78,9 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
-def check_regular(path: str | os.PathLike[str], error: type[Exception] = SinsnavError,
-                  what: str = "file") -> os.stat_result:
+def check_regular(
+    path: str | os.PathLike[str], error: type[Exception] = SinsnavError, what: str = "file"
+) -> os.stat_result:
     """The file's stat if it is a regular file (symlinks followed); else ``error`` naming
     it: a FIFO would block a reader forever, a device (``/dev/zero``) never ends."""
     p = Path(path)
@@ -94,8 +95,12 @@ def check_regular(path: str | os.PathLike[str], error: type[Exception] = Sinsnav
     return st
 
 
-def read_regular(path: str | os.PathLike[str], limit: int,
-                 error: type[SinsnavError] = SinsnavError, what: str = "file") -> bytes:
+def read_regular(
+    path: str | os.PathLike[str],
+    limit: int,
+    error: type[SinsnavError] = SinsnavError,
+    what: str = "file",
+) -> bytes:
     """The bytes of a regular file of at most ``limit`` bytes; ``error`` naming the file for
     anything else. Opened without blocking, so a FIFO swapped in after a check cannot hang."""
     p = Path(path)
@@ -110,8 +115,11 @@ def read_regular(path: str | os.PathLike[str], limit: int,
         if not stat.S_ISREG(st.st_mode):
             raise error(f"is {_kind(st.st_mode)}, not a regular {what}: refused", p)
         if st.st_size > limit:
-            raise error(f"the {what} is {st.st_size} bytes, more than the {limit} bytes a "
-                        f"{what} may have: refused", p)
+            raise error(
+                f"the {what} is {st.st_size} bytes, more than the {limit} bytes a "
+                f"{what} may have: refused",
+                p,
+            )
         try:
             data = fh.read(limit + 1)
         except OSError as err:
@@ -132,8 +140,10 @@ def safe_name(name: str) -> str:
     """An output name made from a log's name that is one plain file name: no separators,
     control characters or NUL, not empty, ``.`` or ``..``, not hidden (temporary files are
     hidden), not longer than :data:`MAX_NAME_BYTES` bytes. Ordinary names pass unchanged."""
-    s = "".join("_" if (c in "/\\" or ord(c) < 32 or ord(c) == 127 or "\ud800" <= c <= "\udfff")
-                else c for c in name)
+    s = "".join(
+        "_" if (c in "/\\" or ord(c) < 32 or ord(c) == 127 or "\ud800" <= c <= "\udfff") else c
+        for c in name
+    )
     if s.startswith(".") or not s:
         s = "_" + s
     if s in ("_.", "_.."):
@@ -186,8 +196,10 @@ def leftover_pattern(name: str) -> re.Pattern[str]:
     ``.batch.csv.<random>.tmp`` (for ``name`` = ``batch.csv``). Only names made from ``name`` and an
     output suffix (no
     further dot-separated name part), so that a log ``a`` never matches ``a.b``'s files."""
-    suffix = r"(?:(?:trajectory|forward|states|innovations|events|geotags)\.csv|summary\.json" \
-             r"|report\.html|geo\.txt|mcap)"
+    suffix = (
+        r"(?:(?:trajectory|forward|states|innovations|events|geotags)\.csv|summary\.json"
+        r"|report\.html|geo\.txt|mcap)"
+    )
     return re.compile(rf"\.{re.escape(name)}(?:\.{suffix})?\.{_TMP_RANDOM}\.tmp")
 
 
@@ -229,8 +241,7 @@ class PrefixLock:
     ``acquire(wait_s)`` waits up to ``wait_s`` for a live one, then raises :class:`BusyError`.
     """
 
-    def __init__(self, folder: str | os.PathLike[str], name: str,
-                 stale_s: float = 86400.0) -> None:
+    def __init__(self, folder: str | os.PathLike[str], name: str, stale_s: float = 86400.0) -> None:
         self.path = Path(folder, f".{name}.lock")
         self.stale_s = stale_s
         self.held = False
@@ -281,7 +292,8 @@ class PrefixLock:
                     pid, host, _ = holder
                     raise BusyError(
                         f"busy: another sinsnav run (pid {pid} on {host}) is writing these "
-                        f"outputs ({self.path.name}); run again when it has finished", self.path
+                        f"outputs ({self.path.name}); run again when it has finished",
+                        self.path,
                     ) from None
                 time.sleep(0.2)
                 continue
@@ -290,8 +302,9 @@ class PrefixLock:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
                 continue
             except OSError as err:
-                raise SinsnavError(f"cannot create the lock file: {err.strerror}",
-                                   self.path) from err
+                raise SinsnavError(
+                    f"cannot create the lock file: {err.strerror}", self.path
+                ) from err
             with os.fdopen(fd, "w") as fh:
                 fh.write(f"{os.getpid()} {socket.gethostname()} {time.time():.0f}\n")
             self.held = True

@@ -68,11 +68,17 @@ def apply_network(res: ProcessResult, model: NNModel, label: str | None) -> Proc
     return res
 
 
-def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | None = None,
-                   rate_hz: float | None = None, filter_dt: float = 0.2,
-                   progress: Progress | None = None, nn_model: NNModel | None = None,
-                   nn_label: str | None = None, passes: int = nav_passes.PASSES_DEFAULT,
-                   ) -> ProcessResult:
+def process_stream(
+    stream: LogStream,
+    cfg: SensorConfig,
+    imu_instance: int | None = None,
+    rate_hz: float | None = None,
+    filter_dt: float = 0.2,
+    progress: Progress | None = None,
+    nn_model: NNModel | None = None,
+    nn_label: str | None = None,
+    passes: int = nav_passes.PASSES_DEFAULT,
+) -> ProcessResult:
     """Smooth one log's stream. Raises MissingDataError when it has no IMU or no GNSS fix.
 
     ``passes``: forward filter and smoother this many times, each pass after the first from
@@ -91,10 +97,12 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
     t2 = time.perf_counter()
     joined = solution.join(inp, solved)
     camera = events.camera_at_triggers(inp, solved, cfg.camera, joined.gps_offset_s)
-    timing = {"prepare": t1 - t0,
-              "forward": sum(s["forward"] for s in solve.seconds),
-              "smooth": sum(s["smooth"] for s in solve.seconds),
-              "compose": time.perf_counter() - t2}
+    timing = {
+        "prepare": t1 - t0,
+        "forward": sum(s["forward"] for s in solve.seconds),
+        "smooth": sum(s["smooth"] for s in solve.seconds),
+        "compose": time.perf_counter() - t2,
+    }
     summary = out_summary.build(inp, solved, joined, cfg, timing)
     summary["passes"] = len(solve.seconds)
     if solve.noise is not None:
@@ -103,25 +111,42 @@ def process_stream(stream: LogStream, cfg: SensorConfig, imu_instance: int | Non
     summary["sensor_model_learned"] = cfg.learned
     if camera is not None:
         summary["camera"] = events.summary(camera)
-    res = ProcessResult(joined.smoothed, joined.forward, joined.temp_c, joined.gps_time,
-                        joined.innovations, summary, [sg.hist for sg in solved.segments],
-                        gnss_fixes=stream.primary_gnss(), camera=camera)
+    res = ProcessResult(
+        joined.smoothed,
+        joined.forward,
+        joined.temp_c,
+        joined.gps_time,
+        joined.innovations,
+        summary,
+        [sg.hist for sg in solved.segments],
+        gnss_fixes=stream.primary_gnss(),
+        camera=camera,
+    )
     return res if nn_model is None else apply_network(res, nn_model, nn_label)
 
 
-def resolve_config(stream: LogStream, config_file: str | Path | None, preset: str | None,
-                   overrides: dict | None = None, imu_instance: int | None = None,
-                   ) -> SensorConfig:
+def resolve_config(
+    stream: LogStream,
+    config_file: str | Path | None,
+    preset: str | None,
+    overrides: dict | None = None,
+    imu_instance: int | None = None,
+) -> SensorConfig:
     """The configuration of a log (:func:`sinsnav.config.resolve_config`), with the sensor
     model learned from the data of the IMU it will be solved with."""
     learned = sensor_model.learn(stream, preset, imu_instance)
     return _config.resolve_config(stream, config_file, preset, overrides, learned)
 
 
-def file_config(path: str | Path, config_file: str | Path | None = None,
-                preset: str | None = None, imu_topic: str | None = None,
-                gnss_topic: str | None = None, imu_instance: int | None = None,
-                reader: str = "sinsnav") -> SensorConfig:
+def file_config(
+    path: str | Path,
+    config_file: str | Path | None = None,
+    preset: str | None = None,
+    imu_topic: str | None = None,
+    gnss_topic: str | None = None,
+    imu_instance: int | None = None,
+    reader: str = "sinsnav",
+) -> SensorConfig:
     """The configuration :func:`process_file` would use for the log at ``path``, without
     processing it: reads the log (with the same reader options) for its parameters; its
     warnings are dropped here, processing reports them. ``file_config(...).hash()`` is the
@@ -135,14 +160,24 @@ def file_config(path: str | Path, config_file: str | Path | None = None,
     return resolve_config(stream, config_file, preset, imu_instance=imu_instance)
 
 
-def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path | None = None,
-                 preset: str | None = None, imu_instance: int | None = None,
-                 rate_hz: float | None = None, formats: tuple[str, ...] = ("csv",),
-                 progress: Progress | None = None, name: str | None = None,
-                 imu_topic: str | None = None, gnss_topic: str | None = None,
-                 nn_model: str | Path | None = None, images: str | Path | None = None,
-                 match: str = "order", passes: int = nav_passes.PASSES_DEFAULT,
-                 reader: str = "sinsnav") -> dict[str, Any]:
+def process_file(
+    path: str | Path,
+    out_dir: str | Path,
+    config_file: str | Path | None = None,
+    preset: str | None = None,
+    imu_instance: int | None = None,
+    rate_hz: float | None = None,
+    formats: tuple[str, ...] = ("csv",),
+    progress: Progress | None = None,
+    name: str | None = None,
+    imu_topic: str | None = None,
+    gnss_topic: str | None = None,
+    nn_model: str | Path | None = None,
+    images: str | Path | None = None,
+    match: str = "order",
+    passes: int = nav_passes.PASSES_DEFAULT,
+    reader: str = "sinsnav",
+) -> dict[str, Any]:
     """Read, process and write one log; returns its summary. ``imu_topic`` / ``gnss_topic``
     choose the topics of a ROS bag (other readers ignore them); ``reader`` the decoder of a
     DataFlash log (:func:`sinsnav.readers.read_log`). ``progress(stage, fraction)`` is
@@ -169,20 +204,39 @@ def process_file(path: str | Path, out_dir: str | Path, config_file: str | Path 
     if progress:
         progress("read", 1.0)
     cfg = resolve_config(stream, config_file, preset, imu_instance=imu_instance)
-    res = process_stream(stream, cfg, imu_instance, rate_hz, progress=progress,
-                         nn_model=model, nn_label=None if nn_model is None else str(nn_model),
-                         passes=passes)
+    res = process_stream(
+        stream,
+        cfg,
+        imu_instance,
+        rate_hz,
+        progress=progress,
+        nn_model=model,
+        nn_label=None if nn_model is None else str(nn_model),
+        passes=passes,
+    )
     if images is not None:
         if res.camera is None:
-            warnings.warn(f"{path}: the log has no camera triggers: the photos in {images} "
-                          "are not used", stacklevel=2)
+            warnings.warn(
+                f"{path}: the log has no camera triggers: the photos in {images} are not used",
+                stacklevel=2,
+            )
         else:
             res.camera = events.match_images(res.camera, images, match)
             res.summary["camera"] = events.summary(res.camera)
     res.summary["input"]["sha256"] = file_sha256(path)
-    res.summary["options"] = run_options(config_file, preset, imu_instance, rate_hz, formats,
-                                         **topics, nn_model=nn_model, images=images,
-                                         match=match, passes=passes, reader=reader)
+    res.summary["options"] = run_options(
+        config_file,
+        preset,
+        imu_instance,
+        rate_hz,
+        formats,
+        **topics,
+        nn_model=nn_model,
+        images=images,
+        match=match,
+        passes=passes,
+        reader=reader,
+    )
     res.summary["timing_s"] = {"read": round(t_read, 4), **res.summary["timing_s"]}
     from .files import safe_name
 

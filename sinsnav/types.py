@@ -231,9 +231,21 @@ class GnssData(_Series):
         s(self, "gps_tow_ms", _as_i(self.gps_tow_ms, n))
         what = self.name
         _check_time(self.source, what, self.time_us)
-        for k in ("lat_deg", "lon_deg", "height_m", "vel_valid", "fix_type", "num_sats",
-                  "undulation_m", "h_acc_m", "v_acc_m", "s_acc_mps", "yaw_deg", "gps_week",
-                  "gps_tow_ms"):
+        for k in (
+            "lat_deg",
+            "lon_deg",
+            "height_m",
+            "vel_valid",
+            "fix_type",
+            "num_sats",
+            "undulation_m",
+            "h_acc_m",
+            "v_acc_m",
+            "s_acc_mps",
+            "yaw_deg",
+            "gps_week",
+            "gps_tow_ms",
+        ):
             _check_shape(self.source, what, k, getattr(self, k), n, None)
         _check_shape(self.source, what, "vel_ned", self.vel_ned, n, 3)
         fix = self.fix_type >= 3
@@ -431,9 +443,11 @@ class LogStream:
                 return imu
         n = len(self.imus)
         have = ", ".join(str(i.instance) for i in self.imus)
-        raise MissingDataError(f"no IMU instance {instance}: the log has {n} IMU"
-                               f"{'s' * (n != 1)} (instance{'s' * (n != 1)} {have})",
-                               self.source)
+        raise MissingDataError(
+            f"no IMU instance {instance}: the log has {n} IMU"
+            f"{'s' * (n != 1)} (instance{'s' * (n != 1)} {have})",
+            self.source,
+        )
 
     def primary_gnss(self) -> GnssData:
         """The receiver with the most 3D (or better) fixes. Raises MissingDataError where the
@@ -442,13 +456,13 @@ class LogStream:
 
         n = sum(len(g) for g in self.gnss)
         if not n:
-            raise MissingDataError("no GNSS logged: the log has no receiver records",
-                                   self.source)
+            raise MissingDataError("no GNSS logged: the log has no receiver records", self.source)
         if not any(g.has_fix.any() for g in self.gnss):
             best = max(int(g.fix_type.max()) for g in self.gnss if len(g))
             what = f"fix type {best} at best" if best >= 0 else "no fix type"
-            raise MissingDataError(f"no 3D fix in the log's {n} GNSS records ({what}; a 3D "
-                                   "fix is type 3)", self.source)
+            raise MissingDataError(
+                f"no 3D fix in the log's {n} GNSS records ({what}; a 3D fix is type 3)", self.source
+            )
         return max(self.gnss, key=lambda g: int(g.has_fix.sum()))
 
 

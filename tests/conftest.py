@@ -17,7 +17,6 @@ from sinsnav import jit
 jit.suppress_compile_callbacks()
 
 
-
 def real_log_path(name: str) -> Path:
     """The real log ``name`` (as in tests/data/corpus.txt), or skip the test saying how to get
     the corpus. With ``SINSNAV_REQUIRE_CORPUS=1`` (CI with its corpus folder) a log that cannot

@@ -52,7 +52,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
         stack.append(n)
         for m in sorted(graph.get(n, ())):
             if state.get(m) == 1:
-                return [*stack[stack.index(m):], m]
+                return [*stack[stack.index(m) :], m]
             if m not in state and (c := visit(m)):
                 return c
         stack.pop()
@@ -105,6 +105,8 @@ def test_no_import_cycle(level):
 
 MAX_FUNCTION_LINES = 100
 NUMBA_DECORATORS = {"njit", "jit", "vectorize", "guvectorize"}
+
+
 def _decorator_name(d: ast.expr) -> str:
     """``njit`` for ``@njit``, ``@numba.njit``, ``@njit(cache=True)``, ..."""
     if isinstance(d, ast.Call):
@@ -149,10 +151,12 @@ def long_functions() -> dict[str, int]:
 
 def test_function_lengths_counts_and_exempts():
     body = "\n".join(f"    x{i} = {i}" for i in range(120))
-    src = (f"import numba\nfrom numba import njit\n\n@njit(cache=True)\ndef kernel():\n{body}\n\n"
-           f"@numba.jit\ndef kernel2():\n{body}\n\n"
-           f"class A:\n    def method(self):\n        def inner():\n            return 1\n"
-           f"        return inner\n\n@staticmethod\ndef plain():\n{body}\n")
+    src = (
+        f"import numba\nfrom numba import njit\n\n@njit(cache=True)\ndef kernel():\n{body}\n\n"
+        f"@numba.jit\ndef kernel2():\n{body}\n\n"
+        f"class A:\n    def method(self):\n        def inner():\n            return 1\n"
+        f"        return inner\n\n@staticmethod\ndef plain():\n{body}\n"
+    )
     got = function_lengths(src, "m")
     assert got == {"m.A.method": 4, "m.A.method.inner": 2, "m.plain": 121}
 
@@ -167,7 +171,11 @@ def test_no_issue_numbers_in_code():
     import re
 
     pat = re.compile(r"\bissues? \d+", re.IGNORECASE)
-    hits = [f"{p.relative_to(ROOT)}:{i}" for top in ("sinsnav", "cli")
-            for p in sorted((ROOT / top).rglob("*.py"))
-            for i, line in enumerate(p.read_text().splitlines(), 1) if pat.search(line)]
+    hits = [
+        f"{p.relative_to(ROOT)}:{i}"
+        for top in ("sinsnav", "cli")
+        for p in sorted((ROOT / top).rglob("*.py"))
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if pat.search(line)
+    ]
     assert not hits, hits

@@ -88,8 +88,10 @@ def _snapshot(out: Path) -> dict[str, object]:
 
 
 def _expected_files(stem_rel: str) -> set[str]:
-    return {f"{stem_rel}.{k}" for k in ("trajectory.csv", "forward.csv", "states.csv",
-                                          "innovations.csv", "summary.json")}
+    return {
+        f"{stem_rel}.{k}"
+        for k in ("trajectory.csv", "forward.csv", "states.csv", "innovations.csv", "summary.json")
+    }
 
 
 # --------------------------------------------------------------------------------------------
@@ -105,8 +107,15 @@ def _touch(p: Path) -> Path:
 
 def test_plan_mirrors_folders_and_finds_logs(tmp_path):
     root = tmp_path / "logs"
-    for rel in ("a/00000001.BIN", "a/00000002.bin", "b/c/00000001.BIN", "b/notes.txt",
-                ".hidden/00000001.BIN", "bag/metadata.yaml", "bag/bag_0.db3"):
+    for rel in (
+        "a/00000001.BIN",
+        "a/00000002.bin",
+        "b/c/00000001.BIN",
+        "b/notes.txt",
+        ".hidden/00000001.BIN",
+        "bag/metadata.yaml",
+        "bag/bag_0.db3",
+    ):
         _touch(root / rel)
     p = batch.plan([root], tmp_path / "out")
     assert p.batch
@@ -135,8 +144,9 @@ def test_plan_same_name_from_two_folders_mirrors_common_parent(tmp_path):
     # without a collision, bare files stay at the top
     assert [j.output for j in batch.plan([a, c], tmp_path / "out").jobs] == ["00000001", "other"]
     # two folder arguments with the same inner name: mirrored from their common parent too
-    p2 = batch.plan([tmp_path / "fleet" / "d1", tmp_path / "fleet" / "d2" / "sub"],
-                    tmp_path / "out")
+    p2 = batch.plan(
+        [tmp_path / "fleet" / "d1", tmp_path / "fleet" / "d2" / "sub"], tmp_path / "out"
+    )
     assert [j.output for j in p2.jobs] == ["d1/00000001", "d2/sub/00000001"]
 
 
@@ -149,7 +159,9 @@ def test_plan_glob_expanded_relative_to_its_fixed_part(tmp_path, monkeypatch):
     assert [j.output for j in p.jobs] == ["d1/00000001", "d2/00000001"]
     assert [j.display for j in p.jobs] == ["logs/d1/00000001.BIN", "logs/d2/00000001.BIN"]
     assert [j.output for j in batch.plan(["logs/**/*.BIN"], "out").jobs] == [
-        "d1/00000001", "d2/00000001"]
+        "d1/00000001",
+        "d2/00000001",
+    ]
 
 
 def test_plan_errors_and_duplicates(tmp_path):
@@ -162,8 +174,10 @@ def test_plan_errors_and_duplicates(tmp_path):
     with pytest.raises(batch.BatchInputError, match="no match for this pattern"):
         batch.plan([str(tmp_path / "none" / "*.bin")], tmp_path / "out")
     (tmp_path / "empty").mkdir()
-    with pytest.warns(UserWarning, match="no logs found"), \
-            pytest.raises(batch.BatchInputError, match="no logs found"):
+    with (
+        pytest.warns(UserWarning, match="no logs found"),
+        pytest.raises(batch.BatchInputError, match="no logs found"),
+    ):
         batch.plan([tmp_path / "empty"], tmp_path / "out")
     # the same log named twice (directly and through a glob) is processed once
     assert len(batch.plan([a, str(tmp_path / "a" / "x.bin*")], tmp_path / "o").jobs) == 1
@@ -198,8 +212,10 @@ def test_process_one_records_errors_and_bugs(tmp_path, monkeypatch):
     monkeypatch.setattr("sinsnav.pipeline.process_file", bug)
     rec = batch.process_one(job)
     assert rec.status == "failed"
-    assert rec.reason == ("unexpected ValueError: shapes (3,) and (4,) not aligned "
-                          "(a bug in sinsnav: please report it with this log)")
+    assert rec.reason == (
+        "unexpected ValueError: shapes (3,) and (4,) not aligned "
+        "(a bug in sinsnav: please report it with this log)"
+    )
     assert "Traceback" in rec.traceback
 
     def interrupted(*a, **k):
@@ -214,8 +230,9 @@ def test_usage_errors_exit_2(tmp_path):
     code, err = _cli(str(tmp_path / "missing.bin"), "-o", str(tmp_path / "out"))
     assert code == 2 and "no such file or folder" in err
     log = _touch(tmp_path / "x.bin")
-    code, err = _cli(str(log), "-o", str(tmp_path / "out"), "-j", "2", "--dask",
-                     "tcp://127.0.0.1:1")
+    code, err = _cli(
+        str(log), "-o", str(tmp_path / "out"), "-j", "2", "--dask", "tcp://127.0.0.1:1"
+    )
     assert code == 2 and "not both" in err
 
 
@@ -228,8 +245,7 @@ def test_folder_with_corrupt_log_in_parallel(fleet, reference, tmp_path):
     out, code, err = reference
     assert code == 1  # one log failed
     rows = _batch_rows(out)
-    assert set(rows) == {"drone1/00000001", "drone2/00000001", "drone2/00000002",
-                         "drone3/00000001"}
+    assert set(rows) == {"drone1/00000001", "drone2/00000001", "drone2/00000002", "drone3/00000001"}
     bad = rows["drone3/00000001"]
     assert bad["status"] == "failed" and bad["reason"]
     assert f"{fleet / CORRUPT}: failed: {bad['reason']}" in err
@@ -264,8 +280,12 @@ def test_resume_after_half_done_logs(fleet, reference, tmp_path):
     code, err = _cli(str(fleet), "-o", str(out), "-j", "2")
     assert code == 1
     status = {k: v["status"] for k, v in _batch_rows(out).items()}
-    assert status == {"drone1/00000001": "ok", "drone2/00000001": "ok",
-                      "drone2/00000002": "skipped", "drone3/00000001": "failed"}
+    assert status == {
+        "drone1/00000001": "ok",
+        "drone2/00000001": "ok",
+        "drone2/00000002": "skipped",
+        "drone3/00000001": "failed",
+    }
     assert _snapshot(out) == _snapshot(ref)
     assert "4 logs: 2 ok, 1 skipped, 1 failed" in err
 
@@ -289,10 +309,13 @@ def _start(fleet: Path, out: Path, *args: str) -> subprocess.Popen:
     code = "from sinsnav.cli.main import main; main()"
     # SIGINT back to its default in the child: a test run started in the background (CI,
     # nohup) inherits SIGINT ignored, and the command would then rightly ignore Ctrl-C too
-    return subprocess.Popen([sys.executable, "-c", code, "process", str(fleet), "-o", str(out),
-                             *args], stderr=subprocess.PIPE, text=True,
-                            start_new_session=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    return subprocess.Popen(
+        [sys.executable, "-c", code, "process", str(fleet), "-o", str(out), *args],
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
 
 
 @pytest.mark.slow  # an interrupted multi-process run of the fleet, then its resume
@@ -336,8 +359,10 @@ def test_ctrl_c_stops_cleanly_and_resume_finishes(fleet, reference, tmp_path):
     assert err.strip().splitlines()[-1].startswith("sinsnav: error: interrupted: ")
     assert "Traceback" not in err
     assert not [f for f in out.rglob("*") if f.name.endswith(".tmp")]
-    done = {f.relative_to(out).as_posix().removesuffix(".summary.json")
-            for f in out.rglob("*.summary.json")}
+    done = {
+        f.relative_to(out).as_posix().removesuffix(".summary.json")
+        for f in out.rglob("*.summary.json")
+    }
     assert 1 <= len(done) < 3
     # batch.csv lists the logs reported back before the interrupt; a log whose worker wrote
     # its last output just as Ctrl-C came is complete on disk without a row
@@ -367,8 +392,7 @@ def test_skip_when_unchanged_force_and_changes(fleet, tmp_path):
     cfg = tmp_path / "model.toml"
     cfg.write_text("[gnss]\nvel_sd_m_s = 0.1\n")
     assert ": ok," in _cli(str(log), "-o", str(out), "--rate", "10", "--config", str(cfg))[1]
-    assert ": skipped" in _cli(str(log), "-o", str(out), "--rate", "10",
-                               "--config", str(cfg))[1]
+    assert ": skipped" in _cli(str(log), "-o", str(out), "--rate", "10", "--config", str(cfg))[1]
     cfg.write_text("[gnss]\nvel_sd_m_s = 0.2\n")
     assert ": ok," in _cli(str(log), "-o", str(out), "--rate", "10", "--config", str(cfg))[1]
     # another log content at the same path: reprocessed
@@ -397,8 +421,9 @@ def test_dask_gives_the_same_outputs(fleet, reference, tmp_path):
     distributed = pytest.importorskip("distributed")
     ref, ref_code, _ = reference
     out = tmp_path / "out"
-    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None
+    ) as cluster:
         code, err = _cli(str(fleet), "-o", str(out), "--dask", cluster.scheduler_address)
     assert code == ref_code == 1, err
     assert _snapshot(out) == _snapshot(ref)
@@ -413,6 +438,7 @@ def test_dask_unreachable_scheduler(tmp_path, fleet):
     dask = pytest.importorskip("dask")
     pytest.importorskip("distributed")
     with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
-        code, err = _cli(str(fleet / GOOD[0]), "-o", str(tmp_path / "o"), "--dask",
-                         "tcp://127.0.0.1:9")
+        code, err = _cli(
+            str(fleet / GOOD[0]), "-o", str(tmp_path / "o"), "--dask", "tcp://127.0.0.1:9"
+        )
     assert code == 1 and "cannot connect to the Dask scheduler at tcp://127.0.0.1:9" in err

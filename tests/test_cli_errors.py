@@ -19,8 +19,9 @@ SINSNAV = shutil.which("sinsnav") or str(Path(sys.executable).parent / "sinsnav"
 
 
 def run(*args, cwd=None):
-    return subprocess.run([SINSNAV, *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                          timeout=300)
+    return subprocess.run(
+        [SINSNAV, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
 
 
 def one_line_error(r, *needles):
@@ -79,5 +80,15 @@ def test_nan_in_the_filter_names_the_time():
     nav0 = np.array([0.8, 0.5, 100.0, 0, 0, 0, 1.0, 0, 0, 0])
     cfg = resolve(preset="mems")
     with pytest.raises(EstimationError, match=r"t=\d"):
-        run_forward(imu, 0, n - 1, nav0, np.eye(15) * 1e-4, np.zeros(3), np.zeros(3), cfg.imu,
-                    [], np.zeros(0))
+        run_forward(
+            imu,
+            0,
+            n - 1,
+            nav0,
+            np.eye(15) * 1e-4,
+            np.zeros(3),
+            np.zeros(3),
+            cfg.imu,
+            [],
+            np.zeros(0),
+        )

@@ -18,8 +18,13 @@ WINDOW_S = 20.0
 
 def _ne(lat_deg, lon_deg, lat0, lon0):
     rm, rn = earth.radii(math.radians(lat0))
-    return np.stack([np.radians(lat_deg - lat0) * rm,
-                     np.radians(lon_deg - lon0) * rn * math.cos(math.radians(lat0))], 1)
+    return np.stack(
+        [
+            np.radians(lat_deg - lat0) * rm,
+            np.radians(lon_deg - lon0) * rn * math.cos(math.radians(lat0)),
+        ],
+        1,
+    )
 
 
 def turning_windows(t, ne, n=3, min_turn_deg=45.0):
@@ -82,6 +87,8 @@ def test_smoothed_track_bridges_turning_gaps_better_than_a_straight_line(husky):
         line = ne[before] + f[:, None] * (ne[after] - ne[before])
         d_sm = float(np.median(np.linalg.norm(est - new, axis=1)))
         d_ln = float(np.median(np.linalg.norm(line - new, axis=1)))
-        print(f"window {s - t[0]:.0f} s, turn {turn:.0f} deg: smoothed {d_sm:.2f} m, "
-              f"straight line {d_ln:.2f} m")
+        print(
+            f"window {s - t[0]:.0f} s, turn {turn:.0f} deg: smoothed {d_sm:.2f} m, "
+            f"straight line {d_ln:.2f} m"
+        )
         assert d_sm < d_ln

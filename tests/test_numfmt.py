@@ -9,8 +9,7 @@ from sinsnav.outputs.csv import format_table
 def _python(columns, data, fmts):
     fmt = ",".join(f or "%s" for f in fmts)
     rows = zip(*[c.tolist() for c in data], strict=True)
-    return ",".join(columns) + "\n" + ("\n".join(map(fmt.__mod__, rows)) + "\n").replace("nan",
-                                                                                          "")
+    return ",".join(columns) + "\n" + ("\n".join(map(fmt.__mod__, rows)) + "\n").replace("nan", "")
 
 
 def test_format_table_matches_percent_formatting():

@@ -37,10 +37,14 @@ def _slow_clock(s: LogStream) -> LogStream:
         return dataclasses.replace(x, time_us=t)
 
     return dataclasses.replace(
-        s, imus=tuple(map(slow, s.imus)), gnss=tuple(map(slow, s.gnss)),
-        mags=tuple(map(slow, s.mags)), baros=tuple(map(slow, s.baros)),
+        s,
+        imus=tuple(map(slow, s.imus)),
+        gnss=tuple(map(slow, s.gnss)),
+        mags=tuple(map(slow, s.mags)),
+        baros=tuple(map(slow, s.baros)),
         attitude_ref=tuple(map(slow, s.attitude_ref)),
-        meta={**s.meta, "clock_rate_vs_gps": RATE})
+        meta={**s.meta, "clock_rate_vs_gps": RATE},
+    )
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +53,13 @@ def flight():
     cfg = resolve(sim.config)
     straight = _with_baro(sim.stream)
     slow = _slow_clock(straight)
-    return {"cfg": cfg, "straight": straight, "slow": slow,
-            "res": process_stream(straight, cfg), "res_slow": process_stream(slow, cfg)}
+    return {
+        "cfg": cfg,
+        "straight": straight,
+        "slow": slow,
+        "res": process_stream(straight, cfg),
+        "res_slow": process_stream(slow, cfg),
+    }
 
 
 def test_the_stages_chained_are_process_stream(flight):
@@ -80,11 +89,11 @@ def test_a_slow_log_clock_is_solved_on_gps_time_barometer_included(flight):
     straight = inputs.prepare(flight["straight"], cfg)
     # every series back on GPS time, to the microsecond of the rounding
     np.testing.assert_allclose(inp.imu.t, straight.imu.t, rtol=0, atol=2e-6)
-    np.testing.assert_allclose(inp.aiding.position.times, straight.aiding.position.times,
-                               rtol=0, atol=2e-6)
+    np.testing.assert_allclose(
+        inp.aiding.position.times, straight.aiding.position.times, rtol=0, atol=2e-6
+    )
     assert inp.aiding.baro is not None and straight.aiding.baro is not None
-    np.testing.assert_allclose(inp.aiding.baro.times, straight.aiding.baro.times, rtol=0,
-                               atol=2e-6)
+    np.testing.assert_allclose(inp.aiding.baro.times, straight.aiding.baro.times, rtol=0, atol=2e-6)
     np.testing.assert_allclose(inp.aiding.baro.h, straight.aiding.baro.h, rtol=0, atol=1e-3)
 
 
@@ -107,16 +116,16 @@ def test_a_slow_log_clock_gives_the_same_flight_on_the_log_clock(flight):
         d = (a - b) * (1.0 if k == "alt_m" else 111e3)
         print(k, "rms difference", np.sqrt(np.mean(d**2)))
         assert np.sqrt(np.mean(d**2)) < 0.05, k
-    ta, tb = res_slow.gps_time[1][inside], np.interp(t_gps[inside], res.smoothed.t,
-                                                    res.gps_time[1])
+    ta, tb = res_slow.gps_time[1][inside], np.interp(t_gps[inside], res.smoothed.t, res.gps_time[1])
     assert np.abs(ta - tb).max() < 1e-3
     # innovations and segments on the log clock too
     ti = np.array([r[0] for r in res_slow.innovations])
     assert ti.min() >= imu_t[0] - 1.0 and ti.max() <= imu_t[-1]
     seg = res_slow.summary["segments"][0]
     assert imu_t[0] <= seg["start_s"] < seg["end_s"] <= imu_t[-1]
-    assert seg["end_s"] == pytest.approx(ref + (res.summary["segments"][0]["end_s"] - ref)
-                                         / RATE, abs=0.5)
+    assert seg["end_s"] == pytest.approx(
+        ref + (res.summary["segments"][0]["end_s"] - ref) / RATE, abs=0.5
+    )
 
 
 def test_one_clock_statement(flight):

@@ -34,8 +34,9 @@ def _att_diff(log, traj, t_max=None):
     sel = np.ones(traj["time_s"].size, bool) if t_max is None else traj["time_s"] < t_max
     out = {}
     for k in ("roll", "pitch"):
-        r = np.degrees(np.interp(traj["time_s"][sel], ref.t, np.unwrap(np.radians(
-            getattr(ref, k + "_deg")))))
+        r = np.degrees(
+            np.interp(traj["time_s"][sel], ref.t, np.unwrap(np.radians(getattr(ref, k + "_deg"))))
+        )
         out[k] = float(np.median(np.abs((traj[k + "_deg"][sel] - r + 180) % 360 - 180)))
     return out
 
@@ -57,11 +58,14 @@ def test_every_log_gives_a_trajectory_or_one_line_reason(name, tmp_path, real_lo
     assert summary["epochs"]["used"] > 0
 
 
-@pytest.mark.parametrize("name", [
-    "discuss_copter344rc1_pixhawk_log0036.bin",
-    "erle_pxf_copter33dev_2014-11-06_Loiter_RTL.bin",
-    "erle_pxf_copter33dev_2014-12-22_37_dualIMU.BIN",
-])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "discuss_copter344rc1_pixhawk_log0036.bin",
+        "erle_pxf_copter33dev_2014-11-06_Loiter_RTL.bin",
+        "erle_pxf_copter33dev_2014-12-22_37_dualIMU.BIN",
+    ],
+)
 def test_roll_pitch_agree_with_onboard_att(name, tmp_path, real_log):
     log = real_log(AP + name)
     _, traj = _run(log, tmp_path)
@@ -90,9 +94,11 @@ def test_gps_glitch_rejected_and_no_divergence(tmp_path, real_log):
         warnings.simplefilter("ignore")
         g = read_log(log).primary_gnss()
     ok = g.has_fix
-    for col, fixes, scale, margin in (("lat_deg", g.lat_deg, 111e3, 1000.0),
-                                      ("lon_deg", g.lon_deg, 80e3, 1000.0),
-                                      ("alt_m", g.height_m, 1.0, 100.0)):
+    for col, fixes, scale, margin in (
+        ("lat_deg", g.lat_deg, 111e3, 1000.0),
+        ("lon_deg", g.lon_deg, 80e3, 1000.0),
+        ("alt_m", g.height_m, 1.0, 100.0),
+    ):
         lo, hi = fixes[ok].min(), fixes[ok].max()
         assert (lo - traj[col].min()) * scale < margin and (traj[col].max() - hi) * scale < margin
     # The attitude stays bounded; it is not within 2 deg of ATT on this log, which starts in
@@ -132,7 +138,7 @@ def test_px4_and_ros_logs_give_a_trajectory_or_one_line_reason(name, tmp_path, r
         msg = str(err)
         assert "\n" not in msg and str(log) in msg
         # the logs without GNSS, and the decimated one whose IMU covers 6 s
-        assert ("no GNSS" in msg or "nothing to process" in msg), msg
+        assert "no GNSS" in msg or "nothing to process" in msg, msg
         assert "noGPS" in log.name or "decimated" in log.name, msg
         assert list(tmp_path.glob("*.csv")) == []
         return
@@ -150,8 +156,9 @@ def test_px4_ascend_hover_roll_pitch_agree_with_vehicle_attitude(tmp_path, real_
         ref = read_log(log).attitude_ref[0]
     assert ref.name == "vehicle_attitude"
     for k in ("roll", "pitch", "yaw"):
-        r = np.degrees(np.interp(traj["time_s"], ref.t,
-                                 np.unwrap(np.radians(getattr(ref, k + "_deg")))))
+        r = np.degrees(
+            np.interp(traj["time_s"], ref.t, np.unwrap(np.radians(getattr(ref, k + "_deg"))))
+        )
         d = float(np.median(np.abs((traj[k + "_deg"] - r + 180) % 360 - 180)))
         print("ascend", k, round(d, 2))
         # yaw too: the start heading is corrected by the onboard estimator's later reset

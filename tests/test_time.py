@@ -35,18 +35,30 @@ def _stream() -> LogStream:
     """A stream with every field that holds series (or stamps) populated."""
     n = 50
     imu = ImuData(_t(n, 2500), np.zeros((n, 3)), np.tile([0.0, 0.0, -9.81], (n, 1)))
-    imu2 = ImuData(_t(n, 2500, T0_US + 1000), np.zeros((n, 3)), np.zeros((n, 3)), instance=1,
-                   name="IMU2")
-    g = GnssData(_t(10, 200_000), np.full(10, 47.0), np.full(10, 8.0), np.full(10, 400.0),
-                 np.zeros((10, 3)), np.ones(10, bool), np.full(10, 3))
+    imu2 = ImuData(
+        _t(n, 2500, T0_US + 1000), np.zeros((n, 3)), np.zeros((n, 3)), instance=1, name="IMU2"
+    )
+    g = GnssData(
+        _t(10, 200_000),
+        np.full(10, 47.0),
+        np.full(10, 8.0),
+        np.full(10, 400.0),
+        np.zeros((10, 3)),
+        np.ones(10, bool),
+        np.full(10, 3),
+    )
     return LogStream(
-        source="x.bin", format="test", imus=(imu, imu2), gnss=(g,),
+        source="x.bin",
+        format="test",
+        imus=(imu, imu2),
+        gnss=(g,),
         mags=(MagData(_t(20, 10_000), np.ones((20, 3))),),
         baros=(BaroData(_t(20, 10_000, T0_US + 3000), np.arange(20.0)),),
         camera=CameraEvents(_t(3, 500_000), np.arange(3)),
         attitude_ref=(AttitudeRef(_t(20, 10_000), np.zeros(20), np.zeros(20), np.zeros(20)),),
-        position_ref=(PositionRef(_t(5, 100_000), np.full(5, 47.0), np.full(5, 8.0),
-                                  np.full(5, 400.0)),),
+        position_ref=(
+            PositionRef(_t(5, 100_000), np.full(5, 47.0), np.full(5, 8.0), np.full(5, 400.0)),
+        ),
         gaps=(Gap("IMU", T0_US + 40_000, T0_US + 900_000),),
     )
 
@@ -86,8 +98,16 @@ def test_the_fixture_populates_every_series_field_of_the_stream():
     hints = typing.get_type_hints(LogStream, vars(st))
     s = _stream()
     series_fields = [k for k, a in hints.items() if _series_types(a)]
-    assert {"imus", "gnss", "mags", "baros", "camera", "attitude_ref", "position_ref",
-            "gaps"} <= set(series_fields)
+    assert {
+        "imus",
+        "gnss",
+        "mags",
+        "baros",
+        "camera",
+        "attitude_ref",
+        "position_ref",
+        "gaps",
+    } <= set(series_fields)
     for k in series_fields:
         v = getattr(s, k)
         assert v is not None and (not isinstance(v, tuple) or len(v)), f"fixture lacks {k}"
@@ -106,7 +126,8 @@ def test_every_stamp_of_the_stream_moves_onto_gps_time():
     # the barometer in particular (it used to stay on the log clock: 10 s late on the glitch
     # log, 21 s on Loiter_RTL)
     assert new.baros[0].t[-1] - s.baros[0].t[-1] == pytest.approx(
-        (RATE - 1) * (s.baros[0].t[-1] - s.imus[0].t[0]), abs=1e-6)
+        (RATE - 1) * (s.baros[0].t[-1] - s.imus[0].t[0]), abs=1e-6
+    )
     # values other than stamps are untouched, the series still validated and typed
     np.testing.assert_array_equal(new.baros[0].alt_m, s.baros[0].alt_m)
     assert type(new.camera) is CameraEvents and new.meta is s.meta
@@ -131,8 +152,11 @@ def test_a_new_series_type_and_field_is_moved_without_being_named():
 
     w = WindData(_t(4, 1_000_000), np.arange(4.0), _t(4, 1_000_000, T0_US + 500_000))
     base = _stream()
-    s = ExtendedStream(**{f.name: getattr(base, f.name) for f in dataclasses.fields(base)},
-                       winds=(w,), anemometer=w)
+    s = ExtendedStream(
+        **{f.name: getattr(base, f.name) for f in dataclasses.fields(base)},
+        winds=(w,),
+        anemometer=w,
+    )
     clock = LogClock(RATE, T0_US)
     new = rescale_stamps(s, clock)
     assert type(new) is ExtendedStream
@@ -148,8 +172,9 @@ def test_a_clock_that_is_not_corrected_leaves_the_stream_as_it_is():
     one = dataclasses.replace(s, meta={"clock_rate_vs_gps": 1.0 + CLOCK_CORRECT_MIN / 2})
     assert not LogClock.of(one, T0_US).corrected
     for bad in (None, float("nan"), float("inf")):
-        assert not LogClock.of(dataclasses.replace(s, meta={"clock_rate_vs_gps": bad}),
-                               T0_US).corrected
+        assert not LogClock.of(
+            dataclasses.replace(s, meta={"clock_rate_vs_gps": bad}), T0_US
+        ).corrected
     off = LogClock.of(dataclasses.replace(s, meta={"clock_rate_vs_gps": RATE}), T0_US)
     assert off.corrected and off.rate == RATE and off.ref_us == T0_US
 
@@ -174,8 +199,17 @@ def test_gps_offset_and_week_tow():
     t_us = _t(n, 200_000)
     week = np.full(n, 2100)
     tow_ms = 345_600_000 + 200 * np.arange(n)
-    g = GnssData(t_us, np.full(n, 47.0), np.full(n, 8.0), np.full(n, 400.0), np.zeros((n, 3)),
-                 np.ones(n, bool), np.full(n, 3), gps_week=week, gps_tow_ms=tow_ms)
+    g = GnssData(
+        t_us,
+        np.full(n, 47.0),
+        np.full(n, 8.0),
+        np.full(n, 400.0),
+        np.zeros((n, 3)),
+        np.ones(n, bool),
+        np.full(n, 3),
+        gps_week=week,
+        gps_tow_ms=tow_ms,
+    )
     off = gps_offset_s(g, delay_s=0.1)
     assert off == pytest.approx(2100 * 604800.0 + 345600.0 - (35.0 - 0.1))
     w, tow = week_tow(np.array([off + 35.0 - 0.1, off + 35.0 - 0.1 + 604800.0]))

@@ -16,8 +16,17 @@ import numpy as np
 from ..types import GnssData, ImuData, LogStream
 
 # fix_type numbers (GnssData) -> words
-FIX_NAMES = {0: "no GPS", 1: "no fix", 2: "2D", 3: "3D", 4: "DGPS", 5: "RTK float",
-             6: "RTK fixed", 7: "static", 8: "PPP"}
+FIX_NAMES = {
+    0: "no GPS",
+    1: "no fix",
+    2: "2D",
+    3: "3D",
+    4: "DGPS",
+    5: "RTK float",
+    6: "RTK fixed",
+    7: "static",
+    8: "PPP",
+}
 
 
 def _num(x: Any, nd: int = 6) -> Any:
@@ -55,8 +64,12 @@ def _rates(t_us: np.ndarray) -> tuple[float | None, float | None]:
 def _imu_info(d: ImuData) -> dict[str, Any]:
     med, mean = _rates(d.time_us)
     return {
-        "name": d.name, "instance": d.instance, "kind": d.kind.value, "samples": len(d),
-        "rate_hz": med, "mean_rate_hz": mean,
+        "name": d.name,
+        "instance": d.instance,
+        "kind": d.kind.value,
+        "samples": len(d),
+        "rate_hz": med,
+        "mean_rate_hz": mean,
         "start_s": _num(d.t[0], 3) if len(d) else None,
         "end_s": _num(d.t[-1], 3) if len(d) else None,
         "temperature_c": _range(_arr(d.temperature_c), 2),
@@ -76,7 +89,10 @@ def _gnss_info(g: GnssData) -> dict[str, Any]:
     num_sats = _arr(g.num_sats)
     sats = num_sats[num_sats >= 0]
     return {
-        "name": g.name, "instance": g.instance, "samples": len(g), "rate_hz": med,
+        "name": g.name,
+        "instance": g.instance,
+        "samples": len(g),
+        "rate_hz": med,
         "mean_rate_hz": mean,
         "fix_types": {str(int(k)): int(c) for k, c in zip(types, counts, strict=True)},
         "fixes_3d_or_better": int(fix.sum()),
@@ -113,16 +129,27 @@ def log_info(stream: LogStream) -> dict[str, Any]:
     mean over the span, which gaps lower); accuracy ranges over 3D-or-better fixes.
     """
     meta = stream.meta
-    series = [*stream.imus, *stream.gnss, *stream.mags, *stream.baros, *stream.attitude_ref,
-              *stream.position_ref]
+    series = [
+        *stream.imus,
+        *stream.gnss,
+        *stream.mags,
+        *stream.baros,
+        *stream.attitude_ref,
+        *stream.position_ref,
+    ]
     stamps = [s.time_us[s.time_us >= 0] for s in series if len(s)]
     stamps = [t for t in stamps if t.size]
     start = min(int(t[0]) for t in stamps) if stamps else None
     end = max(int(t[-1]) for t in stamps) if stamps else None
     nav = meta.get("nav_params") or {}
-    nav_out = {k: (list(map(_num, v)) if isinstance(v, (list, tuple)) else
-                   (_num(v) if isinstance(v, (int, float, np.number)) else v))
-               for k, v in nav.items()}
+    nav_out = {
+        k: (
+            list(map(_num, v))
+            if isinstance(v, (list, tuple))
+            else (_num(v) if isinstance(v, (int, float, np.number)) else v)
+        )
+        for k, v in nav.items()
+    }
     att = [a.name for a in stream.attitude_ref]
     pos = [p.name for p in stream.position_ref]
     return {
@@ -141,9 +168,15 @@ def log_info(stream: LogStream) -> dict[str, Any]:
         "clock_rate_vs_gps": _num(meta.get("clock_rate_vs_gps"), 5),
         "imus": [_imu_info(d) for d in stream.imus],
         "gnss": [_gnss_info(g) for g in stream.gnss],
-        "gaps": [{"series": g.series, "start_s": _num(g.start_us * 1e-6, 3),
-                  "end_s": _num(g.end_us * 1e-6, 3), "duration_s": _num(g.duration_s, 3)}
-                 for g in stream.gaps],
+        "gaps": [
+            {
+                "series": g.series,
+                "start_s": _num(g.start_us * 1e-6, 3),
+                "end_s": _num(g.end_us * 1e-6, 3),
+                "duration_s": _num(g.duration_s, 3),
+            }
+            for g in stream.gaps
+        ],
         "nav_params": nav_out,
         "onboard_estimate": {"present": bool(att or pos), "attitude": att, "position": pos},
         "magnetometers": _series_info(stream.mags),
@@ -178,19 +211,25 @@ def format_info(d: dict[str, Any]) -> str:
     if d["truncated"]:
         at = d.get("truncated_at_byte")
         where = f" at byte {at}" if at is not None else ""
-        put("TRUNCATED", f"the file is cut off{where}: what is below is what was read before the "
-                         "cut")
+        put(
+            "TRUNCATED",
+            f"the file is cut off{where}: what is below is what was read before the cut",
+        )
     fw = d["firmware"] or "firmware not logged"
-    extra = ", ".join(x for x in (d.get("vehicle_type"), d.get("frame") and
-                                  f"frame {d['frame']}") if x)
+    extra = ", ".join(
+        x for x in (d.get("vehicle_type"), d.get("frame") and f"frame {d['frame']}") if x
+    )
     put("Format", f"{d['format']}, {fw}" + (f" ({extra})" if extra else ""))
     if d.get("decoder", "sinsnav") != "sinsnav":  # --reader, or the fallback (a warning says)
         put("Decoder", f"{d['decoder']}'s")
     if d["duration_s"] is None:
         put("Duration", "no time-stamped data")
     else:
-        put("Duration", f"{d['duration_s']:.1f} s ({d['start_s']:.1f} s to {d['end_s']:.1f} s on "
-                        "the log clock)")
+        put(
+            "Duration",
+            f"{d['duration_s']:.1f} s ({d['start_s']:.1f} s to {d['end_s']:.1f} s on "
+            "the log clock)",
+        )
     cr = d.get("clock_rate_vs_gps")
     if cr is not None:
         ok = "consistent" if abs(cr - 1.0) <= 1e-3 else "INCONSISTENT"
@@ -198,58 +237,93 @@ def format_info(d: dict[str, Any]) -> str:
     if not d["imus"]:
         put("IMU", "none logged")
     for i, m in enumerate(d["imus"]):
-        rate = "rate unknown" if m["rate_hz"] is None else (
-            f"{m['rate_hz']:.1f} Hz median, {m['mean_rate_hz']:.1f} Hz mean")
-        temp = ("temperature not logged" if m["temperature_c"] is None
-                else "temperature " + _rng(m["temperature_c"], "degC", "{:.1f}"))
-        put("IMU" if i == 0 else "", f"{m['name']} (instance {m['instance']}): {m['samples']} "
-                                     f"samples, {rate}, {m['kind']}, {temp}")
+        rate = (
+            "rate unknown"
+            if m["rate_hz"] is None
+            else (f"{m['rate_hz']:.1f} Hz median, {m['mean_rate_hz']:.1f} Hz mean")
+        )
+        temp = (
+            "temperature not logged"
+            if m["temperature_c"] is None
+            else "temperature " + _rng(m["temperature_c"], "degC", "{:.1f}")
+        )
+        put(
+            "IMU" if i == 0 else "",
+            f"{m['name']} (instance {m['instance']}): {m['samples']} "
+            f"samples, {rate}, {m['kind']}, {temp}",
+        )
     if not d["gnss"]:
         put("GNSS", "none logged")
     for i, g in enumerate(d["gnss"]):
         rate = "" if g["rate_hz"] is None else f", {g['rate_hz']:.1f} Hz median"
         fixes = ", ".join(f"{FIX_NAMES.get(int(k), k)} {n}" for k, n in g["fix_types"].items())
-        put("GNSS" if i == 0 else "", f"{g['name']} (instance {g['instance']}): {g['samples']} "
-                                      f"records{rate}; fix types: {fixes}")
+        put(
+            "GNSS" if i == 0 else "",
+            f"{g['name']} (instance {g['instance']}): {g['samples']} "
+            f"records{rate}; fix types: {fixes}",
+        )
         sats = "satellites " + _rng(g["sats"], "", "{:.0f}").strip()
-        acc = (f"HAcc {_rng(g['h_acc_m'], 'm')}, VAcc {_rng(g['v_acc_m'], 'm')}, "
-               f"SAcc {_rng(g['s_acc_mps'], 'm/s')}")
+        acc = (
+            f"HAcc {_rng(g['h_acc_m'], 'm')}, VAcc {_rng(g['v_acc_m'], 'm')}, "
+            f"SAcc {_rng(g['s_acc_mps'], 'm/s')}"
+        )
         put("", f"  {sats}; {acc} (over 3D fixes)")
-        und = ("" if g["undulation_m"] is None
-               else f", geoid undulation {_rng(g['undulation_m'], 'm')}")
+        und = (
+            ""
+            if g["undulation_m"] is None
+            else f", geoid undulation {_rng(g['undulation_m'], 'm')}"
+        )
         yaw = f", GNSS yaw {g['yaw_samples']} samples" if g["yaw_samples"] else ""
         gt = "GPS week/time of week logged" if g["gps_time"] else "no GPS time"
-        put("", f"  height above {g['height_datum'].upper()}{und}; velocity valid "
-                f"{g['velocity_valid']}/{g['samples']}{yaw}; {gt}")
+        put(
+            "",
+            f"  height above {g['height_datum'].upper()}{und}; velocity valid "
+            f"{g['velocity_valid']}/{g['samples']}{yaw}; {gt}",
+        )
     if not d["gaps"]:
         put("Gaps", "none in IMU or GNSS")
     for i, gp in enumerate(d["gaps"]):
-        put("Gaps" if i == 0 else "", f"{gp['series']}: {gp['duration_s']:.2f} s without samples "
-                                      f"from {gp['start_s']:.2f} s to {gp['end_s']:.2f} s")
+        put(
+            "Gaps" if i == 0 else "",
+            f"{gp['series']}: {gp['duration_s']:.2f} s without samples "
+            f"from {gp['start_s']:.2f} s to {gp['end_s']:.2f} s",
+        )
     nav = d.get("nav_params") or {}
     if nav:
-        put("Params", f"antenna {nav.get('antenna_param') or ''} {_vec(nav.get('antenna_pos_m'))}"
-                      .replace("  ", " "))
-        put("", f"IMU {nav.get('imu_param') or ''} {_vec(nav.get('imu_pos_m'))}"
-                .replace("  ", " "))
+        put(
+            "Params",
+            f"antenna {nav.get('antenna_param') or ''} {_vec(nav.get('antenna_pos_m'))}".replace(
+                "  ", " "
+            ),
+        )
+        put("", f"IMU {nav.get('imu_param') or ''} {_vec(nav.get('imu_pos_m'))}".replace("  ", " "))
         put("", f"lever arm IMU -> antenna (body FRD) {_vec(nav.get('lever_arm_m'))}")
         delay = nav.get("delay_s")
-        put("", "GNSS delay " + ("unknown" if delay is None else f"{delay:g} s")
-            + f" ({nav.get('delay_source', '')})")
+        put(
+            "",
+            "GNSS delay "
+            + ("unknown" if delay is None else f"{delay:g} s")
+            + f" ({nav.get('delay_source', '')})",
+        )
         if nav.get("sim_gps_lag_ms") is not None:
             put("", f"simulator GPS lag SIM_GPS1_LAG_MS={nav['sim_gps_lag_ms']:g} ms (SITL log)")
     ob = d["onboard_estimate"]
     if ob["present"]:
-        put("Onboard", f"attitude: {', '.join(ob['attitude']) or 'none'}; position: "
-                       f"{', '.join(ob['position']) or 'none'}")
+        put(
+            "Onboard",
+            f"attitude: {', '.join(ob['attitude']) or 'none'}; position: "
+            f"{', '.join(ob['position']) or 'none'}",
+        )
     else:
         put("Onboard", "no onboard estimate logged")
     mags = ", ".join(f"{m['name']}" for m in d["magnetometers"]) or "none"
     baros = ", ".join(f"{b['name']}" for b in d["barometers"]) or "none"
-    cam = (f"{d['camera_events']} ({d['camera_record']})" if d["camera_events"]
-           else "none")
-    put("Other", f"magnetometers: {mags}; barometers: {baros}; camera events: {cam}; "
-                 f"{d['parameters']} parameters")
+    cam = f"{d['camera_events']} ({d['camera_record']})" if d["camera_events"] else "none"
+    put(
+        "Other",
+        f"magnetometers: {mags}; barometers: {baros}; camera events: {cam}; "
+        f"{d['parameters']} parameters",
+    )
     for i, w in enumerate(d["warnings"]):
         put("Warnings" if i == 0 else "", w)
     return "\n".join(lines)

@@ -327,8 +327,16 @@ def _rank_of(stacked, s, t, tol, names, n_segments) -> Observability:
         basis[small] = 0.0
         descriptions = [_describe(basis[:, j], int(p), s, names) for j, p in enumerate(piv)]
     return Observability(
-        rank=rank, n_states=n, singular_values=rel, tol=tol, time_unit=t, scale=s,
-        null_space=basis, unobservable=descriptions, names=names, n_segments=n_segments,
+        rank=rank,
+        n_states=n,
+        singular_values=rel,
+        tol=tol,
+        time_unit=t,
+        scale=s,
+        null_space=basis,
+        unobservable=descriptions,
+        names=names,
+        n_segments=n_segments,
     )
 
 
@@ -392,7 +400,8 @@ class WindowObservability:
     def to_dict(self) -> dict[str, Any]:
         windows = [
             {
-                "t_start_s": float(self.t_start[k]), "t_end_s": float(self.t_end[k]),
+                "t_start_s": float(self.t_start[k]),
+                "t_end_s": float(self.t_end[k]),
                 "rank": int(self.rank[k]),
                 "heading_degree": round(float(self.heading_degree[k]), 6),
                 "heading_sd_deg": round(float(self.heading_sd_deg[k]), 6),
@@ -604,10 +613,12 @@ def heading_observability(
         prior.update(prior_sd)
     change, fh_mean, n_win, nb, seg = _fh_change(t, f_n, window_s, segment_s)
 
-    rank = _window_ranks(t, f_n, mat_nb, n_win, nb, seg, tau_a, tau_w, min_change,
-                         min_rotation_deg, tol)
-    degree, sd = _heading_gramian(t, f_n, mat_nb, window_s, n_win, nb, seg, tau_a, tau_w,
-                                  step_s, pos_sd, vel_sd, prior)
+    rank = _window_ranks(
+        t, f_n, mat_nb, n_win, nb, seg, tau_a, tau_w, min_change, min_rotation_deg, tol
+    )
+    degree, sd = _heading_gramian(
+        t, f_n, mat_nb, window_s, n_win, nb, seg, tau_a, tau_w, step_s, pos_sd, vel_sd, prior
+    )
     t_start = t[0] + window_s * np.arange(n_win)
     t_end = np.minimum(t_start + window_s, t[-1])
     params = {
@@ -620,8 +631,15 @@ def heading_observability(
         "prior_sd": {k: float(v) for k, v in prior.items()},
     }  # fmt: skip
     return WindowObservability(
-        t_start=t_start, t_end=t_end, rank=rank, heading_degree=degree, heading_sd_deg=sd,
-        fh_change=change, fh_mean=fh_mean, unobservable=change < min_change, params=params,
+        t_start=t_start,
+        t_end=t_end,
+        rank=rank,
+        heading_degree=degree,
+        heading_sd_deg=sd,
+        fh_change=change,
+        fh_mean=fh_mean,
+        unobservable=change < min_change,
+        params=params,
     )
 
 
@@ -672,8 +690,9 @@ def _window_ranks(t, f_n, mat_nb, n_win, nb, seg, tau_a, tau_w, min_change, min_
     return ranks
 
 
-def _heading_gramian(t, f_n, mat_nb, window_s, n_win, nb, seg, tau_a, tau_w, step_s, pos_sd,
-                     vel_sd, prior):
+def _heading_gramian(
+    t, f_n, mat_nb, window_s, n_win, nb, seg, tau_a, tau_w, step_s, pos_sd, vel_sd, prior
+):
     m = max(1, int(round(window_s / step_s)))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
     dt = window_s / m
     n_steps = n_win * m

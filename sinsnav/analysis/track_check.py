@@ -38,8 +38,9 @@ class OffTrack:
         return max((b - a for a, b, _, _ in self.stretches), default=0.0)
 
 
-def off_track(stream: LogStream, sol: Solution, cfg: SensorConfig,
-              limit: float = SIGMA_LIMIT) -> OffTrack:
+def off_track(
+    stream: LogStream, sol: Solution, cfg: SensorConfig, limit: float = SIGMA_LIMIT
+) -> OffTrack:
     """The stretches where ``sol`` (on the log clock) is more than ``limit`` sigma from the
     consistent fixes of the stream's primary receiver."""
     g = stream.primary_gnss()
@@ -49,8 +50,7 @@ def off_track(stream: LogStream, sol: Solution, cfg: SensorConfig,
     t_log = g.t[fix] - cfg.gnss.delay_s / rate
     lat, lon = np.radians(g.lat_deg[fix]), np.radians(g.lon_deg[fix])
     vv = (fix & g.vel_valid)[fix]
-    ok = consistent_fixes(t_log * rate, lat, lon, g.height_m[fix], g.vel_ned[fix], vv,
-                          vel_sd[fix])
+    ok = consistent_fixes(t_log * rate, lat, lon, g.height_m[fix], g.vel_ned[fix], vv, vel_sd[fix])
     ts = sol.t
     inside = (t_log >= ts[0]) & (t_log <= ts[-1])
     k = np.clip(np.searchsorted(ts, t_log), 1, max(ts.size - 1, 1))
@@ -64,8 +64,9 @@ def off_track(stream: LogStream, sol: Solution, cfg: SensorConfig,
     lon0 = np.radians(np.interp(t_ok, ts, sol.lon_deg))
     h0 = np.interp(t_ok, ts, sol.alt_m)
     r = 6.371e6
-    d = np.column_stack([(lat0 - lat[ok]) * r, (lon0 - lon[ok]) * r * np.cos(lat0),
-                         -(h0 - g.height_m[fix][ok])])
+    d = np.column_stack(
+        [(lat0 - lat[ok]) * r, (lon0 - lon[ok]) * r * np.cos(lat0), -(h0 - g.height_m[fix][ok])]
+    )
     sd_t = np.column_stack([np.interp(t_ok, ts, sol.sd_pos[:, c]) for c in range(3)])
     z = np.abs(d) / np.sqrt(sd_t**2 + pos_sd[fix][ok] ** 2)
     zmax = z.max(axis=1) if z.size else np.zeros(0)
@@ -74,12 +75,21 @@ def off_track(stream: LogStream, sol: Solution, cfg: SensorConfig,
     start = -1
     for j in range(t_ok.size + 1):
         bad = j < t_ok.size and zmax[j] > limit
-        gap = j < t_ok.size and start >= 0 and (t_ok[j] - t_ok[j - 1] > STEP_GAP_S
-                                                or run[j] != run[j - 1])
+        gap = (
+            j < t_ok.size
+            and start >= 0
+            and (t_ok[j] - t_ok[j - 1] > STEP_GAP_S or run[j] != run[j - 1])
+        )
         if start >= 0 and (not bad or gap):
             a, b = start, j - 1
-            out.append((float(t_ok[a]), float(t_ok[b]), float(zmax[a:b + 1].max()),
-                        float(dist[a:b + 1].max())))
+            out.append(
+                (
+                    float(t_ok[a]),
+                    float(t_ok[b]),
+                    float(zmax[a : b + 1].max()),
+                    float(dist[a : b + 1].max()),
+                )
+            )
             start = -1
         if bad and start < 0:
             start = j

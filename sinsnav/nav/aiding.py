@@ -107,17 +107,30 @@ def gnss_sigmas(gnss: GnssData, cfg: SensorConfig) -> tuple[FloatArray, FloatArr
     return pos, vel, src
 
 
-def consistent_fixes(t: FloatArray, lat_rad: FloatArray, lon_rad: FloatArray, h_m: FloatArray,
-                     vel: FloatArray, vel_ok: BoolArray, vel_sd: FloatArray) -> BoolArray:
+def consistent_fixes(
+    t: FloatArray,
+    lat_rad: FloatArray,
+    lon_rad: FloatArray,
+    h_m: FloatArray,
+    vel: FloatArray,
+    vel_ok: BoolArray,
+    vel_sd: FloatArray,
+) -> BoolArray:
     """(M,) per fix: its step from the previous fix is consistent (see :data:`STEP_TOL_M`).
     The first fix and the first after a gap are not (nothing to test them against). A fix
     that jumps fails, and so does the one after it (the step back)."""
     return step_checks(t, lat_rad, lon_rad, h_m, vel, vel_ok, vel_sd)[0]
 
 
-def step_checks(t: FloatArray, lat_rad: FloatArray, lon_rad: FloatArray, h_m: FloatArray,
-                vel: FloatArray, vel_ok: BoolArray, vel_sd: FloatArray,
-                ) -> tuple[BoolArray, BoolArray]:
+def step_checks(
+    t: FloatArray,
+    lat_rad: FloatArray,
+    lon_rad: FloatArray,
+    h_m: FloatArray,
+    vel: FloatArray,
+    vel_ok: BoolArray,
+    vel_sd: FloatArray,
+) -> tuple[BoolArray, BoolArray]:
     """(consistent, tested), (M,) each: the step into each fix passed, and it was tested
     (not the first fix, nor the first after a gap, nor the second without velocities)."""
     m = t.size
@@ -125,9 +138,13 @@ def step_checks(t: FloatArray, lat_rad: FloatArray, lon_rad: FloatArray, h_m: Fl
     tested = np.zeros(m, bool)
     if m < 2:
         return out, tested
-    ned = np.column_stack([(lat_rad - lat_rad[0]) * 6.371e6,
-                           (lon_rad - lon_rad[0]) * 6.371e6 * np.cos(lat_rad[0]),
-                           -(h_m - h_m[0])])
+    ned = np.column_stack(
+        [
+            (lat_rad - lat_rad[0]) * 6.371e6,
+            (lon_rad - lon_rad[0]) * 6.371e6 * np.cos(lat_rad[0]),
+            -(h_m - h_m[0]),
+        ]
+    )
     dt = np.diff(t)
     step = np.diff(ned, axis=0)
     # with velocities: the trapezoid of the two fixes' velocities
@@ -149,8 +166,9 @@ def step_checks(t: FloatArray, lat_rad: FloatArray, lon_rad: FloatArray, h_m: Fl
     return out, tested
 
 
-def baro_source(baros: tuple[BaroData, ...], t_fix: FloatArray, h_fix: FloatArray,
-                v_acc_fix: FloatArray) -> BaroHeight | None:
+def baro_source(
+    baros: tuple[BaroData, ...], t_fix: FloatArray, h_fix: FloatArray, v_acc_fix: FloatArray
+) -> BaroHeight | None:
     """The first barometer at :data:`BARO_DT_S`, offset to the GNSS heights of the fixes
     (instants ``t_fix``, ellipsoidal heights ``h_fix``); None without one or without an
     offset."""
@@ -176,16 +194,16 @@ def build(gnss: GnssData, baros: tuple[BaroData, ...], cfg: SensorConfig) -> Aid
     h_ell = gnss.height_m + und
     vv = fix & gnss.vel_valid
     lat, lon = np.radians(gnss.lat_deg[fix]), np.radians(gnss.lon_deg[fix])
-    agree, _ = step_checks(tg[fix], lat, lon, h_ell[fix], gnss.vel_ned[fix], vv[fix],
-                           vel_sd[fix])
+    agree, _ = step_checks(tg[fix], lat, lon, h_ell[fix], gnss.vel_ned[fix], vv[fix], vel_sd[fix])
     pos = GnssPosition(tg[fix], lat, lon, h_ell[fix], pos_sd[fix], lever, agree)
     vel = GnssVelocity(tg[vv], gnss.vel_ned[vv], vel_sd[vv], lever)
     baro = baro_source(baros, tg[fix], h_ell[fix], gnss.v_acc_m[fix])
     return Aiding(gnss, und, delay, pos_sd, vel_sd, noise_src, fix, vv, pos, vel, baro)
 
 
-def ground_zupt(t: FloatArray, rest: BoolArray, i0: int, i1: int,
-                has_velocity: bool) -> ZeroVelocity | None:
+def ground_zupt(
+    t: FloatArray, rest: BoolArray, i0: int, i1: int, has_velocity: bool
+) -> ZeroVelocity | None:
     """Zero-velocity updates only on the ground: the rest stretches that touch the start or
     the end of the span i0..i1 (before take-off, after landing). A quiet IMU in the air (a
     steady climb or descent in a vibration-free simulation) is not at rest."""
@@ -197,7 +215,7 @@ def ground_zupt(t: FloatArray, rest: BoolArray, i0: int, i1: int,
         k = int(np.argmin(zr)) if not zr.all() else zr.size
         on_ground[:k] = True
         k = int(np.argmin(zr[::-1])) if not zr.all() else zr.size
-        on_ground[zr.size - k:] = True
+        on_ground[zr.size - k :] = True
     zt = zt[zr & on_ground]
     if not zt.size:
         return None
@@ -207,7 +225,7 @@ def ground_zupt(t: FloatArray, rest: BoolArray, i0: int, i1: int,
 def _ground_runs(rest: BoolArray, i0: int, i1: int) -> list[tuple[int, int]]:
     """The rest runs of samples i0..i1 that touch its start or its end (on the ground:
     before take-off, after landing), as (first, last) sample indices."""
-    r = rest[i0:i1 + 1]
+    r = rest[i0 : i1 + 1]
     if not r.size or not r.any():
         return []
     if r.all():
@@ -224,12 +242,13 @@ def ground_rest(t: FloatArray, rest: BoolArray, i0: int, i1: int) -> BoolArray:
     """(N,) the samples of i0..i1 on the ground at rest (see :func:`_ground_runs`)."""
     out = np.zeros(t.size, bool)
     for a, b in _ground_runs(rest, i0, i1):
-        out[a:b + 1] = True
+        out[a : b + 1] = True
     return out
 
 
-def ground_zero_rate(t: FloatArray, gyro: FloatArray, rest: BoolArray, i0: int, i1: int,
-                     gyro_psd: float) -> ZeroRate | None:
+def ground_zero_rate(
+    t: FloatArray, gyro: FloatArray, rest: BoolArray, i0: int, i1: int, gyro_psd: float
+) -> ZeroRate | None:
     """Heading hold on the ground: one event per :data:`ZERO_RATE_WINDOW_S` of the rest
     stretches before take-off and after landing (non-overlapping windows, so the events'
     noises are independent), each at the window's last sample."""
@@ -237,14 +256,13 @@ def ground_zero_rate(t: FloatArray, gyro: FloatArray, rest: BoolArray, i0: int, 
     for a, b in _ground_runs(rest, i0, i1):
         if b - a < 2:
             continue
-        dt = float(np.median(np.diff(t[a:b + 1])))
+        dt = float(np.median(np.diff(t[a : b + 1])))
         n = max(2, round(ZERO_RATE_WINDOW_S / dt))
         for k in range(a + n - 1, b + 1, n):
-            w = gyro[k - n + 1:k + 1]
+            w = gyro[k - n + 1 : k + 1]
             ends.append(k)
             dg.append(w.mean(axis=0) - gyro[k])
-            sd.append(max(np.sqrt(gyro_psd / (t[k] - t[k - n + 1] + dt)),
-                          ZERO_RATE_SD_FLOOR_RAD_S))
+            sd.append(max(np.sqrt(gyro_psd / (t[k] - t[k - n + 1] + dt)), ZERO_RATE_SD_FLOOR_RAD_S))
     if not ends:
         return None
     return ZeroRate(t[np.asarray(ends)], np.asarray(dg), np.asarray(sd))

@@ -75,9 +75,14 @@ class Alignment:
         return self.heading_source.split(" ", 1)[0]
 
 
-def stationary_mask(t: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
-                    window_s: float = 1.0, accel_std_max: float = 0.15,
-                    gyro_max: float = 0.03) -> np.ndarray:
+def stationary_mask(
+    t: np.ndarray,
+    gyro: np.ndarray,
+    accel: np.ndarray,
+    window_s: float = 1.0,
+    accel_std_max: float = 0.15,
+    gyro_max: float = 0.03,
+) -> np.ndarray:
     """Per IMU sample: True where the IMU looks at rest over the surrounding window
     (standard deviation of |f| below accel_std_max m/s^2 and mean |omega| below gyro_max
     rad/s). Vectorised with cumulative sums."""
@@ -121,8 +126,11 @@ def onboard_attitude_at(ref: AttitudeRef, t0: float) -> tuple[float, float, floa
     tr = ref.t
     if tr.size < 2 or t0 < tr[0] - 1.0 or t0 > tr[-1]:
         return None
-    return (_interp_angle_deg(tr, ref.roll_deg, t0), _interp_angle_deg(tr, ref.pitch_deg, t0),
-            _interp_angle_deg(tr, ref.yaw_deg, t0))
+    return (
+        _interp_angle_deg(tr, ref.roll_deg, t0),
+        _interp_angle_deg(tr, ref.pitch_deg, t0),
+        _interp_angle_deg(tr, ref.yaw_deg, t0),
+    )
 
 
 def mag_heading(mag: MagData, t0: float, roll: float, pitch: float) -> float | None:
@@ -139,10 +147,9 @@ def mag_heading(mag: MagData, t0: float, roll: float, pitch: float) -> float | N
     return math.atan2(-mh[1], mh[0])
 
 
-
-
-def make_nav(lat: float, lon: float, h: float, vel: np.ndarray, roll: float, pitch: float,
-             yaw: float) -> np.ndarray:
+def make_nav(
+    lat: float, lon: float, h: float, vel: np.ndarray, roll: float, pitch: float, yaw: float
+) -> np.ndarray:
     nav = np.empty(10)
     nav[0], nav[1], nav[2] = lat, lon, h
     nav[3:6] = vel
@@ -167,8 +174,6 @@ def gnss_state_at(
     return lat, lon, h, vel
 
 
-
-
 def carry_biases(
     carry: BiasCarry, t0: float, imu_model: ImuModel, p0: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -179,8 +184,10 @@ def carry_biases(
     fa = math.exp(-gap / imu_model.accel_bias_tau_eff_s)
     fg = math.exp(-gap / imu_model.gyro_bias_tau_eff_s)
     f = np.r_[np.full(3, fa), np.full(3, fg)]
-    ss = np.r_[np.full(3, imu_model.accel_bias_sd**2 + imu_model.accel_turn_on_sd**2),
-               np.full(3, imu_model.gyro_bias_sd**2 + imu_model.gyro_turn_on_sd**2)]
+    ss = np.r_[
+        np.full(3, imu_model.accel_bias_sd**2 + imu_model.accel_turn_on_sd**2),
+        np.full(3, imu_model.gyro_bias_sd**2 + imu_model.gyro_turn_on_sd**2),
+    ]
     pb = (f[:, None] * pb * f[None, :]) + np.diag(ss * (1.0 - f**2))
     p0[9:15, 9:15] = pb
     p0[9:15, :9] = 0.0
@@ -238,9 +245,17 @@ def _erode(t: np.ndarray, mask: np.ndarray, margin_s: float) -> np.ndarray:
     return held
 
 
-def heading_bank(imu: ImuArrays, i0: int, i_w: int, base_nav: np.ndarray, p0: np.ndarray,
-                 imu_model: ImuModel, sources: list[Any], filter_dt: float,
-                 n_hyp: int = 12) -> tuple[float, float]:
+def heading_bank(
+    imu: ImuArrays,
+    i0: int,
+    i_w: int,
+    base_nav: np.ndarray,
+    p0: np.ndarray,
+    imu_model: ImuModel,
+    sources: list[Any],
+    filter_dt: float,
+    n_hyp: int = 12,
+) -> tuple[float, float]:
     """Yaw (rad) by a bank of short forward runs (samples i0..i_w) over n_hyp hypotheses,
     scored by the negative log-likelihood of their innovations (no gating); with the score
     margin between the best and the second best."""
@@ -256,8 +271,19 @@ def heading_bank(imu: ImuArrays, i0: int, i_w: int, base_nav: np.ndarray, p0: np
             s2 = copy.copy(s)
             s2.gate = math.inf
             srcs.append(s2)
-        h = run_forward(imu, i0, i_w, nav0, p0, np.zeros(3), np.zeros(3), imu_model, srcs,
-                        np.zeros(0), filter_dt)
+        h = run_forward(
+            imu,
+            i0,
+            i_w,
+            nav0,
+            p0,
+            np.zeros(3),
+            np.zeros(3),
+            imu_model,
+            srcs,
+            np.zeros(0),
+            filter_dt,
+        )
         nz = np.array([r[5] for r in h.innovations])
         sd = np.array([r[4] for r in h.innovations])
         score = float(np.sum(nz**2 + 2 * np.log(sd))) if nz.size else 0.0
@@ -270,8 +296,9 @@ def heading_bank(imu: ImuArrays, i0: int, i_w: int, base_nav: np.ndarray, p0: np
     return best[1], margin
 
 
-def _onboard(refs: tuple[AttitudeRef, ...], t0: float, resets: list[tuple[float, float]],
-             notes: list[str]) -> Onboard | None:
+def _onboard(
+    refs: tuple[AttitudeRef, ...], t0: float, resets: list[tuple[float, float]], notes: list[str]
+) -> Onboard | None:
     """The first onboard attitude that covers t0, with the heading corrected by the
     estimator's later heading resets (they say how wrong its heading was at t0)."""
     for ref in refs:
@@ -281,32 +308,45 @@ def _onboard(refs: tuple[AttitudeRef, ...], t0: float, resets: list[tuple[float,
         later = [d for tr, d in resets if tr > t0]
         if later:
             att = (att[0], att[1], att[2] + math.radians(sum(later)))
-            notes.append(f"onboard heading at the start corrected by its later reset(s) "
-                         f"of {sum(later):+.1f} deg")
+            notes.append(
+                f"onboard heading at the start corrected by its later reset(s) "
+                f"of {sum(later):+.1f} deg"
+            )
         return att, ref
     return None
 
 
-def _tilt(imu: ImuArrays, rate_hz: float, i0: int, seg_rest: BoolArray, stationary: bool,
-          onboard: Onboard | None) -> tuple[float, float, float, str, int]:
+def _tilt(
+    imu: ImuArrays,
+    rate_hz: float,
+    i0: int,
+    seg_rest: BoolArray,
+    stationary: bool,
+    onboard: Onboard | None,
+) -> tuple[float, float, float, str, int]:
     """(roll, pitch, tilt sd rad, source, samples levelled)."""
     if stationary:
         nq = int(np.argmin(seg_rest)) if not seg_rest.all() else seg_rest.size
         nq = max(1, min(nq, int(round(LEVEL_MAX_S * rate_hz))))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
-        roll, pitch = level(imu.accel[i0:i0 + nq].mean(axis=0))
+        roll, pitch = level(imu.accel[i0 : i0 + nq].mean(axis=0))
         return roll, pitch, math.radians(0.05), f"accelerometers at rest ({nq / rate_hz:.1f} s)", nq
     if onboard is not None:
         (roll, pitch, _), ref = onboard
-        return (roll, pitch, math.radians(TILT_SD_FLIGHT_DEG), f"onboard estimate ({ref.name})",
-                0)
+        return (roll, pitch, math.radians(TILT_SD_FLIGHT_DEG), f"onboard estimate ({ref.name})", 0)
     nq = max(1, int(round(1.0 * rate_hz)))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
-    roll, pitch = level(imu.accel[i0:i0 + nq].mean(axis=0))
-    return (roll, pitch, math.radians(TILT_SD_FLIGHT_DEG),
-            "mean specific force (in flight, no onboard estimate)", nq)
+    roll, pitch = level(imu.accel[i0 : i0 + nq].mean(axis=0))
+    return (
+        roll,
+        pitch,
+        math.radians(TILT_SD_FLIGHT_DEG),
+        "mean specific force (in flight, no onboard estimate)",
+        nq,
+    )
 
 
-def _heading(onboard: Onboard | None, mags: tuple[MagData, ...], t0: float, roll: float,
-             pitch: float) -> tuple[float, float, str] | None:
+def _heading(
+    onboard: Onboard | None, mags: tuple[MagData, ...], t0: float, roll: float, pitch: float
+) -> tuple[float, float, str] | None:
     """(yaw rad, sd deg, source) from the onboard estimate or the magnetometer, or None.
 
     A reference whose heading the reader does not trust (an IMU's own magnetic AHRS, ROS
@@ -321,11 +361,20 @@ def _heading(onboard: Onboard | None, mags: tuple[MagData, ...], t0: float, roll
     return None
 
 
-def align_segment(imu: ImuArrays, rate_hz: float, i0: int, i1: int, rest: BoolArray,
-                  aiding: Aiding, attitude_refs: tuple[AttitudeRef, ...],
-                  heading_resets: list[tuple[float, float]], mags: tuple[MagData, ...],
-                  imu_model: ImuModel, filter_dt: float,
-                  carry: BiasCarry | None = None) -> Alignment:
+def align_segment(
+    imu: ImuArrays,
+    rate_hz: float,
+    i0: int,
+    i1: int,
+    rest: BoolArray,
+    aiding: Aiding,
+    attitude_refs: tuple[AttitudeRef, ...],
+    heading_resets: list[tuple[float, float]],
+    mags: tuple[MagData, ...],
+    imu_model: ImuModel,
+    filter_dt: float,
+    carry: BiasCarry | None = None,
+) -> Alignment:
     """The start of the segment of IMU samples i0..i1 (module docstring).
 
     rate_hz : the IMU's rate.  rest : (N,) per sample, :func:`rest_mask`.
@@ -335,7 +384,7 @@ def align_segment(imu: ImuArrays, rate_hz: float, i0: int, i1: int, rest: BoolAr
     t = imu.t
     t0 = float(t[i0])
     notes: list[str] = []
-    seg_rest = rest[i0:i1 + 1]
+    seg_rest = rest[i0 : i1 + 1]
     n_start = int(round(STATIONARY_START_S * rate_hz))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
     stationary = bool(seg_rest[: max(1, n_start)].all())
     lat0, lon0, h0, v0 = gnss_state_at(aiding.gnss, t0 + aiding.delay_s, aiding.undulation_m)
@@ -344,38 +393,66 @@ def align_segment(imu: ImuArrays, rate_hz: float, i0: int, i1: int, rest: BoolAr
     if stationary:
         v0 = np.zeros(3)
     pos_sd0 = aiding.pos_sd[aiding.fix][0]
-    vel0_sd = (0.05 if stationary else float(np.median(aiding.vel_sd[aiding.vel_ok]))
-               if aiding.has_velocity else 1.0)
+    vel0_sd = (
+        0.05
+        if stationary
+        else float(np.median(aiding.vel_sd[aiding.vel_ok]))
+        if aiding.has_velocity
+        else 1.0
+    )
     head = _heading(onboard, mags, t0, roll, pitch)
     gsf_info = None
     if head is None:  # no trusted onboard heading, no magnetometer: the Gaussian-sum yaw bank
-        gr = gsf.segment_start_heading(imu, i0, i1, lat0, lon0, roll, pitch, v0, imu_model,
-                                       aiding.velocity, aiding.position, stationary,
-                                       nq if stationary else 0, tilt_sd, vel0_sd, pos_sd0)
+        gr = gsf.segment_start_heading(
+            imu,
+            i0,
+            i1,
+            lat0,
+            lon0,
+            roll,
+            pitch,
+            v0,
+            imu_model,
+            aiding.velocity,
+            aiding.position,
+            stationary,
+            nq if stationary else 0,
+            tilt_sd,
+            vel0_sd,
+            pos_sd0,
+        )
         gsf_info = gr.summary()
         if gr.converged:
-            head = (float(gr.start_yaw_rad[gr.pick]), gsf_info["sd_deg"],
-                    f"gsf (Gaussian-sum yaw bank, {gsf_info['models']} models)")
+            head = (
+                float(gr.start_yaw_rad[gr.pick]),
+                gsf_info["sd_deg"],
+                f"gsf (Gaussian-sum yaw bank, {gsf_info['models']} models)",
+            )
             if gr.weak:
                 notes.append(f"GSF heading is weak (sd {gsf_info['sd_deg']:.1f} deg)")
     if head is None:
         c0 = euler_to_mat(roll, pitch, 0.0)
-        p0 = initial_covariance(imu_model, pos_sd0, vel0_sd, tilt_sd,
-                                math.radians(YAW_SD_MOTION_DEG), stationary, c0)
+        p0 = initial_covariance(
+            imu_model, pos_sd0, vel0_sd, tilt_sd, math.radians(YAW_SD_MOTION_DEG), stationary, c0
+        )
         base = make_nav(lat0, lon0, h0, v0, roll, pitch, 0.0)
         moving = np.flatnonzero(~seg_rest)
         t_mov = t[i0 + moving[0]] if moving.size else t[i0]
         i_w = min(i1, int(np.searchsorted(t, t_mov + HEADING_WINDOW_S)))
-        yaw, margin = heading_bank(imu, i0, i_w, base, p0, imu_model,
-                                   [aiding.position, aiding.velocity], filter_dt)
+        yaw, margin = heading_bank(
+            imu, i0, i_w, base, p0, imu_model, [aiding.position, aiding.velocity], filter_dt
+        )
         head = (yaw, YAW_SD_MOTION_DEG, "motion (yaw hypothesis bank)")
         if margin < HEADING_MARGIN_WEAK:
-            notes.append(f"heading from motion is weak (score margin {margin:.1f}): little "
-                         "horizontal acceleration in the first minute of motion")
+            notes.append(
+                f"heading from motion is weak (score margin {margin:.1f}): little "
+                "horizontal acceleration in the first minute of motion"
+            )
     yaw, yaw_sd_deg, head_src = head
     c0 = euler_to_mat(roll, pitch, yaw)
-    p0 = initial_covariance(imu_model, pos_sd0, vel0_sd, tilt_sd, math.radians(yaw_sd_deg),
-                            stationary, c0)
+    p0 = initial_covariance(
+        imu_model, pos_sd0, vel0_sd, tilt_sd, math.radians(yaw_sd_deg), stationary, c0
+    )
     nav0 = make_nav(lat0, lon0, h0, v0, roll, pitch, yaw)
     ba0, bg0 = np.zeros(3), np.zeros(3)
     if carry is not None:
@@ -383,9 +460,10 @@ def align_segment(imu: ImuArrays, rate_hz: float, i0: int, i1: int, rest: BoolAr
         # smoothed biases, relaxed towards zero over the gap as the Gauss-Markov model says.
         ba0, bg0 = carry_biases(carry, t0, imu_model, p0)
     elif stationary:
-        bg0 = gyro_bias_at_rest(imu.gyro[i0:i0 + nq], c0, lat0, nq / rate_hz, imu_model, p0)
-    return Alignment(i0, nav0, p0, stationary, tilt_src, head_src, yaw_sd_deg, notes, ba0, bg0,
-                     gsf_info)
+        bg0 = gyro_bias_at_rest(imu.gyro[i0 : i0 + nq], c0, lat0, nq / rate_hz, imu_model, p0)
+    return Alignment(
+        i0, nav0, p0, stationary, tilt_src, head_src, yaw_sd_deg, notes, ba0, bg0, gsf_info
+    )
 
 
 __all__ = [

@@ -87,6 +87,11 @@ def noise_psd(imu_model) -> np.ndarray:
 def paper_blocks(F: np.ndarray) -> dict[str, np.ndarray]:
     """The 3x3 blocks of F named as in the paper's A (for tests and documentation)."""
     return {
-        "I_rv": F[POS, VEL], "G_m": F[VEL, POS], "A_i": F[VEL, ATT], "B_m_a": F[VEL, BA],
-        "B_m_w": F[ATT, BG], "T_a": -F[BA, BA], "T_w": -F[BG, BG],
+        "I_rv": F[POS, VEL],
+        "G_m": F[VEL, POS],
+        "A_i": F[VEL, ATT],
+        "B_m_a": F[VEL, BA],
+        "B_m_w": F[ATT, BG],
+        "T_a": -F[BA, BA],
+        "T_w": -F[BG, BG],
     }

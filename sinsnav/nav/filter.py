@@ -117,20 +117,20 @@ class FilterHistory:
     counts: dict[str, dict[str, int]] = field(default_factory=dict)
 
 
-INNOVATION_COLUMNS = ("time_s", "source", "component", "innovation", "sd", "normalised",
-                      "accepted")
+INNOVATION_COLUMNS = ("time_s", "source", "component", "innovation", "sd", "normalised", "accepted")
 
 
-def build_epochs(t: np.ndarray, i_start: int, i_end: int, filter_dt: float,
-                 meas_times: list[np.ndarray]) -> np.ndarray:
+def build_epochs(
+    t: np.ndarray, i_start: int, i_end: int, filter_dt: float, meas_times: list[np.ndarray]
+) -> np.ndarray:
     """Epoch sample indices: the sample nearest each measurement, plus a regular grid of
     step ``filter_dt`` where measurements are sparser than that (grid points closer than
     half a step to a measurement epoch are dropped: they would only cost time)."""
     n = i_end - i_start + 1
-    med = float(np.median(np.diff(t[i_start:i_end + 1]))) if n > 1 else 1.0
+    med = float(np.median(np.diff(t[i_start : i_end + 1]))) if n > 1 else 1.0
     step = max(1, int(round(filter_dt / med)))  # noqa: RUF046 (numpy 1.x: round(np.float64) stays a float)
     grid = np.arange(i_start, i_end + 1, step)
-    seg = t[i_start:i_end + 1]
+    seg = t[i_start : i_end + 1]
     parts = [np.array([i_start, i_end])]
     for mt in meas_times:
         mt = mt[(mt >= seg[0]) & (mt <= seg[-1])]
@@ -240,13 +240,14 @@ def _update_epoch(
                 n -= 1
             half = rej.shape[1] // 2
             rej[n, :m] = nu
-            rej[n, half:half + m] = np.sqrt(np.diag(R))
+            rej[n, half : half + m] = np.sqrt(np.diag(R))
             st[_S_REJ] = n + 1
             if row[ROW_CONSISTENT] == 0.0:
                 st[_S_CHAIN] = 0
             since = t[i] - fs[0]
             if (since > RECOVER_AFTER_S and st[_S_CHAIN] == 1) or (
-                    since > RESET_AFTER_S and _fixes_agree(rej, st[_S_REJ])):
+                since > RESET_AFTER_S and _fixes_agree(rej, st[_S_REJ])
+            ):
                 _reset(P, nu, R, since)
                 # The inflation is process noise of the interval ending here: the prior must
                 # say so, or the RTS pass (which divides by the prior) is no longer valid.
@@ -353,10 +354,34 @@ def _forward_kernel(
         p = st[_S_EVENT]
         e_next = ee[p] if p < n_ev else n_ep - 1
         if e_next > e_cur:
-            st[_S_OUT] = propagate_epochs(t, gyro, accel, average, epoch_idx, e_cur, e_next, nav,
-                                          ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior,
-                                          p_post, hist_nav, out_t, st[_S_OUT], out_nav,
-                                          out_epoch, out_alpha, q_sat, hold, c_hold)
+            st[_S_OUT] = propagate_epochs(
+                t,
+                gyro,
+                accel,
+                average,
+                epoch_idx,
+                e_cur,
+                e_next,
+                nav,
+                ba,
+                bg,
+                P,
+                qdiag,
+                tau_a,
+                tau_g,
+                hist_phi,
+                p_prior,
+                p_post,
+                hist_nav,
+                out_t,
+                st[_S_OUT],
+                out_nav,
+                out_epoch,
+                out_alpha,
+                q_sat,
+                hold,
+                c_hold,
+            )
             for e in range(e_cur + 1, e_next + 1):
                 hba[e] = ba
                 hbg[e] = bg
@@ -366,9 +391,34 @@ def _forward_kernel(
             st[_S_EPOCH] = e_next
         if p >= n_ev:
             return _DONE
-        code = _update_epoch(st, fs, t, gyro, epoch_idx, ee, es, ev_rows, kinds, pars, gates,
-                             resets, nav, ba, bg, P, p_prior, p_post, hist_nav, dx_hist, hba, hbg,
-                             rej, counts, inn_f, inn_i)
+        code = _update_epoch(
+            st,
+            fs,
+            t,
+            gyro,
+            epoch_idx,
+            ee,
+            es,
+            ev_rows,
+            kinds,
+            pars,
+            gates,
+            resets,
+            nav,
+            ba,
+            bg,
+            P,
+            p_prior,
+            p_post,
+            hist_nav,
+            dx_hist,
+            hba,
+            hbg,
+            rej,
+            counts,
+            inn_f,
+            inn_i,
+        )
         if code != _GO_ON:
             return code
         if st[_S_EPOCH] >= e_stop:
@@ -392,7 +442,7 @@ def _event_table(
         k = np.where(np.abs(ep_t[k - 1] - mt[ok]) <= np.abs(ep_t[k] - mt[ok]), k - 1, k)
         rows = np.zeros((ok.size, d_max))
         r = np.asarray(s.rows(), float)[ok]
-        rows[:, :r.shape[1]] = r
+        rows[:, : r.shape[1]] = r
         ev_epoch.append(k)
         ev_src.append(np.full(ok.size, si))
         ev_rows.append(rows)
@@ -410,7 +460,7 @@ def _event_table(
     pars = np.zeros((len(sources), p_max))
     for si, s in enumerate(sources):
         pr = np.asarray(s.params(), float)
-        pars[si, :pr.size] = pr
+        pars[si, : pr.size] = pr
     kinds = np.array([s.kind for s in sources], dtype=np.int64)
     gates = np.array([s.gate for s in sources], dtype=float)
     resets = np.array([s.name == "gnss_pos" for s in sources], dtype=np.bool_)
@@ -429,12 +479,14 @@ def hold_epochs(hold: np.ndarray | None, epoch_idx: np.ndarray) -> np.ndarray:
 def _raise(code: int, st: np.ndarray, ep_t: np.ndarray, source_path: str) -> None:
     tm = float(ep_t[st[_S_AT_EPOCH]])
     if code == _NONFINITE_PROP:
-        raise EstimationError(f"the navigation solution became non-finite before t={tm:.3f} s",
-                              source_path)
+        raise EstimationError(
+            f"the navigation solution became non-finite before t={tm:.3f} s", source_path
+        )
     if code == _NONFINITE_UPD:
         raise EstimationError(f"non-finite state after the update at t={tm:.3f} s", source_path)
-    raise EstimationError(f"covariance not positive definite after the update at t={tm:.3f} s",
-                          source_path)
+    raise EstimationError(
+        f"covariance not positive definite after the update at t={tm:.3f} s", source_path
+    )
 
 
 def _innovation_rows(
@@ -447,18 +499,38 @@ def _innovation_rows(
     c_max = max(len(s.components) for s in sources)
     comps = np.full((len(sources), c_max), "", dtype=object)
     for si, s in enumerate(sources):
-        comps[si, :len(s.components)] = s.components
+        comps[si, : len(s.components)] = s.components
     src, comp = inn_i[:, 0], inn_i[:, 1]
-    return list(zip(inn_f[:, 0].tolist(), names[src].tolist(), comps[src, comp].tolist(),
-                    inn_f[:, 1].tolist(), inn_f[:, 2].tolist(), inn_f[:, 3].tolist(),
-                    (inn_i[:, 2] != 0).tolist(), strict=True))
+    return list(
+        zip(
+            inn_f[:, 0].tolist(),
+            names[src].tolist(),
+            comps[src, comp].tolist(),
+            inn_f[:, 1].tolist(),
+            inn_f[:, 2].tolist(),
+            inn_f[:, 3].tolist(),
+            (inn_i[:, 2] != 0).tolist(),
+            strict=True,
+        )
+    )
 
 
-def run_forward(imu: ImuArrays, i_start: int, i_end: int, nav0: np.ndarray, p0: np.ndarray,
-                ba0: np.ndarray, bg0: np.ndarray, imu_model: ImuModel, sources: list[Any],
-                out_t: np.ndarray, filter_dt: float = 0.2, source_path: str = "",
-                progress: Callable[[float], object] | None = None,
-                hold: np.ndarray | None = None) -> FilterHistory:
+def run_forward(
+    imu: ImuArrays,
+    i_start: int,
+    i_end: int,
+    nav0: np.ndarray,
+    p0: np.ndarray,
+    ba0: np.ndarray,
+    bg0: np.ndarray,
+    imu_model: ImuModel,
+    sources: list[Any],
+    out_t: np.ndarray,
+    filter_dt: float = 0.2,
+    source_path: str = "",
+    progress: Callable[[float], object] | None = None,
+    hold: np.ndarray | None = None,
+) -> FilterHistory:
     """Run the forward filter from sample i_start to i_end.
 
     sources : measurement plug-ins (see :mod:`sinsnav.nav.measurements`).
@@ -517,10 +589,45 @@ def run_forward(imu: ImuArrays, i_start: int, i_end: int, nav0: np.ndarray, p0: 
     hold_ep = hold_epochs(hold, epoch_idx)
     c_hold = np.eye(3)
     chunk = max(1, n_ep // 50) if progress is not None else n_ep
-    args = (t, imu.gyro, imu.accel, bool(imu.average), epoch_idx, ee, es, ev_rows, kinds, pars,
-            gates, resets, nav, ba, bg, P, qdiag, tau_a, tau_g, hist_phi, p_prior, p_post,
-            hist_nav, dx_hist, hba, hbg, out_t, out_nav, out_epoch, out_alpha, rej, counts_a,
-            inn_f, inn_i, saturation_noise(imu, epoch_idx), hold_ep, c_hold)
+    args = (
+        t,
+        imu.gyro,
+        imu.accel,
+        bool(imu.average),
+        epoch_idx,
+        ee,
+        es,
+        ev_rows,
+        kinds,
+        pars,
+        gates,
+        resets,
+        nav,
+        ba,
+        bg,
+        P,
+        qdiag,
+        tau_a,
+        tau_g,
+        hist_phi,
+        p_prior,
+        p_post,
+        hist_nav,
+        dx_hist,
+        hba,
+        hbg,
+        out_t,
+        out_nav,
+        out_epoch,
+        out_alpha,
+        rej,
+        counts_a,
+        inn_f,
+        inn_i,
+        saturation_noise(imu, epoch_idx),
+        hold_ep,
+        c_hold,
+    )
     code = _GO_ON
     while code == _GO_ON:
         try:
@@ -528,7 +635,9 @@ def run_forward(imu: ImuArrays, i_start: int, i_end: int, nav0: np.ndarray, p0: 
         except np.linalg.LinAlgError:
             raise EstimationError(
                 f"singular innovation covariance at t={ep_t[st[_S_AT_EPOCH]]:.3f} s "
-                f"({sources[int(st[_S_AT_SRC])].name})", source_path) from None
+                f"({sources[int(st[_S_AT_SRC])].name})",
+                source_path,
+            ) from None
         if code not in (_GO_ON, _DONE):
             _raise(code, st, ep_t, source_path)
         if progress is not None:
@@ -537,6 +646,21 @@ def run_forward(imu: ImuArrays, i_start: int, i_end: int, nav0: np.ndarray, p0: 
     for si, s in enumerate(sources):
         for k, key in enumerate(("used", "rejected", "resets")):
             counts[s.name][key] += int(counts_a[si, k])
-    innov = _innovation_rows(sources, inn_f[:st[_S_INNOV]], inn_i[:st[_S_INNOV]])
-    return FilterHistory(ep_t, epoch_idx, hist_nav, hba, hbg, p_prior, p_post, hist_phi,
-                         dx_hist, out_t, out_nav, out_epoch, out_alpha, innov, counts)
+    innov = _innovation_rows(sources, inn_f[: st[_S_INNOV]], inn_i[: st[_S_INNOV]])
+    return FilterHistory(
+        ep_t,
+        epoch_idx,
+        hist_nav,
+        hba,
+        hbg,
+        p_prior,
+        p_post,
+        hist_phi,
+        dx_hist,
+        out_t,
+        out_nav,
+        out_epoch,
+        out_alpha,
+        innov,
+        counts,
+    )

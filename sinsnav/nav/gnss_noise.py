@@ -66,16 +66,26 @@ class GnssNoise:
     def compose(self, earlier: GnssNoise) -> GnssNoise:
         """This pass's scales on top of an earlier pass's (the scales multiply, bounded); the
         raw figures stay the first pass's, as measured on the receiver's own sds."""
-        scale = {c: float(np.clip(self.scale[c] * earlier.scale[c], *SCALE_BOUNDS))
-                 if self.source[c] == "learned" else earlier.scale[c] for c in self.scale}
+        scale = {
+            c: float(np.clip(self.scale[c] * earlier.scale[c], *SCALE_BOUNDS))
+            if self.source[c] == "learned"
+            else earlier.scale[c]
+            for c in self.scale
+        }
         return GnssNoise(scale, earlier.raw, earlier.nis_rms, earlier.n, earlier.source)
 
     def to_dict(self) -> dict[str, Any]:
         r = {k: (None if v is None else round(v, 4)) for k, v in self.raw.items()}
-        return {"scale": {k: round(v, 4) for k, v in self.scale.items()}, "raw_scale": r,
-                "raw_nis_rms": {k: (None if v is None else round(v, 4))
-                                for k, v in self.nis_rms.items()},
-                "innovations": self.n, "source": self.source, "bounds": list(SCALE_BOUNDS)}
+        return {
+            "scale": {k: round(v, 4) for k, v in self.scale.items()},
+            "raw_scale": r,
+            "raw_nis_rms": {
+                k: (None if v is None else round(v, 4)) for k, v in self.nis_rms.items()
+            },
+            "innovations": self.n,
+            "source": self.source,
+            "bounds": list(SCALE_BOUNDS),
+        }
 
 
 @njit(cache=True)
@@ -95,8 +105,11 @@ def _residuals(
     """Per event (rows (M, D), at epochs ``ek``): the residual against the smoothed state,
     H Ps H' and R on the diagonal, (M, m) each."""
     m = 3
-    res, hph, rr = np.zeros((rows.shape[0], m)), np.zeros((rows.shape[0], m)), np.zeros(
-        (rows.shape[0], m))
+    res, hph, rr = (
+        np.zeros((rows.shape[0], m)),
+        np.zeros((rows.shape[0], m)),
+        np.zeros((rows.shape[0], m)),
+    )
     for j in range(rows.shape[0]):
         k = ek[j]
         nav = nav_post[k].copy()
@@ -107,8 +120,9 @@ def _residuals(
             prev = nav_post[k - 1].copy()
             apply_correction(prev, hba[k - 1].copy(), hbg[k - 1].copy(), xs[k - 1])
             acc = (nav[3:6] - prev[3:6]) / (t_ep[k] - t_ep[k - 1])
-        nu, H, R = measure(kind, rows[j], par, t_ep[k], nav, quat_mat(nav[6:10]),
-                           gyro_ep[k] - bg, acc)
+        nu, H, R = measure(
+            kind, rows[j], par, t_ep[k], nav, quat_mat(nav[6:10]), gyro_ep[k] - bg, acc
+        )
         hp = H @ ps[k] @ H.T
         for c in range(m):
             res[j, c] = nu[c]
@@ -142,9 +156,19 @@ def segment_terms(sg: SegmentSolution, gyro: np.ndarray, name: str) -> np.ndarra
     k = np.clip(np.searchsorted(et, mt), 1, max(et.size - 1, 1))
     k = np.where(np.abs(et[k - 1] - mt) <= np.abs(et[k] - mt), k - 1, k).astype(np.int64)
     rows = np.ascontiguousarray(src.rows()[ok], dtype=float)
-    res, hph, rr = _residuals(src.kind, rows, np.ascontiguousarray(src.params(), float), k,
-                              et, h.nav, h.ba, h.bg, sg.xs, sg.ps,
-                              np.ascontiguousarray(gyro[h.epoch_idx]))
+    res, hph, rr = _residuals(
+        src.kind,
+        rows,
+        np.ascontiguousarray(src.params(), float),
+        k,
+        et,
+        h.nav,
+        h.ba,
+        h.bg,
+        sg.xs,
+        sg.ps,
+        np.ascontiguousarray(gyro[h.epoch_idx]),
+    )
     terms: np.ndarray = (res**2 + hph) / rr
     return terms
 
@@ -161,8 +185,7 @@ def learn(solved: Solved, gyro: np.ndarray, sources: dict[str, str]) -> GnssNois
     innov = [row for sg in solved.segments for row in sg.hist.innovations]
     for name, comps in COMPONENTS.items():
         explicit = sources.get(CONFIG_KEY[name]) in EXPLICIT
-        parts = [x for sg in solved.segments
-                 if (x := segment_terms(sg, gyro, name)) is not None]
+        parts = [x for sg in solved.segments if (x := segment_terms(sg, gyro, name)) is not None]
         terms = np.concatenate(parts) if parts else np.zeros((0, 3))
         terms = terms[np.isfinite(terms).all(axis=1)]
         for k, c in enumerate(comps):
@@ -193,6 +216,7 @@ def apply(inp: NavInputs, base: Aiding, noise: GnssNoise) -> NavInputs:
 
     pos = GnssPosition(p.times, p.lat, p.lon, p.h, sd_p(p.sd), p.lever)
     vel = GnssVelocity(v.times, v.vel, sd_v(v.sd), v.lever)
-    aiding = dataclasses.replace(base, pos_sd=sd_p(base.pos_sd), vel_sd=sd_v(base.vel_sd),
-                                 position=pos, velocity=vel)
+    aiding = dataclasses.replace(
+        base, pos_sd=sd_p(base.pos_sd), vel_sd=sd_v(base.vel_sd), position=pos, velocity=vel
+    )
     return dataclasses.replace(inp, aiding=aiding)

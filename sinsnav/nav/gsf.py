@@ -70,8 +70,13 @@ _IPOS = 11  # dp_N, dp_E
 MEAS_VEL, MEAS_POS = 0, 1
 MIN_VEL_EPOCHS = 10  # fewer GNSS velocities than this in a segment: use positions
 # rows/cols of the main 15-state model that map to this one
-_MAIN_IDX = np.r_[np.arange(15)[VEL][:2], np.arange(15)[ATT], np.arange(15)[BA],
-                  np.arange(15)[BG], np.arange(15)[POS][:2]]
+_MAIN_IDX = np.r_[
+    np.arange(15)[VEL][:2],
+    np.arange(15)[ATT],
+    np.arange(15)[BA],
+    np.arange(15)[BG],
+    np.arange(15)[POS][:2],
+]
 
 
 @njit(cache=True)
@@ -235,9 +240,13 @@ def _gsf_kernel(
                 ck = c[k]
                 if o == _IV:
                     wb = gyro[i] - bg[k]
-                    wl = np.array([wb[1] * lever[2] - wb[2] * lever[1],
-                                   wb[2] * lever[0] - wb[0] * lever[2],
-                                   wb[0] * lever[1] - wb[1] * lever[0]])
+                    wl = np.array(
+                        [
+                            wb[1] * lever[2] - wb[2] * lever[1],
+                            wb[2] * lever[0] - wb[0] * lever[2],
+                            wb[0] * lever[1] - wb[1] * lever[0],
+                        ]
+                    )
                     va = ck @ wl
                     y0 = v[k, 0] + va[0] - z[0]
                     y1 = v[k, 1] + va[1] - z[1]
@@ -264,16 +273,16 @@ def _gsf_kernel(
                     kg[r, 1] = pk[r, o] * i01 + pk[r, o + 1] * i11
                 dx = kg[:, 0] * y0 + kg[:, 1] * y1
                 # P - K H P
-                ph = pk[o:o + 2, :].copy()
+                ph = pk[o : o + 2, :].copy()
                 pk = pk - kg @ ph
                 p[k] = 0.5 * (pk + pk.T)
                 v[k, 0] -= dx[0]
                 v[k, 1] -= dx[1]
                 pos[k, 0] -= dx[_IPOS]
                 pos[k, 1] -= dx[_IPOS + 1]
-                c[k] = _rotvec_mat(-dx[_IP:_IP + 3]) @ ck
-                ba[k] += dx[_IBA:_IBA + 3]
-                bg[k] += dx[_IBG:_IBG + 3]
+                c[k] = _rotvec_mat(-dx[_IP : _IP + 3]) @ ck
+                ba[k] += dx[_IBA : _IBA + 3]
+                bg[k] += dx[_IBG : _IBG + 3]
                 dyaw[k] -= dx[_IP + 2]
                 best = max(best, logw[k])
             # normalise in the log domain, keeping every model alive
@@ -335,21 +344,33 @@ class GsfResult:
         return self.pick is not None
 
     def summary(self) -> dict[str, Any]:
-        d: dict[str, Any] = {"models": int(self.weights.shape[1]), "converged": self.converged,
-                   "weak": self.weak, "t_accel_s": self.t_accel}
+        d: dict[str, Any] = {
+            "models": int(self.weights.shape[1]),
+            "converged": self.converged,
+            "weak": self.weak,
+            "t_accel_s": self.t_accel,
+        }
         if self.pick is not None:
             k = self.pick
-            d.update({"t_converged_s": float(self.t[k]),
-                      "yaw_deg": float(np.degrees(self.start_yaw_rad[k]) % 360.0),
-                      "sd_deg": float(np.degrees(self.start_yaw_sd_rad[k]))})
+            d.update(
+                {
+                    "t_converged_s": float(self.t[k]),
+                    "yaw_deg": float(np.degrees(self.start_yaw_rad[k]) % 360.0),
+                    "sd_deg": float(np.degrees(self.start_yaw_sd_rad[k])),
+                }
+            )
         elif self.t.size:
             d["min_sd_deg"] = float(np.degrees(np.nanmin(self.start_yaw_sd_rad)))
         return d
 
 
-def first_accel_time(t: np.ndarray, vel_ne: np.ndarray, sd_ne: np.ndarray | None = None,
-                     thr: float = ACCEL_MIN_MPS2, spans_s: tuple[float, ...] = (2.0, 5.0),
-                     ) -> float | None:
+def first_accel_time(
+    t: np.ndarray,
+    vel_ne: np.ndarray,
+    sd_ne: np.ndarray | None = None,
+    thr: float = ACCEL_MIN_MPS2,
+    spans_s: tuple[float, ...] = (2.0, 5.0),
+) -> float | None:
     """First time the GNSS horizontal velocity changes faster than thr m/s^2 over one of
     spans_s (the start of that window), each span's threshold raised to 5 sd of the
     difference of two fixes' noise (a noisy receiver at rest must not look like
@@ -372,8 +393,12 @@ def first_accel_time(t: np.ndarray, vel_ne: np.ndarray, sd_ne: np.ndarray | None
     return min(found) if found else None
 
 
-def first_motion_time(t: np.ndarray, pos_ne: np.ndarray, sd_ne: np.ndarray,
-                      spans_s: tuple[float, ...] = (5.0, 15.0, 30.0)) -> float | None:
+def first_motion_time(
+    t: np.ndarray,
+    pos_ne: np.ndarray,
+    sd_ne: np.ndarray,
+    spans_s: tuple[float, ...] = (5.0, 15.0, 30.0),
+) -> float | None:
     """First time the horizontal position moves by more than 5 sd of two fixes' noise
     within one of spans_s (the start of that window)."""
     found = []
@@ -390,15 +415,31 @@ def first_motion_time(t: np.ndarray, pos_ne: np.ndarray, sd_ne: np.ndarray,
     return min(found) if found else None
 
 
-def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: bool, i0: int,
-            i1: int, lat: float, roll: float, pitch: float, vel0_ne: np.ndarray,
-            imu_model: ImuModel, t_vel: np.ndarray, vel_ne: np.ndarray,
-            sd_ne: np.ndarray, lever_arm: np.ndarray, stationary: bool, rest_n: int = 0,
-            tilt_sd: float | None = None, vel0_sd: float = 0.1,
-            pos_sd: ArrayLike = (1.0, 1.0, 1.0),
-            n_models: int = N_MODELS, sd_converged_deg: float = SD_CONVERGED_DEG,
-            positions: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-            ) -> GsfResult:
+def run_gsf(
+    imu_t: np.ndarray,
+    gyro: np.ndarray,
+    accel: np.ndarray,
+    average: bool,
+    i0: int,
+    i1: int,
+    lat: float,
+    roll: float,
+    pitch: float,
+    vel0_ne: np.ndarray,
+    imu_model: ImuModel,
+    t_vel: np.ndarray,
+    vel_ne: np.ndarray,
+    sd_ne: np.ndarray,
+    lever_arm: np.ndarray,
+    stationary: bool,
+    rest_n: int = 0,
+    tilt_sd: float | None = None,
+    vel0_sd: float = 0.1,
+    pos_sd: ArrayLike = (1.0, 1.0, 1.0),
+    n_models: int = N_MODELS,
+    sd_converged_deg: float = SD_CONVERGED_DEG,
+    positions: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> GsfResult:
     """Run the bank over IMU samples i0..i1 with GNSS horizontal velocity (t_vel (M,) s on
     the IMU clock, vel_ne (M,2) m/s, sd_ne (M,2) m/s). Where fewer than
     :data:`MIN_VEL_EPOCHS` velocities fall in the segment, ``positions`` = (t (P,) s,
@@ -414,8 +455,9 @@ def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: boo
     n = n_models
     spacing = 2 * math.pi / n
     yaw_sd = spacing / 2.0
-    tilt = math.radians(0.05 if stationary else al.TILT_SD_FLIGHT_DEG) if tilt_sd is None \
-        else tilt_sd
+    tilt = (
+        math.radians(0.05 if stationary else al.TILT_SD_FLIGHT_DEG) if tilt_sd is None else tilt_sd
+    )
     c0 = np.empty((n, 3, 3))
     p0 = np.empty((n, N_X, N_X))
     bg0 = np.zeros((n, 3))
@@ -423,11 +465,12 @@ def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: boo
         yk = (k + 0.5) * spacing
         ck = euler_to_mat(roll, pitch, yk)
         c0[k] = ck
-        pk = al.initial_covariance(imu_model, np.asarray(pos_sd, float), vel0_sd, tilt, yaw_sd,
-                                   stationary, ck)
+        pk = al.initial_covariance(
+            imu_model, np.asarray(pos_sd, float), vel0_sd, tilt, yaw_sd, stationary, ck
+        )
         if stationary and rest_n > 1:
-            dur = rest_n * float(np.median(np.diff(imu_t[i0:i0 + rest_n])))
-            bg0[k] = al.gyro_bias_at_rest(gyro[i0:i0 + rest_n], ck, lat, dur, imu_model, pk)
+            dur = rest_n * float(np.median(np.diff(imu_t[i0 : i0 + rest_n])))
+            bg0[k] = al.gyro_bias_at_rest(gyro[i0 : i0 + rest_n], ck, lat, dur, imu_model, pk)
         p0[k] = pk[np.ix_(_MAIN_IDX, _MAIN_IDX)]
     sel = (t_vel >= imu_t[i0]) & (t_vel <= imu_t[i1])
     use_pos = sel.sum() < MIN_VEL_EPOCHS and positions is not None
@@ -442,10 +485,30 @@ def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: boo
     q_ba = 2.0 * imu_model.accel_bias_sd**2 / imu_model.accel_bias_tau_s
     q_bg = 2.0 * imu_model.gyro_bias_sd**2 / imu_model.gyro_bias_tau_s
     logw, yaw, vyaw, y0, vy0, used = _gsf_kernel(
-        np.ascontiguousarray(imu_t, float), np.ascontiguousarray(gyro, float),
-        np.ascontiguousarray(accel, float), bool(average), int(i0), int(i1), float(lat), c0,
-        np.asarray(vel0_ne, float)[:2].copy(), np.zeros(2), np.zeros((n, 3)), bg0, p0, tm, kind,
-        vm, sdm, np.asarray(lever_arm, float), q_v, imu_model.gyro_psd, q_ba, q_bg, DT_COV_S)
+        np.ascontiguousarray(imu_t, float),
+        np.ascontiguousarray(gyro, float),
+        np.ascontiguousarray(accel, float),
+        bool(average),
+        int(i0),
+        int(i1),
+        float(lat),
+        c0,
+        np.asarray(vel0_ne, float)[:2].copy(),
+        np.zeros(2),
+        np.zeros((n, 3)),
+        bg0,
+        p0,
+        tm,
+        kind,
+        vm,
+        sdm,
+        np.asarray(lever_arm, float),
+        q_v,
+        imu_model.gyro_psd,
+        q_ba,
+        q_bg,
+        DT_COV_S,
+    )
     tm, vm, sdm = tm[used], vm[used], sdm[used]
     logw, yaw, vyaw, y0, vy0 = logw[used], yaw[used], vyaw[used], y0[used], vy0[used]
     w = np.exp(logw)
@@ -468,25 +531,61 @@ def run_gsf(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, average: boo
     return GsfResult(tm, m_yaw, np.sqrt(v_yaw), m_y0, np.sqrt(v_y0), w, t_acc, pick, weak)
 
 
-
-
-def segment_start_heading(imu_arr: ImuArrays, i0: int, i1: int, lat: float, lon: float,
-                          roll: float, pitch: float, vel0: np.ndarray, imu_model: ImuModel,
-                          vel_src: GnssVelocity, pos_src: GnssPosition,
-                          stationary: bool, rest_n: int, tilt_sd: float, vel0_sd: float,
-                          pos_sd: ArrayLike) -> GsfResult:
+def segment_start_heading(
+    imu_arr: ImuArrays,
+    i0: int,
+    i1: int,
+    lat: float,
+    lon: float,
+    roll: float,
+    pitch: float,
+    vel0: np.ndarray,
+    imu_model: ImuModel,
+    vel_src: GnssVelocity,
+    pos_src: GnssPosition,
+    stationary: bool,
+    rest_n: int,
+    tilt_sd: float,
+    vel0_sd: float,
+    pos_sd: ArrayLike,
+) -> GsfResult:
     """:func:`run_gsf` over one segment of the pipeline: ``imu_arr`` an
     :class:`~sinsnav.nav.filter.ImuArrays`, ``vel_src`` / ``pos_src`` the
     :class:`~sinsnav.nav.measurements.GnssVelocity` / ``GnssPosition`` sources (their times,
     values, sds and lever arm); (lat, lon) rad: the position at sample i0."""
     rm, rn = earth.radii(lat)
     ne = np.stack([(pos_src.lat - lat) * rm, (pos_src.lon - lon) * rn * math.cos(lat)], 1)
-    return run_gsf(imu_arr.t, imu_arr.gyro, imu_arr.accel, imu_arr.average, i0, i1, lat, roll,
-                   pitch, np.asarray(vel0, float)[:2], imu_model, vel_src.times,
-                   vel_src.vel[:, :2], vel_src.sd[:, :2], vel_src.lever, stationary,
-                   rest_n=rest_n if stationary else 0, tilt_sd=tilt_sd, vel0_sd=vel0_sd,
-                   pos_sd=pos_sd, positions=(pos_src.times, ne, pos_src.sd[:, :2]))
+    return run_gsf(
+        imu_arr.t,
+        imu_arr.gyro,
+        imu_arr.accel,
+        imu_arr.average,
+        i0,
+        i1,
+        lat,
+        roll,
+        pitch,
+        np.asarray(vel0, float)[:2],
+        imu_model,
+        vel_src.times,
+        vel_src.vel[:, :2],
+        vel_src.sd[:, :2],
+        vel_src.lever,
+        stationary,
+        rest_n=rest_n if stationary else 0,
+        tilt_sd=tilt_sd,
+        vel0_sd=vel0_sd,
+        pos_sd=pos_sd,
+        positions=(pos_src.times, ne, pos_src.sd[:, :2]),
+    )
 
 
-__all__ = ["N_MODELS", "SD_CONVERGED_DEG", "GsfResult", "first_accel_time", "first_motion_time",
-           "run_gsf", "segment_start_heading"]
+__all__ = [
+    "N_MODELS",
+    "SD_CONVERGED_DEG",
+    "GsfResult",
+    "first_accel_time",
+    "first_motion_time",
+    "run_gsf",
+    "segment_start_heading",
+]

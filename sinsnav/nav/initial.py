@@ -15,8 +15,15 @@ from .states import ATT, BA, BG, N_STATES, POS, VEL
 TILT_SD_FLIGHT_DEG = 3.0  # roll/pitch from an onboard estimate or specific force in flight
 
 
-def initial_covariance(imu_model: ImuModel, pos_sd: np.ndarray, vel_sd: float, tilt_sd: float,
-                       yaw_sd: float, stationary: bool, mat_nb: np.ndarray) -> np.ndarray:
+def initial_covariance(
+    imu_model: ImuModel,
+    pos_sd: np.ndarray,
+    vel_sd: float,
+    tilt_sd: float,
+    yaw_sd: float,
+    stationary: bool,
+    mat_nb: np.ndarray,
+) -> np.ndarray:
     P = np.zeros((N_STATES, N_STATES))
     P[POS, POS] = np.diag(np.asarray(pos_sd, float) ** 2)
     P[VEL, VEL] = np.eye(3) * vel_sd**2
@@ -40,8 +47,14 @@ def initial_covariance(imu_model: ImuModel, pos_sd: np.ndarray, vel_sd: float, t
     return P
 
 
-def gyro_bias_at_rest(gyro: np.ndarray, mat_nb: np.ndarray, lat: float, duration_s: float,
-                      imu_model: ImuModel, p0: np.ndarray) -> np.ndarray:
+def gyro_bias_at_rest(
+    gyro: np.ndarray,
+    mat_nb: np.ndarray,
+    lat: float,
+    duration_s: float,
+    imu_model: ImuModel,
+    p0: np.ndarray,
+) -> np.ndarray:
     """Gyro biases from a stationary stretch: the mean rate minus the Earth rate seen in the
     body, combined with the prior as a Bayesian update per axis (the "zero angular rate"
     information a ZUPT alone does not give for the vertical gyro). Updates p0's gyro block

@@ -57,8 +57,13 @@ def choose_imu(stream: LogStream, instance: int | None) -> ImuData:
     return stream.imu(instance)
 
 
-def prepare(stream: LogStream, cfg: SensorConfig, imu_instance: int | None = None,
-            rate_hz: float | None = None, sat_range: FloatArray | None = None) -> NavInputs:
+def prepare(
+    stream: LogStream,
+    cfg: SensorConfig,
+    imu_instance: int | None = None,
+    rate_hz: float | None = None,
+    sat_range: FloatArray | None = None,
+) -> NavInputs:
     """The inputs of a log's navigation. Raises MissingDataError without an IMU, a GNSS fix
     or an output rate. sat_range : (N, 2) per sample of the IMU, the gyro and accelerometer
     range of saturated samples (0 elsewhere; ``ImuChoice.saturation_ranges``), or None."""
@@ -70,9 +75,13 @@ def prepare(stream: LogStream, cfg: SensorConfig, imu_instance: int | None = Non
     gnss = solve.gnss[stream.gnss.index(gnss_log)]
     if len(imu) < MIN_IMU_SAMPLES:
         raise MissingDataError(f"{imu.name} has only {len(imu)} samples", stream.source)
-    arr = ImuArrays(t=imu.t, gyro=np.ascontiguousarray(imu.gyro),
-                    accel=np.ascontiguousarray(imu.accel), average=imu.kind == ImuKind.AVERAGE,
-                    sat_range=sat_range)
+    arr = ImuArrays(
+        t=imu.t,
+        gyro=np.ascontiguousarray(imu.gyro),
+        accel=np.ascontiguousarray(imu.accel),
+        average=imu.kind == ImuKind.AVERAGE,
+        sat_range=sat_range,
+    )
     rate = rate_hz if rate_hz else min(OUTPUT_RATE_MAX_HZ, imu_log.rate_hz)
     rpy = stream.imu_to_vehicle_rpy_deg
     mat_bv = None if rpy is None else euler_to_mat(*np.radians(rpy))
@@ -82,5 +91,17 @@ def prepare(stream: LogStream, cfg: SensorConfig, imu_instance: int | None = Non
     cam = stream.camera  # as logged: the trigger instants move exactly, not rounded to 1 us
     cam_t = clock.to_gps(cam.t) if cam is not None and len(cam) else np.zeros(0)
     resets = [(clock.solve_s(tr), d) for tr, d in stream.meta.get("attitude_resets") or ()]
-    return NavInputs(stream, solve, clock, imu_log, arr, imu.rate_hz, rate, mat_bv, aiding,
-                     rest_mask(arr, aiding), cam_t, resets)
+    return NavInputs(
+        stream,
+        solve,
+        clock,
+        imu_log,
+        arr,
+        imu.rate_hz,
+        rate,
+        mat_bv,
+        aiding,
+        rest_mask(arr, aiding),
+        cam_t,
+        resets,
+    )

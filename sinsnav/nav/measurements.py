@@ -79,12 +79,14 @@ class GnssPosition:
         self.lever = np.asarray(lever_arm_b, float)
         # (M,) the step from the previous fix agrees with the receiver's own velocities (or a
         # smooth track): what lets the filter re-anchor on fixes it rejects (see filter.py)
-        self.consistent = (np.zeros(self.times.size, bool) if consistent is None
-                           else np.asarray(consistent, bool))
+        self.consistent = (
+            np.zeros(self.times.size, bool) if consistent is None else np.asarray(consistent, bool)
+        )
 
     def rows(self) -> np.ndarray:
-        return np.column_stack([self.times, self.lat, self.lon, self.h, self.sd,
-                                self.consistent.astype(float)])
+        return np.column_stack(
+            [self.times, self.lat, self.lon, self.h, self.sd, self.consistent.astype(float)]
+        )
 
     def params(self) -> np.ndarray:
         return self.lever.copy()
@@ -217,11 +219,16 @@ class _Source(Protocol):
 
 def _evaluate(src: _Source, j: int, ctx: EpochContext) -> Model:
     row = np.ascontiguousarray(src.rows()[j], dtype=float)
-    model: Model = measure(src.kind, row, np.ascontiguousarray(src.params(), dtype=float), ctx.t,
-                   np.ascontiguousarray(ctx.nav, dtype=float),
-                   np.ascontiguousarray(ctx.mat_nb, dtype=float),
-                   np.ascontiguousarray(ctx.omega_b, dtype=float),
-                   np.ascontiguousarray(ctx.accel_n, dtype=float))
+    model: Model = measure(
+        src.kind,
+        row,
+        np.ascontiguousarray(src.params(), dtype=float),
+        ctx.t,
+        np.ascontiguousarray(ctx.nav, dtype=float),
+        np.ascontiguousarray(ctx.mat_nb, dtype=float),
+        np.ascontiguousarray(ctx.omega_b, dtype=float),
+        np.ascontiguousarray(ctx.accel_n, dtype=float),
+    )
     return model
 
 
@@ -259,9 +266,13 @@ def _gnss_vel(
     """INS minus GNSS antenna velocity (row: t, vn, ve, vd, sd(3); par: lever)."""
     dt = t_ep - row[0]
     lever = par[0:3].copy()
-    wxl = np.array([omega_b[1] * lever[2] - omega_b[2] * lever[1],
-                    omega_b[2] * lever[0] - omega_b[0] * lever[2],
-                    omega_b[0] * lever[1] - omega_b[1] * lever[0]])
+    wxl = np.array(
+        [
+            omega_b[1] * lever[2] - omega_b[2] * lever[1],
+            omega_b[2] * lever[0] - omega_b[0] * lever[2],
+            omega_b[0] * lever[1] - omega_b[1] * lever[0],
+        ]
+    )
     lever_v = c_nb @ wxl
     nu = nav[3:6] - accel_n * dt + lever_v - row[1:4]
     H = np.zeros((3, N_STATES))

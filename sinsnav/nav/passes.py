@@ -39,12 +39,13 @@ class Passes:
     noise: GnssNoise | None
     seconds: list[dict[str, float]] = field(default_factory=list)
 
+
 def check_passes(passes: int, source: str = "") -> int:
     """``passes`` as an int in 1..PASSES_MAX, or a ConfigError naming it."""
-    if isinstance(passes, bool) or not isinstance(passes, int) or not (
-            1 <= passes <= PASSES_MAX):
-        raise ConfigError(f"passes must be an integer from 1 to {PASSES_MAX}, got {passes!r}",
-                           source or None)
+    if isinstance(passes, bool) or not isinstance(passes, int) or not (1 <= passes <= PASSES_MAX):
+        raise ConfigError(
+            f"passes must be an integer from 1 to {PASSES_MAX}, got {passes!r}", source or None
+        )
     return passes
 
 
@@ -52,9 +53,13 @@ def _seconds(solved: Solved) -> dict[str, float]:
     return {k: sum(sg.seconds[k] for sg in solved.segments) for k in ("forward", "smooth")}
 
 
-def solve(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,
-          progress: Callable[[str, float], None] | None = None,
-          passes: int = PASSES_DEFAULT) -> Passes:
+def solve(
+    inp: NavInputs,
+    cfg: SensorConfig,
+    filter_dt: float = 0.2,
+    progress: Callable[[str, float], None] | None = None,
+    passes: int = PASSES_DEFAULT,
+) -> Passes:
     """``passes`` passes over the log (1: the plain forward filter and smoother)."""
     check_passes(passes, inp.log.source)
     solved = segments.solve_all(inp, cfg, filter_dt, progress)

@@ -100,8 +100,10 @@ def plan(t: FloatArray, fix_t: FloatArray, clock: LogClock) -> tuple[list[Window
         i0 = int(np.searchsorted(t, float(fix_t[in_seg][0])))
         i1 = min(s1, int(np.searchsorted(t, float(fix_t[in_seg][-1]) + 1.0)))
         if t[i1] - t[i0] < MIN_SEGMENT_S:
-            skip(f"GNSS covers too little of it: {t[i1] - t[i0]:.1f} s, needs at least "
-                 f"{MIN_SEGMENT_S:g} s")
+            skip(
+                f"GNSS covers too little of it: {t[i1] - t[i0]:.1f} s, needs at least "
+                f"{MIN_SEGMENT_S:g} s"
+            )
             continue
         windows.append(Window(s0, s1, i0, i1))
     return windows, skipped
@@ -134,8 +136,9 @@ class EventRows:
     q_free: np.ndarray
 
 
-def merge_output_times(out_t: np.ndarray, trig_t: np.ndarray, t0: float, t1: float
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def merge_output_times(
+    out_t: np.ndarray, trig_t: np.ndarray, t0: float, t1: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The output times with the triggers inside [t0, t1] merged in, sorted (stable: an
     output row and a trigger at the same instant both stay), and for each merged row the
     trigger's position in the events (-1 for a regular output row)."""
@@ -146,18 +149,25 @@ def merge_output_times(out_t: np.ndarray, trig_t: np.ndarray, t0: float, t1: flo
     return merged[order], src[order]
 
 
-def split_outputs(hist: FilterHistory, q_free: np.ndarray, src: np.ndarray
-                  ) -> tuple[FilterHistory, np.ndarray, EventRows | None]:
+def split_outputs(
+    hist: FilterHistory, q_free: np.ndarray, src: np.ndarray
+) -> tuple[FilterHistory, np.ndarray, EventRows | None]:
     """Undo :func:`merge_output_times` on a forward history: (the history with only the
     regular output rows, their q_free, the :class:`EventRows` or None)."""
     m = src >= 0
     if not m.any():
         return hist, q_free, None
-    rows = EventRows(src[m], hist.out_t[m], hist.out_nav[m], hist.out_epoch[m],
-                     hist.out_alpha[m], q_free[m])
+    rows = EventRows(
+        src[m], hist.out_t[m], hist.out_nav[m], hist.out_epoch[m], hist.out_alpha[m], q_free[m]
+    )
     keep = ~m
-    hist = dataclasses.replace(hist, out_t=hist.out_t[keep], out_nav=hist.out_nav[keep],
-                               out_epoch=hist.out_epoch[keep], out_alpha=hist.out_alpha[keep])
+    hist = dataclasses.replace(
+        hist,
+        out_t=hist.out_t[keep],
+        out_nav=hist.out_nav[keep],
+        out_epoch=hist.out_epoch[keep],
+        out_alpha=hist.out_alpha[keep],
+    )
     return hist, q_free[keep], rows
 
 
@@ -181,27 +191,40 @@ class SegmentSolution:
     def carry(self) -> BiasCarry:
         """The smoothed biases at the end, for the next segment across a recording gap."""
         h, xs = self.hist, self.xs
-        return (float(h.epoch_t[-1]), h.ba[-1] + xs[-1, BA], h.bg[-1] + xs[-1, BG],
-                self.ps[-1][9:15, 9:15].copy())
+        return (
+            float(h.epoch_t[-1]),
+            h.ba[-1] + xs[-1, BA],
+            h.bg[-1] + xs[-1, BG],
+            self.ps[-1][9:15, 9:15].copy(),
+        )
 
 
 def _nav_rate_at_samples(t: np.ndarray, i0: int, i1: int, hist: FilterHistory) -> np.ndarray:
     """The navigation frame's rate (Earth rate + transport rate, NED) at samples i0..i1."""
-    ts = t[i0:i1 + 1]
+    ts = t[i0 : i1 + 1]
     et = hist.epoch_t
     lat = np.interp(ts, et, hist.nav[:, 0])
     h = np.interp(ts, et, hist.nav[:, 2])
     vel = np.stack([np.interp(ts, et, hist.nav[:, 3 + k]) for k in range(3)], -1)
     w = np.zeros((t.size, 3))
-    w[i0:i1 + 1] = earth.earth_rate_n(lat) + earth.transport_rate_n(lat, h, vel)
+    w[i0 : i1 + 1] = earth.earth_rate_n(lat) + earth.transport_rate_n(lat, h, vel)
     return w
 
 
-def solve(window: Window, alignment: Alignment, sources: list[Any], imu: ImuArrays,
-          imu_model: ImuModel, rate_hz: float, clock: LogClock, cam_t: FloatArray,
-          filter_dt: float, source_path: str = "",
-          progress: Callable[[float], None] | None = None,
-          hold: np.ndarray | None = None) -> SegmentSolution:
+def solve(
+    window: Window,
+    alignment: Alignment,
+    sources: list[Any],
+    imu: ImuArrays,
+    imu_model: ImuModel,
+    rate_hz: float,
+    clock: LogClock,
+    cam_t: FloatArray,
+    filter_dt: float,
+    source_path: str = "",
+    progress: Callable[[float], None] | None = None,
+    hold: np.ndarray | None = None,
+) -> SegmentSolution:
     """Forward filter and smoother over a window, with output rows at ``rate_hz`` on the log
     clock and the camera triggers ``cam_t`` (solve clock) recorded exactly. hold : (N,) the
     samples at rest on the ground (F at a fixed attitude there), or None."""
@@ -212,14 +235,29 @@ def solve(window: Window, alignment: Alignment, sources: list[Any], imu: ImuArra
     # nominal at each exact trigger instant (full IMU rate); cam_src >= 0 marks them.
     out_t, cam_src = merge_output_times(out_t, cam_t, t[i0], t[i1])
     tf = time.perf_counter()
-    hist = run_forward(imu, i0, i1, alignment.nav0, alignment.p0, alignment.ba0, alignment.bg0,
-                       imu_model, sources, out_t, filter_dt, source_path, progress, hold)
+    hist = run_forward(
+        imu,
+        i0,
+        i1,
+        alignment.nav0,
+        alignment.p0,
+        alignment.ba0,
+        alignment.bg0,
+        imu_model,
+        sources,
+        out_t,
+        filter_dt,
+        source_path,
+        progress,
+        hold,
+    )
     ts = time.perf_counter()
     xs, ps = rts_backward(hist.phi, hist.p_prior, hist.p_post, hist.dx)
     # free-running attitude (no corrections, raw gyro) for the attitude-error signals
     w_in = _nav_rate_at_samples(t, i0, i1, hist)
-    q_free = free_attitude_at(t, imu.gyro, imu.average, i0, i1, alignment.nav0[6:10].copy(),
-                              w_in, out_t)
+    q_free = free_attitude_at(
+        t, imu.gyro, imu.average, i0, i1, alignment.nav0[6:10].copy(), w_in, out_t
+    )
     seconds = {"forward": ts - tf, "smooth": time.perf_counter() - ts}
     hist, q_free, cam_rows = split_outputs(hist, q_free, cam_src)
     return SegmentSolution(window, alignment, sources, hist, xs, ps, q_free, cam_rows, seconds)
@@ -231,8 +269,9 @@ MODEL_FAILURE_SIGMAS = 5.0
 _BIAS_STATES = (("bax", "bay", "baz"), ("bgx", "bgy", "bgz"))
 
 
-def model_failures(segments: list[SegmentSolution], imu_model: ImuModel,
-                   clock: LogClock) -> list[dict[str, Any]]:
+def model_failures(
+    segments: list[SegmentSolution], imu_model: ImuModel, clock: LogClock
+) -> list[dict[str, Any]]:
     """The bias states whose smoothed estimate leaves its configured bound (the stationary
     sd times :data:`MODEL_FAILURE_SIGMAS`), one entry per segment and state at its largest
     excursion: state, value, bound, unit, time (log clock), segment."""
@@ -249,9 +288,16 @@ def model_failures(segments: list[SegmentSolution], imu_model: ImuModel,
             for c, name in enumerate(names):
                 j = int(np.argmax(np.abs(val[:, c])))
                 if abs(val[j, c]) > bound:
-                    out.append({"state": name, "value": round(float(val[j, c]), 3),
-                                "bound": round(bound, 3), "unit": unit,
-                                "time_s": clock.log_s(float(h.epoch_t[j])), "segment": k})
+                    out.append(
+                        {
+                            "state": name,
+                            "value": round(float(val[j, c]), 3),
+                            "bound": round(bound, 3),
+                            "unit": unit,
+                            "time_s": clock.log_s(float(h.epoch_t[j])),
+                            "segment": k,
+                        }
+                    )
     return out
 
 
@@ -286,9 +332,13 @@ def restart(sg: SegmentSolution) -> Alignment:
     return dataclasses.replace(al, nav0=nav, p0=al.p0.copy(), ba0=ba, bg0=bg)
 
 
-def solve_all(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,
-              progress: Callable[[str, float], None] | None = None,
-              start: Solved | None = None) -> Solved:
+def solve_all(
+    inp: NavInputs,
+    cfg: SensorConfig,
+    filter_dt: float = 0.2,
+    progress: Callable[[str, float], None] | None = None,
+    start: Solved | None = None,
+) -> Solved:
     """Each window of the log aligned, filtered forward and smoothed, the biases carried
     across recording gaps; with ``start`` (a previous pass), its windows again, each from
     its smoothed start (:func:`restart`). Raises MissingDataError where no window can be
@@ -304,9 +354,20 @@ def solve_all(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,
     for k, w in enumerate(windows):
         if start is None:
             carry = solved[-1].carry() if solved else None
-            al = align_segment(inp.imu, inp.imu_rate_hz, w.i0, w.i1, inp.rest, inp.aiding,
-                               inp.stream.attitude_ref, inp.heading_resets, inp.stream.mags,
-                               cfg.imu, filter_dt, carry)
+            al = align_segment(
+                inp.imu,
+                inp.imu_rate_hz,
+                w.i0,
+                w.i1,
+                inp.rest,
+                inp.aiding,
+                inp.stream.attitude_ref,
+                inp.heading_resets,
+                inp.stream.mags,
+                cfg.imu,
+                filter_dt,
+                carry,
+            )
             notes += al.notes
         else:
             al = restart(start.segments[k])
@@ -319,10 +380,25 @@ def solve_all(inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2,
             if progress:
                 progress("forward", (_w.s0 + f * (_w.i1 - _w.i0)) / max(t.size, 1))
 
-        solved.append(solve(w, al, sources, inp.imu, cfg.imu, inp.rate_hz, inp.clock,
-                            inp.cam_t, filter_dt, inp.log.source, prog, hold))
+        solved.append(
+            solve(
+                w,
+                al,
+                sources,
+                inp.imu,
+                cfg.imu,
+                inp.rate_hz,
+                inp.clock,
+                inp.cam_t,
+                filter_dt,
+                inp.log.source,
+                prog,
+                hold,
+            )
+        )
     if not solved:
-        reasons = "; ".join(f"{s.start_s:.1f}-{s.end_s:.1f} s: {s.reason}"
-                            for s in skipped) or "no data"
+        reasons = (
+            "; ".join(f"{s.start_s:.1f}-{s.end_s:.1f} s: {s.reason}" for s in skipped) or "no data"
+        )
         raise MissingDataError(f"nothing to process ({reasons})", inp.log.source)
     return Solved(solved, skipped, notes)

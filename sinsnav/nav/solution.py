@@ -59,8 +59,12 @@ class Solution:
 
     @staticmethod
     def concat(parts: list[Solution]) -> Solution:
-        return Solution(**{k: np.concatenate([getattr(p, k) for p in parts])
-                           for k in Solution.__dataclass_fields__})
+        return Solution(
+            **{
+                k: np.concatenate([getattr(p, k) for p in parts])
+                for k in Solution.__dataclass_fields__
+            }
+        )
 
 
 def _euler_sd(rpy_rad: np.ndarray, p_att: np.ndarray) -> np.ndarray:
@@ -70,9 +74,18 @@ def _euler_sd(rpy_rad: np.ndarray, p_att: np.ndarray) -> np.ndarray:
     return sd
 
 
-def compose(t_out: FloatArray, nav: np.ndarray, x: np.ndarray, pdiag: np.ndarray,
-            patt: np.ndarray, ba: np.ndarray, bg: np.ndarray, undulation: float,
-            q_free: np.ndarray, mat_bv: np.ndarray | None = None) -> Solution:
+def compose(
+    t_out: FloatArray,
+    nav: np.ndarray,
+    x: np.ndarray,
+    pdiag: np.ndarray,
+    patt: np.ndarray,
+    ba: np.ndarray,
+    bg: np.ndarray,
+    undulation: float,
+    q_free: np.ndarray,
+    mat_bv: np.ndarray | None = None,
+) -> Solution:
     """Correct nominal states ``nav`` (K,10) by error estimates ``x`` (K,15); ``pdiag``
     (K,15) is the diagonal of their covariance and ``patt`` (K,3,3) its attitude block;
     biases ``ba``/``bg`` are the compensations in force; ``q_free`` (K,4) the free-running
@@ -92,20 +105,31 @@ def compose(t_out: FloatArray, nav: np.ndarray, x: np.ndarray, pdiag: np.ndarray
         c = c @ mat_bv  # the vehicle's attitude: the IMU's turned by the board trim
     roll, pitch, yaw = mat_to_euler(c)
     rpy = np.stack([roll, pitch, yaw], 1)
-    dphi = 0.5 * np.stack([d[:, 2, 1] - d[:, 1, 2], d[:, 0, 2] - d[:, 2, 0],
-                           d[:, 1, 0] - d[:, 0, 1]], 1)
+    dphi = 0.5 * np.stack(
+        [d[:, 2, 1] - d[:, 1, 2], d[:, 0, 2] - d[:, 2, 0], d[:, 1, 0] - d[:, 0, 1]], 1
+    )
     return Solution(
-        t=t_out, lat_deg=np.degrees(lat_c), lon_deg=np.degrees(lon_c), alt_m=h_c - undulation,
-        vel=vel, rpy_deg=np.stack([np.degrees(roll), np.degrees(pitch),
-                                   np.mod(np.degrees(yaw), 360.0)], 1),
-        sd_pos=sd[:, POS], sd_vel=sd[:, VEL], sd_rpy_deg=_euler_sd(rpy, patt),
-        accel_bias=ba + x[:, BA], gyro_drift=bg + x[:, BG], sd_accel_bias=sd[:, BA],
-        sd_gyro_drift=sd[:, BG], dphi=dphi, sd_dphi=sd[:, ATT],
+        t=t_out,
+        lat_deg=np.degrees(lat_c),
+        lon_deg=np.degrees(lon_c),
+        alt_m=h_c - undulation,
+        vel=vel,
+        rpy_deg=np.stack([np.degrees(roll), np.degrees(pitch), np.mod(np.degrees(yaw), 360.0)], 1),
+        sd_pos=sd[:, POS],
+        sd_vel=sd[:, VEL],
+        sd_rpy_deg=_euler_sd(rpy, patt),
+        accel_bias=ba + x[:, BA],
+        gyro_drift=bg + x[:, BG],
+        sd_accel_bias=sd[:, BA],
+        sd_gyro_drift=sd[:, BG],
+        dphi=dphi,
+        sd_dphi=sd[:, ATT],
     )
 
 
-def interp_cov(p_a: np.ndarray, p_b: np.ndarray, ia: np.ndarray, ib: np.ndarray,
-               a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def interp_cov(
+    p_a: np.ndarray, p_b: np.ndarray, ia: np.ndarray, ib: np.ndarray, a: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Diagonal (K,15) and attitude block (K,3,3) of (1-a) p_a[ia] + a p_b[ib], without
     building (K,15,15) arrays (an hour at 50 Hz would need gigabytes)."""
     da = np.diagonal(p_a, axis1=1, axis2=2)
@@ -116,8 +140,9 @@ def interp_cov(p_a: np.ndarray, p_b: np.ndarray, ia: np.ndarray, ib: np.ndarray,
     return diag, att
 
 
-def smoothed_error_at(hist: FilterHistory, xs: np.ndarray, e: IntArray,
-                      a: np.ndarray) -> tuple[np.ndarray, IntArray]:
+def smoothed_error_at(
+    hist: FilterHistory, xs: np.ndarray, e: IntArray, a: np.ndarray
+) -> tuple[np.ndarray, IntArray]:
     """The smoothed error (K, 15) at instants in the intervals after epochs ``e`` at fractions
     ``a`` (K, 1): interpolated between the smoothed error after the update at ``e`` and the
     one before the update at ``e + 1``; with the epochs ``e + 1``."""
@@ -125,9 +150,14 @@ def smoothed_error_at(hist: FilterHistory, xs: np.ndarray, e: IntArray,
     return (1 - a) * xs[e] + a * (xs[e1] + hist.dx[e1]), e1
 
 
-def forward_and_smoothed(hist: FilterHistory, xs: np.ndarray, ps: np.ndarray,
-                         q_free: np.ndarray, undulation: float,
-                         mat_bv: np.ndarray | None = None) -> tuple[Solution, Solution]:
+def forward_and_smoothed(
+    hist: FilterHistory,
+    xs: np.ndarray,
+    ps: np.ndarray,
+    q_free: np.ndarray,
+    undulation: float,
+    mat_bv: np.ndarray | None = None,
+) -> tuple[Solution, Solution]:
     """A segment's forward and smoothed solutions at its output times."""
     e = hist.out_epoch
     a = hist.out_alpha[:, None]
@@ -135,11 +165,13 @@ def forward_and_smoothed(hist: FilterHistory, xs: np.ndarray, ps: np.ndarray,
     # forward: the nominal itself; covariance between posterior at e and prior at e+1
     fd, fa = interp_cov(hist.p_post, hist.p_prior, e, e1, a)
     zero = np.zeros((e.size, 15))
-    fwd = compose(hist.out_t, hist.out_nav, zero, fd, fa, hist.ba[e], hist.bg[e], undulation,
-                  q_free, mat_bv)
+    fwd = compose(
+        hist.out_t, hist.out_nav, zero, fd, fa, hist.ba[e], hist.bg[e], undulation, q_free, mat_bv
+    )
     sd_, sa = interp_cov(ps, ps, e, e1, a)
-    smo = compose(hist.out_t, hist.out_nav, x, sd_, sa, hist.ba[e], hist.bg[e], undulation,
-                  q_free, mat_bv)
+    smo = compose(
+        hist.out_t, hist.out_nav, x, sd_, sa, hist.ba[e], hist.bg[e], undulation, q_free, mat_bv
+    )
     return fwd, smo
 
 
@@ -161,8 +193,10 @@ class Joined:
 def join(inp: NavInputs, solved: Solved) -> Joined:
     """The segments' forward and smoothed solutions joined and put back on the log clock."""
     und, clock, notes = inp.aiding.undulation_m, inp.clock, []
-    parts = [forward_and_smoothed(sg.hist, sg.xs, sg.ps, sg.q_free, und, inp.mat_bv)
-             for sg in solved.segments]
+    parts = [
+        forward_and_smoothed(sg.hist, sg.xs, sg.ps, sg.q_free, und, inp.mat_bv)
+        for sg in solved.segments
+    ]
     fwd = Solution.concat([f for f, _ in parts])
     smo = Solution.concat([m for _, m in parts])
     t = inp.imu.t
@@ -170,11 +204,12 @@ def join(inp: NavInputs, solved: Solved) -> Joined:
         for sol in (fwd, smo):
             sol.t = clock.to_log(sol.t)
         t = clock.to_log(t)
-        notes.append("solved on GPS time to undo the log clock's rate error the reader "
-                     "measured; outputs are on the log clock")
+        notes.append(
+            "solved on GPS time to undo the log clock's rate error the reader "
+            "measured; outputs are on the log clock"
+        )
     temp_c = inp.imu_log.temperature_c
-    temp = (np.interp(smo.t, t, temp_c) if np.isfinite(temp_c).any()
-            else np.full(smo.t.size, np.nan))
+    temp = np.interp(smo.t, t, temp_c) if np.isfinite(temp_c).any() else np.full(smo.t.size, np.nan)
     off = gps_offset_s(inp.aiding.gnss, inp.aiding.delay_s)
     gps_time = None if off is None else week_tow(clock.to_gps(smo.t) + off)
     innovations = clock.rows_to_log([r for sg in solved.segments for r in sg.hist.innovations])
@@ -199,8 +234,14 @@ class EventPart:
     omega_n: np.ndarray
 
 
-def body_rate_n(t_imu: np.ndarray, gyro: np.ndarray, t: np.ndarray, mat_nb: np.ndarray,
-                gyro_drift: np.ndarray, lat_rad: np.ndarray) -> np.ndarray:
+def body_rate_n(
+    t_imu: np.ndarray,
+    gyro: np.ndarray,
+    t: np.ndarray,
+    mat_nb: np.ndarray,
+    gyro_drift: np.ndarray,
+    lat_rad: np.ndarray,
+) -> np.ndarray:
     """(k, 3) rad/s: the body's rate against the Earth in NED at times ``t``, from the gyro
     (interpolated), its drift estimate and the Earth rate."""
     w = np.column_stack([np.interp(t, t_imu, gyro[:, j]) for j in range(3)]) - gyro_drift
@@ -208,8 +249,15 @@ def body_rate_n(t_imu: np.ndarray, gyro: np.ndarray, t: np.ndarray, mat_nb: np.n
     return rate
 
 
-def event_part(rows: EventRows, hist: FilterHistory, xs: np.ndarray, ps: np.ndarray,
-               imu: ImuArrays, undulation: float, mat_bv: np.ndarray | None) -> EventPart:
+def event_part(
+    rows: EventRows,
+    hist: FilterHistory,
+    xs: np.ndarray,
+    ps: np.ndarray,
+    imu: ImuArrays,
+    undulation: float,
+    mat_bv: np.ndarray | None,
+) -> EventPart:
     """The smoothed solution at a segment's camera triggers, composed exactly as
     :func:`forward_and_smoothed` composes the output rows, with what the camera's lever arm
     needs: the full (pos, vel, att) covariance and the body's rate."""
@@ -218,8 +266,19 @@ def event_part(rows: EventRows, hist: FilterHistory, xs: np.ndarray, ps: np.ndar
     x, e1 = smoothed_error_at(hist, xs, e, a)
     a3 = a[:, :, None]
     p = (1 - a3) * ps[e] + a3 * ps[e1]
-    sol = compose(rows.t, rows.nav, x, np.diagonal(p, axis1=1, axis2=2), p[:, ATT, ATT],
-                  hist.ba[e], hist.bg[e], undulation, rows.q_free, mat_bv)
-    w = body_rate_n(imu.t, imu.gyro, rows.t, quat_to_mat(rows.nav[:, 6:10]), sol.gyro_drift,
-                    rows.nav[:, 0])
+    sol = compose(
+        rows.t,
+        rows.nav,
+        x,
+        np.diagonal(p, axis1=1, axis2=2),
+        p[:, ATT, ATT],
+        hist.ba[e],
+        hist.bg[e],
+        undulation,
+        rows.q_free,
+        mat_bv,
+    )
+    w = body_rate_n(
+        imu.t, imu.gyro, rows.t, quat_to_mat(rows.nav[:, 6:10]), sol.gyro_drift, rows.nav[:, 0]
+    )
     return EventPart(rows.index, sol, p[:, :9, :9].copy(), w)

@@ -32,12 +32,14 @@ NAV_SIZE = 10
 
 @njit(cache=True)
 def quat_mult(p, q):
-    return np.array([
-        p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3],
-        p[0] * q[1] + p[1] * q[0] + p[2] * q[3] - p[3] * q[2],
-        p[0] * q[2] - p[1] * q[3] + p[2] * q[0] + p[3] * q[1],
-        p[0] * q[3] + p[1] * q[2] - p[2] * q[1] + p[3] * q[0],
-    ])
+    return np.array(
+        [
+            p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3],
+            p[0] * q[1] + p[1] * q[0] + p[2] * q[3] - p[3] * q[2],
+            p[0] * q[2] - p[1] * q[3] + p[2] * q[0] + p[3] * q[1],
+            p[0] * q[3] + p[1] * q[2] - p[2] * q[1] + p[3] * q[0],
+        ]
+    )
 
 
 @njit(cache=True)
@@ -70,8 +72,9 @@ def quat_mat(q):
 
 @njit(cache=True)
 def _cross(a, b):
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
 
 
 @njit(cache=True)
@@ -99,10 +102,15 @@ def _increments(t, gyro, accel, average, i, bg, ba):
         th = 0.5 * (a + b)
         rot = th + _cross(a, b) / 12.0
         v0 = 0.5 * (c + d)
-        dv = (v0 + 0.5 * _cross(a, c) + _cross(a, d - c) / 3.0
-              + _cross(b - a, c) / 6.0 + _cross(b - a, d - c) / 8.0
-              # second-order rotation of the specific force within the step, 1/2 [theta x]^2
-              + _cross(th, _cross(th, v0)) / 6.0)
+        dv = (
+            v0
+            + 0.5 * _cross(a, c)
+            + _cross(a, d - c) / 3.0
+            + _cross(b - a, c) / 6.0
+            + _cross(b - a, d - c) / 8.0
+            # second-order rotation of the specific force within the step, 1/2 [theta x]^2
+            + _cross(th, _cross(th, v0)) / 6.0
+        )
     else:
         th = (gyro[i] - bg) * dt
         v = (accel[i] - ba) * dt
@@ -177,9 +185,34 @@ def _interp_nav(a, b, w):
 
 
 @njit(cache=True)
-def propagate_epochs(t, gyro, accel, average, epoch_idx, e0, e1, nav, ba, bg, P, qdiag,
-                     tau_a, tau_g, hist_phi, hist_pprior, hist_ppost, hist_nav, out_t, out_k,
-                     out_nav, out_epoch, out_alpha, q_sat, hold, c_hold):
+def propagate_epochs(
+    t,
+    gyro,
+    accel,
+    average,
+    epoch_idx,
+    e0,
+    e1,
+    nav,
+    ba,
+    bg,
+    P,
+    qdiag,
+    tau_a,
+    tau_g,
+    hist_phi,
+    hist_pprior,
+    hist_ppost,
+    hist_nav,
+    out_t,
+    out_k,
+    out_nav,
+    out_epoch,
+    out_alpha,
+    q_sat,
+    hold,
+    c_hold,
+):
     """Strapdown from epoch e0 to epoch e1 with covariance propagation per epoch.
 
     epoch_idx : (E,) IMU sample index of each filter epoch.  nav, ba, bg, P : modified in place

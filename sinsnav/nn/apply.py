@@ -159,9 +159,17 @@ def heading_unobservable(t, vel, lat_deg, alt_m, rpy_deg, bounds) -> np.ndarray:
         if i1 - i0 < 3:
             continue
         s = slice(i0, i1)
-        traj = {"time_s": t[s], "lat_deg": np.asarray(lat_deg)[s], "alt_m": np.asarray(alt_m)[s],
-                "vn_mps": vel[s, 0], "ve_mps": vel[s, 1], "vd_mps": vel[s, 2],
-                "roll_deg": rpy[s, 0], "pitch_deg": rpy[s, 1], "yaw_deg": rpy[s, 2]}
+        traj = {
+            "time_s": t[s],
+            "lat_deg": np.asarray(lat_deg)[s],
+            "alt_m": np.asarray(alt_m)[s],
+            "vn_mps": vel[s, 0],
+            "ve_mps": vel[s, 1],
+            "vd_mps": vel[s, 2],
+            "roll_deg": rpy[s, 0],
+            "pitch_deg": rpy[s, 1],
+            "yaw_deg": rpy[s, 2],
+        }
         _, f_n, _ = trajectory_specific_force(traj)
         mask[s] = unobservable_mask(t[s], f_n, MASK_WINDOW_S, MASK_SEGMENT_S, MASK_MIN_CHANGE)
     return mask
@@ -203,8 +211,13 @@ def anchor(z_filter, g, usable, bounds) -> tuple[np.ndarray, list[dict[str, Any]
         else:
             c, how = math.nan, "none (input outside the training range)"
         out[s] = g[s] + c
-        info.append({"samples": int(ok.sum()), "offset_from": how,
-                     "offset_arcmin": round(c * RAD_TO_ARCMIN, 4) if math.isfinite(c) else None})
+        info.append(
+            {
+                "samples": int(ok.sum()),
+                "offset_from": how,
+                "offset_arcmin": round(c * RAD_TO_ARCMIN, 4) if math.isfinite(c) else None,
+            }
+        )
     return out, info
 
 
@@ -232,8 +245,11 @@ def _stats_arcmin(v: np.ndarray) -> dict[str, float | None]:
     if v.size == 0:
         return {"rms": None, "mean": None, "max_abs": None}
     a = v * RAD_TO_ARCMIN
-    return {"rms": round(float(np.sqrt(np.mean(a * a))), 4), "mean": round(float(np.mean(a)), 4),
-            "max_abs": round(float(np.max(np.abs(a))), 4)}
+    return {
+        "rms": round(float(np.sqrt(np.mean(a * a))), 4),
+        "mean": round(float(np.mean(a)), 4),
+        "max_abs": round(float(np.max(np.abs(a))), 4),
+    }
 
 
 def _runs(t: np.ndarray, mask: np.ndarray) -> list[dict[str, float]]:
@@ -241,13 +257,26 @@ def _runs(t: np.ndarray, mask: np.ndarray) -> list[dict[str, float]]:
         return []
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
     starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
-    return [{"start_s": round(float(t[a]), 3), "end_s": round(float(t[b]), 3)}
-            for a, b in zip(starts, ends, strict=True)]
+    return [
+        {"start_s": round(float(t[a]), 3), "end_s": round(float(t[b]), 3)}
+        for a, b in zip(starts, ends, strict=True)
+    ]
 
 
-def apply_network(model: NNModel, t, dphi, gyro_drift, rpy_deg, vel, lat_deg, alt_m,
-                  sd_yaw_deg=None, bounds=None, model_label: str | None = None,
-                  unobservable: np.ndarray | None = None) -> NNApplication:
+def apply_network(
+    model: NNModel,
+    t,
+    dphi,
+    gyro_drift,
+    rpy_deg,
+    vel,
+    lat_deg,
+    alt_m,
+    sd_yaw_deg=None,
+    bounds=None,
+    model_label: str | None = None,
+    unobservable: np.ndarray | None = None,
+) -> NNApplication:
     """Identify dphi_z with ``model`` and correct the yaw where heading is unobservable.
 
     Parameters
@@ -266,8 +295,11 @@ def apply_network(model: NNModel, t, dphi, gyro_drift, rpy_deg, vel, lat_deg, al
     bounds = bounds if bounds is not None else [(0, t.size)]
     x = body_input(t, gyro_drift, bounds)
     z_f = filter_dphi_z(dphi)
-    unobs = (heading_unobservable(t, vel, lat_deg, alt_m, rpy, bounds) if unobservable is None
-             else np.asarray(unobservable, dtype=bool))
+    unobs = (
+        heading_unobservable(t, vel, lat_deg, alt_m, rpy, bounds)
+        if unobservable is None
+        else np.asarray(unobservable, dtype=bool)
+    )
     g = np.asarray(model.predict_rad(x), dtype=float)
     rng = input_range(model)
     in_range = np.ones(t.size, dtype=bool) if rng is None else (x >= rng[0]) & (x <= rng[1])
@@ -287,20 +319,25 @@ def apply_network(model: NNModel, t, dphi, gyro_drift, rpy_deg, vel, lat_deg, al
     name = model.metadata.get("name") if isinstance(model.metadata, dict) else None
     summary: dict[str, Any] = {
         "model": model_label or name or "model",
-        "n_hidden": model.n_hidden, "activation": model.activation,
+        "n_hidden": model.n_hidden,
+        "activation": model.activation,
         "units": {"input": model.input_unit, "output": model.output_unit},
         "demonstration": name == "paper-table1",
         "signals": {
             "input": "dphi_y_body: -integral of the smoothed gyro drift about body y (FRD) "
-                     "from the segment start, rad (the paper's dphi_y in body axes)",
+            "from the segment start, rad (the paper's dphi_y in body axes)",
             "output": "dphi_z: the free-running solution's heading error about the up axis "
-                      "(paper's z, = -psi_D), increment since the segment start",
+            "(paper's z, = -psi_D), increment since the segment start",
             "correction": "yaw_nn = yaw_smoothed + (dphi_z_nn - dphi_z_filter)",
         },
-        "criterion": {"unobservable_mask": {"window_s": MASK_WINDOW_S,
-                                            "segment_s": MASK_SEGMENT_S,
-                                            "min_change_mps2": MASK_MIN_CHANGE},
-                      "input_range_rad": None if rng is None else [rng[0], rng[1]]},
+        "criterion": {
+            "unobservable_mask": {
+                "window_s": MASK_WINDOW_S,
+                "segment_s": MASK_SEGMENT_S,
+                "min_change_mps2": MASK_MIN_CHANGE,
+            },
+            "input_range_rad": None if rng is None else [rng[0], rng[1]],
+        },
         "unobservable_fraction": round(float(unobs.mean()), 4) if t.size else 0.0,
         "applied_fraction": round(float(applied.mean()), 4) if t.size else 0.0,
         "applied_s": round(float(np.sum(dt[applied])), 3),
@@ -308,24 +345,44 @@ def apply_network(model: NNModel, t, dphi, gyro_drift, rpy_deg, vel, lat_deg, al
         "outside_training_range_fraction": round(float(np.mean(~in_range)), 4) if t.size else 0.0,
         "applied_runs": _runs(t, applied),
         "anchors": anchors,
-        "input_range_arcmin": [round(float(x.min()) * RAD_TO_ARCMIN, 4),
-                               round(float(x.max()) * RAD_TO_ARCMIN, 4)] if t.size else None,
+        "input_range_arcmin": [
+            round(float(x.min()) * RAD_TO_ARCMIN, 4),
+            round(float(x.max()) * RAD_TO_ARCMIN, 4),
+        ]
+        if t.size
+        else None,
         "heading_change_arcmin": _stats_arcmin(delta[applied]),
         "agreement_where_observable_arcmin": {**agree, "median_sd_yaw_smoothed": sd_obs},
     }
-    if (sd_obs is not None and agree["rms"] is not None and agree["rms"] > 1.0
-            and agree["rms"] > DISAGREEMENT_FACTOR * sd_obs):
+    if (
+        sd_obs is not None
+        and agree["rms"] is not None
+        and agree["rms"] > 1.0
+        and agree["rms"] > DISAGREEMENT_FACTOR * sd_obs
+    ):
         warnings.warn(
             f"the network disagrees with the filter where heading is observable: rms "
             f"{agree['rms']:.3g} arcmin against a smoothed heading sd of {sd_obs:.3g} arcmin; "
             "its heading correction is doubtful for this flight (another IMU, temperature "
-            "history or drift regime than it was trained on?)", stacklevel=2)
+            "history or drift regime than it was trained on?)",
+            stacklevel=2,
+        )
     if rng is not None and unobs.any() and np.mean(~in_range[unobs]) > 0.0:
         frac = float(np.mean(~in_range[unobs]))
-        warnings.warn(f"the network's input leaves its training range on {100 * frac:.0f} % "
-                      "of the unobservable samples: not applied there", stacklevel=2)
-    return NNApplication(x=x, dphi_z_nn=z_nn, dphi_z_filter=z_f, unobservable=unobs,
-                         applied=applied, yaw_nn_deg=yaw_nn, summary=summary)
+        warnings.warn(
+            f"the network's input leaves its training range on {100 * frac:.0f} % "
+            "of the unobservable samples: not applied there",
+            stacklevel=2,
+        )
+    return NNApplication(
+        x=x,
+        dphi_z_nn=z_nn,
+        dphi_z_filter=z_f,
+        unobservable=unobs,
+        applied=applied,
+        yaw_nn_deg=yaw_nn,
+        summary=summary,
+    )
 
 
 def apply_to_result(model: NNModel, res, model_label: str | None = None) -> NNApplication:
@@ -333,8 +390,19 @@ def apply_to_result(model: NNModel, res, model_label: str | None = None) -> NNAp
     solution and the segments of its summary)."""
     s = res.smoothed
     bounds = solution_bounds(s.t, res.summary.get("segments"))
-    return apply_network(model, s.t, s.dphi, s.gyro_drift, s.rpy_deg, s.vel, s.lat_deg,
-                         s.alt_m, s.sd_rpy_deg[:, 2], bounds, model_label)
+    return apply_network(
+        model,
+        s.t,
+        s.dphi,
+        s.gyro_drift,
+        s.rpy_deg,
+        s.vel,
+        s.lat_deg,
+        s.alt_m,
+        s.sd_rpy_deg[:, 2],
+        bounds,
+        model_label,
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -381,8 +449,9 @@ def baseline_regressors(t, rpy_deg, gyro_drift, temp_c, bounds, t_ref_c: float =
     return known, r1, r2
 
 
-def fit_temperature_baseline(flights: Sequence[Any], t_ref_c: float = 20.0,
-                             stride: int = 50) -> TemperatureBaseline:
+def fit_temperature_baseline(
+    flights: Sequence[Any], t_ref_c: float = 20.0, stride: int = 50
+) -> TemperatureBaseline:
     """Least-squares ``a``, ``k`` on flights with a known dphi_z increment.
 
     flights : objects with ``t, rpy_deg, gyro_drift, temp_c, bounds, target`` (the dphi_z
@@ -391,8 +460,9 @@ def fit_temperature_baseline(flights: Sequence[Any], t_ref_c: float = 20.0,
     """
     rows, ys = [], []
     for f in flights:
-        known, r1, r2 = baseline_regressors(f.t, f.rpy_deg, f.gyro_drift, f.temp_c, f.bounds,
-                                            t_ref_c)
+        known, r1, r2 = baseline_regressors(
+            f.t, f.rpy_deg, f.gyro_drift, f.temp_c, f.bounds, t_ref_c
+        )
         y = f.target - known
         ok = np.isfinite(y) & np.isfinite(r2)
         idx = np.flatnonzero(ok)[::stride]
@@ -411,8 +481,12 @@ def _wrap_deg(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + 180.0) % 360.0 - 180.0
 
 
-def evaluate(fs, model: NNModel, baseline: TemperatureBaseline | None = None,
-             yaw_true_deg: np.ndarray | None = None) -> dict[str, Any]:
+def evaluate(
+    fs,
+    model: NNModel,
+    baseline: TemperatureBaseline | None = None,
+    yaw_true_deg: np.ndarray | None = None,
+) -> dict[str, Any]:
     """Heading errors with and without the network (and the baseline) on a flight with truth.
 
     fs : :class:`sinsnav.training.data.FlightSignals` with ``dphi_z_true``.
@@ -428,8 +502,18 @@ def evaluate(fs, model: NNModel, baseline: TemperatureBaseline | None = None,
     """
     if fs.dphi_z_true is None:
         raise ValueError("evaluate needs a flight with truth")
-    app = apply_network(model, fs.t, fs.dphi, fs.gyro_drift, fs.rpy_deg, fs.vel, fs.lat_deg,
-                        fs.alt_m, fs.sd_yaw_deg, fs.bounds)
+    app = apply_network(
+        model,
+        fs.t,
+        fs.dphi,
+        fs.gyro_drift,
+        fs.rpy_deg,
+        fs.vel,
+        fs.lat_deg,
+        fs.alt_m,
+        fs.sd_yaw_deg,
+        fs.bounds,
+    )
     u = app.unobservable
     z_f, z_t = app.dphi_z_filter, fs.dphi_z_true
     if yaw_true_deg is None and getattr(fs, "rpy_true_deg", None) is not None:
@@ -448,15 +532,22 @@ def evaluate(fs, model: NNModel, baseline: TemperatureBaseline | None = None,
         return float(np.sqrt(np.mean(a * a))) if a.size else math.nan
 
     out.update(
-        rms_smoothed=rms(err_s[u]), rms_nn=rms(err_nn[u]),
+        rms_smoothed=rms(err_s[u]),
+        rms_nn=rms(err_nn[u]),
         approx_rms_pct=100.0 * rms(ez) / rng if ez.size and rng > 0 else math.nan,
-        approx_max_pct=100.0 * float(np.max(np.abs(ez))) / rng if ez.size and rng > 0
-        else math.nan,
-        range_arcmin=rng * RAD_TO_ARCMIN, unobservable_fraction=float(u.mean()),
+        approx_max_pct=100.0 * float(np.max(np.abs(ez))) / rng if ez.size and rng > 0 else math.nan,
+        range_arcmin=rng * RAD_TO_ARCMIN,
+        unobservable_fraction=float(u.mean()),
         applied_fraction=float(app.applied.mean()),
         agreement_arcmin=app.summary["agreement_where_observable_arcmin"]["rms"],
-        t=fs.t, U=u, err_smoothed=err_s, err_nn=err_nn, dphi_z_true=z_t,
-        dphi_z_nn=app.dphi_z_nn, dphi_z_filter=z_f)
+        t=fs.t,
+        U=u,
+        err_smoothed=err_s,
+        err_nn=err_nn,
+        dphi_z_true=z_t,
+        dphi_z_nn=app.dphi_z_nn,
+        dphi_z_filter=z_f,
+    )
     if baseline is not None:
         g = baseline.increment(fs.t, fs.rpy_deg, fs.gyro_drift, fs.temp_c, fs.bounds)
         z_b, _ = anchor(z_f, g, ~u, fs.bounds)

@@ -116,9 +116,9 @@ class NNModel:
         out = np.empty(flat.size)
         # in chunks: the hidden layer of every sample at once would be (samples, units)
         for a in range(0, flat.size, NN_CHUNK_SAMPLES):
-            xs = flat[a:a + NN_CHUNK_SAMPLES]
+            xs = flat[a : a + NN_CHUNK_SAMPLES]
             hidden = activate(np.multiply.outer(xs, self.w1) + self.b1, self.activation)
-            out[a:a + xs.size] = hidden @ self.w2 + self.b2
+            out[a : a + xs.size] = hidden @ self.w2 + self.b2
         return out.reshape(x.shape)
 
     def predict(self, x) -> np.ndarray:
@@ -217,23 +217,33 @@ def _validate(m: NNModel, source) -> None:
     if m.in_scale == 0 or m.out_scale == 0:
         raise ModelError("in_scale and out_scale must be nonzero", source)
     if n > MAX_HIDDEN_UNITS:
-        raise ModelError(f"the model has {n} hidden units, more than the {MAX_HIDDEN_UNITS} "
-                         "a model may have: refused", source)
+        raise ModelError(
+            f"the model has {n} hidden units, more than the {MAX_HIDDEN_UNITS} "
+            "a model may have: refused",
+            source,
+        )
     for name in ("in_scale", "out_scale"):
         v = abs(getattr(m, name))
         if not SCALE_RANGE[0] <= v <= SCALE_RANGE[1]:
-            raise ModelError(f"{name} is {getattr(m, name)!r}, outside the sane range "
-                             f"{SCALE_RANGE[0]:g} .. {SCALE_RANGE[1]:g} (in magnitude): refused",
-                             source)
+            raise ModelError(
+                f"{name} is {getattr(m, name)!r}, outside the sane range "
+                f"{SCALE_RANGE[0]:g} .. {SCALE_RANGE[1]:g} (in magnitude): refused",
+                source,
+            )
     for name in ("w1", "b1", "w2"):
         a = np.abs(getattr(m, name))
         if a.max() > MAX_WEIGHT:
-            raise ModelError(f"weights.{name} has a value of magnitude {a.max():g} at index "
-                             f"{int(np.argmax(a))}, more than {MAX_WEIGHT:g}: refused", source)
+            raise ModelError(
+                f"weights.{name} has a value of magnitude {a.max():g} at index "
+                f"{int(np.argmax(a))}, more than {MAX_WEIGHT:g}: refused",
+                source,
+            )
     for name in ("b2", "in_offset", "out_offset"):
         if abs(getattr(m, name)) > MAX_WEIGHT:
-            raise ModelError(f"{name} is {getattr(m, name)!r}, of magnitude more than "
-                             f"{MAX_WEIGHT:g}: refused", source)
+            raise ModelError(
+                f"{name} is {getattr(m, name)!r}, of magnitude more than {MAX_WEIGHT:g}: refused",
+                source,
+            )
     for name in ("input_unit", "output_unit"):
         if getattr(m, name) not in UNITS:
             raise ModelError(
@@ -283,8 +293,11 @@ def _from_dict(d: Any, source) -> NNModel:
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ModelError(f"n_hidden must be a positive integer, got {n!r}", source)
     if n > MAX_HIDDEN_UNITS:
-        raise ModelError(f"n_hidden is {n}, more than the {MAX_HIDDEN_UNITS} hidden units a "
-                         "model may have: refused", source)
+        raise ModelError(
+            f"n_hidden is {n}, more than the {MAX_HIDDEN_UNITS} hidden units a "
+            "model may have: refused",
+            source,
+        )
     act = _get(d, "activation", source)
     if act not in ACTIVATIONS:
         raise ModelError(f"unknown activation {act!r}; known: {', '.join(ACTIVATIONS)}", source)
@@ -364,9 +377,7 @@ def load_model(path_or_name: str | Path) -> NNModel:
 
     path = Path(path_or_name)
     if not path.exists():
-        raise ModelError(
-            f"no such model file (built-in models: {', '.join(BUILTIN_MODELS)})", path
-        )
+        raise ModelError(f"no such model file (built-in models: {', '.join(BUILTIN_MODELS)})", path)
     try:
         text = read_regular(path, MAX_MODEL_FILE_BYTES, ModelError, "model file").decode("utf-8")
     except UnicodeDecodeError as err:

@@ -32,8 +32,9 @@ def write_all(res, out_dir: Path, stem: str, formats: tuple[str, ...] = ("csv",)
         nn = getattr(res, "nn", None)
         nn_traj, nn_states = nn_columns(nn) if nn is not None else ((), ())
         files = {
-            f"{stem}.trajectory.csv": trajectory_table(res.smoothed, res.temp_c, res.gps_time,
-                                                       nn_traj),
+            f"{stem}.trajectory.csv": trajectory_table(
+                res.smoothed, res.temp_c, res.gps_time, nn_traj
+            ),
             f"{stem}.forward.csv": trajectory_table(res.forward, res.temp_c, res.gps_time),
             f"{stem}.states.csv": states_table(res.smoothed, res.temp_c, nn_states),
             f"{stem}.innovations.csv": innovations_table(res.innovations),

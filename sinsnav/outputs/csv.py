@@ -49,8 +49,7 @@ STATES_COLUMNS = (
 )  # fmt: skip
 
 
-INNOVATION_COLUMNS = ("time_s", "source", "component", "innovation", "sd", "normalised",
-                      "accepted")
+INNOVATION_COLUMNS = ("time_s", "source", "component", "innovation", "sd", "normalised", "accepted")
 
 
 RAD_H_TO_DEG_H = np.degrees(1.0) * 3600.0
@@ -101,13 +100,35 @@ def _numeric_lines(data: list[np.ndarray], fmts: list[str]) -> str:
 
 def trajectory_table(sol, temp_c, gps_time, extra=()) -> str:
     cols = list(TRAJECTORY_COLUMNS)
-    data = [sol.t, sol.lat_deg, sol.lon_deg, sol.alt_m, sol.vel[:, 0], sol.vel[:, 1],
-            sol.vel[:, 2], sol.rpy_deg[:, 0], sol.rpy_deg[:, 1], sol.rpy_deg[:, 2],
-            sol.sd_pos[:, 0], sol.sd_pos[:, 1], sol.sd_pos[:, 2], sol.sd_vel[:, 0],
-            sol.sd_vel[:, 1], sol.sd_vel[:, 2], sol.sd_rpy_deg[:, 0], sol.sd_rpy_deg[:, 1],
-            sol.sd_rpy_deg[:, 2]]
-    fmts = ["%.6f", "%.10f", "%.10f", "%.4f"] + ["%.5f"] * 3 + ["%.5f"] * 3 + ["%.4f"] * 3 \
-        + ["%.5f"] * 3 + ["%.5f"] * 3
+    data = [
+        sol.t,
+        sol.lat_deg,
+        sol.lon_deg,
+        sol.alt_m,
+        sol.vel[:, 0],
+        sol.vel[:, 1],
+        sol.vel[:, 2],
+        sol.rpy_deg[:, 0],
+        sol.rpy_deg[:, 1],
+        sol.rpy_deg[:, 2],
+        sol.sd_pos[:, 0],
+        sol.sd_pos[:, 1],
+        sol.sd_pos[:, 2],
+        sol.sd_vel[:, 0],
+        sol.sd_vel[:, 1],
+        sol.sd_vel[:, 2],
+        sol.sd_rpy_deg[:, 0],
+        sol.sd_rpy_deg[:, 1],
+        sol.sd_rpy_deg[:, 2],
+    ]
+    fmts = (
+        ["%.6f", "%.10f", "%.10f", "%.4f"]
+        + ["%.5f"] * 3
+        + ["%.5f"] * 3
+        + ["%.4f"] * 3
+        + ["%.5f"] * 3
+        + ["%.5f"] * 3
+    )
     if gps_time is not None:
         cols += list(GPS_TIME_COLUMNS)
         data += [gps_time[0], gps_time[1]]
@@ -147,9 +168,11 @@ def nn_columns(nn) -> tuple[list, list]:
     """(trajectory, states) extra columns of an :class:`sinsnav.nn.apply.NNApplication`."""
     applied = nn.applied.astype(np.int64)
     traj = [("yaw_nn_deg", nn.yaw_nn_deg, "%.5f"), ("nn_applied", applied, "%d")]
-    states = [("dphi_y_body_arcmin", nn.x * RAD_TO_ARCMIN, "%.4f"),
-              ("dphi_z_nn_arcmin", nn.dphi_z_nn * RAD_TO_ARCMIN, "%.4f"),
-              ("nn_applied", applied, "%d")]
+    states = [
+        ("dphi_y_body_arcmin", nn.x * RAD_TO_ARCMIN, "%.4f"),
+        ("dphi_z_nn_arcmin", nn.dphi_z_nn * RAD_TO_ARCMIN, "%.4f"),
+        ("nn_applied", applied, "%d"),
+    ]
     return traj, states
 
 
@@ -158,12 +181,18 @@ def innovations_table(rows: list[tuple]) -> str:
         return ",".join(INNOVATION_COLUMNS) + "\n"
     rows = sorted(rows, key=lambda r: (r[0], r[1], r[2]))
     cols = list(zip(*rows, strict=True))
-    data = [np.asarray(cols[0], float), np.asarray(cols[1], dtype=object),
-            np.asarray(cols[2], dtype=object), np.asarray(cols[3], float),
-            np.asarray(cols[4], float), np.asarray(cols[5], float),
-            np.asarray(cols[6], bool).astype(np.int64)]
-    return format_table(list(INNOVATION_COLUMNS), data,
-                        ["%.6f", "", "", "%.6f", "%.6f", "%.4f", "%d"])
+    data = [
+        np.asarray(cols[0], float),
+        np.asarray(cols[1], dtype=object),
+        np.asarray(cols[2], dtype=object),
+        np.asarray(cols[3], float),
+        np.asarray(cols[4], float),
+        np.asarray(cols[5], float),
+        np.asarray(cols[6], bool).astype(np.int64),
+    ]
+    return format_table(
+        list(INNOVATION_COLUMNS), data, ["%.6f", "", "", "%.6f", "%.6f", "%.4f", "%d"]
+    )
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:

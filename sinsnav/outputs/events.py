@@ -141,8 +141,26 @@ GEOTAGS_COLUMNS: tuple[str, ...] = (
     "horizontal_accuracy", "vertical_accuracy", "omega", "phi", "kappa",
 )  # fmt: skip
 
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".tif", ".tiff", ".dng", ".png", ".nef", ".cr2", ".cr3",
-                  ".arw", ".orf", ".rw2", ".pef", ".raf", ".srw", ".x3f", ".iiq", ".3fr")
+IMAGE_SUFFIXES = (
+    ".jpg",
+    ".jpeg",
+    ".tif",
+    ".tiff",
+    ".dng",
+    ".png",
+    ".nef",
+    ".cr2",
+    ".cr3",
+    ".arw",
+    ".orf",
+    ".rw2",
+    ".pef",
+    ".raf",
+    ".srw",
+    ".x3f",
+    ".iiq",
+    ".3fr",
+)
 MATCH_METHODS = ("order", "exif")
 EXIF_TOL_MAX_S = 1.0  # pairing tolerance: half the trigger interval, at most this
 EXIF_TOL_MIN_S = 0.05
@@ -157,8 +175,9 @@ _SWAP = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 # --------------------------------------------------------------------------------------------
 
 
-def camera_state(lat_deg, lon_deg, height_m, vel, vehicle_rpy_deg, cov9, omega_n,
-                 lever_arm_m, mount_rpy_deg) -> dict[str, np.ndarray]:
+def camera_state(
+    lat_deg, lon_deg, height_m, vel, vehicle_rpy_deg, cov9, omega_n, lever_arm_m, mount_rpy_deg
+) -> dict[str, np.ndarray]:
     """Move a solution from the IMU to the camera (module docstring).
 
     lat_deg, lon_deg, height_m : (k,).  vel : (k, 3) NED.  vehicle_rpy_deg : (k, 3).
@@ -197,11 +216,15 @@ def camera_state(lat_deg, lon_deg, height_m, vel, vehicle_rpy_deg, cov9, omega_n
         return np.sqrt(np.maximum(np.diagonal(a, axis1=1, axis2=2), 0.0))
 
     return {
-        "lat_deg": np.degrees(lat_c), "lon_deg": np.degrees(lon_c), "height_m": h_c,
+        "lat_deg": np.degrees(lat_c),
+        "lon_deg": np.degrees(lon_c),
+        "height_m": h_c,
         "vel": vel_c,
         "rpy_deg": np.column_stack([np.degrees(r), np.degrees(p), np.mod(np.degrees(y), 360.0)]),
         "opk_deg": np.degrees(np.column_stack([omega, phi, kappa])),
-        "sd_pos": sd(p_pos), "sd_vel": sd(cov9[:, 3:6, 3:6]), "sd_rpy_deg": np.degrees(sd(p_rpy)),
+        "sd_pos": sd(p_pos),
+        "sd_vel": sd(cov9[:, 3:6, 3:6]),
+        "sd_rpy_deg": np.degrees(sd(p_rpy)),
     }
 
 
@@ -255,24 +278,49 @@ class CameraSolution:
         return self.events.t
 
 
-def _place(imu: dict[str, np.ndarray], solved: np.ndarray, cov9: np.ndarray,
-           omega_n: np.ndarray, lever, mount, undulation: float) -> dict[str, Any]:
+def _place(
+    imu: dict[str, np.ndarray],
+    solved: np.ndarray,
+    cov9: np.ndarray,
+    omega_n: np.ndarray,
+    lever,
+    mount,
+    undulation: float,
+) -> dict[str, Any]:
     n = solved.size
     out = {k: np.full(n, np.nan) for k in ("lat_deg", "lon_deg", "height_m")}
-    out.update({k: np.full((n, 3), np.nan) for k in ("vel", "rpy_deg", "opk_deg", "sd_pos",
-                                                     "sd_vel", "sd_rpy_deg")})
+    out.update(
+        {
+            k: np.full((n, 3), np.nan)
+            for k in ("vel", "rpy_deg", "opk_deg", "sd_pos", "sd_vel", "sd_rpy_deg")
+        }
+    )
     if solved.any():
         s = solved
-        c = camera_state(imu["lat_deg"][s], imu["lon_deg"][s], imu["height_m"][s],
-                         imu["vel"][s], imu["rpy_deg"][s], cov9[s], omega_n[s], lever, mount)
+        c = camera_state(
+            imu["lat_deg"][s],
+            imu["lon_deg"][s],
+            imu["height_m"][s],
+            imu["vel"][s],
+            imu["rpy_deg"][s],
+            cov9[s],
+            omega_n[s],
+            lever,
+            mount,
+        )
         for k, v in c.items():
             out[k][s] = v
     out["alt_m"] = out["height_m"] - undulation
     return out
 
 
-def camera_solution(events: CameraEvents, parts: list[EventPart], camera,
-                    undulation_m: float, gps_abs_s: np.ndarray | None) -> CameraSolution:
+def camera_solution(
+    events: CameraEvents,
+    parts: list[EventPart],
+    camera,
+    undulation_m: float,
+    gps_abs_s: np.ndarray | None,
+) -> CameraSolution:
     """Assemble the segments' :class:`EventPart` s and place the camera.
 
     camera : a :class:`~sinsnav.config.CameraModel` (lever_arm_m, mount_rpy_deg).
@@ -298,15 +346,20 @@ def camera_solution(events: CameraEvents, parts: list[EventPart], camera,
     mount = tuple(float(v) for v in camera.mount_rpy_deg)
     placed = _place(imu, solved, cov9, omega_n, lever, mount, undulation_m)
     dned = np.full((n, 3), np.nan)
-    ob_lat, ob_lon, ob_alt = (np.asarray(v, float) for v in (events.lat_deg, events.lon_deg,
-                                                             events.alt_m))
+    ob_lat, ob_lon, ob_alt = (
+        np.asarray(v, float) for v in (events.lat_deg, events.lon_deg, events.alt_m)
+    )
     ok = solved & np.isfinite(ob_lat) & np.isfinite(ob_lon)
     if ok.any():
         alt_ok = np.isfinite(ob_alt[ok])
-        d = earth.ned_difference(np.radians(ob_lat[ok]), np.radians(ob_lon[ok]),
-                                 np.where(alt_ok, ob_alt[ok], 0.0),
-                                 np.radians(imu["lat_deg"][ok]), np.radians(imu["lon_deg"][ok]),
-                                 imu["height_m"][ok] - undulation_m)
+        d = earth.ned_difference(
+            np.radians(ob_lat[ok]),
+            np.radians(ob_lon[ok]),
+            np.where(alt_ok, ob_alt[ok], 0.0),
+            np.radians(imu["lat_deg"][ok]),
+            np.radians(imu["lon_deg"][ok]),
+            imu["height_m"][ok] - undulation_m,
+        )
         d[~alt_ok, 2] = np.nan
         dned[ok] = d
     week = tow = None
@@ -314,13 +367,25 @@ def camera_solution(events: CameraEvents, parts: list[EventPart], camera,
         w = np.floor(gps_abs_s / 604800.0)
         week, tow = w.astype(np.int64), gps_abs_s - w * 604800.0
     return CameraSolution(
-        events=events, solved=solved, vehicle_rpy_deg=imu["rpy_deg"], onboard_dned=dned,
-        gps_week=week, gps_tow_s=tow, imu=imu, cov9=cov9, omega_n=omega_n, lever_arm_m=lever,
-        mount_rpy_deg=mount, undulation_m=float(undulation_m), **placed)
+        events=events,
+        solved=solved,
+        vehicle_rpy_deg=imu["rpy_deg"],
+        onboard_dned=dned,
+        gps_week=week,
+        gps_tow_s=tow,
+        imu=imu,
+        cov9=cov9,
+        omega_n=omega_n,
+        lever_arm_m=lever,
+        mount_rpy_deg=mount,
+        undulation_m=float(undulation_m),
+        **placed,
+    )
 
 
-def camera_at_triggers(inp: NavInputs, solved: Solved, camera,
-                       gps_offset_s: float | None) -> CameraSolution | None:
+def camera_at_triggers(
+    inp: NavInputs, solved: Solved, camera, gps_offset_s: float | None
+) -> CameraSolution | None:
     """The camera at the log's triggers (:func:`camera_solution`), None without any: the
     IMU-point state at each trigger composed as the output rows are
     (:func:`~sinsnav.nav.solution.event_part`, from each segment's record at its triggers),
@@ -328,8 +393,11 @@ def camera_at_triggers(inp: NavInputs, solved: Solved, camera,
     if inp.log.camera is None or not inp.cam_t.size:
         return None
     und = inp.aiding.undulation_m
-    parts = [event_part(sg.cam, sg.hist, sg.xs, sg.ps, inp.imu, und, inp.mat_bv)
-             for sg in solved.segments if sg.cam is not None]
+    parts = [
+        event_part(sg.cam, sg.hist, sg.xs, sg.ps, inp.imu, und, inp.mat_bv)
+        for sg in solved.segments
+        if sg.cam is not None
+    ]
     gps_abs = None if gps_offset_s is None else inp.cam_t + gps_offset_s
     return camera_solution(inp.log.camera, parts, camera, und, gps_abs)
 
@@ -347,9 +415,12 @@ def summary(cs: CameraSolution) -> dict[str, Any]:
     """The summary's ``camera`` section."""
     s = cs.solved
     out: dict[str, Any] = {
-        "record": cs.events.name, "triggers": len(cs), "solved": int(s.sum()),
+        "record": cs.events.name,
+        "triggers": len(cs),
+        "solved": int(s.sum()),
         "outside_solution": int((~s).sum()),
-        "lever_arm_m": list(cs.lever_arm_m), "mount_rpy_deg": list(cs.mount_rpy_deg),
+        "lever_arm_m": list(cs.lever_arm_m),
+        "mount_rpy_deg": list(cs.mount_rpy_deg),
     }
     if s.any():
         hor = np.hypot(cs.sd_pos[s, 0], cs.sd_pos[s, 1])
@@ -360,8 +431,9 @@ def summary(cs: CameraSolution) -> dict[str, Any]:
         fin = np.isfinite(d)
         if fin.any():
             out["onboard_minus_smoothed_rms_m"] = [
-                round(float(np.sqrt(np.mean(d[fin[:, j], j] ** 2))), 3) if fin[:, j].any()
-                else None for j in range(3)]
+                round(float(np.sqrt(np.mean(d[fin[:, j], j] ** 2))), 3) if fin[:, j].any() else None
+                for j in range(3)
+            ]
     if cs.image_match is not None:
         out["images"] = cs.image_match
     return out
@@ -377,13 +449,41 @@ def events_table(cs: CameraSolution) -> str:
     from .csv import format_table
 
     ev = cs.events
-    data = [ev.seq, ev.t, cs.lat_deg, cs.lon_deg, cs.alt_m, cs.height_m, *cs.vel.T,
-            *cs.rpy_deg.T, *cs.sd_pos.T, *cs.sd_vel.T, *cs.sd_rpy_deg.T, *cs.opk_deg.T,
-            *cs.vehicle_rpy_deg.T, ev.lat_deg, ev.lon_deg, ev.alt_m, ev.roll_deg,
-            ev.pitch_deg, ev.yaw_deg, *cs.onboard_dned.T]
-    fmts = (["%d", "%.6f", "%.10f", "%.10f", "%.4f", "%.4f"] + ["%.5f"] * 3 + ["%.5f"] * 3
-            + ["%.5f"] * 3 + ["%.5f"] * 3 + ["%.5f"] * 3 + ["%.5f"] * 3 + ["%.5f"] * 3
-            + ["%.8f", "%.8f", "%.3f"] + ["%.3f"] * 3 + ["%.3f"] * 3)
+    data = [
+        ev.seq,
+        ev.t,
+        cs.lat_deg,
+        cs.lon_deg,
+        cs.alt_m,
+        cs.height_m,
+        *cs.vel.T,
+        *cs.rpy_deg.T,
+        *cs.sd_pos.T,
+        *cs.sd_vel.T,
+        *cs.sd_rpy_deg.T,
+        *cs.opk_deg.T,
+        *cs.vehicle_rpy_deg.T,
+        ev.lat_deg,
+        ev.lon_deg,
+        ev.alt_m,
+        ev.roll_deg,
+        ev.pitch_deg,
+        ev.yaw_deg,
+        *cs.onboard_dned.T,
+    ]
+    fmts = (
+        ["%d", "%.6f", "%.10f", "%.10f", "%.4f", "%.4f"]
+        + ["%.5f"] * 3
+        + ["%.5f"] * 3
+        + ["%.5f"] * 3
+        + ["%.5f"] * 3
+        + ["%.5f"] * 3
+        + ["%.5f"] * 3
+        + ["%.5f"] * 3
+        + ["%.8f", "%.8f", "%.3f"]
+        + ["%.3f"] * 3
+        + ["%.3f"] * 3
+    )
     cols = list(EVENTS_COLUMNS)
     if cs.gps_week is not None and cs.gps_tow_s is not None:
         cols += list(GPS_TIME_COLUMNS)
@@ -416,9 +516,17 @@ def geotags_table(cs: CameraSolution) -> str:
     from .csv import format_table
 
     idx, names = _geotag_rows(cs)
-    data = [cs.lat_deg[idx], cs.lon_deg[idx], cs.alt_m[idx], cs.rpy_deg[idx, 2],
-            cs.rpy_deg[idx, 1], cs.rpy_deg[idx, 0], horizontal_accuracy(cs.sd_pos[idx]),
-            cs.sd_pos[idx, 2], *cs.opk_deg[idx].T]
+    data = [
+        cs.lat_deg[idx],
+        cs.lon_deg[idx],
+        cs.alt_m[idx],
+        cs.rpy_deg[idx, 2],
+        cs.rpy_deg[idx, 1],
+        cs.rpy_deg[idx, 0],
+        horizontal_accuracy(cs.sd_pos[idx]),
+        cs.sd_pos[idx, 2],
+        *cs.opk_deg[idx].T,
+    ]
     fmts = ["", "%.10f", "%.10f", "%.4f"] + ["%.5f"] * 3 + ["%.4f"] * 2 + ["%.5f"] * 3
     return format_table(list(GEOTAGS_COLUMNS), [names, *data], fmts)
 
@@ -431,9 +539,11 @@ def odm_geo_table(cs: CameraSolution) -> str:
     for j, i in enumerate(idx.tolist()):
         if any(c.isspace() for c in str(names[j])):
             continue  # geo.txt is space-separated: such a name cannot be written
-        lines.append(f"{names[j]} {cs.lon_deg[i]:.10f} {cs.lat_deg[i]:.10f} {cs.alt_m[i]:.4f} "
-                     f"{cs.rpy_deg[i, 2]:.5f} {cs.rpy_deg[i, 1]:.5f} {cs.rpy_deg[i, 0]:.5f} "
-                     f"{hacc[j]:.4f} {cs.sd_pos[i, 2]:.4f}")
+        lines.append(
+            f"{names[j]} {cs.lon_deg[i]:.10f} {cs.lat_deg[i]:.10f} {cs.alt_m[i]:.4f} "
+            f"{cs.rpy_deg[i, 2]:.5f} {cs.rpy_deg[i, 1]:.5f} {cs.rpy_deg[i, 0]:.5f} "
+            f"{hacc[j]:.4f} {cs.sd_pos[i, 2]:.4f}"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -463,8 +573,7 @@ def read_geotags(path: str | Path) -> dict[str, np.ndarray]:
     except OSError as err:
         raise SinsnavError(f"cannot read: {err.strerror or err}", p) from err
     if not rows or tuple(rows[0]) != GEOTAGS_COLUMNS:
-        raise SinsnavError(f"not a geotags file: the header must be {','.join(GEOTAGS_COLUMNS)}",
-                           p)
+        raise SinsnavError(f"not a geotags file: the header must be {','.join(GEOTAGS_COLUMNS)}", p)
     body = rows[1:]
     out: dict[str, np.ndarray] = {"image": np.array([r[0] for r in body], dtype=object)}
     for j, name in enumerate(GEOTAGS_COLUMNS[1:], start=1):
@@ -486,8 +595,11 @@ def list_images(folder: str | Path) -> list[Path]:
     d = Path(folder)
     if not d.is_dir():
         raise SinsnavError("not a folder of photos", d)
-    files = [p for p in d.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES
-             and not p.name.startswith(".")]
+    files = [
+        p
+        for p in d.iterdir()
+        if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".")
+    ]
     return sorted(files, key=lambda p: _natural_key(p.name))
 
 
@@ -528,8 +640,9 @@ def _pair(photo_t: np.ndarray, trig_t: np.ndarray, offset: float, tol: float) ->
     return out
 
 
-def estimate_clock_offset(photo_t: np.ndarray, trig_t: np.ndarray, tol: float,
-                          max_pairs: int = 4_000_000) -> tuple[float, int]:
+def estimate_clock_offset(
+    photo_t: np.ndarray, trig_t: np.ndarray, tol: float, max_pairs: int = 4_000_000
+) -> tuple[float, int]:
     """(offset, photos paired): the camera clock minus the trigger clock that pairs the most
     photos with triggers within ``tol`` (the densest window of width 2 tol among all the
     photo-minus-trigger differences, refined by the median of its pairs)."""
@@ -541,7 +654,7 @@ def estimate_clock_offset(photo_t: np.ndarray, trig_t: np.ndarray, tol: float,
     d = np.sort((p[::step, None] - t[None, :]).ravel())
     hi = np.searchsorted(d, d + 2.0 * tol, side="right")
     k = int(np.argmax(hi - np.arange(d.size)))
-    offset = float(np.median(d[k:hi[k]]))
+    offset = float(np.median(d[k : hi[k]]))
     for _ in range(2):  # refine on the pairs themselves
         pairs = _pair(p, t, offset, tol)
         ok = pairs >= 0
@@ -562,11 +675,18 @@ def match_images(cs: CameraSolution, folder: str | Path, how: str = "order") -> 
     photos = list_images(folder)
     n_t = len(cs)
     names = np.full(n_t, None, dtype=object)
-    info: dict[str, Any] = {"folder": str(Path(folder).resolve()), "method": how,
-                            "photos": len(photos), "triggers": n_t}
+    info: dict[str, Any] = {
+        "folder": str(Path(folder).resolve()),
+        "method": how,
+        "photos": len(photos),
+        "triggers": n_t,
+    }
     if not photos:
-        warnings.warn(f"{folder}: no photos found (suffixes {', '.join(IMAGE_SUFFIXES[:5])}, "
-                      "...): no image names in the geotags", stacklevel=2)
+        warnings.warn(
+            f"{folder}: no photos found (suffixes {', '.join(IMAGE_SUFFIXES[:5])}, "
+            "...): no image names in the geotags",
+            stacklevel=2,
+        )
         info["matched"] = 0
         return dataclasses.replace(cs, images=names, image_match=info)
     order = np.argsort(cs.t, kind="stable")
@@ -576,9 +696,12 @@ def match_images(cs: CameraSolution, folder: str | Path, how: str = "order") -> 
             names[order[k]] = photos[k].name
         info["matched"] = n
         if len(photos) != n_t:
-            warnings.warn(f"{folder}: {len(photos)} photos but {n_t} camera triggers: paired "
-                          f"by order, the first {n} of each; a missed trigger shifts every "
-                          "later pair, so check them or use --match exif", stacklevel=2)
+            warnings.warn(
+                f"{folder}: {len(photos)} photos but {n_t} camera triggers: paired "
+                f"by order, the first {n} of each; a missed trigger shifts every "
+                "later pair, so check them or use --match exif",
+                stacklevel=2,
+            )
         return dataclasses.replace(cs, images=names, image_match=info)
     times = [capture_time(p) for p in photos]
     photo_t = np.array([np.nan if x is None else x.seconds for x in times])
@@ -588,28 +711,44 @@ def match_images(cs: CameraSolution, folder: str | Path, how: str = "order") -> 
     interval = float(np.median(gaps)) if gaps.size else 2.0 * EXIF_TOL_MAX_S
     tol = float(np.clip(0.5 * interval, EXIF_TOL_MIN_S, EXIF_TOL_MAX_S))
     offset, _ = estimate_clock_offset(photo_t, trig_t, tol)
-    pairs = _pair(photo_t, trig_t, offset, tol) if math.isfinite(offset) \
+    pairs = (
+        _pair(photo_t, trig_t, offset, tol)
+        if math.isfinite(offset)
         else np.full(len(photos), -1, np.int64)
+    )
     ok = pairs >= 0
     for i in np.flatnonzero(ok).tolist():
         names[pairs[i]] = photos[i].name
     resid = photo_t[ok] - offset - trig_t[pairs[ok]]
-    info.update({
-        "matched": int(ok.sum()), "trigger_time_base": base, "tolerance_s": tol,
-        "camera_clock_offset_s": None if not math.isfinite(offset) else round(offset, 3),
-        "residual_rms_s": round(float(np.sqrt(np.mean(resid**2))), 4) if resid.size else None,
-        "photos_without_time": missing[:20], "photos_without_time_count": len(missing),
-        "unmatched_photos": [p.name for p, m in zip(photos, ok, strict=False) if not m][:20],
-        "unmatched_triggers": int(n_t - ok.sum()),
-    })
+    info.update(
+        {
+            "matched": int(ok.sum()),
+            "trigger_time_base": base,
+            "tolerance_s": tol,
+            "camera_clock_offset_s": None if not math.isfinite(offset) else round(offset, 3),
+            "residual_rms_s": round(float(np.sqrt(np.mean(resid**2))), 4) if resid.size else None,
+            "photos_without_time": missing[:20],
+            "photos_without_time_count": len(missing),
+            "unmatched_photos": [p.name for p, m in zip(photos, ok, strict=False) if not m][:20],
+            "unmatched_triggers": int(n_t - ok.sum()),
+        }
+    )
     if missing:
-        warnings.warn(f"{folder}: {len(missing)} photos have no EXIF capture time "
-                      f"(e.g. {missing[0]})", stacklevel=2)
+        warnings.warn(
+            f"{folder}: {len(missing)} photos have no EXIF capture time (e.g. {missing[0]})",
+            stacklevel=2,
+        )
     if ok.sum() < 0.5 * min(len(photos), n_t):
-        warnings.warn(f"{folder}: only {int(ok.sum())} of {len(photos)} photos pair with the "
-                      f"{n_t} triggers by EXIF time (tolerance {tol:.2f} s): is the camera "
-                      "clock drifting, or are these the flight's photos?", stacklevel=2)
+        warnings.warn(
+            f"{folder}: only {int(ok.sum())} of {len(photos)} photos pair with the "
+            f"{n_t} triggers by EXIF time (tolerance {tol:.2f} s): is the camera "
+            "clock drifting, or are these the flight's photos?",
+            stacklevel=2,
+        )
     elif ok.sum() < len(photos):
-        warnings.warn(f"{folder}: {int(len(photos) - ok.sum())} of {len(photos)} photos have "
-                      "no trigger within the tolerance", stacklevel=2)
+        warnings.warn(
+            f"{folder}: {int(len(photos) - ok.sum())} of {len(photos)} photos have "
+            "no trigger within the tolerance",
+            stacklevel=2,
+        )
     return dataclasses.replace(cs, images=names, image_match=info)

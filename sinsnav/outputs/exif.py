@@ -48,8 +48,16 @@ _DATE_RE = re.compile(r"^\s*(\d{4})[:\-/](\d{2})[:\-/](\d{2})[ T](\d{2}):(\d{2})
 _OFFSET_RE = re.compile(r"^\s*([+-])(\d{2}):?(\d{2})")
 _TIFF_MAGIC = (b"II*\0", b"MM\0*")
 # what Pillow raises on damaged files (it wraps most in OSError or SyntaxError)
-_DAMAGE = (OSError, ValueError, SyntaxError, EOFError, IndexError, KeyError, TypeError,
-           struct.error)
+_DAMAGE = (
+    OSError,
+    ValueError,
+    SyntaxError,
+    EOFError,
+    IndexError,
+    KeyError,
+    TypeError,
+    struct.error,
+)
 
 
 @dataclass(frozen=True)
@@ -81,11 +89,11 @@ def _text(value: Any) -> str:
 
 
 def _parse(ifd0: Any, exif: Any) -> ExifTime | None:
-    for tag, sub, name, src in ((TAG_DATETIME_ORIGINAL, TAG_SUBSEC_ORIGINAL, "DateTimeOriginal",
-                                 exif),
-                                (TAG_DATETIME_DIGITIZED, TAG_SUBSEC_DIGITIZED,
-                                 "DateTimeDigitized", exif),
-                                (TAG_DATETIME, TAG_SUBSEC, "DateTime", ifd0)):
+    for tag, sub, name, src in (
+        (TAG_DATETIME_ORIGINAL, TAG_SUBSEC_ORIGINAL, "DateTimeOriginal", exif),
+        (TAG_DATETIME_DIGITIZED, TAG_SUBSEC_DIGITIZED, "DateTimeDigitized", exif),
+        (TAG_DATETIME, TAG_SUBSEC, "DateTime", ifd0),
+    ):
         m = _DATE_RE.match(_text(src.get(tag)))
         if not m:
             continue
@@ -130,8 +138,9 @@ def capture_time(path: str | Path) -> ExifTime | None:
         return None
 
 
-def minimal_jpeg(wall: str, subsec: str | None = None, offset: str | None = None,
-                 big_endian: bool = False) -> bytes:
+def minimal_jpeg(
+    wall: str, subsec: str | None = None, offset: str | None = None, big_endian: bool = False
+) -> bytes:
     """The bytes of a tiny JPEG (8 x 8 grey pixels) whose Exif IFD holds DateTimeOriginal
     (and optionally SubSecTimeOriginal, OffsetTimeOriginal): for tests and synthetic photos.
     ``wall`` is "YYYY:MM:DD HH:MM:SS"."""

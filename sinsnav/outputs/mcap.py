@@ -38,13 +38,24 @@ from .. import __version__
 from ..files import atomic_write
 from .csv import RAD_H_TO_DEG_H, RAD_TO_ARCMIN, STATES_COLUMNS, TRAJECTORY_COLUMNS
 
-_TIME = {"type": "object", "title": "time",
-         "properties": {"sec": {"type": "integer", "minimum": 0},
-                        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
-_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"},
-         "required": list("xyz")}
-_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"},
-         "required": list("xyzw")}
+_TIME = {
+    "type": "object",
+    "title": "time",
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
+_VEC3 = {
+    "type": "object",
+    "properties": {k: {"type": "number"} for k in "xyz"},
+    "required": list("xyz"),
+}
+_QUAT = {
+    "type": "object",
+    "properties": {k: {"type": "number"} for k in "xyzw"},
+    "required": list("xyzw"),
+}
 
 # Foxglove's well-known schemas (https://github.com/foxglove/foxglove-sdk, schemas/jsonschema),
 # the fields this file writes.
@@ -58,23 +69,36 @@ LOCATION_FIX_SCHEMA = {
         "latitude": {"type": "number", "description": "Latitude in degrees"},
         "longitude": {"type": "number", "description": "Longitude in degrees"},
         "altitude": {"type": "number", "description": "Altitude in meters"},
-        "position_covariance": {"type": "array", "items": {"type": "number"}, "minItems": 9,
-                                "maxItems": 9,
-                                "description": "Position covariance (m^2), East, North, Up "
-                                               "(ENU), row-major"},
+        "position_covariance": {
+            "type": "array",
+            "items": {"type": "number"},
+            "minItems": 9,
+            "maxItems": 9,
+            "description": "Position covariance (m^2), East, North, Up (ENU), row-major",
+        },
         "position_covariance_type": {"type": "integer", "enum": [0, 1, 2, 3]},
     },
-    "required": ["timestamp", "frame_id", "latitude", "longitude", "altitude",
-                 "position_covariance", "position_covariance_type"],
+    "required": [
+        "timestamp",
+        "frame_id",
+        "latitude",
+        "longitude",
+        "altitude",
+        "position_covariance",
+        "position_covariance_type",
+    ],
 }
 FRAME_TRANSFORM_SCHEMA = {
     "title": "foxglove.FrameTransform",
     "description": "A transform between two reference frames in 3D space",
     "type": "object",
-    "properties": {"timestamp": _TIME, "parent_frame_id": {"type": "string"},
-                   "child_frame_id": {"type": "string"},
-                   "translation": {**_VEC3, "title": "foxglove.Vector3"},
-                   "rotation": {**_QUAT, "title": "foxglove.Quaternion"}},
+    "properties": {
+        "timestamp": _TIME,
+        "parent_frame_id": {"type": "string"},
+        "child_frame_id": {"type": "string"},
+        "translation": {**_VEC3, "title": "foxglove.Vector3"},
+        "rotation": {**_QUAT, "title": "foxglove.Quaternion"},
+    },
     "required": ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
 }
 
@@ -84,16 +108,25 @@ def _own_schema(title: str, columns: tuple[str, ...], description: str) -> dict[
     for c in columns:
         if c != "time_s":
             props[c] = {"type": ["number", "null"]}
-    return {"title": title, "description": description, "type": "object",
-            "properties": props, "required": ["timestamp"]}
+    return {
+        "title": title,
+        "description": description,
+        "type": "object",
+        "properties": props,
+        "required": ["timestamp"],
+    }
 
 
 TRAJECTORY_FIELDS = (*tuple(c for c in TRAJECTORY_COLUMNS if c != "time_s"), "temp_c")
 STATES_FIELDS = tuple(c for c in STATES_COLUMNS if c != "time_s")
-TRAJECTORY_SCHEMA = _own_schema("sinsnav.Trajectory", ("time_s", *TRAJECTORY_FIELDS),
-                                "The smoothed trajectory: the columns of NAME.trajectory.csv")
-STATES_SCHEMA = _own_schema("sinsnav.States", STATES_COLUMNS,
-                            "Smoothed sensor errors: the columns of NAME.states.csv")
+TRAJECTORY_SCHEMA = _own_schema(
+    "sinsnav.Trajectory",
+    ("time_s", *TRAJECTORY_FIELDS),
+    "The smoothed trajectory: the columns of NAME.trajectory.csv",
+)
+STATES_SCHEMA = _own_schema(
+    "sinsnav.States", STATES_COLUMNS, "Smoothed sensor errors: the columns of NAME.states.csv"
+)
 
 WORLD_FRAME = "world"
 BODY_FRAME = "base_link"
@@ -120,10 +153,12 @@ def _stamp_fields(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _location_fixes(ns, lat, lon, alt, cov_enu_diag, cov_type, frame: str) -> list[bytes]:
     sec, nsec = _stamp_fields(ns)
     ce, cn, cu = (cov_enu_diag[:, k] for k in range(3))
-    tmpl = ('{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"' + frame + '",'
-            '"latitude":%.10f,"longitude":%.10f,"altitude":%.4f,'
-            '"position_covariance":[%.6g,0,0,0,%.6g,0,0,0,%.6g],'
-            '"position_covariance_type":%d}')
+    tmpl = (
+        '{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"' + frame + '",'
+        '"latitude":%.10f,"longitude":%.10f,"altitude":%.4f,'
+        '"position_covariance":[%.6g,0,0,0,%.6g,0,0,0,%.6g],'
+        '"position_covariance_type":%d}'
+    )
     return _json_rows(tmpl, [sec, nsec, lat, lon, alt, ce, cn, cu, cov_type])
 
 
@@ -139,12 +174,15 @@ def _frame_transforms(ns, sol) -> list[bytes]:
     r, p, y = (np.radians(sol.rpy_deg[:, k]) for k in range(3))
     q = mat_nb_to_ros_quat(euler_to_mat(r, p, y))
     sec, nsec = _stamp_fields(ns)
-    tmpl = ('{"timestamp":{"sec":%d,"nsec":%d},"parent_frame_id":"' + WORLD_FRAME + '",'
-            '"child_frame_id":"' + BODY_FRAME + '",'
-            '"translation":{"x":%.4f,"y":%.4f,"z":%.4f},'
-            '"rotation":{"x":%.9f,"y":%.9f,"z":%.9f,"w":%.9f}}')
-    return _json_rows(tmpl, [sec, nsec, ned[:, 1], ned[:, 0], -ned[:, 2], q[:, 0], q[:, 1],
-                             q[:, 2], q[:, 3]])
+    tmpl = (
+        '{"timestamp":{"sec":%d,"nsec":%d},"parent_frame_id":"' + WORLD_FRAME + '",'
+        '"child_frame_id":"' + BODY_FRAME + '",'
+        '"translation":{"x":%.4f,"y":%.4f,"z":%.4f},'
+        '"rotation":{"x":%.9f,"y":%.9f,"z":%.9f,"w":%.9f}}'
+    )
+    return _json_rows(
+        tmpl, [sec, nsec, ned[:, 1], ned[:, 0], -ned[:, 2], q[:, 0], q[:, 1], q[:, 2], q[:, 3]]
+    )
 
 
 def _flat(ns, names: tuple[str, ...], cols: list[np.ndarray]) -> list[bytes]:
@@ -155,18 +193,34 @@ def _flat(ns, names: tuple[str, ...], cols: list[np.ndarray]) -> list[bytes]:
 
 
 def _trajectory_cols(sol, temp_c) -> list[np.ndarray]:
-    return [sol.lat_deg, sol.lon_deg, sol.alt_m, *sol.vel.T, *sol.rpy_deg.T, *sol.sd_pos.T,
-            *sol.sd_vel.T, *sol.sd_rpy_deg.T, temp_c]
+    return [
+        sol.lat_deg,
+        sol.lon_deg,
+        sol.alt_m,
+        *sol.vel.T,
+        *sol.rpy_deg.T,
+        *sol.sd_pos.T,
+        *sol.sd_vel.T,
+        *sol.sd_rpy_deg.T,
+        temp_c,
+    ]
 
 
 def _states_cols(sol, temp_c) -> list[np.ndarray]:
     from ..nav.states import paper_axes
 
     _, dphi_y, dphi_z = paper_axes(sol.dphi)
-    return [*sol.accel_bias.T, *sol.sd_accel_bias.T, *(sol.gyro_drift.T * RAD_H_TO_DEG_H),
-            *(sol.sd_gyro_drift.T * RAD_H_TO_DEG_H), *(sol.dphi.T * RAD_TO_ARCMIN),
-            *(sol.sd_dphi.T * RAD_TO_ARCMIN), dphi_y * RAD_TO_ARCMIN, dphi_z * RAD_TO_ARCMIN,
-            temp_c]
+    return [
+        *sol.accel_bias.T,
+        *sol.sd_accel_bias.T,
+        *(sol.gyro_drift.T * RAD_H_TO_DEG_H),
+        *(sol.sd_gyro_drift.T * RAD_H_TO_DEG_H),
+        *(sol.dphi.T * RAD_TO_ARCMIN),
+        *(sol.sd_dphi.T * RAD_TO_ARCMIN),
+        dphi_y * RAD_TO_ARCMIN,
+        dphi_z * RAD_TO_ARCMIN,
+        temp_c,
+    ]
 
 
 def mcap_bytes(result) -> bytes:
@@ -180,10 +234,12 @@ def mcap_bytes(result) -> bytes:
     w = Writer(out, compression=CompressionType.ZSTD)
     w.start(profile="", library=f"sinsnav {__version__}")
     ids = {}
-    for name, schema in (("foxglove.LocationFix", LOCATION_FIX_SCHEMA),
-                         ("foxglove.FrameTransform", FRAME_TRANSFORM_SCHEMA),
-                         ("sinsnav.Trajectory", TRAJECTORY_SCHEMA),
-                         ("sinsnav.States", STATES_SCHEMA)):
+    for name, schema in (
+        ("foxglove.LocationFix", LOCATION_FIX_SCHEMA),
+        ("foxglove.FrameTransform", FRAME_TRANSFORM_SCHEMA),
+        ("sinsnav.Trajectory", TRAJECTORY_SCHEMA),
+        ("sinsnav.States", STATES_SCHEMA),
+    ):
         ids[name] = w.register_schema(name, "jsonschema", json.dumps(schema).encode())
     ch = {
         "fix": w.register_channel("/sinsnav/fix", "json", ids["foxglove.LocationFix"]),
@@ -195,8 +251,13 @@ def mcap_bytes(result) -> bytes:
     sd = sol.sd_pos  # NED
     cov = np.column_stack([sd[:, 1] ** 2, sd[:, 0] ** 2, sd[:, 2] ** 2])
     streams: list[tuple[int, np.ndarray, list[bytes]]] = [
-        (ch["fix"], ns, _location_fixes(ns, sol.lat_deg, sol.lon_deg, sol.alt_m, cov,
-                                        np.full(ns.size, 2), BODY_FRAME)),
+        (
+            ch["fix"],
+            ns,
+            _location_fixes(
+                ns, sol.lat_deg, sol.lon_deg, sol.alt_m, cov, np.full(ns.size, 2), BODY_FRAME
+            ),
+        ),
         (ch["tf"], ns, _frame_transforms(ns, sol) if ns.size else []),
         (ch["traj"], ns, _flat(ns, TRAJECTORY_FIELDS, _trajectory_cols(sol, temp))),
         (ch["states"], ns, _flat(ns, STATES_FIELDS, _states_cols(sol, temp))),
@@ -208,9 +269,21 @@ def mcap_bytes(result) -> bytes:
         h, v = g.h_acc_m[fix], g.v_acc_m[fix]
         known = np.isfinite(h) & np.isfinite(v)
         gcov = np.where(known[:, None], np.column_stack([h * h, h * h, v * v]), 0.0)
-        streams.append((ch["gnss"], gns, _location_fixes(
-            gns, g.lat_deg[fix], g.lon_deg[fix], g.height_m[fix], gcov,
-            np.where(known, 2, 0), GNSS_FRAME)))
+        streams.append(
+            (
+                ch["gnss"],
+                gns,
+                _location_fixes(
+                    gns,
+                    g.lat_deg[fix],
+                    g.lon_deg[fix],
+                    g.height_m[fix],
+                    gcov,
+                    np.where(known, 2, 0),
+                    GNSS_FRAME,
+                ),
+            )
+        )
     # all messages in time order (stable: per time, the topic order above)
     chan = np.concatenate([np.full(t.size, c) for c, t, _ in streams])
     times = np.concatenate([t for _, t, _ in streams])
@@ -220,12 +293,16 @@ def mcap_bytes(result) -> bytes:
         w.add_message(int(chan[k]), log_time=tk, data=data[k], publish_time=tk)
     summ = result.summary or {}
     inp = summ.get("input", {})
-    w.add_metadata("sinsnav", {
-        "sinsnav_version": __version__, "input": str(inp.get("path", "")),
-        "input_format": str(inp.get("format", "")), "height_datum": str(summ.get("height_datum",
-                                                                                 "")),
-        "frames": "world: ENU at the first smoothed point; base_link: FLU (REP-103)",
-    })
+    w.add_metadata(
+        "sinsnav",
+        {
+            "sinsnav_version": __version__,
+            "input": str(inp.get("path", "")),
+            "input_format": str(inp.get("format", "")),
+            "height_datum": str(summ.get("height_datum", "")),
+            "frames": "world: ENU at the first smoothed point; base_link: FLU (REP-103)",
+        },
+    )
     w.finish()
     return out.getvalue()
 
@@ -238,5 +315,11 @@ def write_mcap(result, path: str | Path) -> Path:
     return p
 
 
-__all__ = ["FRAME_TRANSFORM_SCHEMA", "LOCATION_FIX_SCHEMA", "STATES_SCHEMA", "TRAJECTORY_SCHEMA",
-           "mcap_bytes", "write_mcap"]
+__all__ = [
+    "FRAME_TRANSFORM_SCHEMA",
+    "LOCATION_FIX_SCHEMA",
+    "STATES_SCHEMA",
+    "TRAJECTORY_SCHEMA",
+    "mcap_bytes",
+    "write_mcap",
+]

@@ -143,10 +143,16 @@ def _spec(data: list[np.ndarray], fmts: list[str]):
     str_off[1:] = np.cumsum([len(b) for b in enc]) if enc else []
     blob = np.frombuffer(b"".join(enc) or b"\0", dtype=np.uint8)
     width = sum(25 + d for d in dec) + sum(len(b) for b in enc) * kinds.count(COL_STR) + 1
-    return (np.array(fcols, dtype=np.float64).reshape(len(fcols), n),
-            np.array(icols, dtype=np.int64).reshape(len(icols), n),
-            np.array(kinds, np.int64), np.array(src, np.int64), np.array(dec, np.int64), blob,
-            str_off, width + len(kinds))
+    return (
+        np.array(fcols, dtype=np.float64).reshape(len(fcols), n),
+        np.array(icols, dtype=np.int64).reshape(len(icols), n),
+        np.array(kinds, np.int64),
+        np.array(src, np.int64),
+        np.array(dec, np.int64),
+        blob,
+        str_off,
+        width + len(kinds),
+    )
 
 
 def format_body(data: list[np.ndarray], fmts: list[str]) -> str | None:
@@ -165,11 +171,10 @@ def format_body(data: list[np.ndarray], fmts: list[str]) -> str | None:
     for r0 in range(0, n, block):
         r1 = min(n, r0 + block)
         bad = np.zeros(r1 - r0, dtype=np.bool_)
-        used = _format_rows(fdata, idata, kinds, src, dec, blob, str_off, r0, r1, buf, row_end,
-                            bad)
+        used = _format_rows(fdata, idata, kinds, src, dec, blob, str_off, r0, r1, buf, row_end, bad)
         text = buf[:used].tobytes().decode("ascii")
         if bad.any():
-            text = _patch_rows(text, row_end[:r1 - r0], bad, data, fmt, r0)
+            text = _patch_rows(text, row_end[: r1 - r0], bad, data, fmt, r0)
         parts.append(text)
     return "".join(parts)
 

@@ -96,22 +96,30 @@ def speed_note(speed: dict[str, Any]) -> str | None:
     if not speed["over_limit_s"]:
         return None
     kind = "vehicle" if speed["vehicle"] == "unknown" else speed["vehicle"]
-    return (f"the solution moves faster than a {kind} can ({speed['limit_mps']:g} m/s) for "
-            f"{speed['over_limit_s']:.1f} s (up to {speed['horizontal_max_mps']:.1f} m/s, p95 "
-            f"{speed['horizontal_p95_mps']:.1f} m/s): it is not to be trusted there")
+    return (
+        f"the solution moves faster than a {kind} can ({speed['limit_mps']:g} m/s) for "
+        f"{speed['over_limit_s']:.1f} s (up to {speed['horizontal_max_mps']:.1f} m/s, p95 "
+        f"{speed['horizontal_p95_mps']:.1f} m/s): it is not to be trusted there"
+    )
 
 
 def _segment(sg: SegmentSolution, clock: LogClock) -> dict[str, Any]:
     al = sg.alignment
-    return {"start_s": clock.log_s(sg.hist.epoch_t[0]), "end_s": clock.log_s(sg.hist.epoch_t[-1]),
-            "stationary_start": al.stationary, "tilt_from": al.tilt_source,
-            "heading_from": al.heading_source, "heading_sd_deg": al.yaw_sd_deg,
-            "heading_source": al.heading_kind,
-            **({"gsf": al.gsf} if al.gsf is not None else {})}
+    return {
+        "start_s": clock.log_s(sg.hist.epoch_t[0]),
+        "end_s": clock.log_s(sg.hist.epoch_t[-1]),
+        "stationary_start": al.stationary,
+        "tilt_from": al.tilt_source,
+        "heading_from": al.heading_source,
+        "heading_sd_deg": al.yaw_sd_deg,
+        "heading_source": al.heading_kind,
+        **({"gsf": al.gsf} if al.gsf is not None else {}),
+    }
 
 
-def build(inp: NavInputs, solved: Solved, joined: Joined, cfg: SensorConfig,
-          timing: dict[str, float]) -> dict[str, Any]:
+def build(
+    inp: NavInputs, solved: Solved, joined: Joined, cfg: SensorConfig, timing: dict[str, float]
+) -> dict[str, Any]:
     """The summary of a processed log; every time in it is on the log clock."""
     stream, imu, aiding, segments = inp.log, inp.imu_log, inp.aiding, solved.segments
     counts = _counts(segments)
@@ -121,38 +129,67 @@ def build(inp: NavInputs, solved: Solved, joined: Joined, cfg: SensorConfig,
     speed = speed_check(joined.smoothed, stream.vehicle_type, inp.rate_hz)
     note = speed_note(speed)
     failures = model_failures(segments, cfg.imu, inp.clock)
-    fail_notes = [f"model failure: {f['state']} reaches {f['value']:g} {f['unit']} (bound "
-                  f"{f['bound']:g} {f['unit']}, {MODEL_FAILURE_SIGMAS:g} configured sd) at "
-                  f"t={f['time_s']:.1f} s: the sensor model does not fit this log, and the "
-                  "states it couples to (heading, tilt) are not to be trusted"
-                  for f in failures]
+    fail_notes = [
+        f"model failure: {f['state']} reaches {f['value']:g} {f['unit']} (bound "
+        f"{f['bound']:g} {f['unit']}, {MODEL_FAILURE_SIGMAS:g} configured sd) at "
+        f"t={f['time_s']:.1f} s: the sensor model does not fit this log, and the "
+        "states it couples to (heading, tilt) are not to be trusted"
+        for f in failures
+    ]
     return {
         "sinsnav_version": __version__,
-        "input": {"path": str(Path(stream.source).resolve()) if stream.source else "",
-                  "format": stream.format, "firmware": stream.firmware,
-                  "decoder": stream.meta.get("decoder", "sinsnav")},
+        "input": {
+            "path": str(Path(stream.source).resolve()) if stream.source else "",
+            "format": stream.format,
+            "firmware": stream.firmware,
+            "decoder": stream.meta.get("decoder", "sinsnav"),
+        },
         "config": cfg.to_dict(),
         "config_sources": cfg.sources,
         "config_sha256": cfg.hash(),
-        "imu": {"instance": imu.instance, "name": imu.name, "rate_hz": round(imu.rate_hz, 3),
-                "kind": imu.kind.value},
-        "gnss": {"name": gnss.name, "instance": gnss.instance, "noise_from": aiding.noise_from,
-                 "velocity_updates": bool(gnss.vel_valid.any())},
-        "height_datum": (f"{gnss.height_datum.value}" + (
-            f" (geoid undulation {und:.2f} m added for the navigation, removed in outputs)"
-            if und else "")),
+        "imu": {
+            "instance": imu.instance,
+            "name": imu.name,
+            "rate_hz": round(imu.rate_hz, 3),
+            "kind": imu.kind.value,
+        },
+        "gnss": {
+            "name": gnss.name,
+            "instance": gnss.instance,
+            "noise_from": aiding.noise_from,
+            "velocity_updates": bool(gnss.vel_valid.any()),
+        },
+        "height_datum": (
+            f"{gnss.height_datum.value}"
+            + (
+                f" (geoid undulation {und:.2f} m added for the navigation, removed in outputs)"
+                if und
+                else ""
+            )
+        ),
         "output_rate_hz": inp.rate_hz,
-        "epochs": {"gnss_position": n_ep, "used": gp["used"], "rejected": gp["rejected"],
-                   "resets": gp["resets"],
-                   "rejected_fraction": (gp["rejected"] / n_ep) if n_ep else 0.0},
+        "epochs": {
+            "gnss_position": n_ep,
+            "used": gp["used"],
+            "rejected": gp["rejected"],
+            "resets": gp["resets"],
+            "rejected_fraction": (gp["rejected"] / n_ep) if n_ep else 0.0,
+        },
         "updates": counts,
         "nis_rms": _nis(joined.innovations),
         "segments": [_segment(sg, inp.clock) for sg in segments],
         "skipped_segments": [s.as_dict() for s in solved.skipped],
-        "gaps": [{"series": g.series, "start_s": g.start_us * 1e-6, "end_s": g.end_us * 1e-6}
-                 for g in stream.gaps],
-        "notes": (solved.notes + joined.notes + ([note] if note else [])
-                  + list(stream.warnings) + fail_notes),
+        "gaps": [
+            {"series": g.series, "start_s": g.start_us * 1e-6, "end_s": g.end_us * 1e-6}
+            for g in stream.gaps
+        ],
+        "notes": (
+            solved.notes
+            + joined.notes
+            + ([note] if note else [])
+            + list(stream.warnings)
+            + fail_notes
+        ),
         "model_failures": failures,
         "refused_samples": dict(stream.meta.get("refused_samples") or {}),  # impossible values
         "forward": _stats(joined.forward),
@@ -162,12 +199,20 @@ def build(inp: NavInputs, solved: Solved, joined: Joined, cfg: SensorConfig,
     }
 
 
-def run_options(config_file: str | Path | None = None, preset: str | None = None,
-                imu_instance: int | None = None, rate_hz: float | None = None,
-                formats: tuple[str, ...] = ("csv",), imu_topic: str | None = None,
-                gnss_topic: str | None = None, nn_model: str | Path | None = None,
-                images: str | Path | None = None, match: str = "order",
-                passes: int = 1, reader: str = "sinsnav") -> dict[str, Any]:
+def run_options(
+    config_file: str | Path | None = None,
+    preset: str | None = None,
+    imu_instance: int | None = None,
+    rate_hz: float | None = None,
+    formats: tuple[str, ...] = ("csv",),
+    imu_topic: str | None = None,
+    gnss_topic: str | None = None,
+    nn_model: str | Path | None = None,
+    images: str | Path | None = None,
+    match: str = "order",
+    passes: int = 1,
+    reader: str = "sinsnav",
+) -> dict[str, Any]:
     """The processing options as :func:`sinsnav.pipeline.process_file` records them
     (``summary["options"]``).
 
@@ -177,14 +222,18 @@ def run_options(config_file: str | Path | None = None, preset: str | None = None
     them stay as they were. ``passes`` is always recorded (summaries from before the option
     are out of date once); ``reader`` only when it is not the default decoder.
     """
-    out: dict[str, Any] = {"config_file": str(config_file) if config_file else None,
-                           "preset": preset, "imu": imu_instance, "rate_hz": rate_hz,
-                           "formats": list(formats), "passes": passes}
+    out: dict[str, Any] = {
+        "config_file": str(config_file) if config_file else None,
+        "preset": preset,
+        "imu": imu_instance,
+        "rate_hz": rate_hz,
+        "formats": list(formats),
+        "passes": passes,
+    }
     out.update({k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v})
     if nn_model is not None:  # the model, and its content, decide the network's outputs
         p = Path(nn_model)
-        out["nn"] = {"model": str(nn_model),
-                     "sha256": file_sha256(p) if p.is_file() else None}
+        out["nn"] = {"model": str(nn_model), "sha256": file_sha256(p) if p.is_file() else None}
     if images is not None:  # the photos are named in the geotags
         out["images"] = {"folder": str(images), "match": match}
     if reader != "sinsnav":  # the decoder, recorded only when not the default

@@ -37,8 +37,13 @@ REGISTRY: tuple[ReaderSpec, ...] = (
     ReaderSpec("ros1-bag", "ros.ros1", (".bag",), "a ROS 1 bag"),
     ReaderSpec("ros2-bag", "ros.ros2", (".db3", ".mcap"), "a ROS 2 bag (sqlite3 or MCAP)"),
     # pymavlink's DFReader: the reference decoder of DataFlash logs (--reader pymavlink)
-    ReaderSpec("ardupilot-dataflash", "dataflash_pymavlink", (".bin",),
-               "an ArduPilot DataFlash log", decoder="pymavlink"),
+    ReaderSpec(
+        "ardupilot-dataflash",
+        "dataflash_pymavlink",
+        (".bin",),
+        "an ArduPilot DataFlash log",
+        decoder="pymavlink",
+    ),
 )
 
 # The decoders a caller may name (read_log's ``reader``).
@@ -66,7 +71,8 @@ def find_reader(path: str | Path) -> ReaderSpec:
     for spec in primary:
         if suffix in spec.suffixes:
             raise LogReadError(
-                f"the file has the suffix {p.suffix} but its content is not {spec.title}", p)
+                f"the file has the suffix {p.suffix} but its content is not {spec.title}", p
+            )
     known = ", ".join(KNOWN_SUFFIXES)
     raise UnknownFormatError(f"unknown log format (sinsnav reads {known})", p)
 
@@ -83,8 +89,7 @@ def read_log(path: str | Path, reader: str = "sinsnav", **options: Any) -> LogSt
     else:
         spec = next((s for s in REGISTRY if s.decoder == reader), None)
         if spec is None:
-            raise LogReadError(f"unknown reader {reader!r} (known: {', '.join(DECODERS)})",
-                               path)
+            raise LogReadError(f"unknown reader {reader!r} (known: {', '.join(DECODERS)})", path)
         if not Path(path).exists():
             raise LogReadError("no such file or folder", path)
     # impossible values (latitude 214 deg, 21,000 km heights, 10 km/s) are refused here, once
@@ -96,8 +101,9 @@ def read_log(path: str | Path, reader: str = "sinsnav", **options: Any) -> LogSt
     return refuse_implausible(stream)
 
 
-def _another_decoder(spec: ReaderSpec, path: Path, refusal: LogReadError,
-                     options: dict[str, Any]) -> LogStream:
+def _another_decoder(
+    spec: ReaderSpec, path: Path, refusal: LogReadError, options: dict[str, Any]
+) -> LogStream:
     """A log the format's own decoder refused, given to another decoder of the same format
     that reads refused logs (``read_refused``); else the refusal stands."""
     for other in REGISTRY:

@@ -70,8 +70,7 @@ class Notes:
         return tuple(f"{self.path}: {line}" for line in self.lines)
 
 
-def order_by_time(t: np.ndarray, what: str, notes: Notes, glitches: bool = False
-                  ) -> np.ndarray:
+def order_by_time(t: np.ndarray, what: str, notes: Notes, glitches: bool = False) -> np.ndarray:
     """Indices that sort ``t`` (stable) and keep the first of equal stamps. Unordered or
     duplicate stamps are said in the notes, with counts.
 
@@ -134,8 +133,6 @@ def _glitches(x: np.ndarray) -> np.ndarray:
     return bad
 
 
-
-
 def quat_to_euler_deg(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Roll, pitch, yaw (deg, yaw 0-360) of quaternions [w, x, y, z] that rotate body FRD
     into NED (normalised first)."""
@@ -164,10 +161,18 @@ def _gnss_bad(g: Any) -> tuple[np.ndarray, str]:
         tests = (
             ("latitude", g.lat_deg, "deg", np.abs(g.lat_deg) > 90.0),
             ("longitude", g.lon_deg, "deg", np.abs(g.lon_deg) > 180.0),
-            ("height", g.height_m, "m", (g.height_m < HEIGHT_RANGE_M[0])
-             | (g.height_m > HEIGHT_RANGE_M[1])),
-            ("speed", np.linalg.norm(g.vel_ned, axis=1), "m/s",
-             g.vel_valid & (np.linalg.norm(g.vel_ned, axis=1) > MAX_GNSS_SPEED_MPS)),
+            (
+                "height",
+                g.height_m,
+                "m",
+                (g.height_m < HEIGHT_RANGE_M[0]) | (g.height_m > HEIGHT_RANGE_M[1]),
+            ),
+            (
+                "speed",
+                np.linalg.norm(g.vel_ned, axis=1),
+                "m/s",
+                g.vel_valid & (np.linalg.norm(g.vel_ned, axis=1) > MAX_GNSS_SPEED_MPS),
+            ),
         )
     bad = np.zeros(len(g), bool)
     first = ""
@@ -207,18 +212,24 @@ def refuse_implausible(stream: Any) -> Any:
         if not n:
             return series
         refused[label] = n
-        lines.append(f"{label}: {n} of {len(series)} samples refused as impossible (first: "
-                     f"{first})")
+        lines.append(
+            f"{label}: {n} of {len(series)} samples refused as impossible (first: {first})"
+        )
         return series.select(~bad)
 
     imus = []
     for imu in stream.imus:
-        out = keep(imu, *_imu_bad(imu), f"{imu.name}[{imu.instance}]" if not
-                   imu.name.endswith("]") else imu.name)
+        out = keep(
+            imu,
+            *_imu_bad(imu),
+            f"{imu.name}[{imu.instance}]" if not imu.name.endswith("]") else imu.name,
+        )
         if len(out):
             imus.append(out)
-    gnss = tuple(keep(g, *_gnss_bad(g), f"{g.name}[{g.instance}]" if not g.name.endswith("]")
-                      else g.name) for g in stream.gnss)
+    gnss = tuple(
+        keep(g, *_gnss_bad(g), f"{g.name}[{g.instance}]" if not g.name.endswith("]") else g.name)
+        for g in stream.gnss
+    )
     if not refused:
         return stream
     from ..errors import MissingDataError
@@ -231,6 +242,9 @@ def refuse_implausible(stream: Any) -> Any:
     for line in lines:
         warnings.warn(f"{stream.source}: {line}", stacklevel=3)
     return dataclasses.replace(
-        stream, imus=tuple(imus), gnss=gnss,
+        stream,
+        imus=tuple(imus),
+        gnss=gnss,
         warnings=tuple(stream.warnings) + tuple(f"{stream.source}: {x}" for x in lines),
-        meta={**stream.meta, "refused_samples": refused})
+        meta={**stream.meta, "refused_samples": refused},
+    )

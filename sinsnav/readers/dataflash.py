@@ -78,6 +78,7 @@ def _board_trim(params: dict[str, float]) -> tuple[float, float, float] | None:
         return None
     return (-math.degrees(tx), -math.degrees(ty), 0.0)
 
+
 HEAD1 = 0xA3
 HEAD2 = 0x95
 FMT_TYPE = 0x80
@@ -128,17 +129,42 @@ _UBLOX_HW_GENERATION = {
 GPS_WORST_LAG_S = 0.22  # AP_GPS GPS_WORST_LAG_SEC, also the u-blox driver's unknown-generation lag
 GPS_BACKEND_DEFAULT_LAG_S = 0.2  # AP_GPS_Backend::get_lag, for drivers not tabulated here
 _GPS_TYPE_NAMES = {
-    0: "none", 1: "auto", 2: "u-blox", 5: "NMEA", 6: "SiRF", 7: "HIL", 8: "SwiftNav",
-    9: "DroneCAN", 10: "SBF", 11: "GSOF", 13: "ERB", 14: "MAVLink", 15: "NovAtel",
-    16: "Hemisphere NMEA", 17: "u-blox moving-baseline base", 18: "u-blox moving-baseline rover",
-    19: "MSP", 20: "AllyStar", 21: "External AHRS", 22: "DroneCAN moving-baseline base",
-    23: "DroneCAN moving-baseline rover", 24: "Unicore NMEA", 25: "Unicore moving-baseline NMEA",
+    0: "none",
+    1: "auto",
+    2: "u-blox",
+    5: "NMEA",
+    6: "SiRF",
+    7: "HIL",
+    8: "SwiftNav",
+    9: "DroneCAN",
+    10: "SBF",
+    11: "GSOF",
+    13: "ERB",
+    14: "MAVLink",
+    15: "NovAtel",
+    16: "Hemisphere NMEA",
+    17: "u-blox moving-baseline base",
+    18: "u-blox moving-baseline rover",
+    19: "MSP",
+    20: "AllyStar",
+    21: "External AHRS",
+    22: "DroneCAN moving-baseline base",
+    23: "DroneCAN moving-baseline rover",
+    24: "Unicore NMEA",
+    25: "Unicore moving-baseline NMEA",
     26: "SBF dual antenna",
 }
 _UBLOX_TYPES = {2, 17, 18}
 
-_VEHICLE_BUILD = {1: "rover", 2: "copter", 3: "plane", 4: "tracker", 7: "sub", 12: "blimp",
-                  13: "helicopter"}
+_VEHICLE_BUILD = {
+    1: "rover",
+    2: "copter",
+    3: "plane",
+    4: "tracker",
+    7: "sub",
+    12: "blimp",
+    13: "helicopter",
+}
 _FIRMWARE_RE = re.compile(
     r"^(ArduCopter|ArduPlane|ArduRover|ArduSub|APM:Copter|APM:Plane|APM:Rover|APMrover2|"
     r"ArduRover2|Rover|Blimp|AntennaTracker|ArduTracker|AP_Periph)\s+V\S+"
@@ -153,8 +179,7 @@ _FIRMWARE_RE = re.compile(
 @njit
 def _is_start(buf: np.ndarray, i: int, lengths: np.ndarray) -> bool:
     """A header with a message id whose length is known, starting at i."""
-    return (i + 2 < buf.size and buf[i] == HEAD1 and buf[i + 1] == HEAD2
-            and lengths[buf[i + 2]] >= 3)
+    return i + 2 < buf.size and buf[i] == HEAD1 and buf[i + 1] == HEAD2 and lengths[buf[i + 2]] >= 3
 
 
 _HEAD1_X8 = np.uint64(0xA3A3A3A3A3A3A3A3)
@@ -163,8 +188,9 @@ _HIGH_X8 = np.uint64(0x8080808080808080)
 
 
 @njit(cache=True)
-def _walk(buf: np.ndarray, words: np.ndarray, lengths: np.ndarray, fmt_type: int, start: int,
-          stop: int):
+def _walk(
+    buf: np.ndarray, words: np.ndarray, lengths: np.ndarray, fmt_type: int, start: int, stop: int
+):
     """Walk the records of a DataFlash byte stream that start in ``buf[start:stop]``.
 
     buf : (n,) uint8, the whole file (a memory map); words: the same bytes as uint64 (the
@@ -231,8 +257,13 @@ def _walk(buf: np.ndarray, words: np.ndarray, lengths: np.ndarray, fmt_type: int
                     found = j
                     break
                 # an FMT record followed by the first record of the type it defines
-                if (buf[j + 2] == fmt_type and e + 2 < n and buf[e] == HEAD1
-                        and buf[e + 1] == HEAD2 and buf[e + 2] == buf[j + 3]):
+                if (
+                    buf[j + 2] == fmt_type
+                    and e + 2 < n
+                    and buf[e] == HEAD1
+                    and buf[e + 1] == HEAD2
+                    and buf[e + 2] == buf[j + 3]
+                ):
                     found = j
                     break
             j += 1
@@ -264,14 +295,19 @@ def _gather(buf: np.ndarray, offs: np.ndarray, start: int, width: int) -> np.nda
     return out
 
 
-def _checked_gather(buf: np.ndarray, offs: np.ndarray, start: int, width: int,
-                    path: Path) -> np.ndarray:
+def _checked_gather(
+    buf: np.ndarray, offs: np.ndarray, start: int, width: int, path: Path
+) -> np.ndarray:
     """:func:`_gather`, after checking in Python that every record lies inside the buffer
     (the compiled loop does not check: a bad length must never read past the file)."""
-    if width < 0 or (offs.size and (int(offs.min()) < 0
-                                    or int(offs.max()) + start + width > buf.size)):
-        raise LogReadError(f"a record of {width + start} bytes would run past the end of the "
-                           f"file ({buf.size} bytes): damaged format definitions", path)
+    if width < 0 or (
+        offs.size and (int(offs.min()) < 0 or int(offs.max()) + start + width > buf.size)
+    ):
+        raise LogReadError(
+            f"a record of {width + start} bytes would run past the end of the "
+            f"file ({buf.size} bytes): damaged format definitions",
+            path,
+        )
     return _gather(buf, offs, start, width)
 
 
@@ -308,12 +344,14 @@ def _walk_file(buf: np.ndarray, lengths: np.ndarray, path: Path | None = None):
     while i < n:
         nxt = _next_data(path, i, n) if i else 0
         if nxt > i:  # a hole: zeros, garbage to the walk
-            parts.append((np.empty(0, np.int64), np.array([i], np.int64),
-                          np.array([nxt - i], np.int64)))
+            parts.append(
+                (np.empty(0, np.int64), np.array([i], np.int64), np.array([nxt - i], np.int64))
+            )
             i = nxt
             continue
-        offs, trunc, sk_s, sk_l, i = _walk(buf, words, lengths, FMT_TYPE, i,
-                                           min(n, i + WALK_WINDOW))
+        offs, trunc, sk_s, sk_l, i = _walk(
+            buf, words, lengths, FMT_TYPE, i, min(n, i + WALK_WINDOW)
+        )
         parts.append((offs, sk_s, sk_l))
         if trunc >= 0:
             break
@@ -388,7 +426,7 @@ class Format:
         if not problem:
             dtype = np.dtype(fields)
             if dtype.itemsize + 3 != length:
-                problem = (f"format {fmt!r} is {dtype.itemsize + 3} bytes, FMT says {length}")
+                problem = f"format {fmt!r} is {dtype.itemsize + 3} bytes, FMT says {length}"
                 dtype = None
         return Format(mtype, name, length, fmt, cols, dtype, problem)
 
@@ -406,7 +444,11 @@ class Format:
 
     def same_layout(self, other: Format) -> bool:
         return (self.name, self.format, self.columns, self.length) == (
-            other.name, other.format, other.columns, other.length)
+            other.name,
+            other.format,
+            other.columns,
+            other.length,
+        )
 
 
 class DataFlashLog:
@@ -418,8 +460,14 @@ class DataFlashLog:
 
     decoder = "sinsnav"  # who decoded the records (see sinsnav.readers.dataflash_pymavlink)
 
-    def __init__(self, path: Path, buf: np.ndarray, offsets: np.ndarray, truncated_at: int,
-                 skipped: list[tuple[int, int]]) -> None:
+    def __init__(
+        self,
+        path: Path,
+        buf: np.ndarray,
+        offsets: np.ndarray,
+        truncated_at: int,
+        skipped: list[tuple[int, int]],
+    ) -> None:
         self.path = path
         self.buf = buf
         self.size = int(buf.size)
@@ -439,8 +487,7 @@ class DataFlashLog:
         buf = self.buf
         types = buf[offsets + 2] if offsets.size else np.empty(0, np.uint8)
         fmt_offs = offsets[types == FMT_TYPE]
-        fmt_fmt = Format.build(FMT_TYPE, "FMT", FMT_LEN, "BBnNZ",
-                               "Type,Length,Name,Format,Columns")
+        fmt_fmt = Format.build(FMT_TYPE, "FMT", FMT_LEN, "BBnNZ", "Type,Length,Name,Format,Columns")
         assert fmt_fmt.dtype is not None
         # (type -> list of (offset from which the definition holds, Format)), in file order
         defs: dict[int, list[tuple[int, Format]]] = {FMT_TYPE: [(0, fmt_fmt)]}
@@ -451,8 +498,9 @@ class DataFlashLog:
                 mtype, length, name, fmt, cols = r
                 if mtype == FMT_TYPE:
                     continue  # FMT is fixed (the walk ignores such a record too)
-                f = Format.build(int(mtype), _fmt_str(name), int(length), _fmt_str(fmt),
-                                 _fmt_str(cols))
+                f = Format.build(
+                    int(mtype), _fmt_str(name), int(length), _fmt_str(fmt), _fmt_str(cols)
+                )
                 lst = defs.setdefault(int(mtype), [])
                 if lst and lst[-1][1].same_layout(f):
                     continue
@@ -464,7 +512,7 @@ class DataFlashLog:
         so = offsets[order]
         bounds = np.searchsorted(st, np.arange(257))
         for mtype in np.unique(st).tolist():
-            offs = so[bounds[mtype]:bounds[mtype + 1]]
+            offs = so[bounds[mtype] : bounds[mtype + 1]]
             dl = defs.get(mtype)
             if not dl:  # cannot happen: the walk only accepts types with a length
                 continue
@@ -479,7 +527,8 @@ class DataFlashLog:
                     keep_new = part.size > self._offsets[f.name].size
                     self.notes.append(
                         f"message {f.name} is defined twice with different layouts; "
-                        f"kept the definition with more records ({f.format if keep_new else self.formats[f.name].format})")
+                        f"kept the definition with more records ({f.format if keep_new else self.formats[f.name].format})"
+                    )
                     if not keep_new:
                         continue
                     self._offsets[f.name] = part
@@ -625,10 +674,13 @@ def sniff(path: str | Path, head: bytes) -> bool:
     whose name field is printable text."""
     i = head.find(bytes((HEAD1, HEAD2, FMT_TYPE)))
     while 0 <= i <= len(head) - 9:
-        name = head[i + 5:i + 9].rstrip(b"\0")
+        name = head[i + 5 : i + 9].rstrip(b"\0")
         length = head[i + 4]
-        if name and length >= 3 and all(48 <= c <= 57 or 65 <= c <= 90 or 97 <= c <= 122
-                                        or c == 95 for c in name):
+        if (
+            name
+            and length >= 3
+            and all(48 <= c <= 57 or 65 <= c <= 90 or 97 <= c <= 122 or c == 95 for c in name)
+        ):
             return True
         i = head.find(bytes((HEAD1, HEAD2, FMT_TYPE)), i + 1)
     return False
@@ -661,8 +713,11 @@ def index_log(path: str | Path) -> DataFlashLog:
     skipped = list(zip(sk_s.tolist(), sk_l.tolist()))
     if 2 * int(sk_l.sum()) > buf.size:
         # A few FMT-looking bytes in some other binary file: refuse rather than return noise.
-        raise RefusedLog(f"not an ArduPilot DataFlash log ({int(sk_l.sum())} of {buf.size} "
-                         "bytes are not DataFlash records)", p)
+        raise RefusedLog(
+            f"not an ArduPilot DataFlash log ({int(sk_l.sum())} of {buf.size} "
+            "bytes are not DataFlash records)",
+            p,
+        )
     return DataFlashLog(p, buf, offsets, int(trunc), skipped)
 
 
@@ -714,13 +769,16 @@ def _clean_time(t: np.ndarray, what: str, notes: Notes) -> np.ndarray:
     dropped = n - int(keep.sum())
     if dropped:
         dup = int(np.sum(np.diff(t) == 0))
-        notes.add(f"{what}: dropped {dropped} of {n} samples with duplicate or backwards time "
-                  f"stamps ({dup} exact duplicates)")
+        notes.add(
+            f"{what}: dropped {dropped} of {n} samples with duplicate or backwards time "
+            f"stamps ({dup} exact duplicates)"
+        )
     return keep
 
 
-def _instances(log: DataFlashLog, name: str, numbered: tuple[str, ...], field: str
-               ) -> list[tuple[str, int, str, np.ndarray | None]]:
+def _instances(
+    log: DataFlashLog, name: str, numbered: tuple[str, ...], field: str
+) -> list[tuple[str, int, str, np.ndarray | None]]:
     """The instances of a sensor: (message name, instance, series name, row mask or None).
 
     Newer logs number instances in a field (``IMU.I``); older ones use separate messages
@@ -738,16 +796,18 @@ def _instances(log: DataFlashLog, name: str, numbered: tuple[str, ...], field: s
     return out
 
 
-def _col(log: DataFlashLog, name: str, column: str, mask: np.ndarray | None,
-         dtype: Any = np.float64) -> np.ndarray:
+def _col(
+    log: DataFlashLog, name: str, column: str, mask: np.ndarray | None, dtype: Any = np.float64
+) -> np.ndarray:
     v = log.column(name, column)
     if mask is not None:
         v = v[mask]
     return np.asarray(v, dtype=dtype)
 
 
-def _first_col(log: DataFlashLog, name: str, columns: tuple[str, ...], mask: np.ndarray | None
-               ) -> np.ndarray | None:
+def _first_col(
+    log: DataFlashLog, name: str, columns: tuple[str, ...], mask: np.ndarray | None
+) -> np.ndarray | None:
     """The first of some alternative columns that the message has (field versions), else None."""
     for c in columns:
         if log.has(name, c):
@@ -772,13 +832,22 @@ def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
         keep = _clean_time(t, series, notes)
         finite = np.isfinite(gyro).all(axis=1) & np.isfinite(acc).all(axis=1)
         if not finite[keep].all():
-            notes.add(f"{series}: dropped {int((~finite[keep]).sum())} samples with non-finite "
-                      "values")
+            notes.add(
+                f"{series}: dropped {int((~finite[keep]).sum())} samples with non-finite values"
+            )
         keep &= finite
-        out.append(ImuData(
-            time_us=t[keep], gyro=gyro[keep], accel=acc[keep], kind=ImuKind.SAMPLE,
-            temperature_c=None if temp is None else temp[keep], instance=inst, name=series,
-            source=str(log.path)))
+        out.append(
+            ImuData(
+                time_us=t[keep],
+                gyro=gyro[keep],
+                accel=acc[keep],
+                kind=ImuKind.SAMPLE,
+                temperature_c=None if temp is None else temp[keep],
+                instance=inst,
+                name=series,
+                source=str(log.path),
+            )
+        )
     out.sort(key=lambda d: d.instance)
     return tuple(out)
 
@@ -808,12 +877,14 @@ def _imu_counters(log: DataFlashLog) -> dict[int, dict[str, int]]:
             vi = log.column("VIBE", "IMU").astype(np.int64)
             for k in np.unique(vi).tolist():
                 out.setdefault(int(k), {})["accel_clips"] = _rise(
-                    _col(log, "VIBE", "Clip", vi == k))
+                    _col(log, "VIBE", "Clip", vi == k)
+                )
         else:
             for k in range(3):
                 if log.has("VIBE", f"Clip{k}"):
                     out.setdefault(k, {})["accel_clips"] = _rise(
-                        _col(log, "VIBE", f"Clip{k}", None))
+                        _col(log, "VIBE", f"Clip{k}", None)
+                    )
     return out
 
 
@@ -862,17 +933,33 @@ def _build_gnss(log: DataFlashLog, notes: Notes) -> tuple[GnssData, ...]:
         keep = _clean_time(t, series, notes)
         bad_pos = (fix >= 3) & ~(np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt))
         if (bad_pos & keep).any():
-            notes.add(f"{series}: dropped {int((bad_pos & keep).sum())} fixes with non-finite "
-                      "position")
+            notes.add(
+                f"{series}: dropped {int((bad_pos & keep).sum())} fixes with non-finite position"
+            )
             keep &= ~bad_pos
-        out.append(GnssData(
-            time_us=t[keep], lat_deg=lat[keep], lon_deg=lon[keep], height_m=alt[keep],
-            vel_ned=vel[keep], vel_valid=vel_valid[keep], fix_type=fix[keep],
-            num_sats=None if sats is None else sats[keep], height_datum=HeightDatum.MSL,
-            undulation_m=acc["und"][keep], h_acc_m=acc["hacc"][keep],
-            v_acc_m=acc["vacc"][keep], s_acc_mps=acc["sacc"][keep], yaw_deg=acc["yaw"][keep],
-            gps_week=week[keep], gps_tow_ms=tow[keep], instance=inst, name=series,
-            source=str(log.path)))
+        out.append(
+            GnssData(
+                time_us=t[keep],
+                lat_deg=lat[keep],
+                lon_deg=lon[keep],
+                height_m=alt[keep],
+                vel_ned=vel[keep],
+                vel_valid=vel_valid[keep],
+                fix_type=fix[keep],
+                num_sats=None if sats is None else sats[keep],
+                height_datum=HeightDatum.MSL,
+                undulation_m=acc["und"][keep],
+                h_acc_m=acc["hacc"][keep],
+                v_acc_m=acc["vacc"][keep],
+                s_acc_mps=acc["sacc"][keep],
+                yaw_deg=acc["yaw"][keep],
+                gps_week=week[keep],
+                gps_tow_ms=tow[keep],
+                instance=inst,
+                name=series,
+                source=str(log.path),
+            )
+        )
     out.sort(key=lambda d: d.instance)
     return tuple(out)
 
@@ -907,8 +994,16 @@ def _gps_time(log: DataFlashLog, name: str, mask, n: int) -> tuple[np.ndarray, n
     return np.where(nogps, -1, week), np.where(nogps, -1, tow)
 
 
-def _accuracy_from_gpa(log: DataFlashLog, name: str, mask, t: np.ndarray, alt: np.ndarray,
-                       gname: str, gmask, acc: dict[str, np.ndarray]) -> None:
+def _accuracy_from_gpa(
+    log: DataFlashLog,
+    name: str,
+    mask,
+    t: np.ndarray,
+    alt: np.ndarray,
+    gname: str,
+    gmask,
+    acc: dict[str, np.ndarray],
+) -> None:
     """Accuracies, undulation and GPS yaw of a GPS series from its GPA records (in place)."""
     f = log.formats[name]
     # GPA is written right after its GPS record with the same stamp.
@@ -934,8 +1029,9 @@ def _accuracy_from_gpa(log: DataFlashLog, name: str, mask, t: np.ndarray, alt: n
         acc["yaw"][ok] = np.where(yacc > 0, y, np.nan)
 
 
-def _accuracy_from_ubx3(log: DataFlashLog, name: str, mask, t: np.ndarray, uname: str, umask,
-                        acc: dict[str, np.ndarray]) -> None:
+def _accuracy_from_ubx3(
+    log: DataFlashLog, name: str, mask, t: np.ndarray, uname: str, umask, acc: dict[str, np.ndarray]
+) -> None:
     """Accuracies of a GPS series from the u-blox UBX3 records (in place)."""
     # UBX3 is written just before its GPS record, its ms stamp 0 or 1 ms earlier
     uo = log.offsets(uname) if umask is None else log.offsets(uname)[umask]
@@ -961,8 +1057,15 @@ def _build_mags(log: DataFlashLog, notes: Notes) -> tuple[MagData, ...]:
         t = _time(log, name, mask)
         m = np.column_stack([_col(log, name, c, mask) for c in ("MagX", "MagY", "MagZ")])
         keep = _clean_time(t, series, notes)
-        out.append(MagData(time_us=t[keep], field_ut=m[keep] * _MILLIGAUSS_TO_UT, instance=inst,
-                           name=series, source=str(log.path)))
+        out.append(
+            MagData(
+                time_us=t[keep],
+                field_ut=m[keep] * _MILLIGAUSS_TO_UT,
+                instance=inst,
+                name=series,
+                source=str(log.path),
+            )
+        )
     return tuple(sorted(out, key=lambda d: d.instance))
 
 
@@ -976,10 +1079,17 @@ def _build_baros(log: DataFlashLog, notes: Notes) -> tuple[BaroData, ...]:
         press = _first_col(log, name, ("Press",), mask)
         temp = _first_col(log, name, ("Temp",), mask)
         keep = _clean_time(t, series, notes)
-        out.append(BaroData(time_us=t[keep], alt_m=alt[keep],
-                            pressure_pa=None if press is None else press[keep],
-                            temperature_c=None if temp is None else temp[keep], instance=inst,
-                            name=series, source=str(log.path)))
+        out.append(
+            BaroData(
+                time_us=t[keep],
+                alt_m=alt[keep],
+                pressure_pa=None if press is None else press[keep],
+                temperature_c=None if temp is None else temp[keep],
+                instance=inst,
+                name=series,
+                source=str(log.path),
+            )
+        )
     return tuple(sorted(out, key=lambda d: d.instance))
 
 
@@ -999,13 +1109,24 @@ def _build_camera(log: DataFlashLog, notes: Notes) -> CameraEvents | None:
         seq = _col(log, name, "Img", mask, np.int64) if f.has("Img") else np.arange(n)
         keep = _clean_time(t, name, notes)
         keep &= t >= 0  # old CAM records before any stamped record have no time
-        cols = {k: _first_col(log, name, c, mask) for k, c in (
-            ("lat_deg", ("Lat",)), ("lon_deg", ("Lng",)), ("alt_m", ("Alt",)),
-            ("roll_deg", ("R", "Roll")), ("pitch_deg", ("P", "Pitch")),
-            ("yaw_deg", ("Y", "Yaw")))}
-        return CameraEvents(time_us=t[keep], seq=seq[keep],
-                            **{k: None if v is None else v[keep] for k, v in cols.items()},
-                            name=name, source=str(log.path))
+        cols = {
+            k: _first_col(log, name, c, mask)
+            for k, c in (
+                ("lat_deg", ("Lat",)),
+                ("lon_deg", ("Lng",)),
+                ("alt_m", ("Alt",)),
+                ("roll_deg", ("R", "Roll")),
+                ("pitch_deg", ("P", "Pitch")),
+                ("yaw_deg", ("Y", "Yaw")),
+            )
+        }
+        return CameraEvents(
+            time_us=t[keep],
+            seq=seq[keep],
+            **{k: None if v is None else v[keep] for k, v in cols.items()},
+            name=name,
+            source=str(log.path),
+        )
     return None
 
 
@@ -1025,10 +1146,16 @@ def _build_attitude(log: DataFlashLog, notes: Notes) -> tuple[AttitudeRef, ...]:
         if not t.size:
             continue
         keep = _clean_time(t, name, notes)
-        out.append(AttitudeRef(
-            time_us=t[keep], roll_deg=_col(log, name, "Roll", mask)[keep],
-            pitch_deg=_col(log, name, "Pitch", mask)[keep],
-            yaw_deg=_col(log, name, "Yaw", mask)[keep], name=name, source=str(log.path)))
+        out.append(
+            AttitudeRef(
+                time_us=t[keep],
+                roll_deg=_col(log, name, "Roll", mask)[keep],
+                pitch_deg=_col(log, name, "Pitch", mask)[keep],
+                yaw_deg=_col(log, name, "Yaw", mask)[keep],
+                name=name,
+                source=str(log.path),
+            )
+        )
     return tuple(out)
 
 
@@ -1046,9 +1173,17 @@ def _build_position(log: DataFlashLog, notes: Notes) -> tuple[PositionRef, ...]:
         keep &= ~((lat == 0.0) & (lon == 0.0))
         if not keep.any():
             continue
-        out.append(PositionRef(time_us=t[keep], lat_deg=lat[keep], lon_deg=lon[keep],
-                               height_m=alt[keep], height_datum=HeightDatum.MSL, name=name,
-                               source=str(log.path)))
+        out.append(
+            PositionRef(
+                time_us=t[keep],
+                lat_deg=lat[keep],
+                lon_deg=lon[keep],
+                height_m=alt[keep],
+                height_datum=HeightDatum.MSL,
+                name=name,
+                source=str(log.path),
+            )
+        )
     return tuple(out)
 
 
@@ -1094,8 +1229,14 @@ def _firmware(log: DataFlashLog, messages: list[tuple[int, str]]) -> tuple[str, 
     meta["firmware_full"] = full
     if not vehicle:
         low = fw.lower()
-        for key, v in (("copter", "copter"), ("plane", "plane"), ("rover", "rover"),
-                       ("sub", "sub"), ("blimp", "blimp"), ("tracker", "tracker")):
+        for key, v in (
+            ("copter", "copter"),
+            ("plane", "plane"),
+            ("rover", "rover"),
+            ("sub", "sub"),
+            ("blimp", "blimp"),
+            ("tracker", "tracker"),
+        ):
             if key in low:
                 vehicle = v
                 break
@@ -1113,14 +1254,18 @@ def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
         at = log.truncated_at
         assert at is not None
         tail = log.size - at
-        notes.add(f"truncated: the file ends {tail} bytes into a record at byte {at} "
-                  f"(file size {log.size}); using the {log.record_count} records before the cut")
+        notes.add(
+            f"truncated: the file ends {tail} bytes into a record at byte {at} "
+            f"(file size {log.size}); using the {log.record_count} records before the cut"
+        )
     if log.skipped:
         total = sum(n for _, n in log.skipped)
         first = ", ".join(f"{n} at byte {s}" for s, n in log.skipped[:3])
         more = "" if len(log.skipped) <= 3 else f" and {len(log.skipped) - 3} more"
-        notes.add(f"skipped {total} bytes that are not records ({first}{more}); "
-                  "resynchronised on the next valid record")
+        notes.add(
+            f"skipped {total} bytes that are not records ({first}{more}); "
+            "resynchronised on the next valid record"
+        )
     for name, f in log.formats.items():
         if f.dtype is None and log.count(name) and name in _USED:
             notes.add(f"cannot decode {name}: {f.problem}")
@@ -1133,31 +1278,47 @@ def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
         gaps.extend(find_gaps(g.name, g.time_us))
     clock = _clock_rate(gnss)
     if clock is not None and abs(clock - 1.0) > CLOCK_RATE_TOLERANCE:
-        notes.add(f"the log clock runs {100 * abs(1 - 1 / clock):.2f} % "
-                  f"{'slow' if clock > 1 else 'fast'} against GPS time (GPS time advances "
-                  f"{clock:.4f} s per log-clock second, fitted on the GPS records): intervals "
-                  "and rates on the log clock are off by that much")
+        notes.add(
+            f"the log clock runs {100 * abs(1 - 1 / clock):.2f} % "
+            f"{'slow' if clock > 1 else 'fast'} against GPS time (GPS time advances "
+            f"{clock:.4f} s per log-clock second, fitted on the GPS records): intervals "
+            "and rates on the log clock are off by that much"
+        )
     params = _params(log)
     messages = _messages(log)
     firmware, vehicle, meta = _firmware(log, messages)
-    meta.update({
-        "file_size": log.size,
-        "record_count": log.record_count,
-        "record_counts": log.counts(),
-        "messages": messages,
-        "truncated_at": log.truncated_at,
-        "clock_rate_vs_gps": clock,
-        "skipped_bytes": [list(s) for s in log.skipped],
-        "imu_counters": _imu_counters(log),
-        "decoder": log.decoder,
-    })
+    meta.update(
+        {
+            "file_size": log.size,
+            "record_count": log.record_count,
+            "record_counts": log.counts(),
+            "messages": messages,
+            "truncated_at": log.truncated_at,
+            "clock_rate_vs_gps": clock,
+            "skipped_bytes": [list(s) for s in log.skipped],
+            "imu_counters": _imu_counters(log),
+            "decoder": log.decoder,
+        }
+    )
     stream = LogStream(
-        source=str(path), format=FORMAT_NAME, imus=imus, gnss=gnss, mags=_build_mags(log, notes),
-        baros=_build_baros(log, notes), camera=_build_camera(log, notes),
-        attitude_ref=_build_attitude(log, notes), position_ref=_build_position(log, notes),
-        params=params, firmware=firmware, vehicle_type=vehicle, gaps=tuple(gaps),
-        warnings=notes.prefixed(), truncated=truncated,
-        meta=meta, imu_to_vehicle_rpy_deg=_board_trim(params))
+        source=str(path),
+        format=FORMAT_NAME,
+        imus=imus,
+        gnss=gnss,
+        mags=_build_mags(log, notes),
+        baros=_build_baros(log, notes),
+        camera=_build_camera(log, notes),
+        attitude_ref=_build_attitude(log, notes),
+        position_ref=_build_position(log, notes),
+        params=params,
+        firmware=firmware,
+        vehicle_type=vehicle,
+        gaps=tuple(gaps),
+        warnings=notes.prefixed(),
+        truncated=truncated,
+        meta=meta,
+        imu_to_vehicle_rpy_deg=_board_trim(params),
+    )
     return finish_stream(stream, notes, nav_params, imu)
 
 
@@ -1187,9 +1348,33 @@ def _clock_rate(gnss: tuple[GnssData, ...]) -> float | None:
     return float(np.polyfit(t, gt, 1)[0])
 
 
-_USED = {"IMU", "IMU2", "IMU3", "GPS", "GPS2", "GPA", "GPA2", "UBX3", "MAG", "MAG2", "MAG3",
-         "BARO", "BAR2", "BAR3", "CAM", "TRIG", "ATT", "AHR2", "NKF1", "XKF1", "EKF1", "POS",
-         "PARM", "MSG", "VER"}
+_USED = {
+    "IMU",
+    "IMU2",
+    "IMU3",
+    "GPS",
+    "GPS2",
+    "GPA",
+    "GPA2",
+    "UBX3",
+    "MAG",
+    "MAG2",
+    "MAG3",
+    "BARO",
+    "BAR2",
+    "BAR3",
+    "CAM",
+    "TRIG",
+    "ATT",
+    "AHR2",
+    "NKF1",
+    "XKF1",
+    "EKF1",
+    "POS",
+    "PARM",
+    "MSG",
+    "VER",
+}
 
 
 # --------------------------------------------------------------------------------------------
@@ -1213,21 +1398,24 @@ def _antenna(params: dict[str, float], gps: int) -> tuple[list[float] | None, st
     return None, None
 
 
-def _gps_param(params: dict[str, float], gps: int, new: str, old: tuple[str, str]
-               ) -> tuple[float | None, str | None]:
+def _gps_param(
+    params: dict[str, float], gps: int, new: str, old: tuple[str, str]
+) -> tuple[float | None, str | None]:
     for name in (f"GPS{gps + 1}_{new}", old[min(gps, 1)] if gps < 2 else ""):
         if name and name in params:
             return float(params[name]), name
     return None, None
 
 
-def _driver_lag(params: dict[str, float], messages: list[tuple[int, str]], gps: int
-                ) -> tuple[float | None, str]:
+def _driver_lag(
+    params: dict[str, float], messages: list[tuple[int, str]], gps: int
+) -> tuple[float | None, str]:
     """The lag ArduPilot's GPS driver assumes when GPS_DELAY_MS is 0 (AP_GPS::get_lag)."""
     gtype, tname = _gps_param(params, gps, "TYPE", ("GPS_TYPE", "GPS_TYPE2"))
     if gtype is None:
-        return GPS_WORST_LAG_S, (f"GPS type not in the log: ArduPilot's worst-case lag "
-                                 f"{GPS_WORST_LAG_S} s")
+        return GPS_WORST_LAG_S, (
+            f"GPS type not in the log: ArduPilot's worst-case lag {GPS_WORST_LAG_S} s"
+        )
     gt = int(gtype)
     label = f"{tname}={gt} ({_GPS_TYPE_NAMES.get(gt, 'unknown type')})"
     if gt == 0:
@@ -1241,11 +1429,14 @@ def _driver_lag(params: dict[str, float], messages: list[tuple[int, str]], gps: 
         m = re.match(rf"GPS ?{gps + 1}: (?:detected|specified)(?: as)? (.+)", text)
         if m:
             detected = m.group(1)
-    is_ublox = gt in _UBLOX_TYPES or (gt == 1 and (hw is not None or (
-        detected is not None and "blox" in detected.lower())))
+    is_ublox = gt in _UBLOX_TYPES or (
+        gt == 1 and (hw is not None or (detected is not None and "blox" in detected.lower()))
+    )
     if gt == 1 and not is_ublox and detected is None:
-        return GPS_WORST_LAG_S, (f"{label}, receiver not identified in the log: the u-blox "
-                                 f"driver's unknown-generation lag {GPS_WORST_LAG_S} s")
+        return GPS_WORST_LAG_S, (
+            f"{label}, receiver not identified in the log: the u-blox "
+            f"driver's unknown-generation lag {GPS_WORST_LAG_S} s"
+        )
     if is_ublox:
         gen, lag = _UBLOX_HW_GENERATION.get(hw or "", (None, GPS_WORST_LAG_S))
         if gen is None:
@@ -1256,11 +1447,13 @@ def _driver_lag(params: dict[str, float], messages: list[tuple[int, str]], gps: 
         return lag, f"{label}, {gen} (HW {hw}): u-blox driver default {lag:.2f} s"
     return GPS_BACKEND_DEFAULT_LAG_S, (
         f"{label}: driver default not tabulated here, ArduPilot's backend default "
-        f"{GPS_BACKEND_DEFAULT_LAG_S} s")
+        f"{GPS_BACKEND_DEFAULT_LAG_S} s"
+    )
 
 
-def nav_params(stream: LogStream, imu: int | None = None, gnss: int | None = None
-               ) -> dict[str, Any]:
+def nav_params(
+    stream: LogStream, imu: int | None = None, gnss: int | None = None
+) -> dict[str, Any]:
     """The log's parameters that matter to navigation, resolved, with their provenance.
 
     imu : IMU instance whose position ``INS_POS{imu+1}`` is used (default: the first IMU).
@@ -1303,20 +1496,26 @@ def nav_params(stream: LogStream, imu: int | None = None, gnss: int | None = Non
         out.update(delay_s=lag, delay_source=f"{dname}=0 (driver default): {why}")
     else:
         out.update(delay_s=None, delay_source="no GPS delay parameter in the log")
-        for ek, enable in (("EK3_GPS_DELAY", "EK3_ENABLE"), ("EK2_GPS_DELAY", "EK2_ENABLE"),
-                           ("EKF_POS_DELAY", "EKF_ENABLE")):
+        for ek, enable in (
+            ("EK3_GPS_DELAY", "EK3_ENABLE"),
+            ("EK2_GPS_DELAY", "EK2_ENABLE"),
+            ("EKF_POS_DELAY", "EKF_ENABLE"),
+        ):
             if ek in params and params.get(enable, 1.0) != 0.0:
-                out.update(delay_s=params[ek] * 1e-3,
-                           delay_source=f"no GPS_DELAY_MS in this firmware: the EKF's {ek}="
-                                        f"{params[ek]:g} ms")
+                out.update(
+                    delay_s=params[ek] * 1e-3,
+                    delay_source=f"no GPS_DELAY_MS in this firmware: the EKF's {ek}="
+                    f"{params[ek]:g} ms",
+                )
                 break
     if "SIM_GPS1_LAG_MS" in params or "SIM_GPS_LAG_MS" in params:
         out["sim_gps_lag_ms"] = params.get("SIM_GPS1_LAG_MS", params.get("SIM_GPS_LAG_MS"))
     return out
 
 
-def log_config(stream: LogStream, imu: int | None = None, gnss: int | None = None
-               ) -> dict[str, dict[str, Any]]:
+def log_config(
+    stream: LogStream, imu: int | None = None, gnss: int | None = None
+) -> dict[str, dict[str, Any]]:
     """The log's navigation parameters in the schema form of ``sinsnav.config.resolve(
     log_params=...)``: ``{"gnss": {"lever_arm_m": [x, y, z], "delay_s": s}}``, keys the log
     does not give omitted. See :func:`nav_params` for the rules (imu, gnss select instances).

@@ -217,8 +217,9 @@ def log_config(stream: LogStream, imu: int | None = None, gnss: int | None = Non
     return df.log_config(stream, imu, gnss)
 
 
-def read_refused(path: str | Path, refusal: LogReadError, imu: int | None = None,
-                 **options: Any) -> LogStream:
+def read_refused(
+    path: str | Path, refusal: LogReadError, imu: int | None = None, **options: Any
+) -> LogStream:
     """A DataFlash log sinsnav's decoder refused (:class:`sinsnav.readers.dataflash.RefusedLog`),
     decoded with pymavlink's DFReader instead, said in the stream's warnings and
     ``meta["decoder"]``; where pymavlink finds no data either, the first refusal stands."""
@@ -230,6 +231,9 @@ def read_refused(path: str | Path, refusal: LogReadError, imu: int | None = None
         raise refusal from None
     if not set(log.names()) - df._FORMAT_RECORDS:  # no data at all: the refusal stands
         raise refusal from None
-    log.notes.insert(0, f"sinsnav's DataFlash decoder refused this file ({refusal.detail}); "
-                        "decoded with pymavlink's DFReader instead")
+    log.notes.insert(
+        0,
+        f"sinsnav's DataFlash decoder refused this file ({refusal.detail}); "
+        "decoded with pymavlink's DFReader instead",
+    )
     return df.build_stream(log, imu=imu)

@@ -206,7 +206,7 @@ def check_formats(path: Path, buf: bytes) -> int:
         if t in b"ALC" or i + 3 + size > n:
             break
         if t == ord("F"):
-            text = buf[i + 3:i + 3 + size].split(b"\0", 1)[0].decode("utf-8", "replace")
+            text = buf[i + 3 : i + 3 + size].split(b"\0", 1)[0].decode("utf-8", "replace")
             name, _, body = text.partition(":")
             fields = []
             for f in body.split(";"):
@@ -225,8 +225,11 @@ def check_formats(path: Path, buf: bytes) -> int:
     def expand(name: str, depth: int) -> tuple[int, int]:
         """(flattened field count, nesting depth) of a format."""
         if depth > depth_max:
-            raise LimitError(f"ULog format {name!r} nests more than {depth_max} levels deep "
-                             "(limit SINSNAV_MAX_ULOG_DEPTH): refused", path)
+            raise LimitError(
+                f"ULog format {name!r} nests more than {depth_max} levels deep "
+                "(limit SINSNAV_MAX_ULOG_DEPTH): refused",
+                path,
+            )
         if name in memo:
             return memo[name]
         memo[name] = (fields_max + 1, depth_max + 1)  # a cycle: refused below
@@ -242,7 +245,9 @@ def check_formats(path: Path, buf: bytes) -> int:
                 raise LimitError(
                     f"ULog format {name!r} expands to more than {fields_max} fields or "
                     f"{depth_max} levels of nested types (limits SINSNAV_MAX_ULOG_FIELDS, "
-                    "SINSNAV_MAX_ULOG_DEPTH): refused", path)
+                    "SINSNAV_MAX_ULOG_DEPTH): refused",
+                    path,
+                )
         memo[name] = (total, deep)
         return memo[name]
 
@@ -291,8 +296,9 @@ def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
     if not buf:
         raise LogReadError("the file is empty", p)
     if not buf.startswith(ULOG_MAGIC):
-        raise LogReadError(f"not a PX4 ULog (the file starts with {buf[:7]!r}, not the ULog "
-                           "magic)", p)
+        raise LogReadError(
+            f"not a PX4 ULog (the file starts with {buf[:7]!r}, not the ULog magic)", p
+        )
     if len(buf) < HEADER_LEN:
         raise LogReadError(f"too short for a ULog header ({len(buf)} bytes)", p)
     notes = Notes(p)
@@ -301,11 +307,19 @@ def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
         return _build(p, buf, ulog, notes, imu)
     except LogReadError:
         raise
-    except (ValueError, TypeError, KeyError, IndexError, OverflowError, FloatingPointError,
-            ZeroDivisionError, AttributeError, MemoryError) as err:
+    except (
+        ValueError,
+        TypeError,
+        KeyError,
+        IndexError,
+        OverflowError,
+        FloatingPointError,
+        ZeroDivisionError,
+        AttributeError,
+        MemoryError,
+    ) as err:
         # a damaged file pyulog accepted: fields of the wrong type or shape
-        raise LogReadError(f"the ULog holds damaged data ({type(err).__name__}: {err})",
-                           p) from err
+        raise LogReadError(f"the ULog holds damaged data ({type(err).__name__}: {err})", p) from err
 
 
 class _Topics:
@@ -359,8 +373,10 @@ def _mode(a: np.ndarray | None) -> int | None:
 def _temperature_sources(tp: _Topics, sitl: bool, notes: Notes) -> dict[Any, tuple]:
     """device id (or ("instance", k) where ids are not logged) -> (t_us, temp_c, topic)."""
     out: dict[Any, tuple] = {}
-    for topic, field, dev_field in (("vehicle_imu_status", "temperature_accel", "accel_device_id"),
-                                    ("sensor_accel", "temperature", "device_id")):
+    for topic, field, dev_field in (
+        ("vehicle_imu_status", "temperature_accel", "accel_device_id"),
+        ("sensor_accel", "temperature", "device_id"),
+    ):
         for k in tp.instances(topic):
             d = tp.get(topic, k)
             assert d is not None
@@ -371,8 +387,10 @@ def _temperature_sources(tp: _Topics, sitl: bool, notes: Notes) -> dict[Any, tup
             t = _stamp(d)
             ok = np.isfinite(temp)
             if ok.any() and np.all(temp[ok] == 0.0):
-                notes.add(f"{topic}[{k}].{field} reads exactly 0 throughout"
-                          f"{' (SITL)' if sitl else ''}: taken as not logged")
+                notes.add(
+                    f"{topic}[{k}].{field} reads exactly 0 throughout"
+                    f"{' (SITL)' if sitl else ''}: taken as not logged"
+                )
                 continue
             if not ok.any():
                 continue
@@ -403,13 +421,21 @@ def _imu_series(t, gyro, accel, kind, temp, inst, name, path, notes) -> ImuData 
     idx = idx[order_by_time(t[idx], name, notes, glitches=True)]
     if not idx.size:
         return None
-    return ImuData(time_us=t[idx], gyro=gyro[idx], accel=accel[idx], kind=kind,
-                   temperature_c=None if temp is None else temp[idx], instance=inst, name=name,
-                   source=str(path))
+    return ImuData(
+        time_us=t[idx],
+        gyro=gyro[idx],
+        accel=accel[idx],
+        kind=kind,
+        temperature_c=None if temp is None else temp[idx],
+        instance=inst,
+        name=name,
+        source=str(path),
+    )
 
 
-def _build_imus(tp: _Topics, path: Path, notes: Notes, sitl: bool, meta: dict
-                ) -> tuple[ImuData, ...]:
+def _build_imus(
+    tp: _Topics, path: Path, notes: Notes, sitl: bool, meta: dict
+) -> tuple[ImuData, ...]:
     temps = _temperature_sources(tp, sitl, notes)
     vimu: dict[int, dict[str, np.ndarray]] = {}
     for k in tp.instances("vehicle_imu"):
@@ -444,8 +470,9 @@ def _build_imus(tp: _Topics, path: Path, notes: Notes, sitl: bool, meta: dict
     return tuple(out)
 
 
-def _sensor_combined(sc, tp: _Topics, vimu: dict, vdev: dict, temp_for, path: Path,
-                     notes: Notes, meta: dict) -> tuple[ImuData, str | None, int | None] | None:
+def _sensor_combined(
+    sc, tp: _Topics, vimu: dict, vdev: dict, temp_for, path: Path, notes: Notes, meta: dict
+) -> tuple[ImuData, str | None, int | None] | None:
     """``sensor_combined`` as an IMU: (the series, its temperature's source, the vehicle_imu
     instance it stands for or None), or None where it cannot be used."""
     gyro = _vec(sc, ("gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"))
@@ -467,12 +494,13 @@ def _sensor_combined(sc, tp: _Topics, vimu: dict, vdev: dict, temp_for, path: Pa
         notes.add("no sensor_selection: sensor_combined taken as IMU instance 0")
     else:
         sc_inst = max(vimu) + 1
-        notes.add(f"sensor_combined's IMU (device {sel_dev}) is none of the "
-                  f"vehicle_imu instances: numbered {sc_inst}")
+        notes.add(
+            f"sensor_combined's IMU (device {sel_dev}) is none of the "
+            f"vehicle_imu instances: numbered {sc_inst}"
+        )
     _sensor_combined_timing(sc, t, notes, meta)
     temp, tname = temp_for(t, sel_dev, sc_inst)
-    d = _imu_series(t, gyro, acc, ImuKind.AVERAGE, temp, sc_inst, "sensor_combined", path,
-                    notes)
+    d = _imu_series(t, gyro, acc, ImuKind.AVERAGE, temp, sc_inst, "sensor_combined", path, notes)
     return None if d is None else (d, tname, replaced)
 
 
@@ -485,8 +513,10 @@ def _selected_device(tp: _Topics, notes: Notes) -> int | None:
     if np.unique(ids).size > 1:
         ts = _stamp(sel)
         first = int(ts[np.flatnonzero(ids != ids[0])[0]])
-        notes.add(f"sensor_selection switches IMU at t={first * 1e-6:.3f} s: "
-                  "sensor_combined mixes IMUs from there on (biases jump)")
+        notes.add(
+            f"sensor_selection switches IMU at t={first * 1e-6:.3f} s: "
+            "sensor_combined mixes IMUs from there on (biases jump)"
+        )
     return int(ids[0])
 
 
@@ -498,12 +528,16 @@ def _sensor_combined_timing(sc, t: np.ndarray, notes: Notes, meta: dict) -> None
         r = rel.astype(np.int64)
         r = r[r != RELATIVE_TIMESTAMP_INVALID]
         if r.size:
-            meta["imu_accel_offset_us"] = {"median": float(np.median(r)),
-                                           "max_abs": float(np.abs(r).max())}
+            meta["imu_accel_offset_us"] = {
+                "median": float(np.median(r)),
+                "max_abs": float(np.abs(r).max()),
+            }
             if t.size > 1 and np.abs(np.median(r)) > 0.5 * np.median(np.diff(t)):
-                notes.add(f"sensor_combined: accelerometer stamps are "
-                          f"{np.median(r):.0f} us from the gyro's (median): more than "
-                          "half an interval; both taken at the gyro stamp")
+                notes.add(
+                    f"sensor_combined: accelerometer stamps are "
+                    f"{np.median(r):.0f} us from the gyro's (median): more than "
+                    "half an interval; both taken at the gyro stamp"
+                )
     idt = _f(sc, "gyro_integral_dt")
     if idt is not None and idt.size:
         # uint32 us since 2018; float seconds in older logs
@@ -511,8 +545,9 @@ def _sensor_combined_timing(sc, t: np.ndarray, notes: Notes, meta: dict) -> None
         meta["imu_integral_dt_us"] = float(np.median(dt_us))
 
 
-def _vehicle_imu(k: int, d: dict, temp_at, path: Path, notes: Notes
-                 ) -> tuple[ImuData, str | None] | None:
+def _vehicle_imu(
+    k: int, d: dict, temp_at, path: Path, notes: Notes
+) -> tuple[ImuData, str | None] | None:
     """One ``vehicle_imu`` instance (delta angles and velocities over their intervals) as an
     IMU, and its temperature's source; None where it cannot be used."""
     da = _vec(d, ("delta_angle[0]", "delta_angle[1]", "delta_angle[2]"))
@@ -532,8 +567,9 @@ def _vehicle_imu(k: int, d: dict, temp_at, path: Path, notes: Notes
     t = _stamp(d)
     gi = np.flatnonzero(good)
     temp, tname = temp_at(t[gi])
-    s = _imu_series(t[gi], gyro[gi], acc[gi], ImuKind.AVERAGE, temp, k, f"vehicle_imu[{k}]",
-                    path, notes)
+    s = _imu_series(
+        t[gi], gyro[gi], acc[gi], ImuKind.AVERAGE, temp, k, f"vehicle_imu[{k}]", path, notes
+    )
     return None if s is None else (s, tname)
 
 
@@ -541,11 +577,15 @@ def _pos_fields(d: dict[str, np.ndarray]) -> tuple[Any, ...] | None:
     """(lat_deg, lon_deg, alt_msl_m, alt_ellipsoid_m or None, generation) of a GPS record."""
     if "latitude_deg" in d and "longitude_deg" in d and "altitude_msl_m" in d:
         ell = _f(d, "altitude_ellipsoid_m")
-        return (d["latitude_deg"].astype(np.float64), d["longitude_deg"].astype(np.float64),
-                d["altitude_msl_m"].astype(np.float64),
-                None if ell is None else ell.astype(np.float64),
-                "v1.14+ (latitude_deg, altitude_msl_m)")
+        return (
+            d["latitude_deg"].astype(np.float64),
+            d["longitude_deg"].astype(np.float64),
+            d["altitude_msl_m"].astype(np.float64),
+            None if ell is None else ell.astype(np.float64),
+            "v1.14+ (latitude_deg, altitude_msl_m)",
+        )
     if "lat" in d and "lon" in d and "alt" in d:
+
         def deg(a):
             return a.astype(np.float64) * (1e-7 if a.dtype.kind in "iu" else 1.0)
 
@@ -553,13 +593,19 @@ def _pos_fields(d: dict[str, np.ndarray]) -> tuple[Any, ...] | None:
             return a.astype(np.float64) * (1e-3 if a.dtype.kind in "iu" else 1.0)
 
         ell = _f(d, "alt_ellipsoid")
-        return (deg(d["lat"]), deg(d["lon"]), met(d["alt"]), None if ell is None else met(ell),
-                "legacy (lat/lon 1e-7 deg, alt mm)")
+        return (
+            deg(d["lat"]),
+            deg(d["lon"]),
+            met(d["alt"]),
+            None if ell is None else met(ell),
+            "legacy (lat/lon 1e-7 deg, alt mm)",
+        )
     return None
 
 
-def _gnss_series(d: dict[str, np.ndarray], name: str, inst: int, path: Path, notes: Notes
-                 ) -> tuple[GnssData | None, str | None]:
+def _gnss_series(
+    d: dict[str, np.ndarray], name: str, inst: int, path: Path, notes: Notes
+) -> tuple[GnssData | None, str | None]:
     pos = _pos_fields(d)
     if pos is None or "fix_type" not in d:
         notes.add(f"{name} lacks position or fix fields: not used")
@@ -579,7 +625,7 @@ def _gnss_series(d: dict[str, np.ndarray], name: str, inst: int, path: Path, not
         vvalid = np.zeros(n, bool)
     else:
         vf = _f(d, "vel_ned_valid")
-        vvalid = (np.ones(n, bool) if vf is None else vf.astype(bool))
+        vvalid = np.ones(n, bool) if vf is None else vf.astype(bool)
         vvalid &= (fix >= 3) & np.isfinite(vel).all(axis=1)
 
     def acc(field: str) -> np.ndarray | None:
@@ -609,12 +655,26 @@ def _gnss_series(d: dict[str, np.ndarray], name: str, inst: int, path: Path, not
         return None if a is None else a[idx]
 
     g = GnssData(
-        time_us=t[idx], lat_deg=lat[idx], lon_deg=lon[idx], height_m=alt[idx],
-        vel_ned=vel[idx], vel_valid=vvalid[idx], fix_type=fix[idx],
+        time_us=t[idx],
+        lat_deg=lat[idx],
+        lon_deg=lon[idx],
+        height_m=alt[idx],
+        vel_ned=vel[idx],
+        vel_valid=vvalid[idx],
+        fix_type=fix[idx],
         num_sats=sel(None if sats is None else sats.astype(np.int64)),
-        height_datum=HeightDatum.MSL, undulation_m=sel(und), h_acc_m=sel(acc("eph")),
-        v_acc_m=sel(acc("epv")), s_acc_mps=sel(acc("s_variance_m_s")), yaw_deg=sel(yaw),
-        gps_week=sel(week), gps_tow_ms=sel(tow), instance=inst, name=name, source=str(path))
+        height_datum=HeightDatum.MSL,
+        undulation_m=sel(und),
+        h_acc_m=sel(acc("eph")),
+        v_acc_m=sel(acc("epv")),
+        s_acc_mps=sel(acc("s_variance_m_s")),
+        yaw_deg=sel(yaw),
+        gps_week=sel(week),
+        gps_tow_ms=sel(tow),
+        instance=inst,
+        name=name,
+        source=str(path),
+    )
     return g, gen
 
 
@@ -647,13 +707,15 @@ def _vectors(tp: _Topics, topic: str, fields: tuple[str, str, str]) -> list[tupl
 
 
 def _build_mags(tp: _Topics, path: Path, notes: Notes) -> tuple[MagData, ...]:
-    out = _vectors(tp, "vehicle_magnetometer",
-                   ("magnetometer_ga[0]", "magnetometer_ga[1]", "magnetometer_ga[2]"))
+    out = _vectors(
+        tp,
+        "vehicle_magnetometer",
+        ("magnetometer_ga[0]", "magnetometer_ga[1]", "magnetometer_ga[2]"),
+    )
     if not out:
         out = _vectors(tp, "sensor_mag", ("x", "y", "z"))
         for _, _, _, name in out:
-            notes.add(f"{name}: magnetometer without calibration (no vehicle_magnetometer "
-                      "logged)")
+            notes.add(f"{name}: magnetometer without calibration (no vehicle_magnetometer logged)")
     if not out:
         sc = tp.get("sensor_combined")
         if sc is not None:
@@ -673,8 +735,15 @@ def _build_mags(tp: _Topics, path: Path, notes: Notes) -> tuple[MagData, ...]:
         quiet = Notes(path) if name.startswith("sensor_combined") else notes
         idx = idx[order_by_time(t[idx], name, quiet, glitches=True)]
         if idx.size:
-            mags.append(MagData(time_us=t[idx], field_ut=v[idx] * GAUSS_TO_UT, instance=k,
-                                name=name, source=str(path)))
+            mags.append(
+                MagData(
+                    time_us=t[idx],
+                    field_ut=v[idx] * GAUSS_TO_UT,
+                    instance=k,
+                    name=name,
+                    source=str(path),
+                )
+            )
     return tuple(mags)
 
 
@@ -687,9 +756,16 @@ def _build_baros(tp: _Topics, path: Path, notes: Notes) -> tuple[BaroData, ...]:
     items = []
     d = tp.get("vehicle_air_data")
     if d is not None and "baro_alt_meter" in d:
-        items.append((_stamp(d), d["baro_alt_meter"].astype(np.float64),
-                      _f(d, "baro_pressure_pa"), _f(d, "baro_temp_celcius"), 0,
-                      "vehicle_air_data"))
+        items.append(
+            (
+                _stamp(d),
+                d["baro_alt_meter"].astype(np.float64),
+                _f(d, "baro_pressure_pa"),
+                _f(d, "baro_temp_celcius"),
+                0,
+                "vehicle_air_data",
+            )
+        )
     else:
         for k in tp.instances("sensor_baro"):
             d = tp.get("sensor_baro", k)
@@ -706,10 +782,17 @@ def _build_baros(tp: _Topics, path: Path, notes: Notes) -> tuple[BaroData, ...]:
     out = []
     for t, alt, p, temp, k, name in items:
         idx = order_by_time(t, name, notes, glitches=True)
-        out.append(BaroData(time_us=t[idx], alt_m=alt[idx],
-                            pressure_pa=None if p is None else np.asarray(p, float)[idx],
-                            temperature_c=None if temp is None else np.asarray(temp, float)[idx],
-                            instance=k, name=name, source=str(path)))
+        out.append(
+            BaroData(
+                time_us=t[idx],
+                alt_m=alt[idx],
+                pressure_pa=None if p is None else np.asarray(p, float)[idx],
+                temperature_c=None if temp is None else np.asarray(temp, float)[idx],
+                instance=k,
+                name=name,
+                source=str(path),
+            )
+        )
     return tuple(out)
 
 
@@ -729,8 +812,7 @@ def _valid_quat(q: np.ndarray) -> np.ndarray:
     return np.isfinite(q).all(axis=1) & (np.abs(nrm - 1.0) < 0.01)
 
 
-def _build_attitude(tp: _Topics, path: Path, notes: Notes, meta: dict
-                    ) -> tuple[AttitudeRef, ...]:
+def _build_attitude(tp: _Topics, path: Path, notes: Notes, meta: dict) -> tuple[AttitudeRef, ...]:
     d = tp.get("vehicle_attitude")
     if d is None:
         return ()
@@ -745,12 +827,19 @@ def _build_attitude(tp: _Topics, path: Path, notes: Notes, meta: dict
         return ()
     meta["attitude_resets"] = _say_resets(d, t, notes)
     r, p, y = quat_to_euler_deg(q[idx])
-    return (AttitudeRef(time_us=t[idx], roll_deg=r, pitch_deg=p, yaw_deg=y,
-                        name="vehicle_attitude", source=str(path)),)
+    return (
+        AttitudeRef(
+            time_us=t[idx],
+            roll_deg=r,
+            pitch_deg=p,
+            yaw_deg=y,
+            name="vehicle_attitude",
+            source=str(path),
+        ),
+    )
 
 
-def _say_resets(d: dict[str, np.ndarray], t: np.ndarray, notes: Notes
-                ) -> list[tuple[int, float]]:
+def _say_resets(d: dict[str, np.ndarray], t: np.ndarray, notes: Notes) -> list[tuple[int, float]]:
     """The onboard estimator's attitude resets (``quat_reset_counter`` steps) as (time us,
     yaw change deg of ``delta_q_reset``): an onboard heading taken before a reset is off by
     it. The first five are said in the notes."""
@@ -761,14 +850,16 @@ def _say_resets(d: dict[str, np.ndarray], t: np.ndarray, notes: Notes
         return out
     steps = np.flatnonzero(np.diff(c.astype(np.int64)) != 0) + 1
     for i in steps.tolist():
-        if not _valid_quat(dq[i:i + 1])[0]:
+        if not _valid_quat(dq[i : i + 1])[0]:
             continue
-        dyaw = float(quat_to_euler_deg(dq[i:i + 1])[2][0])
+        dyaw = float(quat_to_euler_deg(dq[i : i + 1])[2][0])
         dyaw = (dyaw + 180.0) % 360.0 - 180.0
         out.append((int(t[i]), round(dyaw, 3)))
         if abs(dyaw) >= 0.1 and len(out) <= 5:
-            notes.add(f"vehicle_attitude: the onboard estimator reset its yaw by {dyaw:.1f} deg "
-                      f"at t={t[i] * 1e-6:.3f} s (an onboard heading before it is off by that)")
+            notes.add(
+                f"vehicle_attitude: the onboard estimator reset its yaw by {dyaw:.1f} deg "
+                f"at t={t[i] * 1e-6:.3f} s (an onboard heading before it is off by that)"
+            )
     return out
 
 
@@ -783,8 +874,9 @@ def _reproject(x, y, lat0_deg, lon0_deg):
     sc, cc = np.sin(c), np.cos(c)
     s0, c0 = np.sin(lat0), np.cos(lat0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        lat = np.where(c > 0, np.arcsin(np.clip(cc * s0 + np.where(c > 0, xr * sc * c0 / c, 0.0),
-                                                -1, 1)), lat0)
+        lat = np.where(
+            c > 0, np.arcsin(np.clip(cc * s0 + np.where(c > 0, xr * sc * c0 / c, 0.0), -1, 1)), lat0
+        )
         lon = np.where(c > 0, lon0 + np.arctan2(yr * sc, c * c0 * cc - xr * s0 * sc), lon0)
     return np.degrees(lat), np.degrees(lon)
 
@@ -811,9 +903,18 @@ def _build_position(tp: _Topics, path: Path, notes: Notes) -> tuple[PositionRef,
             vel = np.full((idx.size, 3), np.nan)
             vel[same] = lp_v[o][j[same]]
         if idx.size:
-            out.append(PositionRef(time_us=t[idx], lat_deg=lat[idx], lon_deg=lon[idx],
-                                   height_m=alt[idx], vel_ned=vel, height_datum=HeightDatum.MSL,
-                                   name="vehicle_global_position", source=str(path)))
+            out.append(
+                PositionRef(
+                    time_us=t[idx],
+                    lat_deg=lat[idx],
+                    lon_deg=lon[idx],
+                    height_m=alt[idx],
+                    vel_ned=vel,
+                    height_datum=HeightDatum.MSL,
+                    name="vehicle_global_position",
+                    source=str(path),
+                )
+            )
     if lp is not None and all(k in lp for k in ("x", "y", "z", "ref_lat", "ref_lon", "ref_alt")):
         ref_lat = lp["ref_lat"].astype(np.float64)
         ref_lon = lp["ref_lon"].astype(np.float64)
@@ -837,9 +938,18 @@ def _build_position(tp: _Topics, path: Path, notes: Notes) -> tuple[PositionRef,
                 for flag in ("v_xy_valid", "v_z_valid"):
                     if flag in lp:
                         vel[~lp[flag].astype(bool)[idx]] = np.nan
-            out.append(PositionRef(time_us=lp_t[idx], lat_deg=lat, lon_deg=lon, height_m=h,
-                                   vel_ned=vel, height_datum=HeightDatum.MSL,
-                                   name="vehicle_local_position", source=str(path)))
+            out.append(
+                PositionRef(
+                    time_us=lp_t[idx],
+                    lat_deg=lat,
+                    lon_deg=lon,
+                    height_m=h,
+                    vel_ned=vel,
+                    height_datum=HeightDatum.MSL,
+                    name="vehicle_local_position",
+                    source=str(path),
+                )
+            )
     return tuple(out)
 
 
@@ -865,8 +975,9 @@ def _build_camera(tp: _Topics, path: Path, notes: Notes) -> CameraEvents | None:
                 if ok.any():
                     rpy[ok] = np.column_stack(quat_to_euler_deg(q[ok]))
                 kw.update(roll_deg=rpy[:, 0], pitch_deg=rpy[:, 1], yaw_deg=rpy[:, 2])
-        return CameraEvents(time_us=t[idx], seq=d["seq"].astype(np.int64)[idx], name=topic,
-                            source=str(path), **kw)
+        return CameraEvents(
+            time_us=t[idx], seq=d["seq"].astype(np.int64)[idx], name=topic, source=str(path), **kw
+        )
     return None
 
 
@@ -891,8 +1002,17 @@ def _firmware(info: dict[str, Any]) -> str:
     if isinstance(rel, (int, np.integer)) and int(rel) > 0:
         r = int(rel)
         major, minor, patch, typ = (r >> 24) & 0xFF, (r >> 16) & 0xFF, (r >> 8) & 0xFF, r & 0xFF
-        kind = ("" if typ == 255 else "-rc" if typ >= 192 else "-beta" if typ >= 128
-                else "-alpha" if typ >= 64 else "-dev")
+        kind = (
+            ""
+            if typ == 255
+            else "-rc"
+            if typ >= 192
+            else "-beta"
+            if typ >= 128
+            else "-alpha"
+            if typ >= 64
+            else "-dev"
+        )
         return f"{sysname} v{major}.{minor}.{patch}{kind}"
     sw = info.get("ver_sw")
     return f"{sysname} {str(sw)[:8]}" if sw else sysname
@@ -905,12 +1025,15 @@ def _build(p: Path, buf: bytes, ulog, notes: Notes, imu: int | None) -> LogStrea
     appended = [int(o) for o in getattr(ulog, "_appended_offsets", []) or [] if o]
     if status == 2:
         truncated = True
-        notes.add(f"truncated: the file ends {len(buf) - reached} bytes into a message at byte "
-                  f"{reached} (file size {len(buf)}); using the {walked} messages before the cut")
+        notes.add(
+            f"truncated: the file ends {len(buf) - reached} bytes into a message at byte "
+            f"{reached} (file size {len(buf)}); using the {walked} messages before the cut"
+        )
     elif status == 1 and not appended:
-        notes.add(f"corrupt data from byte {reached} (an unknown message type)"
-                  + ("; pyulog resynchronised on the next sync marker"
-                     if ulog.file_corruption else ""))
+        notes.add(
+            f"corrupt data from byte {reached} (an unknown message type)"
+            + ("; pyulog resynchronised on the next sync marker" if ulog.file_corruption else "")
+        )
     elif ulog.file_corruption:
         notes.add("pyulog found corrupt data and skipped it")
     info = dict(ulog.msg_info_dict)
@@ -932,30 +1055,42 @@ def _build(p: Path, buf: bytes, ulog, notes: Notes, imu: int | None) -> LogStrea
         notes.add(f"the logger dropped data {len(drop)} times ({total} ms in total)")
     messages = [(int(m.timestamp), str(m.message)) for m in getattr(ulog, "logged_messages", [])]
     vehicle = _MAV_TYPE_VEHICLE.get(int(params.get("MAV_TYPE", -1)), "")
-    frame = (f"SYS_AUTOSTART={int(params['SYS_AUTOSTART'])}" if "SYS_AUTOSTART" in params
-             else None)
-    meta.update({
-        "file_size": len(buf),
-        "truncated_at": reached if truncated else None,
-        "topics": tp.counts(),
-        "ver_hw": hw,
-        "ver_sw": str(info.get("ver_sw", "")),
-        "sys_name": str(info.get("sys_name", "")),
-        "sitl": sitl,
-        "frame": frame,
-        "dropouts": [(int(x.timestamp), int(x.duration)) for x in drop],
-        "appended_offsets": appended,
-        "messages": messages,
-        "start_timestamp_us": int(ulog.start_timestamp),
-        "last_timestamp_us": int(ulog.last_timestamp),
-    })
+    frame = f"SYS_AUTOSTART={int(params['SYS_AUTOSTART'])}" if "SYS_AUTOSTART" in params else None
+    meta.update(
+        {
+            "file_size": len(buf),
+            "truncated_at": reached if truncated else None,
+            "topics": tp.counts(),
+            "ver_hw": hw,
+            "ver_sw": str(info.get("ver_sw", "")),
+            "sys_name": str(info.get("sys_name", "")),
+            "sitl": sitl,
+            "frame": frame,
+            "dropouts": [(int(x.timestamp), int(x.duration)) for x in drop],
+            "appended_offsets": appended,
+            "messages": messages,
+            "start_timestamp_us": int(ulog.start_timestamp),
+            "last_timestamp_us": int(ulog.last_timestamp),
+        }
+    )
     stream = LogStream(
-        source=str(p), format=FORMAT_NAME, imus=imus, gnss=gnss,
-        mags=_build_mags(tp, p, notes), baros=_build_baros(tp, p, notes),
-        camera=_build_camera(tp, p, notes), attitude_ref=_build_attitude(tp, p, notes, meta),
-        position_ref=_build_position(tp, p, notes), params=params, firmware=_firmware(info),
-        vehicle_type=vehicle, gaps=tuple(gaps), warnings=notes.prefixed(), truncated=truncated,
-        meta=meta)
+        source=str(p),
+        format=FORMAT_NAME,
+        imus=imus,
+        gnss=gnss,
+        mags=_build_mags(tp, p, notes),
+        baros=_build_baros(tp, p, notes),
+        camera=_build_camera(tp, p, notes),
+        attitude_ref=_build_attitude(tp, p, notes, meta),
+        position_ref=_build_position(tp, p, notes),
+        params=params,
+        firmware=_firmware(info),
+        vehicle_type=vehicle,
+        gaps=tuple(gaps),
+        warnings=notes.prefixed(),
+        truncated=truncated,
+        meta=meta,
+    )
     return finish_stream(stream, notes, nav_params, imu)
 
 
@@ -973,14 +1108,19 @@ def nav_params(stream: LogStream) -> dict[str, Any]:
     ant = vec("EKF2_GPS_POS_{}")
     ins = vec("EKF2_IMU_POS_{}")
     out: dict[str, Any] = {
-        "antenna_pos_m": ant, "antenna_param": "EKF2_GPS_POS_*" if ant is not None else None,
-        "imu_pos_m": ins, "imu_param": "EKF2_IMU_POS_*" if ins is not None else None,
-        "lever_arm_m": None if ant is None else
-        [a - b for a, b in zip(ant, ins if ins is not None else [0.0, 0.0, 0.0], strict=True)],
+        "antenna_pos_m": ant,
+        "antenna_param": "EKF2_GPS_POS_*" if ant is not None else None,
+        "imu_pos_m": ins,
+        "imu_param": "EKF2_IMU_POS_*" if ins is not None else None,
+        "lever_arm_m": None
+        if ant is None
+        else [a - b for a, b in zip(ant, ins if ins is not None else [0.0, 0.0, 0.0], strict=True)],
     }
     if "EKF2_GPS_DELAY" in p and math.isfinite(p["EKF2_GPS_DELAY"]) and p["EKF2_GPS_DELAY"] >= 0:
-        out.update(delay_s=p["EKF2_GPS_DELAY"] * 1e-3,
-                   delay_source=f"EKF2_GPS_DELAY={p['EKF2_GPS_DELAY']:g} ms")
+        out.update(
+            delay_s=p["EKF2_GPS_DELAY"] * 1e-3,
+            delay_source=f"EKF2_GPS_DELAY={p['EKF2_GPS_DELAY']:g} ms",
+        )
     else:
         out.update(delay_s=None, delay_source="no EKF2_GPS_DELAY in the log")
     return out
@@ -999,5 +1139,15 @@ def log_config(stream: LogStream) -> dict[str, dict[str, Any]]:
     return {"gnss": g} if g else {}
 
 
-__all__ = ["FORMAT_NAME", "Notes", "gps_minus_utc_s", "log_config", "nav_params",
-           "order_by_time", "quat_to_euler_deg", "read", "sniff", "utc_us_to_gps"]
+__all__ = [
+    "FORMAT_NAME",
+    "Notes",
+    "gps_minus_utc_s",
+    "log_config",
+    "nav_params",
+    "order_by_time",
+    "quat_to_euler_deg",
+    "read",
+    "sniff",
+    "utc_us_to_gps",
+]

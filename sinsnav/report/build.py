@@ -51,22 +51,37 @@ def key_numbers(out: FlightOutputs) -> list[tuple[str, str]]:
     s = out.summary
     ep = s.get("epochs", {})
     upd = s.get("updates", {})
-    rows = [("duration", (f"{out.duration_s:.1f} s of solution, {len(s.get('segments', []))} "
-                         "segment(s)"))]
+    rows = [
+        (
+            "duration",
+            (f"{out.duration_s:.1f} s of solution, {len(s.get('segments', []))} segment(s)"),
+        )
+    ]
     ch = s.get("imu_choice")
     if isinstance(ch, dict) and len(ch.get("scores", [])) > 1:  # which IMU and why
         rows.append(("IMU choice", str(ch.get("reason", "?"))))
     if isinstance(ch, dict) and ch.get("saturation_stretches_s"):
         st = ch["saturation_stretches_s"]
-        rows.append(("IMU saturation", f"{ch.get('saturation_s', 0):g} s in {len(st)} "
-                     "stretch(es) of the IMU used, from " + ", ".join(
-                         f"{a:.1f}-{b:.1f} s" for a, b in st[:5]) + (" ..." if len(st) > 5
-                                                                     else "")))
+        rows.append(
+            (
+                "IMU saturation",
+                f"{ch.get('saturation_s', 0):g} s in {len(st)} "
+                "stretch(es) of the IMU used, from "
+                + ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in st[:5])
+                + (" ..." if len(st) > 5 else ""),
+            )
+        )
     n = ep.get("gnss_position", 0)
-    rows.append(("GNSS position epochs",
-                 (f"{ep.get('used', 0)} used, {ep.get('rejected', 0)} rejected "
-                 f"({100 * ep.get('rejected_fraction', 0.0):.1f} % of {n}), "
-                 f"{ep.get('resets', 0)} resets")))
+    rows.append(
+        (
+            "GNSS position epochs",
+            (
+                f"{ep.get('used', 0)} used, {ep.get('rejected', 0)} rejected "
+                f"({100 * ep.get('rejected_fraction', 0.0):.1f} % of {n}), "
+                f"{ep.get('resets', 0)} resets"
+            ),
+        )
+    )
     if "gnss_vel" in upd:
         v = upd["gnss_vel"]
         rows.append(("GNSS velocity epochs", f"{v['used']} used, {v['rejected']} rejected"))
@@ -75,26 +90,48 @@ def key_numbers(out: FlightOutputs) -> list[tuple[str, str]]:
         rows.append(("zero-velocity updates", f"{z['used']} used, {z['rejected']} rejected"))
     nis = s.get("nis_rms", {})
     if nis:
-        rows.append(("NIS RMS (1 = consistent)",
-                     ", ".join(f"{k} {v:.2f}" for k, v in nis.items() if v is not None)))
+        rows.append(
+            (
+                "NIS RMS (1 = consistent)",
+                ", ".join(f"{k} {v:.2f}" for k, v in nis.items() if v is not None),
+            )
+        )
     for which in ("smoothed", "forward"):
         st = s.get(which, {})
         if st:
-            rows.append((f"median sd, {which}",
-                         (f"pos N/E/D {_fmt3(st.get('median_sd_pos_m'))} m; vel "
-                         f"{_fmt3(st.get('median_sd_vel_mps'))} m/s; roll/pitch/yaw "
-                         f"{_fmt3(st.get('median_sd_rpy_deg'))} deg; max yaw sd "
-                         f"{st.get('max_sd_yaw_deg', float('nan')):.3g} deg")))
+            rows.append(
+                (
+                    f"median sd, {which}",
+                    (
+                        f"pos N/E/D {_fmt3(st.get('median_sd_pos_m'))} m; vel "
+                        f"{_fmt3(st.get('median_sd_vel_mps'))} m/s; roll/pitch/yaw "
+                        f"{_fmt3(st.get('median_sd_rpy_deg'))} deg; max yaw sd "
+                        f"{st.get('max_sd_yaw_deg', float('nan')):.3g} deg"
+                    ),
+                )
+            )
     cam = s.get("camera")
     if cam:  # only logs with camera triggers have the section
-        rows.append(("camera triggers",
-                     (f"{cam.get('triggers', 0)} ({cam.get('solved', 0)} solved); median sd "
-                      f"N/E/D {_fmt3(cam.get('median_sd_pos_m'))} m, roll/pitch/yaw "
-                      f"{_fmt3(cam.get('median_sd_rpy_deg'))} deg")))
+        rows.append(
+            (
+                "camera triggers",
+                (
+                    f"{cam.get('triggers', 0)} ({cam.get('solved', 0)} solved); median sd "
+                    f"N/E/D {_fmt3(cam.get('median_sd_pos_m'))} m, roll/pitch/yaw "
+                    f"{_fmt3(cam.get('median_sd_rpy_deg'))} deg"
+                ),
+            )
+        )
     for k, seg in enumerate(s.get("segments", [])):
-        rows.append((f"segment {k + 1} alignment",
-                     (f"{seg['start_s']:.1f}-{seg['end_s']:.1f} s; tilt from {seg['tilt_from']}; "
-                     f"heading from {seg['heading_from']} (sd {seg['heading_sd_deg']:g} deg)")))
+        rows.append(
+            (
+                f"segment {k + 1} alignment",
+                (
+                    f"{seg['start_s']:.1f}-{seg['end_s']:.1f} s; tilt from {seg['tilt_from']}; "
+                    f"heading from {seg['heading_from']} (sd {seg['heading_sd_deg']:g} deg)"
+                ),
+            )
+        )
     return rows
 
 
@@ -103,21 +140,38 @@ def _meta(out: FlightOutputs) -> list[tuple[str, str]]:
     inp = s.get("input", {})
     imu = s.get("imu", {})
     gn = s.get("gnss", {})
-    rows = [("log", (f"{inp.get('path', '?')} ({inp.get('format', '?')}, "
-                    f"{inp.get('firmware') or 'firmware unknown'})")),
-            ("outputs", str(out.prefix) + ".*"),
-            ("IMU", (f"{imu.get('name', '?')} at {imu.get('rate_hz', '?')} Hz ({imu.get('kind', '?')}"
-                    ")")),
-            ("GNSS", f"{gn.get('name', '?')}, noise from {gn.get('noise_from', '?')}"),
-            ("heights", str(s.get("height_datum", "?"))),
-            ("sinsnav", (f"{s.get('sinsnav_version', '?')}, config sha256 "
-                        f"{str(s.get('config_sha256', '?'))[:12]}"))]
+    rows = [
+        (
+            "log",
+            (
+                f"{inp.get('path', '?')} ({inp.get('format', '?')}, "
+                f"{inp.get('firmware') or 'firmware unknown'})"
+            ),
+        ),
+        ("outputs", str(out.prefix) + ".*"),
+        (
+            "IMU",
+            (f"{imu.get('name', '?')} at {imu.get('rate_hz', '?')} Hz ({imu.get('kind', '?')})"),
+        ),
+        ("GNSS", f"{gn.get('name', '?')}, noise from {gn.get('noise_from', '?')}"),
+        ("heights", str(s.get("height_datum", "?"))),
+        (
+            "sinsnav",
+            (
+                f"{s.get('sinsnav_version', '?')}, config sha256 "
+                f"{str(s.get('config_sha256', '?'))[:12]}"
+            ),
+        ),
+    ]
     return rows
 
 
-def make_report(prefix: Path, out: Path | None = None,
-                progress: Callable[[str], None] | None = None,
-                jobs: int | None = None) -> ReportResult:
+def make_report(
+    prefix: Path,
+    out: Path | None = None,
+    progress: Callable[[str], None] | None = None,
+    jobs: int | None = None,
+) -> ReportResult:
     """Write the HTML report of a processed flight.
 
     Parameters
@@ -143,8 +197,9 @@ def make_report(prefix: Path, out: Path | None = None,
     try:
         from . import figures as F
     except ImportError as err:
-        raise SinsnavError(f"the report needs matplotlib ({err}); install it with "
-                           "`pip install sinsnav[report]`") from err
+        raise SinsnavError(
+            f"the report needs matplotlib ({err}); install it with `pip install sinsnav[report]`"
+        ) from err
     target = Path(out) if out is not None else output_path(prefix, REPORT_SUFFIX)
     notes: list[str] = [str(n) for n in flight.summary.get("notes", [])]
     if flight.time_base_note():
@@ -178,8 +233,10 @@ def make_report(prefix: Path, out: Path | None = None,
     checks = run_checks(flight, obs, extras.health, health_note)
     overall = worst(c.status for c in checks)
     late: list[tuple[str, Callable[[], Any]]] = [
-        ("Differences from the onboard estimator", lambda: F.fig_onboard(flight,
-                                                                         extras.attitude_ref)),
+        (
+            "Differences from the onboard estimator",
+            lambda: F.fig_onboard(flight, extras.attitude_ref),
+        ),
         ("IMU vibration", lambda: F.fig_imu_health(extras.health)),
         ("The network's correction", lambda: F.fig_network(flight)),
     ]
@@ -203,15 +260,24 @@ def make_report(prefix: Path, out: Path | None = None,
     page = render_page(flight, overall, checks, figs, skipped, notes)
     say(f"writing {target}")
     atomic_write(target, page)
-    return ReportResult(target, overall, checks, key_numbers(flight), [f.key for f in figs],
-                        skipped, notes)
+    return ReportResult(
+        target, overall, checks, key_numbers(flight), [f.key for f in figs], skipped, notes
+    )
 
 
 def render_page(flight, overall, checks, figs, skipped, notes) -> str:
     from .html import render
 
-    return render(name=flight.name, meta=_meta(flight), overall=overall, checks=checks,
-                  numbers=key_numbers(flight), figures=figs, skipped=skipped, notes=notes)
+    return render(
+        name=flight.name,
+        meta=_meta(flight),
+        overall=overall,
+        checks=checks,
+        numbers=key_numbers(flight),
+        figures=figs,
+        skipped=skipped,
+        notes=notes,
+    )
 
 
 def format_result(res: ReportResult) -> str:
@@ -220,11 +286,11 @@ def format_result(res: ReportResult) -> str:
     lines = [f"report: {res.path}"]
     lines += [f"{k}: {v}" for k, v in res.numbers]
     lines.append(f"overall verdict: {res.overall.upper()}")
-    lines += [f"  {c.status.upper():4s}  {c.title:{w}s}  {c.value}"
-              + (f"  [fails: {c.reason}]" if c.status == "fail" and c.reason else "")
-              for c in res.checks]
+    lines += [
+        f"  {c.status.upper():4s}  {c.title:{w}s}  {c.value}"
+        + (f"  [fails: {c.reason}]" if c.status == "fail" and c.reason else "")
+        for c in res.checks
+    ]
     if res.skipped:
         lines.append("figures not drawn: " + "; ".join(f"{k} ({why})" for k, why in res.skipped))
     return "\n".join(lines)
-
-

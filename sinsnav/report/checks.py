@@ -66,8 +66,17 @@ FWD_REL_TOL = 0.01
 FWD_ABS_TOL = 1e-3
 FWD_WARN_FRACTION = 0.01
 
-SD_COLUMNS = ("sd_n_m", "sd_e_m", "sd_d_m", "sd_vn_mps", "sd_ve_mps", "sd_vd_mps",
-              "sd_roll_deg", "sd_pitch_deg", "sd_yaw_deg")
+SD_COLUMNS = (
+    "sd_n_m",
+    "sd_e_m",
+    "sd_d_m",
+    "sd_vn_mps",
+    "sd_ve_mps",
+    "sd_vd_mps",
+    "sd_roll_deg",
+    "sd_pitch_deg",
+    "sd_yaw_deg",
+)
 #: innovation groups: source name -> (title, components)
 GROUPS = {
     "gnss_pos": ("GNSS position", ("pn", "pe", "pd")),
@@ -128,11 +137,15 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
     """Per group: the RMS of each component's normalised innovations (accepted updates)."""
     inn = out.innovations
     checks = []
-    crit = (f"RMS of normalised innovations per component: pass {NIS_PASS[0]}-{NIS_PASS[1]}, "
-            f"warn {NIS_WARN[0]}-{NIS_WARN[1]}, else fail (at least {NIS_MIN_SAMPLES} updates)")
-    crit_z = (f"RMS of normalised innovations per component: pass <= {ZUPT_PASS[1]}, warn <= "
-              f"{ZUPT_WARN[1]}, else fail (a pseudo-measurement with deliberately wide noise: "
-              "no lower bound)")
+    crit = (
+        f"RMS of normalised innovations per component: pass {NIS_PASS[0]}-{NIS_PASS[1]}, "
+        f"warn {NIS_WARN[0]}-{NIS_WARN[1]}, else fail (at least {NIS_MIN_SAMPLES} updates)"
+    )
+    crit_z = (
+        f"RMS of normalised innovations per component: pass <= {ZUPT_PASS[1]}, warn <= "
+        f"{ZUPT_WARN[1]}, else fail (a pseudo-measurement with deliberately wide noise: "
+        "no lower bound)"
+    )
     for src, (title, comps) in GROUPS.items():
         sel_src = inn["source"] == src
         if src == "zupt" and not sel_src.any():
@@ -151,46 +164,77 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
             stat[c] = WARN  # pessimistic only below what the learned noise can reach
         status = worst(stat.values())
         if not rms:
-            checks.append(Check(f"nis_{src}", f"Innovation consistency: {title}", NA,
-                                "too few updates", f"fewer than {NIS_MIN_SAMPLES} accepted "
-                                f"{title} updates per component", crit))
+            checks.append(
+                Check(
+                    f"nis_{src}",
+                    f"Innovation consistency: {title}",
+                    NA,
+                    "too few updates",
+                    f"fewer than {NIS_MIN_SAMPLES} accepted {title} updates per component",
+                    crit,
+                )
+            )
             continue
         value = ", ".join(f"{c} {v:.2f}" for c, v in rms.items())
         hi = [c for c, v in rms.items() if v > bands[0][1]]
         lo = [c for c, v in rms.items() if v < bands[0][0]]
         if status == PASS:
-            detail = ("the innovations are as large as the filter predicts: its covariance "
-                      "and the measurement noise agree with the data")
+            detail = (
+                "the innovations are as large as the filter predicts: its covariance "
+                "and the measurement noise agree with the data"
+            )
             if src == "zupt":
-                detail = ("the vehicle was at rest where the rest detector said so (the "
-                          "updates' noise is wide on purpose)")
+                detail = (
+                    "the vehicle was at rest where the rest detector said so (the "
+                    "updates' noise is wide on purpose)"
+                )
         else:
             parts = []
             if hi:
-                parts.append(f"{', '.join(hi)} larger than predicted: the filter is "
-                             "over-confident (noise set too low, unmodelled errors, a wrong "
-                             "lever arm or latency)")
+                parts.append(
+                    f"{', '.join(hi)} larger than predicted: the filter is "
+                    "over-confident (noise set too low, unmodelled errors, a wrong "
+                    "lever arm or latency)"
+                )
             if lo:
-                parts.append(f"{', '.join(lo)} smaller than predicted: the filter is "
-                             "pessimistic (noise set too high; its sigmas are too large)")
+                parts.append(
+                    f"{', '.join(lo)} smaller than predicted: the filter is "
+                    "pessimistic (noise set too high; its sigmas are too large)"
+                )
             detail = "; ".join(parts)
             if learned:
-                detail += (f" ({', '.join(learned)}: the receiver's noise was learned from the "
-                           "first pass (summary gnss_noise_scale) and is smaller still than "
-                           "its bound or the accuracy floors allow: a warning, not a failure)")
+                detail += (
+                    f" ({', '.join(learned)}: the receiver's noise was learned from the "
+                    "first pass (summary gnss_noise_scale) and is smaller still than "
+                    "its bound or the accuracy floors allow: a warning, not a failure)"
+                )
 
         def lim(v: float) -> float:
             return bands[1][1] if v > bands[1][1] else bands[1][0]
 
         reason = "; ".join(
             f"{c} RMS {fmt_vs(v, lim(v), min_nd=2)} outside {bands[1][0]:g}-{bands[1][1]:g}"
-            for c, v in rms.items() if stat[c] == FAIL)
+            for c, v in rms.items()
+            if stat[c] == FAIL
+        )
         if reason:
-            reason += (": over-confident" if any(rms[c] > bands[1][1] for c in rms
-                                                 if stat[c] == FAIL) else ": pessimistic")
-        checks.append(Check(f"nis_{src}", f"Innovation consistency: {title}", status, value,
-                            detail, crit_z if src == "zupt" else crit, {"rms": rms},
-                            reason))
+            reason += (
+                ": over-confident"
+                if any(rms[c] > bands[1][1] for c in rms if stat[c] == FAIL)
+                else ": pessimistic"
+            )
+        checks.append(
+            Check(
+                f"nis_{src}",
+                f"Innovation consistency: {title}",
+                status,
+                value,
+                detail,
+                crit_z if src == "zupt" else crit,
+                {"rms": rms},
+                reason,
+            )
+        )
     return checks
 
 
@@ -210,8 +254,10 @@ def rejected_fraction(out: FlightOutputs) -> Check:
     ep = out.summary.get("epochs", {})
     if "gnss_pos" not in upd and ep.get("gnss_position"):
         upd["gnss_pos"] = {"used": ep.get("used", 0), "rejected": ep.get("rejected", 0)}
-    crit = (f"rejected GNSS epochs: pass <= {100 * REJECT_PASS:g} %, warn <= "
-            f"{100 * REJECT_WARN:g} %, else fail (chi-square gate, false alarms 0.01 %)")
+    crit = (
+        f"rejected GNSS epochs: pass <= {100 * REJECT_PASS:g} %, warn <= "
+        f"{100 * REJECT_WARN:g} %, else fail (chi-square gate, false alarms 0.01 %)"
+    )
     frac: dict[str, float] = {}
     counts: dict[str, tuple[int, int]] = {}
     for src in ("gnss_pos", "gnss_vel"):
@@ -223,66 +269,117 @@ def rejected_fraction(out: FlightOutputs) -> Check:
             frac[src] = int(c["rejected"]) / n
             counts[src] = (int(c["rejected"]), n)
     if not frac:
-        return Check("rejected", "Rejected GNSS epochs", NA, "no GNSS updates",
-                     "the summary counts no GNSS updates", crit)
+        return Check(
+            "rejected",
+            "Rejected GNSS epochs",
+            NA,
+            "no GNSS updates",
+            "the summary counts no GNSS updates",
+            crit,
+        )
     status = worst(_upper(f, REJECT_PASS, REJECT_WARN) for f in frac.values())
     names = {"gnss_pos": "position", "gnss_vel": "velocity"}
-    value = "; ".join(f"{names[s]} {counts[s][0]}/{counts[s][1]} ({_pct(f)})"
-                      for s, f in frac.items())
+    value = "; ".join(
+        f"{names[s]} {counts[s][0]}/{counts[s][1]} ({_pct(f)})" for s, f in frac.items()
+    )
     z = out.innovations
     zr = int(np.sum((z["source"] == "zupt") & ~z["accepted"] & (z["component"] == "zvn")))
     if status == PASS:
         detail = "GNSS and the inertial solution agree almost everywhere"
     else:
-        detail = ("fixes the gate refused as inconsistent with the inertial solution: GNSS "
-                  "glitches (multipath, few satellites), or the inertial solution drifting "
-                  "(bad alignment, wrong sensor model); the innovation figure shows when")
+        detail = (
+            "fixes the gate refused as inconsistent with the inertial solution: GNSS "
+            "glitches (multipath, few satellites), or the inertial solution drifting "
+            "(bad alignment, wrong sensor model); the innovation figure shows when"
+        )
     if zr:
         detail += f"; {zr} zero-velocity updates were also rejected"
-    reason = "; ".join(f"{names[s]} {_pct(f)} rejected > {100 * REJECT_WARN:g} %"
-                       for s, f in frac.items() if f > REJECT_WARN)
-    return Check("rejected", "Rejected GNSS epochs", status, value, detail, crit,
-                 {"fraction": frac, "zupt_rejected": zr}, reason)
+    reason = "; ".join(
+        f"{names[s]} {_pct(f)} rejected > {100 * REJECT_WARN:g} %"
+        for s, f in frac.items()
+        if f > REJECT_WARN
+    )
+    return Check(
+        "rejected",
+        "Rejected GNSS epochs",
+        status,
+        value,
+        detail,
+        crit,
+        {"fraction": frac, "zupt_rejected": zr},
+        reason,
+    )
 
 
 def resets(out: FlightOutputs) -> Check:
     n = int(out.summary.get("epochs", {}).get("resets", 0))
     crit = f"resets: pass {RESETS_PASS}, warn <= {RESETS_WARN}, else fail"
     status = PASS if n <= RESETS_PASS else WARN if n <= RESETS_WARN else FAIL
-    detail = ("none" if n == 0 else
-              "after 10 s of rejected fixes the filter re-anchored on GNSS by inflating its "
-              "position and velocity covariance: the solution jumped there")
-    return Check("resets", "Covariance resets", status, str(n), detail, crit, {"resets": n},
-                 f"{n} resets > {RESETS_WARN}" if status == FAIL else "")
+    detail = (
+        "none"
+        if n == 0
+        else "after 10 s of rejected fixes the filter re-anchored on GNSS by inflating its "
+        "position and velocity covariance: the solution jumped there"
+    )
+    return Check(
+        "resets",
+        "Covariance resets",
+        status,
+        str(n),
+        detail,
+        crit,
+        {"resets": n},
+        f"{n} resets > {RESETS_WARN}" if status == FAIL else "",
+    )
 
 
 def heading_uncertainty(out: FlightOutputs) -> Check:
     sd = out.trajectory["sd_yaw_deg"]
     sd = sd[np.isfinite(sd)]
-    crit = (f"smoothed heading sd, {YAW_SD_PERCENTILE:g}th percentile: pass <= "
-            f"{YAW_SD_PASS_DEG:g} deg, warn <= {YAW_SD_WARN_DEG:g} deg, else fail")
+    crit = (
+        f"smoothed heading sd, {YAW_SD_PERCENTILE:g}th percentile: pass <= "
+        f"{YAW_SD_PASS_DEG:g} deg, warn <= {YAW_SD_WARN_DEG:g} deg, else fail"
+    )
     if not sd.size:
         return Check("heading_sd", "Heading uncertainty", NA, "no heading sd", "", crit)
     p = float(np.percentile(sd, YAW_SD_PERCENTILE))
     status = _upper(p, YAW_SD_PASS_DEG, YAW_SD_WARN_DEG)
     value = f"median {np.median(sd):.2f} deg, p{YAW_SD_PERCENTILE:g} {p:.2f}, max {sd.max():.2f}"
-    detail = {PASS: "the heading was estimated well",
-              WARN: "the heading is known only to a few degrees: little horizontal "
-                    "acceleration, or an uncertain start",
-              FAIL: "the heading is no better known than at alignment: it was not observable "
-                    "(hover, straight flight at constant speed)"}[status]
-    return Check("heading_sd", "Heading uncertainty", status, value, detail, crit,
-                 {"p95": p},
-                 f"p{YAW_SD_PERCENTILE:g} heading sd {fmt_vs(p, YAW_SD_WARN_DEG, min_nd=2)} deg > "
-                 f"{YAW_SD_WARN_DEG:g} deg" if status == FAIL else "")
+    detail = {
+        PASS: "the heading was estimated well",
+        WARN: "the heading is known only to a few degrees: little horizontal "
+        "acceleration, or an uncertain start",
+        FAIL: "the heading is no better known than at alignment: it was not observable "
+        "(hover, straight flight at constant speed)",
+    }[status]
+    return Check(
+        "heading_sd",
+        "Heading uncertainty",
+        status,
+        value,
+        detail,
+        crit,
+        {"p95": p},
+        f"p{YAW_SD_PERCENTILE:g} heading sd {fmt_vs(p, YAW_SD_WARN_DEG, min_nd=2)} deg > "
+        f"{YAW_SD_WARN_DEG:g} deg"
+        if status == FAIL
+        else "",
+    )
 
 
 def unobservable_spans(obs: dict[str, Any] | None, duration_s: float) -> Check:
-    crit = (f"longest run of heading-unobservable windows: pass <= {UNOBS_SPAN_PASS_S:g} s, "
-            "else warn")
+    crit = (
+        f"longest run of heading-unobservable windows: pass <= {UNOBS_SPAN_PASS_S:g} s, else warn"
+    )
     if obs is None:
-        return Check("unobservable", "Unobservable heading spans", NA, "not computed",
-                     "the observability analysis could not run", crit)
+        return Check(
+            "unobservable",
+            "Unobservable heading spans",
+            NA,
+            "not computed",
+            "the observability analysis could not run",
+            crit,
+        )
     t0, t1, un = obs["t_start"], obs["t_end"], obs["unobservable"]
     spans = []
     k = 0
@@ -298,13 +395,25 @@ def unobservable_spans(obs: dict[str, Any] | None, duration_s: float) -> Check:
     total = sum(b - a for a, b in spans)
     longest = max((b - a for a, b in spans), default=0.0)
     status = PASS if longest <= UNOBS_SPAN_PASS_S else WARN
-    value = (f"longest {longest:.0f} s; {total:.0f} s of {duration_s:.0f} s "
-             f"({100 * total / duration_s if duration_s else 0:.0f} %)")
-    detail = ("the heading was observable most of the time" if status == PASS else
-              "long stretches without horizontal acceleration change: the heading drifted "
-              "with the vertical gyro there (where the heading network, process --nn, applies)")
-    return Check("unobservable", "Unobservable heading spans", status, value, detail, crit,
-                 {"spans": spans, "longest_s": longest, "method": obs.get("method", "")})
+    value = (
+        f"longest {longest:.0f} s; {total:.0f} s of {duration_s:.0f} s "
+        f"({100 * total / duration_s if duration_s else 0:.0f} %)"
+    )
+    detail = (
+        "the heading was observable most of the time"
+        if status == PASS
+        else "long stretches without horizontal acceleration change: the heading drifted "
+        "with the vertical gyro there (where the heading network, process --nn, applies)"
+    )
+    return Check(
+        "unobservable",
+        "Unobservable heading spans",
+        status,
+        value,
+        detail,
+        crit,
+        {"spans": spans, "longest_s": longest, "method": obs.get("method", "")},
+    )
 
 
 def _at_rest(out: FlightOutputs, t0: float, t1: float) -> bool | None:
@@ -325,8 +434,7 @@ def _is_pause(out: FlightOutputs, g0: float, g1: float) -> bool:
     after = _at_rest(out, g1, g1 + PAUSE_REST_S)
     if not after:
         nxt = [sg for sg in out.summary.get("segments", []) if sg.get("start_s", -1e18) >= g1]
-        after = bool(nxt) and bool(min(nxt, key=lambda sg: sg["start_s"]).get(
-            "stationary_start"))
+        after = bool(nxt) and bool(min(nxt, key=lambda sg: sg["start_s"]).get("stationary_start"))
     return bool(before) and bool(after)
 
 
@@ -335,11 +443,13 @@ def recording_gaps(out: FlightOutputs) -> Check:
     imu_name = s.get("imu", {}).get("name")
     gnss_name = s.get("gnss", {}).get("name")
     gaps = s.get("gaps", [])
-    crit = (f"IMU gaps: pass none, warn each <= {IMU_GAP_WARN_S:g} s; GNSS gaps: pass <= "
-            f"{GNSS_GAP_PASS_S:g} s, warn <= {GNSS_GAP_WARN_S:g} s; unprocessed stretches: warn "
-            f"<= {100 * SKIPPED_WARN_FRACTION:g} % of the log; else fail; a logging pause "
-            f"between flights (at rest, speed < {PAUSE_REST_MPS:g} m/s, {PAUSE_REST_S:g} s "
-            "before and after) is a note")
+    crit = (
+        f"IMU gaps: pass none, warn each <= {IMU_GAP_WARN_S:g} s; GNSS gaps: pass <= "
+        f"{GNSS_GAP_PASS_S:g} s, warn <= {GNSS_GAP_WARN_S:g} s; unprocessed stretches: warn "
+        f"<= {100 * SKIPPED_WARN_FRACTION:g} % of the log; else fail; a logging pause "
+        f"between flights (at rest, speed < {PAUSE_REST_MPS:g} m/s, {PAUSE_REST_S:g} s "
+        "before and after) is a note"
+    )
     imu_g = [(g["start_s"], g["end_s"]) for g in gaps if g["series"] == imu_name]
     pauses = [(a, b) for a, b in imu_g if _is_pause(out, a, b)]
     imu = [b - a for a, b in imu_g if (a, b) not in pauses]
@@ -350,64 +460,87 @@ def recording_gaps(out: FlightOutputs) -> Check:
     gn_g = [(g["start_s"], g["end_s"]) for g in gaps if g["series"] == gnss_name]
     gn = [b - a for a, b in gn_g if not in_pause(a, b)]
     # what is skipped during a pause (the vehicle at rest, between flights) is not lost flight
-    skipped = sum(k["end_s"] - k["start_s"] for k in s.get("skipped_segments", [])
-                  if not in_pause(k["start_s"], k["end_s"]))
-    span = out.duration_s + sum(k["end_s"] - k["start_s"]
-                                for k in s.get("skipped_segments", []))
+    skipped = sum(
+        k["end_s"] - k["start_s"]
+        for k in s.get("skipped_segments", [])
+        if not in_pause(k["start_s"], k["end_s"])
+    )
+    span = out.duration_s + sum(k["end_s"] - k["start_s"] for k in s.get("skipped_segments", []))
     st = [PASS]
     reasons = []
     if imu:
         st.append(WARN if max(imu) <= IMU_GAP_WARN_S else FAIL)
         if max(imu) > IMU_GAP_WARN_S:
-            reasons.append(f"IMU gap {fmt_vs(max(imu), IMU_GAP_WARN_S)} s > {IMU_GAP_WARN_S:g} s "
-                           "in flight")
+            reasons.append(
+                f"IMU gap {fmt_vs(max(imu), IMU_GAP_WARN_S)} s > {IMU_GAP_WARN_S:g} s in flight"
+            )
     if gn:
         st.append(_upper(max(gn), GNSS_GAP_PASS_S, GNSS_GAP_WARN_S))
         if max(gn) > GNSS_GAP_WARN_S:
-            reasons.append(f"GNSS gap {fmt_vs(max(gn), GNSS_GAP_WARN_S)} s > "
-                           f"{GNSS_GAP_WARN_S:g} s")
+            reasons.append(f"GNSS gap {fmt_vs(max(gn), GNSS_GAP_WARN_S)} s > {GNSS_GAP_WARN_S:g} s")
     if skipped:
         st.append(WARN if skipped <= SKIPPED_WARN_FRACTION * span else FAIL)
         if skipped > SKIPPED_WARN_FRACTION * span:
-            reasons.append(f"unprocessed {skipped:.0f} s > {100 * SKIPPED_WARN_FRACTION:g} % "
-                           f"of {span:.0f} s")
+            reasons.append(
+                f"unprocessed {skipped:.0f} s > {100 * SKIPPED_WARN_FRACTION:g} % of {span:.0f} s"
+            )
     status = worst(st)
 
     def longest(x: list[float], rule: float) -> str:
         return fmt_vs(max(x), rule) if x else "0.0"
 
     gn_rule = GNSS_GAP_WARN_S if gn and max(gn) > GNSS_GAP_WARN_S else GNSS_GAP_PASS_S
-    value = (f"IMU {len(imu)} (longest {longest(imu, IMU_GAP_WARN_S)} s), GNSS {len(gn)} "
-             f"(longest {longest(gn, gn_rule)} s), unprocessed {skipped:.0f} s")
+    value = (
+        f"IMU {len(imu)} (longest {longest(imu, IMU_GAP_WARN_S)} s), GNSS {len(gn)} "
+        f"(longest {longest(gn, gn_rule)} s), unprocessed {skipped:.0f} s"
+    )
     if pauses:
         value += "; " + ", ".join(f"logging pause {b - a:.1f} s at {a:.1f} s" for a, b in pauses)
     other = len(gaps) - len(imu_g) - len(gn_g)
     if status == PASS:
         detail = "the sensors used recorded without interruption"
         if pauses:
-            detail = ("the log pauses with the vehicle at rest on both sides (between flights, "
-                      "or on the ground): each part is aligned on its own, nothing was lost "
-                      "in flight")
+            detail = (
+                "the log pauses with the vehicle at rest on both sides (between flights, "
+                "or on the ground): each part is aligned on its own, nothing was lost "
+                "in flight"
+            )
     else:
-        detail = ("an IMU gap splits the flight into separately aligned segments; over a GNSS "
-                  "gap the solution coasts on the inertial sensors and its sigmas grow")
+        detail = (
+            "an IMU gap splits the flight into separately aligned segments; over a GNSS "
+            "gap the solution coasts on the inertial sensors and its sigmas grow"
+        )
         if pauses:
             detail += f"; {len(pauses)} logging pause(s) between flights are not counted"
     if other:
         detail += f"; {other} gaps in sensors not used"
-    return Check("gaps", "Recording gaps", status, value, detail, crit,
-                 {"imu": imu, "gnss": gn, "skipped_s": skipped,
-                  "pauses": [list(p) for p in pauses]}, "; ".join(reasons))
+    return Check(
+        "gaps",
+        "Recording gaps",
+        status,
+        value,
+        detail,
+        crit,
+        {"imu": imu, "gnss": gn, "skipped_s": skipped, "pauses": [list(p) for p in pauses]},
+        "; ".join(reasons),
+    )
 
 
 def imu_health(health: ImuHealth | None, why_not: str = "") -> Check:
-    crit = (f"vibration (VIBE, worst axis, p{VIBE_PERCENTILE:g}): pass <= {VIBE_PASS:g} m/s^2, "
-            f"warn <= {VIBE_WARN:g}, else fail; clipping: pass 0, warn <= {CLIP_WARN}, else "
-            "fail; IMU error counts: any is a warning")
+    crit = (
+        f"vibration (VIBE, worst axis, p{VIBE_PERCENTILE:g}): pass <= {VIBE_PASS:g} m/s^2, "
+        f"warn <= {VIBE_WARN:g}, else fail; clipping: pass 0, warn <= {CLIP_WARN}, else "
+        "fail; IMU error counts: any is a warning"
+    )
     if health is None or not health.available:
-        return Check("imu_health", "IMU vibration and clipping", NA, "not logged",
-                     why_not or "the log has no vibration, clipping or IMU error records",
-                     crit)
+        return Check(
+            "imu_health",
+            "IMU vibration and clipping",
+            NA,
+            "not logged",
+            why_not or "the log has no vibration, clipping or IMU error records",
+            crit,
+        )
     st = []
     parts = []
     vib = {}
@@ -421,28 +554,41 @@ def imu_health(health: ImuHealth | None, why_not: str = "") -> Check:
     if health.clip:
         c = sum(health.clip.values())
         st.append(PASS if c == 0 else WARN if c <= CLIP_WARN else FAIL)
-        parts.append(f"clipping {c}" + (" (" + ", ".join(f"{k} {n}" for k, n in
-                                                        health.clip.items()) + ")" if c else ""))
+        parts.append(
+            f"clipping {c}"
+            + (" (" + ", ".join(f"{k} {n}" for k, n in health.clip.items()) + ")" if c else "")
+        )
     if health.errors:
         e = sum(g + a for g, a in health.errors.values())
         st.append(PASS if e == 0 else WARN)
         parts.append(f"IMU errors {e}")
     status = worst(st)
-    detail = {PASS: "the accelerometers worked within their range and the vibration is low",
-              WARN: "vibration or clipping degrades the inertial solution: check the IMU "
-                    "mounting, the propellers' balance, hard landings",
-              FAIL: "the accelerometers saturated or vibrate badly: the inertial solution is "
-                    "unreliable in those stretches",
-              NA: ""}[status]
+    detail = {
+        PASS: "the accelerometers worked within their range and the vibration is low",
+        WARN: "vibration or clipping degrades the inertial solution: check the IMU "
+        "mounting, the propellers' balance, hard landings",
+        FAIL: "the accelerometers saturated or vibrate badly: the inertial solution is "
+        "unreliable in those stretches",
+        NA: "",
+    }[status]
     reasons = []
     if vib and max(vib.values()) > VIBE_WARN:
-        reasons.append(f"vibration p{VIBE_PERCENTILE:g} {fmt_vs(max(vib.values()), VIBE_WARN)} "
-                       f"m/s^2 > {VIBE_WARN:g}")
+        reasons.append(
+            f"vibration p{VIBE_PERCENTILE:g} {fmt_vs(max(vib.values()), VIBE_WARN)} "
+            f"m/s^2 > {VIBE_WARN:g}"
+        )
     if health.clip and sum(health.clip.values()) > CLIP_WARN:
         reasons.append(f"{sum(health.clip.values())} clipping events > {CLIP_WARN}")
-    return Check("imu_health", "IMU vibration and clipping", status, "; ".join(parts), detail,
-                 crit, {"vibe_p99": vib, "clip": health.clip, "errors": health.errors},
-                 "; ".join(reasons))
+    return Check(
+        "imu_health",
+        "IMU vibration and clipping",
+        status,
+        "; ".join(parts),
+        detail,
+        crit,
+        {"vibe_p99": vib, "clip": health.clip, "errors": health.errors},
+        "; ".join(reasons),
+    )
 
 
 ATT_COMPARABLE_DEG = 2.0  # forward and smoothed attitudes this close: Euler sigmas comparable
@@ -450,10 +596,12 @@ PITCH_COMPARABLE_DEG = 60.0
 
 
 def forward_vs_smoothed(out: FlightOutputs) -> Check:
-    crit = (f"smoothed sd <= forward sd at every output time (tolerance {100 * FWD_REL_TOL:g} % "
-            f"+ {FWD_ABS_TOL:g}; attitude sigmas where both attitudes agree within "
-            f"{ATT_COMPARABLE_DEG:g} deg and |pitch| <= {PITCH_COMPARABLE_DEG:g} deg): pass "
-            f"everywhere, warn <= {100 * FWD_WARN_FRACTION:g} % of samples, else fail")
+    crit = (
+        f"smoothed sd <= forward sd at every output time (tolerance {100 * FWD_REL_TOL:g} % "
+        f"+ {FWD_ABS_TOL:g}; attitude sigmas where both attitudes agree within "
+        f"{ATT_COMPARABLE_DEG:g} deg and |pitch| <= {PITCH_COMPARABLE_DEG:g} deg): pass "
+        f"everywhere, warn <= {100 * FWD_WARN_FRACTION:g} % of samples, else fail"
+    )
     bad = np.zeros(out.trajectory["time_s"].size, bool)
     worst_col, worst_ratio, worst_t = "", 1.0, 0.0
     # Euler-angle sigmas are the attitude covariance seen through each solution's own
@@ -484,18 +632,32 @@ def forward_vs_smoothed(out: FlightOutputs) -> Check:
         value = "smoothed <= forward everywhere"
         detail = "the smoother only added information, as it must"
     else:
-        value = (f"{int(bad.sum())} of {bad.size} samples ({100 * frac:.2g} %); worst "
-                 f"{worst_col} {worst_ratio:.2f}x forward at t={worst_t:.1f} s")
-        detail = ("a smoothed covariance larger than the filtered one is impossible for a "
-                  "correct RTS smoother: an estimator defect (report it with this log)")
-    return Check("fwd_smo", "Forward vs smoothed consistency", status, value, detail, crit,
-                 {"fraction": frac},
-                 f"smoothed sd above forward at {100 * frac:.2g} % of samples > "
-                 f"{100 * FWD_WARN_FRACTION:g} %" if status == FAIL else "")
+        value = (
+            f"{int(bad.sum())} of {bad.size} samples ({100 * frac:.2g} %); worst "
+            f"{worst_col} {worst_ratio:.2f}x forward at t={worst_t:.1f} s"
+        )
+        detail = (
+            "a smoothed covariance larger than the filtered one is impossible for a "
+            "correct RTS smoother: an estimator defect (report it with this log)"
+        )
+    return Check(
+        "fwd_smo",
+        "Forward vs smoothed consistency",
+        status,
+        value,
+        detail,
+        crit,
+        {"fraction": frac},
+        f"smoothed sd above forward at {100 * frac:.2g} % of samples > "
+        f"{100 * FWD_WARN_FRACTION:g} %"
+        if status == FAIL
+        else "",
+    )
 
 
-def run_checks(out: FlightOutputs, obs: dict[str, Any] | None, health: ImuHealth | None,
-               health_note: str = "") -> list[Check]:
+def run_checks(
+    out: FlightOutputs, obs: dict[str, Any] | None, health: ImuHealth | None, health_note: str = ""
+) -> list[Check]:
     """All checks, in the order the report shows them. Every fail names its reason."""
     checks = [
         *innovation_consistency(out),

@@ -20,8 +20,13 @@ from ..errors import SinsnavError
 from ..outputs.csv import INNOVATION_COLUMNS, STATES_COLUMNS, TRAJECTORY_COLUMNS
 
 #: Suffixes of the files of an output prefix, in the order they are looked for.
-OUTPUT_SUFFIXES = (".trajectory.csv", ".forward.csv", ".states.csv", ".innovations.csv",
-                   ".summary.json")
+OUTPUT_SUFFIXES = (
+    ".trajectory.csv",
+    ".forward.csv",
+    ".states.csv",
+    ".innovations.csv",
+    ".summary.json",
+)
 REPORT_SUFFIX = ".report.html"
 
 
@@ -74,8 +79,9 @@ def _read_numeric(path: Path, required: tuple[str, ...]) -> Columns:
     header = [h.strip() for h in head.split(",")]
     missing = [c for c in required if c not in header]
     if missing:
-        raise SinsnavError(f"not an output of `sinsnav process`: lacks the columns "
-                           f"{', '.join(missing)}", path)
+        raise SinsnavError(
+            f"not an output of `sinsnav process`: lacks the columns {', '.join(missing)}", path
+        )
     try:
         data = np.loadtxt(io.StringIO(_fill_empty(body)), delimiter=",", ndmin=2)
     except ValueError as err:
@@ -93,13 +99,15 @@ def _read_innovations(path: Path) -> Columns:
     except OSError as err:
         raise SinsnavError(f"cannot read: {err.strerror or err}", path) from err
     if not lines or tuple(h.strip() for h in lines[0].split(",")) != INNOVATION_COLUMNS:
-        raise SinsnavError(f"not an innovations file: the header must be "
-                           f"{','.join(INNOVATION_COLUMNS)}", path)
+        raise SinsnavError(
+            f"not an innovations file: the header must be {','.join(INNOVATION_COLUMNS)}", path
+        )
     rows = [ln.split(",") for ln in lines[1:] if ln]
     if any(len(r) != len(INNOVATION_COLUMNS) for r in rows):
         bad = next(i for i, r in enumerate(rows) if len(r) != len(INNOVATION_COLUMNS))
-        raise SinsnavError(f"row {bad + 1} has {len(rows[bad])} fields, expected "
-                           f"{len(INNOVATION_COLUMNS)}", path)
+        raise SinsnavError(
+            f"row {bad + 1} has {len(rows[bad])} fields, expected {len(INNOVATION_COLUMNS)}", path
+        )
     cols = list(zip(*rows)) if rows else [()] * len(INNOVATION_COLUMNS)
     try:
         return {
@@ -150,10 +158,12 @@ class FlightOutputs:
         out = int(np.sum((ti < lo) | (ti > hi)))
         if not out:
             return ""
-        return (f"{out} innovation rows lie outside the trajectory's time span "
-                f"({tt[0]:.1f}-{tt[-1]:.1f} s; innovations {ti.min():.1f}-{ti.max():.1f} s): "
-                "the files are on different clocks, so the GNSS points drawn from the "
-                "innovations are misplaced")
+        return (
+            f"{out} innovation rows lie outside the trajectory's time span "
+            f"({tt[0]:.1f}-{tt[-1]:.1f} s; innovations {ti.min():.1f}-{ti.max():.1f} s): "
+            "the files are on different clocks, so the GNSS points drawn from the "
+            "innovations are misplaced"
+        )
 
     @property
     def duration_s(self) -> float:
@@ -170,7 +180,9 @@ def load_outputs(prefix: str | Path) -> FlightOutputs:
         if not p.is_file():
             raise SinsnavError(
                 "no such file: a report needs the five outputs of `sinsnav process` for "
-                f"{prefix.name} ({', '.join('*' + s for s in OUTPUT_SUFFIXES)})", p)
+                f"{prefix.name} ({', '.join('*' + s for s in OUTPUT_SUFFIXES)})",
+                p,
+            )
     sp = output_path(prefix, ".summary.json")
     try:
         summary = json.loads(sp.read_text(encoding="utf-8"))
@@ -182,10 +194,14 @@ def load_outputs(prefix: str | Path) -> FlightOutputs:
     fwd = _read_numeric(output_path(prefix, ".forward.csv"), TRAJECTORY_COLUMNS)
     states = _read_numeric(output_path(prefix, ".states.csv"), STATES_COLUMNS)
     innov = _read_innovations(output_path(prefix, ".innovations.csv"))
-    if fwd["time_s"].shape != traj["time_s"].shape or not np.allclose(fwd["time_s"],
-                                                                      traj["time_s"]):
-        raise SinsnavError("forward and smoothed trajectories have different time stamps "
-                           "(files from different runs?)", output_path(prefix, ".forward.csv"))
+    if fwd["time_s"].shape != traj["time_s"].shape or not np.allclose(
+        fwd["time_s"], traj["time_s"]
+    ):
+        raise SinsnavError(
+            "forward and smoothed trajectories have different time stamps "
+            "(files from different runs?)",
+            output_path(prefix, ".forward.csv"),
+        )
     ev_path = output_path(prefix, ".events.csv")
     events = _read_events(ev_path) if ev_path.is_file() else None
     return FlightOutputs(prefix, traj, fwd, states, innov, summary, events)

@@ -65,8 +65,15 @@ class Figure:
     height: int
 
 
-def _new(h_in: float, rows: int = 1, cols: int = 1, hgap: float = 0.15, wgap: float = 0.9,
-         right: float | None = None, **kw: Any):
+def _new(
+    h_in: float,
+    rows: int = 1,
+    cols: int = 1,
+    hgap: float = 0.15,
+    wgap: float = 0.9,
+    right: float | None = None,
+    **kw: Any,
+):
     """A figure WIDTH_IN x h_in inches with rows x cols axes and fixed margins; ``hgap`` and
     ``wgap`` are the gaps between axes in inches (more where the axes have titles)."""
     fig = MplFigure(figsize=(WIDTH_IN, h_in), dpi=DPI)
@@ -76,9 +83,14 @@ def _new(h_in: float, rows: int = 1, cols: int = 1, hgap: float = 0.15, wgap: fl
         m["right"] = right
     ax_h = (h_in - m["top"] - m["bottom"] - (rows - 1) * hgap) / rows
     ax_w = (WIDTH_IN - m["left"] - m["right"] - (cols - 1) * wgap) / cols
-    grid = {"left": m["left"] / WIDTH_IN, "right": 1 - m["right"] / WIDTH_IN,
-            "bottom": m["bottom"] / h_in, "top": 1 - m["top"] / h_in,
-            "hspace": hgap / ax_h, "wspace": wgap / ax_w}
+    grid = {
+        "left": m["left"] / WIDTH_IN,
+        "right": 1 - m["right"] / WIDTH_IN,
+        "bottom": m["bottom"] / h_in,
+        "top": 1 - m["top"] / h_in,
+        "hspace": hgap / ax_h,
+        "wspace": wgap / ax_w,
+    }
     grid.update(kw.pop("gridspec_kw", {}))
     if "height_ratios" in kw:
         grid["height_ratios"] = kw.pop("height_ratios")
@@ -89,8 +101,9 @@ def _new(h_in: float, rows: int = 1, cols: int = 1, hgap: float = 0.15, wgap: fl
 def _png(fig: MplFigure) -> tuple[bytes, int, int]:
     buf = io.BytesIO()
     # zlib level 1: a third of the default's encoding time, files ~20 % larger
-    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None},
-                pil_kwargs={"compress_level": 1})
+    fig.savefig(
+        buf, format="png", dpi=DPI, metadata={"Software": None}, pil_kwargs={"compress_level": 1}
+    )
     w, h = fig.canvas.get_width_height()
     return buf.getvalue(), int(w), int(h)
 
@@ -110,8 +123,9 @@ def _bins(n: int, bins: int) -> int:
     return -(-n // bins)  # samples per bin
 
 
-def envelope(t: np.ndarray, y: np.ndarray, bins: int = ENVELOPE_BINS
-             ) -> tuple[np.ndarray, np.ndarray]:
+def envelope(
+    t: np.ndarray, y: np.ndarray, bins: int = ENVELOPE_BINS
+) -> tuple[np.ndarray, np.ndarray]:
     """A time series reduced to the minimum and the maximum of each of ``bins`` bins of
     consecutive samples, in time order (2 points per bin): what a line of a plot ``bins``
     pixels wide shows, spikes included. NaN (a gap) is kept where a whole bin is NaN."""
@@ -132,8 +146,9 @@ def envelope(t: np.ndarray, y: np.ndarray, bins: int = ENVELOPE_BINS
     return t[idx], y[idx]
 
 
-def band_envelope(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, bins: int = ENVELOPE_BINS
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def band_envelope(
+    t: np.ndarray, lo: np.ndarray, hi: np.ndarray, bins: int = ENVELOPE_BINS
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A band (lo <= y <= hi) reduced to ``bins`` bins, each spanning its first to its last
     sample time with the lowest ``lo`` and the highest ``hi`` in it: it covers the band."""
     n = t.size
@@ -237,10 +252,14 @@ def local_ned(out: FlightOutputs, cols: dict[str, np.ndarray]) -> np.ndarray:
     from ..geo.earth import ned_offset
 
     tr = out.trajectory
-    lat0, lon0, h0 = (float(np.radians(tr["lat_deg"][0])), float(np.radians(tr["lon_deg"][0])),
-                      float(tr["alt_m"][0]))
-    return ned_offset(np.radians(cols["lat_deg"]), np.radians(cols["lon_deg"]), cols["alt_m"],
-                      lat0, lon0, h0)
+    lat0, lon0, h0 = (
+        float(np.radians(tr["lat_deg"][0])),
+        float(np.radians(tr["lon_deg"][0])),
+        float(tr["alt_m"][0]),
+    )
+    return ned_offset(
+        np.radians(cols["lat_deg"]), np.radians(cols["lon_deg"]), cols["alt_m"], lat0, lon0, h0
+    )
 
 
 def _at_prior(out: FlightOutputs, t_ev: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -283,12 +302,26 @@ def fig_track(out: FlightOutputs) -> Figure:
     a.plot(ned_f[s, 1], ned_f[s, 0], color=C_FWD, lw=0.8, label="forward")
     a.plot(ned[s, 1], ned[s, 0], color=C_SMO, lw=1.2, label="smoothed")
     if tf.size:
-        _used_rejected(a, fix[:, 1], fix[:, 0], acc, "GNSS fix used",
-                       f"GNSS fix rejected ({_n_rejected(acc)})", ms=(3, 6))
+        _used_rejected(
+            a,
+            fix[:, 1],
+            fix[:, 0],
+            acc,
+            "GNSS fix used",
+            f"GNSS fix rejected ({_n_rejected(acc)})",
+            ms=(3, 6),
+        )
     if out.events is not None and out.events["time_s"].size:  # the camera triggers
         cam = local_ned(out, out.events)
-        a.plot(cam[:, 1], cam[:, 0], "^", ms=4, color=C_CAM, mfc="none",
-               label=f"camera trigger ({out.events['time_s'].size})")
+        a.plot(
+            cam[:, 1],
+            cam[:, 0],
+            "^",
+            ms=4,
+            color=C_CAM,
+            mfc="none",
+            label=f"camera trigger ({out.events['time_s'].size})",
+        )
     a.plot(ned[0, 1], ned[0, 0], "o", color="k", ms=6, label="start")
     a.plot(ned[-1, 1], ned[-1, 0], "s", color="k", ms=6, label="end")
     a.set_aspect("equal", adjustable="datalim")
@@ -316,6 +349,7 @@ def fig_events(out: FlightOutputs) -> Figure:
     ok = np.isfinite(ev["sd_n_m"])
     if not ok.any():
         raise Skip("no camera trigger lies in the solved time span")
+
     def bins(*series: np.ndarray) -> np.ndarray:
         # one set of bins for the series drawn together, so that none collapses to a sliver
         v = np.concatenate([x[np.isfinite(x)] for x in series])
@@ -343,8 +377,9 @@ def fig_events(out: FlightOutputs) -> Figure:
     _grid(ax)
     n_out = int((~ok).sum())
     outside = f" ({n_out} outside the solved time span)" if n_out else ""
-    return _done("events", "Camera events",
-                 CAPTION_EVENTS.format(solved=int(ok.sum()), outside=outside), fig)
+    return _done(
+        "events", "Camera events", CAPTION_EVENTS.format(solved=int(ok.sum()), outside=outside), fig
+    )
 
 
 CAPTION_ALTITUDE = """\
@@ -384,8 +419,11 @@ def fig_velocity(out: FlightOutputs) -> Figure:
     t = tr["time_s"]
     fig, ax = _new(6.6, 3, 1, sharex=True)
     p = pivot(out, "gnss_vel")
-    names = (("vn_mps", "sd_vn_mps", "north"), ("ve_mps", "sd_ve_mps", "east"),
-             ("vd_mps", "sd_vd_mps", "down"))
+    names = (
+        ("vn_mps", "sd_vn_mps", "north"),
+        ("ve_mps", "sd_ve_mps", "east"),
+        ("vd_mps", "sd_vd_mps", "down"),
+    )
     for j, (c, sc, lab) in enumerate(names):
         a = ax[j, 0]
         _band(a, t, tr[c], tr[sc])
@@ -417,8 +455,11 @@ def fig_attitude(out: FlightOutputs) -> Figure:
     tr = out.trajectory
     t = tr["time_s"]
     fig, ax = _new(6.6, 3, 1, sharex=True)
-    names = (("roll_deg", "sd_roll_deg", "roll"), ("pitch_deg", "sd_pitch_deg", "pitch"),
-             ("yaw_deg", "sd_yaw_deg", "yaw"))
+    names = (
+        ("roll_deg", "sd_roll_deg", "roll"),
+        ("pitch_deg", "sd_pitch_deg", "pitch"),
+        ("yaw_deg", "sd_yaw_deg", "yaw"),
+    )
     for j, (c, sc, lab) in enumerate(names):
         y = _unwrap_deg(tr[c]) if c == "yaw_deg" else tr[c]
         _band(ax[j, 0], t, y, tr[sc])
@@ -440,10 +481,16 @@ def fig_sigmas(out: FlightOutputs) -> Figure:
     tr, fw = out.trajectory, out.forward
     t = tr["time_s"]
     fig, ax = _new(6.6, 3, 1, sharex=True)
-    groups = ((("sd_n_m", "N"), ("sd_e_m", "E"), ("sd_d_m", "D"), "position sd (m)"),
-              (("sd_vn_mps", "N"), ("sd_ve_mps", "E"), ("sd_vd_mps", "D"), "velocity sd (m/s)"),
-              (("sd_roll_deg", "roll"), ("sd_pitch_deg", "pitch"), ("sd_yaw_deg", "yaw"),
-               "attitude sd (deg)"))
+    groups = (
+        (("sd_n_m", "N"), ("sd_e_m", "E"), ("sd_d_m", "D"), "position sd (m)"),
+        (("sd_vn_mps", "N"), ("sd_ve_mps", "E"), ("sd_vd_mps", "D"), "velocity sd (m/s)"),
+        (
+            ("sd_roll_deg", "roll"),
+            ("sd_pitch_deg", "pitch"),
+            ("sd_yaw_deg", "yaw"),
+            "attitude sd (deg)",
+        ),
+    )
     for r, g in enumerate(groups):
         a = ax[r, 0]
         for (c, lab), col in zip(g[:3], C_AXES):
@@ -480,8 +527,9 @@ def fig_biases(out: FlightOutputs) -> Figure:
         _band(ax[1, 0], t, bg, sbg, col, AXES3[k], alpha=0.15, band_label=False)
     ax[0, 0].set_ylabel("accelerometer bias (mg)")
     ax[1, 0].set_ylabel("gyro drift (deg/h)")
-    ax[0, 0].legend(loc="upper right", fontsize=8, ncols=3, title="body axis (FRD)",
-                    title_fontsize=8)
+    ax[0, 0].legend(
+        loc="upper right", fontsize=8, ncols=3, title="body axis (FRD)", title_fontsize=8
+    )
     temp = st["temp_c"]
     if np.isfinite(temp).any():
         tw = ax[1, 0].twinx()
@@ -522,8 +570,12 @@ def fig_bias_temperature(out: FlightOutputs) -> Figure:
         a.set_xlabel("IMU temperature (°C)")
         a.legend(loc="best", fontsize=8, title="body axis (dot: start)", title_fontsize=8)
     _grid(ax)
-    return _done("bias_temperature", "Estimated sensor errors against temperature",
-                 CAPTION_BIAS_TEMPERATURE, fig)
+    return _done(
+        "bias_temperature",
+        "Estimated sensor errors against temperature",
+        CAPTION_BIAS_TEMPERATURE,
+        fig,
+    )
 
 
 CAPTION_INNOVATIONS = """\
@@ -548,8 +600,15 @@ def fig_innovations(out: FlightOutputs) -> Figure:
             a = ax[j, c]
             a.plot(p["t"], 3 * p["sd"][:, j], color="k", lw=0.6, alpha=0.6, label="±3 sd")
             a.plot(p["t"], -3 * p["sd"][:, j], color="k", lw=0.6, alpha=0.6)
-            _used_rejected(a, p["t"], p["nu"][:, j], acc, "accepted",
-                           f"rejected ({_n_rejected(acc)})", color=C_SMO)
+            _used_rejected(
+                a,
+                p["t"],
+                p["nu"][:, j],
+                acc,
+                "accepted",
+                f"rejected ({_n_rejected(acc)})",
+                color=C_SMO,
+            )
             a.set_ylabel(f"{comp} ({units[src]})")
             lim = np.nanpercentile(np.abs(p["nu"][:, j]), 99.5) if p["t"].size else 1.0
             lim = max(lim, float(np.nanmax(3 * p["sd"][:, j])) if p["t"].size else 1.0)
@@ -583,10 +642,10 @@ def fig_normalised(out: FlightOutputs) -> Figure:
         q = np.nansum(p["z"] ** 2, axis=1)
         q = np.maximum(q, 1e-4)
         acc = p["accepted"]
-        _used_rejected(a, p["t"], q, acc, "accepted", f"rejected ({_n_rejected(acc)})",
-                       color=C_SMO)
-        a.axhline(GATE_3DOF, color=C_REJ, lw=1.0, ls="--",
-                  label=f"gate χ²₃ (1-1e-4) = {GATE_3DOF:g}")
+        _used_rejected(a, p["t"], q, acc, "accepted", f"rejected ({_n_rejected(acc)})", color=C_SMO)
+        a.axhline(
+            GATE_3DOF, color=C_REJ, lw=1.0, ls="--", label=f"gate χ²₃ (1-1e-4) = {GATE_3DOF:g}"
+        )
         a.axhline(CHI2_3DOF_95, color="k", lw=0.8, ls=":", label=f"χ²₃ 95 % = {CHI2_3DOF_95:g}")
         a.axhline(3.0, color="k", lw=0.6, alpha=0.5, label="mean 3")
         _logy(a)
@@ -594,8 +653,9 @@ def fig_normalised(out: FlightOutputs) -> Figure:
         a.legend(loc="upper right", fontsize=7, ncols=3)
     _tlabel(ax[-1, 0])
     _grid(ax)
-    return _done("normalised", "Normalised innovations and the chi-square bound",
-                 CAPTION_NORMALISED, fig)
+    return _done(
+        "normalised", "Normalised innovations and the chi-square bound", CAPTION_NORMALISED, fig
+    )
 
 
 CAPTION_OBSERVABILITY = """\
@@ -628,26 +688,40 @@ def fig_observability(out: FlightOutputs, obs: dict[str, Any] | None) -> Figure:
     a.bar(t0, y, width=t1 - t0, align="edge", color=cols, alpha=0.6, edgecolor="k", lw=0.4)
     if obs.get("rank") is not None:
         for j in range(t0.size):
-            a.text(0.5 * (t0[j] + t1[j]), 0.02, f"{int(obs['rank'][j])}", ha="center",
-                   va="bottom", fontsize=7)
-    a.set_title("red: heading unobservable, green: observable; numbers: rank of 15",
-                fontsize=9)
+            a.text(
+                0.5 * (t0[j] + t1[j]),
+                0.02,
+                f"{int(obs['rank'][j])}",
+                ha="center",
+                va="bottom",
+                fontsize=7,
+            )
+    a.set_title("red: heading unobservable, green: observable; numbers: rank of 15", fontsize=9)
     b = ax[1, 0]
     _shade(b, t0, t1, un)
     s = _s(t.size)
     b.plot(t[s], fw["sd_yaw_deg"][s], color=C_FWD, lw=0.9, ls="--", label="forward")
     b.plot(t[s], tr["sd_yaw_deg"][s], color=C_SMO, lw=1.2, label="smoothed")
     if obs.get("heading_sd_deg") is not None:
-        b.step(np.append(t0, t1[-1]), np.append(obs["heading_sd_deg"], obs["heading_sd_deg"][-1]),
-               where="post", color="#ff7f0e", lw=0.9,
-               label="attainable in the window (Gramian)")
+        b.step(
+            np.append(t0, t1[-1]),
+            np.append(obs["heading_sd_deg"], obs["heading_sd_deg"][-1]),
+            where="post",
+            color="#ff7f0e",
+            lw=0.9,
+            label="attainable in the window (Gramian)",
+        )
     b.set_ylabel("heading sd (deg)")
     _logy(b)
     b.legend(loc="upper right", fontsize=8)
     _tlabel(b)
     _grid(ax)
-    return _done("observability", "Observability timeline and heading uncertainty",
-                 CAPTION_OBSERVABILITY.format(method=obs["method"]), fig)
+    return _done(
+        "observability",
+        "Observability timeline and heading uncertainty",
+        CAPTION_OBSERVABILITY.format(method=obs["method"]),
+        fig,
+    )
 
 
 def _interp_angle(t_ref: np.ndarray, a_deg: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -676,15 +750,26 @@ def fig_onboard(out: FlightOutputs, att_ref) -> Figure:
         raise Skip(f"the onboard attitude ({att_ref.name}) does not overlap the solution")
     fig, ax = _new(6.0, 3, 1, sharex=True)
     tt = t[inside]
-    names = (("roll_deg", "sd_roll_deg", "roll_deg"), ("pitch_deg", "sd_pitch_deg", "pitch_deg"),
-             ("yaw_deg", "sd_yaw_deg", "yaw_deg"))
+    names = (
+        ("roll_deg", "sd_roll_deg", "roll_deg"),
+        ("pitch_deg", "sd_pitch_deg", "pitch_deg"),
+        ("yaw_deg", "sd_yaw_deg", "yaw_deg"),
+    )
     stats = []
     for j, (c, sc, rc) in enumerate(names):
         ref = _interp_angle(tref, getattr(att_ref, rc), tt)
         d = (tr[c][inside] - ref + 180.0) % 360.0 - 180.0
         a = ax[j, 0]
-        _fill(a, tt, -3 * tr[sc][inside], 3 * tr[sc][inside], color=C_BAND, alpha=0.15, lw=0,
-              label="±3σ smoothed")
+        _fill(
+            a,
+            tt,
+            -3 * tr[sc][inside],
+            3 * tr[sc][inside],
+            color=C_BAND,
+            alpha=0.15,
+            lw=0,
+            label="±3σ smoothed",
+        )
         _line(a, tt, d, color="k", lw=0.8, label=f"sinsnav - {att_ref.name}")
         a.set_ylabel(f"Δ {c.split('_')[0]} (deg)")
         stats.append(f"{c.split('_')[0]} {np.median(d):+.2f}")
@@ -692,8 +777,9 @@ def fig_onboard(out: FlightOutputs, att_ref) -> Figure:
     ax[0, 0].set_title(f"median differences (deg): {', '.join(stats)}", fontsize=9)
     _tlabel(ax[-1, 0])
     _grid(ax)
-    return _done("onboard", f"Differences from the onboard estimator ({att_ref.name})",
-                 CAPTION_ONBOARD, fig)
+    return _done(
+        "onboard", f"Differences from the onboard estimator ({att_ref.name})", CAPTION_ONBOARD, fig
+    )
 
 
 CAPTION_IMU_HEALTH = """\
@@ -749,12 +835,29 @@ def fig_network(out: FlightOutputs) -> Figure:
     ax[0, 0].legend(loc="best", fontsize=8)
     _line(ax[1, 0], t, d, color="#ff7f0e", lw=1.0, label="correction")
     if "sd_yaw_nn_deg" in tr:
-        _fill(ax[1, 0], t, d - 3 * tr["sd_yaw_nn_deg"], d + 3 * tr["sd_yaw_nn_deg"],
-              color="#ff7f0e", alpha=0.2, lw=0, label="±3σ")
+        _fill(
+            ax[1, 0],
+            t,
+            d - 3 * tr["sd_yaw_nn_deg"],
+            d + 3 * tr["sd_yaw_nn_deg"],
+            color="#ff7f0e",
+            alpha=0.2,
+            lw=0,
+            label="±3σ",
+        )
     if "nn_applied" in tr:
         on = tr["nn_applied"] > 0.5
-        ax[1, 0].fill_between(t, 0, 1, where=on, transform=ax[1, 0].get_xaxis_transform(),
-                              color="#cccccc", alpha=0.4, lw=0, label="applied")
+        ax[1, 0].fill_between(
+            t,
+            0,
+            1,
+            where=on,
+            transform=ax[1, 0].get_xaxis_transform(),
+            color="#cccccc",
+            alpha=0.4,
+            lw=0,
+            label="applied",
+        )
     ax[1, 0].set_ylabel("correction (deg)")
     ax[1, 0].legend(loc="best", fontsize=8)
     _tlabel(ax[-1, 0])

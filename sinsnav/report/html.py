@@ -50,30 +50,45 @@ def _checks_table(checks: Sequence[Check]) -> str:
     for c in checks:
         rows.append(
             f'<tr id="check-{_e(c.key)}" data-status="{_e(c.status)}"><td>{_badge(c.status)}'
-            f"</td><td><b>{_e(c.title)}</b><br><span class=\"crit\">{_e(c.criterion)}</span>"
+            f'</td><td><b>{_e(c.title)}</b><br><span class="crit">{_e(c.criterion)}</span>'
             f"</td><td>{_e(c.value)}</td><td>"
             + (f'<b class="reason">fails: {_e(c.reason)}</b><br>' if c.reason else "")
-            + f"{_e(c.detail)}</td></tr>")
-    return ("<table><thead><tr><th>verdict</th><th>check</th><th>measured</th>"
-            "<th>meaning</th></tr></thead><tbody>" + "".join(rows) + "</tbody></table>")
+            + f"{_e(c.detail)}</td></tr>"
+        )
+    return (
+        "<table><thead><tr><th>verdict</th><th>check</th><th>measured</th>"
+        "<th>meaning</th></tr></thead><tbody>" + "".join(rows) + "</tbody></table>"
+    )
 
 
 def _numbers_table(numbers: Sequence[tuple[str, str]]) -> str:
-    return "<table><tbody>" + "".join(
-        f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in numbers) + "</tbody></table>"
+    return (
+        "<table><tbody>"
+        + "".join(f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in numbers)
+        + "</tbody></table>"
+    )
 
 
 def _figure(f: Figure) -> str:
     data = base64.b64encode(f.png).decode("ascii")
-    return (f'<figure id="fig-{_e(f.key)}"><img src="data:image/png;base64,{data}" '
-            f'width="{f.width}" height="{f.height}" alt="{_e(f.title)}">'
-            f"<figcaption><b>{_e(f.title)}.</b> {_e(f.caption)}</figcaption></figure>")
+    return (
+        f'<figure id="fig-{_e(f.key)}"><img src="data:image/png;base64,{data}" '
+        f'width="{f.width}" height="{f.height}" alt="{_e(f.title)}">'
+        f"<figcaption><b>{_e(f.title)}.</b> {_e(f.caption)}</figcaption></figure>"
+    )
 
 
-def render(*, name: str, meta: Sequence[tuple[str, str]], overall: str,
-           checks: Sequence[Check], numbers: Sequence[tuple[str, str]],
-           figures: Sequence[Figure], skipped: Sequence[tuple[str, str]],
-           notes: Sequence[str]) -> str:
+def render(
+    *,
+    name: str,
+    meta: Sequence[tuple[str, str]],
+    overall: str,
+    checks: Sequence[Check],
+    numbers: Sequence[tuple[str, str]],
+    figures: Sequence[Figure],
+    skipped: Sequence[tuple[str, str]],
+    notes: Sequence[str],
+) -> str:
     """The page. ``meta``/``numbers``: (label, value) rows; ``skipped``: (figure, reason)."""
     toc = " · ".join(f'<a href="#fig-{_e(f.key)}">{_e(f.title)}</a>' for f in figures)
     parts = [
@@ -85,8 +100,10 @@ def render(*, name: str, meta: Sequence[tuple[str, str]], overall: str,
         f"<style>{_CSS}</style></head><body>",
         f"<h1>sinsnav report: {_e(name)}</h1>",
         '<div class="meta">' + "<br>".join(f"{_e(k)}: {_e(v)}" for k, v in meta) + "</div>",
-        (f'<p class="overall" id="overall" data-status="{_e(overall)}">Overall verdict: '
-        f"{_badge(overall)} (the worst of the checks below)</p>"),
+        (
+            f'<p class="overall" id="overall" data-status="{_e(overall)}">Overall verdict: '
+            f"{_badge(overall)} (the worst of the checks below)</p>"
+        ),
         '<h2 id="verdicts">Verdicts</h2>',
         _checks_table(checks),
         '<h2 id="numbers">Key numbers</h2>',

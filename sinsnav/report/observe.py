@@ -41,15 +41,24 @@ def _fallback(t: np.ndarray, vel: np.ndarray) -> dict[str, Any]:
         means = (means / cnt[:, None]).reshape(n_win, nb, 2)
     change = np.zeros(n_win)
     for k in range(n_win):
-        m = means[max(0, k - 1): k + 1].reshape(-1, 2)
+        m = means[max(0, k - 1) : k + 1].reshape(-1, 2)
         m = m[np.isfinite(m).all(axis=1)]
         if len(m) > 1:
             change[k] = float(np.max(np.linalg.norm(m[:, None] - m[None], axis=-1)))
     t0 = t[0] + WINDOW_S * np.arange(n_win)
-    return {"t_start": t0, "t_end": t0 + WINDOW_S, "unobservable": change < MIN_CHANGE_MPS2,
-            "fh_change": change, "rank": None, "heading_degree": None, "heading_sd_deg": None,
-            "method": (f"simple criterion (horizontal acceleration change < {MIN_CHANGE_MPS2} "
-                       f"m/s^2 between {SEGMENT_S:g} s means, {WINDOW_S:g} s windows)")}
+    return {
+        "t_start": t0,
+        "t_end": t0 + WINDOW_S,
+        "unobservable": change < MIN_CHANGE_MPS2,
+        "fh_change": change,
+        "rank": None,
+        "heading_degree": None,
+        "heading_sd_deg": None,
+        "method": (
+            f"simple criterion (horizontal acceleration change < {MIN_CHANGE_MPS2} "
+            f"m/s^2 between {SEGMENT_S:g} s means, {WINDOW_S:g} s windows)"
+        ),
+    }
 
 
 def flight_timeline(out: FlightOutputs) -> tuple[dict[str, Any] | None, str]:
@@ -69,15 +78,25 @@ def flight_timeline(out: FlightOutputs) -> tuple[dict[str, Any] | None, str]:
             tau_a, tau_w = _taus(out.summary)
             w = heading_observability(tt, f_n, mat_nb, WINDOW_S, tau_a=tau_a, tau_w=tau_w)
             p = w.params
-            res = {"t_start": w.t_start, "t_end": w.t_end, "unobservable": w.unobservable,
-                   "fh_change": w.fh_change, "rank": w.rank,
-                   "heading_degree": w.heading_degree, "heading_sd_deg": w.heading_sd_deg,
-                   "method": (f"{p.get('model', 'paper model')}; {WINDOW_S:g} s windows, each "
-                              "with the one before; heading degree of observability from the "
-                              "normalised Gramian (sinsnav.analysis.observability)")}
+            res = {
+                "t_start": w.t_start,
+                "t_end": w.t_end,
+                "unobservable": w.unobservable,
+                "fh_change": w.fh_change,
+                "rank": w.rank,
+                "heading_degree": w.heading_degree,
+                "heading_sd_deg": w.heading_sd_deg,
+                "method": (
+                    f"{p.get('model', 'paper model')}; {WINDOW_S:g} s windows, each "
+                    "with the one before; heading degree of observability from the "
+                    "normalised Gramian (sinsnav.analysis.observability)"
+                ),
+            }
         except (ImportError, SinsnavError, ValueError) as err:
-            note = (f"the observability analysis could not run ({err}); the timeline uses a "
-                    "simple criterion instead")
+            note = (
+                f"the observability analysis could not run ({err}); the timeline uses a "
+                "simple criterion instead"
+            )
     if res is None:
         if t.size < 3 or not np.isfinite(vel).all():
             return None, "the trajectory is too short or not finite for an observability timeline"

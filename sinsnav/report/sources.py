@@ -74,11 +74,15 @@ def _dataflash(path: Path) -> tuple[LogStream, ImuHealth]:
     log = dataflash.index_log(path)
     stream = dataflash.build_stream(log)
     h = ImuHealth()
-    if "VIBE" in log and log.count("VIBE") and all(log.has("VIBE", c)
-                                                    for c in ("VibeX", "VibeY", "VibeZ")):
+    if (
+        "VIBE" in log
+        and log.count("VIBE")
+        and all(log.has("VIBE", c) for c in ("VibeX", "VibeY", "VibeZ"))
+    ):
         t = log.boot_time_us("VIBE").astype(float) * 1e-6
-        v = np.column_stack([np.asarray(log.column("VIBE", c), float)
-                             for c in ("VibeX", "VibeY", "VibeZ")])
+        v = np.column_stack(
+            [np.asarray(log.column("VIBE", c), float) for c in ("VibeX", "VibeY", "VibeZ")]
+        )
         if log.has("VIBE", "IMU"):
             inst = np.asarray(log.column("VIBE", "IMU")).astype(int)
             for k in np.unique(inst).tolist():
@@ -101,11 +105,15 @@ def _dataflash(path: Path) -> tuple[LogStream, ImuHealth]:
                     inst = np.asarray(log.column(name, "I")).astype(int)
                     for k in np.unique(inst).tolist():
                         m = inst == k
-                        h.errors[f"IMU[{k}]"] = (_increase(log.column(name, ge)[m]),
-                                                 _increase(log.column(name, ae)[m]))
+                        h.errors[f"IMU[{k}]"] = (
+                            _increase(log.column(name, ge)[m]),
+                            _increase(log.column(name, ae)[m]),
+                        )
                 else:
-                    h.errors[name] = (_increase(log.column(name, ge)),
-                                      _increase(log.column(name, ae)))
+                    h.errors[name] = (
+                        _increase(log.column(name, ge)),
+                        _increase(log.column(name, ae)),
+                    )
                 break
     if h.errors:
         h.available.append("IMU error counts")

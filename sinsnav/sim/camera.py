@@ -64,8 +64,9 @@ EVENTS_TRUTH_COLUMNS: tuple[str, ...] = (
     "roll_deg", "pitch_deg", "yaw_deg", "vehicle_roll_deg", "vehicle_pitch_deg",
     "vehicle_yaw_deg", "gps_week", "gps_tow_s",
 )  # fmt: skip
-_FORMATS = (["%d", "%.6f", "%.10f", "%.10f", "%.4f", "%.4f"] + ["%.6f"] * 3 + ["%.6f"] * 6
-            + ["%d", "%.6f"])
+_FORMATS = (
+    ["%d", "%.6f", "%.10f", "%.10f", "%.4f", "%.4f"] + ["%.6f"] * 3 + ["%.6f"] * 6 + ["%d", "%.6f"]
+)
 
 
 def trigger_times_us(sc, segments) -> np.ndarray:
@@ -73,8 +74,7 @@ def trigger_times_us(sc, segments) -> np.ndarray:
     dt = float(sc.camera_interval_s)
     if not dt > 0:
         return np.zeros(0, np.int64)
-    legs = [s for s in segments if s.kind == "line"] or [s for s in segments
-                                                         if s.kind == "cruise"]
+    legs = [s for s in segments if s.kind == "line"] or [s for s in segments if s.kind == "cruise"]
     out = []
     for s in legs:
         t = np.arange(s.t_start_s + EDGE_S, s.t_end_s - EDGE_S + 1e-9, dt) + TRIGGER_SHIFT_S
@@ -102,15 +102,25 @@ def camera_truth(sc, traj, time_us: np.ndarray) -> dict[str, np.ndarray]:
     gps = sc.gps_tow_at_boot_s + t
     week = sc.gps_week + np.floor(gps / 604800.0)
     return {
-        "time_us": time_us, "seq": np.arange(1, time_us.size + 1, dtype=np.int64),
-        "lat_deg": np.degrees(lat), "lon_deg": np.degrees(lon), "height_m": h,
-        "alt_m": h - sc.undulation_m, "vel_ned": vel, "roll_deg": np.degrees(roll),
-        "pitch_deg": np.degrees(pitch), "yaw_deg": np.mod(np.degrees(yaw), 360.0),
-        "vehicle_roll_deg": np.degrees(kin.roll), "vehicle_pitch_deg": np.degrees(kin.pitch),
+        "time_us": time_us,
+        "seq": np.arange(1, time_us.size + 1, dtype=np.int64),
+        "lat_deg": np.degrees(lat),
+        "lon_deg": np.degrees(lon),
+        "height_m": h,
+        "alt_m": h - sc.undulation_m,
+        "vel_ned": vel,
+        "roll_deg": np.degrees(roll),
+        "pitch_deg": np.degrees(pitch),
+        "yaw_deg": np.mod(np.degrees(yaw), 360.0),
+        "vehicle_roll_deg": np.degrees(kin.roll),
+        "vehicle_pitch_deg": np.degrees(kin.pitch),
         "vehicle_yaw_deg": np.mod(np.degrees(kin.yaw), 360.0),
-        "gps_week": week.astype(np.int64), "gps_tow_s": gps - (week - sc.gps_week) * 604800.0,
+        "gps_week": week.astype(np.int64),
+        "gps_tow_s": gps - (week - sc.gps_week) * 604800.0,
         # the vehicle (IMU point), for the onboard estimate
-        "_imu_lat": kin.lat, "_imu_lon": kin.lon, "_imu_h": kin.h,
+        "_imu_lat": kin.lat,
+        "_imu_lon": kin.lon,
+        "_imu_h": kin.h,
     }
 
 
@@ -118,10 +128,12 @@ def cam_records(sc, seed: int, truth: dict[str, np.ndarray]) -> np.ndarray:
     """CAM records of the triggers: the onboard estimate of the vehicle's state."""
     n = truth["time_us"].size
     r = sn.rng_for(seed, S_CAMERA)
-    e_pos = r.standard_normal((n, 3)) * np.array([ONBOARD_SD["h_m"], ONBOARD_SD["h_m"],
-                                                  ONBOARD_SD["v_m"]])
-    e_att = r.standard_normal((n, 3)) * np.array([ONBOARD_SD["tilt_deg"],
-                                                  ONBOARD_SD["tilt_deg"], ONBOARD_SD["yaw_deg"]])
+    e_pos = r.standard_normal((n, 3)) * np.array(
+        [ONBOARD_SD["h_m"], ONBOARD_SD["h_m"], ONBOARD_SD["v_m"]]
+    )
+    e_att = r.standard_normal((n, 3)) * np.array(
+        [ONBOARD_SD["tilt_deg"], ONBOARD_SD["tilt_deg"], ONBOARD_SD["yaw_deg"]]
+    )
     lat0, lon0, h0 = truth["_imu_lat"], truth["_imu_lon"], truth["_imu_h"]
     rm, rn = earth.radii(lat0)
     lat = np.degrees(lat0 + e_pos[:, 0] / (rm + h0))
@@ -129,11 +141,22 @@ def cam_records(sc, seed: int, truth: dict[str, np.ndarray]) -> np.ndarray:
     alt = h0 - e_pos[:, 2] - sc.undulation_m
     gps_ms = np.round((sc.gps_tow_at_boot_s + truth["time_us"] * 1e-6) * 1e3).astype(np.int64)
     return df.encode(
-        "CAM", n, TimeUS=truth["time_us"], I=0, Img=truth["seq"] % 65536,
-        GPSTime=gps_ms % 604_800_000, GPSWeek=sc.gps_week + gps_ms // 604_800_000, Lat=lat,
-        Lng=lon, Alt=alt, RelAlt=alt - sc.alt0_m, GPSAlt=alt,
-        R=truth["vehicle_roll_deg"] + e_att[:, 0], P=truth["vehicle_pitch_deg"] + e_att[:, 1],
-        Y=np.mod(truth["vehicle_yaw_deg"] + e_att[:, 2], 360.0))
+        "CAM",
+        n,
+        TimeUS=truth["time_us"],
+        I=0,
+        Img=truth["seq"] % 65536,
+        GPSTime=gps_ms % 604_800_000,
+        GPSWeek=sc.gps_week + gps_ms // 604_800_000,
+        Lat=lat,
+        Lng=lon,
+        Alt=alt,
+        RelAlt=alt - sc.alt0_m,
+        GPSAlt=alt,
+        R=truth["vehicle_roll_deg"] + e_att[:, 0],
+        P=truth["vehicle_pitch_deg"] + e_att[:, 1],
+        Y=np.mod(truth["vehicle_yaw_deg"] + e_att[:, 2], 360.0),
+    )
 
 
 def events_from_records(rec: np.ndarray, source: str) -> CameraEvents:
@@ -146,13 +169,23 @@ def events_from_records(rec: np.ndarray, source: str) -> CameraEvents:
     def d(col: str) -> np.ndarray:
         return rec[col].astype(np.float64) / (1.0 / df._SCALE[code[col]])
 
-    return CameraEvents(time_us=rec["TimeUS"].astype(np.int64), seq=rec["Img"].astype(np.int64),
-                        lat_deg=d("Lat"), lon_deg=d("Lng"), alt_m=d("Alt"), roll_deg=d("R"),
-                        pitch_deg=d("P"), yaw_deg=d("Y"), name="CAM", source=source)
+    return CameraEvents(
+        time_us=rec["TimeUS"].astype(np.int64),
+        seq=rec["Img"].astype(np.int64),
+        lat_deg=d("Lat"),
+        lon_deg=d("Lng"),
+        alt_m=d("Alt"),
+        roll_deg=d("R"),
+        pitch_deg=d("P"),
+        yaw_deg=d("Y"),
+        name="CAM",
+        source=source,
+    )
 
 
-def simulate_camera(sc, seed: int, traj, segments, source: str
-                    ) -> tuple[np.ndarray, CameraEvents, dict[str, np.ndarray]] | None:
+def simulate_camera(
+    sc, seed: int, traj, segments, source: str
+) -> tuple[np.ndarray, CameraEvents, dict[str, np.ndarray]] | None:
     """(CAM records, stream events, truth) of a scenario's triggers, or None without any."""
     t_us = trigger_times_us(sc, segments)
     if not t_us.size:
@@ -164,8 +197,10 @@ def simulate_camera(sc, seed: int, traj, segments, source: str
 
 def camera_config(sc) -> dict[str, Any]:
     """The ``[camera]`` table of OUT.toml."""
-    return {"lever_arm_m": [float(v) for v in sc.camera_lever_arm_m],
-            "mount_rpy_deg": [float(v) for v in sc.camera_mount_rpy_deg]}
+    return {
+        "lever_arm_m": [float(v) for v in sc.camera_lever_arm_m],
+        "mount_rpy_deg": [float(v) for v in sc.camera_mount_rpy_deg],
+    }
 
 
 def events_truth_table(truth: dict[str, np.ndarray]) -> str:
@@ -173,11 +208,25 @@ def events_truth_table(truth: dict[str, np.ndarray]) -> str:
     from ..outputs.csv import format_table
 
     v = truth["vel_ned"]
-    cols = [truth["seq"], truth["time_us"] * 1e-6, truth["lat_deg"], truth["lon_deg"],
-            truth["alt_m"], truth["height_m"], v[:, 0], v[:, 1], v[:, 2], truth["roll_deg"],
-            truth["pitch_deg"], truth["yaw_deg"], truth["vehicle_roll_deg"],
-            truth["vehicle_pitch_deg"], truth["vehicle_yaw_deg"], truth["gps_week"],
-            truth["gps_tow_s"]]
+    cols = [
+        truth["seq"],
+        truth["time_us"] * 1e-6,
+        truth["lat_deg"],
+        truth["lon_deg"],
+        truth["alt_m"],
+        truth["height_m"],
+        v[:, 0],
+        v[:, 1],
+        v[:, 2],
+        truth["roll_deg"],
+        truth["pitch_deg"],
+        truth["yaw_deg"],
+        truth["vehicle_roll_deg"],
+        truth["vehicle_pitch_deg"],
+        truth["vehicle_yaw_deg"],
+        truth["gps_week"],
+        truth["gps_tow_s"],
+    ]
     return format_table(list(EVENTS_TRUTH_COLUMNS), cols, list(_FORMATS))
 
 
@@ -189,7 +238,14 @@ def read_events_truth(path: str | Path) -> dict[str, np.ndarray]:
 
 
 __all__ = [
-    "EVENTS_TRUTH_COLUMNS", "S_CAMERA", "cam_records", "camera_config", "camera_truth",
-    "events_from_records", "events_truth_table", "read_events_truth", "simulate_camera",
+    "EVENTS_TRUTH_COLUMNS",
+    "S_CAMERA",
+    "cam_records",
+    "camera_config",
+    "camera_truth",
+    "events_from_records",
+    "events_truth_table",
+    "read_events_truth",
+    "simulate_camera",
     "trigger_times_us",
 ]

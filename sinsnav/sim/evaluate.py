@@ -17,12 +17,22 @@ def solution_errors(sol, truth) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     lon = np.interp(sol.t, tt, truth.lon_deg)
     alt = np.interp(sol.t, tt, truth.alt_m)
     rm, rn = earth.radii(np.radians(lat))
-    e_pos = np.stack([np.radians(sol.lat_deg - lat) * (rm + alt),
-                      np.radians(sol.lon_deg - lon) * (rn + alt) * np.cos(np.radians(lat)),
-                      -(sol.alt_m - alt)], 1)
+    e_pos = np.stack(
+        [
+            np.radians(sol.lat_deg - lat) * (rm + alt),
+            np.radians(sol.lon_deg - lon) * (rn + alt) * np.cos(np.radians(lat)),
+            -(sol.alt_m - alt),
+        ],
+        1,
+    )
     e_vel = sol.vel - np.stack([np.interp(sol.t, tt, truth.vel_ned[:, k]) for k in range(3)], 1)
-    e_att = np.stack([
-        (sol.rpy_deg[:, k] - np.degrees(np.interp(sol.t, tt, np.unwrap(np.radians(a))))
-         + 180.0) % 360.0 - 180.0
-        for k, a in enumerate((truth.roll_deg, truth.pitch_deg, truth.yaw_deg))], 1)
+    e_att = np.stack(
+        [
+            (sol.rpy_deg[:, k] - np.degrees(np.interp(sol.t, tt, np.unwrap(np.radians(a)))) + 180.0)
+            % 360.0
+            - 180.0
+            for k, a in enumerate((truth.roll_deg, truth.pitch_deg, truth.yaw_deg))
+        ],
+        1,
+    )
     return e_pos, e_vel, e_att

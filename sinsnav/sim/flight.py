@@ -69,8 +69,11 @@ class Truth:
     def mat_nb(self, index: np.ndarray | slice | None = None) -> np.ndarray:
         """Body-to-NED rotation matrices of the samples picked by ``index``, (n, 3, 3)."""
         ix = slice(None) if index is None else index
-        return euler_to_mat(np.radians(self.roll_deg[ix]), np.radians(self.pitch_deg[ix]),
-                            np.radians(self.yaw_deg[ix]))
+        return euler_to_mat(
+            np.radians(self.roll_deg[ix]),
+            np.radians(self.pitch_deg[ix]),
+            np.radians(self.yaw_deg[ix]),
+        )
 
     def gyro_drift_ned(self, index: np.ndarray | slice | None = None) -> np.ndarray:
         """The total drift in NED, rad/s (n, 3): its down component is the rate at which the
@@ -122,8 +125,9 @@ def _filter_config(sc: Scenario) -> dict[str, dict[str, Any]]:
     as a filter that treats the errors as white must assume.
     """
     d = sc.temp_drift_rms_deg_h
-    bias_sd = math.sqrt(sc.gyro_bias_sd_deg_h ** 2 + d * d * sc.gyro_bias_tau_s
-                        / (2.0 * sc.temp_tau_s))
+    bias_sd = math.sqrt(
+        sc.gyro_bias_sd_deg_h**2 + d * d * sc.gyro_bias_tau_s / (2.0 * sc.temp_tau_s)
+    )
     pos = np.hypot(sc.gnss_pos_sd_m, sc.gnss_corr_sd_m)
     return {
         "imu": {
@@ -149,23 +153,42 @@ def _accuracies(sc: Scenario) -> tuple[float, float, float]:
     """GPA HAcc, VAcc, SAcc: HAcc is the RMS of the north and east total sds (a receiver
     reports one horizontal figure; a filter takes it as the sd of each horizontal axis)."""
     pos = np.hypot(sc.gnss_pos_sd_m, sc.gnss_corr_sd_m)
-    return (float(math.sqrt(0.5 * (pos[0] ** 2 + pos[1] ** 2))), float(pos[2]),
-            float(sc.gnss_vel_sd_m_s))
+    return (
+        float(math.sqrt(0.5 * (pos[0] ** 2 + pos[1] ** 2))),
+        float(pos[2]),
+        float(sc.gnss_vel_sd_m_s),
+    )
 
 
 def _params(sc: Scenario) -> list[tuple[str, float, float]]:
     """(name, value, default) of the PARM records, ArduCopter 4.7 names."""
     lever = sc.lever_arm_m
     return [
-        ("FORMAT_VERSION", 120, 120), ("SYSID_THISMAV", 1, 1), ("FRAME_CLASS", 1, 0),
-        ("FRAME_TYPE", 1, 1), ("SCHED_LOOP_RATE", 400, 400), ("AHRS_EKF_TYPE", 3, 3),
-        ("AHRS_ORIENTATION", 0, 0), ("INS_FAST_SAMPLE", 1, 1), ("INS_GYRO_FILTER", 20, 20),
-        ("INS_ACCEL_FILTER", 20, 20), ("INS_POS1_X", 0, 0), ("INS_POS1_Y", 0, 0),
-        ("INS_POS1_Z", 0, 0), ("COMPASS_ENABLE", int(sc.mag), 1), ("COMPASS_USE", int(sc.mag), 1),
-        ("EK3_SRC1_YAW", 1 if sc.mag else 0, 1), ("GPS_AUTO_SWITCH", 1, 1), ("GPS_PRIMARY", 0, 0),
-        ("GPS1_TYPE", 1, 1), ("GPS1_RATE_MS", round(1000.0 / sc.gnss_rate_hz), 200),
-        ("GPS1_POS_X", lever[0], 0), ("GPS1_POS_Y", lever[1], 0), ("GPS1_POS_Z", lever[2], 0),
-        ("GPS1_DELAY_MS", round(sc.delay_s * 1000.0), 0), ("LOG_BITMASK", 180222, 180222),
+        ("FORMAT_VERSION", 120, 120),
+        ("SYSID_THISMAV", 1, 1),
+        ("FRAME_CLASS", 1, 0),
+        ("FRAME_TYPE", 1, 1),
+        ("SCHED_LOOP_RATE", 400, 400),
+        ("AHRS_EKF_TYPE", 3, 3),
+        ("AHRS_ORIENTATION", 0, 0),
+        ("INS_FAST_SAMPLE", 1, 1),
+        ("INS_GYRO_FILTER", 20, 20),
+        ("INS_ACCEL_FILTER", 20, 20),
+        ("INS_POS1_X", 0, 0),
+        ("INS_POS1_Y", 0, 0),
+        ("INS_POS1_Z", 0, 0),
+        ("COMPASS_ENABLE", int(sc.mag), 1),
+        ("COMPASS_USE", int(sc.mag), 1),
+        ("EK3_SRC1_YAW", 1 if sc.mag else 0, 1),
+        ("GPS_AUTO_SWITCH", 1, 1),
+        ("GPS_PRIMARY", 0, 0),
+        ("GPS1_TYPE", 1, 1),
+        ("GPS1_RATE_MS", round(1000.0 / sc.gnss_rate_hz), 200),
+        ("GPS1_POS_X", lever[0], 0),
+        ("GPS1_POS_Y", lever[1], 0),
+        ("GPS1_POS_Z", lever[2], 0),
+        ("GPS1_DELAY_MS", round(sc.delay_s * 1000.0), 0),
+        ("LOG_BITMASK", 180222, 180222),
     ]
 
 
@@ -179,21 +202,36 @@ def _imu(sc: Scenario, seed: int, kin, t: np.ndarray):
     r = sn.rng_for(seed, sn.S_TURN_ON)
     gyro_on = r.standard_normal(3) * sc.gyro_turn_on_sd_deg_h * sn.DEG_H
     accel_on = r.standard_normal(3) * sc.accel_turn_on_sd_mg * 1e-3 * sn.G0
-    gyro_gm = sn.gauss_markov(sn.rng_for(seed, sn.S_GYRO_GM), n, dt,
-                              sc.gyro_bias_sd_deg_h * sn.DEG_H, sc.gyro_bias_tau_s)
-    accel_gm = sn.gauss_markov(sn.rng_for(seed, sn.S_ACCEL_GM), n, dt,
-                               sc.accel_bias_sd_mg * 1e-3 * sn.G0, sc.accel_bias_tau_s)
+    gyro_gm = sn.gauss_markov(
+        sn.rng_for(seed, sn.S_GYRO_GM), n, dt, sc.gyro_bias_sd_deg_h * sn.DEG_H, sc.gyro_bias_tau_s
+    )
+    accel_gm = sn.gauss_markov(
+        sn.rng_for(seed, sn.S_ACCEL_GM),
+        n,
+        dt,
+        sc.accel_bias_sd_mg * 1e-3 * sn.G0,
+        sc.accel_bias_tau_s,
+    )
     gyro_drift = gyro_gm + gyro_on + drift_temp
     accel_bias = accel_gm + accel_on
     g_sd = sn.white_sd(sc.gyro_arw_deg_rt_h, sc.imu_rate_hz, math.pi / 180.0)
     a_sd = sn.white_sd(sc.accel_vrw_m_s_rt_h, sc.imu_rate_hz, 1.0)
     gyro = kin.gyro + gyro_drift + sn.rng_for(seed, sn.S_GYRO_WHITE).standard_normal((n, 3)) * g_sd
-    accel = kin.accel + accel_bias + (
-        sn.rng_for(seed, sn.S_ACCEL_WHITE).standard_normal((n, 3)) * a_sd)
+    accel = (
+        kin.accel + accel_bias + (sn.rng_for(seed, sn.S_ACCEL_WHITE).standard_normal((n, 3)) * a_sd)
+    )
     temp_log = temp + sn.rng_for(seed, sn.S_TEMP).standard_normal(n) * sc.temp_noise_c
-    return {"temp": temp, "temp_log": temp_log, "gyro": gyro, "accel": accel,
-            "gyro_drift": gyro_drift, "drift_temp": drift_temp, "accel_bias": accel_bias,
-            "gyro_on": gyro_on, "accel_on": accel_on}
+    return {
+        "temp": temp,
+        "temp_log": temp_log,
+        "gyro": gyro,
+        "accel": accel,
+        "gyro_drift": gyro_drift,
+        "drift_temp": drift_temp,
+        "accel_bias": accel_bias,
+        "gyro_on": gyro_on,
+        "accel_on": accel_on,
+    }
 
 
 def _gnss(sc: Scenario, seed: int, traj: Trajectory, t_first_us: int, t_last_us: int):
@@ -217,10 +255,10 @@ def _gnss(sc: Scenario, seed: int, traj: Trajectory, t_first_us: int, t_last_us:
     lon_a = kin.lon + off_n[:, 1] / ((rn + kin.h) * np.cos(kin.lat))
     h_a = kin.h - off_n[:, 2]
     dt = interval_ms * 1e-3
-    white = sn.rng_for(seed, sn.S_GNSS_WHITE).standard_normal((n, 3)) * np.asarray(
-        sc.gnss_pos_sd_m)
-    corr = sn.gauss_markov(sn.rng_for(seed, sn.S_GNSS_CORR), n, dt, sc.gnss_corr_sd_m,
-                           sc.gnss_corr_tau_s)
+    white = sn.rng_for(seed, sn.S_GNSS_WHITE).standard_normal((n, 3)) * np.asarray(sc.gnss_pos_sd_m)
+    corr = sn.gauss_markov(
+        sn.rng_for(seed, sn.S_GNSS_CORR), n, dt, sc.gnss_corr_sd_m, sc.gnss_corr_tau_s
+    )
     err = white + corr
     vel_err = sn.rng_for(seed, sn.S_GNSS_VEL).standard_normal((n, 3)) * sc.gnss_vel_sd_m_s
     lat_m = lat_a + err[:, 0] / (rm + h_a)
@@ -245,20 +283,52 @@ def _gnss(sc: Scenario, seed: int, traj: Trajectory, t_first_us: int, t_last_us:
     hdop = np.where(valid, 0.7 + 0.05 * (16 - sats), 99.99)
     h_acc, v_acc, s_acc = _accuracies(sc)
     gps = df.encode(
-        "GPS", n, TimeUS=stamp_us, I=0, Status=np.where(valid, 3, 1),
-        GMS=tow_ms % 604_800_000, GWk=sc.gps_week + tow_ms // 604_800_000, NSats=sats,
-        HDop=hdop, Lat=lat_deg, Lng=lon_deg, Alt=alt_out, Spd=spd, GCrs=crs, VZ=vel[:, 2],
-        Yaw=0.0, U=1)
+        "GPS",
+        n,
+        TimeUS=stamp_us,
+        I=0,
+        Status=np.where(valid, 3, 1),
+        GMS=tow_ms % 604_800_000,
+        GWk=sc.gps_week + tow_ms // 604_800_000,
+        NSats=sats,
+        HDop=hdop,
+        Lat=lat_deg,
+        Lng=lon_deg,
+        Alt=alt_out,
+        Spd=spd,
+        GCrs=crs,
+        VZ=vel[:, 2],
+        Yaw=0.0,
+        U=1,
+    )
     alt_cm = gps["Alt"].astype(np.int64)
     gpa = df.encode(
-        "GPA", n, TimeUS=stamp_us, I=0, VDop=np.where(valid, 1.2, 99.99),
-        HAcc=np.where(valid, h_acc, _OUTAGE_ACC_M), VAcc=np.where(valid, v_acc, _OUTAGE_ACC_M),
-        SAcc=np.where(valid, s_acc, 9.99), YAcc=0.0, VV=valid.astype(np.uint8),
-        SMS=(stamp_us // 1000) % (1 << 32), Delta=interval_ms,
-        AEl=(alt_cm + round(sc.undulation_m * 100.0)) * 0.01, RTCMFU=0, RTCMFD=0)
-    truth = {"t_meas_us": t_meas_us, "lat_deg": np.degrees(lat_a), "lon_deg": np.degrees(lon_a),
-                 "alt_m": h_a - sc.undulation_m, "vel_ned": v_ant, "err_white_ned": white,
-                 "err_corr_ned": corr, "valid": valid}
+        "GPA",
+        n,
+        TimeUS=stamp_us,
+        I=0,
+        VDop=np.where(valid, 1.2, 99.99),
+        HAcc=np.where(valid, h_acc, _OUTAGE_ACC_M),
+        VAcc=np.where(valid, v_acc, _OUTAGE_ACC_M),
+        SAcc=np.where(valid, s_acc, 9.99),
+        YAcc=0.0,
+        VV=valid.astype(np.uint8),
+        SMS=(stamp_us // 1000) % (1 << 32),
+        Delta=interval_ms,
+        AEl=(alt_cm + round(sc.undulation_m * 100.0)) * 0.01,
+        RTCMFU=0,
+        RTCMFD=0,
+    )
+    truth = {
+        "t_meas_us": t_meas_us,
+        "lat_deg": np.degrees(lat_a),
+        "lon_deg": np.degrees(lon_a),
+        "alt_m": h_a - sc.undulation_m,
+        "vel_ned": v_ant,
+        "err_white_ned": white,
+        "err_corr_ned": corr,
+        "valid": valid,
+    }
     return gps, gpa, truth
 
 
@@ -271,14 +341,26 @@ def _mag(sc: Scenario, seed: int, traj: Trajectory, t0_us: int, t_end_us: int) -
     t_us = _times(t0_us, t_end_us, sc.mag_rate_hz, offset_us=20_000)
     kin = traj.evaluate(t_us * 1e-6)
     inc, dec = math.radians(sc.mag_inclination_deg), math.radians(sc.mag_declination_deg)
-    b_n = sc.mag_field_ut * np.array([math.cos(inc) * math.cos(dec),
-                                      math.cos(inc) * math.sin(dec), math.sin(inc)])
+    b_n = sc.mag_field_ut * np.array(
+        [math.cos(inc) * math.cos(dec), math.cos(inc) * math.sin(dec), math.sin(inc)]
+    )
     b_b = np.einsum("nji,j->ni", kin.mat_nb, b_n)
     b_b += sn.rng_for(seed, sn.S_MAG).standard_normal(b_b.shape) * sc.mag_noise_ut
     mg = np.rint(b_b * 10.0)  # 1 mGauss = 0.1 uT
-    return df.encode("MAG", t_us.size, TimeUS=t_us, I=0, MagX=mg[:, 0], MagY=mg[:, 1],
-                     MagZ=mg[:, 2], OfsX=-12, OfsY=25, OfsZ=-40, Health=1,
-                     S=t_us % (1 << 32))
+    return df.encode(
+        "MAG",
+        t_us.size,
+        TimeUS=t_us,
+        I=0,
+        MagX=mg[:, 0],
+        MagY=mg[:, 1],
+        MagZ=mg[:, 2],
+        OfsX=-12,
+        OfsY=25,
+        OfsZ=-40,
+        Health=1,
+        S=t_us % (1 << 32),
+    )
 
 
 def _att(sc: Scenario, seed: int, traj: Trajectory, t0_us: int, t_end_us: int) -> np.ndarray:
@@ -293,21 +375,38 @@ def _att(sc: Scenario, seed: int, traj: Trajectory, t0_us: int, t_end_us: int) -
     roll = np.degrees(kin.roll) + tilt[:, 0]
     pitch = np.degrees(kin.pitch) + tilt[:, 1]
     yaw = np.mod(np.degrees(kin.yaw) + yaw_e[:, 0], 360.0)
-    return df.encode("ATT", t_us.size, TimeUS=t_us, DesRoll=roll, Roll=roll, DesPitch=pitch,
-                     Pitch=pitch, DesYaw=yaw, Yaw=yaw, AEKF=3)
+    return df.encode(
+        "ATT",
+        t_us.size,
+        TimeUS=t_us,
+        DesRoll=roll,
+        Roll=roll,
+        DesPitch=pitch,
+        Pitch=pitch,
+        DesYaw=yaw,
+        Yaw=yaw,
+        AEKF=3,
+    )
 
 
-def _stream(records: dict[str, list[np.ndarray]], source: str, sc: Scenario,
-            seed: int) -> LogStream:
+def _stream(
+    records: dict[str, list[np.ndarray]], source: str, sc: Scenario, seed: int
+) -> LogStream:
     """The common stream decoded from the records exactly as a reader decodes the file."""
     imu = records["IMU"][0]
     d = df.decode
-    imus = (ImuData(
-        time_us=imu["TimeUS"].astype(np.int64),
-        gyro=np.column_stack([d(imu, c) for c in ("GyrX", "GyrY", "GyrZ")]),
-        accel=np.column_stack([d(imu, c) for c in ("AccX", "AccY", "AccZ")]),
-        kind=ImuKind.SAMPLE, temperature_c=d(imu, "T"), instance=0, name="IMU[0]",
-        source=source),)
+    imus = (
+        ImuData(
+            time_us=imu["TimeUS"].astype(np.int64),
+            gyro=np.column_stack([d(imu, c) for c in ("GyrX", "GyrY", "GyrZ")]),
+            accel=np.column_stack([d(imu, c) for c in ("AccX", "AccY", "AccZ")]),
+            kind=ImuKind.SAMPLE,
+            temperature_c=d(imu, "T"),
+            instance=0,
+            name="IMU[0]",
+            source=source,
+        ),
+    )
     gps, gpa = records["GPS"][0], records["GPA"][0]
     fix = gps["Status"].astype(np.int64)
     crs = np.radians(d(gps, "GCrs"))
@@ -315,38 +414,78 @@ def _stream(records: dict[str, list[np.ndarray]], source: str, sc: Scenario,
     vel = np.column_stack([spd * np.cos(crs), spd * np.sin(crs), d(gps, "VZ")])
     alt = d(gps, "Alt")
     sacc = d(gpa, "SAcc")
-    gnss = (GnssData(
-        time_us=gps["TimeUS"].astype(np.int64), lat_deg=d(gps, "Lat"), lon_deg=d(gps, "Lng"),
-        height_m=alt, vel_ned=vel, vel_valid=(fix >= 3) & (gpa["VV"] == 1), fix_type=fix,
-        num_sats=gps["NSats"].astype(np.int64), height_datum=HeightDatum.MSL,
-        undulation_m=d(gpa, "AEl") - alt, h_acc_m=d(gpa, "HAcc"), v_acc_m=d(gpa, "VAcc"),
-        s_acc_mps=np.where(sacc > 0, sacc, np.nan), yaw_deg=None,
-        gps_week=gps["GWk"].astype(np.int64), gps_tow_ms=gps["GMS"].astype(np.int64),
-        instance=0, name="GPS[0]", source=source),)
+    gnss = (
+        GnssData(
+            time_us=gps["TimeUS"].astype(np.int64),
+            lat_deg=d(gps, "Lat"),
+            lon_deg=d(gps, "Lng"),
+            height_m=alt,
+            vel_ned=vel,
+            vel_valid=(fix >= 3) & (gpa["VV"] == 1),
+            fix_type=fix,
+            num_sats=gps["NSats"].astype(np.int64),
+            height_datum=HeightDatum.MSL,
+            undulation_m=d(gpa, "AEl") - alt,
+            h_acc_m=d(gpa, "HAcc"),
+            v_acc_m=d(gpa, "VAcc"),
+            s_acc_mps=np.where(sacc > 0, sacc, np.nan),
+            yaw_deg=None,
+            gps_week=gps["GWk"].astype(np.int64),
+            gps_tow_ms=gps["GMS"].astype(np.int64),
+            instance=0,
+            name="GPS[0]",
+            source=source,
+        ),
+    )
     mags: tuple[MagData, ...] = ()
     if records.get("MAG"):
         m = records["MAG"][0]
-        mags = (MagData(time_us=m["TimeUS"].astype(np.int64),
-                        field_ut=np.column_stack([d(m, c) for c in ("MagX", "MagY", "MagZ")])
-                        * 0.1, instance=0, name="MAG[0]", source=source),)
+        mags = (
+            MagData(
+                time_us=m["TimeUS"].astype(np.int64),
+                field_ut=np.column_stack([d(m, c) for c in ("MagX", "MagY", "MagZ")]) * 0.1,
+                instance=0,
+                name="MAG[0]",
+                source=source,
+            ),
+        )
     att: tuple[AttitudeRef, ...] = ()
     if records.get("ATT"):
         a = records["ATT"][0]
-        att = (AttitudeRef(time_us=a["TimeUS"].astype(np.int64), roll_deg=d(a, "Roll"),
-                           pitch_deg=d(a, "Pitch"), yaw_deg=d(a, "Yaw"), name="ATT",
-                           source=source),)
+        att = (
+            AttitudeRef(
+                time_us=a["TimeUS"].astype(np.int64),
+                roll_deg=d(a, "Roll"),
+                pitch_deg=d(a, "Pitch"),
+                yaw_deg=d(a, "Yaw"),
+                name="ATT",
+                source=source,
+            ),
+        )
     parm = records["PARM"][0]
     names, values = df.decode(parm, "Name").tolist(), df.decode(parm, "Value").tolist()
     params = dict(zip(names, values, strict=True))
     return LogStream(
-        source=source, format="ardupilot-dataflash", imus=imus, gnss=gnss, mags=mags,
-        attitude_ref=att, params=params, firmware=FIRMWARE, vehicle_type="copter",
-        meta={"firmware_full": FIRMWARE, "frame": FRAME,
-              "simulator": {"scenario": sc.name, "seed": seed, "version": __version__}})
+        source=source,
+        format="ardupilot-dataflash",
+        imus=imus,
+        gnss=gnss,
+        mags=mags,
+        attitude_ref=att,
+        params=params,
+        firmware=FIRMWARE,
+        vehicle_type="copter",
+        meta={
+            "firmware_full": FIRMWARE,
+            "frame": FRAME,
+            "simulator": {"scenario": sc.name, "seed": seed, "version": __version__},
+        },
+    )
 
 
-def simulate_flight(scenario: str | Scenario, seed: int, duration_s: float | None = None,
-                    **overrides: Any) -> SimResult:
+def simulate_flight(
+    scenario: str | Scenario, seed: int, duration_s: float | None = None, **overrides: Any
+) -> SimResult:
     """Simulate one flight.
 
     scenario : a name in :data:`SCENARIOS` or a :class:`Scenario`.
@@ -370,10 +509,25 @@ def simulate_flight(scenario: str | Scenario, seed: int, duration_s: float | Non
     kin = traj.evaluate(t)
     e = _imu(sc, seed, kin, t)
     rate = round(sc.imu_rate_hz)
-    imu = df.encode("IMU", n, TimeUS=time_us, I=0, GyrX=e["gyro"][:, 0], GyrY=e["gyro"][:, 1],
-                    GyrZ=e["gyro"][:, 2], AccX=e["accel"][:, 0], AccY=e["accel"][:, 1],
-                    AccZ=e["accel"][:, 2], EG=0, EA=0, T=e["temp_log"], GH=1, AH=1,
-                    GHz=rate, AHz=rate)
+    imu = df.encode(
+        "IMU",
+        n,
+        TimeUS=time_us,
+        I=0,
+        GyrX=e["gyro"][:, 0],
+        GyrY=e["gyro"][:, 1],
+        GyrZ=e["gyro"][:, 2],
+        AccX=e["accel"][:, 0],
+        AccY=e["accel"][:, 1],
+        AccZ=e["accel"][:, 2],
+        EG=0,
+        EA=0,
+        T=e["temp_log"],
+        GH=1,
+        AH=1,
+        GHz=rate,
+        AHz=rate,
+    )
     gps, gpa, gnss_truth = _gnss(sc, seed, traj, t0_us, t_end_us)
     hdr_us = max(t0_us - 500_000, 0)
     names = ["FMT", "UNIT", "MULT", "FMTU", "PARM", "MSG", "VER", "IMU", "GPS", "GPA"]
@@ -385,46 +539,90 @@ def simulate_flight(scenario: str | Scenario, seed: int, duration_s: float | Non
         names.append("ATT")
         records["ATT"] = [_att(sc, seed, traj, t0_us, t_end_us)]
     # camera triggers: CAM records on the survey legs, truth at the camera
-    cam = _camera.simulate_camera(sc, seed, traj, traj.segments,
-                                  f"simulated:{sc.name}:seed={seed}")
+    cam = _camera.simulate_camera(sc, seed, traj, traj.segments, f"simulated:{sc.name}:seed={seed}")
     if cam is not None:
         names.append("CAM")
         records["CAM"] = [cam[0]]
     prm = _params(sc)
-    records["PARM"] = [df.encode("PARM", len(prm), TimeUS=hdr_us, Name=[p[0] for p in prm],
-                                 Value=[float(p[1]) for p in prm],
-                                 Default=[float(p[2]) for p in prm])]
-    msgs = [FIRMWARE, f"Frame: {FRAME}",
-            f"sinsnav simulate {sc.name} seed {seed}"[:64]]
-    records["MSG"] = [df.encode("MSG", len(msgs), TimeUS=hdr_us, Message=msgs),
-                      df.encode("MSG", 1, TimeUS=int(gps["TimeUS"][0]),
-                                Message="EKF3 IMU0 is using GPS")]
-    records["VER"] = [df.encode("VER", 1, TimeUS=hdr_us, BT=3, BST=65535, Maj=4, Min=7, Pat=0,
-                                FWT=0, GH=0, FWS=FIRMWARE, APJ=0, BU=2, FV=2, IMI=0, ICI=0)]
+    records["PARM"] = [
+        df.encode(
+            "PARM",
+            len(prm),
+            TimeUS=hdr_us,
+            Name=[p[0] for p in prm],
+            Value=[float(p[1]) for p in prm],
+            Default=[float(p[2]) for p in prm],
+        )
+    ]
+    msgs = [FIRMWARE, f"Frame: {FRAME}", f"sinsnav simulate {sc.name} seed {seed}"[:64]]
+    records["MSG"] = [
+        df.encode("MSG", len(msgs), TimeUS=hdr_us, Message=msgs),
+        df.encode("MSG", 1, TimeUS=int(gps["TimeUS"][0]), Message="EKF3 IMU0 is using GPS"),
+    ]
+    records["VER"] = [
+        df.encode(
+            "VER",
+            1,
+            TimeUS=hdr_us,
+            BT=3,
+            BST=65535,
+            Maj=4,
+            Min=7,
+            Pat=0,
+            FWT=0,
+            GH=0,
+            FWS=FIRMWARE,
+            APJ=0,
+            BU=2,
+            FV=2,
+            IMI=0,
+            ICI=0,
+        )
+    ]
     records["FMT"] = df.format_records(names)
     records["UNIT"], records["MULT"], records["FMTU"] = (
-        [r] for r in df.unit_records(names, hdr_us))
+        [r] for r in df.unit_records(names, hdr_us)
+    )
     source = f"simulated:{sc.name}:seed={seed}"
     stream = _stream(records, source, sc, seed)
     if cam is not None:
         stream = replace(stream, camera=cam[1])
     truth = Truth(
-        time_us=time_us, lat_deg=np.degrees(kin.lat), lon_deg=np.degrees(kin.lon),
-        alt_m=kin.h - sc.undulation_m, height_m=kin.h, vel_ned=kin.vel_ned,
-        roll_deg=np.degrees(kin.roll), pitch_deg=np.degrees(kin.pitch),
-        yaw_deg=np.mod(np.degrees(kin.yaw), 360.0), temp_c=e["temp"],
-        accel_bias=e["accel_bias"], gyro_drift=e["gyro_drift"],
-        gyro_drift_temp=e["drift_temp"], gyro_true=kin.gyro, accel_true=kin.accel,
-        undulation_m=float(sc.undulation_m))
+        time_us=time_us,
+        lat_deg=np.degrees(kin.lat),
+        lon_deg=np.degrees(kin.lon),
+        alt_m=kin.h - sc.undulation_m,
+        height_m=kin.h,
+        vel_ned=kin.vel_ned,
+        roll_deg=np.degrees(kin.roll),
+        pitch_deg=np.degrees(kin.pitch),
+        yaw_deg=np.mod(np.degrees(kin.yaw), 360.0),
+        temp_c=e["temp"],
+        accel_bias=e["accel_bias"],
+        gyro_drift=e["gyro_drift"],
+        gyro_drift_temp=e["drift_temp"],
+        gyro_true=kin.gyro,
+        accel_true=kin.accel,
+        undulation_m=float(sc.undulation_m),
+    )
     segments = traj.segments
     tp = _truth_params(sc, seed, e, segments)
     config = _filter_config(sc)
     if cam is not None:
         config["camera"] = _camera.camera_config(sc)
-    return SimResult(stream=stream, truth=truth, config=config, truth_params=tp,
-                     scenario=sc, seed=seed, segments=segments, records=records,
-                     gnss_truth=gnss_truth, trajectory=traj,
-                     camera_truth=None if cam is None else cam[2])
+    return SimResult(
+        stream=stream,
+        truth=truth,
+        config=config,
+        truth_params=tp,
+        scenario=sc,
+        seed=seed,
+        segments=segments,
+        records=records,
+        gnss_truth=gnss_truth,
+        trajectory=traj,
+        camera_truth=None if cam is None else cam[2],
+    )
 
 
 def _truth_params(sc: Scenario, seed: int, e: dict, segments) -> dict[str, Any]:
@@ -432,8 +630,11 @@ def _truth_params(sc: Scenario, seed: int, e: dict, segments) -> dict[str, Any]:
     constants, the trajectory's segments."""
     h_acc, v_acc, s_acc = _accuracies(sc)
     skip = {"name", "description", "outages", "track_seed", "temp_ratio"}
-    scen = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(sc).items()
-            if k not in skip and v is not None}
+    scen = {
+        k: (list(v) if isinstance(v, tuple) else v)
+        for k, v in asdict(sc).items()
+        if k not in skip and v is not None
+    }
     out: dict[str, Any] = {
         "simulator": f"sinsnav {__version__}",
         "scenario": sc.name,
@@ -444,7 +645,9 @@ def _truth_params(sc: Scenario, seed: int, e: dict, segments) -> dict[str, Any]:
         "independent_drift_sd_deg_h": float(sc.independent_drift_sd_deg_h),
         "gyro_turn_on_deg_h": [float(v) for v in e["gyro_on"] / sn.DEG_H],
         "accel_turn_on_mg": [float(v) for v in e["accel_on"] / (1e-3 * sn.G0)],
-        "gpa_hacc_m": h_acc, "gpa_vacc_m": v_acc, "gpa_sacc_mps": s_acc,
+        "gpa_hacc_m": h_acc,
+        "gpa_vacc_m": v_acc,
+        "gpa_sacc_mps": s_acc,
         "outages": [[float(a), float(b)] for a, b in sc.outages],
         "parameters": scen,
         "segments": {

@@ -17,16 +17,41 @@ from .sensors import DEG_H
 
 #: Columns of the truth CSV, in order (see the package docstring for their meaning).
 TRUTH_COLUMNS: tuple[str, ...] = (
-    "time_s", "lat_deg", "lon_deg", "alt_m", "vn_mps", "ve_mps", "vd_mps",
-    "roll_deg", "pitch_deg", "yaw_deg", "temp_c",
-    "accel_bias_x_mps2", "accel_bias_y_mps2", "accel_bias_z_mps2",
-    "gyro_drift_x_deg_h", "gyro_drift_y_deg_h", "gyro_drift_z_deg_h",
-    "gyro_drift_temp_x_deg_h", "gyro_drift_temp_y_deg_h", "gyro_drift_temp_z_deg_h",
-    "gyro_drift_ind_x_deg_h", "gyro_drift_ind_y_deg_h", "gyro_drift_ind_z_deg_h",
-    "gyro_drift_n_deg_h", "gyro_drift_e_deg_h", "gyro_drift_d_deg_h",
+    "time_s",
+    "lat_deg",
+    "lon_deg",
+    "alt_m",
+    "vn_mps",
+    "ve_mps",
+    "vd_mps",
+    "roll_deg",
+    "pitch_deg",
+    "yaw_deg",
+    "temp_c",
+    "accel_bias_x_mps2",
+    "accel_bias_y_mps2",
+    "accel_bias_z_mps2",
+    "gyro_drift_x_deg_h",
+    "gyro_drift_y_deg_h",
+    "gyro_drift_z_deg_h",
+    "gyro_drift_temp_x_deg_h",
+    "gyro_drift_temp_y_deg_h",
+    "gyro_drift_temp_z_deg_h",
+    "gyro_drift_ind_x_deg_h",
+    "gyro_drift_ind_y_deg_h",
+    "gyro_drift_ind_z_deg_h",
+    "gyro_drift_n_deg_h",
+    "gyro_drift_e_deg_h",
+    "gyro_drift_d_deg_h",
 )
-_FORMATS = (["%.6f", "%.10f", "%.10f", "%.4f"] + ["%.6f"] * 3 + ["%.8f"] * 3 + ["%.5f"]
-            + ["%.9e"] * 3 + ["%.8f"] * 12)
+_FORMATS = (
+    ["%.6f", "%.10f", "%.10f", "%.4f"]
+    + ["%.6f"] * 3
+    + ["%.8f"] * 3
+    + ["%.5f"]
+    + ["%.9e"] * 3
+    + ["%.8f"] * 12
+)
 
 
 def output_paths(out_path: str | Path) -> dict[str, Path]:
@@ -34,8 +59,12 @@ def output_paths(out_path: str | Path) -> dict[str, Path]:
     events_truth (``OUT.events.truth.csv``, written only for flights with camera triggers)."""
     p = Path(out_path)
     stem = p.with_suffix("") if p.suffix.lower() in LOG_SUFFIXES else p
-    return {"bin": p, "truth": Path(f"{stem}.truth.csv"), "toml": Path(f"{stem}.toml"),
-            "events_truth": Path(f"{stem}.events.truth.csv")}
+    return {
+        "bin": p,
+        "truth": Path(f"{stem}.truth.csv"),
+        "toml": Path(f"{stem}.toml"),
+        "events_truth": Path(f"{stem}.events.truth.csv"),
+    }
 
 
 def check_output(out_path: str | Path) -> None:
@@ -55,8 +84,15 @@ def log_bytes(result: SimResult) -> bytes:
     """The DataFlash file's bytes: header records, then the timed ones by time."""
     r = result.records
     header = [*r["FMT"], *r["UNIT"], *r["MULT"], *r["FMTU"], *r["VER"], r["MSG"][0], *r["PARM"]]
-    timed = [*r["IMU"], *r["GPS"], *r["GPA"], *r.get("MAG", []), *r.get("ATT", []),
-             *r.get("CAM", []), *r["MSG"][1:]]
+    timed = [
+        *r["IMU"],
+        *r["GPS"],
+        *r["GPA"],
+        *r.get("MAG", []),
+        *r.get("ATT", []),
+        *r.get("CAM", []),
+        *r["MSG"][1:],
+    ]
     return df.serialize(header, timed)
 
 
@@ -73,11 +109,22 @@ def truth_table(result: SimResult, truth_rate_hz: float = 50.0) -> np.ndarray:
     step = 1 if truth_rate_hz == 0 else max(1, round(rate / truth_rate_hz))
     ix = np.arange(0, tr.time_us.size, step)
     drift_ned = tr.gyro_drift_ned(ix)
-    cols = [tr.t[ix], tr.lat_deg[ix], tr.lon_deg[ix], tr.alt_m[ix], *tr.vel_ned[ix].T,
-            tr.roll_deg[ix], tr.pitch_deg[ix], tr.yaw_deg[ix], tr.temp_c[ix],
-            *tr.accel_bias[ix].T, *(tr.gyro_drift[ix] / DEG_H).T,
-            *(tr.gyro_drift_temp[ix] / DEG_H).T, *(tr.gyro_drift_ind[ix] / DEG_H).T,
-            *(drift_ned / DEG_H).T]
+    cols = [
+        tr.t[ix],
+        tr.lat_deg[ix],
+        tr.lon_deg[ix],
+        tr.alt_m[ix],
+        *tr.vel_ned[ix].T,
+        tr.roll_deg[ix],
+        tr.pitch_deg[ix],
+        tr.yaw_deg[ix],
+        tr.temp_c[ix],
+        *tr.accel_bias[ix].T,
+        *(tr.gyro_drift[ix] / DEG_H).T,
+        *(tr.gyro_drift_temp[ix] / DEG_H).T,
+        *(tr.gyro_drift_ind[ix] / DEG_H).T,
+        *(drift_ned / DEG_H).T,
+    ]
     return np.column_stack(cols)
 
 
@@ -141,8 +188,9 @@ def write_log(result: SimResult, path: Path, fmt: str = "bin") -> None:
         raise SinsnavError(f"unknown format {fmt!r} (known: {', '.join(FORMATS)})")
 
 
-def write_simulation(result: SimResult, out_path: str | Path,
-                     truth_rate_hz: float = 50.0, fmt: str = "bin") -> dict[str, Path]:
+def write_simulation(
+    result: SimResult, out_path: str | Path, truth_rate_hz: float = 50.0, fmt: str = "bin"
+) -> dict[str, Path]:
     """Write ``OUT.bin``, ``OUT.truth.csv`` (rows at ``truth_rate_hz``, 0 = every IMU sample)
     and ``OUT.toml``, and ``OUT.events.truth.csv`` for a flight with camera triggers (a stale
     one from an earlier run is removed otherwise); each atomically. Returns the paths written
@@ -156,9 +204,11 @@ def write_simulation(result: SimResult, out_path: str | Path,
         np.savetxt(fh, table, fmt=_FORMATS, delimiter=",")
 
     _atomic_write(paths["truth"], csv)
-    text = ("# sinsnav simulated flight: the sensor model a filter should use ([imu], [gnss])\n"
-            "# and the true error sources ([truth], ignored by `sinsnav process`).\n"
-            + dump_toml(result.config, result.truth_params))
+    text = (
+        "# sinsnav simulated flight: the sensor model a filter should use ([imu], [gnss])\n"
+        "# and the true error sources ([truth], ignored by `sinsnav process`).\n"
+        + dump_toml(result.config, result.truth_params)
+    )
     _atomic_write(paths["toml"], lambda fh: fh.write(text.encode()))
     if result.camera_truth is not None:
         from .camera import events_truth_table
@@ -171,6 +221,8 @@ def write_simulation(result: SimResult, out_path: str | Path,
         except FileNotFoundError:
             pass
         except OSError as err:
-            raise SinsnavError(f"cannot remove a stale file: {err.strerror}",
-                               output_paths(out_path)["events_truth"]) from err
+            raise SinsnavError(
+                f"cannot remove a stale file: {err.strerror}",
+                output_paths(out_path)["events_truth"],
+            ) from err
     return paths

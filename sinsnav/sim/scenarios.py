@@ -128,18 +128,51 @@ class Scenario:
         return math.inf if ind == 0 else self.temp_drift_rms_deg_h / ind
 
 
-_VEC3 = {"temp_coef_deg_h_c", "gnss_pos_sd_m", "gnss_corr_sd_m", "lever_arm_m",
-         "camera_lever_arm_m", "camera_mount_rpy_deg"}
+_VEC3 = {
+    "temp_coef_deg_h_c",
+    "gnss_pos_sd_m",
+    "gnss_corr_sd_m",
+    "lever_arm_m",
+    "camera_lever_arm_m",
+    "camera_mount_rpy_deg",
+}
 _VEC2 = {"ground_tilt_deg", "end_tilt_deg"}
-_POSITIVE = {"duration_s", "imu_rate_hz", "gnss_rate_hz", "att_rate_hz", "mag_rate_hz",
-             "gyro_bias_tau_s", "accel_bias_tau_s", "temp_tau_s", "gnss_corr_tau_s",
-             "att_tilt_tau_s", "att_yaw_tau_s", "cruise_speed_mps", "altitude_m",
-             "mag_field_ut"}
-_NONNEG = {"log_start_s", "gyro_arw_deg_rt_h", "gyro_bias_sd_deg_h", "gyro_turn_on_sd_deg_h",
-           "accel_vrw_m_s_rt_h", "accel_bias_sd_mg", "accel_turn_on_sd_mg", "temp_noise_c",
-           "gnss_vel_sd_m_s", "delay_s", "mag_noise_ut", "att_tilt_sd_deg", "att_yaw_sd_deg",
-           "ground_s", "gnss_start_s", "gnss_pos_sd_m", "gnss_corr_sd_m",
-           "camera_interval_s"}
+_POSITIVE = {
+    "duration_s",
+    "imu_rate_hz",
+    "gnss_rate_hz",
+    "att_rate_hz",
+    "mag_rate_hz",
+    "gyro_bias_tau_s",
+    "accel_bias_tau_s",
+    "temp_tau_s",
+    "gnss_corr_tau_s",
+    "att_tilt_tau_s",
+    "att_yaw_tau_s",
+    "cruise_speed_mps",
+    "altitude_m",
+    "mag_field_ut",
+}
+_NONNEG = {
+    "log_start_s",
+    "gyro_arw_deg_rt_h",
+    "gyro_bias_sd_deg_h",
+    "gyro_turn_on_sd_deg_h",
+    "accel_vrw_m_s_rt_h",
+    "accel_bias_sd_mg",
+    "accel_turn_on_sd_mg",
+    "temp_noise_c",
+    "gnss_vel_sd_m_s",
+    "delay_s",
+    "mag_noise_ut",
+    "att_tilt_sd_deg",
+    "att_yaw_sd_deg",
+    "ground_s",
+    "gnss_start_s",
+    "gnss_pos_sd_m",
+    "gnss_corr_sd_m",
+    "camera_interval_s",
+}
 
 
 def _check(name: str, value: Any) -> Any:
@@ -166,8 +199,9 @@ def _check(name: str, value: Any) -> Any:
         try:
             value = tuple((num(a), num(b)) for a, b in value)
         except (TypeError, ValueError):
-            raise ConfigError(f"scenario parameter outages must be pairs (start_s, duration_s), "
-                              f"got {value!r}") from None
+            raise ConfigError(
+                f"scenario parameter outages must be pairs (start_s, duration_s), got {value!r}"
+            ) from None
         if any(b <= 0 for _, b in value):
             raise ConfigError(f"outage durations must be positive, got {value!r}")
         return value
@@ -185,8 +219,9 @@ def _check(name: str, value: Any) -> Any:
         if value is None and name == "track_seed":
             return None
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-            raise ConfigError(f"scenario parameter {name} must be a non-negative integer, "
-                              f"got {value!r}")
+            raise ConfigError(
+                f"scenario parameter {name} must be a non-negative integer, got {value!r}"
+            )
         return int(value)
     elif name == "temp_ratio":
         if value is None:
@@ -206,8 +241,9 @@ def _check(name: str, value: Any) -> Any:
     return value
 
 
-def resolve_scenario(scenario: str | Scenario, duration_s: float | None = None,
-                     **overrides: Any) -> Scenario:
+def resolve_scenario(
+    scenario: str | Scenario, duration_s: float | None = None, **overrides: Any
+) -> Scenario:
     """The scenario with overrides applied and checked; the temperature ratio applied.
 
     ``temp_ratio`` (if set, by the scenario or an override) rescales the gyro's independent
@@ -232,26 +268,35 @@ def resolve_scenario(scenario: str | Scenario, duration_s: float | None = None,
     # integer-microsecond IMU interval, integer-millisecond GNSS interval
     dt_us = 1e6 / sc.imu_rate_hz
     if abs(dt_us - round(dt_us)) > 1e-9:
-        raise ConfigError(f"imu_rate_hz {sc.imu_rate_hz:g} does not give a whole number of "
-                          f"microseconds per sample")
+        raise ConfigError(
+            f"imu_rate_hz {sc.imu_rate_hz:g} does not give a whole number of "
+            f"microseconds per sample"
+        )
     dt_ms = 1e3 / sc.gnss_rate_hz
     if abs(dt_ms - round(dt_ms)) > 1e-9:
-        raise ConfigError(f"gnss_rate_hz {sc.gnss_rate_hz:g} does not give a whole number of "
-                          f"milliseconds per fix")
+        raise ConfigError(
+            f"gnss_rate_hz {sc.gnss_rate_hz:g} does not give a whole number of milliseconds per fix"
+        )
     if abs(sc.delay_s * 1e3 - round(sc.delay_s * 1e3)) > 1e-9:
-        raise ConfigError(f"delay_s {sc.delay_s:g} must be a whole number of milliseconds "
-                          f"(GPS1_DELAY_MS)")
+        raise ConfigError(
+            f"delay_s {sc.delay_s:g} must be a whole number of milliseconds (GPS1_DELAY_MS)"
+        )
     if sc.delay_s > 0.25:
         raise ConfigError(f"delay_s {sc.delay_s:g} exceeds ArduPilot's 250 ms limit")
     if sc.temp_ratio is not None:
         ind = sc.independent_drift_sd_deg_h
         temp = sc.temp_drift_rms_deg_h
         if ind == 0 or temp == 0:
-            raise ConfigError("temp_ratio needs non-zero temperature coefficients, temperature "
-                              "rise and independent gyro drift")
+            raise ConfigError(
+                "temp_ratio needs non-zero temperature coefficients, temperature "
+                "rise and independent gyro drift"
+            )
         f = temp / sc.temp_ratio / ind
-        sc = dataclasses.replace(sc, gyro_bias_sd_deg_h=sc.gyro_bias_sd_deg_h * f,
-                                 gyro_turn_on_sd_deg_h=sc.gyro_turn_on_sd_deg_h * f)
+        sc = dataclasses.replace(
+            sc,
+            gyro_bias_sd_deg_h=sc.gyro_bias_sd_deg_h * f,
+            gyro_turn_on_sd_deg_h=sc.gyro_turn_on_sd_deg_h * f,
+        )
     return sc
 
 
@@ -277,8 +322,9 @@ def _landing_time(p: np.ndarray, sc: Scenario) -> float:
 def _take_off(pl: Planner, sc: Scenario, hover_s: float = 5.0) -> None:
     pl.hold(sc.ground_s, kind="ground")
     pl.goto([0.0, 0.0, -0.5], 0.5, kind="liftoff", min_duration=_LIFT_S, off_deg=(0.0, 0.0))
-    pl.goto([0.0, 0.0, -sc.altitude_m], _CLIMB_V, kind="climb", min_duration=8.0,
-            yaw_deg=sc.course_deg)
+    pl.goto(
+        [0.0, 0.0, -sc.altitude_m], _CLIMB_V, kind="climb", min_duration=8.0, yaw_deg=sc.course_deg
+    )
     pl.hold(hover_s, kind="hover")
 
 
@@ -288,15 +334,16 @@ def _land_and_wait(pl: Planner, sc: Scenario, t_end: float) -> None:
     if np.linalg.norm(pl.p - home) > 0.01:
         pl.goto(home, _GOTO_V, kind="goto")
     pl.goto([0.0, 0.0, -0.5], _CLIMB_V, kind="descent", min_duration=8.0)
-    pl.goto([0.0, 0.0, 0.0], 0.5, kind="touchdown", min_duration=_LIFT_S,
-            off_deg=sc.end_tilt_deg)
+    pl.goto([0.0, 0.0, 0.0], 0.5, kind="touchdown", min_duration=_LIFT_S, off_deg=sc.end_tilt_deg)
     rest = t_end - pl.t
     if rest < _MIN_END_GROUND_S:
         need = pl.t + _MIN_END_GROUND_S - sc.log_start_s
-        raise ConfigError(f"duration {sc.duration_s:g} s is too short for the "
-                          f"{sc.trajectory!r} pattern of scenario {sc.name!r} with ground_s "
-                          f"{sc.ground_s:g} and altitude_m {sc.altitude_m:g} (needs at least "
-                          f"{math.ceil(need)} s)")
+        raise ConfigError(
+            f"duration {sc.duration_s:g} s is too short for the "
+            f"{sc.trajectory!r} pattern of scenario {sc.name!r} with ground_s "
+            f"{sc.ground_s:g} and altitude_m {sc.altitude_m:g} (needs at least "
+            f"{math.ceil(need)} s)"
+        )
     pl.hold(rest, kind="ground")
 
 
@@ -319,8 +366,9 @@ class _Budget:
             pl.change_velocity(duration, math.degrees(pl.course), 0.0, yaw="keep", kind="accel")
 
 
-def _loop(pl: Planner, course: float, next_course: float, v: float, turn: float,
-          legs: np.ndarray) -> None:
+def _loop(
+    pl: Planner, course: float, next_course: float, v: float, turn: float, legs: np.ndarray
+) -> None:
     """One racetrack loop of the mission pattern, ending at rest at its start point.
 
     Out along ``course``, turn, across, slow down, turn back, speed up, back until about level
@@ -460,50 +508,77 @@ def build_trajectory(sc: Scenario) -> Trajectory:
 _PAPER = Scenario(
     name="paper",
     description="The paper's conditions: 1 Hz GNSS with 6/5/10 m white noise, 200 Hz "
-                "tactical IMU, gyro drift 1 deg/h GM + 0.5 deg/h turn-on, temperature "
-                "coefficients ~0.05 deg/h/degC over a 20 degC warm-up; 25 min.",
+    "tactical IMU, gyro drift 1 deg/h GM + 0.5 deg/h turn-on, temperature "
+    "coefficients ~0.05 deg/h/degC over a 20 degC warm-up; 25 min.",
 )
 
 _MEMS_SENSORS: dict[str, Any] = {
-    "imu_rate_hz": 400.0, "gnss_rate_hz": 5.0,
+    "imu_rate_hz": 400.0,
+    "gnss_rate_hz": 5.0,
     **PRESETS["mems"]["imu"],  # the sensor model the estimator is told
     "gnss_pos_sd_m": tuple(PRESETS["mems"]["gnss"]["pos_sd_m"]),
     "gnss_vel_sd_m_s": PRESETS["mems"]["gnss"]["vel_sd_m_s"],
-    "temp_start_c": 20.0, "temp_rise_c": 15.0, "temp_tau_s": 400.0,
+    "temp_start_c": 20.0,
+    "temp_rise_c": 15.0,
+    "temp_tau_s": 400.0,
     "temp_coef_deg_h_c": (0.4, -0.5, 0.6),
-    "lever_arm_m": (0.10, 0.02, -0.15), "delay_s": 0.12,
+    "lever_arm_m": (0.10, 0.02, -0.15),
+    "delay_s": 0.12,
 }
 
 SCENARIOS: dict[str, Scenario] = {
     "paper": _PAPER,
     "paper-temp": dataclasses.replace(
-        _PAPER, name="paper-temp", temp_ratio=10.0,
+        _PAPER,
+        name="paper-temp",
+        temp_ratio=10.0,
         description="The paper's conditions with the temperature-driven gyro drift ten times "
-                    "the independent drift (temp_ratio = 10: GM and turn-on sds scaled down)."),
+        "the independent drift (temp_ratio = 10: GM and turn-on sds scaled down).",
+    ),
     "mems": Scenario(
-        name="mems", duration_s=900.0, **_MEMS_SENSORS,
+        name="mems",
+        duration_s=900.0,
+        **_MEMS_SENSORS,
         outages=((500.0, 20.0),),
         description="Consumer MEMS IMU at 400 Hz (PRESETS['mems']), 5 Hz GNSS of 1.5 m, "
-                    "antenna lever arm, 120 ms delay, one 20 s GNSS outage; 15 min."),
+        "antenna lever arm, 120 ms delay, one 20 s GNSS outage; 15 min.",
+    ),
     "gnss-correlated": Scenario(
-        name="gnss-correlated", duration_s=900.0,
+        name="gnss-correlated",
+        duration_s=900.0,
         **{**_MEMS_SENSORS, "gnss_pos_sd_m": (0.5, 0.5, 1.0)},
-        gnss_corr_sd_m=(1.4, 1.4, 2.8), gnss_corr_tau_s=120.0,
+        gnss_corr_sd_m=(1.4, 1.4, 2.8),
+        gnss_corr_tau_s=120.0,
         description="The mems scenario with time-correlated GNSS position errors: white "
-                    "0.5/0.5/1.0 m plus first-order GM 1.4/1.4/2.8 m, tau 120 s; no outage."),
+        "0.5/0.5/1.0 m plus first-order GM 1.4/1.4/2.8 m, tau 120 s; no outage.",
+    ),
     "short": Scenario(
-        name="short", duration_s=180.0, trajectory="short", cruise_speed_mps=6.0,
-        altitude_m=15.0, **{**_MEMS_SENSORS, "imu_rate_hz": 200.0},
+        name="short",
+        duration_s=180.0,
+        trajectory="short",
+        cruise_speed_mps=6.0,
+        altitude_m=15.0,
+        **{**_MEMS_SENSORS, "imu_rate_hz": 200.0},
         description="3 minutes: 60 s on the ground, one leg with a turn and a sideways move, "
-                    "hover, landing; MEMS IMU at 200 Hz, 5 Hz GNSS."),
+        "hover, landing; MEMS IMU at 200 Hz, 5 Hz GNSS.",
+    ),
     "bench-1h": Scenario(
-        name="bench-1h", duration_s=3600.0, **_MEMS_SENSORS,
+        name="bench-1h",
+        duration_s=3600.0,
+        **_MEMS_SENSORS,
         outages=((1800.0, 30.0),),
         description="One hour of the mission pattern, 400 Hz MEMS IMU, 5 Hz GNSS, one 30 s "
-                    "outage: the benchmark."),
+        "outage: the benchmark.",
+    ),
     "survey": Scenario(
-        name="survey", duration_s=1200.0, trajectory="survey", cruise_speed_mps=6.0,
-        altitude_m=60.0, course_deg=0.0, **_MEMS_SENSORS,
+        name="survey",
+        duration_s=1200.0,
+        trajectory="survey",
+        cruise_speed_mps=6.0,
+        altitude_m=60.0,
+        course_deg=0.0,
+        **_MEMS_SENSORS,
         description="Lawnmower survey: 400 m lines 50 m apart at 6 m/s, U-turns; MEMS IMU "
-                    "400 Hz, 5 Hz GNSS; 20 min."),
+        "400 Hz, 5 Hz GNSS; 20 min.",
+    ),
 }

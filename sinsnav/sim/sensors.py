@@ -25,8 +25,15 @@ def rng_for(seed: int, stream: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(stream)])
 
 
-def gauss_markov(rng: np.random.Generator, n: int, dt: float, sd, tau, width: int = 3,
-                 start: np.ndarray | None = None) -> np.ndarray:
+def gauss_markov(
+    rng: np.random.Generator,
+    n: int,
+    dt: float,
+    sd,
+    tau,
+    width: int = 3,
+    start: np.ndarray | None = None,
+) -> np.ndarray:
     """First-order Gauss-Markov sequences by the exact discrete recursion.
 
     x[0] ~ N(0, sd^2) (stationary start) unless ``start`` is given; x[k+1] = phi x[k] + w[k],

@@ -140,8 +140,7 @@ def _channels_kernel(c0, c1, c2, seg, tau):
 
 
 @njit
-def _tilt_rates_kernel(c0, c1, c2, seg, tau, dtau, offsets, weights, lat0, h0,
-                       rho_n, rho_e):
+def _tilt_rates_kernel(c0, c1, c2, seg, tau, dtau, offsets, weights, lat0, h0, rho_n, rho_e):
     """Weighted sums over the stencil of roll and pitch (the same chain as
     :meth:`Trajectory._evaluate_chunk`, written per sample): returns (n,) sums
     sum_k w_k roll(tau + offsets_k dtau) and the same for pitch."""
@@ -263,8 +262,14 @@ class Trajectory:
     lat0_deg, lon0_deg : start point (WGS-84).  h0_m : start height above the ellipsoid.
     """
 
-    def __init__(self, lat0_deg: float, lon0_deg: float, h0_m: float,
-                 segments: list[Segment], coefs: np.ndarray) -> None:
+    def __init__(
+        self,
+        lat0_deg: float,
+        lon0_deg: float,
+        h0_m: float,
+        segments: list[Segment],
+        coefs: np.ndarray,
+    ) -> None:
         self.lat0 = math.radians(lat0_deg)
         self.lon0 = math.radians(lon0_deg)
         self.h0 = float(h0_m)
@@ -349,8 +354,19 @@ class Trajectory:
         # the polynomials of this sample's own segment.
         dtau = DIFF_STEP_S / self._dur[seg]
         droll, dpitch = _tilt_rates_kernel(
-            self.coefs, self._c1, self._c2, seg, tau, dtau, _OFFSETS, _WEIGHTS, self.lat0,
-            self.h0, self._rho_n, self._rho_e)
+            self.coefs,
+            self._c1,
+            self._c2,
+            seg,
+            tau,
+            dtau,
+            _OFFSETS,
+            _WEIGHTS,
+            self.lat0,
+            self.h0,
+            self._rho_n,
+            self._rho_e,
+        )
         droll /= DIFF_STEP_S
         dpitch /= DIFF_STEP_S
         dyaw = dp[:, CH_YAW]
@@ -365,10 +381,21 @@ class Trajectory:
         w_en_b = np.einsum("nij,nj->ni", mat_bn, w_en)
         gyro = w_nb + np.einsum("nij,nj->ni", mat_bn, w_ie) + w_en_b
         accel = np.einsum("nij,nj->ni", mat_bn, f_n)
-        return {"lat": lat, "lon": lon, "h": h, "vel_ned": vel, "acc_ned": acc, "roll": roll,
-                "pitch": pitch, "yaw": yaw, "gyro": gyro, "accel": accel, "omega_nb_b": w_nb,
-                "omega_eb_b": w_nb + w_en_b,
-                "euler_rates": np.stack([droll, dpitch, dyaw], axis=1)}
+        return {
+            "lat": lat,
+            "lon": lon,
+            "h": h,
+            "vel_ned": vel,
+            "acc_ned": acc,
+            "roll": roll,
+            "pitch": pitch,
+            "yaw": yaw,
+            "gyro": gyro,
+            "accel": accel,
+            "omega_nb_b": w_nb,
+            "omega_eb_b": w_nb + w_en_b,
+            "euler_rates": np.stack([droll, dpitch, dyaw], axis=1),
+        }
 
     def evaluate(self, t: np.ndarray | float) -> Kinematics:
         """The exact kinematic state at times ``t`` (log clock, s; any order, any count)."""
@@ -378,20 +405,22 @@ class Trajectory:
             return Kinematics(**self._evaluate_chunk(t))
         out: dict[str, np.ndarray] = {}
         for a in range(0, n, _CHUNK):
-            part = self._evaluate_chunk(t[a:a + _CHUNK])
+            part = self._evaluate_chunk(t[a : a + _CHUNK])
             for k, v in part.items():
                 if k not in out:
                     out[k] = np.empty((n,) + v.shape[1:])
-                out[k][a:a + _CHUNK] = v
+                out[k][a : a + _CHUNK] = v
         return Kinematics(**out)
 
     def local_ned(self, lat: np.ndarray, lon: np.ndarray, h: np.ndarray) -> np.ndarray:
         """Inverse of the geodetic mapping: grid metres (N, E, D) of points, (n, 3)."""
-        return np.stack([(lat - self.lat0) * self._rho_n, (lon - self.lon0) * self._rho_e,
-                         self.h0 - h], axis=1)
+        return np.stack(
+            [(lat - self.lat0) * self._rho_n, (lon - self.lon0) * self._rho_e, self.h0 - h], axis=1
+        )
 
 
 # --- building trajectories ---------------------------------------------------------------
+
 
 class Planner:
     """Builds a trajectory segment by segment from rest-to-rest and constant-velocity states.
@@ -424,8 +453,7 @@ class Planner:
         """The angle equivalent to ``yaw`` (rad) closest to the current unwrapped yaw."""
         return self.yaw + (yaw - self.yaw + math.pi) % (2 * math.pi) - math.pi
 
-    def add(self, duration: float, p1, v1, kind: str, yaw1: float | None = None,
-            off1=None) -> None:
+    def add(self, duration: float, p1, v1, kind: str, yaw1: float | None = None, off1=None) -> None:
         """Append a segment to the end state (p1, v1, yaw1 rad, offsets rad)."""
         if duration <= 0:
             raise ValueError(f"segment duration must be positive, got {duration}")
@@ -445,8 +473,9 @@ class Planner:
         self.p, self.v, self.yaw, self.off = p1, v1, yaw1, off1
 
     # primitives
-    def hold(self, duration: float, kind: str = "hover", yaw_deg: float | None = None,
-             off_deg=None) -> None:
+    def hold(
+        self, duration: float, kind: str = "hover", yaw_deg: float | None = None, off_deg=None
+    ) -> None:
         """Stay where the vehicle is (at rest), optionally turning to a yaw."""
         if self.speed > 1e-9 or abs(self.v[2]) > 1e-9:
             raise ValueError("hold needs the vehicle at rest")
@@ -458,8 +487,15 @@ class Planner:
         """Constant velocity (straight line)."""
         self.add(duration, self.p + self.v * duration, self.v, kind)
 
-    def change_velocity(self, duration: float, course_deg: float, speed: float,
-                        vz: float = 0.0, yaw: str | float = "course", kind: str = "turn") -> None:
+    def change_velocity(
+        self,
+        duration: float,
+        course_deg: float,
+        speed: float,
+        vz: float = 0.0,
+        yaw: str | float = "course",
+        kind: str = "turn",
+    ) -> None:
         """Blend the velocity to a new one: the velocity follows v0 + (v1 - v0) S(t/T) with S
         a smooth step, so the end point is p0 + T (v0 + v1) / 2.
 
@@ -476,8 +512,15 @@ class Planner:
             yaw1 = self.nearest_yaw(math.radians(float(yaw)))
         self.add(duration, self.p + 0.5 * duration * (self.v + v1), v1, kind, yaw1)
 
-    def goto(self, p1, vmax: float, kind: str = "goto", yaw_deg: float | None = None,
-             min_duration: float = 6.0, off_deg=None) -> None:
+    def goto(
+        self,
+        p1,
+        vmax: float,
+        kind: str = "goto",
+        yaw_deg: float | None = None,
+        min_duration: float = 6.0,
+        off_deg=None,
+    ) -> None:
         """Rest-to-rest move to a point, peak speed about ``vmax`` (peak = 2.46 x mean)."""
         p1 = np.asarray(p1, dtype=float)
         dist = float(np.linalg.norm(p1 - self.p))

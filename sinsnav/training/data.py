@@ -218,8 +218,9 @@ class FlightSignals:
     def unobservable(self) -> np.ndarray:
         from ..nn.apply import heading_unobservable
 
-        return heading_unobservable(self.t, self.vel, self.lat_deg, self.alt_m, self.rpy_deg,
-                                    self.bounds)
+        return heading_unobservable(
+            self.t, self.vel, self.lat_deg, self.alt_m, self.rpy_deg, self.bounds
+        )
 
 
 def _heading_refs(stream) -> list[str]:
@@ -237,11 +238,21 @@ def signals_from_result(res, name: str, source: str = "", stream=None) -> Flight
 
     s = res.smoothed
     return FlightSignals(
-        name=name, source=source or name, t=s.t, dphi=s.dphi, gyro_drift=s.gyro_drift,
-        rpy_deg=s.rpy_deg, vel=s.vel, lat_deg=s.lat_deg, alt_m=s.alt_m,
-        sd_yaw_deg=s.sd_rpy_deg[:, 2], temp_c=np.asarray(res.temp_c, dtype=float),
+        name=name,
+        source=source or name,
+        t=s.t,
+        dphi=s.dphi,
+        gyro_drift=s.gyro_drift,
+        rpy_deg=s.rpy_deg,
+        vel=s.vel,
+        lat_deg=s.lat_deg,
+        alt_m=s.alt_m,
+        sd_yaw_deg=s.sd_rpy_deg[:, 2],
+        temp_c=np.asarray(res.temp_c, dtype=float),
         bounds=solution_bounds(s.t, res.summary.get("segments")),
-        heading_refs=_heading_refs(stream) if stream is not None else [], sd_dphi=s.sd_dphi)
+        heading_refs=_heading_refs(stream) if stream is not None else [],
+        sd_dphi=s.sd_dphi,
+    )
 
 
 def output_prefix(path: str | Path) -> Path | None:
@@ -274,12 +285,32 @@ def signals_from_outputs(prefix: str | Path) -> FlightSignals:
         st = read_csv(files["states.csv"])
     except (OSError, ValueError, UnicodeDecodeError, IndexError) as err:
         raise LogReadError(f"cannot read process outputs: {err}", prefix) from err
-    need_t = ("time_s", "lat_deg", "alt_m", "vn_mps", "ve_mps", "vd_mps", "roll_deg",
-              "pitch_deg", "yaw_deg", "sd_yaw_deg")
-    need_s = ("time_s", "gyro_drift_x_deg_h", "gyro_drift_y_deg_h", "gyro_drift_z_deg_h",
-              "att_err_n_arcmin", "att_err_e_arcmin", "att_err_d_arcmin", "temp_c")
-    for cols, need, p in ((traj, need_t, files["trajectory.csv"]),
-                          (st, need_s, files["states.csv"])):
+    need_t = (
+        "time_s",
+        "lat_deg",
+        "alt_m",
+        "vn_mps",
+        "ve_mps",
+        "vd_mps",
+        "roll_deg",
+        "pitch_deg",
+        "yaw_deg",
+        "sd_yaw_deg",
+    )
+    need_s = (
+        "time_s",
+        "gyro_drift_x_deg_h",
+        "gyro_drift_y_deg_h",
+        "gyro_drift_z_deg_h",
+        "att_err_n_arcmin",
+        "att_err_e_arcmin",
+        "att_err_d_arcmin",
+        "temp_c",
+    )
+    for cols, need, p in (
+        (traj, need_t, files["trajectory.csv"]),
+        (st, need_s, files["states.csv"]),
+    ):
         miss = [c for c in need if c not in cols]
         if miss:
             raise MissingDataError(f"lacks column(s) {', '.join(miss)}", p)
@@ -289,18 +320,24 @@ def signals_from_outputs(prefix: str | Path) -> FlightSignals:
     deg_h = math.pi / 180.0 / 3600.0
     log_path = str(summary.get("input", {}).get("path") or "")
     return FlightSignals(
-        name=prefix.name, source=str(prefix), t=t,
+        name=prefix.name,
+        source=str(prefix),
+        t=t,
         dphi=np.stack([st[f"att_err_{c}_arcmin"] for c in "ned"], 1) / _ARCMIN,
         gyro_drift=np.stack([st[f"gyro_drift_{c}_deg_h"] for c in "xyz"], 1) * deg_h,
         rpy_deg=np.stack([traj[c] for c in ("roll_deg", "pitch_deg", "yaw_deg")], 1),
         vel=np.stack([traj[c] for c in ("vn_mps", "ve_mps", "vd_mps")], 1),
-        lat_deg=traj["lat_deg"], alt_m=traj["alt_m"], sd_yaw_deg=traj["sd_yaw_deg"],
+        lat_deg=traj["lat_deg"],
+        alt_m=traj["alt_m"],
+        sd_yaw_deg=traj["sd_yaw_deg"],
         temp_c=np.asarray(st["temp_c"], dtype=float),
         bounds=solution_bounds(t, summary.get("segments")),
         files=[files["trajectory.csv"], files["states.csv"]],
         log_path=log_path,
         sd_dphi=np.stack([st[f"sd_att_err_{c}_arcmin"] for c in "ned"], 1) / _ARCMIN
-        if all(f"sd_att_err_{c}_arcmin" in st for c in "ned") else None)
+        if all(f"sd_att_err_{c}_arcmin" in st for c in "ned")
+        else None,
+    )
 
 
 def truth_beside(path: str | Path, prefix: bool = False) -> Path | None:
@@ -313,8 +350,9 @@ def truth_beside(path: str | Path, prefix: bool = False) -> Path | None:
 
 def _log_map(m: np.ndarray) -> np.ndarray:
     """Rotation vectors of rotation matrices (..., 3, 3) (angles below 180 deg)."""
-    v = 0.5 * np.stack([m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0],
-                        m[..., 1, 0] - m[..., 0, 1]], -1)
+    v = 0.5 * np.stack(
+        [m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1
+    )
     c = np.clip((np.trace(m, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
     th = np.arccos(c)
     s = np.sin(th)
@@ -352,8 +390,9 @@ def read_truth_attitude(path: str | Path, t: np.ndarray) -> np.ndarray:
         miss = [c for c in cols if c not in header]
         if miss:
             raise MissingDataError(f"truth CSV lacks column(s) {', '.join(miss)}", path)
-        data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=[header.index(c) for c in cols],
-                          ndmin=2)
+        data = np.loadtxt(
+            path, delimiter=",", skiprows=1, usecols=[header.index(c) for c in cols], ndmin=2
+        )
     except (OSError, ValueError, UnicodeDecodeError) as err:
         raise LogReadError(f"cannot read truth CSV: {err}", path) from err
     tt = data[:, 0]
@@ -361,22 +400,34 @@ def read_truth_attitude(path: str | Path, t: np.ndarray) -> np.ndarray:
         raise LogReadError("truth time_s is not strictly increasing", path)
     tol = max(0.5, 2.0 * float(np.median(np.diff(tt))))  # the last rows of a coarse truth
     if t[0] < tt[0] - tol or t[-1] > tt[-1] + tol:
-        raise MissingDataError(f"the truth covers {tt[0]:.2f}-{tt[-1]:.2f} s, the solution "
-                               f"{t[0]:.2f}-{t[-1]:.2f} s: not the same flight?", path)
+        raise MissingDataError(
+            f"the truth covers {tt[0]:.2f}-{tt[-1]:.2f} s, the solution "
+            f"{t[0]:.2f}-{t[-1]:.2f} s: not the same flight?",
+            path,
+        )
     yaw = np.degrees(np.unwrap(np.radians(data[:, 3])))
-    return np.stack([np.interp(t, tt, data[:, 1]), np.interp(t, tt, data[:, 2]),
-                     np.interp(t, tt, yaw)], 1)
+    return np.stack(
+        [np.interp(t, tt, data[:, 1]), np.interp(t, tt, data[:, 2]), np.interp(t, tt, yaw)], 1
+    )
 
 
-def with_truth(fs: FlightSignals, rpy_true_deg: np.ndarray, truth_file: str | None = None,
-               ) -> FlightSignals:
+def with_truth(
+    fs: FlightSignals,
+    rpy_true_deg: np.ndarray,
+    truth_file: str | None = None,
+) -> FlightSignals:
     """``fs`` with ``dphi_z_true`` from the true attitude at its times (K, 3) deg."""
     from ..nav.states import paper_axes
 
     z = paper_axes(true_dphi(fs.dphi, fs.rpy_deg, rpy_true_deg))[2]
     files = list(fs.files) + ([Path(truth_file)] if truth_file else [])
-    return replace(fs, dphi_z_true=z, files=files, truth_file=truth_file,
-                   rpy_true_deg=np.asarray(rpy_true_deg, dtype=float))
+    return replace(
+        fs,
+        dphi_z_true=z,
+        files=files,
+        truth_file=truth_file,
+        rpy_true_deg=np.asarray(rpy_true_deg, dtype=float),
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -413,25 +464,43 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
-def _row(fs: FlightSignals, seg: int, i0: int, i1: int, source: str, status: str,
-         reason: str = "", samples: int = 0, rate: float | None = None) -> dict[str, Any]:
+def _row(
+    fs: FlightSignals,
+    seg: int,
+    i0: int,
+    i1: int,
+    source: str,
+    status: str,
+    reason: str = "",
+    samples: int = 0,
+    rate: float | None = None,
+) -> dict[str, Any]:
     t, temp = fs.t, fs.temp_c
     tt = temp[i0:i1]
     fin = tt[np.isfinite(tt)]
     return {
-        "input": fs.name, "segment": seg, "start_s": round(float(t[i0]), 2),
-        "end_s": round(float(t[i1 - 1]), 2), "duration_s": round(float(t[i1 - 1] - t[i0]), 1),
+        "input": fs.name,
+        "segment": seg,
+        "start_s": round(float(t[i0]), 2),
+        "end_s": round(float(t[i1 - 1]), 2),
+        "duration_s": round(float(t[i1 - 1] - t[i0]), 1),
         "temp_start_c": round(float(fin[0]), 2) if fin.size else None,
         "temp_end_c": round(float(fin[-1]), 2) if fin.size else None,
         "temp_rate_c_per_min": None if rate is None else round(rate, 3),
-        "dphi_z_from": source, "samples": samples, "status": status, "reason": reason,
+        "dphi_z_from": source,
+        "samples": samples,
+        "status": status,
+        "reason": reason,
     }
 
 
-def training_segments(fs: FlightSignals, min_temp_rate: float = MIN_TEMP_RATE_C_PER_MIN,
-                      max_heading_sd_deg: float = MAX_HEADING_SD_DEG,
-                      rate_hz: float = TRAIN_RATE_HZ, min_segment_s: float = MIN_SEGMENT_S,
-                      ) -> tuple[list[TrainingSegment], list[dict[str, Any]]]:
+def training_segments(
+    fs: FlightSignals,
+    min_temp_rate: float = MIN_TEMP_RATE_C_PER_MIN,
+    max_heading_sd_deg: float = MAX_HEADING_SD_DEG,
+    rate_hz: float = TRAIN_RATE_HZ,
+    min_segment_s: float = MIN_SEGMENT_S,
+) -> tuple[list[TrainingSegment], list[dict[str, Any]]]:
     """The training segments of one flight, and a row per stretch found or skipped.
 
     See the module docstring for the rules. Without truth, dphi_z comes from manoeuvres.
@@ -446,8 +515,17 @@ def training_segments(fs: FlightSignals, min_temp_rate: float = MIN_TEMP_RATE_C_
     for k, (i0, i1) in enumerate(fs.bounds):
         ts = t[i0:i1]
         if i1 - i0 < 3 or ts[-1] - ts[0] < min_segment_s:
-            rows.append(_row(fs, k, i0, i1, source, "skipped",
-                             f"processed segment shorter than {min_segment_s:g} s"))
+            rows.append(
+                _row(
+                    fs,
+                    k,
+                    i0,
+                    i1,
+                    source,
+                    "skipped",
+                    f"processed segment shorter than {min_segment_s:g} s",
+                )
+            )
             continue
         temp = fs.temp_c[i0:i1]
         if not np.isfinite(temp).any():
@@ -457,26 +535,55 @@ def training_segments(fs: FlightSignals, min_temp_rate: float = MIN_TEMP_RATE_C_
         warm = np.abs(np.nan_to_num(rate)) >= min_temp_rate
         max_rate = float(np.nanmax(np.abs(rate))) if np.isfinite(rate).any() else 0.0
         if not warm.any():
-            rows.append(_row(fs, k, i0, i1, source, "skipped",
-                             f"temperature steady (|dT/dt| at most {max_rate:.3g} °C/min, "
-                             f"threshold {min_temp_rate:g})", rate=max_rate))
+            rows.append(
+                _row(
+                    fs,
+                    k,
+                    i0,
+                    i1,
+                    source,
+                    "skipped",
+                    f"temperature steady (|dT/dt| at most {max_rate:.3g} °C/min, "
+                    f"threshold {min_temp_rate:g})",
+                    rate=max_rate,
+                )
+            )
             continue
         if truth:
             known = np.isfinite(z_known[i0:i1])
         else:
             sd = fs.sd_yaw_deg[i0:i1]
             if not sd[0] <= max_heading_sd_deg:
-                rows.append(_row(fs, k, i0, i1, source, "skipped",
-                                 f"heading at the segment start not known (smoothed sd "
-                                 f"{sd[0]:.3g} deg > {max_heading_sd_deg:g}): the increments "
-                                 "would carry its error", rate=max_rate))
+                rows.append(
+                    _row(
+                        fs,
+                        k,
+                        i0,
+                        i1,
+                        source,
+                        "skipped",
+                        f"heading at the segment start not known (smoothed sd "
+                        f"{sd[0]:.3g} deg > {max_heading_sd_deg:g}): the increments "
+                        "would carry its error",
+                        rate=max_rate,
+                    )
+                )
                 continue
             known = sd <= max_heading_sd_deg
             if not known.any():
-                rows.append(_row(fs, k, i0, i1, source, "skipped",
-                                 f"heading never observed well enough (smoothed sd at least "
-                                 f"{float(np.nanmin(sd)):.3g} deg > {max_heading_sd_deg:g})",
-                                 rate=max_rate))
+                rows.append(
+                    _row(
+                        fs,
+                        k,
+                        i0,
+                        i1,
+                        source,
+                        "skipped",
+                        f"heading never observed well enough (smoothed sd at least "
+                        f"{float(np.nanmin(sd)):.3g} deg > {max_heading_sd_deg:g})",
+                        rate=max_rate,
+                    )
+                )
                 continue
         use = warm & known
         found = 0
@@ -485,9 +592,18 @@ def training_segments(fs: FlightSignals, min_temp_rate: float = MIN_TEMP_RATE_C_
             dur = float(t[ib - 1] - t[ia])
             r = float(np.nanmean(np.abs(rate[a:b])))
             if dur < min_segment_s:
-                rows.append(_row(fs, k, ia, ib, source, "skipped",
-                                 f"warm-up with known dphi_z only {dur:.0f} s long "
-                                 f"(< {min_segment_s:g} s)", rate=r))
+                rows.append(
+                    _row(
+                        fs,
+                        k,
+                        ia,
+                        ib,
+                        source,
+                        "skipped",
+                        f"warm-up with known dphi_z only {dur:.0f} s long (< {min_segment_s:g} s)",
+                        rate=r,
+                    )
+                )
                 continue
             dt = float(np.median(np.diff(t[ia:ib])))
             stride = max(1, round(1.0 / (rate_hz * dt))) if dt > 0 else 1
@@ -499,11 +615,25 @@ def training_segments(fs: FlightSignals, min_temp_rate: float = MIN_TEMP_RATE_C_
             rows.append(_row(fs, k, ia, ib, source, "used", samples=int(idx.size), rate=r))
             found += 1
         if not found and not any(r["segment"] == k for r in rows):
-            rows.append(_row(fs, k, i0, i1, source, "skipped",
-                             "no warm-up stretch where dphi_z is known", rate=max_rate))
+            rows.append(
+                _row(
+                    fs,
+                    k,
+                    i0,
+                    i1,
+                    source,
+                    "skipped",
+                    "no warm-up stretch where dphi_z is known",
+                    rate=max_rate,
+                )
+            )
     if fs.heading_refs and rows:
-        rows[-1] = {**rows[-1], "note": "has " + ", ".join(fs.heading_refs)
-                    + " (not used as dphi_z: see sinsnav.training.data)"}
+        rows[-1] = {
+            **rows[-1],
+            "note": "has "
+            + ", ".join(fs.heading_refs)
+            + " (not used as dphi_z: see sinsnav.training.data)",
+        }
     return segs, rows
 
 
@@ -538,11 +668,14 @@ def _process_log(path: Path, config_file, preset, progress) -> FlightSignals:
     return fs
 
 
-def load_input(path: str | Path, config_file: str | Path | None = None,
-               preset: str | None = None, min_temp_rate: float = MIN_TEMP_RATE_C_PER_MIN,
-               max_heading_sd_deg: float = MAX_HEADING_SD_DEG,
-               progress: Callable[[str, float], None] | None = None,
-               ) -> tuple[list[TrainingSegment], InputReport]:
+def load_input(
+    path: str | Path,
+    config_file: str | Path | None = None,
+    preset: str | None = None,
+    min_temp_rate: float = MIN_TEMP_RATE_C_PER_MIN,
+    max_heading_sd_deg: float = MAX_HEADING_SD_DEG,
+    progress: Callable[[str, float], None] | None = None,
+) -> tuple[list[TrainingSegment], InputReport]:
     """The training segments of one ``train-nn`` input (module docstring) and its report."""
     p = Path(path)
     name = str(path)
@@ -551,11 +684,23 @@ def load_input(path: str | Path, config_file: str | Path | None = None,
     prefix = output_prefix(p)
     if prefix is None and p.is_file() and p.suffix.lower() == ".csv":
         segs = read_training_csv(p)
-        rows = [{"input": p.name, "segment": s.label, "start_s": round(float(s.t[0]), 2),
-                 "end_s": round(float(s.t[-1]), 2),
-                 "duration_s": round(float(s.t[-1] - s.t[0]), 1), "temp_start_c": None,
-                 "temp_end_c": None, "temp_rate_c_per_min": None, "dphi_z_from": "csv",
-                 "samples": int(s.t.size), "status": "used", "reason": ""} for s in segs]
+        rows = [
+            {
+                "input": p.name,
+                "segment": s.label,
+                "start_s": round(float(s.t[0]), 2),
+                "end_s": round(float(s.t[-1]), 2),
+                "duration_s": round(float(s.t[-1] - s.t[0]), 1),
+                "temp_start_c": None,
+                "temp_end_c": None,
+                "temp_rate_c_per_min": None,
+                "dphi_z_from": "csv",
+                "samples": int(s.t.size),
+                "status": "used",
+                "reason": "",
+            }
+            for s in segs
+        ]
         return segs, InputReport(name, "csv", [p], rows, len(segs))
     if prefix is not None:
         fs = signals_from_outputs(prefix)
@@ -576,8 +721,10 @@ def load_input(path: str | Path, config_file: str | Path | None = None,
     return segs, InputReport(name, kind, list(fs.files), rows, len(segs))
 
 
-def load_inputs(paths: Sequence[str | Path], **options: Any,
-                ) -> tuple[list[TrainingSegment], list[InputReport]]:
+def load_inputs(
+    paths: Sequence[str | Path],
+    **options: Any,
+) -> tuple[list[TrainingSegment], list[InputReport]]:
     """:func:`load_input` over several inputs."""
     segs: list[TrainingSegment] = []
     reports: list[InputReport] = []
@@ -590,8 +737,18 @@ def load_inputs(paths: Sequence[str | Path], **options: Any,
 
 def format_segment_table(rows: Sequence[dict[str, Any]]) -> str:
     """The segments found and skipped, as a text table (one line per row)."""
-    head = ("input", "seg", "from_s", "to_s", "dur_s", "T_c", "dT/dt", "dphi_z", "samples",
-            "status")
+    head = (
+        "input",
+        "seg",
+        "from_s",
+        "to_s",
+        "dur_s",
+        "T_c",
+        "dT/dt",
+        "dphi_z",
+        "samples",
+        "status",
+    )
     lines = []
     for r in rows:
         t0, t1 = r.get("temp_start_c"), r.get("temp_end_c")
@@ -600,20 +757,35 @@ def format_segment_table(rows: Sequence[dict[str, Any]]) -> str:
         status = r["status"] + (f": {r['reason']}" if r.get("reason") else "")
         if r.get("note"):
             status += f"; {r['note']}"
-        lines.append((str(r["input"]), str(r["segment"]), f"{r['start_s']:.1f}",
-                      f"{r['end_s']:.1f}", f"{r['duration_s']:.0f}", temp,
-                      "-" if rate is None else f"{rate:.2f}", str(r["dphi_z_from"]),
-                      str(r["samples"]), status))
-    widths = [max(len(h), *(len(ln[i]) for ln in lines)) if lines else len(h)
-              for i, h in enumerate(head[:-1])]
+        lines.append(
+            (
+                str(r["input"]),
+                str(r["segment"]),
+                f"{r['start_s']:.1f}",
+                f"{r['end_s']:.1f}",
+                f"{r['duration_s']:.0f}",
+                temp,
+                "-" if rate is None else f"{rate:.2f}",
+                str(r["dphi_z_from"]),
+                str(r["samples"]),
+                status,
+            )
+        )
+    widths = [
+        max(len(h), *(len(ln[i]) for ln in lines)) if lines else len(h)
+        for i, h in enumerate(head[:-1])
+    ]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths) + "  {}"
     out = [fmt.format(*head), fmt.format(*("-" * w for w in widths), "-" * 6)]
     out += [fmt.format(*ln) for ln in lines]
     return "\n".join(out)
 
 
-def signals_from_simulation(result, config: dict | None = None, **process_options: Any,
-                            ) -> FlightSignals:
+def signals_from_simulation(
+    result,
+    config: dict | None = None,
+    **process_options: Any,
+) -> FlightSignals:
     """Process a simulated flight (:class:`sinsnav.sim.SimResult`) in memory, with the sensor
     model it was written with (``result.config``, as ``--config X.toml`` would) unless
     ``config`` is given, and attach its truth: for evaluations and tests."""
@@ -625,11 +797,18 @@ def signals_from_simulation(result, config: dict | None = None, **process_option
         res = process_stream(result.stream, cfg, **process_options)
     sc = result.scenario
     name = f"{sc.name}:seed={result.seed}" + (
-        f":track={sc.track_seed}" if sc.track_seed is not None else "")
+        f":track={sc.track_seed}" if sc.track_seed is not None else ""
+    )
     fs = signals_from_result(res, name, result.stream.source, result.stream)
     tr = result.truth
     tt = tr.t
     yaw = np.degrees(np.unwrap(np.radians(tr.yaw_deg)))
-    rpy_true = np.stack([np.interp(fs.t, tt, tr.roll_deg), np.interp(fs.t, tt, tr.pitch_deg),
-                         np.interp(fs.t, tt, yaw)], 1)
+    rpy_true = np.stack(
+        [
+            np.interp(fs.t, tt, tr.roll_deg),
+            np.interp(fs.t, tt, tr.pitch_deg),
+            np.interp(fs.t, tt, yaw),
+        ],
+        1,
+    )
     return with_truth(fs, rpy_true)

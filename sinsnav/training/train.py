@@ -169,8 +169,18 @@ def train(
         )
     d = _scaled(xs, ys, tr, va)
     torch = _import_torch()
-    fit = _fit(torch, d, n_hidden, activation, seed, max_epochs, iters_per_epoch, patience,
-               weight_decay, callback)
+    fit = _fit(
+        torch,
+        d,
+        n_hidden,
+        activation,
+        seed,
+        max_epochs,
+        iters_per_epoch,
+        patience,
+        weight_decay,
+        callback,
+    )
     model = NNModel(
         w1=fit.w["w1"], b1=fit.w["b1"], w2=fit.w["w2"], b2=float(fit.w["b2"][0]),
         activation=activation, in_offset=d.in_off, in_scale=d.in_sc, out_offset=d.out_off,
@@ -249,8 +259,18 @@ class _Fit:
     stop: str
 
 
-def _fit(torch, d: _Data, n_hidden, activation, seed, max_epochs, iters_per_epoch, patience,
-         weight_decay, callback) -> _Fit:
+def _fit(
+    torch,
+    d: _Data,
+    n_hidden,
+    activation,
+    seed,
+    max_epochs,
+    iters_per_epoch,
+    patience,
+    weight_decay,
+    callback,
+) -> _Fit:
     """L-BFGS epochs with early stopping (see :func:`train`), deterministic and on one thread
     (torch's settings restored after)."""
     was_det = torch.are_deterministic_algorithms_enabled()
@@ -314,8 +334,7 @@ def _fit(torch, d: _Data, n_hidden, activation, seed, max_epochs, iters_per_epoc
     return _Fit(w, epoch, best_epoch, stop)
 
 
-def _report(model: NNModel, d: _Data, tr, va, fit: _Fit, seed: int, segment_names
-            ) -> TrainReport:
+def _report(model: NNModel, d: _Data, tr, va, fit: _Fit, seed: int, segment_names) -> TrainReport:
     err_tr = model.predict(d.x_tr) - d.y_tr
     val_rmse = val_max = val_rel = None
     if va:
@@ -353,40 +372,47 @@ def train_from_files(paths: Sequence[str | Path], **kwargs: Any) -> tuple[NNMode
     )  # fmt: skip
 
 
-
 def _train_segments(segments, rows, inputs, rules, **kwargs: Any) -> tuple[NNModel, TrainReport]:
     """:func:`train` on :class:`~sinsnav.training.data.TrainingSegment` s, with the metadata of
     processed-flight training (signals, input range, rules, the segments table)."""
     if not segments:
-        raise SinsnavError("no training segment in the inputs (see the table: a segment needs a "
-                           "changing IMU temperature and a known dphi_z)")
+        raise SinsnavError(
+            "no training segment in the inputs (see the table: a segment needs a "
+            "changing IMU temperature and a known dphi_z)"
+        )
     names = [f"{Path(s.source).name}#{s.label}" for s in segments]
     model, report = train(
         [s.dphi_y for s in segments], [s.dphi_z for s in segments], units=("rad", "rad"),
         segment_names=names, training_inputs=inputs, **kwargs,
     )  # fmt: skip
-    x_all = np.concatenate([s.dphi_y for s in segments]
-                           + [np.asarray(s.x_range) for s in segments
-                              if getattr(s, "x_range", None) is not None])
+    x_all = np.concatenate(
+        [s.dphi_y for s in segments]
+        + [np.asarray(s.x_range) for s in segments if getattr(s, "x_range", None) is not None]
+    )
     meta = dict(model.metadata)
-    meta.update({
-        "signals": {
-            "input": "dphi_y_body: -integral of the smoothed body-y gyro drift (FRD) from the "
-                     "start of the processed segment, rad (sinsnav.nn.apply)",
-            "output": "dphi_z: heading error of the free-running solution about the up axis, "
-                      "increment since the start of the processed segment, rad",
-        },
-        "input_range_rad": [float(x_all.min()), float(x_all.max())],
-        "dphi_z_from": sorted({s.kind for s in segments}),
-        "segment_rules": rules,
-        "segments": [r for r in rows if r["status"] == "used"],
-    })
+    meta.update(
+        {
+            "signals": {
+                "input": "dphi_y_body: -integral of the smoothed body-y gyro drift (FRD) from the "
+                "start of the processed segment, rad (sinsnav.nn.apply)",
+                "output": "dphi_z: heading error of the free-running solution about the up axis, "
+                "increment since the start of the processed segment, rad",
+            },
+            "input_range_rad": [float(x_all.min()), float(x_all.max())],
+            "dphi_z_from": sorted({s.kind for s in segments}),
+            "segment_rules": rules,
+            "segments": [r for r in rows if r["status"] == "used"],
+        }
+    )
     return replace(model, metadata=meta), report
 
 
-def train_from_signals(flights, min_temp_rate: float | None = None,
-                       max_heading_sd_deg: float | None = None, **kwargs: Any,
-                       ) -> tuple[NNModel, TrainReport, list[dict[str, Any]]]:
+def train_from_signals(
+    flights,
+    min_temp_rate: float | None = None,
+    max_heading_sd_deg: float | None = None,
+    **kwargs: Any,
+) -> tuple[NNModel, TrainReport, list[dict[str, Any]]]:
     """Train on processed flights in memory (:class:`sinsnav.training.data.FlightSignals`, e.g. from
     :func:`sinsnav.training.data.signals_from_simulation`): their segments, then :func:`train`
     (keyword arguments passed on). Returns the model, the report and the segments table."""
@@ -399,10 +425,21 @@ def train_from_signals(flights, min_temp_rate: float | None = None,
         s, r = training_segments(f, rate, sd)
         segments.extend(s)
         rows.extend(r)
-    inputs = [{"path": f.source, "kind": "memory" + ("+truth" if f.dphi_z_true is not None
-                                                     else ""), "segments": 0} for f in flights]
-    model, report = _train_segments(segments, rows, inputs, {"min_temp_rate_c_per_min": rate,
-                                                             "max_heading_sd_deg": sd}, **kwargs)
+    inputs = [
+        {
+            "path": f.source,
+            "kind": "memory" + ("+truth" if f.dphi_z_true is not None else ""),
+            "segments": 0,
+        }
+        for f in flights
+    ]
+    model, report = _train_segments(
+        segments,
+        rows,
+        inputs,
+        {"min_temp_rate_c_per_min": rate, "max_heading_sd_deg": sd},
+        **kwargs,
+    )
     return model, report, rows
 
 
@@ -442,21 +479,46 @@ def train_from_inputs(
             segs, rep = load_input(path, config_file, preset, rate, sd)
         except SinsnavError as err:  # reported in the table; the other inputs go on
             failures.append(str(err))
-            rows.append({"input": Path(path).name, "segment": "-", "start_s": 0.0,
-                         "end_s": 0.0, "duration_s": 0.0, "temp_start_c": None,
-                         "temp_end_c": None, "temp_rate_c_per_min": None, "dphi_z_from": "-",
-                         "samples": 0, "status": "failed", "reason": err.detail})
+            rows.append(
+                {
+                    "input": Path(path).name,
+                    "segment": "-",
+                    "start_s": 0.0,
+                    "end_s": 0.0,
+                    "duration_s": 0.0,
+                    "temp_start_c": None,
+                    "temp_end_c": None,
+                    "temp_rate_c_per_min": None,
+                    "dphi_z_from": "-",
+                    "samples": 0,
+                    "status": "failed",
+                    "reason": err.detail,
+                }
+            )
             continue
         segments.extend(segs)
         rows.extend(rep.rows)
-        inputs.append({"path": str(path), "kind": rep.kind, "segments": rep.n_segments,
-                       "files": [{"path": str(f), "sha256": sha256_file(f)} for f in rep.files
-                                 if Path(f).is_file()]})
+        inputs.append(
+            {
+                "path": str(path),
+                "kind": rep.kind,
+                "segments": rep.n_segments,
+                "files": [
+                    {"path": str(f), "sha256": sha256_file(f)}
+                    for f in rep.files
+                    if Path(f).is_file()
+                ],
+            }
+        )
     if on_table is not None:
         on_table(rows)
     if not segments and failures:
         raise SinsnavError("no training segment in the inputs; " + "; ".join(failures))
     model, report = _train_segments(
-        segments, rows, inputs,
-        {"min_temp_rate_c_per_min": rate, "max_heading_sd_deg": sd}, **kwargs)
+        segments,
+        rows,
+        inputs,
+        {"min_temp_rate_c_per_min": rate, "max_heading_sd_deg": sd},
+        **kwargs,
+    )
     return model, report, rows

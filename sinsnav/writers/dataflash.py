@@ -28,50 +28,152 @@ FORMATS: dict[str, tuple[int, int, str, str, str, str]] = {
     "FMTU": (116, 44, "QBNN", "TimeUS,FmtType,UnitIds,MultIds", "s---", "F---"),
     "PARM": (32, 35, "QNff", "TimeUS,Name,Value,Default", "s---", "F---"),
     "MSG": (59, 75, "QZ", "TimeUS,Message", "s-", "F-"),
-    "VER": (206, 98, "QBHBBBBIZHBBII", "TimeUS,BT,BST,Maj,Min,Pat,FWT,GH,FWS,APJ,BU,FV,IMI,ICI",
-            "s-------------", "F-------------"),
-    "IMU": (163, 54, "QBffffffIIfBBHH",
-            "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz",
-            "s#EEEooo--O--zz", "F-000000-----00"),
-    "GPS": (94, 51, "QBBIHBcLLeffffB",
-            "TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,VZ,Yaw,U",
-            "s#-s-S-DUmnhnh-", "F--C-0BGGB000--"),
-    "GPA": (95, 39, "QBCCCCfBIHeHH",
-            "TimeUS,I,VDop,HAcc,VAcc,SAcc,YAcc,VV,SMS,Delta,AEl,RTCMFU,RTCMFD",
-            "s#-mmnd-ssm--", "F-BBBB0-CCB--"),
-    "MAG": (111, 35, "QBhhhhhhhhhBI", "TimeUS,I,MagX,MagY,MagZ,OfsX,OfsY,OfsZ,MOX,MOY,MOZ,Health,S",
-            "s#GGGGGGGGG-s", "F-CCCCCCCCC-F"),
-    "ATT": (72, 36, "QffffffB", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,AEKF",
-            "sddddhh-", "F000000-"),
+    "VER": (
+        206,
+        98,
+        "QBHBBBBIZHBBII",
+        "TimeUS,BT,BST,Maj,Min,Pat,FWT,GH,FWS,APJ,BU,FV,IMI,ICI",
+        "s-------------",
+        "F-------------",
+    ),
+    "IMU": (
+        163,
+        54,
+        "QBffffffIIfBBHH",
+        "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz",
+        "s#EEEooo--O--zz",
+        "F-000000-----00",
+    ),
+    "GPS": (
+        94,
+        51,
+        "QBBIHBcLLeffffB",
+        "TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,VZ,Yaw,U",
+        "s#-s-S-DUmnhnh-",
+        "F--C-0BGGB000--",
+    ),
+    "GPA": (
+        95,
+        39,
+        "QBCCCCfBIHeHH",
+        "TimeUS,I,VDop,HAcc,VAcc,SAcc,YAcc,VV,SMS,Delta,AEl,RTCMFU,RTCMFD",
+        "s#-mmnd-ssm--",
+        "F-BBBB0-CCB--",
+    ),
+    "MAG": (
+        111,
+        35,
+        "QBhhhhhhhhhBI",
+        "TimeUS,I,MagX,MagY,MagZ,OfsX,OfsY,OfsZ,MOX,MOY,MOZ,Health,S",
+        "s#GGGGGGGGG-s",
+        "F-CCCCCCCCC-F",
+    ),
+    "ATT": (
+        72,
+        36,
+        "QffffffB",
+        "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,AEKF",
+        "sddddhh-",
+        "F000000-",
+    ),
     # camera trigger events: a stream's .camera is written as CAM records
-    "CAM": (81, 46, "QBHIHLLeeeccC", "TimeUS,I,Img,GPSTime,GPSWeek,Lat,Lng,Alt,RelAlt,GPSAlt,R,P,Y",
-            "s#---DUmmmddd", "F----GGBBBBBB"),
-    "TRIG": (82, 46, "QBHIHLLeeeccC",
-             "TimeUS,I,Img,GPSTime,GPSWeek,Lat,Lng,Alt,RelAlt,GPSAlt,R,P,Y",
-             "s#---DUmmmddd", "F----GGBBBBBB"),
+    "CAM": (
+        81,
+        46,
+        "QBHIHLLeeeccC",
+        "TimeUS,I,Img,GPSTime,GPSWeek,Lat,Lng,Alt,RelAlt,GPSAlt,R,P,Y",
+        "s#---DUmmmddd",
+        "F----GGBBBBBB",
+    ),
+    "TRIG": (
+        82,
+        46,
+        "QBHIHLLeeeccC",
+        "TimeUS,I,Img,GPSTime,GPSWeek,Lat,Lng,Alt,RelAlt,GPSAlt,R,P,Y",
+        "s#---DUmmmddd",
+        "F----GGBBBBBB",
+    ),
 }
 
 #: UNIT and MULT tables as the 4.7 log writes them (id -> label / multiplier).
 UNITS: tuple[tuple[int, str], ...] = (
-    (45, ""), (63, "UNKNOWN"), (65, "A"), (97, "Ah"), (100, "deg"), (98, "B"), (66, "B/s"),
-    (107, "deg/s"), (68, "deglatitude"), (101, "deg/s/s"), (69, "rad/s"), (71, "Gauss"),
-    (104, "degheading"), (105, "A.s"), (74, "W.s"), (108, "l"), (76, "rad/s/s"), (109, "m"),
-    (110, "m/s"), (111, "m/s/s"), (79, "degC"), (37, "%"), (83, "satellites"), (115, "s"),
-    (116, "N.m"), (113, "rpm"), (114, "rad"), (85, "deglongitude"), (117, "ppm"), (118, "V"),
-    (80, "Pa"), (119, "Ohm"), (87, "Watt"), (88, "W.h"), (121, "l/s"), (89, "us"), (122, "Hz"),
+    (45, ""),
+    (63, "UNKNOWN"),
+    (65, "A"),
+    (97, "Ah"),
+    (100, "deg"),
+    (98, "B"),
+    (66, "B/s"),
+    (107, "deg/s"),
+    (68, "deglatitude"),
+    (101, "deg/s/s"),
+    (69, "rad/s"),
+    (71, "Gauss"),
+    (104, "degheading"),
+    (105, "A.s"),
+    (74, "W.s"),
+    (108, "l"),
+    (76, "rad/s/s"),
+    (109, "m"),
+    (110, "m/s"),
+    (111, "m/s/s"),
+    (79, "degC"),
+    (37, "%"),
+    (83, "satellites"),
+    (115, "s"),
+    (116, "N.m"),
+    (113, "rpm"),
+    (114, "rad"),
+    (85, "deglongitude"),
+    (117, "ppm"),
+    (118, "V"),
+    (80, "Pa"),
+    (119, "Ohm"),
+    (87, "Watt"),
+    (88, "W.h"),
+    (121, "l/s"),
+    (89, "us"),
+    (122, "Hz"),
     (35, "instance"),
 )
 MULTS: tuple[tuple[int, float], ...] = (
-    (45, 0.0), (63, 1.0), (50, 100.0), (49, 10.0), (48, 1.0), (65, 0.10000000149011612),
-    (66, 0.009999999776482582), (67, 0.0010000000474974513), (68, 9.999999747378752e-05),
-    (69, 9.999999747378752e-06), (70, 9.999999974752427e-07), (71, 1.0000000116860974e-07),
-    (73, 9.999999717180685e-10), (33, 3.5999999046325684), (47, 3600.0),
+    (45, 0.0),
+    (63, 1.0),
+    (50, 100.0),
+    (49, 10.0),
+    (48, 1.0),
+    (65, 0.10000000149011612),
+    (66, 0.009999999776482582),
+    (67, 0.0010000000474974513),
+    (68, 9.999999747378752e-05),
+    (69, 9.999999747378752e-06),
+    (70, 9.999999974752427e-07),
+    (71, 1.0000000116860974e-07),
+    (73, 9.999999717180685e-10),
+    (33, 3.5999999046325684),
+    (47, 3600.0),
 )
 
 _CODES = {
-    "b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4", "f": "<f4",
-    "d": "<f8", "n": "S4", "N": "S16", "Z": "S64", "c": "<i2", "C": "<u2", "e": "<i4",
-    "E": "<u4", "L": "<i4", "M": "u1", "q": "<i8", "Q": "<u8",
+    "b": "i1",
+    "B": "u1",
+    "h": "<i2",
+    "H": "<u2",
+    "i": "<i4",
+    "I": "<u4",
+    "f": "<f4",
+    "d": "<f8",
+    "n": "S4",
+    "N": "S16",
+    "Z": "S64",
+    "c": "<i2",
+    "C": "<u2",
+    "e": "<i4",
+    "E": "<u4",
+    "L": "<i4",
+    "M": "u1",
+    "q": "<i8",
+    "Q": "<u8",
 }
 # pymavlink's scaling of the integer encodings
 _SCALE = {"c": 0.01, "C": 0.01, "e": 0.01, "E": 0.01, "L": 1e-7}
@@ -105,8 +207,9 @@ def encode(name: str, n: int, **values) -> np.ndarray:
     for col, v in values.items():
         f = _format_char(name, col)
         if f in "nNZ":
-            rec[col] = np.char.encode(np.asarray(v, dtype=str), "ascii") if not isinstance(
-                v, bytes) else v
+            rec[col] = (
+                np.char.encode(np.asarray(v, dtype=str), "ascii") if not isinstance(v, bytes) else v
+            )
         elif f in _SCALE:
             info = np.iinfo(dt[col])
             raw = np.rint(np.asarray(v, dtype=float) / _SCALE[f])
@@ -148,14 +251,29 @@ def format_records(names: list[str]) -> list[np.ndarray]:
 
 def unit_records(names: list[str], time_us: int) -> list[np.ndarray]:
     """UNIT, MULT and FMTU records describing the given message types."""
-    out = [encode("UNIT", len(UNITS), TimeUS=time_us, Id=[u[0] for u in UNITS],
-                  Label=[u[1] for u in UNITS]),
-           encode("MULT", len(MULTS), TimeUS=time_us, Id=[m[0] for m in MULTS],
-                  Mult=[m[1] for m in MULTS])]
+    out = [
+        encode(
+            "UNIT",
+            len(UNITS),
+            TimeUS=time_us,
+            Id=[u[0] for u in UNITS],
+            Label=[u[1] for u in UNITS],
+        ),
+        encode(
+            "MULT", len(MULTS), TimeUS=time_us, Id=[m[0] for m in MULTS], Mult=[m[1] for m in MULTS]
+        ),
+    ]
     types = [FORMATS[n][0] for n in names]
-    out.append(encode("FMTU", len(names), TimeUS=time_us, FmtType=types,
-                      UnitIds=[FORMATS[n][4] for n in names],
-                      MultIds=[FORMATS[n][5] for n in names]))
+    out.append(
+        encode(
+            "FMTU",
+            len(names),
+            TimeUS=time_us,
+            FmtType=types,
+            UnitIds=[FORMATS[n][4] for n in names],
+            MultIds=[FORMATS[n][5] for n in names],
+        )
+    )
     return out
 
 
@@ -188,8 +306,8 @@ def serialize(header: list[np.ndarray], timed: list[np.ndarray]) -> bytes:
     for r in timed:
         raw = r.view(np.uint8).reshape(r.size, r.dtype.itemsize)
         cols = np.arange(r.dtype.itemsize)
-        off = start[base:base + r.size]
+        off = start[base : base + r.size]
         for a in range(0, r.size, chunk):
-            buf[off[a:a + chunk, None] + cols] = raw[a:a + chunk]
+            buf[off[a : a + chunk, None] + cols] = raw[a : a + chunk]
         base += r.size
     return head + buf.tobytes()

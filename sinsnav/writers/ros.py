@@ -36,21 +36,31 @@ from ..types import (
 
 def _stream_info(stream: LogStream, log_config: dict | None) -> str:
     imu = stream.imus[0] if stream.imus else None
-    g = stream.primary_gnss() if any(x.has_fix.any() for x in stream.gnss) else (
-        stream.gnss[0] if stream.gnss else None)
+    g = (
+        stream.primary_gnss()
+        if any(x.has_fix.any() for x in stream.gnss)
+        else (stream.gnss[0] if stream.gnss else None)
+    )
     und = None
     if g is not None and np.isfinite(g.undulation_m).any():
         und = float(np.nanmedian(g.undulation_m))
-    d = {"sinsnav_stream_info": 1, "source": stream.source, "source_format": stream.format,
-         "firmware": stream.firmware, "vehicle_type": stream.vehicle_type,
-         "imu_kind": imu.kind.value if imu is not None else None,
-         "height_datum": g.height_datum.value if g is not None else None,
-         "undulation_m": und, "log_config": log_config or {}}
+    d = {
+        "sinsnav_stream_info": 1,
+        "source": stream.source,
+        "source_format": stream.format,
+        "firmware": stream.firmware,
+        "vehicle_type": stream.vehicle_type,
+        "imu_kind": imu.kind.value if imu is not None else None,
+        "height_datum": g.height_datum.value if g is not None else None,
+        "undulation_m": und,
+        "log_config": log_config or {},
+    }
     return json.dumps(d)
 
 
-def _ros_messages(stream: LogStream, ts, ros1: bool, log_config: dict | None,
-                  topics: dict[str, str]) -> list[tuple[str, str, int, Any]]:
+def _ros_messages(
+    stream: LogStream, ts, ros1: bool, log_config: dict | None, topics: dict[str, str]
+) -> list[tuple[str, str, int, Any]]:
     """(topic, msgtype, time_ns, message) of a stream, in time order."""
     T = ts.types
     Time = T["builtin_interfaces/msg/Time"]
@@ -60,8 +70,7 @@ def _ros_messages(stream: LogStream, ts, ros1: bool, log_config: dict | None,
 
     def header(tns: int, frame: str):
         st = Time(sec=int(tns // 10**9), nanosec=int(tns % 10**9))
-        return Header(seq=0, stamp=st, frame_id=frame) if ros1 else Header(stamp=st,
-                                                                           frame_id=frame)
+        return Header(seq=0, stamp=st, frame_id=frame) if ros1 else Header(stamp=st, frame_id=frame)
 
     out: list[tuple[str, str, int, Any]] = []
     out.append((INFO_TOPIC, STRING_T, 0, T[STRING_T](data=_stream_info(stream, log_config))))
@@ -82,15 +91,29 @@ def _ros_messages(stream: LogStream, ts, ros1: bool, log_config: dict | None,
         Imu = T[IMU_T]
         for i in range(len(imu)):
             tns = int(imu.time_us[i]) * 1000
-            qi = Quat(x=0.0, y=0.0, z=0.0, w=1.0) if q is None else Quat(
-                x=float(q[i, 0]), y=float(q[i, 1]), z=float(q[i, 2]), w=float(q[i, 3]))
-            out.append((topics["imu"], IMU_T, tns, Imu(
-                header=header(tns, "imu_link"), orientation=qi,
-                orientation_covariance=no_q if q is None else zeros9,
-                angular_velocity=V3(x=float(g[i, 0]), y=float(g[i, 1]), z=float(g[i, 2])),
-                angular_velocity_covariance=zeros9,
-                linear_acceleration=V3(x=float(a[i, 0]), y=float(a[i, 1]), z=float(a[i, 2])),
-                linear_acceleration_covariance=zeros9)))
+            qi = (
+                Quat(x=0.0, y=0.0, z=0.0, w=1.0)
+                if q is None
+                else Quat(x=float(q[i, 0]), y=float(q[i, 1]), z=float(q[i, 2]), w=float(q[i, 3]))
+            )
+            out.append(
+                (
+                    topics["imu"],
+                    IMU_T,
+                    tns,
+                    Imu(
+                        header=header(tns, "imu_link"),
+                        orientation=qi,
+                        orientation_covariance=no_q if q is None else zeros9,
+                        angular_velocity=V3(x=float(g[i, 0]), y=float(g[i, 1]), z=float(g[i, 2])),
+                        angular_velocity_covariance=zeros9,
+                        linear_acceleration=V3(
+                            x=float(a[i, 0]), y=float(a[i, 1]), z=float(a[i, 2])
+                        ),
+                        linear_acceleration_covariance=zeros9,
+                    ),
+                )
+            )
         temp = imu.temperature_c
         ok = np.flatnonzero(np.isfinite(temp))
         if ok.size:
@@ -99,8 +122,16 @@ def _ros_messages(stream: LogStream, ts, ros1: bool, log_config: dict | None,
             Temp = T[TEMP_T]
             for i in sel.tolist():
                 tns = int(imu.time_us[i]) * 1000
-                out.append((topics["temp"], TEMP_T, tns, Temp(
-                    header=header(tns, "imu_link"), temperature=float(temp[i]), variance=0.0)))
+                out.append(
+                    (
+                        topics["temp"],
+                        TEMP_T,
+                        tns,
+                        Temp(
+                            header=header(tns, "imu_link"), temperature=float(temp[i]), variance=0.0
+                        ),
+                    )
+                )
     if stream.gnss:
         gn = max(stream.gnss, key=lambda x: int(x.has_fix.sum()))
         Fix, Status = T[FIX_T], T["sensor_msgs/msg/NavSatStatus"]
@@ -116,36 +147,79 @@ def _ros_messages(stream: LogStream, ts, ros1: bool, log_config: dict | None,
             known = math.isfinite(h) and math.isfinite(v)
             cov = np.diag([h * h, h * h, v * v]).ravel() if known else zeros9
             lat, lon, alt = (float(gn.lat_deg[i]), float(gn.lon_deg[i]), float(gn.height_m[i]))
-            out.append((topics["gnss"], FIX_T, tns, Fix(
-                header=header(tns, "gps"), status=Status(status=status, service=1),
-                latitude=lat, longitude=lon, altitude=alt, position_covariance=cov,
-                position_covariance_type=2 if known else 0)))
+            out.append(
+                (
+                    topics["gnss"],
+                    FIX_T,
+                    tns,
+                    Fix(
+                        header=header(tns, "gps"),
+                        status=Status(status=status, service=1),
+                        latitude=lat,
+                        longitude=lon,
+                        altitude=alt,
+                        position_covariance=cov,
+                        position_covariance_type=2 if known else 0,
+                    ),
+                )
+            )
             if gn.vel_valid[i]:
                 s = float(gn.s_acc_mps[i])
                 vc = np.zeros(36)
                 if math.isfinite(s):
                     vc[[0, 7, 14]] = s * s
-                out.append((topics["gnss_vel"], TWISTC_T, tns, TwC(
-                    header=header(tns, "gps"), twist=TW(
-                        twist=Tw(linear=V3(x=float(v_enu[i, 0]), y=float(v_enu[i, 1]),
-                                           z=float(v_enu[i, 2])),
-                                 angular=V3(x=0.0, y=0.0, z=0.0)), covariance=vc))))
+                out.append(
+                    (
+                        topics["gnss_vel"],
+                        TWISTC_T,
+                        tns,
+                        TwC(
+                            header=header(tns, "gps"),
+                            twist=TW(
+                                twist=Tw(
+                                    linear=V3(
+                                        x=float(v_enu[i, 0]),
+                                        y=float(v_enu[i, 1]),
+                                        z=float(v_enu[i, 2]),
+                                    ),
+                                    angular=V3(x=0.0, y=0.0, z=0.0),
+                                ),
+                                covariance=vc,
+                            ),
+                        ),
+                    )
+                )
     if stream.mags:
         m = stream.mags[0]
         f_t = flu_to_frd(m.field_ut) / TESLA_TO_UT
         Mag = T[MAG_T]
         for i in range(len(m)):
             tns = int(m.time_us[i]) * 1000
-            out.append((topics["mag"], MAG_T, tns, Mag(
-                header=header(tns, "imu_link"),
-                magnetic_field=V3(x=float(f_t[i, 0]), y=float(f_t[i, 1]), z=float(f_t[i, 2])),
-                magnetic_field_covariance=zeros9)))
+            out.append(
+                (
+                    topics["mag"],
+                    MAG_T,
+                    tns,
+                    Mag(
+                        header=header(tns, "imu_link"),
+                        magnetic_field=V3(
+                            x=float(f_t[i, 0]), y=float(f_t[i, 1]), z=float(f_t[i, 2])
+                        ),
+                        magnetic_field_covariance=zeros9,
+                    ),
+                )
+            )
     out.sort(key=lambda r: r[2])
     return out
 
 
-_DEFAULT_TOPICS = {"imu": "/imu/data", "gnss": "/fix", "gnss_vel": "/fix_velocity",
-                   "mag": "/imu/mag", "temp": "/imu/temperature"}
+_DEFAULT_TOPICS = {
+    "imu": "/imu/data",
+    "gnss": "/fix",
+    "gnss_vel": "/fix_velocity",
+    "mag": "/imu/mag",
+    "temp": "/imu/temperature",
+}
 
 
 def _replace_into(tmp: Path, path: Path) -> None:
@@ -156,8 +230,12 @@ def _replace_into(tmp: Path, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def write_bag(stream: LogStream, path: str | Path, log_config: dict | None = None,
-              topics: dict[str, str] | None = None) -> Path:
+def write_bag(
+    stream: LogStream,
+    path: str | Path,
+    log_config: dict | None = None,
+    topics: dict[str, str] | None = None,
+) -> Path:
     """Write a stream as a ROS 1 bag (uncompressed, v2.0): the first IMU on ``/imu/data``
     (FRD -> FLU; orientation from the first attitude reference, if any), the primary receiver
     on ``/fix`` (NavSatFix, height as the stream has it, covariance from h/v accuracy) and
@@ -173,8 +251,13 @@ def write_bag(stream: LogStream, path: str | Path, log_config: dict | None = Non
     return _write_atomically(Path(path), Writer, ts, ts.serialize_ros1, msgs)
 
 
-def write_ros2_bag(stream: LogStream, path: str | Path, storage: str = "sqlite3",
-                   log_config: dict | None = None, topics: dict[str, str] | None = None) -> Path:
+def write_ros2_bag(
+    stream: LogStream,
+    path: str | Path,
+    storage: str = "sqlite3",
+    log_config: dict | None = None,
+    topics: dict[str, str] | None = None,
+) -> Path:
     """Write a stream as a ROS 2 bag folder (``storage`` "sqlite3" or "mcap"), the same topics
     as :func:`write_bag`, CDR, message definitions of ROS 2 Humble."""
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -183,8 +266,13 @@ def write_ros2_bag(stream: LogStream, path: str | Path, storage: str = "sqlite3"
     plugin = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}[storage]
     ts = get_typestore(Stores.ROS2_HUMBLE)
     msgs = _ros_messages(stream, ts, False, log_config, {**_DEFAULT_TOPICS, **(topics or {})})
-    return _write_atomically(Path(path), lambda p: Writer(p, version=9, storage_plugin=plugin),
-                             ts, ts.serialize_cdr, msgs)
+    return _write_atomically(
+        Path(path),
+        lambda p: Writer(p, version=9, storage_plugin=plugin),
+        ts,
+        ts.serialize_cdr,
+        msgs,
+    )
 
 
 def _write_atomically(path: Path, writer, ts, serialize, msgs) -> Path:
@@ -206,16 +294,21 @@ def _write_atomically(path: Path, writer, ts, serialize, msgs) -> Path:
     return path
 
 
-def write_mcap_ros2(stream: LogStream, path: str | Path, log_config: dict | None = None,
-                    topics: dict[str, str] | None = None) -> Path:
+def write_mcap_ros2(
+    stream: LogStream,
+    path: str | Path,
+    log_config: dict | None = None,
+    topics: dict[str, str] | None = None,
+) -> Path:
     """Write a stream as one bare ``.mcap`` file with ROS 2 (CDR) messages and ``ros2msg``
     schemas, the topics of :func:`write_bag`."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmpd = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     try:
-        bag = write_ros2_bag(stream, tmpd / "bag", storage="mcap", log_config=log_config,
-                             topics=topics)
+        bag = write_ros2_bag(
+            stream, tmpd / "bag", storage="mcap", log_config=log_config, topics=topics
+        )
         inner = next(bag.glob("*.mcap"))
         os.replace(inner, path)
     finally:

@@ -16,9 +16,19 @@ from ..types import (
     LogStream,
 )
 
-ULOG_TYPES = {"uint64_t": "<u8", "int64_t": "<i8", "uint32_t": "<u4", "int32_t": "<i4",
-              "uint16_t": "<u2", "int16_t": "<i2", "uint8_t": "u1", "int8_t": "i1",
-              "float": "<f4", "double": "<f8", "bool": "u1"}
+ULOG_TYPES = {
+    "uint64_t": "<u8",
+    "int64_t": "<i8",
+    "uint32_t": "<u4",
+    "int32_t": "<i4",
+    "uint16_t": "<u2",
+    "int16_t": "<i2",
+    "uint8_t": "u1",
+    "int8_t": "i1",
+    "float": "<f4",
+    "double": "<f8",
+    "bool": "u1",
+}
 
 
 def _msg(kind: bytes, body: bytes) -> bytes:
@@ -39,9 +49,12 @@ def _kv(type_name: str, key: str, value: Any) -> bytes:
 Topic = tuple[str, int, list[tuple[str, str, int]], dict[str, Any]]
 
 
-def ulog_bytes(topics: list[Topic],
-               params: dict[str, float | int] | None = None,
-               info: dict[str, str | int] | None = None, start_us: int = 0) -> bytes:
+def ulog_bytes(
+    topics: list[Topic],
+    params: dict[str, float | int] | None = None,
+    info: dict[str, str | int] | None = None,
+    start_us: int = 0,
+) -> bytes:
     """A ULog file (version 1) from columns.
 
     topics : (name, multi_id, fields, columns): fields ``(type, name, count)`` in order, the
@@ -50,8 +63,7 @@ def ulog_bytes(topics: list[Topic],
     params : name -> value (int -> int32_t, float -> float).   info : key -> str / int.
     Data messages of all topics are interleaved in time order, each topic's own order kept.
     """
-    out = [ULOG_MAGIC, bytes([1]), int(start_us).to_bytes(8, "little"),
-           _msg(b"B", bytes(40))]
+    out = [ULOG_MAGIC, bytes([1]), int(start_us).to_bytes(8, "little"), _msg(b"B", bytes(40))]
     for k, v in (info or {}).items():
         out.append(_msg(b"I", _kv("char" if isinstance(v, str) else "uint32_t", k, v)))
     formats_done: set[str] = set()
@@ -79,13 +91,17 @@ def ulog_bytes(topics: list[Topic],
         rec = np.zeros(len(cols["timestamp"]), dtype=np.dtype(dt))
         for (key, _), v in zip(dt, vals, strict=True):
             rec[key] = v
-        head = np.frombuffer((rec.itemsize + 2).to_bytes(2, "little") + b"D"
-                             + msg_id.to_bytes(2, "little"), np.uint8)
+        head = np.frombuffer(
+            (rec.itemsize + 2).to_bytes(2, "little") + b"D" + msg_id.to_bytes(2, "little"), np.uint8
+        )
         body = rec.view(np.uint8).reshape(rec.size, rec.itemsize)
         full = np.concatenate([np.broadcast_to(head, (rec.size, head.size)), body], axis=1)
         # merge key: the running maximum, so that a topic's own order is kept as given
-        merge_key = np.maximum.accumulate(np.asarray(cols["timestamp"], np.int64)) if rec.size \
+        merge_key = (
+            np.maximum.accumulate(np.asarray(cols["timestamp"], np.int64))
+            if rec.size
             else np.empty(0, np.int64)
+        )
         rows.append((merge_key, [r.tobytes() for r in full]))
     if rows:
         t_all = np.concatenate([r[0] for r in rows])
@@ -98,8 +114,9 @@ def ulog_bytes(topics: list[Topic],
 def _euler_quat(roll_deg, pitch_deg, yaw_deg) -> np.ndarray:
     from ..geo.rotations import euler_to_mat, mat_to_quat
 
-    return mat_to_quat(euler_to_mat(np.radians(roll_deg), np.radians(pitch_deg),
-                                    np.radians(yaw_deg)))
+    return mat_to_quat(
+        euler_to_mat(np.radians(roll_deg), np.radians(pitch_deg), np.radians(yaw_deg))
+    )
 
 
 def write_ulog(stream: LogStream, path: str | Path, log_config: dict | None = None) -> Path:
@@ -120,24 +137,49 @@ def write_ulog(stream: LogStream, path: str | Path, log_config: dict | None = No
     if stream.attitude_ref:
         a = stream.attitude_ref[0]
         q = _euler_quat(a.roll_deg, a.pitch_deg, a.yaw_deg)
-        topics.append(("vehicle_attitude", 0, [("uint64_t", "timestamp", 0),
-                                               ("uint64_t", "timestamp_sample", 0),
-                                               ("float", "q", 4)],
-                       {"timestamp": a.time_us, "timestamp_sample": a.time_us,
-                        **{f"q[{i}]": q[:, i] for i in range(4)}}))
+        topics.append(
+            (
+                "vehicle_attitude",
+                0,
+                [
+                    ("uint64_t", "timestamp", 0),
+                    ("uint64_t", "timestamp_sample", 0),
+                    ("float", "q", 4),
+                ],
+                {
+                    "timestamp": a.time_us,
+                    "timestamp_sample": a.time_us,
+                    **{f"q[{i}]": q[:, i] for i in range(4)},
+                },
+            )
+        )
     if stream.mags:
         m = stream.mags[0]
-        topics.append(("vehicle_magnetometer", 0, [("uint64_t", "timestamp", 0),
-                                                   ("uint64_t", "timestamp_sample", 0),
-                                                   ("float", "magnetometer_ga", 3)],
-                       {"timestamp": m.time_us, "timestamp_sample": m.time_us,
-                        **{f"magnetometer_ga[{i}]": m.field_ut[:, i] / GAUSS_TO_UT
-                           for i in range(3)}}))
+        topics.append(
+            (
+                "vehicle_magnetometer",
+                0,
+                [
+                    ("uint64_t", "timestamp", 0),
+                    ("uint64_t", "timestamp_sample", 0),
+                    ("float", "magnetometer_ga", 3),
+                ],
+                {
+                    "timestamp": m.time_us,
+                    "timestamp_sample": m.time_us,
+                    **{f"magnetometer_ga[{i}]": m.field_ut[:, i] / GAUSS_TO_UT for i in range(3)},
+                },
+            )
+        )
     if stream.camera is not None and len(stream.camera):
         topics.append(_camera_topic(stream.camera))
     t0 = min((int(x[3]["timestamp"][0]) for x in topics if len(x[3]["timestamp"])), default=0)
-    data = ulog_bytes(topics, _params(stream, log_config),
-                      {"sys_name": "PX4", "ver_hw": "SINSNAV_SIM"}, start_us=max(t0, 0))
+    data = ulog_bytes(
+        topics,
+        _params(stream, log_config),
+        {"sys_name": "PX4", "ver_hw": "SINSNAV_SIM"},
+        start_us=max(t0, 0),
+    )
     p = Path(path)
     atomic_write(p, data)
     return p
@@ -149,31 +191,64 @@ def _imu_topics(imu) -> list[Topic]:
     dev = 1
     t = imu.time_us
     dt = np.diff(t, prepend=t[0] - (int(np.median(np.diff(t))) if t.size > 1 else 4000))
-    cols = {"timestamp": t, "gyro_integral_dt": dt, "accelerometer_integral_dt": dt,
-            "accelerometer_timestamp_relative": np.zeros(t.size, np.int64)}
+    cols = {
+        "timestamp": t,
+        "gyro_integral_dt": dt,
+        "accelerometer_integral_dt": dt,
+        "accelerometer_timestamp_relative": np.zeros(t.size, np.int64),
+    }
     for i in range(3):
         cols[f"gyro_rad[{i}]"] = imu.gyro[:, i]
         cols[f"accelerometer_m_s2[{i}]"] = imu.accel[:, i]
-    topics: list[Topic] = [("sensor_combined", 0, [
-        ("uint64_t", "timestamp", 0), ("float", "gyro_rad", 3),
-        ("uint32_t", "gyro_integral_dt", 0), ("int32_t", "accelerometer_timestamp_relative", 0),
-        ("float", "accelerometer_m_s2", 3), ("uint32_t", "accelerometer_integral_dt", 0)],
-        cols)]
-    topics.append(("sensor_selection", 0, [("uint64_t", "timestamp", 0),
-                                           ("uint32_t", "accel_device_id", 0),
-                                           ("uint32_t", "gyro_device_id", 0)],
-                   {"timestamp": t[:1], "accel_device_id": [dev], "gyro_device_id": [dev]}))
+    topics: list[Topic] = [
+        (
+            "sensor_combined",
+            0,
+            [
+                ("uint64_t", "timestamp", 0),
+                ("float", "gyro_rad", 3),
+                ("uint32_t", "gyro_integral_dt", 0),
+                ("int32_t", "accelerometer_timestamp_relative", 0),
+                ("float", "accelerometer_m_s2", 3),
+                ("uint32_t", "accelerometer_integral_dt", 0),
+            ],
+            cols,
+        )
+    ]
+    topics.append(
+        (
+            "sensor_selection",
+            0,
+            [
+                ("uint64_t", "timestamp", 0),
+                ("uint32_t", "accel_device_id", 0),
+                ("uint32_t", "gyro_device_id", 0),
+            ],
+            {"timestamp": t[:1], "accel_device_id": [dev], "gyro_device_id": [dev]},
+        )
+    )
     temp = imu.temperature_c
     ok = np.isfinite(temp)
     if ok.any():
         tt, tv = t[ok], temp[ok]
         step = max(1, round(imu.rate_hz / 10.0)) if np.isfinite(imu.rate_hz) else 1
         sel = np.unique(np.append(np.arange(0, tt.size, step), tt.size - 1))
-        topics.append(("vehicle_imu_status", 0, [
-            ("uint64_t", "timestamp", 0), ("uint32_t", "accel_device_id", 0),
-            ("float", "temperature_accel", 0)],
-            {"timestamp": tt[sel], "accel_device_id": np.full(sel.size, dev),
-             "temperature_accel": tv[sel]}))
+        topics.append(
+            (
+                "vehicle_imu_status",
+                0,
+                [
+                    ("uint64_t", "timestamp", 0),
+                    ("uint32_t", "accel_device_id", 0),
+                    ("float", "temperature_accel", 0),
+                ],
+                {
+                    "timestamp": tt[sel],
+                    "accel_device_id": np.full(sel.size, dev),
+                    "temperature_accel": tv[sel],
+                },
+            )
+        )
     return topics
 
 
@@ -190,38 +265,82 @@ def _gnss_topic(g) -> Topic:
     # the leap seconds at the UTC instant (a fix within 18 s of a leap is off by 1 s)
     utc = gps_us - gps_minus_utc_s(utc // 10**6) * 10**6
     vel = np.where(g.vel_valid[:, None], g.vel_ned, 0.0)
-    cols = {"timestamp": g.time_us, "time_utc_usec": np.where(gps_ok, utc, 0),
-            "latitude_deg": g.lat_deg, "longitude_deg": g.lon_deg, "altitude_msl_m": msl,
-            "altitude_ellipsoid_m": ell, "s_variance_m_s": g.s_acc_mps, "eph": g.h_acc_m,
-            "epv": g.v_acc_m, "vel_n_m_s": vel[:, 0], "vel_e_m_s": vel[:, 1],
-            "vel_d_m_s": vel[:, 2], "heading": np.radians(g.yaw_deg),
-            "fix_type": np.clip(g.fix_type, 0, 255), "vel_ned_valid": g.vel_valid,
-            "satellites_used": np.clip(g.num_sats, 0, 255)}
-    return ("vehicle_gps_position", 0, [
-        ("uint64_t", "timestamp", 0), ("uint64_t", "time_utc_usec", 0),
-        ("double", "latitude_deg", 0), ("double", "longitude_deg", 0),
-        ("double", "altitude_msl_m", 0), ("double", "altitude_ellipsoid_m", 0),
-        ("float", "s_variance_m_s", 0), ("float", "eph", 0), ("float", "epv", 0),
-        ("float", "vel_n_m_s", 0), ("float", "vel_e_m_s", 0), ("float", "vel_d_m_s", 0),
-        ("float", "heading", 0), ("uint8_t", "fix_type", 0), ("bool", "vel_ned_valid", 0),
-        ("uint8_t", "satellites_used", 0)], cols)
+    cols = {
+        "timestamp": g.time_us,
+        "time_utc_usec": np.where(gps_ok, utc, 0),
+        "latitude_deg": g.lat_deg,
+        "longitude_deg": g.lon_deg,
+        "altitude_msl_m": msl,
+        "altitude_ellipsoid_m": ell,
+        "s_variance_m_s": g.s_acc_mps,
+        "eph": g.h_acc_m,
+        "epv": g.v_acc_m,
+        "vel_n_m_s": vel[:, 0],
+        "vel_e_m_s": vel[:, 1],
+        "vel_d_m_s": vel[:, 2],
+        "heading": np.radians(g.yaw_deg),
+        "fix_type": np.clip(g.fix_type, 0, 255),
+        "vel_ned_valid": g.vel_valid,
+        "satellites_used": np.clip(g.num_sats, 0, 255),
+    }
+    return (
+        "vehicle_gps_position",
+        0,
+        [
+            ("uint64_t", "timestamp", 0),
+            ("uint64_t", "time_utc_usec", 0),
+            ("double", "latitude_deg", 0),
+            ("double", "longitude_deg", 0),
+            ("double", "altitude_msl_m", 0),
+            ("double", "altitude_ellipsoid_m", 0),
+            ("float", "s_variance_m_s", 0),
+            ("float", "eph", 0),
+            ("float", "epv", 0),
+            ("float", "vel_n_m_s", 0),
+            ("float", "vel_e_m_s", 0),
+            ("float", "vel_d_m_s", 0),
+            ("float", "heading", 0),
+            ("uint8_t", "fix_type", 0),
+            ("bool", "vel_ned_valid", 0),
+            ("uint8_t", "satellites_used", 0),
+        ],
+        cols,
+    )
 
 
 def _camera_topic(c) -> Topic:
-    q = _euler_quat(np.nan_to_num(c.roll_deg), np.nan_to_num(c.pitch_deg),
-                    np.nan_to_num(c.yaw_deg))
-    return ("camera_capture", 0, [
-        ("uint64_t", "timestamp", 0), ("uint32_t", "seq", 0), ("double", "lat", 0),
-        ("double", "lon", 0), ("float", "alt", 0), ("float", "q", 4), ("int8_t", "result", 0)],
-        {"timestamp": c.time_us, "seq": c.seq, "lat": c.lat_deg, "lon": c.lon_deg,
-         "alt": c.alt_m, "result": np.ones(len(c), np.int64),
-         **{f"q[{i}]": q[:, i] for i in range(4)}})
+    q = _euler_quat(np.nan_to_num(c.roll_deg), np.nan_to_num(c.pitch_deg), np.nan_to_num(c.yaw_deg))
+    return (
+        "camera_capture",
+        0,
+        [
+            ("uint64_t", "timestamp", 0),
+            ("uint32_t", "seq", 0),
+            ("double", "lat", 0),
+            ("double", "lon", 0),
+            ("float", "alt", 0),
+            ("float", "q", 4),
+            ("int8_t", "result", 0),
+        ],
+        {
+            "timestamp": c.time_us,
+            "seq": c.seq,
+            "lat": c.lat_deg,
+            "lon": c.lon_deg,
+            "alt": c.alt_m,
+            "result": np.ones(len(c), np.int64),
+            **{f"q[{i}]": q[:, i] for i in range(4)},
+        },
+    )
 
 
 def _params(stream: LogStream, log_config: dict | None) -> dict[str, float | int]:
     """The IMU position, ``log_config``'s GNSS lever arm and delay, and MAV_TYPE."""
-    params: dict[str, float | int] = {"EKF2_IMU_POS_X": 0.0, "EKF2_IMU_POS_Y": 0.0,
-                                      "EKF2_IMU_POS_Z": 0.0}
+    params: dict[str, float | int] = {
+        "EKF2_IMU_POS_X": 0.0,
+        "EKF2_IMU_POS_Y": 0.0,
+        "EKF2_IMU_POS_Z": 0.0,
+    }
     g_cfg = (log_config or {}).get("gnss", {})
     lever = g_cfg.get("lever_arm_m") or [0.0, 0.0, 0.0]
     for axis, v in zip("XYZ", lever, strict=False):

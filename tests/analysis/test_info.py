@@ -45,50 +45,104 @@ class Facts:
 
 FACTS: dict[str, Facts] = {
     "SITL_copter470dev_uavsysid_00000001.BIN": Facts(
-        firmware="ArduCopter V4.7.0-dev", duration=39.1, truncated=False,
+        firmware="ArduCopter V4.7.0-dev",
+        duration=39.1,
+        truncated=False,
         imus=[("IMU[0]", 0, 913, 25.0, True), ("IMU[1]", 1, 913, 25.0, True)],
         temps=[(25.59, 27.96), (25.59, 27.96)],
         gnss=(182, 5.0, {"6": 182}),
         gaps=[("IMU[0]", 2.6), ("IMU[1]", 2.6), ("GPS[0]", 2.82)],
-        attitude=["ATT", "AHR2", "XKF1"], position=["POS", "AHR2"],
-        lever=[0.0, 0.0, 0.0], delay=0.22, clock=1.0),
+        attitude=["ATT", "AHR2", "XKF1"],
+        position=["POS", "AHR2"],
+        lever=[0.0, 0.0, 0.0],
+        delay=0.22,
+        clock=1.0,
+    ),
     "copter462_pixhawk4_truncated80k.bin": Facts(
-        firmware="ArduCopter V4.6.2", duration=0.41, truncated=True,
+        firmware="ArduCopter V4.6.2",
+        duration=0.41,
+        truncated=True,
         imus=[("IMU[0]", 0, 10, 24.6, True), ("IMU[1]", 1, 10, 24.6, True)],
         temps=[(37.3, 37.31), (28.5, 28.5)],
-        gnss=(2, 4.86, {"3": 2}), gaps=[],
-        attitude=["ATT", "AHR2", "XKF1"], position=["POS", "AHR2"],
-        lever=[0.0, 0.0, 0.0], delay=0.12, clock=None),
+        gnss=(2, 4.86, {"3": 2}),
+        gaps=[],
+        attitude=["ATT", "AHR2", "XKF1"],
+        position=["POS", "AHR2"],
+        lever=[0.0, 0.0, 0.0],
+        delay=0.12,
+        clock=None,
+    ),
     "discuss_copter344rc1_pixhawk_log0036.bin": Facts(
-        firmware="APM:Copter V3.4.4-rc1", duration=150.7, truncated=False,
+        firmware="APM:Copter V3.4.4-rc1",
+        duration=150.7,
+        truncated=False,
         imus=[("IMU", 0, 3755, 25.0, True), ("IMU2", 1, 3755, 25.0, True)],
         temps=[(28.31, 35.58), (27.75, 33.75)],
-        gnss=(753, 4.98, {"4": 753}), gaps=[],
-        attitude=["ATT", "AHR2", "NKF1"], position=["POS", "AHR2"],
-        lever=None, delay=0.22, clock=1.0),
+        gnss=(753, 4.98, {"4": 753}),
+        gaps=[],
+        attitude=["ATT", "AHR2", "NKF1"],
+        position=["POS", "AHR2"],
+        lever=None,
+        delay=0.22,
+        clock=1.0,
+    ),
     "erle_pxf_copter33dev_2014-11-06_Loiter_RTL.bin": Facts(
-        firmware="ArduCopter V3.3-dev", duration=257.9, truncated=False,
-        imus=[("IMU", 0, 11775, 50.0, False)], temps=[None],
+        firmware="ArduCopter V3.3-dev",
+        duration=257.9,
+        truncated=False,
+        imus=[("IMU", 0, 11775, 50.0, False)],
+        temps=[None],
         gnss=(992, 5.56, {"0": 1, "1": 1, "3": 990}),
-        gaps=[("IMU", 22.25), ("GPS", 0.92), ("GPS", 22.4), ("GPS", 0.92), ("GPS", 1.22),
-              ("GPS", 5.18), ("GPS", 0.94)],
-        attitude=["ATT", "AHR2", "EKF1"], position=["AHR2"], lever=None, delay=0.22,
-        clock=1.083),
+        gaps=[
+            ("IMU", 22.25),
+            ("GPS", 0.92),
+            ("GPS", 22.4),
+            ("GPS", 0.92),
+            ("GPS", 1.22),
+            ("GPS", 5.18),
+            ("GPS", 0.94),
+        ],
+        attitude=["ATT", "AHR2", "EKF1"],
+        position=["AHR2"],
+        lever=None,
+        delay=0.22,
+        clock=1.083,
+    ),
     "erle_pxf_copter33dev_2014-11-26_181_gpsglitch.BIN": Facts(
-        firmware="ArduCopter V3.3-dev", duration=124.5, truncated=True,
-        imus=[("IMU", 0, 6223, 50.0, False)], temps=[None],
-        gnss=(675, 5.56, {"3": 675}), gaps=[],
-        attitude=["ATT", "AHR2", "EKF1"], position=["AHR2"], lever=None, delay=0.22,
-        clock=1.083),
+        firmware="ArduCopter V3.3-dev",
+        duration=124.5,
+        truncated=True,
+        imus=[("IMU", 0, 6223, 50.0, False)],
+        temps=[None],
+        gnss=(675, 5.56, {"3": 675}),
+        gaps=[],
+        attitude=["ATT", "AHR2", "EKF1"],
+        position=["AHR2"],
+        lever=None,
+        delay=0.22,
+        clock=1.083,
+    ),
     "erle_pxf_copter33dev_2014-12-22_37_dualIMU.BIN": Facts(
-        firmware="ArduCopter V3.3-dev", duration=180.4, truncated=False,
+        firmware="ArduCopter V3.3-dev",
+        duration=180.4,
+        truncated=False,
         imus=[("IMU", 0, 4415, 50.0, False), ("IMU2", 1, 4415, 50.0, False)],
         temps=[None, None],
         gnss=(444, 5.0, {"3": 444}),
-        gaps=[("IMU", 59.24), ("IMU", 32.95), ("IMU2", 59.24), ("IMU2", 32.95), ("GPS", 59.23),
-              ("GPS", 33.19)],
-        attitude=["ATT", "AHR2", "EKF1"], position=["AHR2"], lever=None, delay=0.22,
-        clock=1.0),
+        gaps=[
+            ("IMU", 59.24),
+            ("IMU", 32.95),
+            ("IMU2", 59.24),
+            ("IMU2", 32.95),
+            ("GPS", 59.23),
+            ("GPS", 33.19),
+        ],
+        attitude=["ATT", "AHR2", "EKF1"],
+        position=["AHR2"],
+        lever=None,
+        delay=0.22,
+        clock=1.0,
+    ),
 }
 
 
@@ -111,8 +165,10 @@ def test_info_json_facts(name: str, real_log) -> None:
     assert d["firmware"] == f.firmware and d["vehicle_type"] == "copter"
     assert d["duration_s"] == pytest.approx(f.duration, abs=0.06)
     assert d["truncated"] is f.truncated
-    got = [(m["name"], m["instance"], m["samples"], m["rate_hz"], m["temperature_c"] is not None)
-           for m in d["imus"]]
+    got = [
+        (m["name"], m["instance"], m["samples"], m["rate_hz"], m["temperature_c"] is not None)
+        for m in d["imus"]
+    ]
     assert [g[:3] for g in got] == [e[:3] for e in f.imus]
     for g, e in zip(got, f.imus, strict=True):
         assert g[3] == pytest.approx(e[3], abs=0.05) and g[4] is e[4]
@@ -161,21 +217,29 @@ def test_info_text_is_readable_and_clear_about_truncation(real_log) -> None:
 def test_installed_command_on_the_truncated_log(real_log) -> None:
     exe = Path(sys.executable).with_name("sinsnav")
     log = real_log(ARDU + "copter462_pixhawk4_truncated80k.bin")
-    p = subprocess.run([str(exe), "info", str(log)], capture_output=True, text=True,
-                       timeout=120, check=False)
+    p = subprocess.run(
+        [str(exe), "info", str(log)], capture_output=True, text=True, timeout=120, check=False
+    )
     assert p.returncode == 0, p.stderr
     assert "TRUNCATED" in p.stdout and "Traceback" not in p.stderr
-    p = subprocess.run([str(exe), "info", "--json", str(log)], capture_output=True, text=True,
-                       timeout=120, check=False)
+    p = subprocess.run(
+        [str(exe), "info", "--json", str(log)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert p.returncode == 0 and json.loads(p.stdout)["truncated"] is True
     assert "sinsnav: warning:" in p.stderr and "81918" in p.stderr
     assert "Traceback" not in p.stderr
 
 
 def test_user_mistakes_are_one_line_errors(tmp_path: Path) -> None:
-    for path, msg in ((tmp_path / "missing.bin", "no such file"),
-                      (tmp_path / "empty.bin", "empty"),
-                      (tmp_path / "text.bin", "not an ArduPilot DataFlash log")):
+    for path, msg in (
+        (tmp_path / "missing.bin", "no such file"),
+        (tmp_path / "empty.bin", "empty"),
+        (tmp_path / "text.bin", "not an ArduPilot DataFlash log"),
+    ):
         if path.name == "empty.bin":
             path.write_bytes(b"")
         elif path.name == "text.bin":
@@ -196,7 +260,7 @@ def test_log_without_imu(tmp_path: Path, real_log) -> None:
     for name in ("IMU", "IMU2"):
         ln = log.formats[name].length
         for o in log.offsets(name).tolist():
-            keep[o:o + ln] = False
+            keep[o : o + ln] = False
     p = tmp_path / "no_imu.bin"
     buf[keep].tofile(p)
     r = run_info(str(p))

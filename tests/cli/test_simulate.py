@@ -8,33 +8,44 @@ from click.testing import CliRunner
 from sinsnav.cli.main import main
 from sinsnav.sim import simulate_flight
 
-QUICK = ["--duration", "115", "--imu-rate", "100", "--set", "ground_s=5", "--set",
-         "altitude_m=5"]
+QUICK = ["--duration", "115", "--imu-rate", "100", "--set", "ground_s=5", "--set", "altitude_m=5"]
 
 
 def test_simulate_writes_three_files(tmp_path):
     out = tmp_path / "f.bin"
-    r = CliRunner().invoke(main, ["simulate", str(out), "--scenario", "short", "--seed", "3",
-                                  "--no-mag", "--truth-rate", "10", *QUICK])
+    r = CliRunner().invoke(
+        main,
+        [
+            "simulate",
+            str(out),
+            "--scenario",
+            "short",
+            "--seed",
+            "3",
+            "--no-mag",
+            "--truth-rate",
+            "10",
+            *QUICK,
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert out.exists() and (tmp_path / "f.truth.csv").exists() and (tmp_path / "f.toml").exists()
     assert "wrote" in r.stderr
     # the same flight as the API gives
-    res = simulate_flight("short", 3, duration_s=115, imu_rate_hz=100, ground_s=5,
-                          altitude_m=5, mag=False)
+    res = simulate_flight(
+        "short", 3, duration_s=115, imu_rate_hz=100, ground_s=5, altitude_m=5, mag=False
+    )
     from sinsnav.sim.output import log_bytes
 
     assert out.read_bytes() == log_bytes(res)
-    q = CliRunner().invoke(main, ["simulate", str(tmp_path / "g.bin"), "-s", "short", "-q",
-                                  *QUICK])
+    q = CliRunner().invoke(main, ["simulate", str(tmp_path / "g.bin"), "-s", "short", "-q", *QUICK])
     assert q.exit_code == 0 and q.stderr == "" and q.stdout == ""
 
 
 def test_list_and_help():
     r = CliRunner().invoke(main, ["simulate", "--list"])
     assert r.exit_code == 0
-    for name in ("paper", "paper-temp", "mems", "gnss-correlated", "short", "bench-1h",
-                 "survey"):
+    for name in ("paper", "paper-temp", "mems", "gnss-correlated", "short", "bench-1h", "survey"):
         assert name in r.stdout
     h = CliRunner().invoke(main, ["simulate", "--help"])
     assert h.exit_code == 0 and "--truth-rate" in h.stdout and "--set" in h.stdout
@@ -57,13 +68,13 @@ def test_errors_are_one_line(tmp_path):
     _one_line_error([out, "--seed", "abc"], 2, "'abc' is not a valid integer")
     _one_line_error([out, "--seed", "-1"], 2, "--seed")
     _one_line_error([out, "-s", "short", "--duration", "30"], 2, "too short")
-    _one_line_error([out, "-s", "short", "--set", "gyro_arw=1"], 2,
-                    "unknown scenario parameter 'gyro_arw'")
+    _one_line_error(
+        [out, "-s", "short", "--set", "gyro_arw=1"], 2, "unknown scenario parameter 'gyro_arw'"
+    )
     _one_line_error([out, "-s", "short", "--set", "oops"], 2, "KEY=VALUE")
     _one_line_error([out, "-s", "short", "--truth-rate", "-5"], 2, "--truth-rate")
     _one_line_error([out, "-s", "short", "--imu-rate", "300"], 2, "microseconds")
-    _one_line_error([str(tmp_path / "no" / "x.bin"), "-s", "short"], 2,
-                    "the folder does not exist")
+    _one_line_error([str(tmp_path / "no" / "x.bin"), "-s", "short"], 2, "the folder does not exist")
     _one_line_error([], 2, "missing argument OUT")
     _one_line_error([out, "--bogus"], 2, "No such option")
     assert not list(tmp_path.iterdir())
@@ -71,9 +82,22 @@ def test_errors_are_one_line(tmp_path):
 
 def test_set_takes_toml_values(tmp_path):
     out = tmp_path / "o.bin"
-    r = CliRunner().invoke(main, ["simulate", str(out), "-s", "short", *QUICK, "--set",
-                                  "lever_arm_m=[0.3, 0, -0.2]", "--set", "outages=[[60, 5]]",
-                                  "--set", "temp_ratio=4"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "simulate",
+            str(out),
+            "-s",
+            "short",
+            *QUICK,
+            "--set",
+            "lever_arm_m=[0.3, 0, -0.2]",
+            "--set",
+            "outages=[[60, 5]]",
+            "--set",
+            "temp_ratio=4",
+        ],
+    )
     assert r.exit_code == 0, r.output
     import tomllib
 

@@ -34,8 +34,13 @@ def _evaluate(src, j, t, nav, c_nb, omega_b, acc):
         rm, rn = earth.radii(lat)
         dt = t - src.times[j]
         lever_n = c_nb @ src.lever
-        pred = np.array([(lat - src.lat[j]) * (rm + h),
-                         (lon - src.lon[j]) * (rn + h) * np.cos(lat), -(h - src.h[j])])
+        pred = np.array(
+            [
+                (lat - src.lat[j]) * (rm + h),
+                (lon - src.lon[j]) * (rn + h) * np.cos(lat),
+                -(h - src.h[j]),
+            ]
+        )
         H[:, POS] = np.eye(3)
         H[:, ATT] = -skew(lever_n)
         return pred + lever_n - nav[3:6] * dt, H, np.diag(src.sd[j] ** 2)
@@ -53,8 +58,11 @@ def _evaluate(src, j, t, nav, c_nb, omega_b, acc):
         w_n = c_nb @ (omega_b + src.dgyro[j])
         H[0, BG] = c_nb[2]
         H[0, ATT] = -skew(w_n)[2]
-        return (np.array([w_n[2] + earth.OMEGA_IE * np.sin(nav[0])]), H,
-                np.array([[src.sd[j] ** 2]]))
+        return (
+            np.array([w_n[2] + earth.OMEGA_IE * np.sin(nav[0])]),
+            H,
+            np.array([[src.sd[j] ** 2]]),
+        )
     assert src.name == "baro"
     h_ins = nav[2] + nav[5] * (t - src.times[j])
     H[0, POS.start + 2] = 1.0
@@ -91,8 +99,7 @@ def _event(f, src, j, e):
     i0 = int(epoch_idx[e - 1]) if e > 0 else i
     span = t[i] - t[i0]
     acc = (nav[3:6] - hist_nav[e - 1, 3:6]) / span if e > 0 and span > 0 else np.zeros(3)
-    nu, H, R = _evaluate(src, j, float(t[i]), nav, quat_mat(nav[6:10]), f["gyro"][i] - f["bg"],
-                         acc)
+    nu, H, R = _evaluate(src, j, float(t[i]), nav, quat_mat(nav[6:10]), f["gyro"][i] - f["bg"], acc)
     S = H @ P @ H.T + R
     Sinv = np.linalg.inv(S)
     accept = float(nu @ Sinv @ nu) <= src.gate
@@ -105,7 +112,8 @@ def _event(f, src, j, e):
         f["chain"] = f["chain"] and bool(src.consistent[j])
         since = t[i] - f["last_pos"]
         if (since > RECOVER_AFTER_S and f["chain"]) or (
-                since > RESET_AFTER_S and _fixes_agree(f["rejected"])):
+            since > RESET_AFTER_S and _fixes_agree(f["rejected"])
+        ):
             infl = np.maximum(nu**2 - np.diag(R), 0.0) * 4.0
             P[POS, POS] += np.diag(infl)
             P[VEL, VEL] += np.eye(3) * max(float(np.sum(infl)) / max(since, 1.0) ** 2, 1.0)
@@ -117,8 +125,17 @@ def _event(f, src, j, e):
             accept = reset = True
     sd = np.sqrt(np.diag(S))
     for c in range(nu.size):
-        f["innov"].append((float(src.times[j]), src.name, src.components[c], float(nu[c]),
-                           float(sd[c]), float(nu[c] / sd[c]), bool(accept)))
+        f["innov"].append(
+            (
+                float(src.times[j]),
+                src.name,
+                src.components[c],
+                float(nu[c]),
+                float(sd[c]),
+                float(nu[c] / sd[c]),
+                bool(accept),
+            )
+        )
     cnt = f["counts"][src.name]
     if not accept:
         cnt["rejected"] += 1
@@ -139,9 +156,22 @@ def _event(f, src, j, e):
     return True
 
 
-def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, sources, out_t,
-                          filter_dt=0.2, source_path="", progress=None,
-                          hold=None) -> FilterHistory:
+def run_forward_reference(
+    imu,
+    i_start,
+    i_end,
+    nav0,
+    p0,
+    ba0,
+    bg0,
+    imu_model,
+    sources,
+    out_t,
+    filter_dt=0.2,
+    source_path="",
+    progress=None,
+    hold=None,
+) -> FilterHistory:
     t = imu.t
     epoch_idx = build_epochs(t, i_start, i_end, filter_dt, [s.times for s in sources])
     n_ep = epoch_idx.size
@@ -150,17 +180,28 @@ def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, so
     for si, s in enumerate(sources):
         ok = np.flatnonzero((s.times >= ep_t[0]) & (s.times <= ep_t[-1]))
         k = np.clip(np.searchsorted(ep_t, s.times[ok]), 1, n_ep - 1)
-        k = np.where(np.abs(ep_t[k - 1] - s.times[ok]) <= np.abs(ep_t[k] - s.times[ok]), k - 1,
-                     k)
+        k = np.where(np.abs(ep_t[k - 1] - s.times[ok]) <= np.abs(ep_t[k] - s.times[ok]), k - 1, k)
         ev += list(zip(k.tolist(), [si] * ok.size, ok.tolist(), strict=True))
     ev.sort()
     z = np.zeros((n_ep, N_STATES, N_STATES))
-    f = {"t": t, "gyro": imu.gyro, "epoch_idx": epoch_idx, "nav": nav0.astype(float).copy(),
-         "ba": ba0.astype(float).copy(), "bg": bg0.astype(float).copy(),
-         "P": p0.astype(float).copy(), "hist_nav": np.empty((n_ep, 10)), "p_prior": z.copy(),
-         "p_post": z.copy(), "dx": np.zeros((n_ep, N_STATES)), "innov": [], "rejected": [],
-         "last_pos": ep_t[0], "chain": True,
-         "counts": {s.name: {"used": 0, "rejected": 0, "resets": 0} for s in sources}}
+    f = {
+        "t": t,
+        "gyro": imu.gyro,
+        "epoch_idx": epoch_idx,
+        "nav": nav0.astype(float).copy(),
+        "ba": ba0.astype(float).copy(),
+        "bg": bg0.astype(float).copy(),
+        "P": p0.astype(float).copy(),
+        "hist_nav": np.empty((n_ep, 10)),
+        "p_prior": z.copy(),
+        "p_post": z.copy(),
+        "dx": np.zeros((n_ep, N_STATES)),
+        "innov": [],
+        "rejected": [],
+        "last_pos": ep_t[0],
+        "chain": True,
+        "counts": {s.name: {"used": 0, "rejected": 0, "resets": 0} for s in sources},
+    }
     phi = z
     phi[-1] = np.eye(N_STATES)
     f["p_prior"][0] = f["p_post"][0] = f["P"]
@@ -182,20 +223,56 @@ def run_forward_reference(imu, i_start, i_end, nav0, p0, ba0, bg0, imu_model, so
         by_epoch.setdefault(ee, []).append((si, j))
     for e in [*sorted(by_epoch), n_ep - 1]:
         if e > e_cur:
-            out_k = propagate_epochs(t, imu.gyro, imu.accel, imu.average, epoch_idx, e_cur, e,
-                                     f["nav"], f["ba"], f["bg"], f["P"], qdiag,
-                                     imu_model.accel_bias_tau_eff_s,
-                                     imu_model.gyro_bias_tau_eff_s, phi, f["p_prior"],
-                                     f["p_post"], f["hist_nav"], out_t, out_k, out_nav,
-                                     out_epoch, out_alpha, q_sat, hold_ep, c_hold)
+            out_k = propagate_epochs(
+                t,
+                imu.gyro,
+                imu.accel,
+                imu.average,
+                epoch_idx,
+                e_cur,
+                e,
+                f["nav"],
+                f["ba"],
+                f["bg"],
+                f["P"],
+                qdiag,
+                imu_model.accel_bias_tau_eff_s,
+                imu_model.gyro_bias_tau_eff_s,
+                phi,
+                f["p_prior"],
+                f["p_post"],
+                f["hist_nav"],
+                out_t,
+                out_k,
+                out_nav,
+                out_epoch,
+                out_alpha,
+                q_sat,
+                hold_ep,
+                c_hold,
+            )
             if not np.isfinite(f["P"]).all() or not np.isfinite(f["nav"]).all():
                 raise EstimationError(f"non-finite before t={ep_t[e]:.3f} s", source_path)
-            hba[e_cur + 1:e + 1], hbg[e_cur + 1:e + 1] = f["ba"], f["bg"]
+            hba[e_cur + 1 : e + 1], hbg[e_cur + 1 : e + 1] = f["ba"], f["bg"]
             e_cur = e
         upd = [_event(f, sources[si], j, e) for si, j in by_epoch.pop(e, [])]
         if any(upd):
             f["p_post"][e], f["hist_nav"][e] = f["P"], f["nav"]
             hba[e], hbg[e] = f["ba"], f["bg"]
-    return FilterHistory(ep_t, epoch_idx, f["hist_nav"], hba, hbg, f["p_prior"], f["p_post"],
-                         phi, f["dx"], out_t, out_nav, out_epoch, out_alpha, f["innov"],
-                         f["counts"])
+    return FilterHistory(
+        ep_t,
+        epoch_idx,
+        f["hist_nav"],
+        hba,
+        hbg,
+        f["p_prior"],
+        f["p_post"],
+        phi,
+        f["dx"],
+        out_t,
+        out_nav,
+        out_epoch,
+        out_alpha,
+        f["innov"],
+        f["counts"],
+    )

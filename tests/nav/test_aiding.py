@@ -14,8 +14,7 @@ from sinsnav.nav import aiding
 from sinsnav.nav.measurements import POS_SD_FLOOR_M, VEL_SD_FLOOR_MPS
 from sinsnav.types import BaroData, GnssData
 
-CFG = resolve(overrides={"gnss": {"delay_s": 0.2, "pos_sd_m": [3.0, 3.0, 6.0],
-                                  "vel_sd_m_s": 0.3}})
+CFG = resolve(overrides={"gnss": {"delay_s": 0.2, "pos_sd_m": [3.0, 3.0, 6.0], "vel_sd_m_s": 0.3}})
 
 
 def _gnss(n: int = 20, **kw) -> GnssData:
@@ -24,8 +23,16 @@ def _gnss(n: int = 20, **kw) -> GnssData:
     fix[2] = 1  # one record without a fix
     vel_valid = np.ones(n, bool)
     vel_valid[5] = False
-    return GnssData(t_us, np.full(n, 47.0), np.full(n, 8.0), 400.0 + 0.5 * np.arange(n),
-                    np.tile([1.0, 0.0, -0.5], (n, 1)), vel_valid, fix, **kw)
+    return GnssData(
+        t_us,
+        np.full(n, 47.0),
+        np.full(n, 8.0),
+        400.0 + 0.5 * np.arange(n),
+        np.tile([1.0, 0.0, -0.5], (n, 1)),
+        vel_valid,
+        fix,
+        **kw,
+    )
 
 
 def test_sigmas_from_the_receiver_floored_else_the_config():

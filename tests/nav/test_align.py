@@ -25,8 +25,9 @@ IMU_MODEL = SimpleNamespace(
 _ZERO3 = np.zeros(3)  # a default, never written to
 
 
-def _static(roll, pitch, yaw, ba=_ZERO3, bg=_ZERO3, seconds=30.0, seed=0,
-            accel_noise=0.02, gyro_noise=1e-4):
+def _static(
+    roll, pitch, yaw, ba=_ZERO3, bg=_ZERO3, seconds=30.0, seed=0, accel_noise=0.02, gyro_noise=1e-4
+):
     """IMU samples at rest: gravity and the Earth rate seen in the body, plus biases and
     white noise."""
     rng = np.random.default_rng(seed)
@@ -55,7 +56,7 @@ def test_stationary_mask_finds_the_static_stretch():
     gyro[moving, 2] += 0.3  # and turning
     mask = align.stationary_mask(t, gyro, accel)
     assert mask[: t.size // 2 - 100].all()  # half a window from the change
-    assert not mask[t.size // 2 + 100:].any()
+    assert not mask[t.size // 2 + 100 :].any()
     assert not align.stationary_mask(t[:2], gyro[:2], accel[:2]).any()
 
 
@@ -90,8 +91,15 @@ def test_level_with_a_bias_tilts_as_the_initial_covariance_says():
 def test_gyro_bias_at_rest_is_recovered():
     roll, pitch, yaw = math.radians(2.0), math.radians(1.0), math.radians(200.0)
     bg = np.radians([30.0, -45.0, 60.0]) / 3600.0  # deg/h
-    _t, gyro, _accel, c_nb = _static(roll, pitch, yaw, bg=bg, seconds=60.0, seed=2,
-                                   gyro_noise=math.radians(0.3 / 60) * math.sqrt(RATE_HZ))
+    _t, gyro, _accel, c_nb = _static(
+        roll,
+        pitch,
+        yaw,
+        bg=bg,
+        seconds=60.0,
+        seed=2,
+        gyro_noise=math.radians(0.3 / 60) * math.sqrt(RATE_HZ),
+    )
     p0 = np.zeros((15, 15))
     p0[BG, BG] = np.eye(3) * (math.radians(100.0) / 3600.0) ** 2  # a wide prior
     est = align.gyro_bias_at_rest(gyro, c_nb, LAT, 60.0, IMU_MODEL, p0)
@@ -106,8 +114,14 @@ def test_gyro_bias_at_rest_is_recovered():
 def test_heading_from_the_onboard_attitude():
     t = np.arange(0.0, 10.0, 0.1)
     yaw = (350.0 + 5.0 * t) % 360.0  # through north: 350 ... 359, 4, 9 ...
-    ref = AttitudeRef(time_us=(t * 1e6).astype(np.int64), roll_deg=np.full(t.size, 2.0),
-                      pitch_deg=np.full(t.size, -1.0), yaw_deg=yaw, name="ATT", source="x")
+    ref = AttitudeRef(
+        time_us=(t * 1e6).astype(np.int64),
+        roll_deg=np.full(t.size, 2.0),
+        pitch_deg=np.full(t.size, -1.0),
+        yaw_deg=yaw,
+        name="ATT",
+        source="x",
+    )
     r, p, y = align.onboard_attitude_at(ref, 2.05)
     assert math.degrees(r) == pytest.approx(2.0) and math.degrees(p) == pytest.approx(-1.0)
     assert math.degrees(y) % 360.0 == pytest.approx(0.25, abs=1e-9)  # not the 180 of a mean
@@ -122,8 +136,7 @@ def test_heading_from_a_tilted_magnetometer(yaw_deg):
     field_n = np.array([20.0, 0.0, 45.0])  # uT, magnetic north, dipping down
     t = np.arange(0.0, 5.0, 0.1)
     field_b = np.tile(c_nb.T @ field_n, (t.size, 1))
-    mag = MagData(time_us=(t * 1e6).astype(np.int64), field_ut=field_b, name="MAG",
-                  source="x")
+    mag = MagData(time_us=(t * 1e6).astype(np.int64), field_ut=field_b, name="MAG", source="x")
     h = align.mag_heading(mag, 2.0, roll, pitch)
     assert math.remainder(h - yaw, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
     assert align.mag_heading(mag, 30.0, roll, pitch) is None  # no sample near t0
@@ -133,8 +146,9 @@ def test_make_nav_and_carry_biases():
     nav = align.make_nav(LAT, 0.1, 250.0, np.array([1.0, 2.0, 3.0]), 0.1, -0.2, 2.5)
     assert nav[:6].tolist() == [LAT, 0.1, 250.0, 1.0, 2.0, 3.0]
     np.testing.assert_allclose(quat_to_mat(nav[6:]), euler_to_mat(0.1, -0.2, 2.5), atol=1e-12)
-    model = SimpleNamespace(**vars(IMU_MODEL), accel_bias_tau_eff_s=100.0,
-                            gyro_bias_tau_eff_s=300.0)
+    model = SimpleNamespace(
+        **vars(IMU_MODEL), accel_bias_tau_eff_s=100.0, gyro_bias_tau_eff_s=300.0
+    )
     pb = np.eye(6) * 1e-6
     p0 = np.zeros((15, 15))
     ba, bg = align.carry_biases((50.0, np.full(3, 0.1), np.full(3, 1e-4), pb), 150.0, model, p0)

@@ -32,15 +32,23 @@ def _imu(n: int = 3000, gyro_bias=(0.002, -0.001, 0.003)) -> ImuArrays:
 def _aiding(speed: float = 0.0) -> aiding.Aiding:
     n = 30
     t_us = 10_000_000 + 1_000_000 * np.arange(n, dtype=np.int64)
-    g = GnssData(t_us, np.full(n, 47.0), np.full(n, 8.0), np.full(n, 400.0),
-                 np.tile([speed, 0.0, 0.0], (n, 1)), np.ones(n, bool), np.full(n, 3))
+    g = GnssData(
+        t_us,
+        np.full(n, 47.0),
+        np.full(n, 8.0),
+        np.full(n, 400.0),
+        np.tile([speed, 0.0, 0.0], (n, 1)),
+        np.ones(n, bool),
+        np.full(n, 3),
+    )
     return aiding.build(g, (), CFG)
 
 
 def _att(heading_valid: bool = True) -> AttitudeRef:
     t_us = 9_000_000 + 100_000 * np.arange(300, dtype=np.int64)
-    return AttitudeRef(t_us, np.full(300, 2.0), np.full(300, -3.0), np.full(300, 50.0),
-                       heading_valid=heading_valid)
+    return AttitudeRef(
+        t_us, np.full(300, 2.0), np.full(300, -3.0), np.full(300, 50.0), heading_valid=heading_valid
+    )
 
 
 def _rpy(nav0: np.ndarray) -> np.ndarray:
@@ -59,8 +67,9 @@ def test_stationary_start_levels_and_takes_the_onboard_heading():
     assert yaw == pytest.approx(50.0)  # the onboard estimate's, not the truth's
     np.testing.assert_allclose(al.nav0[3:6], 0.0)
     # the gyro bias at rest: the mean rate less the Earth rate seen in the body
-    w_ie = 7.292115e-5 * np.array([math.cos(math.radians(47.0)), 0.0,
-                                   -math.sin(math.radians(47.0))])
+    w_ie = 7.292115e-5 * np.array(
+        [math.cos(math.radians(47.0)), 0.0, -math.sin(math.radians(47.0))]
+    )
     m = imu.gyro[0] - quat_to_mat(al.nav0[6:10]).T @ w_ie
     np.testing.assert_allclose(al.bg0, m, rtol=0.05)
     assert al.p0[12, 12] < (CFG.imu.gyro_bias_sd**2 + CFG.imu.gyro_turn_on_sd**2)
@@ -70,11 +79,13 @@ def test_stationary_start_levels_and_takes_the_onboard_heading():
 def test_later_heading_resets_correct_the_onboard_heading():
     imu, a = _imu(), _aiding()
     resets = [(5.0, 90.0), (20.0, -7.5), (30.0, 2.5)]  # the first is before the start
-    al = align_segment(imu, RATE, 0, imu.t.size - 1, rest_mask(imu, a), a, (_att(),), resets,
-                       (), CFG.imu, 0.2)
+    al = align_segment(
+        imu, RATE, 0, imu.t.size - 1, rest_mask(imu, a), a, (_att(),), resets, (), CFG.imu, 0.2
+    )
     assert _rpy(al.nav0)[2] == pytest.approx(50.0 - 5.0)
-    assert al.notes == [("onboard heading at the start corrected by its later reset(s) of "
-                         "-5.0 deg")]
+    assert al.notes == [
+        ("onboard heading at the start corrected by its later reset(s) of -5.0 deg")
+    ]
 
 
 def test_an_untrusted_onboard_heading_gives_way_to_the_magnetometer():
@@ -82,16 +93,28 @@ def test_an_untrusted_onboard_heading_gives_way_to_the_magnetometer():
     c = euler_to_mat(ROLL, PITCH, YAW)
     field_b = c.T @ np.array([20.0, 0.0, 40.0])  # north and down, uT
     mag = MagData(9_000_000 + 100_000 * np.arange(300, dtype=np.int64), np.tile(field_b, (300, 1)))
-    al = align_segment(imu, RATE, 0, imu.t.size - 1, rest_mask(imu, a), a,
-                       (_att(heading_valid=False),), [], (mag,), CFG.imu, 0.2)
+    al = align_segment(
+        imu,
+        RATE,
+        0,
+        imu.t.size - 1,
+        rest_mask(imu, a),
+        a,
+        (_att(heading_valid=False),),
+        [],
+        (mag,),
+        CFG.imu,
+        0.2,
+    )
     assert al.heading_source == "magnetometer" and al.yaw_sd_deg == 15.0
     assert _rpy(al.nav0)[2] == pytest.approx(40.0, abs=1e-6)
     # in flight (the GNSS says it moves), the onboard tilt is used instead of levelling
     moving = _aiding(speed=5.0)
     rest = rest_mask(imu, moving)
     assert not rest.any()
-    al = align_segment(imu, RATE, 0, imu.t.size - 1, rest, moving, (_att(False),), [], (mag,),
-                       CFG.imu, 0.2)
+    al = align_segment(
+        imu, RATE, 0, imu.t.size - 1, rest, moving, (_att(False),), [], (mag,), CFG.imu, 0.2
+    )
     assert not al.stationary and al.tilt_source == "onboard estimate (ATT)"
     np.testing.assert_allclose(al.nav0[3:6], [5.0, 0.0, 0.0])
 
@@ -100,8 +123,9 @@ def test_biases_carried_across_a_gap_relax_towards_zero():
     imu, a = _imu(), _aiding()
     pb = np.diag(np.full(6, 1e-8))
     carry = (float(imu.t[0]) - 60.0, np.full(3, 0.02), np.full(3, 1e-4), pb)
-    al = align_segment(imu, RATE, 0, imu.t.size - 1, rest_mask(imu, a), a, (_att(),), [], (),
-                       CFG.imu, 0.2, carry)
+    al = align_segment(
+        imu, RATE, 0, imu.t.size - 1, rest_mask(imu, a), a, (_att(),), [], (), CFG.imu, 0.2, carry
+    )
     fa = math.exp(-60.0 / CFG.imu.accel_bias_tau_eff_s)
     fg = math.exp(-60.0 / CFG.imu.gyro_bias_tau_eff_s)
     np.testing.assert_allclose(al.ba0, 0.02 * fa)

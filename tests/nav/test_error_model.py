@@ -46,16 +46,16 @@ def test_F_reduces_to_paper_A_without_earth_and_transport_rate():
     np.testing.assert_allclose(T15 @ F @ T15, A, atol=1e-15, rtol=1e-12)
     # and block by block, in our own frame
     b = paper_blocks(F)
-    np.testing.assert_allclose(b["A_i"], -np.array([[0, -f_n[2], f_n[1]], [f_n[2], 0, -f_n[0]],
-                                                     [-f_n[1], f_n[0], 0]]))
+    np.testing.assert_allclose(
+        b["A_i"], -np.array([[0, -f_n[2], f_n[1]], [f_n[2], 0, -f_n[0]], [-f_n[1], f_n[0], 0]])
+    )
     np.testing.assert_allclose(b["B_m_a"], c_nb)
     np.testing.assert_allclose(b["B_m_w"], c_nb)
 
 
 def test_F_with_earth_rate_has_the_coupling_terms():
     lat, h = math.radians(50.0), 0.0
-    F = continuous_f(lat, h, np.zeros(3), np.eye(3), np.array([0, 0, -9.81]), 100.0, 3600.0,
-                     True)
+    F = continuous_f(lat, h, np.zeros(3), np.eye(3), np.array([0, 0, -9.81]), 100.0, 3600.0, True)
     w = earth.OMEGA_IE
     # attitude rows: -[w_ie x]; w_ie = (w cos lat, 0, -w sin lat)
     np.testing.assert_allclose(F[ATT, ATT][0, 1], -w * math.sin(lat), rtol=1e-12)
@@ -98,8 +98,9 @@ def _fd_imu():
 def _frame_rotation(nav, dr):
     """d_theta: the rotation of the NED frame at nav + dr (NED metres) against nav's."""
     rm, rn = earth.radii(nav[0])
-    return np.array([dr[1] / (rn + nav[2]), -dr[0] / (rm + nav[2]),
-                     -dr[1] * math.tan(nav[0]) / (rn + nav[2])])
+    return np.array(
+        [dr[1] / (rn + nav[2]), -dr[0] / (rm + nav[2]), -dr[1] * math.tan(nav[0]) / (rn + nav[2])]
+    )
 
 
 def _with_error(nav, dx):
@@ -119,8 +120,13 @@ def _with_error(nav, dx):
 def _error(est, ref):
     """The psi-angle model's navigation error (9,) of est against ref."""
     rm, rn = earth.radii(ref[0])
-    dr = np.array([(est[0] - ref[0]) * (rm + ref[2]),
-                   (est[1] - ref[1]) * (rn + ref[2]) * math.cos(ref[0]), -(est[2] - ref[2])])
+    dr = np.array(
+        [
+            (est[0] - ref[0]) * (rm + ref[2]),
+            (est[1] - ref[1]) * (rn + ref[2]) * math.cos(ref[0]),
+            -(est[2] - ref[2]),
+        ]
+    )
     dth = _frame_rotation(ref, dr)
     m = quat_to_mat(est[6:]) @ quat_to_mat(ref[6:]).T  # = I + [(psi - d_theta) x]
     phi = 0.5 * np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])

@@ -40,14 +40,23 @@ def test_error_free_imu_integrates_to_truth():
     t = tr.time_us * 1e-6
     assert t[-1] - t[0] >= 1199 and round(1 / np.median(np.diff(t))) == 400
     und = float(np.nanmedian(res.stream.gnss[0].undulation_m))
-    nav0 = make_nav(math.radians(tr.lat_deg[0]), math.radians(tr.lon_deg[0]),
-                    tr.alt_m[0] + und, tr.vel_ned[0],
-                    *np.radians([tr.roll_deg[0], tr.pitch_deg[0], tr.yaw_deg[0]]))
+    nav0 = make_nav(
+        math.radians(tr.lat_deg[0]),
+        math.radians(tr.lon_deg[0]),
+        tr.alt_m[0] + und,
+        tr.vel_ned[0],
+        *np.radians([tr.roll_deg[0], tr.pitch_deg[0], tr.yaw_deg[0]]),
+    )
     out = integrate(nav0, t, tr.gyro_true, tr.accel_true, False, np.zeros(3), np.zeros(3))
     rm, rn = earth.radii(np.radians(tr.lat_deg))
-    e = np.stack([(out[:, 0] - np.radians(tr.lat_deg)) * (rm + out[:, 2]),
-                  (out[:, 1] - np.radians(tr.lon_deg)) * (rn + out[:, 2]) * np.cos(out[:, 0]),
-                  -(out[:, 2] - und - tr.alt_m)], 1)
+    e = np.stack(
+        [
+            (out[:, 0] - np.radians(tr.lat_deg)) * (rm + out[:, 2]),
+            (out[:, 1] - np.radians(tr.lon_deg)) * (rn + out[:, 2]) * np.cos(out[:, 0]),
+            -(out[:, 2] - und - tr.alt_m),
+        ],
+        1,
+    )
     assert np.abs(e).max() < 1.0
     assert np.abs(out[:, 3:6] - tr.vel_ned).max() < 0.005
 
@@ -56,8 +65,10 @@ def test_paper_scenario_beats_the_paper(paper1):
     res, r = paper1
     e_pos, e_vel, e_att = truth_errors(r.smoothed, res.truth)
     p, v, a = rms(e_pos), rms(e_vel), rms(e_att)
-    print(f"paper seed 1 smoothed RMS: N {p[0]:.3f} E {p[1]:.3f} D {p[2]:.3f} m, "
-          f"vel {v.round(4)} m/s, heading {a[2] * 60:.1f} arcmin")
+    print(
+        f"paper seed 1 smoothed RMS: N {p[0]:.3f} E {p[1]:.3f} D {p[2]:.3f} m, "
+        f"vel {v.round(4)} m/s, heading {a[2] * 60:.1f} arcmin"
+    )
     assert p[0] <= 0.54 and p[1] <= 0.49 and p[2] <= 0.71
     assert np.all(v <= 0.0086)
     assert a[2] * 60 <= 20.0  # the paper's heading figure, reached here without the network

@@ -43,8 +43,9 @@ def assert_within_printed(ref: Path, new: Path) -> int:
                 continue
             dec = _decimals(x)
             assert dec >= 0 and _decimals(y) == dec, f"{new.name} {name} row {k}: {x} vs {y}"
-            assert abs(float(x) - float(y)) <= 1.0001 * 10.0**-dec, \
+            assert abs(float(x) - float(y)) <= 1.0001 * 10.0**-dec, (
                 f"{new.name} {name} row {k}: {x} vs {y}"
+            )
     return len(next(iter(a.values())))
 
 
@@ -75,8 +76,9 @@ def test_compiled_filter_counts_match(outputs):
     for key in ("epochs", "updates", "segments"):
         assert new[key] == ref[key], key
     assert ref["updates"]["gnss_pos"]["used"] > 100  # the update path was taken
-    assert np.allclose(list(new["nis_rms"].values()), list(ref["nis_rms"].values()),
-                       rtol=1e-9, atol=0)
+    assert np.allclose(
+        list(new["nis_rms"].values()), list(ref["nis_rms"].values()), rtol=1e-9, atol=0
+    )
 
 
 def test_printed_precision_check_can_fail(tmp_path):

@@ -58,8 +58,12 @@ def _bank(res):
     cfg = resolve(res.config)
     imu = res.stream.imu(None)
     g = res.stream.primary_gnss()
-    arr = ImuArrays(t=imu.t, gyro=np.ascontiguousarray(imu.gyro),
-                    accel=np.ascontiguousarray(imu.accel), average=imu.kind == ImuKind.AVERAGE)
+    arr = ImuArrays(
+        t=imu.t,
+        gyro=np.ascontiguousarray(imu.gyro),
+        accel=np.ascontiguousarray(imu.accel),
+        average=imu.kind == ImuKind.AVERAGE,
+    )
     t = arr.t
     pos_sd, vel_sd, _ = gnss_sigmas(g, cfg)
     vv = g.has_fix & g.vel_valid
@@ -67,12 +71,28 @@ def _bank(res):
     i0 = int(np.searchsorted(t, tg[g.has_fix][0]))
     rest = al.stationary_mask(t, arr.gyro, arr.accel)
     nq = min(int(np.argmin(rest[i0:])), int(30 * imu.rate_hz))
-    roll, pitch = al.level(arr.accel[i0:i0 + nq].mean(0))
-    return gsf.run_gsf(t, arr.gyro, arr.accel, arr.average, i0, t.size - 1,
-                       math.radians(res.scenario.lat0_deg), roll, pitch, np.zeros(2), cfg.imu,
-                       tg[vv], g.vel_ned[vv, :2], vel_sd[vv, :2],
-                       np.asarray(cfg.gnss.lever_arm_m), True, rest_n=nq, vel0_sd=0.05,
-                       pos_sd=pos_sd[0])
+    roll, pitch = al.level(arr.accel[i0 : i0 + nq].mean(0))
+    return gsf.run_gsf(
+        t,
+        arr.gyro,
+        arr.accel,
+        arr.average,
+        i0,
+        t.size - 1,
+        math.radians(res.scenario.lat0_deg),
+        roll,
+        pitch,
+        np.zeros(2),
+        cfg.imu,
+        tg[vv],
+        g.vel_ned[vv, :2],
+        vel_sd[vv, :2],
+        np.asarray(cfg.gnss.lever_arm_m),
+        True,
+        rest_n=nq,
+        vel0_sd=0.05,
+        pos_sd=pos_sd[0],
+    )
 
 
 @pytest.mark.parametrize("yaw", [52.5, 187.5, 292.5])
@@ -80,8 +100,7 @@ def test_bank_finds_the_start_heading(yaw):
     """Seed 2 (the sweep flies seed 1): the bank converges within 30 s of the first
     horizontal acceleration, its start heading within 2 deg of the truth and 3 of its sd,
     and before the acceleration it claims nothing (merged sd > 20 deg)."""
-    res = simulate_flight("mems", 2, duration_s=SWEEP_S, att=False, mag=False,
-                          start_yaw_deg=yaw)
+    res = simulate_flight("mems", 2, duration_s=SWEEP_S, att=False, mag=False, start_yaw_deg=yaw)
     r = _bank(res)
     assert r.converged and not r.weak
     t_acc = min(s.t_start_s for s in res.segments if s.kind == "accel")
@@ -114,7 +133,9 @@ def test_start_heading_over_the_full_circle(yaw):
     late = r.forward.t >= t_acc + 60.0
     fwd_max = float(np.abs(ef[late, 2]).max())
     smo_rms = float(np.sqrt(np.mean(es[:, 2] ** 2))) * 60.0
-    print(f"yaw {yaw}: start {ef[0, 2]:+.2f} deg, forward max after +60 s {fwd_max:.2f} deg, "
-          f"smoothed RMS {smo_rms:.1f} arcmin")
+    print(
+        f"yaw {yaw}: start {ef[0, 2]:+.2f} deg, forward max after +60 s {fwd_max:.2f} deg, "
+        f"smoothed RMS {smo_rms:.1f} arcmin"
+    )
     assert fwd_max < 3.0
     assert smo_rms < 15.0

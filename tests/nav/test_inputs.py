@@ -21,20 +21,42 @@ RATE = 1.0832
 def _stream(rate=None, n_imu: int = 2000) -> LogStream:
     t_imu = 50_000_000 + 5000 * np.arange(n_imu, dtype=np.int64)
     f = np.tile([0.0, 0.0, -9.80665], (n_imu, 1))
-    imus = (ImuData(t_imu, np.zeros((n_imu, 3)), f, name="IMU"),
-            ImuData(t_imu + 1000, np.zeros((n_imu, 3)), f, instance=1, name="IMU2",
-                    temperature_c=np.full(n_imu, 31.0)))
+    imus = (
+        ImuData(t_imu, np.zeros((n_imu, 3)), f, name="IMU"),
+        ImuData(
+            t_imu + 1000,
+            np.zeros((n_imu, 3)),
+            f,
+            instance=1,
+            name="IMU2",
+            temperature_c=np.full(n_imu, 31.0),
+        ),
+    )
     n = 50
-    g = GnssData(50_000_000 + 200_000 * np.arange(n, dtype=np.int64), np.full(n, 47.0),
-                 np.full(n, 8.0), np.full(n, 400.0), np.zeros((n, 3)), np.ones(n, bool),
-                 np.full(n, 3))
+    g = GnssData(
+        50_000_000 + 200_000 * np.arange(n, dtype=np.int64),
+        np.full(n, 47.0),
+        np.full(n, 8.0),
+        np.full(n, 400.0),
+        np.zeros((n, 3)),
+        np.ones(n, bool),
+        np.full(n, 3),
+    )
     baro = BaroData(50_000_000 + 100_000 * np.arange(100, dtype=np.int64), np.full(100, 20.0))
     cam = CameraEvents(np.array([52_000_001, 55_000_003], np.int64), np.array([1, 2]))
     meta = {"attitude_resets": [(55_000_000, 3.0)]}
     if rate is not None:
         meta["clock_rate_vs_gps"] = rate
-    return LogStream("x.bin", "test", imus, gnss=(g,), baros=(baro,), camera=cam, meta=meta,
-                     imu_to_vehicle_rpy_deg=(0.0, 0.0, 90.0))
+    return LogStream(
+        "x.bin",
+        "test",
+        imus,
+        gnss=(g,),
+        baros=(baro,),
+        camera=cam,
+        meta=meta,
+        imu_to_vehicle_rpy_deg=(0.0, 0.0, 90.0),
+    )
 
 
 def test_the_chosen_imu_on_the_log_clock_as_it_is():

@@ -25,20 +25,25 @@ LAT, LON, H = math.radians(47.0), math.radians(8.0), 500.0
 LEVER = np.array([0.3, -0.2, -0.5])  # antenna in the body (FRD), m
 
 
-def _ctx(t=10.0, vel=(4.0, -3.0, 0.5), rpy=(0.1, -0.05, 2.0), omega=(0.2, -0.1, 0.4),
-         accel=(0.3, 0.2, -0.1)):
+def _ctx(
+    t=10.0,
+    vel=(4.0, -3.0, 0.5),
+    rpy=(0.1, -0.05, 2.0),
+    omega=(0.2, -0.1, 0.4),
+    accel=(0.3, 0.2, -0.1),
+):
     nav = np.zeros(10)
     nav[:3] = [LAT, LON, H]
     nav[3:6] = vel
-    return EpochContext(t=t, nav=nav, mat_nb=euler_to_mat(*rpy), omega_b=np.array(omega),
-                        accel_n=np.array(accel))
+    return EpochContext(
+        t=t, nav=nav, mat_nb=euler_to_mat(*rpy), omega_b=np.array(omega), accel_n=np.array(accel)
+    )
 
 
 def _offset(lat, lon, h, d_ned):
     """The point d_ned (small NED metres) from (lat, lon, h), by the radii of curvature."""
     rm, rn = earth.radii(lat)
-    return (lat + d_ned[0] / (rm + h), lon + d_ned[1] / ((rn + h) * math.cos(lat)),
-            h - d_ned[2])
+    return (lat + d_ned[0] / (rm + h), lon + d_ned[1] / ((rn + h) * math.cos(lat)), h - d_ned[2])
 
 
 def _perturbed(ctx, dx):
@@ -48,8 +53,13 @@ def _perturbed(ctx, dx):
     nav = ctx.nav.copy()
     nav[:3] = lat, lon, h
     nav[3:6] = ctx.nav[3:6] + dx[VEL]
-    return EpochContext(t=ctx.t, nav=nav, mat_nb=rotvec_to_mat(dx[ATT]) @ ctx.mat_nb,
-                        omega_b=ctx.omega_b + dx[BG], accel_n=ctx.accel_n)
+    return EpochContext(
+        t=ctx.t,
+        nav=nav,
+        mat_nb=rotvec_to_mat(dx[ATT]) @ ctx.mat_nb,
+        omega_b=ctx.omega_b + dx[BG],
+        accel_n=ctx.accel_n,
+    )
 
 
 def _numerical_jacobian(source, j, ctx):
@@ -105,16 +115,24 @@ def test_gnss_position_H_neglects_the_velocity_over_the_fix_delay():
 
 
 def _gnss_velocity(ctx, fix_dt=0.0, d_ned=(0.0, 0.0, 0.0)):
-    antenna_v = (ctx.nav[3:6] - ctx.accel_n * fix_dt
-                 + ctx.mat_nb @ np.cross(ctx.omega_b, LEVER) + np.asarray(d_ned))
+    antenna_v = (
+        ctx.nav[3:6]
+        - ctx.accel_n * fix_dt
+        + ctx.mat_nb @ np.cross(ctx.omega_b, LEVER)
+        + np.asarray(d_ned)
+    )
     return GnssVelocity([ctx.t - fix_dt], [antenna_v], [[0.1, 0.1, 0.2]], LEVER)
 
 
 def test_gnss_velocity_innovation_and_lever_arm_rate():
     ctx = _ctx(omega=(0.0, 0.0, 1.0), rpy=(0.0, 0.0, 0.0))
     # turning at 1 rad/s about down, an antenna 1 m forward moves 1 m/s to the right (east)
-    src = GnssVelocity([ctx.t], [ctx.nav[3:6] + [0.0, 1.0, 0.0]], [[0.1, 0.1, 0.2]],  # noqa: RUF005 (numpy addition)
-                       [1.0, 0.0, 0.0])
+    src = GnssVelocity(
+        [ctx.t],
+        [ctx.nav[3:6] + [0.0, 1.0, 0.0]],
+        [[0.1, 0.1, 0.2]],  # noqa: RUF005 (numpy addition)
+        [1.0, 0.0, 0.0],
+    )
     nu, _, R = src.evaluate(0, ctx)
     np.testing.assert_allclose(nu, 0.0, atol=1e-12)
     np.testing.assert_allclose(R, np.diag([0.01, 0.01, 0.04]))

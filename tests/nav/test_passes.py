@@ -21,8 +21,9 @@ def _inflated(stream, k: float):
     """The stream with the receiver's accuracy fields multiplied by k (a pessimistic
     receiver)."""
     g = stream.gnss[0]
-    g2 = dataclasses.replace(g, h_acc_m=g.h_acc_m * k, v_acc_m=g.v_acc_m * k,
-                             s_acc_mps=g.s_acc_mps * k)
+    g2 = dataclasses.replace(
+        g, h_acc_m=g.h_acc_m * k, v_acc_m=g.v_acc_m * k, s_acc_mps=g.s_acc_mps * k
+    )
     return dataclasses.replace(stream, gnss=(g2, *stream.gnss[1:]))
 
 

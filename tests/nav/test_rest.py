@@ -44,7 +44,7 @@ def test_zero_rate_innovation_and_jacobian():
         ctx2 = EpochContext(1.0, _nav(lat, c), c, w_b - dg + d, np.zeros(3))
         nu2, _, _ = src.evaluate(0, ctx2)
         assert (nu2[0] - nu[0]) / 1e-5 == pytest.approx(H[0, BG][k], rel=1e-6)
-    assert H.shape == (1, N_STATES) and np.abs(H[0, PSI_N:PSI_N + 3]).max() < 1e-4
+    assert H.shape == (1, N_STATES) and np.abs(H[0, PSI_N : PSI_N + 3]).max() < 1e-4
 
 
 def test_zero_rate_windows_only_on_the_ground():
@@ -57,7 +57,7 @@ def test_zero_rate_windows_only_on_the_ground():
     assert z is not None and ((z.times < 10) | (z.times > 90)).all()
     assert z.times.size == 19  # whole 1 s windows: 10 before take-off, 9 after landing
     k = int(np.searchsorted(t, z.times[0]))
-    np.testing.assert_allclose(z.dgyro[0], gyro[k - 99:k + 1].mean(0) - gyro[k])
+    np.testing.assert_allclose(z.dgyro[0], gyro[k - 99 : k + 1].mean(0) - gyro[k])
     assert z.sd[0] == pytest.approx(math.sqrt(psd / 1.0))
     hold = aiding.ground_rest(t, rest, 0, t.size - 1)
     assert hold[t < 10].all() and not hold[(t > 11) & (t < 89)].any()

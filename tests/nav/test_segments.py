@@ -38,11 +38,13 @@ def test_split_at_gaps_only():
 
 def test_plan_skips_with_the_figures():
     t = _t((100, 100.4), (101, 131), (132, 192), (193, 253))
-    fixes = np.concatenate([
-        np.array([101.0, 101.2, 101.4]),  # 3 fixes in the 30-s stretch
-        np.arange(132, 135.0, 0.2),      # the 60-s stretch: GNSS covers 3 s of it
-        np.arange(195, 240, 0.2),        # the last: solved from 195 to 240.8 + 1 s
-    ])
+    fixes = np.concatenate(
+        [
+            np.array([101.0, 101.2, 101.4]),  # 3 fixes in the 30-s stretch
+            np.arange(132, 135.0, 0.2),  # the 60-s stretch: GNSS covers 3 s of it
+            np.arange(195, 240, 0.2),  # the last: solved from 195 to 240.8 + 1 s
+        ]
+    )
     windows, skipped = plan(t, fixes, IDENT)
     assert [s.reason for s in skipped] == [
         f"too short: 0.4 s, needs at least {MIN_SEGMENT_S:g} s",
@@ -56,8 +58,11 @@ def test_plan_skips_with_the_figures():
     assert t[w.i0] == pytest.approx(195.0, abs=0.011)
     assert t[w.i1] == pytest.approx(fixes[-1] + 1.0, abs=0.011)
     assert t[w.s0] == pytest.approx(193.0) and t[w.s1] == pytest.approx(253.0, abs=0.011)
-    assert skipped[1].as_dict() == {"start_s": skipped[1].start_s, "end_s": skipped[1].end_s,
-                                    "reason": skipped[1].reason}
+    assert skipped[1].as_dict() == {
+        "start_s": skipped[1].start_s,
+        "end_s": skipped[1].end_s,
+        "reason": skipped[1].reason,
+    }
 
 
 def test_skipped_times_are_on_the_log_clock():
@@ -85,10 +90,21 @@ def test_output_rows_are_at_k_over_rate_on_the_log_clock():
 def _hist(out_t: np.ndarray) -> FilterHistory:
     n = out_t.size
     z = np.zeros((2, 15, 15))
-    return FilterHistory(np.array([0.0, 10.0]), np.array([0, 1000]), np.zeros((2, 10)),
-                         np.zeros((2, 3)), np.zeros((2, 3)), z, z, z, np.zeros((2, 15)), out_t,
-                         np.arange(n * 10.0).reshape(n, 10), np.zeros(n, np.int64),
-                         out_t / 10.0)
+    return FilterHistory(
+        np.array([0.0, 10.0]),
+        np.array([0, 1000]),
+        np.zeros((2, 10)),
+        np.zeros((2, 3)),
+        np.zeros((2, 3)),
+        z,
+        z,
+        z,
+        np.zeros((2, 15)),
+        out_t,
+        np.arange(n * 10.0).reshape(n, 10),
+        np.zeros(n, np.int64),
+        out_t / 10.0,
+    )
 
 
 def test_triggers_ride_along_and_are_split_off_again():

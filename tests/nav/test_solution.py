@@ -26,16 +26,19 @@ LAT, LON, H = math.radians(47.4), math.radians(8.5), 480.0
 
 
 def _nav(n: int, yaw_deg: float = 30.0) -> np.ndarray:
-    nav = np.tile(make_nav(LAT, LON, H, np.array([5.0, -2.0, 0.3]), 0.02, -0.05,
-                           math.radians(yaw_deg)), (n, 1))
+    nav = np.tile(
+        make_nav(LAT, LON, H, np.array([5.0, -2.0, 0.3]), 0.02, -0.05, math.radians(yaw_deg)),
+        (n, 1),
+    )
     nav[:, 0] += np.arange(n) * 1e-7
     return nav
 
 
 def _x(n: int, seed: int = 1) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    return rng.normal(0, 1, (n, 15)) * np.r_[[2.0] * 3, [0.1] * 3, [0.01] * 3, [1e-3] * 3,
-                                            [1e-4] * 3]
+    return (
+        rng.normal(0, 1, (n, 15)) * np.r_[[2.0] * 3, [0.1] * 3, [0.01] * 3, [1e-3] * 3, [1e-4] * 3]
+    )
 
 
 def test_compose_corrects_as_the_filter_feeds_back():
@@ -45,8 +48,17 @@ def test_compose_corrects_as_the_filter_feeds_back():
     nav, x = _nav(n), _x(n)
     ba, bg = np.full((n, 3), 0.01), np.full((n, 3), 2e-5)
     pdiag = np.tile(np.arange(1.0, 16.0), (n, 1))
-    sol = compose(np.arange(n) * 0.1, nav, x, pdiag, np.tile(np.eye(3) * 1e-4, (n, 1, 1)),
-                  ba, bg, undulation=47.0, q_free=nav[:, 6:10])
+    sol = compose(
+        np.arange(n) * 0.1,
+        nav,
+        x,
+        pdiag,
+        np.tile(np.eye(3) * 1e-4, (n, 1, 1)),
+        ba,
+        bg,
+        undulation=47.0,
+        q_free=nav[:, 6:10],
+    )
     for k in range(n):
         nk, bak, bgk = nav[k].copy(), ba[k].copy(), bg[k].copy()
         apply_correction(nk, bak, bgk, x[k])
@@ -66,16 +78,24 @@ def test_compose_corrects_as_the_filter_feeds_back():
 def test_compose_vehicle_attitude_and_free_attitude_error():
     n = 3
     nav, zero = _nav(n, yaw_deg=-20.0), np.zeros((n, 15))
-    args = (np.ones((n, 15)), np.tile(np.eye(3) * 1e-6, (n, 1, 1)), np.zeros((n, 3)),
-            np.zeros((n, 3)), 0.0)
+    args = (
+        np.ones((n, 15)),
+        np.tile(np.eye(3) * 1e-6, (n, 1, 1)),
+        np.zeros((n, 3)),
+        np.zeros((n, 3)),
+        0.0,
+    )
     plain = compose(np.arange(n), nav, zero, *args, q_free=nav[:, 6:10])
     np.testing.assert_allclose(plain.dphi, 0.0, atol=1e-15)
     assert plain.rpy_deg[0, 2] == pytest.approx(340.0)
     # the board trim turns the reported attitude, not the attitude-error signals
     mat_bv = euler_to_mat(0.01, 0.0, math.radians(10.0))
     trimmed = compose(np.arange(n), nav, zero, *args, q_free=nav[:, 6:10], mat_bv=mat_bv)
-    np.testing.assert_allclose(euler_to_mat(*np.radians(trimmed.rpy_deg[0])),
-                               quat_to_mat(nav[0, 6:10]) @ mat_bv, atol=1e-12)
+    np.testing.assert_allclose(
+        euler_to_mat(*np.radians(trimmed.rpy_deg[0])),
+        quat_to_mat(nav[0, 6:10]) @ mat_bv,
+        atol=1e-12,
+    )
     np.testing.assert_allclose(trimmed.dphi, 0.0, atol=1e-15)
     # a free-running attitude 1 mrad off about north: C_free = (I + [dphi x]) C
     eps = 1e-3
@@ -106,9 +126,21 @@ def _history(n_ep: int = 4) -> tuple[FilterHistory, np.ndarray, np.ndarray]:
     out_t = np.array([0.0, 0.5, 1.0, 2.25, 3.0])
     out_epoch = np.array([0, 0, 1, 2, 3])
     out_alpha = np.array([0.0, 0.5, 0.0, 0.25, 0.0])
-    hist = FilterHistory(ep_t, np.arange(n_ep) * 10, nav, np.full((n_ep, 3), 0.01),
-                         np.full((n_ep, 3), 1e-5), p * 2.0, p, np.tile(np.eye(15), (n_ep, 1, 1)),
-                         _x(n_ep, 7), out_t, _nav(out_t.size), out_epoch, out_alpha)
+    hist = FilterHistory(
+        ep_t,
+        np.arange(n_ep) * 10,
+        nav,
+        np.full((n_ep, 3), 0.01),
+        np.full((n_ep, 3), 1e-5),
+        p * 2.0,
+        p,
+        np.tile(np.eye(15), (n_ep, 1, 1)),
+        _x(n_ep, 7),
+        out_t,
+        _nav(out_t.size),
+        out_epoch,
+        out_alpha,
+    )
     xs = _x(n_ep, 9)
     ps = p * 0.5 + 0.01 * rng.normal(size=(n_ep, 15, 15))
     ps = 0.5 * (ps + np.transpose(ps, (0, 2, 1)))
@@ -131,9 +163,17 @@ def test_smoothed_error_between_epochs():
 def test_forward_is_the_nominal_and_smoothed_adds_the_error():
     hist, xs, ps = _history()
     fwd, smo = forward_and_smoothed(hist, xs, ps, hist.out_nav[:, 6:10], undulation=0.0)
-    zero = compose(hist.out_t, hist.out_nav, np.zeros((5, 15)), np.ones((5, 15)),
-                   np.tile(np.eye(3), (5, 1, 1)), hist.ba[hist.out_epoch],
-                   hist.bg[hist.out_epoch], 0.0, hist.out_nav[:, 6:10])
+    zero = compose(
+        hist.out_t,
+        hist.out_nav,
+        np.zeros((5, 15)),
+        np.ones((5, 15)),
+        np.tile(np.eye(3), (5, 1, 1)),
+        hist.ba[hist.out_epoch],
+        hist.bg[hist.out_epoch],
+        0.0,
+        hist.out_nav[:, 6:10],
+    )
     np.testing.assert_array_equal(fwd.lat_deg, zero.lat_deg)
     np.testing.assert_array_equal(fwd.rpy_deg, zero.rpy_deg)
     # forward sds: between the posterior at e and the prior at e+1 (row 1: half-way in epoch 0)
@@ -141,8 +181,16 @@ def test_forward_is_the_nominal_and_smoothed_adds_the_error():
     e, a = hist.out_epoch, hist.out_alpha[:, None]
     x, _ = smoothed_error_at(hist, xs, e, a)
     assert np.abs(smo.lat_deg - fwd.lat_deg).max() * 111e3 > 0.5  # metres: x moved it
-    want = compose(hist.out_t, hist.out_nav, x, *interp_cov(ps, ps, e, np.minimum(e + 1, 3), a),
-                   hist.ba[e], hist.bg[e], 0.0, hist.out_nav[:, 6:10])
+    want = compose(
+        hist.out_t,
+        hist.out_nav,
+        x,
+        *interp_cov(ps, ps, e, np.minimum(e + 1, 3), a),
+        hist.ba[e],
+        hist.bg[e],
+        0.0,
+        hist.out_nav[:, 6:10],
+    )
     for k in Solution.__dataclass_fields__:
         np.testing.assert_array_equal(getattr(smo, k), getattr(want, k), err_msg=k)
 
@@ -150,19 +198,26 @@ def test_forward_is_the_nominal_and_smoothed_adds_the_error():
 def test_event_part_at_an_output_row_is_that_row():
     """A trigger at the instant of an output row gets exactly the row's smoothed solution."""
     hist, xs, ps = _history()
-    rows = EventRows(np.array([0, 1]), hist.out_t[[1, 3]], hist.out_nav[[1, 3]],
-                     hist.out_epoch[[1, 3]], hist.out_alpha[[1, 3]],
-                     hist.out_nav[[1, 3], 6:10])
+    rows = EventRows(
+        np.array([0, 1]),
+        hist.out_t[[1, 3]],
+        hist.out_nav[[1, 3]],
+        hist.out_epoch[[1, 3]],
+        hist.out_alpha[[1, 3]],
+        hist.out_nav[[1, 3], 6:10],
+    )
     t = np.linspace(-1, 4, 51)
     imu = ImuArrays(t, np.tile([0.01, -0.02, 0.1], (t.size, 1)), np.zeros((t.size, 3)), False)
     part = event_part(rows, hist, xs, ps, imu, 0.0, None)
     _, smo = forward_and_smoothed(hist, xs, ps, hist.out_nav[:, 6:10], 0.0)
     for k in ("lat_deg", "lon_deg", "alt_m", "vel", "rpy_deg", "sd_pos", "sd_rpy_deg"):
-        np.testing.assert_allclose(getattr(part.sol, k), getattr(smo, k)[[1, 3]], rtol=1e-12,
-                                   atol=1e-12, err_msg=k)
+        np.testing.assert_allclose(
+            getattr(part.sol, k), getattr(smo, k)[[1, 3]], rtol=1e-12, atol=1e-12, err_msg=k
+        )
     assert part.cov9.shape == (2, 9, 9) and part.omega_n.shape == (2, 3)
-    np.testing.assert_allclose(np.sqrt(np.diagonal(part.cov9, axis1=1, axis2=2))[:, :3],
-                               part.sol.sd_pos)
+    np.testing.assert_allclose(
+        np.sqrt(np.diagonal(part.cov9, axis1=1, axis2=2))[:, :3], part.sol.sd_pos
+    )
 
 
 def test_concat_keeps_every_field():

@@ -70,10 +70,16 @@ def test_free_running_error_matches_an_independent_integration_and_truth(paper_f
     ts = t[i0:i1]
     lat, h, v = np.radians(tr.lat_deg[i0:i1]), tr.height_m[i0:i1], tr.vel_ned[i0:i1]
     rm, rn = earth.radii(lat)
-    w_in = np.stack([earth.OMEGA_IE * np.cos(lat) + v[:, 1] / (rn + h), -v[:, 0] / (rm + h),
-                     -earth.OMEGA_IE * np.sin(lat) - v[:, 1] * np.tan(lat) / (rn + h)], 1)
+    w_in = np.stack(
+        [
+            earth.OMEGA_IE * np.cos(lat) + v[:, 1] / (rn + h),
+            -v[:, 0] / (rm + h),
+            -earth.OMEGA_IE * np.sin(lat) - v[:, 1] * np.tan(lat) / (rn + h),
+        ],
+        1,
+    )
     dt = np.diff(ts)[:, None]
-    body = rotvec_to_mat(0.5 * (imu.gyro[i0:i1 - 1] + imu.gyro[i0 + 1:i1]) * dt)
+    body = rotvec_to_mat(0.5 * (imu.gyro[i0 : i1 - 1] + imu.gyro[i0 + 1 : i1]) * dt)
     nav = rotvec_to_mat(-0.5 * (w_in[:-1] + w_in[1:]) * dt)
     c_free = np.concatenate([[c_free0], _prefix(nav, True) @ c_free0 @ _prefix(body, False)])
     k = np.clip(np.searchsorted(ts, fs.t - 1e-9), 0, ts.size - 1)
@@ -99,8 +105,9 @@ def test_free_running_error_matches_an_independent_integration_and_truth(paper_f
     yaw_free = fs.rpy_deg[:, 2] - np.degrees(fs.dphi_z_filter)
     dz = (fs.rpy_true_deg[:, 2] - yaw_free + 180) % 360 - 180
     level = np.all(np.abs(fs.rpy_true_deg[:, :2]) < 3.0, axis=1)
-    np.testing.assert_allclose(dz[level] / 60 / 60, np.degrees(fs.dphi_z_true[level]) / 60 / 60,
-                               atol=0.3 / 3600)  # 0.3 arcmin
+    np.testing.assert_allclose(
+        dz[level] / 60 / 60, np.degrees(fs.dphi_z_true[level]) / 60 / 60, atol=0.3 / 3600
+    )  # 0.3 arcmin
 
 
 # --------------------------------------------------------------------------------------------
@@ -109,8 +116,9 @@ def test_free_running_error_matches_an_independent_integration_and_truth(paper_f
 
 def _linear_model(slope: float, lo: float, hi: float) -> NNModel:
     # slope * x to 1e-10 relative for |x| < 0.1: tanh of a tiny argument
-    return NNModel(w1=[1e-5], b1=[0.0], w2=[slope * 1e5], b2=0.0,
-                   metadata={"input_range_rad": [lo, hi]})
+    return NNModel(
+        w1=[1e-5], b1=[0.0], w2=[slope * 1e5], b2=0.0, metadata={"input_range_rad": [lo, hi]}
+    )
 
 
 def _synthetic(n=3001, dt=0.2, b_y_deg_h=2.0, slope=-1.2, z0=0.02, yaw0_deg=30.0):
@@ -129,16 +137,36 @@ def _synthetic(n=3001, dt=0.2, b_y_deg_h=2.0, slope=-1.2, z0=0.02, yaw0_deg=30.0
     drift = np.zeros((n, 3))
     drift[:, 1] = b_y
     rpy = np.stack([np.zeros(n), np.zeros(n), np.mod(yaw_s, 360)], 1)
-    return {"t": t, "x": x, "z_true": z_true, "unobs": unobs, "dphi": dphi, "drift": drift,
-            "rpy": rpy, "yaw_true": yaw_true, "vel": np.zeros((n, 3)), "lat": np.full(n, 50.0),
-            "alt": np.full(n, 100.0)}
+    return {
+        "t": t,
+        "x": x,
+        "z_true": z_true,
+        "unobs": unobs,
+        "dphi": dphi,
+        "drift": drift,
+        "rpy": rpy,
+        "yaw_true": yaw_true,
+        "vel": np.zeros((n, 3)),
+        "lat": np.full(n, 50.0),
+        "alt": np.full(n, 100.0),
+    }
 
 
 def test_correction_recovers_the_true_heading_where_applied():
     s = _synthetic()
     m = _linear_model(-1.2, -1.0, 1.0)
-    app = apply_network(m, s["t"], s["dphi"], s["drift"], s["rpy"], s["vel"], s["lat"],
-                        s["alt"], unobservable=s["unobs"], model_label="linear")
+    app = apply_network(
+        m,
+        s["t"],
+        s["dphi"],
+        s["drift"],
+        s["rpy"],
+        s["vel"],
+        s["lat"],
+        s["alt"],
+        unobservable=s["unobs"],
+        model_label="linear",
+    )
     np.testing.assert_allclose(app.x, s["x"], rtol=1e-12, atol=1e-15)
     assert np.array_equal(app.applied, s["unobs"])
     d = (app.yaw_nn_deg - s["yaw_true"] + 180) % 360 - 180
@@ -162,8 +190,17 @@ def test_outside_the_training_range_the_network_is_not_applied():
     lo, hi = float(s["x"].min()) / 2, 0.0
     m = _linear_model(-1.2, lo, hi)
     with pytest.warns(UserWarning, match="training range"):
-        app = apply_network(m, s["t"], s["dphi"], s["drift"], s["rpy"], s["vel"], s["lat"],
-                            s["alt"], unobservable=s["unobs"])
+        app = apply_network(
+            m,
+            s["t"],
+            s["dphi"],
+            s["drift"],
+            s["rpy"],
+            s["vel"],
+            s["lat"],
+            s["alt"],
+            unobservable=s["unobs"],
+        )
     out = s["x"] < lo
     assert out.any() and np.all(np.isnan(app.dphi_z_nn[out]))
     assert not app.applied[out].any()
@@ -175,8 +212,17 @@ def test_no_observable_heading_anchors_at_the_start():
     s = _synthetic()
     m = _linear_model(-1.2, -1.0, 1.0)
     everywhere = np.ones(s["t"].size, bool)
-    app = apply_network(m, s["t"], s["dphi"], s["drift"], s["rpy"], s["vel"], s["lat"],
-                        s["alt"], unobservable=everywhere)
+    app = apply_network(
+        m,
+        s["t"],
+        s["dphi"],
+        s["drift"],
+        s["rpy"],
+        s["vel"],
+        s["lat"],
+        s["alt"],
+        unobservable=everywhere,
+    )
     assert app.summary["anchors"][0]["offset_from"].startswith("segment start")
     assert app.applied.all()
 
@@ -192,8 +238,9 @@ def processed_short(tmp_path_factory):
         warnings.simplefilter("ignore")
         r = CliRunner().invoke(main, ["process", str(SHORT), "-o", str(out / "plain"), "-q"])
         assert r.exit_code == 0, r.output
-        r = CliRunner().invoke(main, ["process", str(SHORT), "--nn", "paper-table1", "-o",
-                                      str(out / "nn")])
+        r = CliRunner().invoke(
+            main, ["process", str(SHORT), "--nn", "paper-table1", "-o", str(out / "nn")]
+        )
     assert r.exit_code == 0, r.output
     return out, r.output
 
@@ -211,7 +258,11 @@ def test_process_nn_writes_both_solutions(processed_short):
     assert _header(nn / "short.trajectory.csv") == [*pinned_t, "yaw_nn_deg", "nn_applied"]
     assert _header(nn / "short.forward.csv") == pinned_t
     assert _header(nn / "short.states.csv") == [
-        *STATES_COLUMNS, "dphi_y_body_arcmin", "dphi_z_nn_arcmin", "nn_applied"]
+        *STATES_COLUMNS,
+        "dphi_y_body_arcmin",
+        "dphi_z_nn_arcmin",
+        "nn_applied",
+    ]
     # the pinned columns are the same as without --nn
     a = np.genfromtxt(plain / "short.trajectory.csv", delimiter=",", skip_header=1)
     b = np.genfromtxt(nn / "short.trajectory.csv", delimiter=",", skip_header=1)
@@ -233,8 +284,9 @@ def test_process_nn_writes_both_solutions(processed_short):
 def test_process_nn_bad_model_is_one_clear_error(tmp_path):
     bad = tmp_path / "m.json"
     bad.write_text('{"format": "pickle"}')
-    r = CliRunner().invoke(main, ["process", str(SHORT), "--nn", str(bad), "-o",
-                                  str(tmp_path / "o")])
+    r = CliRunner().invoke(
+        main, ["process", str(SHORT), "--nn", str(bad), "-o", str(tmp_path / "o")]
+    )
     assert r.exit_code == 2 and "sinsnav: error:" in r.output and "m.json" in r.output
     assert "'--nn'" in r.output and len(r.stderr.strip().splitlines()) == 1  # a usage error
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
@@ -253,8 +305,13 @@ print("torch" in sys.modules)
 
 
 def test_process_nn_does_not_load_torch(tmp_path):
-    out = subprocess.run([sys.executable, "-c", CHECK, str(SHORT), str(tmp_path)],
-                         capture_output=True, text=True, timeout=300, check=False)
+    out = subprocess.run(
+        [sys.executable, "-c", CHECK, str(SHORT), str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False"]
     assert (tmp_path / "short.summary.json").is_file()
@@ -264,7 +321,8 @@ def test_process_nn_does_not_load_torch(tmp_path):
 # 4. train-nn on logs, process outputs and the bundled samples (the README's quick start)
 
 torch_needed = pytest.mark.skipif(
-    importlib.util.find_spec("torch") is None, reason="training needs torch")
+    importlib.util.find_spec("torch") is None, reason="training needs torch"
+)
 
 
 @torch_needed
@@ -283,8 +341,9 @@ def test_quick_start_train_on_sample_logs_then_process(tmp_path):
     assert lo < hi and meta["dphi_z_from"] == ["truth"]
     files = [f["path"] for i in meta["training_inputs"] for f in i["files"]]
     assert str(logs[0]) in files and str(logs[0].with_suffix(".truth.csv")) in files
-    r = CliRunner().invoke(main, ["process", str(logs[0]), "--nn", str(model), "-o",
-                                  str(tmp_path / "out")])
+    r = CliRunner().invoke(
+        main, ["process", str(logs[0]), "--nn", str(model), "-o", str(tmp_path / "out")]
+    )
     assert r.exit_code == 0, r.output
     s = json.loads((tmp_path / "out" / f"{logs[0].stem}.summary.json").read_text())
     assert s["nn"]["model"] == str(model) and s["options"]["nn"]["sha256"]
@@ -320,11 +379,13 @@ def test_inputs_process_outputs_with_and_without_truth(processed_short, tmp_path
 
 
 def test_train_nn_input_errors(tmp_path):
-    r = CliRunner().invoke(main, ["train-nn", str(SHORT.with_suffix(".truth.csv")), "-o",
-                                  str(tmp_path / "m.json")])
+    r = CliRunner().invoke(
+        main, ["train-nn", str(SHORT.with_suffix(".truth.csv")), "-o", str(tmp_path / "m.json")]
+    )
     assert r.exit_code == 1 and "truth file" in r.output
-    r = CliRunner().invoke(main, ["train-nn", str(tmp_path / "none.bin"), "-o",
-                                  str(tmp_path / "m.json")])
+    r = CliRunner().invoke(
+        main, ["train-nn", str(tmp_path / "none.bin"), "-o", str(tmp_path / "m.json")]
+    )
     assert r.exit_code == 1 and "none.bin" in r.output
 
 

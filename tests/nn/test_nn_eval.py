@@ -43,8 +43,9 @@ TEST_SEEDS = (11, 12)
 def _case(ratio: float):
     kw = {"temp_coef_deg_h_c": COEF, "temp_ratio": ratio, "imu_rate_hz": 100.0}
     train = [signals_from_simulation(simulate_flight("paper", s, **kw)) for s in TRAIN_SEEDS]
-    test = [signals_from_simulation(simulate_flight("paper", s, track_seed=s, **kw))
-            for s in TEST_SEEDS]
+    test = [
+        signals_from_simulation(simulate_flight("paper", s, track_seed=s, **kw)) for s in TEST_SEEDS
+    ]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model, _, rows = train_from_signals(train, seed=0)
@@ -64,11 +65,13 @@ def paper_ratio():
 
 
 def _line(e):
-    return (f"{e['name']}: heading RMS smoothed {e['rms_smoothed']:.2f}, network "
-            f"{e['rms_nn']:.2f}, baseline {e['rms_baseline']:.2f} arcmin; approximation error "
-            f"RMS {e['approx_rms_pct']:.2f} %, max {e['approx_max_pct']:.2f} % of "
-            f"{e['range_arcmin']:.0f} arcmin; "
-            f"unobservable {100 * e['unobservable_fraction']:.0f} %")
+    return (
+        f"{e['name']}: heading RMS smoothed {e['rms_smoothed']:.2f}, network "
+        f"{e['rms_nn']:.2f}, baseline {e['rms_baseline']:.2f} arcmin; approximation error "
+        f"RMS {e['approx_rms_pct']:.2f} %, max {e['approx_max_pct']:.2f} % of "
+        f"{e['range_arcmin']:.0f} arcmin; "
+        f"unobservable {100 * e['unobservable_fraction']:.0f} %"
+    )
 
 
 def test_premise_holds_paper_targets(premise):

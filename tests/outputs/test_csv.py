@@ -9,15 +9,19 @@ from sinsnav.outputs.csv import format_table, read_csv
 
 
 def test_numeric_table_text():
-    t = format_table(["a", "b", "n"], [np.array([1.0, np.nan]), np.array([0.123456, -2.5]),
-                                       np.array([3, 4])], ["%.2f", "%.4f", "%d"])
+    t = format_table(
+        ["a", "b", "n"],
+        [np.array([1.0, np.nan]), np.array([0.123456, -2.5]), np.array([3, 4])],
+        ["%.2f", "%.4f", "%d"],
+    )
     assert t == "a,b,n\n1.00,0.1235,3\n,-2.5000,4\n"
     assert format_table(["a"], [np.zeros(0)], ["%.3f"]) == "a\n"
 
 
 def test_text_columns_quoted_and_read_back(tmp_path):
-    names = np.array(["plain.jpg", "banana, nan.jpg", 'say "cheese".jpg', None, "two\nlines"],
-                     dtype=object)
+    names = np.array(
+        ["plain.jpg", "banana, nan.jpg", 'say "cheese".jpg', None, "two\nlines"], dtype=object
+    )
     x = np.array([1.5, np.nan, 3.0, 4.0, 5.0])
     seq = np.arange(5)
     text = format_table(["seq", "image", "x"], [seq, names, x], ["%d", "", "%.3f"])
@@ -30,8 +34,13 @@ def test_text_columns_quoted_and_read_back(tmp_path):
     p = tmp_path / "t.csv"
     p.write_text(text, encoding="utf-8")
     back = read_csv(p)
-    assert list(back["image"]) == ["plain.jpg", "banana, nan.jpg", 'say "cheese".jpg', "",
-                                   "two\nlines"]
+    assert list(back["image"]) == [
+        "plain.jpg",
+        "banana, nan.jpg",
+        'say "cheese".jpg',
+        "",
+        "two\nlines",
+    ]
     np.testing.assert_array_equal(back["seq"], seq)
     np.testing.assert_array_equal(back["x"], x)
 

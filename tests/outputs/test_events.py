@@ -31,8 +31,13 @@ from sinsnav.writers.ulog import write_ulog
 
 LEVER = (0.4, -0.15, 0.3)
 MOUNT = (2.0, 15.0, 90.0)
-SURVEY = {"duration_s": 700.0, "imu_rate_hz": 400.0, "camera_interval_s": 2.0,
-          "camera_lever_arm_m": LEVER, "camera_mount_rpy_deg": MOUNT}
+SURVEY = {
+    "duration_s": 700.0,
+    "imu_rate_hz": 400.0,
+    "camera_interval_s": 2.0,
+    "camera_lever_arm_m": LEVER,
+    "camera_mount_rpy_deg": MOUNT,
+}
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +55,14 @@ def survey(tmp_path_factory):
 
 
 def _errors(est: dict, tru: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    d_pos = ned_difference(np.radians(est["lat_deg"]), np.radians(est["lon_deg"]), est["alt_m"],
-                           np.radians(tru["lat_deg"]), np.radians(tru["lon_deg"]), tru["alt_m"])
+    d_pos = ned_difference(
+        np.radians(est["lat_deg"]),
+        np.radians(est["lon_deg"]),
+        est["alt_m"],
+        np.radians(tru["lat_deg"]),
+        np.radians(tru["lon_deg"]),
+        tru["alt_m"],
+    )
     sd_pos = np.column_stack([est["sd_n_m"], est["sd_e_m"], est["sd_d_m"]])
     d_att = np.column_stack([est[f"{k}_deg"] - tru[f"{k}_deg"] for k in ("roll", "pitch", "yaw")])
     d_att = (d_att + 180.0) % 360.0 - 180.0
@@ -67,8 +78,7 @@ def test_simulated_cam_records_read_back_exactly(survey):
     cam = stream.camera
     assert cam is not None and cam.name == "CAM"
     ref = sim.stream.camera
-    for k in ("time_us", "seq", "lat_deg", "lon_deg", "alt_m", "roll_deg", "pitch_deg",
-              "yaw_deg"):
+    for k in ("time_us", "seq", "lat_deg", "lon_deg", "alt_m", "roll_deg", "pitch_deg", "yaw_deg"):
         assert np.array_equal(getattr(cam, k), getattr(ref, k)), k
     truth = read_csv(survey["paths"]["events_truth"])
     assert len(cam) == truth["seq"].size > 100
@@ -86,8 +96,9 @@ def test_simulated_cam_records_read_back_exactly(survey):
 
 
 def test_no_camera_option_writes_no_cam(tmp_path):
-    sim = simulate_flight("short", 3, duration_s=115.0, ground_s=5.0, altitude_m=5.0,
-                          imu_rate_hz=100.0)
+    sim = simulate_flight(
+        "short", 3, duration_s=115.0, ground_s=5.0, altitude_m=5.0, imu_rate_hz=100.0
+    )
     assert sim.stream.camera is None and sim.camera_truth is None
     stale = tmp_path / "f.events.truth.csv"
     stale.write_text("old")
@@ -98,8 +109,7 @@ def test_no_camera_option_writes_no_cam(tmp_path):
 
 def test_px4_camera_capture_round_trip(tmp_path):
     """PX4: the stream's events written as camera_capture and read back by the ULog reader."""
-    sim = simulate_flight("survey", 2, duration_s=400.0, imu_rate_hz=100.0,
-                          camera_interval_s=2.0)
+    sim = simulate_flight("survey", 2, duration_s=400.0, imu_rate_hz=100.0, camera_interval_s=2.0)
     p = write_ulog(sim.stream, tmp_path / "f.ulg")
     cam = read_log(p).camera
     ref = sim.stream.camera
@@ -130,8 +140,14 @@ def test_events_agree_with_truth_at_the_camera(survey):
     # the vehicle's attitude the same triggers are clearly off
     cs0 = events.with_camera(survey["res"].camera, (0, 0, 0), (0, 0, 0))
     imu = {"lat_deg": cs0.lat_deg, "lon_deg": cs0.lon_deg, "alt_m": cs0.alt_m}
-    d0 = ned_difference(np.radians(imu["lat_deg"]), np.radians(imu["lon_deg"]), imu["alt_m"],
-                        np.radians(tru["lat_deg"]), np.radians(tru["lon_deg"]), tru["alt_m"])
+    d0 = ned_difference(
+        np.radians(imu["lat_deg"]),
+        np.radians(imu["lon_deg"]),
+        imu["alt_m"],
+        np.radians(tru["lat_deg"]),
+        np.radians(tru["lon_deg"]),
+        tru["alt_m"],
+    )
     chi2 = np.mean(np.sum((d_pos / sd_pos) ** 2, axis=1))
     chi2_imu = np.mean(np.sum((d0 / sd_pos) ** 2, axis=1))
     assert chi2 < 4.5 and chi2_imu > 3 * chi2, (chi2, chi2_imu)
@@ -144,8 +160,12 @@ def test_onboard_values_kept_for_comparison(survey):
     np.testing.assert_allclose(est["onboard_lat_deg"], cam.lat_deg, atol=1e-8)
     np.testing.assert_allclose(est["onboard_yaw_deg"], cam.yaw_deg, atol=1e-3)
     # the simulated onboard errors: 0.8 m horizontal, 1.5 m vertical (white)
-    rms = np.sqrt(np.nanmean(np.column_stack([est["onboard_dn_m"], est["onboard_de_m"],
-                                              est["onboard_dd_m"]]) ** 2, axis=0))
+    rms = np.sqrt(
+        np.nanmean(
+            np.column_stack([est["onboard_dn_m"], est["onboard_de_m"], est["onboard_dd_m"]]) ** 2,
+            axis=0,
+        )
+    )
     assert np.all((rms > [0.5, 0.5, 1.0]) & (rms < [1.2, 1.2, 2.2])), rms
     s = survey["res"].summary["camera"]
     assert s["triggers"] == s["solved"] == len(cam) and s["outside_solution"] == 0
@@ -157,10 +177,15 @@ def test_onboard_values_kept_for_comparison(survey):
 
 def _level_east(k: int = 1, pitch_deg: float = 0.0):
     rpy = np.tile([0.0, pitch_deg, 90.0], (k, 1))
-    return {"lat_deg": np.full(k, 50.45), "lon_deg": np.full(k, 30.52),
-            "height_m": np.full(k, 200.0), "vel": np.tile([0.0, 6.0, 0.0], (k, 1)),
-            "vehicle_rpy_deg": rpy, "cov9": np.tile(np.eye(9) * 1e-4, (k, 1, 1)),
-            "omega_n": np.zeros((k, 3))}
+    return {
+        "lat_deg": np.full(k, 50.45),
+        "lon_deg": np.full(k, 30.52),
+        "height_m": np.full(k, 200.0),
+        "vel": np.tile([0.0, 6.0, 0.0], (k, 1)),
+        "vehicle_rpy_deg": rpy,
+        "cov9": np.tile(np.eye(9) * 1e-4, (k, 1, 1)),
+        "omega_n": np.zeros((k, 3)),
+    }
 
 
 def test_lever_arm_and_mount_signs():
@@ -171,9 +196,14 @@ def test_lever_arm_and_mount_signs():
     ref = events.camera_state(**base, lever_arm_m=(0, 0, 0), mount_rpy_deg=(0, 0, 0))
     for lever, want in (((1, 0, 0), (0, 1, 0)), ((0, 1, 0), (-1, 0, 0)), ((0, 0, 1), (0, 0, 1))):
         c = events.camera_state(**base, lever_arm_m=lever, mount_rpy_deg=(0, 0, 0))
-        d = ned_difference(np.radians(c["lat_deg"]), np.radians(c["lon_deg"]), c["height_m"],
-                           np.radians(ref["lat_deg"]), np.radians(ref["lon_deg"]),
-                           ref["height_m"])
+        d = ned_difference(
+            np.radians(c["lat_deg"]),
+            np.radians(c["lon_deg"]),
+            c["height_m"],
+            np.radians(ref["lat_deg"]),
+            np.radians(ref["lon_deg"]),
+            ref["height_m"],
+        )
         np.testing.assert_allclose(d[0], want, atol=1e-6)
     np.testing.assert_allclose(ref["rpy_deg"][0], [0, 0, 90], atol=1e-9)
     c = events.camera_state(**base, lever_arm_m=(0, 0, 0), mount_rpy_deg=(0, 0, 90))
@@ -181,8 +211,9 @@ def test_lever_arm_and_mount_signs():
     c = events.camera_state(**base, lever_arm_m=(0, 0, 0), mount_rpy_deg=(0, 90 - 1e-7, 0))
     np.testing.assert_allclose(c["rpy_deg"][0, 1:], [90, 90], atol=1e-4)
     # a nose-up vehicle tilts a nadir camera the same way
-    c = events.camera_state(**_level_east(pitch_deg=5.0), lever_arm_m=(0, 0, 0),
-                            mount_rpy_deg=(0, 0, 0))
+    c = events.camera_state(
+        **_level_east(pitch_deg=5.0), lever_arm_m=(0, 0, 0), mount_rpy_deg=(0, 0, 0)
+    )
     np.testing.assert_allclose(c["rpy_deg"][0], [0, 5, 90], atol=1e-9)
     # the lever arm's velocity: turning right at 0.2 rad/s, a 1 m forward arm moves south
     b = _level_east()
@@ -229,8 +260,14 @@ def test_with_camera_on_the_solution_moves_by_the_arm(survey):
     cs = survey["res"].camera
     a = events.with_camera(cs, (0, 0, 0), (0, 0, 0))
     b = events.with_camera(cs, (1, 0, 0), (0, 0, 90))
-    d = ned_difference(np.radians(b.lat_deg), np.radians(b.lon_deg), b.height_m,
-                       np.radians(a.lat_deg), np.radians(a.lon_deg), a.height_m)
+    d = ned_difference(
+        np.radians(b.lat_deg),
+        np.radians(b.lon_deg),
+        b.height_m,
+        np.radians(a.lat_deg),
+        np.radians(a.lon_deg),
+        a.height_m,
+    )
     _, p, y = np.radians(a.vehicle_rpy_deg).T
     fwd = np.column_stack([np.cos(p) * np.cos(y), np.cos(p) * np.sin(y), -np.sin(p)])
     np.testing.assert_allclose(d, fwd, atol=1e-6)
@@ -248,14 +285,21 @@ def test_triggers_composed_exactly_as_output_rows():
     assert plain.camera is None and "camera" not in plain.summary
     grid = plain.smoothed.t
     pick = grid[np.linspace(200, grid.size - 200, 25).astype(int)]
-    t_us = np.unique(np.concatenate([[int(sim.stream.imus[0].time_us[0]) + 20_000],
-                                     np.round(pick * 1e6).astype(np.int64),
-                                     np.round(pick * 1e6).astype(np.int64) + 7_321]))
+    t_us = np.unique(
+        np.concatenate(
+            [
+                [int(sim.stream.imus[0].time_us[0]) + 20_000],
+                np.round(pick * 1e6).astype(np.int64),
+                np.round(pick * 1e6).astype(np.int64) + 7_321,
+            ]
+        )
+    )
     cam = CameraEvents(time_us=t_us, seq=np.arange(t_us.size), name="CAM")
     res = process_stream(dataclasses.replace(sim.stream, camera=cam), cfg)
     for f in dataclasses.fields(plain.smoothed):
-        assert np.array_equal(getattr(res.smoothed, f.name), getattr(plain.smoothed, f.name)), \
+        assert np.array_equal(getattr(res.smoothed, f.name), getattr(plain.smoothed, f.name)), (
             f.name
+        )
     cs = res.camera
     assert not cs.solved[0] and cs.solved[1:].all()
     assert np.isnan(cs.lat_deg[0]) and res.summary["camera"]["outside_solution"] == 1
@@ -284,8 +328,8 @@ def test_triggers_composed_exactly_as_output_rows():
 def test_events_file_columns(survey):
     text = (survey["out"] / "survey.events.csv").read_text().splitlines()
     head = text[0].split(",")
-    assert tuple(head[:len(events.EVENTS_COLUMNS)]) == events.EVENTS_COLUMNS
-    assert head[len(events.EVENTS_COLUMNS):] == ["gps_week", "gps_tow_s"]
+    assert tuple(head[: len(events.EVENTS_COLUMNS)]) == events.EVENTS_COLUMNS
+    assert head[len(events.EVENTS_COLUMNS) :] == ["gps_week", "gps_tow_s"]
     est = read_csv(survey["out"] / "survey.events.csv")
     tru = read_csv(survey["paths"]["events_truth"])
     np.testing.assert_array_equal(est["gps_week"], tru["gps_week"])
@@ -310,17 +354,20 @@ def test_geotags_round_trip(survey, tmp_path):
     np.testing.assert_allclose(g["yaw"], cs.rpy_deg[keep, 2], atol=1e-5)
     np.testing.assert_allclose(g["pitch"], cs.rpy_deg[keep, 1], atol=1e-5)
     np.testing.assert_allclose(g["roll"], cs.rpy_deg[keep, 0], atol=1e-5)
-    np.testing.assert_allclose(g["horizontal_accuracy"],
-                               np.hypot(cs.sd_pos[keep, 0], cs.sd_pos[keep, 1]) / math.sqrt(2),
-                               atol=1e-4)
+    np.testing.assert_allclose(
+        g["horizontal_accuracy"],
+        np.hypot(cs.sd_pos[keep, 0], cs.sd_pos[keep, 1]) / math.sqrt(2),
+        atol=1e-4,
+    )
     np.testing.assert_allclose(g["vertical_accuracy"], cs.sd_pos[keep, 2], atol=1e-4)
     np.testing.assert_allclose(g["kappa"], cs.opk_deg[keep, 2], atol=1e-5)
     geo = (tmp_path / "f.geo.txt").read_text().splitlines()
     assert geo[0] == "EPSG:4326" and len(geo) == 1 + keep.sum() - 1  # the name with a space
     first = geo[1].split()
     assert first[0] == names[0]
-    np.testing.assert_allclose([float(v) for v in first[1:4]],
-                               [cs.lon_deg[0], cs.lat_deg[0], cs.alt_m[0]], atol=1e-4)
+    np.testing.assert_allclose(
+        [float(v) for v in first[1:4]], [cs.lon_deg[0], cs.lat_deg[0], cs.alt_m[0]], atol=1e-4
+    )
     ev = read_csv(tmp_path / "f.events.csv")
     assert ev["image"][0] == "DSC00000.JPG" and ev["seq"].size == len(cs)
     assert ev["image"][3] == "banana, nan.jpg" and ev["image"][5] == ""  # quoted, read back
@@ -431,8 +478,11 @@ def test_exif_capture_time_of_a_tiff_structure(tmp_path, endian):
     (tmp_path / "a.dng").write_bytes(tiff[6:] + bytes(64))
     t = capture_time(tmp_path / "a.dng")
     assert t is not None and t.tag == "DateTimeOriginal"
-    assert (t.wall.isoformat(), t.subsec_s, t.utc_offset_s) == ("2025-07-01T06:05:04", 0.125,
-                                                                 -19800)
+    assert (t.wall.isoformat(), t.subsec_s, t.utc_offset_s) == (
+        "2025-07-01T06:05:04",
+        0.125,
+        -19800,
+    )
 
 
 def test_exif_capture_time_of_a_huge_photo(tmp_path):
@@ -440,7 +490,7 @@ def test_exif_capture_time_of_a_huge_photo(tmp_path):
     (600 MP, beyond Pillow's decompression-bomb limit for opening images)."""
     data = bytearray(minimal_jpeg("2026:03:04 12:34:56", "5"))
     sof = data.index(b"\xff\xc0")
-    data[sof + 5:sof + 9] = (20000).to_bytes(2, "big") + (30000).to_bytes(2, "big")
+    data[sof + 5 : sof + 9] = (20000).to_bytes(2, "big") + (30000).to_bytes(2, "big")
     (tmp_path / "big.jpg").write_bytes(bytes(data))
     t = capture_time(tmp_path / "big.jpg")
     assert t is not None and t.subsec_s == 0.5 and t.wall.isoformat() == "2026-03-04T12:34:56"
@@ -450,8 +500,9 @@ def test_exif_capture_time_of_a_huge_photo(tmp_path):
 
 
 def test_log_without_triggers_writes_no_events_file(tmp_path):
-    sim = simulate_flight("short", 4, duration_s=115.0, ground_s=5.0, altitude_m=5.0,
-                          imu_rate_hz=100.0)
+    sim = simulate_flight(
+        "short", 4, duration_s=115.0, ground_s=5.0, altitude_m=5.0, imu_rate_hz=100.0
+    )
     paths = write_simulation(sim, tmp_path / "n.bin")
     photos = tmp_path / "photos"
     photos.mkdir()
@@ -463,23 +514,45 @@ def test_log_without_triggers_writes_no_events_file(tmp_path):
 
 
 def test_cli_process_with_photos(tmp_path):
-    sim = simulate_flight("survey", 3, duration_s=400.0, imu_rate_hz=100.0,
-                          camera_interval_s=2.0)
+    sim = simulate_flight("survey", 3, duration_s=400.0, imu_rate_hz=100.0, camera_interval_s=2.0)
     paths = write_simulation(sim, tmp_path / "s.bin")
     t = sim.camera_truth
     gps = 315964800 + t["gps_week"] * 604800.0 + t["gps_tow_s"] - 18.0  # UTC, 2026
     _photos(tmp_path / "photos", gps, -3600.0, subsec=True)
-    r = CliRunner().invoke(main, ["process", str(paths["bin"]), "-o", str(tmp_path / "out"),
-                                  "--config", str(paths["toml"]), "--images",
-                                  str(tmp_path / "photos"), "--match", "exif", "-q"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "process",
+            str(paths["bin"]),
+            "-o",
+            str(tmp_path / "out"),
+            "--config",
+            str(paths["toml"]),
+            "--images",
+            str(tmp_path / "photos"),
+            "--match",
+            "exif",
+            "-q",
+        ],
+    )
     assert r.exit_code == 0, r.output
     g = events.read_geotags(tmp_path / "out" / "s.geotags.csv")
     assert list(g["image"]) == [f"IMG_{k + 1}.JPG" for k in range(t["seq"].size)]
     assert (tmp_path / "out" / "s.geo.txt").is_file()
     other = tmp_path / "other.bin"
     other.write_bytes(paths["bin"].read_bytes())
-    r = CliRunner().invoke(main, ["process", str(paths["bin"]), str(other), "-o",
-                                  str(tmp_path / "o2"), "--images", str(tmp_path / "photos")])
+    r = CliRunner().invoke(
+        main,
+        [
+            "process",
+            str(paths["bin"]),
+            str(other),
+            "-o",
+            str(tmp_path / "o2"),
+            "--images",
+            str(tmp_path / "photos"),
+        ],
+    )
     assert r.exit_code == 2 and "one log" in r.output
 
 
@@ -492,7 +565,8 @@ def test_report_draws_the_events(survey):
     write_summary(survey["res"].summary, survey["out"], "survey")
     flight = load_outputs(survey["out"] / "survey")
     assert flight.events is not None and flight.events["time_s"].size == len(
-        survey["stream"].camera)
+        survey["stream"].camera
+    )
     fig = figures.fig_events(flight)
     assert fig.key == "events" and fig.png[:4] == b"\x89PNG"
     figures.fig_track(flight)

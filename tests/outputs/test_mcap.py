@@ -63,12 +63,21 @@ def _stamp_ns(m: dict) -> int:
 
 def test_topics_schemas_and_clock(run: Path, real_log) -> None:
     schemas, channels, msgs, meta = read_mcap(run / f"{STEM}.mcap")
-    assert set(schemas) == {"foxglove.LocationFix", "foxglove.FrameTransform",
-                            "sinsnav.Trajectory", "sinsnav.States"}
+    assert set(schemas) == {
+        "foxglove.LocationFix",
+        "foxglove.FrameTransform",
+        "sinsnav.Trajectory",
+        "sinsnav.States",
+    }
     assert all(s.encoding == "jsonschema" for s in schemas.values())
     assert all(c.message_encoding == "json" for c in channels.values())
-    assert sorted(channels) == ["/sinsnav/fix", "/sinsnav/gnss", "/sinsnav/states",
-                                "/sinsnav/tf", "/sinsnav/trajectory"]
+    assert sorted(channels) == [
+        "/sinsnav/fix",
+        "/sinsnav/gnss",
+        "/sinsnav/states",
+        "/sinsnav/tf",
+        "/sinsnav/trajectory",
+    ]
     tr = read_csv(run / f"{STEM}.trajectory.csv")
     n = tr["time_s"].size
     for topic in ("/sinsnav/fix", "/sinsnav/tf", "/sinsnav/trajectory", "/sinsnav/states"):
@@ -108,10 +117,12 @@ def test_location_fix_against_the_csv(run: Path, real_log) -> None:
     raw = [m for _, m in msgs["/sinsnav/gnss"]]
     np.testing.assert_allclose([m["latitude"] for m in raw], g.lat_deg[g.has_fix], atol=1e-9)
     np.testing.assert_allclose([m["altitude"] for m in raw], g.height_m[g.has_fix], atol=1e-4)
-    np.testing.assert_allclose([m["position_covariance"][0] for m in raw],
-                               g.h_acc_m[g.has_fix] ** 2, rtol=1e-5)
-    np.testing.assert_allclose([m["position_covariance"][8] for m in raw],
-                               g.v_acc_m[g.has_fix] ** 2, rtol=1e-5)
+    np.testing.assert_allclose(
+        [m["position_covariance"][0] for m in raw], g.h_acc_m[g.has_fix] ** 2, rtol=1e-5
+    )
+    np.testing.assert_allclose(
+        [m["position_covariance"][8] for m in raw], g.v_acc_m[g.has_fix] ** 2, rtol=1e-5
+    )
 
 
 def test_frame_transform_is_ros_enu_flu(run: Path) -> None:
@@ -138,23 +149,25 @@ def test_frame_transform_is_ros_enu_flu(run: Path) -> None:
     xyz = np.array([[m["translation"][k] for k in "xyz"] for m in tf])
     lat, lon, h = np.radians(tr["lat_deg"]), np.radians(tr["lon_deg"]), tr["alt_m"]
     ned = ned_offset(lat, lon, h, lat[0], lon[0], h[0])
-    np.testing.assert_allclose(xyz, np.column_stack([ned[:, 1], ned[:, 0], -ned[:, 2]]),
-                               atol=2e-3)
+    np.testing.assert_allclose(xyz, np.column_stack([ned[:, 1], ned[:, 0], -ned[:, 2]]), atol=2e-3)
     assert xyz[:, 2].max() > 5.0  # it climbed about 10 m: up is +z
 
 
 def _decimals(path: Path) -> dict[str, int]:
     """Decimals each CSV column is written with (from its first row)."""
     head, row = path.read_text().splitlines()[:2]
-    return {c: len(v.split(".")[1]) if "." in v else 0
-            for c, v in zip(head.split(","), row.split(","), strict=True)}
+    return {
+        c: len(v.split(".")[1]) if "." in v else 0
+        for c, v in zip(head.split(","), row.split(","), strict=True)
+    }
 
 
 def test_own_schemas_carry_every_csv_column(run: Path) -> None:
     _, _, msgs, _ = read_mcap(run / f"{STEM}.mcap")
-    for topic, csv, columns in (("/sinsnav/states", "states", STATES_COLUMNS),
-                                ("/sinsnav/trajectory", "trajectory",
-                                 (*TRAJECTORY_COLUMNS, "temp_c"))):
+    for topic, csv, columns in (
+        ("/sinsnav/states", "states", STATES_COLUMNS),
+        ("/sinsnav/trajectory", "trajectory", (*TRAJECTORY_COLUMNS, "temp_c")),
+    ):
         tab = read_csv(run / f"{STEM}.{csv}.csv")
         dec = _decimals(run / f"{STEM}.{csv}.csv")
         rows = [m for _, m in msgs[topic]]
@@ -166,8 +179,9 @@ def test_own_schemas_carry_every_csv_column(run: Path) -> None:
             assert np.array_equal(np.isnan(v), np.isnan(ref)), c
             ok = ~np.isnan(ref)
             # the CSV is rounded (2-10 decimals): agree to its last digit
-            np.testing.assert_allclose(v[ok], ref[ok], atol=0.51 * 10.0 ** -dec[c], rtol=1e-9,
-                                       err_msg=c)
+            np.testing.assert_allclose(
+                v[ok], ref[ok], atol=0.51 * 10.0 ** -dec[c], rtol=1e-9, err_msg=c
+            )
 
 
 def test_command_line_format_mcap(tmp_path: Path, real_log) -> None:
@@ -176,8 +190,9 @@ def test_command_line_format_mcap(tmp_path: Path, real_log) -> None:
     from sinsnav.cli.main import main
 
     log = real_log(ASCEND)
-    res = CliRunner().invoke(main, ["process", str(log), "-o", str(tmp_path), "--format",
-                                    "mcap", "-q"])
+    res = CliRunner().invoke(
+        main, ["process", str(log), "-o", str(tmp_path), "--format", "mcap", "-q"]
+    )
     assert res.exit_code == 0, res.output
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == [f"{STEM}.mcap", f"{STEM}.summary.json"]

@@ -20,8 +20,23 @@ def _solution(speed_mps: np.ndarray) -> Solution:
     n = speed_mps.size
     z3 = np.zeros((n, 3))
     vel = np.column_stack([speed_mps * 0.6, speed_mps * 0.8, np.full(n, 3.0)])  # 3 m/s down
-    return Solution(np.arange(n) / 10.0, np.zeros(n), np.zeros(n), np.zeros(n), vel, z3, z3,
-                    z3, z3, z3, z3, z3, z3, z3, z3)
+    return Solution(
+        np.arange(n) / 10.0,
+        np.zeros(n),
+        np.zeros(n),
+        np.zeros(n),
+        vel,
+        z3,
+        z3,
+        z3,
+        z3,
+        z3,
+        z3,
+        z3,
+        z3,
+        z3,
+        z3,
+    )
 
 
 def test_speeds_beyond_the_vehicle_are_flagged():
@@ -33,8 +48,10 @@ def test_speeds_beyond_the_vehicle_are_flagged():
     assert s["horizontal_max_mps"] == pytest.approx(45.0)  # horizontal: the 3 m/s down is not
     assert s["horizontal_p95_mps"] == pytest.approx(8.0)
     note = speed_note(s)
-    assert note == ("the solution moves faster than a copter can (30 m/s) for 3.7 s (up to "
-                    "45.0 m/s, p95 8.0 m/s): it is not to be trusted there")
+    assert note == (
+        "the solution moves faster than a copter can (30 m/s) for 3.7 s (up to "
+        "45.0 m/s, p95 8.0 m/s): it is not to be trusted there"
+    )
     # a plane may; a vehicle of unknown kind is held to the fastest kind's figure
     assert speed_check(_solution(speed), "plane", 10.0)["over_limit_s"] == 0.0
     u = speed_check(_solution(speed), "", 10.0)
@@ -45,14 +62,28 @@ def test_speeds_beyond_the_vehicle_are_flagged():
 
 def test_options_recorded_only_when_given(tmp_path):
     base = run_options()
-    assert base == {"config_file": None, "preset": None, "imu": None, "rate_hz": None,
-                    "formats": ["csv"], "passes": 1}
+    assert base == {
+        "config_file": None,
+        "preset": None,
+        "imu": None,
+        "rate_hz": None,
+        "formats": ["csv"],
+        "passes": 1,
+    }
     model = tmp_path / "m.json"
     model.write_text("{}")
-    full = run_options("c.toml", "mems", 1, 25.0, ("csv", "mcap"), imu_topic="/imu",
-                       nn_model=model, images=tmp_path, match="exif")
+    full = run_options(
+        "c.toml",
+        "mems",
+        1,
+        25.0,
+        ("csv", "mcap"),
+        imu_topic="/imu",
+        nn_model=model,
+        images=tmp_path,
+        match="exif",
+    )
     assert full["imu_topic"] == "/imu" and "gnss_topic" not in full
     assert full["nn"]["model"] == str(model) and len(full["nn"]["sha256"]) == 64
     assert full["images"] == {"folder": str(tmp_path), "match": "exif"}
-    assert run_options(nn_model="paper-table1")["nn"] == {"model": "paper-table1",
-                                                          "sha256": None}
+    assert run_options(nn_model="paper-table1")["nn"] == {"model": "paper-table1", "sha256": None}

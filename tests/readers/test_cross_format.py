@@ -11,8 +11,13 @@ from sinsnav.outputs.csv import read_csv
 from sinsnav.pipeline import process_file
 from sinsnav.sim import simulate_flight, write_simulation
 
-FORMATS = {"bin": "flight.bin", "ulg": "flight.ulg", "bag": "flight.bag", "db3": "flight_db3",
-           "mcap": "flight.mcap"}
+FORMATS = {
+    "bin": "flight.bin",
+    "ulg": "flight.ulg",
+    "bag": "flight.bag",
+    "db3": "flight_db3",
+    "mcap": "flight.mcap",
+}
 
 
 @pytest.fixture(scope="module")
@@ -26,8 +31,11 @@ def solutions(tmp_path_factory):
         paths = write_simulation(res, d / name, truth_rate_hz=10.0, fmt=fmt)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            summary = process_file(paths["bin"], d / "out", config_file=d / "flight.toml"
-                                   if fmt == "bin" else paths["toml"])
+            summary = process_file(
+                paths["bin"],
+                d / "out",
+                config_file=d / "flight.toml" if fmt == "bin" else paths["toml"],
+            )
         stem = name.rsplit(".", 1)[0] if "." in name else name
         out[fmt] = (read_csv(d / "out" / f"{stem}.trajectory.csv"), summary)
     return out

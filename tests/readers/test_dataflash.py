@@ -71,8 +71,9 @@ def _same(ours: np.ndarray, ref: list) -> bool:
     if ref and isinstance(ref[0], array.array):
         return np.array_equal(ours, np.array([list(v) for v in ref], dtype=ours.dtype))
     if ours.dtype.kind == "f":
-        return np.array_equal(ours.astype(np.float64), np.array(ref, dtype=np.float64),
-                              equal_nan=True)
+        return np.array_equal(
+            ours.astype(np.float64), np.array(ref, dtype=np.float64), equal_nan=True
+        )
     return [int(x) for x in ours.tolist()] == [int(x) for x in ref]
 
 
@@ -120,8 +121,17 @@ def test_stream_imus_and_gnss_are_pymavlinks(path: Path) -> None:
                 inst = rec["I"] if "I" in rec else {"IMU": 0, "IMU2": 1, "IMU3": 2}[name]
                 t = rec["TimeUS"] if "TimeUS" in rec else rec["TimeMS"] * 1000
                 expect_imus.setdefault(inst, []).append(
-                    [t, rec["GyrX"], rec["GyrY"], rec["GyrZ"], rec["AccX"], rec["AccY"],
-                     rec["AccZ"], rec.get("T", rec.get("Temp", math.nan))])
+                    [
+                        t,
+                        rec["GyrX"],
+                        rec["GyrY"],
+                        rec["GyrZ"],
+                        rec["AccX"],
+                        rec["AccY"],
+                        rec["AccZ"],
+                        rec.get("T", rec.get("Temp", math.nan)),
+                    ]
+                )
     assert sorted(expect_imus) == [d.instance for d in s.imus]
     for d in s.imus:
         e = np.array(expect_imus[d.instance])
@@ -162,8 +172,9 @@ def test_stream_imus_and_gnss_are_pymavlinks(path: Path) -> None:
 # ---- units, frames, instances ----------------------------------------------------------------
 
 
-@pytest.mark.parametrize("path", [SITL, TRUNC, C344, LOITER], ids=lambda n: Path(n).name,
-                         indirect=True)
+@pytest.mark.parametrize(
+    "path", [SITL, TRUNC, C344, LOITER], ids=lambda n: Path(n).name, indirect=True
+)
 def test_stationary_start_reads_minus_g_in_frd(path: Path) -> None:
     """Specific force at rest in body FRD is (0, 0, -g): the reader must not flip the sign."""
     with warnings.catch_warnings():
@@ -227,7 +238,7 @@ def test_duplicate_time_stamps_dropped_with_a_count(tmp_path: Path, real_log) ->
     log = df.index_log(real_log(C344))
     o = int(log.offsets("IMU")[100])
     ln = log.formats["IMU"].length
-    dup = np.concatenate([buf[:o + ln], buf[o:o + ln], buf[o + ln:]])
+    dup = np.concatenate([buf[: o + ln], buf[o : o + ln], buf[o + ln :]])
     p = tmp_path / "dup.bin"
     dup.tofile(p)
     with pytest.warns(UserWarning, match=r"IMU: dropped 1 of 3756 samples"):
@@ -281,9 +292,9 @@ def test_corrupt_bytes_in_the_middle_resync(tmp_path: Path, real_log) -> None:
     a, n = buf.size // 2, 300
     rng = np.random.default_rng(1)
     bad = buf.copy()
-    bad[a:a + n] = rng.integers(0, 256, n, dtype=np.uint8)
+    bad[a : a + n] = rng.integers(0, 256, n, dtype=np.uint8)
     imu_id = clean.formats["IMU"].type
-    bad[a + 50:a + 53] = [0xA3, 0x95, imu_id]  # a header whose record leads into garbage
+    bad[a + 50 : a + 53] = [0xA3, 0x95, imu_id]  # a header whose record leads into garbage
     p = tmp_path / "corrupt.bin"
     bad.tofile(p)
     with pytest.warns(UserWarning, match=r"skipped \d+ bytes"):
@@ -358,7 +369,7 @@ def strip_types(src: Path, dst: Path, names: set[str]) -> None:
     for name in names:
         ln = log.formats[name].length
         for o in log.offsets(name).tolist():
-            keep[o:o + ln] = False
+            keep[o : o + ln] = False
     buf[keep].tofile(dst)
 
 
@@ -380,19 +391,39 @@ def test_log_config_from_real_logs(real_log) -> None:
 
 
 def _stream(params: dict[str, float], messages=()) -> LogStream:
-    return LogStream(source="x.bin", format=df.FORMAT_NAME, imus=(), params=params,
-                     meta={"messages": list(messages)})
+    return LogStream(
+        source="x.bin",
+        format=df.FORMAT_NAME,
+        imus=(),
+        params=params,
+        meta={"messages": list(messages)},
+    )
 
 
 def test_log_config_lever_arm_and_delay_rules() -> None:
-    old = {"GPS_POS1_X": 0.10, "GPS_POS1_Y": -0.02, "GPS_POS1_Z": -0.15,
-           "INS_POS1_X": 0.02, "INS_POS1_Y": 0.0, "INS_POS1_Z": 0.01, "GPS_DELAY_MS": 150.0,
-           "GPS_TYPE": 2.0}
+    old = {
+        "GPS_POS1_X": 0.10,
+        "GPS_POS1_Y": -0.02,
+        "GPS_POS1_Z": -0.15,
+        "INS_POS1_X": 0.02,
+        "INS_POS1_Y": 0.0,
+        "INS_POS1_Z": 0.01,
+        "GPS_DELAY_MS": 150.0,
+        "GPS_TYPE": 2.0,
+    }
     c = df.log_config(_stream(old))["gnss"]
     np.testing.assert_allclose(c["lever_arm_m"], [0.08, -0.02, -0.16])
     assert c["delay_s"] == pytest.approx(0.15)
-    new = {"GPS1_POS_X": 0.3, "GPS1_POS_Y": 0.0, "GPS1_POS_Z": 0.0, "INS_POS1_X": 0.0,
-           "INS_POS1_Y": 0.0, "INS_POS1_Z": 0.0, "GPS1_DELAY_MS": 0.0, "GPS1_TYPE": 2.0}
+    new = {
+        "GPS1_POS_X": 0.3,
+        "GPS1_POS_Y": 0.0,
+        "GPS1_POS_Z": 0.0,
+        "INS_POS1_X": 0.0,
+        "INS_POS1_Y": 0.0,
+        "INS_POS1_Z": 0.0,
+        "GPS1_DELAY_MS": 0.0,
+        "GPS1_TYPE": 2.0,
+    }
     hw = [(1, "u-blox 1 HW: 00190000 SW: EXT CORE 1.00")]
     c = df.log_config(_stream(new, hw))["gnss"]
     assert c["lever_arm_m"] == [0.3, 0.0, 0.0] and c["delay_s"] == pytest.approx(0.12)
@@ -421,8 +452,10 @@ class LogWriter:
         mtype = mtype if mtype is not None else 60 + len(self.types)
         self.types[name] = (mtype, fmt)
         length = 3 + struct.calcsize(_struct(fmt))
-        self.parts.append(bytes((0xA3, 0x95, 0x80)) + struct.pack(
-            "<BB4s16s64s", mtype, length, name.encode(), fmt.encode(), cols.encode()))
+        self.parts.append(
+            bytes((0xA3, 0x95, 0x80))
+            + struct.pack("<BB4s16s64s", mtype, length, name.encode(), fmt.encode(), cols.encode())
+        )
 
     def rec(self, name: str, *values) -> None:
         mtype, fmt = self.types[name]
@@ -435,14 +468,13 @@ class LogWriter:
 
 def test_camera_gpa_undulation_yaw_and_two_receivers(tmp_path: Path) -> None:
     w = LogWriter()
-    w.fmt("IMU", "QBffffffIIfBBHH",
-          "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz")
-    w.fmt("GPS", "QBBIHBcLLeffffB", "TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,"
-                                    "VZ,Yaw,U")
+    w.fmt("IMU", "QBffffffIIfBBHH", "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz")
+    w.fmt(
+        "GPS", "QBBIHBcLLeffffB", "TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,VZ,Yaw,U"
+    )
     w.fmt("GPA", "QBCCCCfBIHfB", "TimeUS,I,VDop,HAcc,VAcc,SAcc,YAcc,VV,SMS,Delta,Und,cn0")
     w.fmt("CAM", "QBHIHLLeeeccC", "TimeUS,I,Img,GPSTime,GPSWeek,Lat,Lng,Alt,RelAlt,GPSAlt,R,P,Y")
-    w.fmt("TRIG", "QBHIHLLeeeccC", "TimeUS,I,Img,GPSTime,GPSWeek,Lat,Lng,Alt,RelAlt,GPSAlt,R,P,"
-                                   "Y")
+    w.fmt("TRIG", "QBHIHLLeeeccC", "TimeUS,I,Img,GPSTime,GPSWeek,Lat,Lng,Alt,RelAlt,GPSAlt,R,P,Y")
     w.fmt("MSG", "QZ", "TimeUS,Message")
     w.rec("MSG", 1000, b"ArduPlane V4.5.7 (1234abcd)")
     for k in range(50):
@@ -451,15 +483,72 @@ def test_camera_gpa_undulation_yaw_and_two_receivers(tmp_path: Path) -> None:
             w.rec("IMU", t, i, 0.01, 0.0, 0.0, 0.0, 0.0, -9.8, 0, 0, 40.0 + i, 1, 1, 400, 400)
         if k % 10 == 0:
             for i in (0, 1):  # receiver 1 is a moving-baseline rover with yaw
-                w.rec("GPS", t, i, 6, 1000 * k, 2300, 20, 70, 473977418, 85455939, 50012,
-                      3.0, 90.0, -0.5, 123.4 if i else 0.0, int(i == 0))
-                w.rec("GPA", t, i, 90, 2, 3, 10, 0.5 if i else 0.0, 1, t // 1000, 200,
-                      47.5 if i else 0.0, 0)
+                w.rec(
+                    "GPS",
+                    t,
+                    i,
+                    6,
+                    1000 * k,
+                    2300,
+                    20,
+                    70,
+                    473977418,
+                    85455939,
+                    50012,
+                    3.0,
+                    90.0,
+                    -0.5,
+                    123.4 if i else 0.0,
+                    int(i == 0),
+                )
+                w.rec(
+                    "GPA",
+                    t,
+                    i,
+                    90,
+                    2,
+                    3,
+                    10,
+                    0.5 if i else 0.0,
+                    1,
+                    t // 1000,
+                    200,
+                    47.5 if i else 0.0,
+                    0,
+                )
         if k in (5, 25, 45):
-            w.rec("CAM", t + 7, 0, k, 1000 * k, 2300, 473977418, 85455939, 50012, 1000,
-                  50100, 120, -230, 9000)
-            w.rec("TRIG", t + 5, 0, k, 1000 * k, 2300, 473977418, 85455939, 50012, 1000,
-                  50100, 120, -230, 9000)
+            w.rec(
+                "CAM",
+                t + 7,
+                0,
+                k,
+                1000 * k,
+                2300,
+                473977418,
+                85455939,
+                50012,
+                1000,
+                50100,
+                120,
+                -230,
+                9000,
+            )
+            w.rec(
+                "TRIG",
+                t + 5,
+                0,
+                k,
+                1000 * k,
+                2300,
+                473977418,
+                85455939,
+                50012,
+                1000,
+                50100,
+                120,
+                -230,
+                9000,
+            )
     p = w.write(tmp_path / "synthetic.bin")
     counts, columns, values = reference(p)  # pymavlink agrees with the writer and with us
     log = df.index_log(p)
@@ -491,15 +580,15 @@ def test_old_camera_records_take_the_file_clock(tmp_path: Path) -> None:
     w = LogWriter()
     w.fmt("IMU", "Iffffff", "TimeMS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ")
     w.fmt("CAM", "IHLLeeccC", "GPSTime,GPSWeek,Lat,Lng,Alt,RelAlt,Roll,Pitch,Yaw")
-    w.fmt("GPS", "BIHBcLLeeEefI", "Status,TimeMS,Week,NSats,HDop,Lat,Lng,RelAlt,Alt,Spd,GCrs,"
-                                  "VZ,T")
+    w.fmt("GPS", "BIHBcLLeeEefI", "Status,TimeMS,Week,NSats,HDop,Lat,Lng,RelAlt,Alt,Spd,GCrs,VZ,T")
     for k in range(20):
         w.rec("IMU", 1000 + 20 * k, 0.0, 0.0, 0.0, 0.0, 0.0, -9.8)
         if k in (3, 12):
             w.rec("CAM", 5000 + k, 1800, 0, 0, 0, 0, 0, 0, 0)
         if k % 5 == 0:
-            w.rec("GPS", 3, 400000 + 200 * k, 1800, 9, 150, 0, 0, 0, 0, 0, 0, 0.0,
-                  1000 + 20 * k + 3)
+            w.rec(
+                "GPS", 3, 400000 + 200 * k, 1800, 9, 150, 0, 0, 0, 0, 0, 0, 0.0, 1000 + 20 * k + 3
+            )
     p = w.write(tmp_path / "old.bin")
     s = df.read(p)
     assert s.camera is not None

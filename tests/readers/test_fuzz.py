@@ -56,7 +56,7 @@ def damage(data: bytes, seed: int) -> bytes:
     if kind in (2, 3):
         n = int(rng.integers(1, 512))
         at = int(rng.integers(0, max(1, buf.size - n)))
-        buf[at:at + n] = rng.integers(0, 256, min(n, buf.size - at), dtype=np.uint8)
+        buf[at : at + n] = rng.integers(0, 256, min(n, buf.size - at), dtype=np.uint8)
     if kind in (0, 3):
         buf = buf[: int(rng.integers(1, buf.size))]
     return buf.tobytes()
@@ -127,12 +127,14 @@ def small_ros2(tmp_path_factory, real_log) -> dict[str, Path]:
     from dataclasses import replace
 
     t_end = s.imus[0].time_us[0] + 60_000_000
-    s = replace(s, imus=(s.imus[0].select(s.imus[0].time_us < t_end),),
-                gnss=(s.gnss[0].select(s.gnss[0].time_us < t_end),),
-                attitude_ref=(s.attitude_ref[0].select(s.attitude_ref[0].time_us < t_end),))
+    s = replace(
+        s,
+        imus=(s.imus[0].select(s.imus[0].time_us < t_end),),
+        gnss=(s.gnss[0].select(s.gnss[0].time_us < t_end),),
+        attitude_ref=(s.attitude_ref[0].select(s.attitude_ref[0].time_us < t_end),),
+    )
     d = tmp_path_factory.mktemp("ros2")
-    return {"db3": wros.write_ros2_bag(s, d / "db"),
-            "mcap": wros.write_mcap_ros2(s, d / "x.mcap")}
+    return {"db3": wros.write_ros2_bag(s, d / "db"), "mcap": wros.write_mcap_ros2(s, d / "x.mcap")}
 
 
 def test_fuzz_ros2_db3(tmp_path: Path, small_ros2) -> None:

@@ -57,8 +57,7 @@ def test_husky_facts(bag: Path) -> None:
     }
     assert s.meta["chunks"] == 10 and s.meta["compression"] == {"bz2": 10}
     (imu,) = s.imus
-    assert (imu.name, imu.instance, len(imu), imu.kind) == ("/imu/data", 0, 11865,
-                                                            ImuKind.SAMPLE)
+    assert (imu.name, imu.instance, len(imu), imu.kind) == ("/imu/data", 0, 11865, ImuKind.SAMPLE)
     assert imu.rate_hz == pytest.approx(30.0, abs=0.05)
     assert not np.isfinite(imu.temperature_c).any()
     (g,) = s.gnss
@@ -92,8 +91,7 @@ def test_husky_specific_force_in_ned_is_minus_g(bag: Path) -> None:
     s = husky(bag)
     imu, att = s.imus[0], s.attitude_ref[0]
     assert (att.time_us == imu.time_us).all()
-    c = euler_to_mat(np.radians(att.roll_deg), np.radians(att.pitch_deg),
-                     np.radians(att.yaw_deg))
+    c = euler_to_mat(np.radians(att.roll_deg), np.radians(att.pitch_deg), np.radians(att.yaw_deg))
     f_n = np.einsum("kij,kj->ki", c, imu.accel)
     first = f_n[:150].mean(axis=0)  # the first 5 s
     assert first[2] == pytest.approx(-9.80, abs=0.05)
@@ -139,9 +137,13 @@ def test_ros2_storages_give_the_same_stream(tmp_path: Path, bag: Path) -> None:
     convert([bag], tmp_path / "db", "sqlite3", 9, None, "file", None, ts, [], inc, [], [])
     convert([bag], tmp_path / "mc", "mcap", 9, None, "file", None, ts, [], inc, [], [])
     ref = husky(bag)
-    for path, fmt in ((tmp_path / "db", "ros2-bag"), (tmp_path / "db" / "db.db3", "ros2-bag"),
-                      (tmp_path / "mc", "ros2-bag"), (tmp_path / "mc" / "mc.mcap", "ros2-bag"),
-                      (tmp_path / "db" / "metadata.yaml", "ros2-bag")):
+    for path, fmt in (
+        (tmp_path / "db", "ros2-bag"),
+        (tmp_path / "db" / "db.db3", "ros2-bag"),
+        (tmp_path / "mc", "ros2-bag"),
+        (tmp_path / "mc" / "mc.mcap", "ros2-bag"),
+        (tmp_path / "db" / "metadata.yaml", "ros2-bag"),
+    ):
         assert find_reader(path).name == fmt
         s = read_log(path)
         assert s.format == fmt
@@ -179,14 +181,17 @@ def _q_enu(rx=0.0, ry=0.0, rz=0.0):
     return np.array([x, y, z, w])
 
 
-@pytest.mark.parametrize("q_flu_enu, rpy_ned", [
-    ((0, 0, 0), (0, 0, 90)),  # FLU x along ENU x: facing east
-    ((0, 0, 90), (0, 0, 0)),  # facing north
-    ((0, 0, 180), (0, 0, 270)),  # facing west
-    ((0, -10, 0), (0, 10, 90)),  # nose up 10 deg (FLU y is left: negative about y)
-    ((20, 0, 0), (20, 0, 90)),  # left wing up = right wing down: roll +20 in FRD
-    ((20, -10, 45), (20, 10, 45)),
-])
+@pytest.mark.parametrize(
+    "q_flu_enu, rpy_ned",
+    [
+        ((0, 0, 0), (0, 0, 90)),  # FLU x along ENU x: facing east
+        ((0, 0, 90), (0, 0, 0)),  # facing north
+        ((0, 0, 180), (0, 0, 270)),  # facing west
+        ((0, -10, 0), (0, 10, 90)),  # nose up 10 deg (FLU y is left: negative about y)
+        ((20, 0, 0), (20, 0, 90)),  # left wing up = right wing down: roll +20 in FRD
+        ((20, -10, 45), (20, 10, 45)),
+    ],
+)
 def test_orientation_enu_flu_to_ned_frd(q_flu_enu, rpy_ned) -> None:
     m = frames.ros_quat_to_mat_nb(_q_enu(*q_flu_enu)[None])
     r, p, y = mat_to_euler(m)
@@ -235,45 +240,60 @@ def _hdr(T, ns, ros2):
     return H(stamp=st, frame_id="base") if ros2 else H(seq=0, stamp=st, frame_id="base")
 
 
-def _imu(ns, ros2, gyro=(1.0, 2.0, 3.0), acc=(4.0, 5.0, 6.0), q=(0, 0, 0, 1), ocov0=0.0,
-         gcov0=0.0):
+def _imu(ns, ros2, gyro=(1.0, 2.0, 3.0), acc=(4.0, 5.0, 6.0), q=(0, 0, 0, 1), ocov0=0.0, gcov0=0.0):
     def build(T):
         V3, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
         z = np.zeros(9)
-        return T[rdec.IMU_T](header=_hdr(T, ns, ros2), orientation=Q(x=q[0], y=q[1], z=q[2],
-                                                                     w=q[3]),
-                           orientation_covariance=np.r_[ocov0, np.zeros(8)],
-                           angular_velocity=V3(x=gyro[0], y=gyro[1], z=gyro[2]),
-                           angular_velocity_covariance=np.r_[gcov0, np.zeros(8)],
-                           linear_acceleration=V3(x=acc[0], y=acc[1], z=acc[2]),
-                           linear_acceleration_covariance=z)
+        return T[rdec.IMU_T](
+            header=_hdr(T, ns, ros2),
+            orientation=Q(x=q[0], y=q[1], z=q[2], w=q[3]),
+            orientation_covariance=np.r_[ocov0, np.zeros(8)],
+            angular_velocity=V3(x=gyro[0], y=gyro[1], z=gyro[2]),
+            angular_velocity_covariance=np.r_[gcov0, np.zeros(8)],
+            linear_acceleration=V3(x=acc[0], y=acc[1], z=acc[2]),
+            linear_acceleration_covariance=z,
+        )
+
     return build
 
 
 def _fix(ns, ros2, status=0, lat=47.0, cov=(1.0, 4.0, 9.0), cov_type=2, alt=400.0):
     def build(T):
-        return T[rdec.FIX_T](header=_hdr(T, ns, ros2),
-                           status=T["sensor_msgs/msg/NavSatStatus"](status=status, service=1),
-                           latitude=lat, longitude=8.5, altitude=alt,
-                           position_covariance=np.diag(cov).ravel(),
-                           position_covariance_type=cov_type)
+        return T[rdec.FIX_T](
+            header=_hdr(T, ns, ros2),
+            status=T["sensor_msgs/msg/NavSatStatus"](status=status, service=1),
+            latitude=lat,
+            longitude=8.5,
+            altitude=alt,
+            position_covariance=np.diag(cov).ravel(),
+            position_covariance_type=cov_type,
+        )
+
     return build
 
 
 def _twist(ns, ros2, lin=(1.0, 2.0, 3.0)):
     def build(T):
         V3 = T["geometry_msgs/msg/Vector3"]
-        return T[rdec.TWIST_T](header=_hdr(T, ns, ros2), twist=T["geometry_msgs/msg/Twist"](
-            linear=V3(x=lin[0], y=lin[1], z=lin[2]), angular=V3(x=0.0, y=0.0, z=0.0)))
+        return T[rdec.TWIST_T](
+            header=_hdr(T, ns, ros2),
+            twist=T["geometry_msgs/msg/Twist"](
+                linear=V3(x=lin[0], y=lin[1], z=lin[2]), angular=V3(x=0.0, y=0.0, z=0.0)
+            ),
+        )
+
     return build
 
 
 def _mag(ns, ros2):
     def build(T):
         V3 = T["geometry_msgs/msg/Vector3"]
-        return T[rdec.MAG_T](header=_hdr(T, ns, ros2),
-                           magnetic_field=V3(x=2e-5, y=1e-6, z=-4e-5),
-                           magnetic_field_covariance=np.zeros(9))
+        return T[rdec.MAG_T](
+            header=_hdr(T, ns, ros2),
+            magnetic_field=V3(x=2e-5, y=1e-6, z=-4e-5),
+            magnetic_field_covariance=np.zeros(9),
+        )
+
     return build
 
 
@@ -282,12 +302,14 @@ T0 = 1_700_000_000 * 10**9
 
 @pytest.mark.parametrize("ros2", [False, True], ids=["ros1", "ros2"])
 def test_units_frames_and_velocity(tmp_path: Path, ros2: bool) -> None:
-    msgs = [("/imu/data", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, ros2))
-            for k in range(50)]
-    msgs += [("/gps/fix", rdec.FIX_T, T0 + k * 10**8, _fix(T0 + k * 10**8, ros2))
-             for k in range(5)]
-    msgs += [("/gps/vel", rdec.TWIST_T, T0 + k * 10**8 + 10**6, _twist(T0 + k * 10**8, ros2))
-             for k in range(5)]
+    msgs = [
+        ("/imu/data", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, ros2)) for k in range(50)
+    ]
+    msgs += [("/gps/fix", rdec.FIX_T, T0 + k * 10**8, _fix(T0 + k * 10**8, ros2)) for k in range(5)]
+    msgs += [
+        ("/gps/vel", rdec.TWIST_T, T0 + k * 10**8 + 10**6, _twist(T0 + k * 10**8, ros2))
+        for k in range(5)
+    ]
     msgs += [("/cmd_vel", rdec.TWIST_T, T0, _twist(T0, ros2, (9.0, 9.0, 9.0)))]
     msgs += [("/imu/mag", rdec.MAG_T, T0, _mag(T0, ros2))]
     msgs.sort(key=lambda m: m[2])
@@ -308,12 +330,15 @@ def test_units_frames_and_velocity(tmp_path: Path, ros2: bool) -> None:
 
 
 def test_topic_options_and_missing_topics(tmp_path: Path) -> None:
-    msgs = [("/imu/a", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False))
-            for k in range(30)]
-    msgs += [("/imu/b", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False, gyro=(7, 7, 7)))
-             for k in range(20)]
-    msgs += [("/fix", rdec.FIX_T, T0 + k * 10**8, _fix(T0 + k * 10**8, False, cov_type=0))
-             for k in range(3)]
+    msgs = [("/imu/a", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False)) for k in range(30)]
+    msgs += [
+        ("/imu/b", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False, gyro=(7, 7, 7)))
+        for k in range(20)
+    ]
+    msgs += [
+        ("/fix", rdec.FIX_T, T0 + k * 10**8, _fix(T0 + k * 10**8, False, cov_type=0))
+        for k in range(3)
+    ]
     msgs.sort(key=lambda m: m[2])
     p = _write(tmp_path / "two.bag", msgs)
     s = ros1.read(p)
@@ -345,8 +370,10 @@ def test_zero_and_unordered_header_stamps(tmp_path: Path) -> None:
     stamps[10] = stamps[9]
     msgs = [("/imu", rdec.IMU_T, T0 + k * 10**7, _imu(st, False)) for k, st in enumerate(stamps)]
     msgs += [("/imu", rdec.IMU_T, T0 + 25 * 10**7, _imu(0, False))]  # no header stamp
-    msgs += [("/fix", rdec.FIX_T, T0, _fix(T0, False, status=-1)),
-             ("/fix", rdec.FIX_T, T0 + 10**6, _fix(T0 + 10**6, False, lat=float("nan")))]
+    msgs += [
+        ("/fix", rdec.FIX_T, T0, _fix(T0, False, status=-1)),
+        ("/fix", rdec.FIX_T, T0 + 10**6, _fix(T0 + 10**6, False, lat=float("nan"))),
+    ]
     p = _write(tmp_path / "stamps.bag", msgs)
     with pytest.warns(UserWarning) as rec:
         s = ros1.read(p)
@@ -359,10 +386,14 @@ def test_zero_and_unordered_header_stamps(tmp_path: Path) -> None:
 
 
 def test_imu_without_rates_is_not_an_imu_and_orientation_flag(tmp_path: Path) -> None:
-    msgs = [("/ahrs", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False, gcov0=-1.0))
-            for k in range(5)]
-    msgs += [("/imu", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False, ocov0=-1.0))
-             for k in range(4)]
+    msgs = [
+        ("/ahrs", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False, gcov0=-1.0))
+        for k in range(5)
+    ]
+    msgs += [
+        ("/imu", rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False, ocov0=-1.0))
+        for k in range(4)
+    ]
     p = _write(tmp_path / "ahrs.bag", msgs)
     with pytest.warns(UserWarning, match="not an IMU"):
         s = ros1.read(p)
@@ -379,27 +410,47 @@ def test_foreign_mcap_writer_and_damaged_mcap(tmp_path: Path) -> None:
     p = tmp_path / "foreign.mcap"
     with p.open("wb") as fh:
         w = Writer(fh, chunk_size=4096)
-        sch = w.register_msgdef(rdec.IMU_T,
-                                ts.generate_msgdef(rdec.IMU_T, ros_version=2)[0])
+        sch = w.register_msgdef(rdec.IMU_T, ts.generate_msgdef(rdec.IMU_T, ros_version=2)[0])
         fsch = w.register_msgdef(rdec.FIX_T, ts.generate_msgdef(rdec.FIX_T, ros_version=2)[0])
         for k in range(200):
             ns = T0 + k * 5 * 10**6
-            w.write_message("/imu/data", sch, {
-                "header": {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9},
-                           "frame_id": "imu"},
-                "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
-                "orientation_covariance": [0.0] * 9,
-                "angular_velocity": {"x": 0.1, "y": 0.2, "z": 0.3},
-                "angular_velocity_covariance": [0.0] * 9,
-                "linear_acceleration": {"x": 0.0, "y": 0.0, "z": 9.8},
-                "linear_acceleration_covariance": [0.0] * 9}, log_time=ns, publish_time=ns)
+            w.write_message(
+                "/imu/data",
+                sch,
+                {
+                    "header": {
+                        "stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9},
+                        "frame_id": "imu",
+                    },
+                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                    "orientation_covariance": [0.0] * 9,
+                    "angular_velocity": {"x": 0.1, "y": 0.2, "z": 0.3},
+                    "angular_velocity_covariance": [0.0] * 9,
+                    "linear_acceleration": {"x": 0.0, "y": 0.0, "z": 9.8},
+                    "linear_acceleration_covariance": [0.0] * 9,
+                },
+                log_time=ns,
+                publish_time=ns,
+            )
             if k % 20 == 0:
-                w.write_message("/fix", fsch, {
-                    "header": {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9},
-                               "frame_id": "gps"},
-                    "status": {"status": 0, "service": 1}, "latitude": 47.0,
-                    "longitude": 8.5, "altitude": 400.0, "position_covariance": [0.0] * 9,
-                    "position_covariance_type": 0}, log_time=ns, publish_time=ns)
+                w.write_message(
+                    "/fix",
+                    fsch,
+                    {
+                        "header": {
+                            "stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9},
+                            "frame_id": "gps",
+                        },
+                        "status": {"status": 0, "service": 1},
+                        "latitude": 47.0,
+                        "longitude": 8.5,
+                        "altitude": 400.0,
+                        "position_covariance": [0.0] * 9,
+                        "position_covariance_type": 0,
+                    },
+                    log_time=ns,
+                    publish_time=ns,
+                )
         w.finish()
     s = read_log(p)  # not the rosbag2 profile: read with the mcap library, no warning
     assert s.format == "ros2-bag" and s.meta["storage"] == "mcap file" and s.warnings == ()
@@ -431,8 +482,11 @@ def test_info_command_with_topic_options(tmp_path: Path) -> None:
 
     from sinsnav.cli.main import main
 
-    msgs = [(t, rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False))
-            for k in range(30) for t in ("/imu/a", "/imu/b")]
+    msgs = [
+        (t, rdec.IMU_T, T0 + k * 10**7, _imu(T0 + k * 10**7, False))
+        for k in range(30)
+        for t in ("/imu/a", "/imu/b")
+    ]
     msgs += [("/fix", rdec.FIX_T, T0 + k * 10**8, _fix(T0 + k * 10**8, False)) for k in range(3)]
     msgs.sort(key=lambda m: m[2])
     p = _write(tmp_path / "two.bag", msgs)
@@ -483,21 +537,40 @@ def test_bad_files(tmp_path: Path) -> None:
 def sim_stream(n: int = 600) -> LogStream:
     t = 2_000_000 + np.arange(n) * 5000
     rng = np.random.default_rng(3)
-    imu = ImuData(time_us=t, gyro=rng.normal(0, 0.02, (n, 3)),
-                  accel=np.array([0.2, -0.1, -9.8]) + rng.normal(0, 0.1, (n, 3)),
-                  kind=ImuKind.AVERAGE, temperature_c=np.linspace(25.0, 26.0, n), name="sim")
+    imu = ImuData(
+        time_us=t,
+        gyro=rng.normal(0, 0.02, (n, 3)),
+        accel=np.array([0.2, -0.1, -9.8]) + rng.normal(0, 0.1, (n, 3)),
+        kind=ImuKind.AVERAGE,
+        temperature_c=np.linspace(25.0, 26.0, n),
+        name="sim",
+    )
     tg = t[::40]
     m = tg.size
-    g = GnssData(time_us=tg, lat_deg=47 + np.arange(m) * 1e-6, lon_deg=np.full(m, 8.5),
-                 height_m=np.full(m, 500.0), vel_ned=np.tile([1.0, 2.0, -0.5], (m, 1)),
-                 vel_valid=np.arange(m) % 3 != 0, fix_type=np.full(m, 3),
-                 height_datum=HeightDatum.MSL, undulation_m=np.full(m, 47.5),
-                 h_acc_m=np.full(m, 0.7), v_acc_m=np.full(m, 1.1), s_acc_mps=np.full(m, 0.15))
-    att = AttitudeRef(time_us=t, roll_deg=np.full(n, 5.0), pitch_deg=np.full(n, -2.0),
-                      yaw_deg=np.linspace(10, 20, n))
+    g = GnssData(
+        time_us=tg,
+        lat_deg=47 + np.arange(m) * 1e-6,
+        lon_deg=np.full(m, 8.5),
+        height_m=np.full(m, 500.0),
+        vel_ned=np.tile([1.0, 2.0, -0.5], (m, 1)),
+        vel_valid=np.arange(m) % 3 != 0,
+        fix_type=np.full(m, 3),
+        height_datum=HeightDatum.MSL,
+        undulation_m=np.full(m, 47.5),
+        h_acc_m=np.full(m, 0.7),
+        v_acc_m=np.full(m, 1.1),
+        s_acc_mps=np.full(m, 0.15),
+    )
+    att = AttitudeRef(
+        time_us=t,
+        roll_deg=np.full(n, 5.0),
+        pitch_deg=np.full(n, -2.0),
+        yaw_deg=np.linspace(10, 20, n),
+    )
     mag = MagData(time_us=t[::10], field_ut=np.tile([21.0, -2.0, 43.0], (n // 10, 1)))
-    return LogStream(source="sim", format="sim", imus=(imu,), gnss=(g,), mags=(mag,),
-                     attitude_ref=(att,))
+    return LogStream(
+        source="sim", format="sim", imus=(imu,), gnss=(g,), mags=(mag,), attitude_ref=(att,)
+    )
 
 
 @pytest.mark.parametrize("kind", ["bag", "db3", "ros2-mcap", "mcap"])

@@ -56,24 +56,38 @@ def stream(path: Path) -> LogStream:
 # name -> (firmware, vehicle, [(imu name, instance, samples, rate Hz, temp range or None)],
 #          [(gnss name, records, fixes 3D+)], duration s)
 FACTS = {
-    ASCEND: ("PX4 v1.15.0-dev", "copter",
-             [("sensor_combined", 2, 6163, 187.5, (50.0, 50.9)),
-              ("vehicle_imu[0]", 0, 66, 2.0, (42.8, 43.0)),
-              ("vehicle_imu[1]", 1, 66, 2.0, (40.7, 41.4))],
-             [("vehicle_gps_position", 165, 165), ("sensor_gps[0]", 33, 33)], 32.9),
-    PLANE: ("PX4 v1.6.5-dev", "plane", [("sensor_combined", 0, 5781, 250.0, None)], [],
-            23.2),
-    SITL: ("PX4 v1.15.0-dev", "copter", [("sensor_combined", 0, 7783, 250.0, None)],
-           [("vehicle_gps_position", 583, 423), ("sensor_gps[0]", 31, 22)], 31.2),
-    APPENDED: ("PX4 v1.6.0-dev", "copter", [("sensor_combined", 0, 2373, 250.0, None)],
-               [], 9.6),
-    BENCH: ("PX4 fd483321", "copter", [("sensor_combined", 0, 17070, 250.0, None)], [],
-            68.9),
-    DECIMATED: ("PX4 v1.11.2-dev", "vtol",
-                [("sensor_combined", 0, 1298, 204.6, (40.0, 40.4)),
-                 ("vehicle_imu[1]", 1, 12, 2.0, (28.2, 28.4)),
-                 ("vehicle_imu[2]", 2, 12, 2.0, (29.4, 29.7))],
-                [("vehicle_gps_position", 32, 32)], 6.5),
+    ASCEND: (
+        "PX4 v1.15.0-dev",
+        "copter",
+        [
+            ("sensor_combined", 2, 6163, 187.5, (50.0, 50.9)),
+            ("vehicle_imu[0]", 0, 66, 2.0, (42.8, 43.0)),
+            ("vehicle_imu[1]", 1, 66, 2.0, (40.7, 41.4)),
+        ],
+        [("vehicle_gps_position", 165, 165), ("sensor_gps[0]", 33, 33)],
+        32.9,
+    ),
+    PLANE: ("PX4 v1.6.5-dev", "plane", [("sensor_combined", 0, 5781, 250.0, None)], [], 23.2),
+    SITL: (
+        "PX4 v1.15.0-dev",
+        "copter",
+        [("sensor_combined", 0, 7783, 250.0, None)],
+        [("vehicle_gps_position", 583, 423), ("sensor_gps[0]", 31, 22)],
+        31.2,
+    ),
+    APPENDED: ("PX4 v1.6.0-dev", "copter", [("sensor_combined", 0, 2373, 250.0, None)], [], 9.6),
+    BENCH: ("PX4 fd483321", "copter", [("sensor_combined", 0, 17070, 250.0, None)], [], 68.9),
+    DECIMATED: (
+        "PX4 v1.11.2-dev",
+        "vtol",
+        [
+            ("sensor_combined", 0, 1298, 204.6, (40.0, 40.4)),
+            ("vehicle_imu[1]", 1, 12, 2.0, (28.2, 28.4)),
+            ("vehicle_imu[2]", 2, 12, 2.0, (29.4, 29.7)),
+        ],
+        [("vehicle_gps_position", 32, 32)],
+        6.5,
+    ),
 }
 
 
@@ -122,8 +136,10 @@ def test_ascend_gnss_generation_accuracies_and_gps_time(real_log) -> None:
     assert np.median(np.diff(g.time_us)) == pytest.approx(200_000, abs=1000)
     assert s.imus[0].name == "sensor_combined" and s.imus[0].instance == 2
     assert s.meta["replaced_by_sensor_combined"] == "vehicle_imu[2]"
-    assert s.meta["imu_temperature_from"]["sensor_combined"] == \
-        "vehicle_imu_status[2].temperature_accel"
+    assert (
+        s.meta["imu_temperature_from"]["sensor_combined"]
+        == "vehicle_imu_status[2].temperature_accel"
+    )
     assert s.imu(2) is s.imus[0] and s.imu(0).name == "vehicle_imu[0]"
     with pytest.raises(MissingDataError, match="no IMU instance 5"):
         s.imu(5)
@@ -159,8 +175,12 @@ def test_frd_specific_force_at_rest_and_onboard_attitude(real_log) -> None:
 def test_onboard_position_references(real_log) -> None:
     s = stream(real_log(ASCEND))
     gp, lp = s.position_ref
-    assert (gp.name, len(gp), lp.name, len(lp)) == ("vehicle_global_position", 166,
-                                                    "vehicle_local_position", 330)
+    assert (gp.name, len(gp), lp.name, len(lp)) == (
+        "vehicle_global_position",
+        166,
+        "vehicle_local_position",
+        330,
+    )
     # PX4's own projection, inverted: the local position agrees with the global one
     i = np.searchsorted(lp.time_us, gp.time_us).clip(0, len(lp) - 1)
     same = lp.time_us[i] == gp.time_us
@@ -221,35 +241,72 @@ def test_onboard_yaw_reset_is_said(real_log) -> None:
 def sim_stream(n: int = 400, rate: float = 200.0, t0_us: int = 5_000_000) -> LogStream:
     t = t0_us + np.round(np.arange(n) * 1e6 / rate).astype(np.int64)
     rng = np.random.default_rng(1)
-    imu = ImuData(time_us=t, gyro=rng.normal(0, 0.01, (n, 3)),
-                  accel=np.array([0.1, -0.2, -9.8]) + rng.normal(0, 0.05, (n, 3)),
-                  kind=ImuKind.AVERAGE, temperature_c=np.linspace(30, 31, n), name="sim")
+    imu = ImuData(
+        time_us=t,
+        gyro=rng.normal(0, 0.01, (n, 3)),
+        accel=np.array([0.1, -0.2, -9.8]) + rng.normal(0, 0.05, (n, 3)),
+        kind=ImuKind.AVERAGE,
+        temperature_c=np.linspace(30, 31, n),
+        name="sim",
+    )
     tg = t[::40]
     m = tg.size
     lat = 47.0 + np.arange(m) * 1e-6
-    gnss = GnssData(time_us=tg, lat_deg=lat, lon_deg=np.full(m, 8.5), height_m=np.full(m, 400.0),
-                    vel_ned=np.tile([0.5, 0.1, -0.2], (m, 1)), vel_valid=np.ones(m, bool),
-                    fix_type=np.full(m, 3), num_sats=np.full(m, 12),
-                    undulation_m=np.full(m, 48.0), h_acc_m=np.full(m, 0.8),
-                    v_acc_m=np.full(m, 1.5), s_acc_mps=np.full(m, 0.2),
-                    yaw_deg=np.full(m, 123.0), gps_week=np.full(m, 2300),
-                    gps_tow_ms=100_000 + np.arange(m) * 200)
-    att = AttitudeRef(time_us=t[::10], roll_deg=np.full(n // 10, 2.0),
-                      pitch_deg=np.full(n // 10, -3.0), yaw_deg=np.full(n // 10, 350.0))
+    gnss = GnssData(
+        time_us=tg,
+        lat_deg=lat,
+        lon_deg=np.full(m, 8.5),
+        height_m=np.full(m, 400.0),
+        vel_ned=np.tile([0.5, 0.1, -0.2], (m, 1)),
+        vel_valid=np.ones(m, bool),
+        fix_type=np.full(m, 3),
+        num_sats=np.full(m, 12),
+        undulation_m=np.full(m, 48.0),
+        h_acc_m=np.full(m, 0.8),
+        v_acc_m=np.full(m, 1.5),
+        s_acc_mps=np.full(m, 0.2),
+        yaw_deg=np.full(m, 123.0),
+        gps_week=np.full(m, 2300),
+        gps_tow_ms=100_000 + np.arange(m) * 200,
+    )
+    att = AttitudeRef(
+        time_us=t[::10],
+        roll_deg=np.full(n // 10, 2.0),
+        pitch_deg=np.full(n // 10, -3.0),
+        yaw_deg=np.full(n // 10, 350.0),
+    )
     mag = MagData(time_us=t[::20], field_ut=np.tile([20.0, 1.0, 43.0], (n // 20, 1)))
-    cam = CameraEvents(time_us=t[[50, 150]], seq=np.array([1, 2]), lat_deg=np.array([47., 47.]),
-                       lon_deg=np.array([8.5, 8.5]), alt_m=np.array([401., 402.]),
-                       roll_deg=np.zeros(2), pitch_deg=np.zeros(2), yaw_deg=np.array([90., 91.]))
-    return LogStream(source="sim", format="sim", imus=(imu,), gnss=(gnss,), mags=(mag,),
-                     camera=cam, attitude_ref=(att,), vehicle_type="copter")
+    cam = CameraEvents(
+        time_us=t[[50, 150]],
+        seq=np.array([1, 2]),
+        lat_deg=np.array([47.0, 47.0]),
+        lon_deg=np.array([8.5, 8.5]),
+        alt_m=np.array([401.0, 402.0]),
+        roll_deg=np.zeros(2),
+        pitch_deg=np.zeros(2),
+        yaw_deg=np.array([90.0, 91.0]),
+    )
+    return LogStream(
+        source="sim",
+        format="sim",
+        imus=(imu,),
+        gnss=(gnss,),
+        mags=(mag,),
+        camera=cam,
+        attitude_ref=(att,),
+        vehicle_type="copter",
+    )
 
 
 def test_writer_round_trip(tmp_path: Path) -> None:
     from pyulog import ULog
 
     s = sim_stream()
-    p = wul.write_ulog(s, tmp_path / "sim.ulg",
-                      log_config={"gnss": {"lever_arm_m": [0.25, 0.0, -0.5], "delay_s": 0.2}})
+    p = wul.write_ulog(
+        s,
+        tmp_path / "sim.ulg",
+        log_config={"gnss": {"lever_arm_m": [0.25, 0.0, -0.5], "delay_s": 0.2}},
+    )
     u = ULog(str(p))  # pyulog reads what we write
     names = sorted(d.name for d in u.data_list)
     assert "sensor_combined" in names and "vehicle_gps_position" in names
@@ -266,8 +323,9 @@ def test_writer_round_trip(tmp_path: Path) -> None:
     assert (h.gps_week == 2300).all() and (h.gps_tow_ms == g.gps_tow_ms).all()
     np.testing.assert_allclose(h.vel_ned, g.vel_ned, atol=1e-6)
     att = r.attitude_ref[0]
-    np.testing.assert_allclose([att.roll_deg[0], att.pitch_deg[0], att.yaw_deg[0]],
-                               [2.0, -3.0, 350.0], atol=1e-4)
+    np.testing.assert_allclose(
+        [att.roll_deg[0], att.pitch_deg[0], att.yaw_deg[0]], [2.0, -3.0, 350.0], atol=1e-4
+    )
     np.testing.assert_allclose(r.mags[0].field_ut, s.mags[0].field_ut, rtol=1e-6)
     assert r.camera is not None and list(r.camera.seq) == [1, 2]
     np.testing.assert_allclose(r.camera.yaw_deg, [90.0, 91.0], atol=1e-4)
@@ -279,37 +337,66 @@ def test_writer_round_trip(tmp_path: Path) -> None:
 
 def _gps_topic(t, lat_i, alt_mm, extra=None):
     n = len(t)
-    cols = {"timestamp": np.asarray(t), "lat": np.asarray(lat_i), "lon": np.full(n, 85000000),
-            "alt": np.asarray(alt_mm), "alt_ellipsoid": np.asarray(alt_mm) + 48000,
-            "eph": np.full(n, 1.0), "epv": np.full(n, 2.0), "s_variance_m_s": np.full(n, 0.3),
-            "vel_n_m_s": np.ones(n), "vel_e_m_s": np.zeros(n), "vel_d_m_s": np.zeros(n),
-            "heading": np.full(n, np.nan), "fix_type": np.full(n, 3),
-            "vel_ned_valid": np.ones(n), "satellites_used": np.full(n, 9),
-            "time_utc_usec": np.zeros(n)}
+    cols = {
+        "timestamp": np.asarray(t),
+        "lat": np.asarray(lat_i),
+        "lon": np.full(n, 85000000),
+        "alt": np.asarray(alt_mm),
+        "alt_ellipsoid": np.asarray(alt_mm) + 48000,
+        "eph": np.full(n, 1.0),
+        "epv": np.full(n, 2.0),
+        "s_variance_m_s": np.full(n, 0.3),
+        "vel_n_m_s": np.ones(n),
+        "vel_e_m_s": np.zeros(n),
+        "vel_d_m_s": np.zeros(n),
+        "heading": np.full(n, np.nan),
+        "fix_type": np.full(n, 3),
+        "vel_ned_valid": np.ones(n),
+        "satellites_used": np.full(n, 9),
+        "time_utc_usec": np.zeros(n),
+    }
     cols.update(extra or {})
-    fields = [("uint64_t", "timestamp", 0), ("uint64_t", "time_utc_usec", 0),
-              ("int32_t", "lat", 0), ("int32_t", "lon", 0), ("int32_t", "alt", 0),
-              ("int32_t", "alt_ellipsoid", 0), ("float", "s_variance_m_s", 0),
-              ("float", "eph", 0), ("float", "epv", 0), ("float", "vel_n_m_s", 0),
-              ("float", "vel_e_m_s", 0), ("float", "vel_d_m_s", 0), ("float", "heading", 0),
-              ("uint8_t", "fix_type", 0), ("bool", "vel_ned_valid", 0),
-              ("uint8_t", "satellites_used", 0)]
+    fields = [
+        ("uint64_t", "timestamp", 0),
+        ("uint64_t", "time_utc_usec", 0),
+        ("int32_t", "lat", 0),
+        ("int32_t", "lon", 0),
+        ("int32_t", "alt", 0),
+        ("int32_t", "alt_ellipsoid", 0),
+        ("float", "s_variance_m_s", 0),
+        ("float", "eph", 0),
+        ("float", "epv", 0),
+        ("float", "vel_n_m_s", 0),
+        ("float", "vel_e_m_s", 0),
+        ("float", "vel_d_m_s", 0),
+        ("float", "heading", 0),
+        ("uint8_t", "fix_type", 0),
+        ("bool", "vel_ned_valid", 0),
+        ("uint8_t", "satellites_used", 0),
+    ]
     return ("vehicle_gps_position", 0, fields, cols)
 
 
 def _sc_topic(t, gyro=None):
     n = len(t)
-    cols = {"timestamp": np.asarray(t), "gyro_integral_dt": np.full(n, 4000),
-            "accelerometer_integral_dt": np.full(n, 4000),
-            "accelerometer_timestamp_relative": np.zeros(n)}
+    cols = {
+        "timestamp": np.asarray(t),
+        "gyro_integral_dt": np.full(n, 4000),
+        "accelerometer_integral_dt": np.full(n, 4000),
+        "accelerometer_timestamp_relative": np.zeros(n),
+    }
     g = np.zeros((n, 3)) if gyro is None else gyro
     for i in range(3):
         cols[f"gyro_rad[{i}]"] = g[:, i]
         cols[f"accelerometer_m_s2[{i}]"] = np.array([0.0, 0.0, -9.8])[i] * np.ones(n)
-    fields = [("uint64_t", "timestamp", 0), ("float", "gyro_rad", 3),
-              ("uint32_t", "gyro_integral_dt", 0),
-              ("int32_t", "accelerometer_timestamp_relative", 0),
-              ("float", "accelerometer_m_s2", 3), ("uint32_t", "accelerometer_integral_dt", 0)]
+    fields = [
+        ("uint64_t", "timestamp", 0),
+        ("float", "gyro_rad", 3),
+        ("uint32_t", "gyro_integral_dt", 0),
+        ("int32_t", "accelerometer_timestamp_relative", 0),
+        ("float", "accelerometer_m_s2", 3),
+        ("uint32_t", "accelerometer_integral_dt", 0),
+    ]
     return ("sensor_combined", 0, fields, cols)
 
 
@@ -321,8 +408,7 @@ def test_unordered_and_duplicate_stamps_are_sorted_with_a_warning(tmp_path: Path
     t_bad[70] = 10**15  # a damaged stamp: dropped, not sorted to the end
     tg = np.array([1_000_000, 1_200_000, 1_100_000, 1_300_000, 1_300_000])
     p = tmp_path / "bad.ulg"
-    p.write_bytes(wul.ulog_bytes([_sc_topic(t_bad), _gps_topic(tg, [470000000] * 5,
-                                                              [400000] * 5)]))
+    p.write_bytes(wul.ulog_bytes([_sc_topic(t_bad), _gps_topic(tg, [470000000] * 5, [400000] * 5)]))
     with pytest.warns(UserWarning, match="out of order"):
         s = ul.read(p)
     assert len(s.imus[0]) == 98 and (np.diff(s.imus[0].time_us) > 0).all()
@@ -355,10 +441,22 @@ def test_missing_fields_and_topics_give_partial_data(tmp_path: Path) -> None:
 def test_non_finite_fix_and_extrapolated_fix_type(tmp_path: Path) -> None:
     t = np.arange(4) * 200_000 + 1_000_000
     p = tmp_path / "fix.ulg"
-    p.write_bytes(wul.ulog_bytes([_sc_topic(np.arange(300) * 4000 + 1_000_000),
-                                 _gps_topic(t, [470000000] * 4, [400000] * 4,
-                                            {"fix_type": np.array([3, 8, 3, 6]),
-                                             "vel_n_m_s": np.array([1, np.nan, 1, 1.0])})]))
+    p.write_bytes(
+        wul.ulog_bytes(
+            [
+                _sc_topic(np.arange(300) * 4000 + 1_000_000),
+                _gps_topic(
+                    t,
+                    [470000000] * 4,
+                    [400000] * 4,
+                    {
+                        "fix_type": np.array([3, 8, 3, 6]),
+                        "vel_n_m_s": np.array([1, np.nan, 1, 1.0]),
+                    },
+                ),
+            ]
+        )
+    )
     s = ul.read(p)
     g = s.gnss[0]
     assert list(g.fix_type) == [3, 1, 3, 6]  # 8 (extrapolated) is no measurement
@@ -408,7 +506,7 @@ def test_damaged_header_is_a_clear_error(tmp_path: Path) -> None:
     t = np.arange(10) * 4000
     data = bytearray(wul.ulog_bytes([_sc_topic(t)]))
     i = data.find(b"sensor_combined:")
-    data[i + 20:i + 40] = b"float[999999999] x;;"  # a format pyulog refuses
+    data[i + 20 : i + 40] = b"float[999999999] x;;"  # a format pyulog refuses
     p = tmp_path / "hdr.ulg"
     p.write_bytes(bytes(data))
     try:
@@ -421,8 +519,9 @@ def test_damaged_header_is_a_clear_error(tmp_path: Path) -> None:
 
 def test_helpers_leap_seconds_and_quaternions() -> None:
     # GPS - UTC: 16 s until 2015-06-30, 17 s from 2015-07-01, 18 s from 2017-01-01
-    assert list(stime.gps_minus_utc_s(np.array([1435708799, 1435708800, 1483228799,
-                                             1483228800]))) == [16, 17, 17, 18]
+    assert list(
+        stime.gps_minus_utc_s(np.array([1435708799, 1435708800, 1483228799, 1483228800]))
+    ) == [16, 17, 17, 18]
     w, tow = stime.utc_us_to_gps(np.array([315964800 * 10**6, 0]))
     assert list(w) == [0, -1] and list(tow) == [0, -1]
     q = mat_to_quat(euler_to_mat(np.radians(10.0), np.radians(-20.0), np.radians(-30.0)))

@@ -18,9 +18,16 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                  "--no-first-run", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync")
+CHROMIUM_FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+)
 
 PROBE = """<script>
 (function () {
@@ -89,29 +96,51 @@ def render(page: Path, budget_ms: int = 5000, timeout_s: float = 60.0) -> PageRe
         text = page.read_text(encoding="utf-8")
         assert "<head>" in text, f"{page} has no <head>"
         probed.write_text(text.replace("<head>", "<head>" + PROBE, 1), encoding="utf-8")
-        cmd = [exe, *CHROMIUM_FLAGS, f"--user-data-dir={tmp}/profile", "--enable-logging=stderr",
-               "--v=0", f"--virtual-time-budget={budget_ms}", "--dump-dom", probed.as_uri()]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s,
-                              check=False)  # a failed run shows in the assertion below
+        cmd = [
+            exe,
+            *CHROMIUM_FLAGS,
+            f"--user-data-dir={tmp}/profile",
+            "--enable-logging=stderr",
+            "--v=0",
+            f"--virtual-time-budget={budget_ms}",
+            "--dump-dom",
+            probed.as_uri(),
+        ]
+        proc = subprocess.run(
+            cmd, capture_output=True, text=True, timeout=timeout_s, check=False
+        )  # a failed run shows in the assertion below
     dom = proc.stdout
     m = re.search(r'<div id="selftest"([^>]*)>', dom)
-    assert m, (f"the page never ran its probe (chromium exit {proc.returncode}); stderr tail:\n"
-               + proc.stderr[-2000:])
+    assert m, (
+        f"the page never ran its probe (chromium exit {proc.returncode}); stderr tail:\n"
+        + proc.stderr[-2000:]
+    )
     attrs = {k: html.unescape(v) for k, v in re.findall(r'data-([\w-]+)="([^"]*)"', m.group(1))}
     return PageResult(
-        state=attrs.get("state", ""), images=int(attrs.get("images", 0)),
+        state=attrs.get("state", ""),
+        images=int(attrs.get("images", 0)),
         images_ok=int(attrs.get("images-ok", 0)),
         bad_images=[b for b in attrs.get("bad", "").split("|") if b],
         errors=[e for e in attrs.get("errors", "").split("\n") if e],
-        console=_CONSOLE.findall(proc.stderr), dom=dom)
+        console=_CONSOLE.findall(proc.stderr),
+        dom=dom,
+    )
 
 
-def screenshot(page: Path, png: Path, width: int = 1100, height: int = 1400,
-               timeout_s: float = 60.0) -> None:
+def screenshot(
+    page: Path, png: Path, width: int = 1100, height: int = 1400, timeout_s: float = 60.0
+) -> None:
     exe = chromium()
     assert exe, "no chromium"
     with tempfile.TemporaryDirectory(prefix="sinsnav-chromium-") as tmp:
-        cmd = [exe, *CHROMIUM_FLAGS, f"--user-data-dir={tmp}/profile", "--hide-scrollbars",
-               f"--window-size={width},{height}", "--virtual-time-budget=3000",
-               f"--screenshot={png}", page.resolve().as_uri()]
+        cmd = [
+            exe,
+            *CHROMIUM_FLAGS,
+            f"--user-data-dir={tmp}/profile",
+            "--hide-scrollbars",
+            f"--window-size={width},{height}",
+            "--virtual-time-budget=3000",
+            f"--screenshot={png}",
+            page.resolve().as_uri(),
+        ]
         subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, check=True)

@@ -33,8 +33,7 @@ def make(out: Path) -> Path:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         run("simulate", str(d / "short.bin"), "--scenario", "short", "--seed", "1", "-q")
-        run("process", str(d / "short.bin"), "-o", str(d), "--config", str(d / "short.toml"),
-            "-q")
+        run("process", str(d / "short.bin"), "-o", str(d), "--config", str(d / "short.toml"), "-q")
         run("report", str(d / "short"), "-q")
         out.parent.mkdir(parents=True, exist_ok=True)
         screenshot(d / "short.report.html", out, width=1060, height=1900)

@@ -28,13 +28,21 @@ from sinsnav.report.html import CSP
 from .browser import chromium, render
 
 GLITCH = "ardupilot/erle_pxf_copter33dev_2014-11-26_181_gpsglitch.BIN"  # of the corpus
-MAIN_CHECKS = ("nis_gnss_pos", "nis_gnss_vel", "rejected", "resets", "heading_sd", "gaps",
-               "fwd_smo")
+MAIN_CHECKS = (
+    "nis_gnss_pos",
+    "nis_gnss_vel",
+    "rejected",
+    "resets",
+    "heading_sd",
+    "gaps",
+    "fwd_smo",
+)
 
 needs_browser = pytest.mark.skipif(
     chromium() is None,
     reason="no chromium on PATH: the browser test needs Debian's `chromium` package "
-           "(apt-get install chromium; .ci/run installs it)")
+    "(apt-get install chromium; .ci/run installs it)",
+)
 
 
 def _cli(*args: str) -> str:
@@ -57,8 +65,7 @@ def sim(tmp_path_factory) -> dict:
     _cli("process", str(log), "-o", str(d / "out"), "--config", str(d / "short.toml"), "-q")
     stdout = _cli("report", str(d / "out" / "short"), "-q")
     page = d / "out" / "short.report.html"
-    return {"prefix": d / "out" / "short", "page": page, "html": page.read_text(),
-            "stdout": stdout}
+    return {"prefix": d / "out" / "short", "page": page, "html": page.read_text(), "stdout": stdout}
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +107,8 @@ def test_browser_probe_catches_broken_images_external_resources_and_scripts(tmp_
         f'content="{html.escape(CSP)}"></head><body>'
         '<img alt="broken" src="data:image/png;base64,AAAA">'
         '<img alt="external" src="https://example.invalid/x.png"><script>nope()</script>'
-        "</body></html>")
+        "</body></html>"
+    )
     r = render(page)
     assert r.images == 2 and r.images_ok == 0
     assert sorted(r.bad_images) == ["broken", "external"]
@@ -119,8 +127,19 @@ def test_simulated_flight_passes_the_main_checks(sim) -> None:
     assert {k: st[k] for k in MAIN_CHECKS} == {k: "pass" for k in MAIN_CHECKS}
     assert st["imu_health"] in ("pass", "n/a")
     assert re.search(r'id="overall" data-status="pass"', sim["html"])
-    for key in ("track", "altitude", "velocity", "attitude", "sigmas", "biases",
-                "bias_temperature", "innovations", "normalised", "observability", "onboard"):
+    for key in (
+        "track",
+        "altitude",
+        "velocity",
+        "attitude",
+        "sigmas",
+        "biases",
+        "bias_temperature",
+        "innovations",
+        "normalised",
+        "observability",
+        "onboard",
+    ):
         assert f'<figure id="fig-{key}">' in sim["html"], key
     # key numbers on stdout
     out = sim["stdout"]
@@ -149,7 +168,8 @@ def test_page_is_self_contained(sim) -> None:
     assert f'content="{html.escape(CSP)}"' in page
     refs = re.findall(r'\b(?:src|href)="([^"]*)"', page)
     assert refs and all(r.startswith(("data:image/png;base64,", "#")) for r in refs), {
-        r[:40] for r in refs if not r.startswith(("data:", "#"))}
+        r[:40] for r in refs if not r.startswith(("data:", "#"))
+    }
     assert "<script" not in page and "url(" not in page
 
 
@@ -168,8 +188,10 @@ def test_make_report_result(sim, tmp_path) -> None:
     assert any(k == "The network's correction" for k, _ in res.skipped)
 
 
-@pytest.mark.skipif(not hasattr(os, "fork") or sys.platform == "darwin",
-                    reason="figures are drawn in forked processes only where fork is safe")
+@pytest.mark.skipif(
+    not hasattr(os, "fork") or sys.platform == "darwin",
+    reason="figures are drawn in forked processes only where fork is safe",
+)
 def test_figures_drawn_in_child_processes_give_the_same_page(sim, tmp_path) -> None:
     one = make_report(sim["prefix"], tmp_path / "one.html", jobs=1)
     stages: list[str] = []
@@ -235,11 +257,13 @@ def test_network_figure_appears_when_its_columns_exist(sim) -> None:
 
 
 def test_process_and_info_do_not_import_matplotlib() -> None:
-    code = ("import sys, sinsnav.pipeline, sinsnav.outputs, sinsnav.analysis.info, "
-            "sinsnav.cli.process, "
-            "sinsnav.cli.info, sinsnav.cli.report, sinsnav.readers.dataflash\n"
-            "from sinsnav.cli.main import main\n"
-            "assert main.get_command(None, 'report') is not None\n"
-            "bad = [m for m in sys.modules if m.split('.')[0] == 'matplotlib']\n"
-            "assert not bad, bad[:3]\n")
+    code = (
+        "import sys, sinsnav.pipeline, sinsnav.outputs, sinsnav.analysis.info, "
+        "sinsnav.cli.process, "
+        "sinsnav.cli.info, sinsnav.cli.report, sinsnav.readers.dataflash\n"
+        "from sinsnav.cli.main import main\n"
+        "assert main.get_command(None, 'report') is not None\n"
+        "bad = [m for m in sys.modules if m.split('.')[0] == 'matplotlib']\n"
+        "assert not bad, bad[:3]\n"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

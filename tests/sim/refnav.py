@@ -44,12 +44,21 @@ def _deriv(s, g, a, out):
     out[1] = 0.5 * (qw * g[0] + qy * g[2] - qz * g[1]) - 0.5 * (wx * qw + wy * qz - wz * qy)
     out[2] = 0.5 * (qw * g[1] - qx * g[2] + qz * g[0]) - 0.5 * (-wx * qz + wy * qw + wz * qx)
     out[3] = 0.5 * (qw * g[2] + qx * g[1] - qy * g[0]) - 0.5 * (wx * qy - wy * qx + wz * qw)
-    fn = ((1 - 2 * (qy * qy + qz * qz)) * a[0] + 2 * (qx * qy - qw * qz) * a[1]
-          + 2 * (qx * qz + qw * qy) * a[2])
-    fe = (2 * (qx * qy + qw * qz) * a[0] + (1 - 2 * (qx * qx + qz * qz)) * a[1]
-          + 2 * (qy * qz - qw * qx) * a[2])
-    fd = (2 * (qx * qz - qw * qy) * a[0] + 2 * (qy * qz + qw * qx) * a[1]
-          + (1 - 2 * (qx * qx + qy * qy)) * a[2])
+    fn = (
+        (1 - 2 * (qy * qy + qz * qz)) * a[0]
+        + 2 * (qx * qy - qw * qz) * a[1]
+        + 2 * (qx * qz + qw * qy) * a[2]
+    )
+    fe = (
+        2 * (qx * qy + qw * qz) * a[0]
+        + (1 - 2 * (qx * qx + qz * qz)) * a[1]
+        + 2 * (qy * qz - qw * qx) * a[2]
+    )
+    fd = (
+        2 * (qx * qz - qw * qy) * a[0]
+        + 2 * (qy * qz + qw * qx) * a[1]
+        + (1 - 2 * (qx * qx + qy * qy)) * a[2]
+    )
     # Coriolis and transport: (2 w_ie + w_en) x v
     cx = 2.0 * _W * cl + ve / (rn + h)
     cy = wy
@@ -111,10 +120,21 @@ def integrate_truth(truth, n: int | None = None) -> tuple[np.ndarray, np.ndarray
 
     n = truth.time_us.size if n is None else n
     dt = float(truth.time_us[1] - truth.time_us[0]) * 1e-6
-    q0 = mat_to_quat(euler_to_mat(np.radians(truth.roll_deg[0]), np.radians(truth.pitch_deg[0]),
-                                  np.radians(truth.yaw_deg[0])))
-    states = integrate(q0, truth.vel_ned[0].copy(), np.radians(truth.lat_deg[0]),
-                       np.radians(truth.lon_deg[0]), float(truth.height_m[0]),
-                       np.ascontiguousarray(truth.gyro_true[:n]),
-                       np.ascontiguousarray(truth.accel_true[:n]), dt)
+    q0 = mat_to_quat(
+        euler_to_mat(
+            np.radians(truth.roll_deg[0]),
+            np.radians(truth.pitch_deg[0]),
+            np.radians(truth.yaw_deg[0]),
+        )
+    )
+    states = integrate(
+        q0,
+        truth.vel_ned[0].copy(),
+        np.radians(truth.lat_deg[0]),
+        np.radians(truth.lon_deg[0]),
+        float(truth.height_m[0]),
+        np.ascontiguousarray(truth.gyro_true[:n]),
+        np.ascontiguousarray(truth.accel_true[:n]),
+        dt,
+    )
     return np.arange(0, n, 2)[: states.shape[0]], states

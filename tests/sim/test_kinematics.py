@@ -19,12 +19,19 @@ from .refnav import integrate_truth
 
 def _errors(truth):
     ix, s = integrate_truth(truth)
-    d = earth.ned_difference(s[:, 7], s[:, 8], s[:, 9], np.radians(truth.lat_deg[ix]),
-                             np.radians(truth.lon_deg[ix]), truth.height_m[ix])
+    d = earth.ned_difference(
+        s[:, 7],
+        s[:, 8],
+        s[:, 9],
+        np.radians(truth.lat_deg[ix]),
+        np.radians(truth.lon_deg[ix]),
+        truth.height_m[ix],
+    )
     dv = s[:, 4:7] - truth.vel_ned[ix]
     r, p, y = mat_to_euler(quat_to_mat(s[:, :4]))
     da = np.degrees(np.column_stack([r, p, y])) - np.column_stack(
-        [truth.roll_deg[ix], truth.pitch_deg[ix], truth.yaw_deg[ix]])
+        [truth.roll_deg[ix], truth.pitch_deg[ix], truth.yaw_deg[ix]]
+    )
     da = (da + 180.0) % 360.0 - 180.0
     return np.abs(d).max(), np.abs(dv).max(), np.abs(da).max()
 
@@ -38,8 +45,7 @@ def test_short_flight_integrates_to_the_truth(short_flight):
 
 @pytest.fixture(scope="module")
 def paper_400hz():
-    return simulate_flight("paper", 11, duration_s=1200.0, imu_rate_hz=400.0, mag=False,
-                           att=False)
+    return simulate_flight("paper", 11, duration_s=1200.0, imu_rate_hz=400.0, mag=False, att=False)
 
 
 def test_twenty_minutes_at_400hz_integrate_to_the_truth(paper_400hz):

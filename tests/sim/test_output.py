@@ -53,8 +53,16 @@ def test_truth_csv_columns_and_values(short_flight, short_files):
 
 
 def test_truth_rate_zero_writes_every_sample(tmp_path):
-    res = simulate_flight("short", 1, duration_s=115.0, ground_s=5.0, altitude_m=5.0,
-                          imu_rate_hz=100.0, mag=False, att=False)
+    res = simulate_flight(
+        "short",
+        1,
+        duration_s=115.0,
+        ground_s=5.0,
+        altitude_m=5.0,
+        imu_rate_hz=100.0,
+        mag=False,
+        att=False,
+    )
     paths = write_simulation(res, tmp_path / "a.bin", truth_rate_hz=0)
     _, rows = _read_csv(paths["truth"])
     assert rows.shape[0] == res.truth.time_us.size
@@ -66,7 +74,13 @@ def test_truth_rate_zero_writes_every_sample(tmp_path):
     assert not (tmp_path / "c.bin").exists()
     # atomic writes leave no temporary files behind
     assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "a.bin", "a.toml", "a.truth.csv", "b.bin", "b.toml", "b.truth.csv"]
+        "a.bin",
+        "a.toml",
+        "a.truth.csv",
+        "b.bin",
+        "b.toml",
+        "b.truth.csv",
+    ]
 
 
 def test_toml_round_trips_through_the_config_schema(short_flight, short_files):
@@ -87,8 +101,16 @@ def test_toml_round_trips_through_the_config_schema(short_flight, short_files):
 
 def test_imu_model_is_honest_about_the_temperature_drift():
     """The written gyro_bias_sd covers the warm-up drift; the true GM sd is in [truth]."""
-    res = simulate_flight("paper-temp", 1, duration_s=200.0, ground_s=10.0, altitude_m=5.0,
-                          imu_rate_hz=100.0, mag=False, att=False)
+    res = simulate_flight(
+        "paper-temp",
+        1,
+        duration_s=200.0,
+        ground_s=10.0,
+        altitude_m=5.0,
+        imu_rate_hz=100.0,
+        mag=False,
+        att=False,
+    )
     sc = res.scenario
     imu = res.config["imu"]
     d = sc.temp_drift_rms_deg_h

@@ -34,6 +34,7 @@ def test_sample_log_is_current(name):
         rows = list(csv.reader(fh))
     assert tuple(rows[0]) == TRUTH_COLUMNS
     # compared with tolerance (libm may differ by an ulp between machines), not by bytes
-    assert np.allclose(np.array(rows[1:], dtype=float), truth_table(res, 10.0), rtol=1e-6,
-                       atol=1e-6), "regenerate the sample logs"
+    assert np.allclose(
+        np.array(rows[1:], dtype=float), truth_table(res, 10.0), rtol=1e-6, atol=1e-6
+    ), "regenerate the sample logs"
     assert load_toml(files[".toml"]) == res.config

@@ -39,8 +39,7 @@ def test_white_noise_matches_arw_and_vrw(name):
     m = int(rate)
     blocks = wg[: (wg.shape[0] // m) * m].reshape(-1, m, 3).mean(axis=1)
     adev = np.sqrt(0.5 * np.mean(np.diff(blocks, axis=0) ** 2, axis=0))
-    assert adev / (math.radians(sc.gyro_arw_deg_rt_h) / 60.0) == pytest.approx(
-        np.ones(3), abs=0.2)
+    assert adev / (math.radians(sc.gyro_arw_deg_rt_h) / 60.0) == pytest.approx(np.ones(3), abs=0.2)
     # white: no correlation from one sample to the next
     r1 = np.mean(wg[1:] * wg[:-1], axis=0) / np.var(wg, axis=0)
     assert np.abs(r1).max() < 0.03
@@ -68,13 +67,16 @@ def test_bias_decomposition_and_turn_on():
     gm_a = tr.accel_bias - on_a
     # 120 s of a 2 s process: ~60 correlation times, sd within ~20 %
     assert np.std(gm_g, axis=0) / (sc.gyro_bias_sd_deg_h * DEG_H) == pytest.approx(
-        np.ones(3), abs=0.3)
+        np.ones(3), abs=0.3
+    )
     assert np.std(gm_a, axis=0) / (sc.accel_bias_sd_mg * 1e-3 * G0) == pytest.approx(
-        np.ones(3), abs=0.3)
+        np.ones(3), abs=0.3
+    )
     phi = math.exp(-1.0 / (sc.imu_rate_hz * 2.0))
     w = gm_g[1:] - phi * gm_g[:-1]
     assert np.std(w, axis=0) / (sc.gyro_bias_sd_deg_h * DEG_H * math.sqrt(1 - phi**2)) == (
-        pytest.approx(np.ones(3), abs=0.02))
+        pytest.approx(np.ones(3), abs=0.02)
+    )
 
 
 def test_temperature_drift_is_shared_by_the_axes():
@@ -84,8 +86,9 @@ def test_temperature_drift_is_shared_by_the_axes():
     expected_t = sc.temp_start_c + sc.temp_rise_c * (1 - np.exp(-t / sc.temp_tau_s))
     assert np.allclose(tr.temp_c, expected_t, atol=1e-12)
     k = np.array(sc.temp_coef_deg_h_c) * DEG_H
-    assert np.allclose(tr.gyro_drift_temp, (tr.temp_c - sc.temp_start_c)[:, None] * k,
-                       rtol=0, atol=1e-18)
+    assert np.allclose(
+        tr.gyro_drift_temp, (tr.temp_c - sc.temp_start_c)[:, None] * k, rtol=0, atol=1e-18
+    )
     c = np.corrcoef(tr.gyro_drift_temp.T)
     assert np.abs(c).min() > 1 - 1e-12  # one profile: the axes are perfectly correlated
     # the logged temperature adds 0.01 degC of noise to the true one
@@ -107,8 +110,7 @@ def test_temp_ratio_scales_the_independent_drift_only():
     a = simulate_flight("paper", 9, **QUICK)
     b = simulate_flight("paper-temp", 9, **QUICK)
     assert np.array_equal(a.truth.gyro_drift_temp, b.truth.gyro_drift_temp)
-    assert np.allclose(b.truth.gyro_drift_ind, a.truth.gyro_drift_ind * f, rtol=1e-12,
-                       atol=1e-20)
+    assert np.allclose(b.truth.gyro_drift_ind, a.truth.gyro_drift_ind * f, rtol=1e-12, atol=1e-20)
     assert np.array_equal(_white(a)[1], _white(b)[1])
 
 
@@ -117,19 +119,25 @@ def _gnss_errors_ned(res):
     gt = res.gnss_truth
     lat_t = np.radians(gt["lat_deg"])
     h_t = gt["alt_m"] + res.scenario.undulation_m
-    err = earth.ned_difference(np.radians(g.lat_deg), np.radians(g.lon_deg),
-                               g.height_m + g.undulation_m, lat_t, np.radians(gt["lon_deg"]), h_t)
+    err = earth.ned_difference(
+        np.radians(g.lat_deg),
+        np.radians(g.lon_deg),
+        g.height_m + g.undulation_m,
+        lat_t,
+        np.radians(gt["lon_deg"]),
+        h_t,
+    )
     return err, g.vel_ned - gt["vel_ned"], gt["valid"]
 
 
 def test_gnss_white_noise_statistics():
-    res = simulate_flight("mems", 6, duration_s=600.0, imu_rate_hz=100.0, outages=(), mag=False,
-                          att=False)
+    res = simulate_flight(
+        "mems", 6, duration_s=600.0, imu_rate_hz=100.0, outages=(), mag=False, att=False
+    )
     sc = res.scenario
     err, verr, valid = _gnss_errors_ned(res)
     assert valid.all() and err.shape[0] > 2500
-    assert np.std(err, axis=0) / np.array(sc.gnss_pos_sd_m) == pytest.approx(np.ones(3),
-                                                                              abs=0.06)
+    assert np.std(err, axis=0) / np.array(sc.gnss_pos_sd_m) == pytest.approx(np.ones(3), abs=0.06)
     assert np.std(verr, axis=0) / sc.gnss_vel_sd_m_s == pytest.approx(np.ones(3), abs=0.06)
     assert np.allclose(err, res.gnss_truth["err_white_ned"], atol=0.01)  # 1e-7 deg, 1 cm
     g = res.stream.gnss[0]
@@ -152,7 +160,8 @@ def test_correlated_gnss_errors():
     phi = math.exp(-dt / sc.gnss_corr_tau_s)
     w = c[1:] - phi * c[:-1]
     assert np.std(w, axis=0) / (np.array(sc.gnss_corr_sd_m) * math.sqrt(1 - phi**2)) == (
-        pytest.approx(np.ones(3), abs=0.05))
+        pytest.approx(np.ones(3), abs=0.05)
+    )
     # the total error has the total sd (white and correlated), which the accuracies and the
     # sensor model report
     err, _, _ = _gnss_errors_ned(res)
@@ -165,8 +174,16 @@ def test_correlated_gnss_errors():
 
 def test_lever_arm_and_delay_without_noise():
     lever = (0.4, -0.3, -0.5)
-    res = simulate_flight("short", 1, gnss_pos_sd_m=(0, 0, 0), gnss_vel_sd_m_s=0.0,
-                          lever_arm_m=lever, delay_s=0.2, mag=False, att=False)
+    res = simulate_flight(
+        "short",
+        1,
+        gnss_pos_sd_m=(0, 0, 0),
+        gnss_vel_sd_m_s=0.0,
+        lever_arm_m=lever,
+        delay_s=0.2,
+        mag=False,
+        att=False,
+    )
     g, sc = res.stream.gnss[0], res.scenario
     # the stamp is the measurement time plus the delay; GMS carries the measurement time
     t_meas_us = g.gps_tow_ms * 1000 - round(sc.gps_tow_at_boot_s * 1e6)
@@ -177,8 +194,9 @@ def test_lever_arm_and_delay_without_noise():
     k = res.trajectory.evaluate(t_meas_us * 1e-6)
     mat_nb = k.mat_nb
     l_n = mat_nb @ np.array(lever)
-    imu_pos_err = earth.ned_difference(np.radians(g.lat_deg), np.radians(g.lon_deg),
-                                       g.height_m + g.undulation_m, k.lat, k.lon, k.h)
+    imu_pos_err = earth.ned_difference(
+        np.radians(g.lat_deg), np.radians(g.lon_deg), g.height_m + g.undulation_m, k.lat, k.lon, k.h
+    )
     assert np.abs(imu_pos_err - l_n).max() < 0.012  # file resolution 1e-7 deg, 1 cm
     v_expect = k.vel_ned + np.einsum("nij,nj->ni", mat_nb, np.cross(k.omega_eb_b, lever))
     assert np.abs(g.vel_ned - v_expect).max() < 1e-5  # float32 Spd/GCrs
@@ -214,8 +232,13 @@ def test_onboard_attitude_errors_are_realistic():
     res = simulate_flight("paper", 5, duration_s=1200.0, imu_rate_hz=100.0, mag=False)
     att = res.stream.attitude_ref[0]
     k = res.trajectory.evaluate(att.t)
-    d = np.column_stack([att.roll_deg - np.degrees(k.roll), att.pitch_deg - np.degrees(k.pitch),
-                         (att.yaw_deg - np.degrees(k.yaw) + 180) % 360 - 180])
+    d = np.column_stack(
+        [
+            att.roll_deg - np.degrees(k.roll),
+            att.pitch_deg - np.degrees(k.pitch),
+            (att.yaw_deg - np.degrees(k.yaw) + 180) % 360 - 180,
+        ]
+    )
     rms = np.sqrt(np.mean(d**2, axis=0))
     assert 0.1 < rms[0] < 1.2 and 0.1 < rms[1] < 1.2
     assert 0.5 < np.abs(d[:, 2]).max() < 12.0

@@ -99,8 +99,13 @@ def test_attitude_rates_match_the_error_free_gyro(short_flight):
     y = np.unwrap(np.radians(tr.yaw_deg))
     dr, dp, dy = _d4(r, dt), _d4(p, dt), _d4(y, dt)
     r, p = r[2:-2], p[2:-2]
-    w_nb = np.column_stack([dr - dy * np.sin(p), dp * np.cos(r) + dy * np.sin(r) * np.cos(p),
-                            -dp * np.sin(r) + dy * np.cos(r) * np.cos(p)])
+    w_nb = np.column_stack(
+        [
+            dr - dy * np.sin(p),
+            dp * np.cos(r) + dy * np.sin(r) * np.cos(p),
+            -dp * np.sin(r) + dy * np.cos(r) * np.cos(p),
+        ]
+    )
     lat = np.radians(tr.lat_deg[2:-2])
     h = tr.height_m[2:-2]
     v = tr.vel_ned[2:-2]
@@ -197,6 +202,7 @@ def test_planner_refuses_a_hold_in_motion():
 
 def test_short_patterns_for_quick_tests():
     """Other modules' tests shorten the 'short' pattern (ground 5 s, 5 m up)."""
-    r = simulate_flight("short", 1, duration_s=115.0, ground_s=5.0, altitude_m=5.0,
-                        imu_rate_hz=100.0)
+    r = simulate_flight(
+        "short", 1, duration_s=115.0, ground_s=5.0, altitude_m=5.0, imu_rate_hz=100.0
+    )
     assert r.truth.time_us.size == 11500

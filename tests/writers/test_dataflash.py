@@ -61,8 +61,9 @@ def test_pymavlink_reads_the_counts_written(short_flight, short_files, readback)
     counts, _, _ = readback
     for name, arrays in short_flight.records.items():
         assert counts[name] == sum(a.size for a in arrays), name
-    assert counts["IMU"] == round(short_flight.scenario.duration_s
-                                  * short_flight.scenario.imu_rate_hz)
+    assert counts["IMU"] == round(
+        short_flight.scenario.duration_s * short_flight.scenario.imu_rate_hz
+    )
     assert short_files["bin"].stat().st_size == len(log_bytes(short_flight))
 
 
@@ -89,8 +90,9 @@ def test_pymavlink_reads_the_values_written(short_flight, readback):
     assert np.array_equal(np.array(cols["GPS"]["GWk"]), g.gps_week)
     assert set(cols["GPS"]["Status"]) == {3}
     ael = np.array(cols["GPA"]["AEl"])
-    assert np.allclose(ael - np.array(cols["GPS"]["Alt"]), short_flight.scenario.undulation_m,
-                       atol=1e-9)
+    assert np.allclose(
+        ael - np.array(cols["GPS"]["Alt"]), short_flight.scenario.undulation_m, atol=1e-9
+    )
     assert np.allclose(np.array(cols["GPA"]["HAcc"]), g.h_acc_m, atol=1e-12)
     mag = s.mags[0]
     assert np.allclose(np.array(cols["MAG"]["MagX"]) * 0.1, mag.field_ut[:, 0], atol=1e-12)

@@ -56,8 +56,19 @@ TYPES_READ = (IMU_T, FIX_T, MAG_T, TEMP_T, TWIST_T, TWISTC_T)
 
 
 # what damaged input makes numpy, the standard library and the container libraries raise
-DAMAGE_ERRORS = (ValueError, TypeError, KeyError, IndexError, OverflowError, EOFError,
-                 UnicodeDecodeError, MemoryError, RuntimeError, AttributeError, OSError)
+DAMAGE_ERRORS = (
+    ValueError,
+    TypeError,
+    KeyError,
+    IndexError,
+    OverflowError,
+    EOFError,
+    UnicodeDecodeError,
+    MemoryError,
+    RuntimeError,
+    AttributeError,
+    OSError,
+)
 
 
 TESLA_TO_UT = 1e6
@@ -88,7 +99,7 @@ class RawTopic:
 
     def raw(self, i: int) -> bytes:
         o, n = int(self.offs[i]), int(self.lens[i])
-        return self.data[o:o + n].tobytes()
+        return self.data[o : o + n].tobytes()
 
 
 def _fill(t: RawTopic, raws: list[bytes], times: list[int]) -> None:
@@ -177,8 +188,9 @@ def _decode_fast(t: RawTopic) -> tuple[dict[str, np.ndarray], np.ndarray]:
     if n:
         f0 = int(frame_at[np.argmax(ok)]) if ok.any() else 0
         fl = int(flen[np.argmax(ok)]) if ok.any() else 0
-        cols["frame_id"] = np.array([data[f0:f0 + fl].tobytes().rstrip(b"\0")
-                                     .decode("utf-8", "replace")], dtype=object)
+        cols["frame_id"] = np.array(
+            [data[f0 : f0 + fl].tobytes().rstrip(b"\0").decode("utf-8", "replace")], dtype=object
+        )
     return cols, ok
 
 
@@ -189,31 +201,34 @@ def _stamp_of(m: Any) -> int:
 
 def _obj_columns(msgtype: str, msgs: list[Any]) -> dict[str, np.ndarray]:
     """Columns from deserialised messages (the fallback, and the check of the fast path)."""
+
     def v3(v):
         return [v.x, v.y, v.z]
 
     cols: dict[str, Any] = {"stamp_ns": np.array([_stamp_of(m) for m in msgs], np.int64)}
     if msgtype == IMU_T:
-        cols["q"] = np.array([[m.orientation.x, m.orientation.y, m.orientation.z,
-                               m.orientation.w] for m in msgs], float).reshape(-1, 4)
+        cols["q"] = np.array(
+            [[m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w] for m in msgs],
+            float,
+        ).reshape(-1, 4)
         cols["ocov"] = np.array([m.orientation_covariance for m in msgs], float).reshape(-1, 9)
         cols["gyro"] = np.array([v3(m.angular_velocity) for m in msgs], float).reshape(-1, 3)
-        cols["gcov"] = np.array([m.angular_velocity_covariance for m in msgs],
-                                float).reshape(-1, 9)
+        cols["gcov"] = np.array([m.angular_velocity_covariance for m in msgs], float).reshape(-1, 9)
         cols["acc"] = np.array([v3(m.linear_acceleration) for m in msgs], float).reshape(-1, 3)
-        cols["acov"] = np.array([m.linear_acceleration_covariance for m in msgs],
-                                float).reshape(-1, 9)
+        cols["acov"] = np.array([m.linear_acceleration_covariance for m in msgs], float).reshape(
+            -1, 9
+        )
     elif msgtype == FIX_T:
         cols["status"] = np.array([m.status.status for m in msgs], np.int64)
         cols["service"] = np.array([m.status.service for m in msgs], np.int64)
-        cols["lla"] = np.array([[m.latitude, m.longitude, m.altitude] for m in msgs],
-                               float).reshape(-1, 3)
+        cols["lla"] = np.array(
+            [[m.latitude, m.longitude, m.altitude] for m in msgs], float
+        ).reshape(-1, 3)
         cols["cov"] = np.array([m.position_covariance for m in msgs], float).reshape(-1, 9)
         cols["cov_type"] = np.array([m.position_covariance_type for m in msgs], np.int64)
     elif msgtype == MAG_T:
         cols["field"] = np.array([v3(m.magnetic_field) for m in msgs], float).reshape(-1, 3)
-        cols["cov"] = np.array([m.magnetic_field_covariance for m in msgs],
-                               float).reshape(-1, 9)
+        cols["cov"] = np.array([m.magnetic_field_covariance for m in msgs], float).reshape(-1, 9)
     elif msgtype == TEMP_T:
         cols["temp"] = np.array([m.temperature for m in msgs], float)
         cols["var"] = np.array([m.variance for m in msgs], float)
@@ -261,8 +276,9 @@ def decode(t: RawTopic, notes: Notes) -> dict[str, np.ndarray]:
             except Exception:  # the deserialiser rejects it: layout stands
                 fast_ok = True
             if not fast_ok:
-                notes.add(f"{t.topic}: not the standard {t.msgtype} layout; decoded message "
-                          "by message")
+                notes.add(
+                    f"{t.topic}: not the standard {t.msgtype} layout; decoded message by message"
+                )
         elif not ok.any():
             fast_ok = False
     if not fast_ok:
@@ -299,10 +315,10 @@ def _strings(t: RawTopic) -> list[str]:
         try:
             if t.dialect == "ros1":
                 ln = int.from_bytes(raw[:4], "little")
-                out.append(raw[4:4 + ln].decode("utf-8"))
+                out.append(raw[4 : 4 + ln].decode("utf-8"))
             else:
                 ln = int.from_bytes(raw[4:8], "little")
-                out.append(raw[8:8 + ln].rstrip(b"\0").decode("utf-8"))
+                out.append(raw[8 : 8 + ln].rstrip(b"\0").decode("utf-8"))
         except (UnicodeDecodeError, ValueError):
             continue
     return out
@@ -310,10 +326,21 @@ def _strings(t: RawTopic) -> list[str]:
 
 # per type: the layout after the header, (ROS 1, CDR): list of (name, kind, count)
 _LAYOUTS: dict[str, list[tuple[str, str, int]]] = {
-    IMU_T: [("q", "f8", 4), ("ocov", "f8", 9), ("gyro", "f8", 3), ("gcov", "f8", 9),
-            ("acc", "f8", 3), ("acov", "f8", 9)],
-    FIX_T: [("status", "i1", 1), ("service", "u2", 1), ("lla", "f8", 3), ("cov", "f8", 9),
-            ("cov_type", "u1", 1)],
+    IMU_T: [
+        ("q", "f8", 4),
+        ("ocov", "f8", 9),
+        ("gyro", "f8", 3),
+        ("gcov", "f8", 9),
+        ("acc", "f8", 3),
+        ("acov", "f8", 9),
+    ],
+    FIX_T: [
+        ("status", "i1", 1),
+        ("service", "u2", 1),
+        ("lla", "f8", 3),
+        ("cov", "f8", 9),
+        ("cov_type", "u1", 1),
+    ],
     MAG_T: [("field", "f8", 3), ("cov", "f8", 9)],
     TEMP_T: [("temp", "f8", 1), ("var", "f8", 1)],
     TWIST_T: [("lin", "f8", 3), ("ang", "f8", 3)],

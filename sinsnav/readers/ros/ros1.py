@@ -33,8 +33,12 @@ from .stream import _wanted, build_stream
 
 @njit(cache=True)
 def _rd32(buf: np.ndarray, i: int) -> int:
-    return int(np.int64(buf[i]) | (np.int64(buf[i + 1]) << 8) | (np.int64(buf[i + 2]) << 16)
-               | (np.int64(buf[i + 3]) << 24))
+    return int(
+        np.int64(buf[i])
+        | (np.int64(buf[i + 1]) << 8)
+        | (np.int64(buf[i + 2]) << 16)
+        | (np.int64(buf[i + 3]) << 24)
+    )
 
 
 def _walk_ros1(buf: np.ndarray, start: int, end: int) -> tuple[np.ndarray, int, int]:
@@ -96,11 +100,23 @@ def _walk_ros1_pass(buf: np.ndarray, start: int, end: int, out: np.ndarray, fill
             v0 = e + 1
             if nl == 2 and buf[f0] == 111 and buf[f0 + 1] == 112 and v0 < f1:
                 o = int(buf[v0])
-            elif nl == 4 and buf[f0] == 99 and buf[f0 + 1] == 111 and buf[f0 + 2] == 110 \
-                    and buf[f0 + 3] == 110 and v0 + 4 <= f1:
+            elif (
+                nl == 4
+                and buf[f0] == 99
+                and buf[f0 + 1] == 111
+                and buf[f0 + 2] == 110
+                and buf[f0 + 3] == 110
+                and v0 + 4 <= f1
+            ):
                 c = _rd32(buf, v0)
-            elif nl == 4 and buf[f0] == 116 and buf[f0 + 1] == 105 and buf[f0 + 2] == 109 \
-                    and buf[f0 + 3] == 101 and v0 + 8 <= f1:
+            elif (
+                nl == 4
+                and buf[f0] == 116
+                and buf[f0 + 1] == 105
+                and buf[f0 + 2] == 109
+                and buf[f0 + 3] == 101
+                and v0 + 8 <= f1
+            ):
                 s = _rd32(buf, v0)
                 ns = _rd32(buf, v0 + 4)
             j = f1
@@ -133,23 +149,22 @@ def _fields(raw: bytes) -> dict[str, bytes]:
     i = 0
     n = len(raw)
     while i + 4 <= n:
-        ln = int.from_bytes(raw[i:i + 4], "little")
-        f = raw[i + 4:i + 4 + ln]
+        ln = int.from_bytes(raw[i : i + 4], "little")
+        f = raw[i + 4 : i + 4 + ln]
         i += 4 + ln
         k = f.find(b"=")
         if k > 0:
-            out[f[:k].decode("ascii", "replace")] = f[k + 1:]
+            out[f[:k].decode("ascii", "replace")] = f[k + 1 :]
     return out
-
-
 
 
 class _Scan:
     """What the walk over a ROS 1 bag collects: connections, message counts and the wanted
     payloads (gathered per chunk into compact arrays)."""
 
-    def __init__(self, path: Path, notes: Notes, wanted: Callable[[str, str], bool] | None,
-                 budget: Budget) -> None:
+    def __init__(
+        self, path: Path, notes: Notes, wanted: Callable[[str, str], bool] | None, budget: Budget
+    ) -> None:
         self.path, self.notes, self.wanted, self.budget = path, notes, wanted, budget
         self.conns: dict[int, dict[str, Any]] = {}
         self.counts: dict[int, int] = {}  # messages per connection, kept or not
@@ -172,8 +187,9 @@ class _Scan:
             "msgdef": f.get("message_definition", b"").decode("utf-8", "replace"),
         }
 
-    def chunk_bytes(self, buf: np.ndarray, h: dict[str, bytes], at: int, d0: int, end: int
-                    ) -> np.ndarray | None:
+    def chunk_bytes(
+        self, buf: np.ndarray, h: dict[str, bytes], at: int, d0: int, end: int
+    ) -> np.ndarray | None:
         """A chunk's records, decompressed within the limits; None for a chunk skipped."""
         comp = h.get("compression", b"none").decode("ascii", "replace")
         if comp == "none":
@@ -185,11 +201,16 @@ class _Scan:
             return None
         size = int.from_bytes(h.get("size", b"\0\0\0\0")[:4], "little")
         try:
-            out = decompress(comp, buf[d0:end].tobytes(), self.path, f"chunk at byte {at}",
-                             self.budget, expected=size)
+            out = decompress(
+                comp,
+                buf[d0:end].tobytes(),
+                self.path,
+                f"chunk at byte {at}",
+                self.budget,
+                expected=size,
+            )
         except (OSError, ValueError, RuntimeError, EOFError) as err:
-            self.notes.add(f"a {comp} chunk at byte {at} cannot be decompressed ({err}): "
-                           "skipped")
+            self.notes.add(f"a {comp} chunk at byte {at} cannot be decompressed ({err}): skipped")
             self.lost += 1
             return None
         return np.frombuffer(out, np.uint8)
@@ -198,29 +219,36 @@ class _Scan:
         irec, _reach, ist = _walk_ros1(chunk, 0, chunk.size)
         iop, icn, isec, insec, ihoff, ihlen, idoff, idlen = irec.T
         if ist == 1:
-            self.notes.add(f"malformed record inside the chunk at byte {at}: rest of the chunk "
-                           "skipped")
+            self.notes.add(
+                f"malformed record inside the chunk at byte {at}: rest of the chunk skipped"
+            )
         for q in np.flatnonzero(iop == 7).tolist():
             a, b = int(idoff[q]), int(idlen[q])
             if a + b <= chunk.size:
-                self.add_conn(_fields(chunk[int(ihoff[q]):int(ihoff[q] + ihlen[q])].tobytes()),
-                              chunk[a:a + b].tobytes())
+                self.add_conn(
+                    _fields(chunk[int(ihoff[q]) : int(ihoff[q] + ihlen[q])].tobytes()),
+                    chunk[a : a + b].tobytes(),
+                )
         m = (iop == 2) & (idoff + idlen <= chunk.size)
         self.budget.add_messages(int(m.sum()))
         for c in np.unique(icn[m]).tolist():
             self.counts[c] = self.counts.get(c, 0) + int((icn[m] == c).sum())
         if self.wanted is not None:
-            keep_ids = np.array([c for c, info in self.conns.items()
-                                 if self.wanted(info["topic"], _ros2_name(info["type"]))],
-                                np.int64)
+            keep_ids = np.array(
+                [
+                    c
+                    for c, info in self.conns.items()
+                    if self.wanted(info["topic"], _ros2_name(info["type"]))
+                ],
+                np.int64,
+            )
             m &= np.isin(icn, keep_ids)
         if m.any():
             # only the wanted payloads, gathered into one compact array
             starts, lens = idoff[m], idlen[m]
             new_off = np.concatenate([[0], np.cumsum(lens)[:-1]])
             gather = np.repeat(starts - new_off, lens) + np.arange(int(lens.sum()))
-            self.parts.append((len(self.pieces), icn[m], isec[m] * 10**9 + insec[m], new_off,
-                               lens))
+            self.parts.append((len(self.pieces), icn[m], isec[m] * 10**9 + insec[m], new_off, lens))
             self.pieces.append(np.asarray(chunk)[gather])
 
     def topics(self) -> dict[str, RawTopic]:
@@ -229,9 +257,16 @@ class _Scan:
         if not self.parts:
             out: dict[str, RawTopic] = {}
             for c, info in conns.items():
-                t0 = out.setdefault(info["topic"], RawTopic(
-                    topic=info["topic"], msgtype=_ros2_name(info["type"]), dialect="ros1",
-                    md5=info["md5"], msgdef=info["msgdef"]))
+                t0 = out.setdefault(
+                    info["topic"],
+                    RawTopic(
+                        topic=info["topic"],
+                        msgtype=_ros2_name(info["type"]),
+                        dialect="ros1",
+                        md5=info["md5"],
+                        msgdef=info["msgdef"],
+                    ),
+                )
                 t0.count += counts.get(c, 0)
             return out
         bases = np.cumsum([0] + [p.size for p in self.pieces])
@@ -242,8 +277,10 @@ class _Scan:
         lens = np.concatenate([p[4] for p in self.parts])
         unknown = np.setdiff1d(np.unique(cid), np.array(sorted(conns), np.int64))
         if unknown.size:
-            self.notes.add(f"{int(np.isin(cid, unknown).sum())} messages of {unknown.size} "
-                           "connections without a connection record: skipped")
+            self.notes.add(
+                f"{int(np.isin(cid, unknown).sum())} messages of {unknown.size} "
+                "connections without a connection record: skipped"
+            )
         by_topic: dict[str, list[int]] = {}
         for c, info in conns.items():
             by_topic.setdefault(info["topic"], []).append(c)
@@ -252,16 +289,27 @@ class _Scan:
             sel = np.flatnonzero(np.isin(cid, np.array(cids, np.int64)))
             info = conns[cids[0]]
             topics[topic] = RawTopic(
-                topic=topic, msgtype=_ros2_name(info["type"]), dialect="ros1",
-                count=sum(counts.get(c, 0) for c in cids), md5=info["md5"],
-                msgdef=info["msgdef"], data=data, offs=offs[sel], lens=lens[sel],
-                recv_ns=tns[sel])
+                topic=topic,
+                msgtype=_ros2_name(info["type"]),
+                dialect="ros1",
+                count=sum(counts.get(c, 0) for c in cids),
+                md5=info["md5"],
+                msgdef=info["msgdef"],
+                data=data,
+                offs=offs[sel],
+                lens=lens[sel],
+                recv_ns=tns[sel],
+            )
         return topics
 
 
-def scan_ros1(path: Path, buf: np.ndarray, notes: Notes,
-              wanted: Callable[[str, str], bool] | None = None,
-              budget: Budget | None = None) -> tuple[dict[str, RawTopic], dict]:
+def scan_ros1(
+    path: Path,
+    buf: np.ndarray,
+    notes: Notes,
+    wanted: Callable[[str, str], bool] | None = None,
+    budget: Budget | None = None,
+) -> tuple[dict[str, RawTopic], dict]:
     """Every message of a ROS 1 (v2.0) bag by a linear walk over its records.
 
     buf : (n,) uint8, the file (a memory map does: only the chunks walked are paged in).
@@ -289,23 +337,24 @@ def scan_ros1(path: Path, buf: np.ndarray, notes: Notes,
         h0, hl, d0, dl = int(hoff[r]), int(hlen[r]), int(doff[r]), int(dlen[r])
         if o == 7:
             if d0 + dl <= n:
-                scan.add_conn(_fields(buf[h0:h0 + hl].tobytes()), buf[d0:d0 + dl].tobytes())
+                scan.add_conn(_fields(buf[h0 : h0 + hl].tobytes()), buf[d0 : d0 + dl].tobytes())
         elif o == 5:
             meta["chunks"] += 1
-            chunk = scan.chunk_bytes(buf, _fields(buf[h0:h0 + hl].tobytes()), h0 - 4, d0,
-                                     min(d0 + dl, n))
+            chunk = scan.chunk_bytes(
+                buf, _fields(buf[h0 : h0 + hl].tobytes()), h0 - 4, d0, min(d0 + dl, n)
+            )
             if chunk is not None:
                 scan.add_chunk(chunk, h0 - 4)
     meta["compression"] = scan.compressed
     if scan.lost:
         meta["lost_chunks"] = scan.lost
     if truncated:
-        notes.add(f"truncated: the bag ends inside a record at byte {meta['truncated_at']} "
-                  f"(file size {n}); using the messages before the cut")
+        notes.add(
+            f"truncated: the bag ends inside a record at byte {meta['truncated_at']} "
+            f"(file size {n}); using the messages before the cut"
+        )
     meta["truncated"] = truncated
     return scan.topics(), {**meta, "connections": scan.conns}
-
-
 
 
 def sniff(path: str | Path, head: bytes) -> bool:
@@ -331,8 +380,11 @@ def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
     if p.is_file():
         head = _head(p)
         if head.startswith(b"#ROSBAG V") and not head.startswith(ROS1_MAGIC):
-            raise LogReadError(f"ROS bag version {head[9:12].decode('ascii', 'replace')} is "
-                               "not supported (only 2.0)", p)
+            raise LogReadError(
+                f"ROS bag version {head[9:12].decode('ascii', 'replace')} is "
+                "not supported (only 2.0)",
+                p,
+            )
         if head.startswith(ROS1_MAGIC):
             try:
                 buf = np.memmap(p, dtype=np.uint8, mode="r")
@@ -340,13 +392,13 @@ def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
             except SinsnavError:
                 raise
             except DAMAGE_ERRORS as err:
-                raise LogReadError(f"the bag is damaged ({type(err).__name__}: {err})",
-                                   p) from err
+                raise LogReadError(f"the bag is damaged ({type(err).__name__}: {err})", p) from err
             meta["file_size"] = int(buf.size)
             return build_stream(p, FORMAT_ROS1, topics, meta, notes, imu, options)
         if not head.startswith((SQLITE_MAGIC, MCAP_MAGIC)):
-            raise LogReadError("not a ROS bag (no ROS 1 magic, not a ROS 2 .db3, .mcap or "
-                               "folder)", p)
+            raise LogReadError(
+                "not a ROS bag (no ROS 1 magic, not a ROS 2 .db3, .mcap or folder)", p
+            )
     from . import ros2 as mcap_ros2
 
     return mcap_ros2.read(p, imu=imu, **options)

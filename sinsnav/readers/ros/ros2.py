@@ -48,15 +48,17 @@ def sniff(path: str | Path, head: bytes) -> bool:
         return (p / "metadata.yaml").is_file()
     if p.name == "metadata.yaml":
         return True
-    return head.startswith(MCAP_MAGIC) or (head.startswith(SQLITE_MAGIC)
-                                           and p.suffix.lower() == ".db3")
+    return head.startswith(MCAP_MAGIC) or (
+        head.startswith(SQLITE_MAGIC) and p.suffix.lower() == ".db3"
+    )
 
 
 def _storage(p: Path) -> str:
     if p.is_dir():
         kinds = {f.suffix.lower() for f in p.iterdir() if f.is_file()}
-        return "folder, " + ("mcap" if ".mcap" in kinds else "sqlite3" if ".db3" in kinds
-                             else "unknown storage")
+        return "folder, " + (
+            "mcap" if ".mcap" in kinds else "sqlite3" if ".db3" in kinds else "unknown storage"
+        )
     return "mcap file" if p.suffix.lower() == ".mcap" else "sqlite3 file"
 
 
@@ -73,8 +75,9 @@ def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
         check_regular(p, LogReadError, "log file")
         head = read_head(p, 16)
         if not head.startswith((MCAP_MAGIC, SQLITE_MAGIC)):
-            raise LogReadError(f"not a ROS 2 bag file (it starts with {head[:8]!r}, neither "
-                               "MCAP nor SQLite)", p)
+            raise LogReadError(
+                f"not a ROS 2 bag file (it starts with {head[:8]!r}, neither MCAP nor SQLite)", p
+            )
     elif not (p / "metadata.yaml").is_file():
         raise LogReadError("a folder without metadata.yaml is not a ROS 2 bag", p)
     notes = Notes(p)
@@ -88,9 +91,14 @@ def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
     if topics and "cdr" not in enc:
         own = any(t.startswith("/sinsnav/") for t in topics)
         raise LogReadError(
-            ("a sinsnav output file (MCAP with Foxglove's JSON schemas), not a log" if own else
-             f"no ROS 2 (cdr) channels in this file (message encodings: "
-             f"{', '.join(sorted(enc))}): not a ROS 2 log"), p)
+            (
+                "a sinsnav output file (MCAP with Foxglove's JSON schemas), not a log"
+                if own
+                else f"no ROS 2 (cdr) channels in this file (message encodings: "
+                f"{', '.join(sorted(enc))}): not a ROS 2 log"
+            ),
+            p,
+        )
     meta["file_size"] = _size(p)
     meta["storage"] = _storage(p)
     return build_stream(p, FORMAT_NAME, topics, meta, notes, imu, options)
@@ -116,12 +124,16 @@ def load_metadata(path: Path) -> dict[str, Any]:
     try:
         for ev in yaml.parse(text):
             if isinstance(ev, AliasEvent) or getattr(ev, "anchor", None) is not None:
-                raise LogReadError("metadata.yaml uses YAML anchors or aliases, which rosbag2 "
-                                   "never writes: refused", path)
+                raise LogReadError(
+                    "metadata.yaml uses YAML anchors or aliases, which rosbag2 "
+                    "never writes: refused",
+                    path,
+                )
         doc = yaml.load(text)
     except YAMLError as err:
-        raise LogReadError(f"metadata.yaml is not valid YAML: {' '.join(str(err).split())}",
-                           path) from err
+        raise LogReadError(
+            f"metadata.yaml is not valid YAML: {' '.join(str(err).split())}", path
+        ) from err
     except RecursionError as err:
         raise LogReadError("metadata.yaml nests too deeply: refused", path) from err
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
@@ -134,8 +146,9 @@ def _folder_files(folder: Path, info: dict[str, Any]) -> tuple[list[Path], str |
     """The storage files a bag folder's metadata names, its compression mode and format."""
     rel = info.get("relative_file_paths")
     if not isinstance(rel, list) or not rel or not all(isinstance(x, str) for x in rel):
-        raise LogReadError("metadata.yaml lists no storage files (relative_file_paths)",
-                           folder / "metadata.yaml")
+        raise LogReadError(
+            "metadata.yaml lists no storage files (relative_file_paths)", folder / "metadata.yaml"
+        )
     files = [folder / PurePath(x).name for x in rel]  # never outside the folder
     for f in files:
         check_regular(f, LogReadError, "storage file")
@@ -143,13 +156,17 @@ def _folder_files(folder: Path, info: dict[str, Any]) -> tuple[list[Path], str |
     mode_ = None if mode in ("", "none") else mode
     fmt = str(info.get("compression_format") or "")
     if mode_ and (mode_ not in ("message", "file") or fmt != "zstd"):
-        raise LogReadError(f"compression {fmt!r} in mode {mode!r} is not supported (rosbag2 "
-                           "writes zstd per message or per file)", folder / "metadata.yaml")
+        raise LogReadError(
+            f"compression {fmt!r} in mode {mode!r} is not supported (rosbag2 "
+            "writes zstd per message or per file)",
+            folder / "metadata.yaml",
+        )
     return files, mode_, fmt
 
 
-def read_ros2_topics(path: Path, notes: Notes, wanted: Callable[[str, str], bool]
-                     ) -> tuple[dict[str, RawTopic], dict]:
+def read_ros2_topics(
+    path: Path, notes: Notes, wanted: Callable[[str, str], bool]
+) -> tuple[dict[str, RawTopic], dict]:
     """The messages of the wanted (topic, type) connections of a ROS 2 bag (folder, .db3 or
     .mcap), within the limits of :mod:`sinsnav.limits`."""
     budget = Budget(path)
@@ -164,8 +181,10 @@ def read_ros2_topics(path: Path, notes: Notes, wanted: Callable[[str, str], bool
     with tempfile.TemporaryDirectory(prefix="sinsnav-ros2-") as tmp:
         if mode == "file":  # each storage file compressed whole: unpack it, bounded
             files = [decompress_file("zstd", f, Path(tmp, f.stem), budget) for f in files]
-        parts = [_read_storage(f, notes, wanted, budget, "zstd" if mode == "message" else None,
-                               meta) for f in files]
+        parts = [
+            _read_storage(f, notes, wanted, budget, "zstd" if mode == "message" else None, meta)
+            for f in files
+        ]
     topics = _merge([t for t, _ in parts])
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -179,16 +198,22 @@ def read_ros2_topics(path: Path, notes: Notes, wanted: Callable[[str, str], bool
     return topics, meta
 
 
-def _read_storage(f: Path, notes: Notes, wanted: Callable[[str, str], bool], budget: Budget,
-                  message_compression: str | None, meta: dict[str, Any]
-                  ) -> tuple[dict[str, RawTopic], list[tuple[str, str]]]:
+def _read_storage(
+    f: Path,
+    notes: Notes,
+    wanted: Callable[[str, str], bool],
+    budget: Budget,
+    message_compression: str | None,
+    meta: dict[str, Any],
+) -> tuple[dict[str, RawTopic], list[tuple[str, str]]]:
     head = read_head(f, 16)
     if head.startswith(SQLITE_MAGIC):
         meta["read_with"] = "sqlite3"
         return read_db3(f, wanted, budget, message_compression)
     if not head.startswith(MCAP_MAGIC):
-        raise LogReadError(f"a storage file that is neither SQLite nor MCAP (it starts with "
-                           f"{head[:8]!r})", f)
+        raise LogReadError(
+            f"a storage file that is neither SQLite nor MCAP (it starts with {head[:8]!r})", f
+        )
     scan = McapScan(f, notes, wanted, budget, message_compression)
     try:
         m = scan.scan_file(f)
@@ -217,8 +242,9 @@ def _merge(parts: list[dict[str, RawTopic]]) -> dict[str, RawTopic]:
                 continue
             count = o.count + t.count
             if t.offs.size:
-                raws = [o.raw(i) for i in range(o.offs.size)] + [t.raw(i) for i in
-                                                                 range(t.offs.size)]
+                raws = [o.raw(i) for i in range(o.offs.size)] + [
+                    t.raw(i) for i in range(t.offs.size)
+                ]
                 times = o.recv_ns.tolist() + t.recv_ns.tolist()
                 _fill(o, raws, times)
             o.count = count

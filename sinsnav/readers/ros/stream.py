@@ -83,15 +83,19 @@ def nav_params(stream: LogStream) -> dict[str, Any]:
     delay = g.get("delay_s")
     src = "/sinsnav/stream_info" if g else None
     return {
-        "antenna_pos_m": None, "antenna_param": None, "imu_pos_m": None, "imu_param": None,
+        "antenna_pos_m": None,
+        "antenna_param": None,
+        "imu_pos_m": None,
+        "imu_param": None,
         "lever_arm_m": list(lever) if lever is not None else None,
         "delay_s": delay,
         "delay_source": src or "a ROS bag carries no GNSS delay or lever arm: configure them",
     }
 
 
-def _pick(topics: dict[str, RawTopic], types: tuple[str, ...], chosen: str | None, what: str,
-          path: Path) -> list[RawTopic]:
+def _pick(
+    topics: dict[str, RawTopic], types: tuple[str, ...], chosen: str | None, what: str, path: Path
+) -> list[RawTopic]:
     """Topics of the given types, most messages first; only ``chosen`` if it is given."""
     have = [t for t in topics.values() if t.msgtype in types]
     if chosen is not None:
@@ -99,9 +103,12 @@ def _pick(topics: dict[str, RawTopic], types: tuple[str, ...], chosen: str | Non
         if t is None or t.msgtype not in types:
             names = ", ".join(sorted(x.topic for x in have)) or "none"
             got = "" if t is None else f" (it is {t.msgtype})"
-            raise MissingDataError(f"no {what} topic {chosen!r} in the bag{got}; "
-                                   f"{'/'.join(x.rsplit('/', 1)[-1] for x in types)} topics: "
-                                   f"{names}", path)
+            raise MissingDataError(
+                f"no {what} topic {chosen!r} in the bag{got}; "
+                f"{'/'.join(x.rsplit('/', 1)[-1] for x in types)} topics: "
+                f"{names}",
+                path,
+            )
         return [t]
     return sorted(have, key=lambda t: (-t.count, t.topic))
 
@@ -111,8 +118,10 @@ def _times(cols: dict[str, np.ndarray], topic: str, notes: Notes) -> np.ndarray:
     st = cols["stamp_ns"].astype(np.int64)
     zero = st <= 0
     if zero.any():
-        notes.add(f"{topic}: {int(zero.sum())} of {st.size} messages have a zero header stamp: "
-                  "their receive time is used")
+        notes.add(
+            f"{topic}: {int(zero.sum())} of {st.size} messages have a zero header stamp: "
+            "their receive time is used"
+        )
         st = np.where(zero, cols["recv_ns"], st)
     return st // 1000
 
@@ -150,8 +159,9 @@ def _build_imus(topics, path, notes, options, info, meta):
     try:
         kind = ImuKind(kind_opt)
     except ValueError:
-        raise MissingDataError(f"imu_kind must be 'sample' or 'average', not {kind_opt!r}",
-                               path) from None
+        raise MissingDataError(
+            f"imu_kind must be 'sample' or 'average', not {kind_opt!r}", path
+        ) from None
     temps = [t for t in topics.values() if t.msgtype == TEMP_T]
     chosen = _pick(topics, (IMU_T,), options.get("imu_topic"), "IMU", path)
     frames = {}
@@ -163,18 +173,28 @@ def _build_imus(topics, path, notes, options, info, meta):
         fin = np.isfinite(gyro).all(axis=1) & np.isfinite(acc).all(axis=1)
         use = has & fin
         if not use.any():
-            notes.add(f"{t.topic}: no angular velocity or acceleration (covariance -1): not an "
-                      "IMU")
+            notes.add(f"{t.topic}: no angular velocity or acceleration (covariance -1): not an IMU")
         else:
             if (~use).any():
-                notes.add(f"{t.topic}: dropped {int((~use).sum())} samples without (finite) "
-                          "rates or accelerations")
+                notes.add(
+                    f"{t.topic}: dropped {int((~use).sum())} samples without (finite) "
+                    "rates or accelerations"
+                )
             idx = np.flatnonzero(use)
             idx = idx[order_by_time(tu[idx], t.topic, notes)]
             temp = _temperature_for(t.topic, temps, tu[idx], notes)
-            imus.append(ImuData(time_us=tu[idx], gyro=gyro[idx], accel=acc[idx], kind=kind,
-                                temperature_c=temp, instance=len(imus), name=t.topic,
-                                source=str(path)))
+            imus.append(
+                ImuData(
+                    time_us=tu[idx],
+                    gyro=gyro[idx],
+                    accel=acc[idx],
+                    kind=kind,
+                    temperature_c=temp,
+                    instance=len(imus),
+                    name=t.topic,
+                    source=str(path),
+                )
+            )
         q = c["q"]
         qn = np.linalg.norm(q, axis=1)
         ov = (c["ocov"][:, 0] != -1) & np.isfinite(q).all(axis=1) & (np.abs(qn - 1) < 0.01)
@@ -182,15 +202,25 @@ def _build_imus(topics, path, notes, options, info, meta):
             idx = np.flatnonzero(ov)
             idx = idx[order_by_time(tu[idx], f"{t.topic}.orientation", Notes(path))]
             r, pch, y = mat_to_euler(ros_quat_to_mat_nb(q[idx]))
-            atts.append(AttitudeRef(time_us=tu[idx], roll_deg=np.degrees(r),
-                                    pitch_deg=np.degrees(pch),
-                                    yaw_deg=np.mod(np.degrees(y), 360.0),
-                                    name=f"{t.topic}.orientation", source=str(path),
-                                    heading_valid=False))
+            atts.append(
+                AttitudeRef(
+                    time_us=tu[idx],
+                    roll_deg=np.degrees(r),
+                    pitch_deg=np.degrees(pch),
+                    yaw_deg=np.mod(np.degrees(y), 360.0),
+                    name=f"{t.topic}.orientation",
+                    source=str(path),
+                    heading_valid=False,
+                )
+            )
     meta["imu_topics"] = [d.name for d in imus]
-    meta["imu_kind_from"] = ("option" if options.get("imu_kind") else
-                             INFO_TOPIC if info.get("imu_kind") else
-                             "default (sensor_msgs/Imu values are samples)")
+    meta["imu_kind_from"] = (
+        "option"
+        if options.get("imu_kind")
+        else INFO_TOPIC
+        if info.get("imu_kind")
+        else "default (sensor_msgs/Imu values are samples)"
+    )
     meta["frame_ids"] = frames
     return tuple(imus), tuple(atts)
 
@@ -215,12 +245,18 @@ def _temperature_for(imu_topic: str, temps: list[RawTopic], t_us: np.ndarray, no
     return None
 
 
-def _vel_topic(topics: dict[str, RawTopic], fix_topic: str | None, chosen: str | None,
-               path: Path) -> RawTopic | None:
+def _vel_topic(
+    topics: dict[str, RawTopic], fix_topic: str | None, chosen: str | None, path: Path
+) -> RawTopic | None:
     if chosen is not None:
         return _pick(topics, (TWIST_T, TWISTC_T), chosen, "GNSS velocity", path)[0]
-    cands = [t for t in topics.values() if t.msgtype in (TWIST_T, TWISTC_T)
-             and "cmd" not in t.topic.lower() and _VEL_NAME.search(t.topic)]
+    cands = [
+        t
+        for t in topics.values()
+        if t.msgtype in (TWIST_T, TWISTC_T)
+        and "cmd" not in t.topic.lower()
+        and _VEL_NAME.search(t.topic)
+    ]
     if not cands:
         return None
     ns = fix_topic.rsplit("/", 1)[0] if fix_topic else None
@@ -234,8 +270,9 @@ def _build_gnss(topics, path, notes, options, info, meta) -> tuple[GnssData, ...
     try:
         datum = HeightDatum(datum_opt)
     except ValueError:
-        raise MissingDataError(f"gnss_height_datum must be 'ellipsoid' or 'msl', not "
-                               f"{datum_opt!r}", path) from None
+        raise MissingDataError(
+            f"gnss_height_datum must be 'ellipsoid' or 'msl', not {datum_opt!r}", path
+        ) from None
     out: list[GnssData] = []
     vel_used = None
     for t, c, tu in _decoded(chosen, notes):
@@ -261,8 +298,7 @@ def _build_gnss(topics, path, notes, options, info, meta) -> tuple[GnssData, ...
         vel = np.full((n, 3), np.nan)
         vvalid = np.zeros(n, bool)
         s_acc = np.full(n, np.nan)
-        vt = _vel_topic(topics, t.topic, options.get("gnss_vel_topic"), path) if not out \
-            else None
+        vt = _vel_topic(topics, t.topic, options.get("gnss_vel_topic"), path) if not out else None
         if vt is not None and vt.offs.size:
             vc = decode(vt, notes)
             if vc:
@@ -288,24 +324,46 @@ def _build_gnss(topics, path, notes, options, info, meta) -> tuple[GnssData, ...
                     s_acc = np.where(near & np.isfinite(s) & (s > 0), s, np.nan)
                 vel_used = vt.topic
                 if not vvalid.any():
-                    notes.add(f"{vt.topic}: no velocity message matches a fix stamp: "
-                              "position-only updates")
+                    notes.add(
+                        f"{vt.topic}: no velocity message matches a fix stamp: "
+                        "position-only updates"
+                    )
         week, tow = utc_us_to_gps(tu)
         epoch_ok = tu * 1000 > EPOCH_2000_NS
         week = np.where(epoch_ok, week, -1)
         tow = np.where(epoch_ok, tow, -1)
         und = info.get("undulation_m")
         und_a = None if und is None else np.full(n, float(und))
-        out.append(GnssData(time_us=tu, lat_deg=lat, lon_deg=lon, height_m=alt, vel_ned=vel,
-                            vel_valid=vvalid, fix_type=fix, height_datum=datum,
-                            undulation_m=und_a, h_acc_m=h_acc, v_acc_m=v_acc, s_acc_mps=s_acc,
-                            gps_week=week, gps_tow_ms=tow, instance=len(out), name=t.topic,
-                            source=str(path)))
+        out.append(
+            GnssData(
+                time_us=tu,
+                lat_deg=lat,
+                lon_deg=lon,
+                height_m=alt,
+                vel_ned=vel,
+                vel_valid=vvalid,
+                fix_type=fix,
+                height_datum=datum,
+                undulation_m=und_a,
+                h_acc_m=h_acc,
+                v_acc_m=v_acc,
+                s_acc_mps=s_acc,
+                gps_week=week,
+                gps_tow_ms=tow,
+                instance=len(out),
+                name=t.topic,
+                source=str(path),
+            )
+        )
     meta["gnss_topics"] = [g.name for g in out]
     meta["gnss_velocity_topic"] = vel_used
-    meta["gnss_height_datum_from"] = ("option" if options.get("gnss_height_datum") else
-                                      INFO_TOPIC if info.get("height_datum") else
-                                      "NavSatFix definition (ellipsoid)")
+    meta["gnss_height_datum_from"] = (
+        "option"
+        if options.get("gnss_height_datum")
+        else INFO_TOPIC
+        if info.get("height_datum")
+        else "NavSatFix definition (ellipsoid)"
+    )
     if out and any(g.gps_week[0] >= 0 for g in out if len(g)):
         meta["gps_time_from"] = "NavSatFix header stamps taken as UTC (leap seconds by date)"
     if out and vel_used is None:
@@ -327,13 +385,27 @@ def _build_mags(topics, path, notes, options) -> tuple[MagData, ...]:
         idx = np.flatnonzero(ok)
         idx = idx[order_by_time(tu[idx], t.topic, notes)]
         if idx.size:
-            out.append(MagData(time_us=tu[idx], field_ut=f[idx], instance=len(out),
-                               name=t.topic, source=str(path)))
+            out.append(
+                MagData(
+                    time_us=tu[idx],
+                    field_ut=f[idx],
+                    instance=len(out),
+                    name=t.topic,
+                    source=str(path),
+                )
+            )
     return tuple(out)
 
 
-def build_stream(path: Path, fmt: str, topics: dict[str, RawTopic], meta: dict, notes: Notes,
-                 imu: int | None, options: dict[str, Any]) -> LogStream:
+def build_stream(
+    path: Path,
+    fmt: str,
+    topics: dict[str, RawTopic],
+    meta: dict,
+    notes: Notes,
+    imu: int | None,
+    options: dict[str, Any],
+) -> LogStream:
     try:
         info = _info(topics, notes)
         imus, atts = _build_imus(topics, path, notes, options, info, meta)
@@ -342,25 +414,39 @@ def build_stream(path: Path, fmt: str, topics: dict[str, RawTopic], meta: dict, 
     except SinsnavError:
         raise
     except DAMAGE_ERRORS as err:
-        raise LogReadError(f"the bag holds damaged data ({type(err).__name__}: {err})",
-                           path) from err
+        raise LogReadError(
+            f"the bag holds damaged data ({type(err).__name__}: {err})", path
+        ) from err
     if not topics:
         notes.add("the bag holds no messages")
     gaps: list[Gap] = []
     for d in (*imus, *gnss):
         gaps.extend(find_gaps(d.name, d.time_us))
-    meta["topics"] = {t.topic: {"type": t.msgtype, "count": t.count}
-                      for t in sorted(topics.values(), key=lambda x: x.topic)}
+    meta["topics"] = {
+        t.topic: {"type": t.msgtype, "count": t.count}
+        for t in sorted(topics.values(), key=lambda x: x.topic)
+    }
     meta["time_source"] = "header stamps (us since the Unix epoch)"
     meta.pop("connections", None)
     if info:
         meta["stream_info"] = info
     distro = meta.get("ros_distro")
-    firmware = (info.get("firmware") or
-                ("ROS 1" if fmt == FORMAT_ROS1 else f"ROS 2 {distro}" if distro else "ROS 2"))
-    stream = LogStream(source=str(path), format=fmt, imus=imus, gnss=gnss, mags=mags,
-                       attitude_ref=atts, params={}, firmware=firmware,
-                       vehicle_type=str(info.get("vehicle_type", "")), gaps=tuple(gaps),
-                       warnings=notes.prefixed(), truncated=bool(meta.get("truncated")),
-                       meta=meta)
+    firmware = info.get("firmware") or (
+        "ROS 1" if fmt == FORMAT_ROS1 else f"ROS 2 {distro}" if distro else "ROS 2"
+    )
+    stream = LogStream(
+        source=str(path),
+        format=fmt,
+        imus=imus,
+        gnss=gnss,
+        mags=mags,
+        attitude_ref=atts,
+        params={},
+        firmware=firmware,
+        vehicle_type=str(info.get("vehicle_type", "")),
+        gaps=tuple(gaps),
+        warnings=notes.prefixed(),
+        truncated=bool(meta.get("truncated")),
+        meta=meta,
+    )
     return finish_stream(stream, notes, nav_params, imu)
