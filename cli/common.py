@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import sys
 import time
 import warnings
-from typing import IO, Any, Callable
+from collections.abc import Callable
+from typing import IO, Any
 
 import click
 
@@ -68,10 +70,9 @@ def on_sigterm() -> None:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         raise SystemExit(128 + signal.SIGTERM)
 
-    try:
+    # not the main thread (tests calling the command in a thread): no handler
+    with contextlib.suppress(ValueError):
         signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread (tests calling the command in a thread)
-        pass
 
 
 def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -81,7 +82,7 @@ def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001
+        def show(message, category, filename, lineno, file=None, line=None):
             say(f"sinsnav: warning: {message}")
 
         from sinsnav import jit
@@ -164,7 +165,7 @@ class StageProgress:
     def text(self) -> str:
         f = self.fraction()
         el = self.clock() - self.t0
-        fill = int(round(self.WIDTH * f))
+        fill = int(round(self.WIDTH * f))  # noqa: RUF046 (f may be np.float64)
         eta = _clock(el / f * (1.0 - f)) if f >= 0.05 and el >= 0.5 else "--:--"
         return (
             f"{self.label} {self.stage:8s} [{'#' * fill}{'.' * (self.WIDTH - fill)}] "

@@ -14,8 +14,8 @@ from .common import handle_errors
 @opt.command("train-nn", short_help="Train the heading network (paper eq. 11); needs torch.")
 @click.argument("inputs", nargs=-1, required=True)
 @opt.output_file("Model file to write (JSON).", metavar="MODEL")
-@click.option("--hidden", "n_hidden", type=click.IntRange(min=1, max=1000), default=10, show_default=True,
-              metavar="N", help="Hidden units.")  # fmt: skip
+@click.option("--hidden", "n_hidden", type=click.IntRange(min=1, max=1000), default=10,
+              show_default=True, metavar="N", help="Hidden units.")  # fmt: skip
 @click.option("--activation", type=click.Choice(["tanh", "logistic"]), default="tanh",
               show_default=True, help="Hidden activation.")  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True, metavar="S",

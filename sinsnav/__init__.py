@@ -31,6 +31,6 @@ __version__ = "0.1.0"
 
 # Before any kernel module imports numba: where the compiled kernels are cached (a user
 # folder when the package's own is not writable; see sinsnav/jit.py).
-from .jit import configure_cache as _configure_cache  # noqa: E402
+from .jit import configure_cache as _configure_cache
 
 _configure_cache()

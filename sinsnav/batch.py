@@ -22,6 +22,7 @@ a summary JSON marks a complete output set (listed in its ``outputs``) and says 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import glob
 import io
@@ -264,7 +265,7 @@ def plan(inputs: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[st
         raise BatchInputError("no logs found in " + ", ".join(os.fspath(a) for a in inputs))
 
     def targets(bases: list[Path]) -> list[Path]:
-        return [_target(log, b) for (log, _, _), b in zip(unique, bases)]
+        return [_target(log, b) for (log, _, _), b in zip(unique, bases, strict=False)]
 
     rel = targets([b for _, b, _ in unique])
     if _collisions(rel):
@@ -283,7 +284,7 @@ def plan(inputs: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[st
             )
     jobs = tuple(
         Job(str(log), disp, str(Path(out_abs, r).parent), r.name, r.as_posix(), out_abs)
-        for (log, _, disp), r in zip(unique, rel)
+        for (log, _, disp), r in zip(unique, rel, strict=False)
     )
     return Plan(jobs, out_abs, batch or len(jobs) > 1)
 
@@ -493,7 +494,7 @@ def process_one(
             rec.reason = "out of memory while processing this log" + (
                 " (run fewer logs at once: -j)" if _several_at_once else ""
             )
-        except Exception as err:  # noqa: BLE001 - one log's bug must not stop the batch
+        except Exception as err:
             rec.reason = _one_line(
                 f"unexpected {type(err).__name__}: {err} "
                 "(a bug in sinsnav: please report it with this log)"
@@ -684,12 +685,10 @@ def _run_local(
     def feed(slot: _Slot) -> None:
         slot.task = pending.popleft() if pending else None
         slot.started = time.monotonic()
-        try:
+        with contextlib.suppress(OSError):  # dead already: its sentinel says so
             slot.conn.send(
                 None if slot.task is None else (slot.task[0], slot.task[1], options, force)
             )
-        except OSError:
-            pass  # dead already: its sentinel says so
 
     def start() -> None:
         here, there = ctx.Pipe()
@@ -715,7 +714,8 @@ def _run_local(
                 output=job.output,
                 reason=reason
                 or (
-                    f"the worker process died while processing this log ({_death(slot.proc.exitcode)})"
+                    "the worker process died while processing this log "
+                    f"({_death(slot.proc.exitcode)})"
                 ),
             ),
         )
@@ -765,10 +765,8 @@ def _run_local(
         # Ctrl-C (or an error here): interrupt the workers, let them clean up, then make sure
         for s in slots:
             if s.proc.is_alive():
-                try:
+                with contextlib.suppress(OSError):
                     os.kill(s.proc.pid, signal.SIGINT)
-                except OSError:
-                    pass
         _reap(slots, 10.0)
         raise
     _reap(slots, 10.0)

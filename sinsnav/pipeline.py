@@ -25,7 +25,8 @@ from . import config as _config
 from .analysis import imu_choice, sensor_model
 from .config import SensorConfig
 from .files import file_sha256
-from .nav import inputs, passes as nav_passes, solution
+from .nav import inputs, solution
+from .nav import passes as nav_passes
 from .nav.filter import FilterHistory
 from .nav.solution import Solution
 from .nn.model import NNModel, load_model

@@ -45,7 +45,7 @@ def test_configure_cache_reaches_numba(monkeypatch, tmp_path):
     monkeypatch.setattr(numba.config, "CACHE_DIR", numba.config.CACHE_DIR)
     jit.configure_cache()
     want = str(tmp_path / "sinsnav" / "numba")
-    assert os.environ["NUMBA_CACHE_DIR"] == want and numba.config.CACHE_DIR == want
+    assert os.environ["NUMBA_CACHE_DIR"] == want and want == numba.config.CACHE_DIR
     # set by the user: kept
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine"))
     jit.configure_cache()

@@ -218,9 +218,9 @@ def propagate_epochs(
     epoch_idx : (E,) IMU sample index of each filter epoch.  nav, ba, bg, P : modified in place
     (P becomes the prior covariance at e1). hist_phi[e] receives the transition e -> e+1,
     hist_pprior[e+1] and hist_ppost[e+1] the prior covariance at e+1 (the filter overwrites
-    the posterior where it updates), hist_nav[e+1] the nominal state. Output rows (times out_t, from index out_k)
-    falling in (t[epoch e], t[epoch e+1]] get the interpolated nominal state, the epoch e and
-    the fraction alpha of the interval. q_sat : (E, 2) extra attitude (rad^2) and velocity
+    the posterior where it updates), hist_nav[e+1] the nominal state. Output rows (times
+    out_t, from index out_k) falling in (t[epoch e], t[epoch e+1]] get the interpolated
+    nominal state, the epoch e and the fraction alpha of the interval. q_sat : (E, 2) extra attitude (rad^2) and velocity
     ((m/s)^2) variance per axis of the interval e -> e+1 (saturated samples, see
     :func:`sinsnav.nav.filter.saturation_noise`). Returns the next output index.
 

@@ -1,6 +1,7 @@
 """Readers: one module per log format, picked from a registry by suffix and magic bytes.
 
-A reader module exposes ``read(path, **options) -> LogStream`` and ``sniff(path, head: bytes) -> bool`` (head: the first 4 KiB, empty for a folder).
+A reader module exposes ``read(path, **options) -> LogStream`` and
+``sniff(path, head: bytes) -> bool`` (head: the first 4 KiB, empty for a folder).
 A new format is one new module and one line in :data:`REGISTRY`.
 """
 

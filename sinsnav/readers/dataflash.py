@@ -494,7 +494,7 @@ class DataFlashLog:
         if fmt_offs.size:
             rec = _checked_gather(buf, fmt_offs, 3, FMT_LEN - 3, self.path)
             rec = rec.view(fmt_fmt.dtype).reshape(-1)
-            for off, r in zip(fmt_offs.tolist(), rec.tolist()):
+            for off, r in zip(fmt_offs.tolist(), rec.tolist(), strict=False):
                 mtype, length, name, fmt, cols = r
                 if mtype == FMT_TYPE:
                     continue  # FMT is fixed (the walk ignores such a record too)
@@ -527,7 +527,8 @@ class DataFlashLog:
                     keep_new = part.size > self._offsets[f.name].size
                     self.notes.append(
                         f"message {f.name} is defined twice with different layouts; "
-                        f"kept the definition with more records ({f.format if keep_new else self.formats[f.name].format})"
+                        "kept the definition with more records "
+                        f"({f.format if keep_new else self.formats[f.name].format})"
                     )
                     if not keep_new:
                         continue
@@ -710,7 +711,7 @@ def index_log(path: str | Path) -> DataFlashLog:
     types = buf[offsets + 2] if offsets.size else np.empty(0, np.uint8)
     if not np.any(types == FMT_TYPE):
         raise RefusedLog("not an ArduPilot DataFlash log (no FMT record found)", p)
-    skipped = list(zip(sk_s.tolist(), sk_l.tolist()))
+    skipped = list(zip(sk_s.tolist(), sk_l.tolist(), strict=False))
     if 2 * int(sk_l.sum()) > buf.size:
         # A few FMT-looking bytes in some other binary file: refuse rather than return noise.
         raise RefusedLog(
@@ -1192,14 +1193,15 @@ def _params(log: DataFlashLog) -> dict[str, float]:
         return {}
     names = log.column("PARM", "Name").tolist()
     values = log.column("PARM", "Value").astype(np.float64).tolist()
-    return dict(zip(names, values))  # later records overwrite earlier: last value wins
+    # later records overwrite earlier: the last value wins
+    return dict(zip(names, values, strict=False))
 
 
 def _messages(log: DataFlashLog) -> list[tuple[int, str]]:
     if "MSG" not in log or not log.has("MSG", "Message"):
         return []
     t = log.boot_time_us("MSG").tolist()
-    return list(zip(t, log.column("MSG", "Message").tolist()))
+    return list(zip(t, log.column("MSG", "Message").tolist(), strict=False))
 
 
 def _firmware(log: DataFlashLog, messages: list[tuple[int, str]]) -> tuple[str, str, dict]:
@@ -1484,7 +1486,7 @@ def nav_params(
     if ant is not None:
         # INS_POS exists since the firmware that introduced GPS_POS; absent means 0.
         base = ins if ins is not None else [0.0, 0.0, 0.0]
-        out["lever_arm_m"] = [a - b for a, b in zip(ant, base)]
+        out["lever_arm_m"] = [a - b for a, b in zip(ant, base, strict=False)]
     else:
         out["lever_arm_m"] = None
     dval, dname = _gps_param(params, gnss, "DELAY_MS", ("GPS_DELAY_MS", "GPS_DELAY_MS2"))

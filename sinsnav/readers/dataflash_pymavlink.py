@@ -83,7 +83,7 @@ class PymavlinkLog(df.DataFlashLog):
 
     decoder = DECODER
 
-    def __init__(self, path: Path) -> None:  # noqa: D107 - no DataFlashLog.__init__ here
+    def __init__(self, path: Path) -> None:
         try:
             from pymavlink import DFReader
         except ImportError as err:  # a core dependency; only a broken install lacks it
@@ -132,7 +132,7 @@ class PymavlinkLog(df.DataFlashLog):
                     r.close()
         except LogReadError:
             raise
-        except Exception as err:  # noqa: BLE001 - pymavlink raises anything on a bad file
+        except Exception as err:
             raise LogReadError(
                 f"pymavlink's DFReader cannot read it ({type(err).__name__}: "
                 f"{' '.join(str(err).split())})",

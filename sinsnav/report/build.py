@@ -252,7 +252,7 @@ def make_report(
         outcomes = drawing.collect() + outcomes
     figs = []
     skipped = []
-    for (title, _), (kind, value) in zip(makers + late, outcomes):
+    for (title, _), (kind, value) in zip(makers + late, outcomes, strict=False):
         if kind == "ok":
             figs.append(value)
         else:

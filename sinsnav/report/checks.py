@@ -209,7 +209,7 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
                     "its bound or the accuracy floors allow: a warning, not a failure)"
                 )
 
-        def lim(v: float) -> float:
+        def lim(v: float, bands: tuple = bands) -> float:
             return bands[1][1] if v > bands[1][1] else bands[1][0]
 
         reason = "; ".join(

@@ -108,7 +108,7 @@ def _read_innovations(path: Path) -> Columns:
         raise SinsnavError(
             f"row {bad + 1} has {len(rows[bad])} fields, expected {len(INNOVATION_COLUMNS)}", path
         )
-    cols = list(zip(*rows)) if rows else [()] * len(INNOVATION_COLUMNS)
+    cols = list(zip(*rows, strict=False)) if rows else [()] * len(INNOVATION_COLUMNS)
     try:
         return {
             "time_s": np.array(cols[0], dtype=float),

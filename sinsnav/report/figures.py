@@ -493,7 +493,7 @@ def fig_sigmas(out: FlightOutputs) -> Figure:
     )
     for r, g in enumerate(groups):
         a = ax[r, 0]
-        for (c, lab), col in zip(g[:3], C_AXES):
+        for (c, lab), col in zip(g[:3], C_AXES, strict=False):
             _line(a, t, fw[c], color=col, lw=0.8, ls="--", alpha=0.8)
             _line(a, t, tr[c], color=col, lw=1.2, label=lab)
         a.set_ylabel(g[3])

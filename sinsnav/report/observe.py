@@ -1,7 +1,7 @@
 """The observability timeline of a processed flight, for the report.
 
-Uses :func:`sinsnav.analysis.observability.heading_observability` (the paper's model per window, with
-the degree of observability of the heading from a normalised Gramian) on the smoothed
+Uses :func:`sinsnav.analysis.observability.heading_observability` (the paper's model per
+window, with the degree of observability of the heading from a normalised Gramian) on the smoothed
 trajectory. Where that analysis cannot run (too short a flight, or the module missing), a
 simple criterion stands in and says so: a window is heading-unobservable when its horizontal
 acceleration (from the smoothed velocity) does not change by ``MIN_CHANGE_MPS2`` between

@@ -15,6 +15,7 @@ then raised here, as without the children.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pickle
 import select
@@ -79,14 +80,12 @@ class Drawing:
                     signal.signal(signal.SIGINT, signal.SIG_DFL)
                     out = {}
                     for i in idx:
-                        try:
+                        with contextlib.suppress(Exception):
                             out[i] = draw(self.makers[i][1], skip)
-                        except Exception:  # noqa: BLE001 - the parent draws it and raises
-                            pass
                     data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
                     with os.fdopen(wfd, "wb") as fh:
                         fh.write(data)
-                except BaseException:  # noqa: BLE001
+                except BaseException:
                     code = 1
                 finally:
                     os._exit(code)
@@ -115,10 +114,8 @@ class Drawing:
                 os.close(fd)
                 os.waitpid(pid, 0)
             if chunks:
-                try:
+                with contextlib.suppress(Exception):
                     got.update(pickle.loads(b"".join(chunks)))
-                except Exception:  # noqa: BLE001 - a truncated answer: draw those here
-                    pass
         return [got[i] if i in got else draw(m[1], self.skip) for i, m in enumerate(self.makers)]
 
 

@@ -163,7 +163,7 @@ def load_extras(summary: dict[str, Any]) -> LogExtras:
     except SinsnavError as err:
         out.notes.append(f"cannot read the log again: {err}")
         return out
-    except Exception as err:  # noqa: BLE001 - an auxiliary read must not lose the report
+    except Exception as err:
         out.notes.append(f"cannot read the log again ({type(err).__name__}: {err})")
         return out
     if stream.attitude_ref:

@@ -80,8 +80,8 @@ def _hermite_inverse() -> np.ndarray:
         for r in range(n):
             if r != c and m[r][c] != 0:
                 f = m[r][c]
-                m[r] = [a - f * b for a, b in zip(m[r], m[c])]
-                inv[r] = [a - f * b for a, b in zip(inv[r], inv[c])]
+                m[r] = [a - f * b for a, b in zip(m[r], m[c], strict=False)]
+                inv[r] = [a - f * b for a, b in zip(inv[r], inv[c], strict=False)]
     return np.array([[float(x) for x in row] for row in inv])
 
 
@@ -408,7 +408,7 @@ class Trajectory:
             part = self._evaluate_chunk(t[a : a + _CHUNK])
             for k, v in part.items():
                 if k not in out:
-                    out[k] = np.empty((n,) + v.shape[1:])
+                    out[k] = np.empty((n, *v.shape[1:]))
                 out[k][a : a + _CHUNK] = v
         return Kinematics(**out)
 

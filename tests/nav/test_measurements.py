@@ -129,8 +129,8 @@ def test_gnss_velocity_innovation_and_lever_arm_rate():
     # turning at 1 rad/s about down, an antenna 1 m forward moves 1 m/s to the right (east)
     src = GnssVelocity(
         [ctx.t],
-        [ctx.nav[3:6] + [0.0, 1.0, 0.0]],
-        [[0.1, 0.1, 0.2]],  # noqa: RUF005 (numpy addition)
+        [ctx.nav[3:6] + [0.0, 1.0, 0.0]],  # noqa: RUF005 (numpy addition)
+        [[0.1, 0.1, 0.2]],
         [1.0, 0.0, 0.0],
     )
     nu, _, R = src.evaluate(0, ctx)

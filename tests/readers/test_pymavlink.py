@@ -62,7 +62,7 @@ def test_pymavlink_gives_the_same_stream(real_log, name: str) -> None:
     for kind in ("imus", "gnss", "mags", "baros", "attitude_ref"):
         sa, sb = getattr(fast, kind), getattr(ref, kind)
         assert [s.name for s in sa] == [s.name for s in sb], kind
-        for a, b in zip(sa, sb):
+        for a, b in zip(sa, sb, strict=True):
             _assert_same_series(a, b)
     assert len(fast.imus) >= 1 and len(fast.gnss) >= 1
     assert ref.params == fast.params and ref.firmware == fast.firmware
@@ -143,7 +143,7 @@ def test_refusal_stands_when_pymavlink_finds_no_data(tmp_path: Path) -> None:
     assert fmt[:3] == bytes((df.HEAD1, df.HEAD2, df.FMT_TYPE))
     bad = tmp_path / "bad.bin"
     bad.write_bytes(fmt + bytes(range(256)) * 40)
-    with pytest.raises(LogReadError, match="bad.bin: not an ArduPilot DataFlash log"):
+    with pytest.raises(LogReadError, match=r"bad\.bin: not an ArduPilot DataFlash log"):
         _read(bad)
 
 
