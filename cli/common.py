@@ -25,6 +25,12 @@ class Terminal:
         self.line: Any = None  # the active progress line (has clear())
         self._said: set[str] = set()
 
+    def reset(self) -> None:
+        """One invocation's state afresh (tests run many commands in one process)."""
+        self.quiet = False
+        self.line = None
+        self._said = set()
+
     def clear(self) -> None:
         if self.line is not None:
             self.line.clear()

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import click
 
-from sinsnav.cli import options as opt
-from sinsnav.cli.common import handle_errors
+from . import options as opt
+from .common import handle_errors
 
 
 @opt.command("info", short_help="What a log holds: sensors, rates, fixes, gaps, parameters.")

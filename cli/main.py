@@ -9,8 +9,9 @@ import importlib.util
 import click
 
 from sinsnav import __version__, jit
-from sinsnav.cli.common import TERMINAL
-from sinsnav.cli.options import Group
+
+from .common import TERMINAL
+from .options import Group
 
 jit.prefer_fast_compile()  # before any command imports numba
 
@@ -50,4 +51,4 @@ def main() -> None:
     Kalman filter and an RTS smoother, and writes the corrected trajectory, attitude and
     sensor errors with their uncertainties.
     """
-    TERMINAL.__init__()  # one invocation's state (tests run many in one process)
+    TERMINAL.reset()  # one invocation's state (tests run many in one process)

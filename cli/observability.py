@@ -138,9 +138,9 @@ def command(flight, tau_a, tau_w, accels, tol, window_s, as_json):
     if flight is not None:
         if accels:
             raise click.UsageError("--accel is for the paper's case; not with FLIGHT")
-        res = obs.flight_observability(flight, window_s=window_s, tau_a=tau_a, tau_w=tau_w,
-                                       tol=tol)  # fmt: skip
-        click.echo(json.dumps(res.to_dict(), indent=2) if as_json else _flight_text(res))
+        along = obs.flight_observability(flight, window_s=window_s, tau_a=tau_a, tau_w=tau_w,
+                                         tol=tol)  # fmt: skip
+        click.echo(json.dumps(along.to_dict(), indent=2) if as_json else _flight_text(along))
         return
     tau_a = 100.0 if tau_a is None else tau_a
     tau_w = 3600.0 if tau_w is None else tau_w

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import click
 
-from sinsnav.cli import options as opt
-from sinsnav.cli.common import TERMINAL, StageProgress, fail, handle_errors, on_sigterm, say
+from . import options as opt
+from .common import TERMINAL, StageProgress, fail, handle_errors, on_sigterm, say
 
 
 class _BatchBar:

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import click
 
-from sinsnav.cli import options as opt
-from sinsnav.cli.common import handle_errors
+from . import options as opt
+from .common import handle_errors
 
 
 @opt.command("report", short_help="The HTML report of a processed flight.")

@@ -108,7 +108,7 @@ def command(
         )  # fmt: skip
     finally:
         if bar is not None:
-            bar.update(bar.length - bar.pos)
+            bar.update((bar.length or 0) - bar.pos)
             bar.__exit__(None, None, None)
     model.save(output)
     if quiet:

@@ -8,6 +8,8 @@ specialisation per array type).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import numpy.typing as npt
 from numba import njit
@@ -30,7 +32,7 @@ M_GRAV = OMEGA_IE**2 * A**2 * B / GM
 
 
 @register_jitable
-def radii(lat):
+def radii(lat: Any) -> Any:
     """Meridian (north-south) and prime-vertical (east-west) radii of curvature, m."""
     s2 = np.sin(lat) ** 2
     d = 1.0 - E2 * s2
@@ -40,7 +42,7 @@ def radii(lat):
 
 
 @register_jitable
-def gravity(lat, h):
+def gravity(lat: Any, h: Any) -> Any:
     """Normal gravity magnitude (Somigliana, with the second-order height term), m/s^2.
 
     Points down along the ellipsoid normal; the small north component (< 1e-5 g) is neglected.

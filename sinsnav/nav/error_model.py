@@ -22,6 +22,8 @@ with G = diag(-g/R, -g/R, +2g/R) (the paper's G_m = eps r r^T - nu^2 I in NED).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
 
@@ -31,7 +33,9 @@ from .states import ATT, BA, BG, N_STATES, POS, VEL
 
 
 @njit(cache=True)
-def continuous_f(lat, h, vel, mat_nb, f_n, tau_a, tau_g, earth_rates):
+def continuous_f(
+    lat: Any, h: Any, vel: Any, mat_nb: Any, f_n: Any, tau_a: Any, tau_g: Any, earth_rates: Any
+) -> Any:
     """F (15x15) at a nominal state. earth_rates=False drops Earth and transport rate."""
     F = np.zeros((15, 15))
     rm, rn = earth.radii(lat)
@@ -60,7 +64,7 @@ def continuous_f(lat, h, vel, mat_nb, f_n, tau_a, tau_g, earth_rates):
 
 
 @njit(cache=True)
-def discretize(F, dt, qdiag):
+def discretize(F: Any, dt: Any, qdiag: Any) -> Any:
     """Transition Phi = expm(F dt) to second order and process noise Q (trapezoidal).
 
     qdiag : (15,) continuous white-noise PSD per state (velocity rows: accelerometer noise,
@@ -74,7 +78,7 @@ def discretize(F, dt, qdiag):
     return phi, q
 
 
-def noise_psd(imu_model) -> np.ndarray:
+def noise_psd(imu_model: Any) -> np.ndarray:
     """(15,) continuous PSDs for :func:`discretize` from a :class:`~sinsnav.config.ImuModel`."""
     q = np.zeros(N_STATES)
     q[VEL] = imu_model.accel_psd

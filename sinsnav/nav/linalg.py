@@ -13,19 +13,21 @@ numpy when called from Python.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba.extending import register_jitable
 
 
 @register_jitable
-def copy1(dst, src):
+def copy1(dst: Any, src: Any) -> Any:
     """dst[:] = src for 1-D arrays of the same length (in place)."""
     for i in range(dst.shape[0]):
         dst[i] = src[i]
 
 
 @register_jitable
-def copy2(dst, src):
+def copy2(dst: Any, src: Any) -> Any:
     """dst[:, :] = src for 2-D arrays of the same shape (in place)."""
     for i in range(dst.shape[0]):
         for j in range(dst.shape[1]):
@@ -33,7 +35,7 @@ def copy2(dst, src):
 
 
 @register_jitable
-def transpose(a):
+def transpose(a: Any) -> Any:
     """A C-ordered copy of a.T."""
     n, m = a.shape
     out = np.empty((m, n))
@@ -44,7 +46,7 @@ def transpose(a):
 
 
 @register_jitable
-def mat_vec(a, x):
+def mat_vec(a: Any, x: Any) -> Any:
     """a @ x: (n, m) by (m,)."""
     n, m = a.shape
     out = np.zeros(n)
@@ -57,7 +59,7 @@ def mat_vec(a, x):
 
 
 @register_jitable
-def mat_mul(a, b):
+def mat_mul(a: Any, b: Any) -> Any:
     """a @ b: (n, m) by (m, p)."""
     n, m = a.shape
     p = b.shape[1]
@@ -72,7 +74,7 @@ def mat_mul(a, b):
 
 
 @register_jitable
-def mat_mul_bt(a, b):
+def mat_mul_bt(a: Any, b: Any) -> Any:
     """a @ b.T: (n, m) by (p, m)."""
     n, m = a.shape
     p = b.shape[0]
@@ -87,7 +89,7 @@ def mat_mul_bt(a, b):
 
 
 @register_jitable
-def solve(a, b):
+def solve(a: Any, b: Any) -> Any:
     """x with a x = b: (n, n) by (n, p), Gaussian elimination with partial pivoting (the
     algorithm of LAPACK's dgesv). Raises ValueError when a is singular."""
     n = a.shape[0]

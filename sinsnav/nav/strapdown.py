@@ -21,6 +21,8 @@ Earth rate alone is ~15 deg/h of apparent drift.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
 
@@ -31,7 +33,7 @@ NAV_SIZE = 10
 
 
 @njit(cache=True)
-def quat_mult(p, q):
+def quat_mult(p: Any, q: Any) -> Any:
     return np.array(
         [
             p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3],
@@ -43,7 +45,7 @@ def quat_mult(p, q):
 
 
 @njit(cache=True)
-def rotvec_quat(v):
+def rotvec_quat(v: Any) -> Any:
     th = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if th < 1e-9:
         s = 0.5 - th * th / 48.0
@@ -55,7 +57,7 @@ def rotvec_quat(v):
 
 
 @njit(cache=True)
-def quat_mat(q):
+def quat_mat(q: Any) -> Any:
     w, x, y, z = q[0], q[1], q[2], q[3]
     m = np.empty((3, 3))
     m[0, 0] = 1 - 2 * (y * y + z * z)
@@ -71,14 +73,14 @@ def quat_mat(q):
 
 
 @njit(cache=True)
-def _cross(a, b):
+def _cross(a: Any, b: Any) -> Any:
     return np.array(
         [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
     )
 
 
 @njit(cache=True)
-def _rotation_increment(t, gyro, average, i, bg):
+def _rotation_increment(t: Any, gyro: Any, average: Any, i: Any, bg: Any) -> Any:
     """Body rotation vector for step i (the attitude part of :func:`_increments`)."""
     dt = t[i] - t[i - 1]
     if not average:
@@ -91,7 +93,7 @@ def _rotation_increment(t, gyro, average, i, bg):
 
 
 @njit(cache=True)
-def _increments(t, gyro, accel, average, i, bg, ba):
+def _increments(t: Any, gyro: Any, accel: Any, average: Any, i: Any, bg: Any, ba: Any) -> Any:
     """Body rotation vector and velocity increment (body frame at sample i-1) for step i."""
     dt = t[i] - t[i - 1]
     if not average:
@@ -127,7 +129,7 @@ def _increments(t, gyro, accel, average, i, bg, ba):
 
 
 @njit(cache=True)
-def step(nav, t, gyro, accel, average, i, bg, ba):
+def step(nav: Any, t: Any, gyro: Any, accel: Any, average: Any, i: Any, bg: Any, ba: Any) -> Any:
     """Advance ``nav`` in place from sample i-1 to sample i. Returns (dt, dv_n) where dv_n is
     the specific-force velocity increment in NED (for the mean specific force of F)."""
     dt, rot, dv_b = _increments(t, gyro, accel, average, i, bg, ba)
@@ -164,7 +166,7 @@ def step(nav, t, gyro, accel, average, i, bg, ba):
 
 
 @njit(cache=True)
-def integrate(nav0, t, gyro, accel, average, bg, ba):
+def integrate(nav0: Any, t: Any, gyro: Any, accel: Any, average: Any, bg: Any, ba: Any) -> Any:
     """Free-inertial integration over all samples; returns (N, 10) navigation states."""
     n = t.size
     out = np.empty((n, 10))
@@ -177,7 +179,7 @@ def integrate(nav0, t, gyro, accel, average, bg, ba):
 
 
 @njit(cache=True)
-def _interp_nav(a, b, w):
+def _interp_nav(a: Any, b: Any, w: Any) -> Any:
     out = (1.0 - w) * a + w * b
     qn = np.sqrt(np.sum(out[6:10] * out[6:10]))
     out[6:10] = out[6:10] / qn
@@ -186,33 +188,33 @@ def _interp_nav(a, b, w):
 
 @njit(cache=True)
 def propagate_epochs(
-    t,
-    gyro,
-    accel,
-    average,
-    epoch_idx,
-    e0,
-    e1,
-    nav,
-    ba,
-    bg,
-    P,
-    qdiag,
-    tau_a,
-    tau_g,
-    hist_phi,
-    hist_pprior,
-    hist_ppost,
-    hist_nav,
-    out_t,
-    out_k,
-    out_nav,
-    out_epoch,
-    out_alpha,
-    q_sat,
-    hold,
-    c_hold,
-):
+    t: Any,
+    gyro: Any,
+    accel: Any,
+    average: Any,
+    epoch_idx: Any,
+    e0: Any,
+    e1: Any,
+    nav: Any,
+    ba: Any,
+    bg: Any,
+    P: Any,
+    qdiag: Any,
+    tau_a: Any,
+    tau_g: Any,
+    hist_phi: Any,
+    hist_pprior: Any,
+    hist_ppost: Any,
+    hist_nav: Any,
+    out_t: Any,
+    out_k: Any,
+    out_nav: Any,
+    out_epoch: Any,
+    out_alpha: Any,
+    q_sat: Any,
+    hold: Any,
+    c_hold: Any,
+) -> Any:
     """Strapdown from epoch e0 to epoch e1 with covariance propagation per epoch.
 
     epoch_idx : (E,) IMU sample index of each filter epoch.  nav, ba, bg, P : modified in place
@@ -220,9 +222,10 @@ def propagate_epochs(
     hist_pprior[e+1] and hist_ppost[e+1] the prior covariance at e+1 (the filter overwrites
     the posterior where it updates), hist_nav[e+1] the nominal state. Output rows (times
     out_t, from index out_k) falling in (t[epoch e], t[epoch e+1]] get the interpolated
-    nominal state, the epoch e and the fraction alpha of the interval. q_sat : (E, 2) extra attitude (rad^2) and velocity
-    ((m/s)^2) variance per axis of the interval e -> e+1 (saturated samples, see
-    :func:`sinsnav.nav.filter.saturation_noise`). Returns the next output index.
+    nominal state, the epoch e and the fraction alpha of the interval. q_sat : (E, 2) extra
+    attitude (rad^2) and velocity ((m/s)^2) variance per axis of the interval e -> e+1
+    (saturated samples, see :func:`sinsnav.nav.filter.saturation_noise`). Returns the next
+    output index.
 
     hold : (E,) bool, the interval e -> e+1 is at rest on the ground: F is then linearised at
     the attitude the nominal had where the rest stretch began (kept in ``c_hold`` (3, 3),
@@ -268,7 +271,9 @@ def propagate_epochs(
 
 
 @njit(cache=True)
-def free_attitude_at(t, gyro, average, i0, i1, q0, w_in, out_t):
+def free_attitude_at(
+    t: Any, gyro: Any, average: Any, i0: Any, i1: Any, q0: Any, w_in: Any, out_t: Any
+) -> Any:
     """Attitude of a free-running gyro integration (raw rates, no bias compensation, no
     corrections) from q0 at sample i0, with the navigation-frame rate w_in (N, 3) supplied
     per sample; returns the quaternions at the output times (K, 4)."""

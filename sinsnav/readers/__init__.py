@@ -88,11 +88,12 @@ def read_log(path: str | Path, reader: str = "sinsnav", **options: Any) -> LogSt
     if reader == "sinsnav":
         spec = find_reader(path)
     else:
-        spec = next((s for s in REGISTRY if s.decoder == reader), None)
-        if spec is None:
+        named = next((s for s in REGISTRY if s.decoder == reader), None)
+        if named is None:
             raise LogReadError(f"unknown reader {reader!r} (known: {', '.join(DECODERS)})", path)
         if not Path(path).exists():
             raise LogReadError("no such file or folder", path)
+        spec = named
     # impossible values (latitude 214 deg, 21,000 km heights, 10 km/s) are refused here, once
     # for every format, per sample and counted, never passed on
     try:
