@@ -101,23 +101,19 @@ class Budget:
         self.max_log = max_log_decompressed_bytes()
         self.max_messages = max_messages()
 
+    def _refused(self, what: str, variable: str) -> LimitError:
+        return LimitError(f"more than {what} this log: refused (limit {variable})", self.path)
+
     def add_bytes(self, n: int) -> None:
         self.decompressed += n
         if self.decompressed > self.max_log:
-            raise LimitError(
-                f"more than {self.max_log // MIB} MiB decompressed from this log: refused "
-                "(limit SINSNAV_MAX_LOG_DECOMPRESSED_MB)",
-                self.path,
-            )
+            what = f"{self.max_log // MIB} MiB decompressed from"
+            raise self._refused(what, "SINSNAV_MAX_LOG_DECOMPRESSED_MB")
 
     def add_messages(self, n: int) -> None:
         self.messages += n
         if self.messages > self.max_messages:
-            raise LimitError(
-                f"more than {self.max_messages} messages in this log: refused "
-                "(limit SINSNAV_MAX_MESSAGES)",
-                self.path,
-            )
+            raise self._refused(f"{self.max_messages} messages in", "SINSNAV_MAX_MESSAGES")
 
 
 def decompress(

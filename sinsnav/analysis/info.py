@@ -199,44 +199,53 @@ def _vec(v: list[float] | None) -> str:
     return "not in the log" if v is None else "(" + ", ".join(f"{x:g}" for x in v) + ") m"
 
 
-def format_info(d: dict[str, Any]) -> str:
-    """The readable text of a :func:`log_info` summary."""
-    lines: list[str] = []
+_Row = tuple[str, str]  # (label, text): one line of the readable summary
 
-    def put(label: str, text: str) -> None:
-        lines.append(f"{label:<10}{text}")
 
+def _file_rows(d: dict[str, Any]) -> list[_Row]:
+    """File, truncation, format and decoder, duration, clock rate."""
+    rows: list[_Row] = []
     size = f" ({d['file_size']} bytes)" if d.get("file_size") is not None else ""
-    put("File", f"{d['file']}{size}")
+    rows.append(("File", f"{d['file']}{size}"))
     if d["truncated"]:
         at = d.get("truncated_at_byte")
         where = f" at byte {at}" if at is not None else ""
-        put(
-            "TRUNCATED",
-            f"the file is cut off{where}: what is below is what was read before the cut",
+        rows.append(
+            (
+                "TRUNCATED",
+                f"the file is cut off{where}: what is below is what was read before the cut",
+            )
         )
     fw = d["firmware"] or "firmware not logged"
     extra = ", ".join(
         x for x in (d.get("vehicle_type"), d.get("frame") and f"frame {d['frame']}") if x
     )
-    put("Format", f"{d['format']}, {fw}" + (f" ({extra})" if extra else ""))
+    rows.append(("Format", f"{d['format']}, {fw}" + (f" ({extra})" if extra else "")))
     if d.get("decoder", "sinsnav") != "sinsnav":  # --reader, or the fallback (a warning says)
-        put("Decoder", f"{d['decoder']}'s")
+        rows.append(("Decoder", f"{d['decoder']}'s"))
     if d["duration_s"] is None:
-        put("Duration", "no time-stamped data")
+        rows.append(("Duration", "no time-stamped data"))
     else:
-        put(
-            "Duration",
-            f"{d['duration_s']:.1f} s ({d['start_s']:.1f} s to {d['end_s']:.1f} s on "
-            "the log clock)",
+        rows.append(
+            (
+                "Duration",
+                f"{d['duration_s']:.1f} s ({d['start_s']:.1f} s to {d['end_s']:.1f} s on "
+                "the log clock)",
+            )
         )
     cr = d.get("clock_rate_vs_gps")
     if cr is not None:
         ok = "consistent" if abs(cr - 1.0) <= 1e-3 else "INCONSISTENT"
-        put("Clock", f"{cr:.4f} GPS seconds per log second ({ok} with GPS time)")
-    if not d["imus"]:
-        put("IMU", "none logged")
-    for i, m in enumerate(d["imus"]):
+        rows.append(("Clock", f"{cr:.4f} GPS seconds per log second ({ok} with GPS time)"))
+    return rows
+
+
+def _imu_rows(imus: list[dict[str, Any]]) -> list[_Row]:
+    """One line per IMU: samples, rates, kind, temperature."""
+    if not imus:
+        return [("IMU", "none logged")]
+    rows: list[_Row] = []
+    for i, m in enumerate(imus):
         rate = (
             "rate unknown"
             if m["rate_hz"] is None
@@ -247,27 +256,38 @@ def format_info(d: dict[str, Any]) -> str:
             if m["temperature_c"] is None
             else "temperature " + _rng(m["temperature_c"], "degC", "{:.1f}")
         )
-        put(
-            "IMU" if i == 0 else "",
-            f"{m['name']} (instance {m['instance']}): {m['samples']} "
-            f"samples, {rate}, {m['kind']}, {temp}",
+        rows.append(
+            (
+                "IMU" if i == 0 else "",
+                f"{m['name']} (instance {m['instance']}): {m['samples']} "
+                f"samples, {rate}, {m['kind']}, {temp}",
+            )
         )
-    if not d["gnss"]:
-        put("GNSS", "none logged")
-    for i, g in enumerate(d["gnss"]):
+    return rows
+
+
+def _gnss_rows(gnss: list[dict[str, Any]]) -> list[_Row]:
+    """Three lines per receiver: records and fix types; satellites and accuracies; height
+    datum, velocity, yaw and GPS time."""
+    if not gnss:
+        return [("GNSS", "none logged")]
+    rows: list[_Row] = []
+    for i, g in enumerate(gnss):
         rate = "" if g["rate_hz"] is None else f", {g['rate_hz']:.1f} Hz median"
         fixes = ", ".join(f"{FIX_NAMES.get(int(k), k)} {n}" for k, n in g["fix_types"].items())
-        put(
-            "GNSS" if i == 0 else "",
-            f"{g['name']} (instance {g['instance']}): {g['samples']} "
-            f"records{rate}; fix types: {fixes}",
+        rows.append(
+            (
+                "GNSS" if i == 0 else "",
+                f"{g['name']} (instance {g['instance']}): {g['samples']} "
+                f"records{rate}; fix types: {fixes}",
+            )
         )
         sats = "satellites " + _rng(g["sats"], "", "{:.0f}").strip()
         acc = (
             f"HAcc {_rng(g['h_acc_m'], 'm')}, VAcc {_rng(g['v_acc_m'], 'm')}, "
             f"SAcc {_rng(g['s_acc_mps'], 'm/s')}"
         )
-        put("", f"  {sats}; {acc} (over 3D fixes)")
+        rows.append(("", f"  {sats}; {acc} (over 3D fixes)"))
         und = (
             ""
             if g["undulation_m"] is None
@@ -275,55 +295,87 @@ def format_info(d: dict[str, Any]) -> str:
         )
         yaw = f", GNSS yaw {g['yaw_samples']} samples" if g["yaw_samples"] else ""
         gt = "GPS week/time of week logged" if g["gps_time"] else "no GPS time"
-        put(
-            "",
-            f"  height above {g['height_datum'].upper()}{und}; velocity valid "
-            f"{g['velocity_valid']}/{g['samples']}{yaw}; {gt}",
+        rows.append(
+            (
+                "",
+                f"  height above {g['height_datum'].upper()}{und}; velocity valid "
+                f"{g['velocity_valid']}/{g['samples']}{yaw}; {gt}",
+            )
         )
-    if not d["gaps"]:
-        put("Gaps", "none in IMU or GNSS")
-    for i, gp in enumerate(d["gaps"]):
-        put(
+    return rows
+
+
+def _gap_rows(gaps: list[dict[str, Any]]) -> list[_Row]:
+    if not gaps:
+        return [("Gaps", "none in IMU or GNSS")]
+    return [
+        (
             "Gaps" if i == 0 else "",
             f"{gp['series']}: {gp['duration_s']:.2f} s without samples "
             f"from {gp['start_s']:.2f} s to {gp['end_s']:.2f} s",
         )
-    nav = d.get("nav_params") or {}
-    if nav:
-        put(
-            "Params",
-            f"antenna {nav.get('antenna_param') or ''} {_vec(nav.get('antenna_pos_m'))}".replace(
-                "  ", " "
-            ),
-        )
-        put("", f"IMU {nav.get('imu_param') or ''} {_vec(nav.get('imu_pos_m'))}".replace("  ", " "))
-        put("", f"lever arm IMU -> antenna (body FRD) {_vec(nav.get('lever_arm_m'))}")
-        delay = nav.get("delay_s")
-        put(
+        for i, gp in enumerate(gaps)
+    ]
+
+
+def _param_rows(nav: dict[str, Any]) -> list[_Row]:
+    """The antenna and IMU positions, lever arm and GNSS delay the log's parameters give."""
+    if not nav:
+        return []
+    antenna = f"antenna {nav.get('antenna_param') or ''} {_vec(nav.get('antenna_pos_m'))}"
+    imu = f"IMU {nav.get('imu_param') or ''} {_vec(nav.get('imu_pos_m'))}"
+    delay = nav.get("delay_s")
+    rows: list[_Row] = [
+        ("Params", antenna.replace("  ", " ")),
+        ("", imu.replace("  ", " ")),
+        ("", f"lever arm IMU -> antenna (body FRD) {_vec(nav.get('lever_arm_m'))}"),
+        (
             "",
             "GNSS delay "
             + ("unknown" if delay is None else f"{delay:g} s")
             + f" ({nav.get('delay_source', '')})",
+        ),
+    ]
+    if nav.get("sim_gps_lag_ms") is not None:
+        rows.append(
+            ("", f"simulator GPS lag SIM_GPS1_LAG_MS={nav['sim_gps_lag_ms']:g} ms (SITL log)")
         )
-        if nav.get("sim_gps_lag_ms") is not None:
-            put("", f"simulator GPS lag SIM_GPS1_LAG_MS={nav['sim_gps_lag_ms']:g} ms (SITL log)")
+    return rows
+
+
+def _other_rows(d: dict[str, Any]) -> list[_Row]:
+    """The onboard estimate, the other sensors and the reader's warnings."""
     ob = d["onboard_estimate"]
     if ob["present"]:
-        put(
-            "Onboard",
+        onboard = (
             f"attitude: {', '.join(ob['attitude']) or 'none'}; position: "
-            f"{', '.join(ob['position']) or 'none'}",
+            f"{', '.join(ob['position']) or 'none'}"
         )
     else:
-        put("Onboard", "no onboard estimate logged")
+        onboard = "no onboard estimate logged"
     mags = ", ".join(f"{m['name']}" for m in d["magnetometers"]) or "none"
     baros = ", ".join(f"{b['name']}" for b in d["barometers"]) or "none"
     cam = f"{d['camera_events']} ({d['camera_record']})" if d["camera_events"] else "none"
-    put(
-        "Other",
-        f"magnetometers: {mags}; barometers: {baros}; camera events: {cam}; "
-        f"{d['parameters']} parameters",
-    )
-    for i, w in enumerate(d["warnings"]):
-        put("Warnings" if i == 0 else "", w)
-    return "\n".join(lines)
+    rows: list[_Row] = [
+        ("Onboard", onboard),
+        (
+            "Other",
+            f"magnetometers: {mags}; barometers: {baros}; camera events: {cam}; "
+            f"{d['parameters']} parameters",
+        ),
+    ]
+    rows += [("Warnings" if i == 0 else "", w) for i, w in enumerate(d["warnings"])]
+    return rows
+
+
+def format_info(d: dict[str, Any]) -> str:
+    """The readable text of a :func:`log_info` summary."""
+    rows = [
+        *_file_rows(d),
+        *_imu_rows(d["imus"]),
+        *_gnss_rows(d["gnss"]),
+        *_gap_rows(d["gaps"]),
+        *_param_rows(d.get("nav_params") or {}),
+        *_other_rows(d),
+    ]
+    return "\n".join(f"{label:<10}{text}" for label, text in rows)

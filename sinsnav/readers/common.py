@@ -51,6 +51,18 @@ def finish_stream(stream, notes: Notes, nav_params, imu: int | None):
     return stream
 
 
+def gnss_log_config(nav: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """A reader's :func:`nav_params` in the schema form of ``sinsnav.config.resolve(
+    log_params=...)``: ``{"gnss": {"lever_arm_m": [x, y, z], "delay_s": s}}``, keys the log
+    does not give omitted."""
+    g: dict[str, Any] = {}
+    if nav.get("lever_arm_m") is not None:
+        g["lever_arm_m"] = [float(x) for x in nav["lever_arm_m"]]
+    if nav.get("delay_s") is not None:
+        g["delay_s"] = float(nav["delay_s"])
+    return {"gnss": g} if g else {}
+
+
 class Notes:
     """Collects a reader's warnings (one line each, said once) and emits them at the end."""
 

@@ -64,7 +64,7 @@ from ..types import (
     PositionRef,
     find_gaps,
 )
-from .common import Notes, finish_stream
+from .common import Notes, finish_stream, gnss_log_config
 
 FORMAT_NAME = "ardupilot-dataflash"
 
@@ -1522,13 +1522,7 @@ def log_config(
     log_params=...)``: ``{"gnss": {"lever_arm_m": [x, y, z], "delay_s": s}}``, keys the log
     does not give omitted. See :func:`nav_params` for the rules (imu, gnss select instances).
     """
-    d = nav_params(stream, imu=imu, gnss=gnss)
-    g: dict[str, Any] = {}
-    if d.get("lever_arm_m") is not None:
-        g["lever_arm_m"] = list(d["lever_arm_m"])
-    if d.get("delay_s") is not None:
-        g["delay_s"] = float(d["delay_s"])
-    return {"gnss": g} if g else {}
+    return gnss_log_config(nav_params(stream, imu=imu, gnss=gnss))
 
 
 __all__ = [

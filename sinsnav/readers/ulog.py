@@ -87,7 +87,7 @@ from ..types import (
     PositionRef,
     find_gaps,
 )
-from .common import Notes, finish_stream, order_by_time, quat_to_euler_deg
+from .common import Notes, finish_stream, gnss_log_config, order_by_time, quat_to_euler_deg
 
 FORMAT_NAME = "px4-ulog"
 
@@ -1130,13 +1130,7 @@ def log_config(stream: LogStream) -> dict[str, dict[str, Any]]:
     """The log's navigation parameters in the schema form of ``sinsnav.config.resolve(
     log_params=...)``: ``{"gnss": {"lever_arm_m": [x, y, z], "delay_s": s}}``; keys the log
     does not give are omitted."""
-    d = nav_params(stream)
-    g: dict[str, Any] = {}
-    if d.get("lever_arm_m") is not None:
-        g["lever_arm_m"] = [float(x) for x in d["lever_arm_m"]]
-    if d.get("delay_s") is not None:
-        g["delay_s"] = float(d["delay_s"])
-    return {"gnss": g} if g else {}
+    return gnss_log_config(nav_params(stream))
 
 
 __all__ = [

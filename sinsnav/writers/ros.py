@@ -29,9 +29,7 @@ from ..readers.ros.decode import (
     TESLA_TO_UT,
     TWISTC_T,
 )
-from ..types import (
-    LogStream,
-)
+from ..types import AttitudeRef, GnssData, ImuData, LogStream, MagData
 
 
 def _stream_info(stream: LogStream, log_config: dict | None) -> str:
@@ -58,157 +56,167 @@ def _stream_info(stream: LogStream, log_config: dict | None) -> str:
     return json.dumps(d)
 
 
+# (topic, msgtype, time_ns, message)
+_Message = tuple[str, str, int, Any]
+
+
+class _Kit:
+    """The typestore's message classes and the pieces every message repeats: the header of
+    the bag's ROS version, a Vector3 from a row, the all-zero covariance."""
+
+    def __init__(self, ts, ros1: bool) -> None:
+        self.T = ts.types
+        self.ros1 = ros1
+        self.zeros9 = np.zeros(9)
+
+    def header(self, tns: int, frame: str):
+        st = self.T["builtin_interfaces/msg/Time"](sec=int(tns // 10**9), nanosec=int(tns % 10**9))
+        Header = self.T["std_msgs/msg/Header"]
+        return (
+            Header(seq=0, stamp=st, frame_id=frame)
+            if self.ros1
+            else Header(stamp=st, frame_id=frame)
+        )
+
+    def v3(self, row) -> Any:
+        return self.T["geometry_msgs/msg/Vector3"](
+            x=float(row[0]), y=float(row[1]), z=float(row[2])
+        )
+
+
+def _imu_orientation(imu: ImuData, attitude_ref: tuple[AttitudeRef, ...]) -> np.ndarray | None:
+    """ROS quaternions (x, y, z, w) of the first attitude reference interpolated onto the IMU
+    stamps, or None where there is none (of two samples or more)."""
+    if not attitude_ref or len(attitude_ref[0]) <= 1:
+        return None
+    ar = attitude_ref[0]
+    r = np.interp(imu.t, ar.t, np.unwrap(np.radians(ar.roll_deg)))
+    p = np.interp(imu.t, ar.t, np.unwrap(np.radians(ar.pitch_deg)))
+    y = np.interp(imu.t, ar.t, np.unwrap(np.radians(ar.yaw_deg)))
+    return mat_nb_to_ros_quat(euler_to_mat(r, p, y))
+
+
+def _imu_messages(k: _Kit, imu: ImuData, q: np.ndarray | None, topic: str) -> list[_Message]:
+    """sensor_msgs/Imu, FRD -> FLU; orientation covariance -1 (none) where ``q`` is None."""
+    g = flu_to_frd(imu.gyro)
+    a = flu_to_frd(imu.accel)
+    no_q = np.array([-1.0] + [0.0] * 8)
+    Imu, Quat = k.T[IMU_T], k.T["geometry_msgs/msg/Quaternion"]
+    out: list[_Message] = []
+    for i in range(len(imu)):
+        tns = int(imu.time_us[i]) * 1000
+        qi = (
+            Quat(x=0.0, y=0.0, z=0.0, w=1.0)
+            if q is None
+            else Quat(x=float(q[i, 0]), y=float(q[i, 1]), z=float(q[i, 2]), w=float(q[i, 3]))
+        )
+        msg = Imu(
+            header=k.header(tns, "imu_link"),
+            orientation=qi,
+            orientation_covariance=no_q if q is None else k.zeros9,
+            angular_velocity=k.v3(g[i]),
+            angular_velocity_covariance=k.zeros9,
+            linear_acceleration=k.v3(a[i]),
+            linear_acceleration_covariance=k.zeros9,
+        )
+        out.append((topic, IMU_T, tns, msg))
+    return out
+
+
+def _temperature_messages(k: _Kit, imu: ImuData, topic: str) -> list[_Message]:
+    """sensor_msgs/Temperature at about 10 Hz (and the last finite sample)."""
+    temp = imu.temperature_c
+    ok = np.flatnonzero(np.isfinite(temp))
+    if not ok.size:
+        return []
+    step = max(1, round(imu.rate_hz / 10.0)) if np.isfinite(imu.rate_hz) else 1
+    sel = np.unique(np.append(ok[::step], ok[-1]))
+    Temp = k.T[TEMP_T]
+    out: list[_Message] = []
+    for i in sel.tolist():
+        tns = int(imu.time_us[i]) * 1000
+        msg = Temp(header=k.header(tns, "imu_link"), temperature=float(temp[i]), variance=0.0)
+        out.append((topic, TEMP_T, tns, msg))
+    return out
+
+
+def _fix_message(k: _Kit, gn: GnssData, i: int, tns: int) -> Any:
+    """NavSatFix of fix ``i``: status from the fix type, covariance from h/v accuracy."""
+    f = int(gn.fix_type[i])
+    status = -1 if f < 3 else 0 if f == 3 else 1
+    h, v = float(gn.h_acc_m[i]), float(gn.v_acc_m[i])
+    known = math.isfinite(h) and math.isfinite(v)
+    cov = np.diag([h * h, h * h, v * v]).ravel() if known else k.zeros9
+    return k.T[FIX_T](
+        header=k.header(tns, "gps"),
+        status=k.T["sensor_msgs/msg/NavSatStatus"](status=status, service=1),
+        latitude=float(gn.lat_deg[i]),
+        longitude=float(gn.lon_deg[i]),
+        altitude=float(gn.height_m[i]),
+        position_covariance=cov,
+        position_covariance_type=2 if known else 0,
+    )
+
+
+def _velocity_message(k: _Kit, v_enu: np.ndarray, s_acc: float, tns: int) -> Any:
+    """TwistWithCovarianceStamped of one ENU velocity, covariance from the speed accuracy."""
+    vc = np.zeros(36)
+    if math.isfinite(s_acc):
+        vc[[0, 7, 14]] = s_acc * s_acc
+    twist = k.T["geometry_msgs/msg/Twist"](linear=k.v3(v_enu), angular=k.v3((0.0, 0.0, 0.0)))
+    return k.T[TWISTC_T](
+        header=k.header(tns, "gps"),
+        twist=k.T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=vc),
+    )
+
+
+def _gnss_messages(k: _Kit, gn: GnssData, topics: dict[str, str]) -> list[_Message]:
+    """NavSatFix for every fix, and its velocity where the velocity is valid."""
+    v_enu = enu_to_ned(gn.vel_ned)
+    out: list[_Message] = []
+    for i in range(len(gn)):
+        tns = int(gn.time_us[i]) * 1000
+        out.append((topics["gnss"], FIX_T, tns, _fix_message(k, gn, i, tns)))
+        if gn.vel_valid[i]:
+            vel = _velocity_message(k, v_enu[i], float(gn.s_acc_mps[i]), tns)
+            out.append((topics["gnss_vel"], TWISTC_T, tns, vel))
+    return out
+
+
+def _mag_messages(k: _Kit, m: MagData, topic: str) -> list[_Message]:
+    """sensor_msgs/MagneticField, FRD microtesla -> FLU tesla."""
+    f_t = flu_to_frd(m.field_ut) / TESLA_TO_UT
+    Mag = k.T[MAG_T]
+    out: list[_Message] = []
+    for i in range(len(m)):
+        tns = int(m.time_us[i]) * 1000
+        msg = Mag(
+            header=k.header(tns, "imu_link"),
+            magnetic_field=k.v3(f_t[i]),
+            magnetic_field_covariance=k.zeros9,
+        )
+        out.append((topic, MAG_T, tns, msg))
+    return out
+
+
 def _ros_messages(
     stream: LogStream, ts, ros1: bool, log_config: dict | None, topics: dict[str, str]
-) -> list[tuple[str, str, int, Any]]:
-    """(topic, msgtype, time_ns, message) of a stream, in time order."""
-    T = ts.types
-    Time = T["builtin_interfaces/msg/Time"]
-    Header = T["std_msgs/msg/Header"]
-    V3 = T["geometry_msgs/msg/Vector3"]
-    Quat = T["geometry_msgs/msg/Quaternion"]
-
-    def header(tns: int, frame: str):
-        st = Time(sec=int(tns // 10**9), nanosec=int(tns % 10**9))
-        return Header(seq=0, stamp=st, frame_id=frame) if ros1 else Header(stamp=st, frame_id=frame)
-
-    out: list[tuple[str, str, int, Any]] = []
-    out.append((INFO_TOPIC, STRING_T, 0, T[STRING_T](data=_stream_info(stream, log_config))))
-    zeros9 = np.zeros(9)
+) -> list[_Message]:
+    """(topic, msgtype, time_ns, message) of a stream, in time order (a stable sort: at one
+    stamp, IMU before temperature before GNSS before magnetometer)."""
+    k = _Kit(ts, ros1)
+    out: list[_Message] = [
+        (INFO_TOPIC, STRING_T, 0, k.T[STRING_T](data=_stream_info(stream, log_config)))
+    ]
     if stream.imus:
         imu = stream.imus[0]
-        g = flu_to_frd(imu.gyro)
-        a = flu_to_frd(imu.accel)
-        q = None
-        if stream.attitude_ref:
-            ar = stream.attitude_ref[0]
-            if len(ar) > 1:
-                r = np.interp(imu.t, ar.t, np.unwrap(np.radians(ar.roll_deg)))
-                p = np.interp(imu.t, ar.t, np.unwrap(np.radians(ar.pitch_deg)))
-                y = np.interp(imu.t, ar.t, np.unwrap(np.radians(ar.yaw_deg)))
-                q = mat_nb_to_ros_quat(euler_to_mat(r, p, y))
-        no_q = np.array([-1.0] + [0.0] * 8)
-        Imu = T[IMU_T]
-        for i in range(len(imu)):
-            tns = int(imu.time_us[i]) * 1000
-            qi = (
-                Quat(x=0.0, y=0.0, z=0.0, w=1.0)
-                if q is None
-                else Quat(x=float(q[i, 0]), y=float(q[i, 1]), z=float(q[i, 2]), w=float(q[i, 3]))
-            )
-            out.append(
-                (
-                    topics["imu"],
-                    IMU_T,
-                    tns,
-                    Imu(
-                        header=header(tns, "imu_link"),
-                        orientation=qi,
-                        orientation_covariance=no_q if q is None else zeros9,
-                        angular_velocity=V3(x=float(g[i, 0]), y=float(g[i, 1]), z=float(g[i, 2])),
-                        angular_velocity_covariance=zeros9,
-                        linear_acceleration=V3(
-                            x=float(a[i, 0]), y=float(a[i, 1]), z=float(a[i, 2])
-                        ),
-                        linear_acceleration_covariance=zeros9,
-                    ),
-                )
-            )
-        temp = imu.temperature_c
-        ok = np.flatnonzero(np.isfinite(temp))
-        if ok.size:
-            step = max(1, round(imu.rate_hz / 10.0)) if np.isfinite(imu.rate_hz) else 1
-            sel = np.unique(np.append(ok[::step], ok[-1]))
-            Temp = T[TEMP_T]
-            for i in sel.tolist():
-                tns = int(imu.time_us[i]) * 1000
-                out.append(
-                    (
-                        topics["temp"],
-                        TEMP_T,
-                        tns,
-                        Temp(
-                            header=header(tns, "imu_link"), temperature=float(temp[i]), variance=0.0
-                        ),
-                    )
-                )
+        out += _imu_messages(k, imu, _imu_orientation(imu, stream.attitude_ref), topics["imu"])
+        out += _temperature_messages(k, imu, topics["temp"])
     if stream.gnss:
         gn = max(stream.gnss, key=lambda x: int(x.has_fix.sum()))
-        Fix, Status = T[FIX_T], T["sensor_msgs/msg/NavSatStatus"]
-        TwC = T[TWISTC_T]
-        TW = T["geometry_msgs/msg/TwistWithCovariance"]
-        Tw = T["geometry_msgs/msg/Twist"]
-        v_enu = enu_to_ned(gn.vel_ned)
-        for i in range(len(gn)):
-            tns = int(gn.time_us[i]) * 1000
-            f = int(gn.fix_type[i])
-            status = -1 if f < 3 else 0 if f == 3 else 1
-            h, v = float(gn.h_acc_m[i]), float(gn.v_acc_m[i])
-            known = math.isfinite(h) and math.isfinite(v)
-            cov = np.diag([h * h, h * h, v * v]).ravel() if known else zeros9
-            lat, lon, alt = (float(gn.lat_deg[i]), float(gn.lon_deg[i]), float(gn.height_m[i]))
-            out.append(
-                (
-                    topics["gnss"],
-                    FIX_T,
-                    tns,
-                    Fix(
-                        header=header(tns, "gps"),
-                        status=Status(status=status, service=1),
-                        latitude=lat,
-                        longitude=lon,
-                        altitude=alt,
-                        position_covariance=cov,
-                        position_covariance_type=2 if known else 0,
-                    ),
-                )
-            )
-            if gn.vel_valid[i]:
-                s = float(gn.s_acc_mps[i])
-                vc = np.zeros(36)
-                if math.isfinite(s):
-                    vc[[0, 7, 14]] = s * s
-                out.append(
-                    (
-                        topics["gnss_vel"],
-                        TWISTC_T,
-                        tns,
-                        TwC(
-                            header=header(tns, "gps"),
-                            twist=TW(
-                                twist=Tw(
-                                    linear=V3(
-                                        x=float(v_enu[i, 0]),
-                                        y=float(v_enu[i, 1]),
-                                        z=float(v_enu[i, 2]),
-                                    ),
-                                    angular=V3(x=0.0, y=0.0, z=0.0),
-                                ),
-                                covariance=vc,
-                            ),
-                        ),
-                    )
-                )
+        out += _gnss_messages(k, gn, topics)
     if stream.mags:
-        m = stream.mags[0]
-        f_t = flu_to_frd(m.field_ut) / TESLA_TO_UT
-        Mag = T[MAG_T]
-        for i in range(len(m)):
-            tns = int(m.time_us[i]) * 1000
-            out.append(
-                (
-                    topics["mag"],
-                    MAG_T,
-                    tns,
-                    Mag(
-                        header=header(tns, "imu_link"),
-                        magnetic_field=V3(
-                            x=float(f_t[i, 0]), y=float(f_t[i, 1]), z=float(f_t[i, 2])
-                        ),
-                        magnetic_field_covariance=zeros9,
-                    ),
-                )
-            )
+        out += _mag_messages(k, stream.mags[0], topics["mag"])
     out.sort(key=lambda r: r[2])
     return out
 

@@ -49,6 +49,27 @@ def _kv(type_name: str, key: str, value: Any) -> bytes:
 Topic = tuple[str, int, list[tuple[str, str, int]], dict[str, Any]]
 
 
+def _fields(layout: str) -> list[tuple[str, str, int]]:
+    """A topic's fields from ULog's own notation (its format message):
+    ``"uint64_t timestamp; float[3] gyro_rad"`` -> ``[("uint64_t", "timestamp", 0),
+    ("float", "gyro_rad", 3)]``."""
+    out = []
+    for field in layout.split(";"):
+        typ, name = field.split()
+        count = 0
+        if typ.endswith("]"):
+            typ, n = typ[:-1].split("[")
+            count = int(n)
+        out.append((typ, name, count))
+    return out
+
+
+def _sampled_topic(name: str, t: np.ndarray, field: str, cols: dict[str, Any]) -> Topic:
+    """A topic of ``timestamp`` and ``timestamp_sample`` (both ``t``) and one ``field``."""
+    layout = _fields(f"uint64_t timestamp; uint64_t timestamp_sample; {field}")
+    return (name, 0, layout, {"timestamp": t, "timestamp_sample": t, **cols})
+
+
 def ulog_bytes(
     topics: list[Topic],
     params: dict[str, float | int] | None = None,
@@ -137,39 +158,13 @@ def write_ulog(stream: LogStream, path: str | Path, log_config: dict | None = No
     if stream.attitude_ref:
         a = stream.attitude_ref[0]
         q = _euler_quat(a.roll_deg, a.pitch_deg, a.yaw_deg)
-        topics.append(
-            (
-                "vehicle_attitude",
-                0,
-                [
-                    ("uint64_t", "timestamp", 0),
-                    ("uint64_t", "timestamp_sample", 0),
-                    ("float", "q", 4),
-                ],
-                {
-                    "timestamp": a.time_us,
-                    "timestamp_sample": a.time_us,
-                    **{f"q[{i}]": q[:, i] for i in range(4)},
-                },
-            )
-        )
+        qs = {f"q[{i}]": q[:, i] for i in range(4)}
+        topics.append(_sampled_topic("vehicle_attitude", a.time_us, "float[4] q", qs))
     if stream.mags:
         m = stream.mags[0]
+        ga = {f"magnetometer_ga[{i}]": m.field_ut[:, i] / GAUSS_TO_UT for i in range(3)}
         topics.append(
-            (
-                "vehicle_magnetometer",
-                0,
-                [
-                    ("uint64_t", "timestamp", 0),
-                    ("uint64_t", "timestamp_sample", 0),
-                    ("float", "magnetometer_ga", 3),
-                ],
-                {
-                    "timestamp": m.time_us,
-                    "timestamp_sample": m.time_us,
-                    **{f"magnetometer_ga[{i}]": m.field_ut[:, i] / GAUSS_TO_UT for i in range(3)},
-                },
-            )
+            _sampled_topic("vehicle_magnetometer", m.time_us, "float[3] magnetometer_ga", ga)
         )
     if stream.camera is not None and len(stream.camera):
         topics.append(_camera_topic(stream.camera))
@@ -200,55 +195,28 @@ def _imu_topics(imu) -> list[Topic]:
     for i in range(3):
         cols[f"gyro_rad[{i}]"] = imu.gyro[:, i]
         cols[f"accelerometer_m_s2[{i}]"] = imu.accel[:, i]
-    topics: list[Topic] = [
-        (
-            "sensor_combined",
-            0,
-            [
-                ("uint64_t", "timestamp", 0),
-                ("float", "gyro_rad", 3),
-                ("uint32_t", "gyro_integral_dt", 0),
-                ("int32_t", "accelerometer_timestamp_relative", 0),
-                ("float", "accelerometer_m_s2", 3),
-                ("uint32_t", "accelerometer_integral_dt", 0),
-            ],
-            cols,
-        )
-    ]
-    topics.append(
-        (
-            "sensor_selection",
-            0,
-            [
-                ("uint64_t", "timestamp", 0),
-                ("uint32_t", "accel_device_id", 0),
-                ("uint32_t", "gyro_device_id", 0),
-            ],
-            {"timestamp": t[:1], "accel_device_id": [dev], "gyro_device_id": [dev]},
-        )
+    layout = _fields(
+        "uint64_t timestamp; float[3] gyro_rad; uint32_t gyro_integral_dt; "
+        "int32_t accelerometer_timestamp_relative; float[3] accelerometer_m_s2; "
+        "uint32_t accelerometer_integral_dt"
     )
+    topics: list[Topic] = [("sensor_combined", 0, layout, cols)]
+    layout = _fields("uint64_t timestamp; uint32_t accel_device_id; uint32_t gyro_device_id")
+    selection = {"timestamp": t[:1], "accel_device_id": [dev], "gyro_device_id": [dev]}
+    topics.append(("sensor_selection", 0, layout, selection))
     temp = imu.temperature_c
     ok = np.isfinite(temp)
     if ok.any():
         tt, tv = t[ok], temp[ok]
         step = max(1, round(imu.rate_hz / 10.0)) if np.isfinite(imu.rate_hz) else 1
         sel = np.unique(np.append(np.arange(0, tt.size, step), tt.size - 1))
-        topics.append(
-            (
-                "vehicle_imu_status",
-                0,
-                [
-                    ("uint64_t", "timestamp", 0),
-                    ("uint32_t", "accel_device_id", 0),
-                    ("float", "temperature_accel", 0),
-                ],
-                {
-                    "timestamp": tt[sel],
-                    "accel_device_id": np.full(sel.size, dev),
-                    "temperature_accel": tv[sel],
-                },
-            )
-        )
+        layout = _fields("uint64_t timestamp; uint32_t accel_device_id; float temperature_accel")
+        status = {
+            "timestamp": tt[sel],
+            "accel_device_id": np.full(sel.size, dev),
+            "temperature_accel": tv[sel],
+        }
+        topics.append(("vehicle_imu_status", 0, layout, status))
     return topics
 
 
@@ -283,45 +251,25 @@ def _gnss_topic(g) -> Topic:
         "vel_ned_valid": g.vel_valid,
         "satellites_used": np.clip(g.num_sats, 0, 255),
     }
-    return (
-        "vehicle_gps_position",
-        0,
-        [
-            ("uint64_t", "timestamp", 0),
-            ("uint64_t", "time_utc_usec", 0),
-            ("double", "latitude_deg", 0),
-            ("double", "longitude_deg", 0),
-            ("double", "altitude_msl_m", 0),
-            ("double", "altitude_ellipsoid_m", 0),
-            ("float", "s_variance_m_s", 0),
-            ("float", "eph", 0),
-            ("float", "epv", 0),
-            ("float", "vel_n_m_s", 0),
-            ("float", "vel_e_m_s", 0),
-            ("float", "vel_d_m_s", 0),
-            ("float", "heading", 0),
-            ("uint8_t", "fix_type", 0),
-            ("bool", "vel_ned_valid", 0),
-            ("uint8_t", "satellites_used", 0),
-        ],
-        cols,
+    layout = _fields(
+        "uint64_t timestamp; uint64_t time_utc_usec; double latitude_deg; double longitude_deg; "
+        "double altitude_msl_m; double altitude_ellipsoid_m; float s_variance_m_s; float eph; "
+        "float epv; float vel_n_m_s; float vel_e_m_s; float vel_d_m_s; float heading; "
+        "uint8_t fix_type; bool vel_ned_valid; uint8_t satellites_used"
     )
+    return ("vehicle_gps_position", 0, layout, cols)
 
 
 def _camera_topic(c) -> Topic:
     q = _euler_quat(np.nan_to_num(c.roll_deg), np.nan_to_num(c.pitch_deg), np.nan_to_num(c.yaw_deg))
+    layout = _fields(
+        "uint64_t timestamp; uint32_t seq; double lat; double lon; float alt; float[4] q; "
+        "int8_t result"
+    )
     return (
         "camera_capture",
         0,
-        [
-            ("uint64_t", "timestamp", 0),
-            ("uint32_t", "seq", 0),
-            ("double", "lat", 0),
-            ("double", "lon", 0),
-            ("float", "alt", 0),
-            ("float", "q", 4),
-            ("int8_t", "result", 0),
-        ],
+        layout,
         {
             "timestamp": c.time_us,
             "seq": c.seq,

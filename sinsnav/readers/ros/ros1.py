@@ -41,6 +41,21 @@ def _rd32(buf: np.ndarray, i: int) -> int:
     )
 
 
+# the record header fields the walk reads, as bytes to compare in compiled code
+_OP, _CONN, _TIME = (np.frombuffer(name, np.uint8) for name in (b"op", b"conn", b"time"))
+
+
+@njit(cache=True)
+def _named(buf: np.ndarray, f0: int, nl: int, name: np.ndarray) -> bool:
+    """Whether the header field name at ``buf[f0:f0 + nl]`` is ``name``."""
+    if nl != name.size:
+        return False
+    for q in range(nl):  # noqa: SIM110 (numba compiles no generator for all())
+        if buf[f0 + q] != name[q]:
+            return False
+    return True
+
+
 def _walk_ros1(buf: np.ndarray, start: int, end: int) -> tuple[np.ndarray, int, int]:
     """Walk ROS 1 records in ``buf[start:end]``: <u32 header length><header><u32 data
     length><data>, header fields <u32 length>name=value.
@@ -98,25 +113,11 @@ def _walk_ros1_pass(buf: np.ndarray, start: int, end: int, out: np.ndarray, fill
                 e += 1
             nl = e - f0
             v0 = e + 1
-            if nl == 2 and buf[f0] == 111 and buf[f0 + 1] == 112 and v0 < f1:
+            if _named(buf, f0, nl, _OP) and v0 < f1:
                 o = int(buf[v0])
-            elif (
-                nl == 4
-                and buf[f0] == 99
-                and buf[f0 + 1] == 111
-                and buf[f0 + 2] == 110
-                and buf[f0 + 3] == 110
-                and v0 + 4 <= f1
-            ):
+            elif _named(buf, f0, nl, _CONN) and v0 + 4 <= f1:
                 c = _rd32(buf, v0)
-            elif (
-                nl == 4
-                and buf[f0] == 116
-                and buf[f0 + 1] == 105
-                and buf[f0 + 2] == 109
-                and buf[f0 + 3] == 101
-                and v0 + 8 <= f1
-            ):
+            elif _named(buf, f0, nl, _TIME) and v0 + 8 <= f1:
                 s = _rd32(buf, v0)
                 ns = _rd32(buf, v0 + 4)
             j = f1

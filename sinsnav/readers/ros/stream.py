@@ -8,7 +8,7 @@ import json
 import re
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -48,6 +48,8 @@ from .decode import (
 )
 
 VEL_MATCH_MAX_S = 0.1
+
+_E = TypeVar("_E", ImuKind, HeightDatum)
 
 
 # NavSatStatus.status -> GnssData.fix_type
@@ -152,16 +154,31 @@ def _decoded(chosen: list[RawTopic], notes: Notes):
             yield t, c, _times(c, t.topic, notes)
 
 
+def _setting(
+    kind: type[_E],
+    names: tuple[str, str, str, str],
+    options: dict[str, Any],
+    info: dict[str, Any],
+    path: Path,
+) -> tuple[_E, str | None]:
+    """A setting of the bag's stream, ``names`` = (reader option, key of the info topic,
+    default, the values allowed in words): the option, else the info topic's value, else the
+    default; and where it came from ("option", the info topic, or None for the default)."""
+    option, info_key, default, allowed = names
+    value = options.get(option) or info.get(info_key) or default
+    try:
+        chosen = kind(value)
+    except ValueError:
+        raise MissingDataError(f"{option} must be {allowed}, not {value!r}", path) from None
+    source = "option" if options.get(option) else INFO_TOPIC if info.get(info_key) else None
+    return chosen, source
+
+
 def _build_imus(topics, path, notes, options, info, meta):
     imus: list[ImuData] = []
     atts: list[AttitudeRef] = []
-    kind_opt = options.get("imu_kind") or info.get("imu_kind") or "sample"
-    try:
-        kind = ImuKind(kind_opt)
-    except ValueError:
-        raise MissingDataError(
-            f"imu_kind must be 'sample' or 'average', not {kind_opt!r}", path
-        ) from None
+    names = ("imu_kind", "imu_kind", "sample", "'sample' or 'average'")
+    kind, kind_from = _setting(ImuKind, names, options, info, path)
     temps = [t for t in topics.values() if t.msgtype == TEMP_T]
     chosen = _pick(topics, (IMU_T,), options.get("imu_topic"), "IMU", path)
     frames = {}
@@ -214,13 +231,7 @@ def _build_imus(topics, path, notes, options, info, meta):
                 )
             )
     meta["imu_topics"] = [d.name for d in imus]
-    meta["imu_kind_from"] = (
-        "option"
-        if options.get("imu_kind")
-        else INFO_TOPIC
-        if info.get("imu_kind")
-        else "default (sensor_msgs/Imu values are samples)"
-    )
+    meta["imu_kind_from"] = kind_from or "default (sensor_msgs/Imu values are samples)"
     meta["frame_ids"] = frames
     return tuple(imus), tuple(atts)
 
@@ -264,15 +275,79 @@ def _vel_topic(
     return cands[0]
 
 
+def _navsat_fix_type(status: np.ndarray, lat, lon, alt) -> np.ndarray:
+    """GnssData.fix_type from NavSatStatus.status, lowered where the position cannot carry
+    it: no fix without a valid horizontal position, 2D without a finite altitude."""
+    fix = np.full(status.size, 1, np.int64)
+    for s, f in _NAVSAT_FIX.items():
+        fix[status == s] = f
+    hpos = np.isfinite(lat) & np.isfinite(lon) & (np.abs(lat) <= 90) & (np.abs(lon) <= 360)
+    fix = np.where(~hpos, np.minimum(fix, 1), fix)
+    return np.where(hpos & (fix >= 3) & ~np.isfinite(alt), 2, fix)
+
+
+def _position_accuracy(c: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal and vertical 1-sigma from the NavSatFix covariance, NaN where its type is
+    unknown or the value not positive."""
+    cov = c["cov"]
+    known = c["cov_type"] != 0
+    with np.errstate(invalid="ignore"):
+        h = np.sqrt(0.5 * (cov[:, 0] + cov[:, 4]))
+        v = np.sqrt(cov[:, 8])
+    h_acc = np.where(known & np.isfinite(h) & (h > 0), h, np.nan)
+    v_acc = np.where(known & np.isfinite(v) & (v > 0), v, np.nan)
+    return h_acc, v_acc
+
+
+def _matched_velocity(
+    vt: RawTopic, tu: np.ndarray, fix: np.ndarray, notes: Notes
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(NED velocity, valid, speed 1-sigma) at the fix stamps ``tu``: the velocity topic's
+    nearest message within half the fix interval (at most VEL_MATCH_MAX_S); None where the
+    topic does not decode."""
+    vc = decode(vt, notes)
+    if not vc:
+        return None
+    n = tu.size
+    vel = np.full((n, 3), np.nan)
+    s_acc = np.full(n, np.nan)
+    tv = _times(vc, vt.topic, notes)
+    o = order_by_time(tv, vt.topic, notes)
+    tv = tv[o]
+    lin = enu_to_ned(vc["lin"][o])
+    tol = VEL_MATCH_MAX_S * 1e6
+    if n > 1:
+        tol = min(tol, 0.5 * float(np.median(np.diff(tu))))
+    j = np.clip(np.searchsorted(tv, tu), 1, max(tv.size - 1, 1))
+    if tv.size > 1:
+        j = np.where(np.abs(tv[j - 1] - tu) <= np.abs(tv[j] - tu), j - 1, j)
+    else:
+        j = np.zeros(n, np.int64)
+    near = np.abs(tv[j] - tu) <= tol
+    vel[near] = lin[j[near]]
+    vvalid = near & (fix >= 3) & np.isfinite(vel).all(axis=1)
+    if "cov" in vc:
+        cv = vc["cov"][o][j]
+        with np.errstate(invalid="ignore"):
+            s = np.sqrt(0.5 * (cv[:, 0] + cv[:, 7]))
+        s_acc = np.where(near & np.isfinite(s) & (s > 0), s, np.nan)
+    if not vvalid.any():
+        notes.add(f"{vt.topic}: no velocity message matches a fix stamp: position-only updates")
+    return vel, vvalid, s_acc
+
+
+def _gps_week_tow(tu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """GPS week and time of week (ms) of header stamps taken as UTC; -1 before 2000 (a
+    stamp on a clock that is not UTC)."""
+    week, tow = utc_us_to_gps(tu)
+    epoch_ok = tu * 1000 > EPOCH_2000_NS
+    return np.where(epoch_ok, week, -1), np.where(epoch_ok, tow, -1)
+
+
 def _build_gnss(topics, path, notes, options, info, meta) -> tuple[GnssData, ...]:
     chosen = _pick(topics, (FIX_T,), options.get("gnss_topic"), "GNSS", path)
-    datum_opt = options.get("gnss_height_datum") or info.get("height_datum") or "ellipsoid"
-    try:
-        datum = HeightDatum(datum_opt)
-    except ValueError:
-        raise MissingDataError(
-            f"gnss_height_datum must be 'ellipsoid' or 'msl', not {datum_opt!r}", path
-        ) from None
+    names = ("gnss_height_datum", "height_datum", "ellipsoid", "'ellipsoid' or 'msl'")
+    datum, datum_from = _setting(HeightDatum, names, options, info, path)
     out: list[GnssData] = []
     vel_used = None
     for t, c, tu in _decoded(chosen, notes):
@@ -281,59 +356,17 @@ def _build_gnss(topics, path, notes, options, info, meta) -> tuple[GnssData, ...
         c = {k: (v[idx] if k != "frame_id" else v) for k, v in c.items()}
         n = tu.size
         lat, lon, alt = c["lla"][:, 0], c["lla"][:, 1], c["lla"][:, 2]
-        st = c["status"]
-        fix = np.full(n, 1, np.int64)
-        for s, f in _NAVSAT_FIX.items():
-            fix[st == s] = f
-        hpos = np.isfinite(lat) & np.isfinite(lon) & (np.abs(lat) <= 90) & (np.abs(lon) <= 360)
-        fix = np.where(~hpos, np.minimum(fix, 1), fix)
-        fix = np.where(hpos & (fix >= 3) & ~np.isfinite(alt), 2, fix)
-        cov = c["cov"]
-        known = c["cov_type"] != 0
-        with np.errstate(invalid="ignore"):
-            h = np.sqrt(0.5 * (cov[:, 0] + cov[:, 4]))
-            v = np.sqrt(cov[:, 8])
-        h_acc = np.where(known & np.isfinite(h) & (h > 0), h, np.nan)
-        v_acc = np.where(known & np.isfinite(v) & (v > 0), v, np.nan)
-        vel = np.full((n, 3), np.nan)
-        vvalid = np.zeros(n, bool)
-        s_acc = np.full(n, np.nan)
+        fix = _navsat_fix_type(c["status"], lat, lon, alt)
+        h_acc, v_acc = _position_accuracy(c)
+        vel, vvalid, s_acc = np.full((n, 3), np.nan), np.zeros(n, bool), np.full(n, np.nan)
         vt = _vel_topic(topics, t.topic, options.get("gnss_vel_topic"), path) if not out else None
         if vt is not None and vt.offs.size:
-            vc = decode(vt, notes)
-            if vc:
-                tv = _times(vc, vt.topic, notes)
-                o = order_by_time(tv, vt.topic, notes)
-                tv = tv[o]
-                lin = enu_to_ned(vc["lin"][o])
-                tol = VEL_MATCH_MAX_S * 1e6
-                if n > 1:
-                    tol = min(tol, 0.5 * float(np.median(np.diff(tu))))
-                j = np.clip(np.searchsorted(tv, tu), 1, max(tv.size - 1, 1))
-                if tv.size > 1:
-                    j = np.where(np.abs(tv[j - 1] - tu) <= np.abs(tv[j] - tu), j - 1, j)
-                else:
-                    j = np.zeros(n, np.int64)
-                near = np.abs(tv[j] - tu) <= tol
-                vel[near] = lin[j[near]]
-                vvalid = near & (fix >= 3) & np.isfinite(vel).all(axis=1)
-                if "cov" in vc:
-                    cv = vc["cov"][o][j]
-                    with np.errstate(invalid="ignore"):
-                        s = np.sqrt(0.5 * (cv[:, 0] + cv[:, 7]))
-                    s_acc = np.where(near & np.isfinite(s) & (s > 0), s, np.nan)
+            matched = _matched_velocity(vt, tu, fix, notes)
+            if matched is not None:
+                vel, vvalid, s_acc = matched
                 vel_used = vt.topic
-                if not vvalid.any():
-                    notes.add(
-                        f"{vt.topic}: no velocity message matches a fix stamp: "
-                        "position-only updates"
-                    )
-        week, tow = utc_us_to_gps(tu)
-        epoch_ok = tu * 1000 > EPOCH_2000_NS
-        week = np.where(epoch_ok, week, -1)
-        tow = np.where(epoch_ok, tow, -1)
+        week, tow = _gps_week_tow(tu)
         und = info.get("undulation_m")
-        und_a = None if und is None else np.full(n, float(und))
         out.append(
             GnssData(
                 time_us=tu,
@@ -344,7 +377,7 @@ def _build_gnss(topics, path, notes, options, info, meta) -> tuple[GnssData, ...
                 vel_valid=vvalid,
                 fix_type=fix,
                 height_datum=datum,
-                undulation_m=und_a,
+                undulation_m=None if und is None else np.full(n, float(und)),
                 h_acc_m=h_acc,
                 v_acc_m=v_acc,
                 s_acc_mps=s_acc,
@@ -357,13 +390,7 @@ def _build_gnss(topics, path, notes, options, info, meta) -> tuple[GnssData, ...
         )
     meta["gnss_topics"] = [g.name for g in out]
     meta["gnss_velocity_topic"] = vel_used
-    meta["gnss_height_datum_from"] = (
-        "option"
-        if options.get("gnss_height_datum")
-        else INFO_TOPIC
-        if info.get("height_datum")
-        else "NavSatFix definition (ellipsoid)"
-    )
+    meta["gnss_height_datum_from"] = datum_from or "NavSatFix definition (ellipsoid)"
     if out and any(g.gps_week[0] >= 0 for g in out if len(g)):
         meta["gps_time_from"] = "NavSatFix header stamps taken as UTC (leap seconds by date)"
     if out and vel_used is None:
