@@ -115,7 +115,30 @@ def _clock(seconds: float) -> str:
     return f"{s // 60}:{s % 60:02d}"
 
 
-class StageProgress:
+class StatusLine:
+    """A line on ``file`` (stderr by default) redrawn in place, the terminal's one progress
+    line while shown; :meth:`clear` removes it."""
+
+    def __init__(self, file: IO[str] | None = None) -> None:
+        self.file = sys.stderr if file is None else file
+        self.shown = False
+
+    def show(self, text: str) -> None:
+        self.file.write(f"\r{text}\x1b[K")
+        self.file.flush()
+        self.shown = True
+        TERMINAL.line = self
+
+    def clear(self) -> None:
+        if self.shown:
+            self.file.write("\r\x1b[K")
+            self.file.flush()
+            self.shown = False
+        if TERMINAL.line is self:
+            TERMINAL.line = None
+
+
+class StageProgress(StatusLine):
     """One progress line for one log over all the stages of ``process`` (read, forward filter,
     smoother, compose, write), with the elapsed time and an estimate of the time left.
 
@@ -142,14 +165,13 @@ class StageProgress:
         file: IO[str] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        self.file = sys.stderr if file is None else file
+        super().__init__(file)
         self.enabled = enabled and self.file.isatty()
         self.label = label
         self.clock = clock
         self.t0 = clock()
         self.done = {name: 0.0 for name, _ in self.STAGES}
         self.stage = self.STAGES[0][0]
-        self.shown = False
         self._last: tuple[str, int] | None = None
         self._last_t = -1.0
 
@@ -185,15 +207,4 @@ class StageProgress:
         if self.shown and key == self._last and now - self._last_t < 0.5:
             return
         self._last, self._last_t = key, now
-        self.file.write(f"\r{self.text()}\x1b[K")
-        self.file.flush()
-        self.shown = True
-        TERMINAL.line = self
-
-    def clear(self) -> None:
-        if self.shown:
-            self.file.write("\r\x1b[K")
-            self.file.flush()
-            self.shown = False
-        if TERMINAL.line is self:
-            TERMINAL.line = None
+        self.show(self.text())

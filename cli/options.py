@@ -17,6 +17,8 @@ from typing import Any
 
 import click
 
+from sinsnav.errors import ConfigError
+
 from .common import TERMINAL, fail
 
 Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
@@ -128,33 +130,47 @@ def check_output_file(path: Path) -> str | None:
     return None
 
 
-def _out_folder(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path | None:
-    if value is not None:
-        why = check_output_folder(value)
-        if why:
-            raise click.BadParameter(why, ctx, param)
-    return value
+Callback = Callable[[click.Context, click.Parameter, Any], Any]
 
 
-def _out_file(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path | None:
-    if value is not None:
-        why = check_output_file(value)
-        if why:
-            raise click.BadParameter(why, ctx, param)
-    return value
+def _rejecting(fault: Callable[[Path], str | None]) -> Callback:
+    """A callback that makes what ``fault`` finds wrong with a given path a usage error."""
+
+    def callback(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path | None:
+        if value is not None:
+            why = fault(value)
+            if why:
+                raise click.BadParameter(why, ctx, param)
+        return value
+
+    return callback
 
 
-def _config(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path | None:
+def raising(check: Callable[[Path], object], error: type[Exception]) -> Callback:
+    """A callback that runs ``check`` on a given path: the ``error`` it raises is a usage
+    error (its message, one line, no traceback)."""
+
+    def callback(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path | None:
+        if value is not None:
+            try:
+                check(value)
+            except error as err:
+                raise click.BadParameter(str(err), ctx, param) from None
+        return value
+
+    return callback
+
+
+def _load_config(path: Path) -> None:
     """The whole file checked now: TOML syntax, tables, keys and values."""
-    if value is not None:
-        from sinsnav.config import load_toml
-        from sinsnav.errors import ConfigError
+    from sinsnav.config import load_toml
 
-        try:
-            load_toml(value)
-        except ConfigError as err:
-            raise click.BadParameter(str(err), ctx, param) from None
-    return value
+    load_toml(path)
+
+
+_out_folder = _rejecting(check_output_folder)
+_out_file = _rejecting(check_output_file)
+_config = raising(_load_config, ConfigError)
 
 
 def check_model(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
@@ -252,23 +268,23 @@ def imu() -> Decorator:
     )
 
 
-def imu_topic() -> Decorator:
+def _topic(sensor: str, message: str) -> Decorator:
+    """``--SENSOR-topic TOPIC``: which topic of a ROS bag holds that sensor's messages."""
     return click.option(
-        "--imu-topic",
+        f"--{sensor}-topic",
         default=None,
         metavar="TOPIC",
-        help="ROS bags: the sensor_msgs/Imu topic to use (default: the one with most messages).",
+        help=f"ROS bags: the sensor_msgs/{message} topic to use (default: the one with most "
+        "messages).",
     )
+
+
+def imu_topic() -> Decorator:
+    return _topic("imu", "Imu")
 
 
 def gnss_topic() -> Decorator:
-    return click.option(
-        "--gnss-topic",
-        default=None,
-        metavar="TOPIC",
-        help="ROS bags: the sensor_msgs/NavSatFix topic to use (default: the "
-        "one with most messages).",
-    )
+    return _topic("gnss", "NavSatFix")
 
 
 READERS = ("sinsnav", "pymavlink")

@@ -18,18 +18,18 @@ from pathlib import Path
 import click
 
 from . import options as opt
-from .common import TERMINAL, StageProgress, fail, handle_errors, on_sigterm, say
+from .common import TERMINAL, StageProgress, StatusLine, fail, handle_errors, on_sigterm, say
 
 
-class _BatchBar:
+class _BatchBar(StatusLine):
     """One progress line for a batch on stderr (only on a terminal, never with --quiet)."""
 
     def __init__(self, total: int, enabled: bool):
+        super().__init__()
         self.total = total
-        self.enabled = enabled and sys.stderr.isatty()
+        self.enabled = enabled and self.file.isatty()
         self.counts = {"ok": 0, "skipped": 0, "failed": 0}
         self.t0 = time.monotonic()
-        self.shown = False
 
     def count(self, status: str) -> None:
         self.counts[status] = self.counts.get(status, 0) + 1
@@ -40,22 +40,11 @@ class _BatchBar:
         n = sum(self.counts.values())
         fill = int(25 * n / max(self.total, 1))
         el = int(time.monotonic() - self.t0)
-        sys.stderr.write(
-            f"\r[{'#' * fill:25s}] {n}/{self.total} logs: {self.counts['ok']} ok, "
+        self.show(
+            f"[{'#' * fill:25s}] {n}/{self.total} logs: {self.counts['ok']} ok, "
             f"{self.counts['skipped']} skipped, {self.counts['failed']} failed "
-            f"{el // 3600}:{el // 60 % 60:02d}:{el % 60:02d}\x1b[K"
+            f"{el // 3600}:{el // 60 % 60:02d}:{el % 60:02d}"
         )
-        sys.stderr.flush()
-        self.shown = True
-        TERMINAL.line = self
-
-    def clear(self) -> None:
-        if self.shown:
-            sys.stderr.write("\r\x1b[K")
-            sys.stderr.flush()
-            self.shown = False
-        if TERMINAL.line is self:
-            TERMINAL.line = None
 
 
 def _fmt(v: float | None, spec: str) -> str:
@@ -158,7 +147,6 @@ def _report(rec, quiet: bool, single: bool) -> None:
     "-j",
     "--jobs",
     type=click.IntRange(min=1),
-    default=None,
     help="Logs processed at once, each in its own process (default: the cores available).",
 )
 @click.option(

@@ -37,15 +37,16 @@ def _parse_set(
     return out
 
 
-def _check_out(ctx: click.Context, param: click.Parameter, out: Path | None) -> Path | None:
-    if out is not None:
-        from sinsnav.sim.output import check_output
+def _check_output(out: Path) -> None:
+    from sinsnav.sim.output import check_output
 
-        try:
-            check_output(out)
-        except SinsnavError as err:
-            raise click.BadParameter(str(err), ctx, param) from None
-    return out
+    check_output(out)
+
+
+def _positive(name: str, metavar: str, help: str) -> opt.Decorator:
+    """An optional number above zero (None: the scenario's own)."""
+    positive = click.FloatRange(min=0, min_open=True)
+    return click.option(name, type=positive, default=None, metavar=metavar, help=help)
 
 
 def _list_scenarios() -> None:
@@ -60,7 +61,10 @@ def _list_scenarios() -> None:
 
 @opt.command("simulate", short_help="Write a simulated flight log with its truth.")
 @click.argument(
-    "out", required=False, type=click.Path(dir_okay=False, path_type=Path), callback=_check_out
+    "out",
+    required=False,
+    type=click.Path(dir_okay=False, path_type=Path),
+    callback=opt.raising(_check_output, SinsnavError),
 )
 @click.option(
     "--scenario",
@@ -77,27 +81,9 @@ def _list_scenarios() -> None:
     show_default=True,
     help="Seed: the flight is a pure function of scenario, seed and options.",
 )
-@click.option(
-    "--duration",
-    type=click.FloatRange(min=0, min_open=True),
-    default=None,
-    metavar="S",
-    help="Flight length in seconds (default: the scenario's).",
-)
-@click.option(
-    "--imu-rate",
-    type=click.FloatRange(min=0, min_open=True),
-    default=None,
-    metavar="HZ",
-    help="IMU sample rate (a whole number of microseconds per sample).",
-)
-@click.option(
-    "--gnss-rate",
-    type=click.FloatRange(min=0, min_open=True),
-    default=None,
-    metavar="HZ",
-    help="GNSS fix rate (a whole number of milliseconds per fix).",
-)
+@_positive("--duration", "S", "Flight length in seconds (default: the scenario's).")
+@_positive("--imu-rate", "HZ", "IMU sample rate (a whole number of microseconds per sample).")
+@_positive("--gnss-rate", "HZ", "GNSS fix rate (a whole number of milliseconds per fix).")
 @click.option("--no-mag", is_flag=True, help="Do not write MAG records.")
 @click.option("--no-att", is_flag=True, help="Do not write the onboard attitude (ATT).")
 @click.option(

@@ -560,13 +560,12 @@ def run(
     csv_path = Path(the_plan.out_dir, "batch.csv")
     try:
         if dask:
-            _run_dask(jobs, opts, force, dask, finish)
+            _run_dask(_Batch(jobs, opts, force, finish), dask)
         elif len(jobs) == 1 and not timeout:
             finish(0, process_one(jobs[0], opts, force, progress))
         else:
-            _run_local(
-                jobs, opts, force, workers or default_workers(), finish, timeout or None, on_notice
-            )
+            batch = _Batch(jobs, opts, force, finish)
+            _run_local(batch, workers or default_workers(), timeout or None, on_notice)
     except KeyboardInterrupt:
         records = [done[i] for i in sorted(done)]
         if the_plan.batch:
@@ -665,111 +664,137 @@ def _death(exitcode: int | None) -> str:
     return f"exit status {exitcode}: crashed"
 
 
+@dataclass
+class _Batch:
+    """What both runners are given: the jobs, :func:`process_one`'s options and ``force``,
+    and ``finish(index, record)`` for each log done."""
+
+    jobs: list[Job]
+    options: dict[str, Any]
+    force: bool
+    finish: Callable[[int, LogRecord], None]
+
+
 def _run_local(
-    jobs: list[Job],
-    options: dict[str, Any],
-    force: bool,
+    batch: _Batch,
     workers: int,
-    finish: Callable[[int, LogRecord], None],
     timeout: float | None = None,
     on_notice: Callable[[str], None] | None = None,
 ) -> None:
-    import multiprocessing as mp
-    from multiprocessing.connection import wait
+    _LocalWorkers(batch, workers, timeout, on_notice).run()
 
-    ctx = mp.get_context("spawn")  # no fork of a parent that may hold threads or locks
-    pending = deque(enumerate(jobs))
-    slots: list[_Slot] = []
-    several = min(workers, len(jobs)) > 1
 
-    def feed(slot: _Slot) -> None:
-        slot.task = pending.popleft() if pending else None
+class _LocalWorkers:
+    """Spawned worker processes, one pipe and one log at a time each; a worker that dies or
+    runs past ``timeout`` fails its log and a fresh one takes the next."""
+
+    def __init__(
+        self,
+        batch: _Batch,
+        workers: int,
+        timeout: float | None,
+        on_notice: Callable[[str], None] | None,
+    ) -> None:
+        import multiprocessing as mp
+
+        self.batch, self.timeout, self.on_notice = batch, timeout, on_notice
+        self.n_start = min(workers, len(batch.jobs))
+        self.ctx = mp.get_context("spawn")  # no fork of a parent that may hold threads or locks
+        self.pending = deque(enumerate(batch.jobs))
+        self.slots: list[_Slot] = []
+        self.several = self.n_start > 1
+
+    def feed(self, slot: _Slot) -> None:
+        slot.task = self.pending.popleft() if self.pending else None
         slot.started = time.monotonic()
+        b = self.batch
         with contextlib.suppress(OSError):  # dead already: its sentinel says so
-            slot.conn.send(
-                None if slot.task is None else (slot.task[0], slot.task[1], options, force)
-            )
+            slot.conn.send(None if slot.task is None else (*slot.task, b.options, b.force))
 
-    def start() -> None:
-        here, there = ctx.Pipe()
-        proc = ctx.Process(
-            target=_worker_main, args=(there, several), name="sinsnav-worker", daemon=True
+    def start(self) -> None:
+        here, there = self.ctx.Pipe()
+        proc = self.ctx.Process(
+            target=_worker_main, args=(there, self.several), name="sinsnav-worker", daemon=True
         )
         proc.start()
         there.close()
         slot = _Slot(proc, here)
-        slots.append(slot)
-        feed(slot)
+        self.slots.append(slot)
+        self.feed(slot)
 
-    def died(slot: _Slot, reason: str | None = None) -> None:
+    def died(self, slot: _Slot, reason: str | None = None) -> None:
         slot.proc.join(1)
         assert slot.task is not None
         i, job = slot.task
         _clean_after(job, slot.proc.pid)
-        finish(
-            i,
-            LogRecord(
-                job.display,
-                FAILED,
-                output=job.output,
-                reason=reason
-                or (
-                    "the worker process died while processing this log "
-                    f"({_death(slot.proc.exitcode)})"
-                ),
-            ),
+        reason = reason or (
+            f"the worker process died while processing this log ({_death(slot.proc.exitcode)})"
         )
+        self.batch.finish(i, LogRecord(job.display, FAILED, output=job.output, reason=reason))
         slot.task = None
         slot.conn.close()
-        slots.remove(slot)
-        if pending:
-            start()
+        self.slots.remove(slot)
+        if self.pending:
+            self.start()
 
-    def overdue(now: float) -> None:
-        for s in [s for s in slots if s.task is not None]:
-            if timeout and now - s.started > timeout:
+    def overdue(self, now: float) -> None:
+        for s in [s for s in self.slots if s.task is not None]:
+            if self.timeout and now - s.started > self.timeout:
                 _stop(s.proc)
-                died(s, f"timed out: still running after {timeout:g} s (--timeout); stopped")
+                self.died(
+                    s, f"timed out: still running after {self.timeout:g} s (--timeout); stopped"
+                )
 
-    try:
-        for _ in range(min(workers, len(jobs))):
-            start()
+    def receive(self, s: _Slot) -> None:
+        """What a ready worker sent: a record (then its next log), a notice, or its death."""
+        try:
+            got = s.conn.recv() if s.conn.poll() else None
+        except (EOFError, OSError):
+            got = None
+        if got is None:
+            if not s.proc.is_alive():
+                self.died(s)
+            return
+        if got[0] == NOTICE:
+            if self.on_notice:
+                self.on_notice(got[1])
+            return
+        self.batch.finish(*got)
+        self.feed(s)
+
+    def loop(self) -> None:
+        from multiprocessing.connection import wait
+
+        for _ in range(self.n_start):
+            self.start()
         while True:
-            busy = [s for s in slots if s.task is not None]
+            busy = [s for s in self.slots if s.task is not None]
             if not busy:
                 break
             wait_s = None
-            if timeout:
-                wait_s = max(0.05, min(s.started + timeout for s in busy) - time.monotonic())
+            if self.timeout:
+                first_due = min(s.started + self.timeout for s in busy)
+                wait_s = max(0.05, first_due - time.monotonic())
             ready = wait([s.conn for s in busy] + [s.proc.sentinel for s in busy], wait_s)
             if not ready:
-                overdue(time.monotonic())
+                self.overdue(time.monotonic())
                 continue
             for s in busy:
                 if s.conn in ready or s.proc.sentinel in ready:
-                    try:
-                        got = s.conn.recv() if s.conn.poll() else None
-                    except (EOFError, OSError):
-                        got = None
-                    if got is None:
-                        if not s.proc.is_alive():
-                            died(s)
-                        continue
-                    if got[0] == NOTICE:
-                        if on_notice:
-                            on_notice(got[1])
-                        continue
-                    finish(*got)
-                    feed(s)
-    except BaseException:
-        # Ctrl-C (or an error here): interrupt the workers, let them clean up, then make sure
-        for s in slots:
-            if s.proc.is_alive():
-                with contextlib.suppress(OSError):
-                    os.kill(s.proc.pid, signal.SIGINT)
-        _reap(slots, 10.0)
-        raise
-    _reap(slots, 10.0)
+                    self.receive(s)
+
+    def run(self) -> None:
+        try:
+            self.loop()
+        except BaseException:
+            # Ctrl-C (or an error here): interrupt the workers, let them clean up, then make sure
+            for s in self.slots:
+                if s.proc.is_alive():
+                    with contextlib.suppress(OSError):
+                        os.kill(s.proc.pid, signal.SIGINT)
+            _reap(self.slots, 10.0)
+            raise
+        _reap(self.slots, 10.0)
 
 
 def _stop(proc: Any, grace: float = 3.0) -> None:
@@ -803,13 +828,8 @@ def _worker_version() -> str:
     return __version__
 
 
-def _run_dask(
-    jobs: list[Job],
-    options: dict[str, Any],
-    force: bool,
-    address: str,
-    finish: Callable[[int, LogRecord], None],
-) -> None:
+def _run_dask(batch: _Batch, address: str) -> None:
+    jobs, finish = batch.jobs, batch.finish
     try:
         from distributed import Client, as_completed
     except ImportError as err:
@@ -847,8 +867,8 @@ def _run_dask(
         futures = client.map(
             process_one,
             jobs,
-            options=options,
-            force=force,
+            options=batch.options,
+            force=batch.force,
             pure=False,
             key=[f"sinsnav-process-{i}-{os.getpid()}-{time.time_ns()}" for i in range(len(jobs))],
         )

@@ -69,17 +69,17 @@ SCHEMA: dict[str, dict[str, str]] = {
 
 # Values that must be strictly positive (standard deviations may be zero, times may not).
 _POSITIVE = {"gyro_bias_tau_s", "accel_bias_tau_s"}
-_NONNEGATIVE = {
+#: The [imu] noise and bias standard deviations (the simulator's scenarios take them by the
+#: same names).
+IMU_SD_KEYS = (
     "gyro_arw_deg_rt_h",
     "gyro_bias_sd_deg_h",
     "gyro_turn_on_sd_deg_h",
     "accel_vrw_m_s_rt_h",
     "accel_bias_sd_mg",
     "accel_turn_on_sd_mg",
-    "vel_sd_m_s",
-    "delay_s",
-    "pos_sd_m",
-}
+)
+_NONNEGATIVE = {*IMU_SD_KEYS, "vel_sd_m_s", "delay_s", "pos_sd_m"}
 
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # The paper's simulated conditions (tactical-grade gyros, 1 Hz GNSS of 5-10 m).

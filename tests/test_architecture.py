@@ -166,17 +166,10 @@ def test_function_lengths_counts_and_exempts():
 # may only shrink, and none of them may grow. Split one, then delete its line.
 OVER_LIMIT_AFTER_FORMAT = {
     "sinsnav.analysis.info.format_info": 128,
-    "sinsnav.analysis.observability.heading_observability": 108,
-    "sinsnav.batch._run_local": 105,
     "sinsnav.nav.align.align_segment": 103,
     "sinsnav.nav.filter.run_forward": 149,
     "sinsnav.nav.gsf.run_gsf": 114,
-    "sinsnav.nn.apply.apply_network": 120,
     "sinsnav.readers.ros.stream._build_gnss": 105,
-    "sinsnav.report.checks.innovation_consistency": 103,
-    "sinsnav.sim.flight.simulate_flight": 140,
-    "sinsnav.training.data.training_segments": 141,
-    "sinsnav.training.train.train": 103,
     "sinsnav.writers.ros._ros_messages": 153,
 }
 

@@ -438,6 +438,8 @@ def _check_series(t, f_n, mat_nb=None):
         mat_nb = np.asarray(mat_nb, dtype=float)
         if mat_nb.shape != (t.size, 3, 3):
             raise ValueError(f"mat_nb must have shape ({t.size}, 3, 3), got {mat_nb.shape}")
+        if not np.all(np.isfinite(mat_nb)):
+            raise ValueError("mat_nb must be finite")
     return t, f_n, mat_nb
 
 
@@ -603,14 +605,7 @@ def heading_observability(
     flight at 50 Hz takes about 0.15 s.
     """
     t, f_n, mat_nb = _check_series(t, f_n, mat_nb)
-    if not np.all(np.isfinite(mat_nb)):
-        raise ValueError("mat_nb must be finite")
-    prior = dict(DEFAULT_PRIOR_SD)
-    if prior_sd:
-        unknown = set(prior_sd) - set(prior)
-        if unknown:
-            raise ConfigError(f"unknown prior_sd keys {sorted(unknown)}; known: {sorted(prior)}")
-        prior.update(prior_sd)
+    prior = _prior(prior_sd)
     change, fh_mean, n_win, nb, seg = _fh_change(t, f_n, window_s, segment_s)
 
     rank = _window_ranks(
@@ -620,7 +615,6 @@ def heading_observability(
         t, f_n, mat_nb, window_s, n_win, nb, seg, tau_a, tau_w, step_s, pos_sd, vel_sd, prior
     )
     t_start = t[0] + window_s * np.arange(n_win)
-    t_end = np.minimum(t_start + window_s, t[-1])
     params = {
         "model": "paper eq. 7 in NED (no Earth rate), GNSS position and velocity",
         "window_s": window_s, "segment_s": seg, "step_s": step_s, "tau_a_s": tau_a,
@@ -632,7 +626,7 @@ def heading_observability(
     }  # fmt: skip
     return WindowObservability(
         t_start=t_start,
-        t_end=t_end,
+        t_end=np.minimum(t_start + window_s, t[-1]),
         rank=rank,
         heading_degree=degree,
         heading_sd_deg=sd,
@@ -641,6 +635,17 @@ def heading_observability(
         unobservable=change < min_change,
         params=params,
     )
+
+
+def _prior(prior_sd: dict[str, float] | None) -> dict[str, float]:
+    """:data:`DEFAULT_PRIOR_SD` updated with ``prior_sd``; ConfigError for an unknown key."""
+    prior = dict(DEFAULT_PRIOR_SD)
+    if prior_sd:
+        unknown = set(prior_sd) - set(prior)
+        if unknown:
+            raise ConfigError(f"unknown prior_sd keys {sorted(unknown)}; known: {sorted(prior)}")
+        prior.update(prior_sd)
+    return prior
 
 
 def _window_ranks(t, f_n, mat_nb, n_win, nb, seg, tau_a, tau_w, min_change, min_rot_deg, tol):

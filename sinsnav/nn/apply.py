@@ -263,6 +263,60 @@ def _runs(t: np.ndarray, mask: np.ndarray) -> list[dict[str, float]]:
     ]
 
 
+def _model_summary(
+    model: NNModel, model_label: str | None, rng: tuple[float, float] | None
+) -> dict[str, Any]:
+    """The head of the summary's ``"nn"`` block: the model, the signals and the criterion."""
+    name = model.metadata.get("name") if isinstance(model.metadata, dict) else None
+    return {
+        "model": model_label or name or "model",
+        "n_hidden": model.n_hidden,
+        "activation": model.activation,
+        "units": {"input": model.input_unit, "output": model.output_unit},
+        "demonstration": name == "paper-table1",
+        "signals": {
+            "input": "dphi_y_body: -integral of the smoothed gyro drift about body y (FRD) "
+            "from the segment start, rad (the paper's dphi_y in body axes)",
+            "output": "dphi_z: the free-running solution's heading error about the up axis "
+            "(paper's z, = -psi_D), increment since the segment start",
+            "correction": "yaw_nn = yaw_smoothed + (dphi_z_nn - dphi_z_filter)",
+        },
+        "criterion": {
+            "unobservable_mask": {
+                "window_s": MASK_WINDOW_S,
+                "segment_s": MASK_SEGMENT_S,
+                "min_change_mps2": MASK_MIN_CHANGE,
+            },
+            "input_range_rad": None if rng is None else [rng[0], rng[1]],
+        },
+    }
+
+
+def _warn_doubtful(agree, sd_obs, rng, unobs, in_range) -> None:
+    """Warn (for :func:`apply_network`'s caller) when the network disagrees with the filter
+    where heading is observable, or its input leaves the training range."""
+    if (
+        sd_obs is not None
+        and agree["rms"] is not None
+        and agree["rms"] > 1.0
+        and agree["rms"] > DISAGREEMENT_FACTOR * sd_obs
+    ):
+        warnings.warn(
+            f"the network disagrees with the filter where heading is observable: rms "
+            f"{agree['rms']:.3g} arcmin against a smoothed heading sd of {sd_obs:.3g} arcmin; "
+            "its heading correction is doubtful for this flight (another IMU, temperature "
+            "history or drift regime than it was trained on?)",
+            stacklevel=3,
+        )
+    if rng is not None and unobs.any() and np.mean(~in_range[unobs]) > 0.0:
+        frac = float(np.mean(~in_range[unobs]))
+        warnings.warn(
+            f"the network's input leaves its training range on {100 * frac:.0f} % "
+            "of the unobservable samples: not applied there",
+            stacklevel=3,
+        )
+
+
 def apply_network(
     model: NNModel,
     t,
@@ -316,28 +370,8 @@ def apply_network(
         sd_obs = round(float(np.median(np.asarray(sd_yaw_deg)[obs])) * 60.0, 4)
     dur = float(t[-1] - t[0]) if t.size > 1 else 0.0
     dt = np.gradient(t) if t.size > 1 else np.zeros(t.size)
-    name = model.metadata.get("name") if isinstance(model.metadata, dict) else None
     summary: dict[str, Any] = {
-        "model": model_label or name or "model",
-        "n_hidden": model.n_hidden,
-        "activation": model.activation,
-        "units": {"input": model.input_unit, "output": model.output_unit},
-        "demonstration": name == "paper-table1",
-        "signals": {
-            "input": "dphi_y_body: -integral of the smoothed gyro drift about body y (FRD) "
-            "from the segment start, rad (the paper's dphi_y in body axes)",
-            "output": "dphi_z: the free-running solution's heading error about the up axis "
-            "(paper's z, = -psi_D), increment since the segment start",
-            "correction": "yaw_nn = yaw_smoothed + (dphi_z_nn - dphi_z_filter)",
-        },
-        "criterion": {
-            "unobservable_mask": {
-                "window_s": MASK_WINDOW_S,
-                "segment_s": MASK_SEGMENT_S,
-                "min_change_mps2": MASK_MIN_CHANGE,
-            },
-            "input_range_rad": None if rng is None else [rng[0], rng[1]],
-        },
+        **_model_summary(model, model_label, rng),
         "unobservable_fraction": round(float(unobs.mean()), 4) if t.size else 0.0,
         "applied_fraction": round(float(applied.mean()), 4) if t.size else 0.0,
         "applied_s": round(float(np.sum(dt[applied])), 3),
@@ -354,26 +388,7 @@ def apply_network(
         "heading_change_arcmin": _stats_arcmin(delta[applied]),
         "agreement_where_observable_arcmin": {**agree, "median_sd_yaw_smoothed": sd_obs},
     }
-    if (
-        sd_obs is not None
-        and agree["rms"] is not None
-        and agree["rms"] > 1.0
-        and agree["rms"] > DISAGREEMENT_FACTOR * sd_obs
-    ):
-        warnings.warn(
-            f"the network disagrees with the filter where heading is observable: rms "
-            f"{agree['rms']:.3g} arcmin against a smoothed heading sd of {sd_obs:.3g} arcmin; "
-            "its heading correction is doubtful for this flight (another IMU, temperature "
-            "history or drift regime than it was trained on?)",
-            stacklevel=2,
-        )
-    if rng is not None and unobs.any() and np.mean(~in_range[unobs]) > 0.0:
-        frac = float(np.mean(~in_range[unobs]))
-        warnings.warn(
-            f"the network's input leaves its training range on {100 * frac:.0f} % "
-            "of the unobservable samples: not applied there",
-            stacklevel=2,
-        )
+    _warn_doubtful(agree, sd_obs, rng, unobs, in_range)
     return NNApplication(
         x=x,
         dphi_z_nn=z_nn,

@@ -151,14 +151,7 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
         if src == "zupt" and not sel_src.any():
             continue  # no rest detected: nothing to say
         bands = (ZUPT_PASS, ZUPT_WARN) if src == "zupt" else (NIS_PASS, NIS_WARN)
-        rms: dict[str, float] = {}
-        stat: dict[str, str] = {}
-        for c in comps:
-            z = inn["normalised"][sel_src & (inn["component"] == c) & inn["accepted"]]
-            z = z[np.isfinite(z)]
-            if z.size >= NIS_MIN_SAMPLES:
-                rms[c] = float(np.sqrt(np.mean(z**2)))
-                stat[c] = _band(rms[c], *bands)
+        rms, stat = _component_rms(inn, sel_src, comps, bands)
         learned = _learned_low(out, src, rms, bands[1][0])
         for c in learned:
             stat[c] = WARN  # pessimistic only below what the learned noise can reach
@@ -176,66 +169,89 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
             )
             continue
         value = ", ".join(f"{c} {v:.2f}" for c, v in rms.items())
-        hi = [c for c, v in rms.items() if v > bands[0][1]]
-        lo = [c for c, v in rms.items() if v < bands[0][0]]
-        if status == PASS:
-            detail = (
-                "the innovations are as large as the filter predicts: its covariance "
-                "and the measurement noise agree with the data"
-            )
-            if src == "zupt":
-                detail = (
-                    "the vehicle was at rest where the rest detector said so (the "
-                    "updates' noise is wide on purpose)"
-                )
-        else:
-            parts = []
-            if hi:
-                parts.append(
-                    f"{', '.join(hi)} larger than predicted: the filter is "
-                    "over-confident (noise set too low, unmodelled errors, a wrong "
-                    "lever arm or latency)"
-                )
-            if lo:
-                parts.append(
-                    f"{', '.join(lo)} smaller than predicted: the filter is "
-                    "pessimistic (noise set too high; its sigmas are too large)"
-                )
-            detail = "; ".join(parts)
-            if learned:
-                detail += (
-                    f" ({', '.join(learned)}: the receiver's noise was learned from the "
-                    "first pass (summary gnss_noise_scale) and is smaller still than "
-                    "its bound or the accuracy floors allow: a warning, not a failure)"
-                )
-
-        def lim(v: float, bands: tuple = bands) -> float:
-            return bands[1][1] if v > bands[1][1] else bands[1][0]
-
-        reason = "; ".join(
-            f"{c} RMS {fmt_vs(v, lim(v), min_nd=2)} outside {bands[1][0]:g}-{bands[1][1]:g}"
-            for c, v in rms.items()
-            if stat[c] == FAIL
-        )
-        if reason:
-            reason += (
-                ": over-confident"
-                if any(rms[c] > bands[1][1] for c in rms if stat[c] == FAIL)
-                else ": pessimistic"
-            )
         checks.append(
             Check(
                 f"nis_{src}",
                 f"Innovation consistency: {title}",
                 status,
                 value,
-                detail,
+                _nis_detail(src, status, rms, bands, learned),
                 crit_z if src == "zupt" else crit,
                 {"rms": rms},
-                reason,
+                _nis_reason(rms, stat, bands),
             )
         )
     return checks
+
+
+def _component_rms(inn, sel_src, comps, bands) -> tuple[dict[str, float], dict[str, str]]:
+    """The RMS of the accepted normalised innovations of each component with enough of
+    them, and its band."""
+    rms: dict[str, float] = {}
+    stat: dict[str, str] = {}
+    for c in comps:
+        z = inn["normalised"][sel_src & (inn["component"] == c) & inn["accepted"]]
+        z = z[np.isfinite(z)]
+        if z.size >= NIS_MIN_SAMPLES:
+            rms[c] = float(np.sqrt(np.mean(z**2)))
+            stat[c] = _band(rms[c], *bands)
+    return rms, stat
+
+
+def _nis_detail(src: str, status: str, rms: dict[str, float], bands, learned: list[str]) -> str:
+    """What the innovations' RMS says about the filter."""
+    if status == PASS:
+        if src == "zupt":
+            return (
+                "the vehicle was at rest where the rest detector said so (the "
+                "updates' noise is wide on purpose)"
+            )
+        return (
+            "the innovations are as large as the filter predicts: its covariance "
+            "and the measurement noise agree with the data"
+        )
+    hi = [c for c, v in rms.items() if v > bands[0][1]]
+    lo = [c for c, v in rms.items() if v < bands[0][0]]
+    parts = []
+    if hi:
+        parts.append(
+            f"{', '.join(hi)} larger than predicted: the filter is "
+            "over-confident (noise set too low, unmodelled errors, a wrong "
+            "lever arm or latency)"
+        )
+    if lo:
+        parts.append(
+            f"{', '.join(lo)} smaller than predicted: the filter is "
+            "pessimistic (noise set too high; its sigmas are too large)"
+        )
+    detail = "; ".join(parts)
+    if learned:
+        detail += (
+            f" ({', '.join(learned)}: the receiver's noise was learned from the "
+            "first pass (summary gnss_noise_scale) and is smaller still than "
+            "its bound or the accuracy floors allow: a warning, not a failure)"
+        )
+    return detail
+
+
+def _nis_reason(rms: dict[str, float], stat: dict[str, str], bands) -> str:
+    """The failing components against the warn band, and which way they fail."""
+
+    def lim(v: float) -> float:
+        return bands[1][1] if v > bands[1][1] else bands[1][0]
+
+    reason = "; ".join(
+        f"{c} RMS {fmt_vs(v, lim(v), min_nd=2)} outside {bands[1][0]:g}-{bands[1][1]:g}"
+        for c, v in rms.items()
+        if stat[c] == FAIL
+    )
+    if reason:
+        reason += (
+            ": over-confident"
+            if any(rms[c] > bands[1][1] for c in rms if stat[c] == FAIL)
+            else ": pessimistic"
+        )
+    return reason
 
 
 def _learned_low(out: FlightOutputs, src: str, rms: dict[str, float], low: float) -> list[str]:

@@ -22,6 +22,11 @@ from .trajectory import UNOBSERVABLE_KINDS, Segment, Trajectory
 FIRMWARE = "ArduCopter V4.7.0-dev (sinsnav-sim)"
 FRAME = "QUAD/X"
 _OUTAGE_ACC_M = 99.99  # accuracies logged while the receiver has no fix
+#: The fields of the VER record (the firmware's version and build).
+_VERSION: dict[str, Any] = {
+    "BT": 3, "BST": 65535, "Maj": 4, "Min": 7, "Pat": 0, "FWT": 0, "GH": 0, "FWS": FIRMWARE,
+    "APJ": 0, "BU": 2, "FV": 2, "IMI": 0, "ICI": 0,
+}  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,33 +168,20 @@ def _accuracies(sc: Scenario) -> tuple[float, float, float]:
 def _params(sc: Scenario) -> list[tuple[str, float, float]]:
     """(name, value, default) of the PARM records, ArduCopter 4.7 names."""
     lever = sc.lever_arm_m
+    mag = int(sc.mag)
     return [
-        ("FORMAT_VERSION", 120, 120),
-        ("SYSID_THISMAV", 1, 1),
-        ("FRAME_CLASS", 1, 0),
-        ("FRAME_TYPE", 1, 1),
-        ("SCHED_LOOP_RATE", 400, 400),
-        ("AHRS_EKF_TYPE", 3, 3),
-        ("AHRS_ORIENTATION", 0, 0),
-        ("INS_FAST_SAMPLE", 1, 1),
-        ("INS_GYRO_FILTER", 20, 20),
-        ("INS_ACCEL_FILTER", 20, 20),
-        ("INS_POS1_X", 0, 0),
-        ("INS_POS1_Y", 0, 0),
-        ("INS_POS1_Z", 0, 0),
-        ("COMPASS_ENABLE", int(sc.mag), 1),
-        ("COMPASS_USE", int(sc.mag), 1),
-        ("EK3_SRC1_YAW", 1 if sc.mag else 0, 1),
-        ("GPS_AUTO_SWITCH", 1, 1),
-        ("GPS_PRIMARY", 0, 0),
-        ("GPS1_TYPE", 1, 1),
+        ("FORMAT_VERSION", 120, 120), ("SYSID_THISMAV", 1, 1),
+        ("FRAME_CLASS", 1, 0), ("FRAME_TYPE", 1, 1), ("SCHED_LOOP_RATE", 400, 400),
+        ("AHRS_EKF_TYPE", 3, 3), ("AHRS_ORIENTATION", 0, 0),
+        ("INS_FAST_SAMPLE", 1, 1), ("INS_GYRO_FILTER", 20, 20), ("INS_ACCEL_FILTER", 20, 20),
+        ("INS_POS1_X", 0, 0), ("INS_POS1_Y", 0, 0), ("INS_POS1_Z", 0, 0),
+        ("COMPASS_ENABLE", mag, 1), ("COMPASS_USE", mag, 1), ("EK3_SRC1_YAW", mag, 1),
+        ("GPS_AUTO_SWITCH", 1, 1), ("GPS_PRIMARY", 0, 0), ("GPS1_TYPE", 1, 1),
         ("GPS1_RATE_MS", round(1000.0 / sc.gnss_rate_hz), 200),
-        ("GPS1_POS_X", lever[0], 0),
-        ("GPS1_POS_Y", lever[1], 0),
-        ("GPS1_POS_Z", lever[2], 0),
+        ("GPS1_POS_X", lever[0], 0), ("GPS1_POS_Y", lever[1], 0), ("GPS1_POS_Z", lever[2], 0),
         ("GPS1_DELAY_MS", round(sc.delay_s * 1000.0), 0),
         ("LOG_BITMASK", 180222, 180222),
-    ]
+    ]  # fmt: skip
 
 
 def _imu(sc: Scenario, seed: int, kin, t: np.ndarray):
@@ -389,15 +381,16 @@ def _att(sc: Scenario, seed: int, traj: Trajectory, t0_us: int, t_end_us: int) -
     )
 
 
-def _stream(
-    records: dict[str, list[np.ndarray]], source: str, sc: Scenario, seed: int
-) -> LogStream:
-    """The common stream decoded from the records exactly as a reader decodes the file."""
+def _time_us(record: np.ndarray) -> np.ndarray:
+    return record["TimeUS"].astype(np.int64)
+
+
+def _stream_imus(records: dict[str, list[np.ndarray]], source: str) -> tuple[ImuData, ...]:
     imu = records["IMU"][0]
     d = df.decode
-    imus = (
+    return (
         ImuData(
-            time_us=imu["TimeUS"].astype(np.int64),
+            time_us=_time_us(imu),
             gyro=np.column_stack([d(imu, c) for c in ("GyrX", "GyrY", "GyrZ")]),
             accel=np.column_stack([d(imu, c) for c in ("AccX", "AccY", "AccZ")]),
             kind=ImuKind.SAMPLE,
@@ -407,16 +400,20 @@ def _stream(
             source=source,
         ),
     )
+
+
+def _stream_gnss(records: dict[str, list[np.ndarray]], source: str) -> tuple[GnssData, ...]:
     gps, gpa = records["GPS"][0], records["GPA"][0]
+    d = df.decode
     fix = gps["Status"].astype(np.int64)
     crs = np.radians(d(gps, "GCrs"))
     spd = d(gps, "Spd")
     vel = np.column_stack([spd * np.cos(crs), spd * np.sin(crs), d(gps, "VZ")])
     alt = d(gps, "Alt")
     sacc = d(gpa, "SAcc")
-    gnss = (
+    return (
         GnssData(
-            time_us=gps["TimeUS"].astype(np.int64),
+            time_us=_time_us(gps),
             lat_deg=d(gps, "Lat"),
             lon_deg=d(gps, "Lng"),
             height_m=alt,
@@ -437,44 +434,43 @@ def _stream(
             source=source,
         ),
     )
-    mags: tuple[MagData, ...] = ()
-    if records.get("MAG"):
-        m = records["MAG"][0]
-        mags = (
-            MagData(
-                time_us=m["TimeUS"].astype(np.int64),
-                field_ut=np.column_stack([d(m, c) for c in ("MagX", "MagY", "MagZ")]) * 0.1,
-                instance=0,
-                name="MAG[0]",
-                source=source,
-            ),
-        )
-    att: tuple[AttitudeRef, ...] = ()
-    if records.get("ATT"):
-        a = records["ATT"][0]
-        att = (
-            AttitudeRef(
-                time_us=a["TimeUS"].astype(np.int64),
-                roll_deg=d(a, "Roll"),
-                pitch_deg=d(a, "Pitch"),
-                yaw_deg=d(a, "Yaw"),
-                name="ATT",
-                source=source,
-            ),
-        )
+
+
+def _stream_mags(records: dict[str, list[np.ndarray]], source: str) -> tuple[MagData, ...]:
+    if not records.get("MAG"):
+        return ()
+    m = records["MAG"][0]
+    field_ut = np.column_stack([df.decode(m, c) for c in ("MagX", "MagY", "MagZ")]) * 0.1
+    return (
+        MagData(time_us=_time_us(m), field_ut=field_ut, instance=0, name="MAG[0]", source=source),
+    )
+
+
+def _stream_attitude(records: dict[str, list[np.ndarray]], source: str) -> tuple[AttitudeRef, ...]:
+    if not records.get("ATT"):
+        return ()
+    a = records["ATT"][0]
+    roll, pitch, yaw = (df.decode(a, c) for c in ("Roll", "Pitch", "Yaw"))
+    return (AttitudeRef(_time_us(a), roll, pitch, yaw, name="ATT", source=source),)
+
+
+def _stream(
+    records: dict[str, list[np.ndarray]], source: str, sc: Scenario, seed: int
+) -> LogStream:
+    """The common stream decoded from the records exactly as a reader decodes the file."""
     parm = records["PARM"][0]
     names, values = df.decode(parm, "Name").tolist(), df.decode(parm, "Value").tolist()
     params = dict(zip(names, values, strict=True))
     return LogStream(
         source=source,
         format="ardupilot-dataflash",
-        imus=imus,
-        gnss=gnss,
-        mags=mags,
-        attitude_ref=att,
-        params=params,
         firmware=FIRMWARE,
         vehicle_type="copter",
+        params=params,
+        imus=_stream_imus(records, source),
+        gnss=_stream_gnss(records, source),
+        mags=_stream_mags(records, source),
+        attitude_ref=_stream_attitude(records, source),
         meta={
             "firmware_full": FIRMWARE,
             "frame": FRAME,
@@ -500,18 +496,69 @@ def simulate_flight(
     seed = int(seed)
     sc = resolve_scenario(scenario, duration_s, **overrides)
     traj = build_trajectory(sc)
+    time_us = _imu_times(sc)
+    t = time_us * 1e-6
+    t0_us, t_end_us = int(time_us[0]), int(time_us[-1])
+    kin = traj.evaluate(t)
+    e = _imu(sc, seed, kin, t)
+    gps, gpa, gnss_truth = _gnss(sc, seed, traj, t0_us, t_end_us)
+    names = ["FMT", "UNIT", "MULT", "FMTU", "PARM", "MSG", "VER", "IMU", "GPS", "GPA"]
+    imu = _imu_record(sc, time_us, e)
+    records: dict[str, list[np.ndarray]] = {"IMU": [imu], "GPS": [gps], "GPA": [gpa]}
+    if sc.mag:
+        names.append("MAG")
+        records["MAG"] = [_mag(sc, seed, traj, t0_us, t_end_us)]
+    if sc.att:
+        names.append("ATT")
+        records["ATT"] = [_att(sc, seed, traj, t0_us, t_end_us)]
+    # camera triggers: CAM records on the survey legs, truth at the camera
+    cam = _camera.simulate_camera(sc, seed, traj, traj.segments, f"simulated:{sc.name}:seed={seed}")
+    if cam is not None:
+        names.append("CAM")
+        records["CAM"] = [cam[0]]
+    hdr_us = max(t0_us - 500_000, 0)
+    records.update(_header_records(sc, seed, hdr_us, int(gps["TimeUS"][0])))
+    records["FMT"] = df.format_records(names)
+    records["UNIT"], records["MULT"], records["FMTU"] = (
+        [r] for r in df.unit_records(names, hdr_us)
+    )
+    source = f"simulated:{sc.name}:seed={seed}"
+    stream = _stream(records, source, sc, seed)
+    if cam is not None:
+        stream = replace(stream, camera=cam[1])
+    segments = traj.segments
+    config = _filter_config(sc)
+    if cam is not None:
+        config["camera"] = _camera.camera_config(sc)
+    return SimResult(
+        stream=stream,
+        truth=_truth(sc, time_us, kin, e),
+        config=config,
+        truth_params=_truth_params(sc, seed, e, segments),
+        scenario=sc,
+        seed=seed,
+        segments=segments,
+        records=records,
+        gnss_truth=gnss_truth,
+        trajectory=traj,
+        camera_truth=None if cam is None else cam[2],
+    )
+
+
+def _imu_times(sc: Scenario) -> np.ndarray:
+    """The IMU sample times, us: a whole number of us apart, from about ``log_start_s``."""
     dt_us = round(1e6 / sc.imu_rate_hz)
     t0_us = round(sc.log_start_s * 1e6 / dt_us) * dt_us
     n = round(sc.duration_s * sc.imu_rate_hz)
-    time_us = t0_us + np.arange(n, dtype=np.int64) * dt_us
-    t = time_us * 1e-6
-    t_end_us = int(time_us[-1])
-    kin = traj.evaluate(t)
-    e = _imu(sc, seed, kin, t)
+    return t0_us + np.arange(n, dtype=np.int64) * dt_us
+
+
+def _imu_record(sc: Scenario, time_us: np.ndarray, e: dict) -> np.ndarray:
+    """The IMU records of the samples ``e`` (from :func:`_imu`)."""
     rate = round(sc.imu_rate_hz)
-    imu = df.encode(
+    return df.encode(
         "IMU",
-        n,
+        time_us.size,
         TimeUS=time_us,
         I=0,
         GyrX=e["gyro"][:, 0],
@@ -528,66 +575,34 @@ def simulate_flight(
         GHz=rate,
         AHz=rate,
     )
-    gps, gpa, gnss_truth = _gnss(sc, seed, traj, t0_us, t_end_us)
-    hdr_us = max(t0_us - 500_000, 0)
-    names = ["FMT", "UNIT", "MULT", "FMTU", "PARM", "MSG", "VER", "IMU", "GPS", "GPA"]
-    records: dict[str, list[np.ndarray]] = {"IMU": [imu], "GPS": [gps], "GPA": [gpa]}
-    if sc.mag:
-        names.append("MAG")
-        records["MAG"] = [_mag(sc, seed, traj, t0_us, t_end_us)]
-    if sc.att:
-        names.append("ATT")
-        records["ATT"] = [_att(sc, seed, traj, t0_us, t_end_us)]
-    # camera triggers: CAM records on the survey legs, truth at the camera
-    cam = _camera.simulate_camera(sc, seed, traj, traj.segments, f"simulated:{sc.name}:seed={seed}")
-    if cam is not None:
-        names.append("CAM")
-        records["CAM"] = [cam[0]]
+
+
+def _header_records(
+    sc: Scenario, seed: int, hdr_us: int, first_fix_us: int
+) -> dict[str, list[np.ndarray]]:
+    """The PARM, MSG and VER records: parameters and firmware at ``hdr_us``, the EKF's
+    message at the first fix."""
     prm = _params(sc)
-    records["PARM"] = [
-        df.encode(
-            "PARM",
-            len(prm),
-            TimeUS=hdr_us,
-            Name=[p[0] for p in prm],
-            Value=[float(p[1]) for p in prm],
-            Default=[float(p[2]) for p in prm],
-        )
-    ]
-    msgs = [FIRMWARE, f"Frame: {FRAME}", f"sinsnav simulate {sc.name} seed {seed}"[:64]]
-    records["MSG"] = [
-        df.encode("MSG", len(msgs), TimeUS=hdr_us, Message=msgs),
-        df.encode("MSG", 1, TimeUS=int(gps["TimeUS"][0]), Message="EKF3 IMU0 is using GPS"),
-    ]
-    records["VER"] = [
-        df.encode(
-            "VER",
-            1,
-            TimeUS=hdr_us,
-            BT=3,
-            BST=65535,
-            Maj=4,
-            Min=7,
-            Pat=0,
-            FWT=0,
-            GH=0,
-            FWS=FIRMWARE,
-            APJ=0,
-            BU=2,
-            FV=2,
-            IMI=0,
-            ICI=0,
-        )
-    ]
-    records["FMT"] = df.format_records(names)
-    records["UNIT"], records["MULT"], records["FMTU"] = (
-        [r] for r in df.unit_records(names, hdr_us)
+    parm = df.encode(
+        "PARM",
+        len(prm),
+        TimeUS=hdr_us,
+        Name=[p[0] for p in prm],
+        Value=[float(p[1]) for p in prm],
+        Default=[float(p[2]) for p in prm],
     )
-    source = f"simulated:{sc.name}:seed={seed}"
-    stream = _stream(records, source, sc, seed)
-    if cam is not None:
-        stream = replace(stream, camera=cam[1])
-    truth = Truth(
+    msgs = [FIRMWARE, f"Frame: {FRAME}", f"sinsnav simulate {sc.name} seed {seed}"[:64]]
+    msg = [
+        df.encode("MSG", len(msgs), TimeUS=hdr_us, Message=msgs),
+        df.encode("MSG", 1, TimeUS=first_fix_us, Message="EKF3 IMU0 is using GPS"),
+    ]
+    ver = df.encode("VER", 1, TimeUS=hdr_us, **_VERSION)
+    return {"PARM": [parm], "MSG": msg, "VER": [ver]}
+
+
+def _truth(sc: Scenario, time_us: np.ndarray, kin, e: dict) -> Truth:
+    """The truth at the IMU samples: the trajectory ``kin`` and the sensor errors ``e``."""
+    return Truth(
         time_us=time_us,
         lat_deg=np.degrees(kin.lat),
         lon_deg=np.degrees(kin.lon),
@@ -604,24 +619,6 @@ def simulate_flight(
         gyro_true=kin.gyro,
         accel_true=kin.accel,
         undulation_m=float(sc.undulation_m),
-    )
-    segments = traj.segments
-    tp = _truth_params(sc, seed, e, segments)
-    config = _filter_config(sc)
-    if cam is not None:
-        config["camera"] = _camera.camera_config(sc)
-    return SimResult(
-        stream=stream,
-        truth=truth,
-        config=config,
-        truth_params=tp,
-        scenario=sc,
-        seed=seed,
-        segments=segments,
-        records=records,
-        gnss_truth=gnss_truth,
-        trajectory=traj,
-        camera_truth=None if cam is None else cam[2],
     )
 
 

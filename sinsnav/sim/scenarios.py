@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import PRESETS
+from ..config import IMU_SD_KEYS, PRESETS
 from ..errors import ConfigError
 from .trajectory import Planner, Trajectory
 
@@ -155,12 +155,7 @@ _POSITIVE = {
 }
 _NONNEG = {
     "log_start_s",
-    "gyro_arw_deg_rt_h",
-    "gyro_bias_sd_deg_h",
-    "gyro_turn_on_sd_deg_h",
-    "accel_vrw_m_s_rt_h",
-    "accel_bias_sd_mg",
-    "accel_turn_on_sd_mg",
+    *IMU_SD_KEYS,
     "temp_noise_c",
     "gnss_vel_sd_m_s",
     "delay_s",
@@ -526,6 +521,15 @@ _MEMS_SENSORS: dict[str, Any] = {
     "delay_s": 0.12,
 }
 
+_MEMS = Scenario(
+    name="mems",
+    duration_s=900.0,
+    **_MEMS_SENSORS,
+    outages=((500.0, 20.0),),
+    description="Consumer MEMS IMU at 400 Hz (PRESETS['mems']), 5 Hz GNSS of 1.5 m, "
+    "antenna lever arm, 120 ms delay, one 20 s GNSS outage; 15 min.",
+)
+
 SCENARIOS: dict[str, Scenario] = {
     "paper": _PAPER,
     "paper-temp": dataclasses.replace(
@@ -535,18 +539,12 @@ SCENARIOS: dict[str, Scenario] = {
         description="The paper's conditions with the temperature-driven gyro drift ten times "
         "the independent drift (temp_ratio = 10: GM and turn-on sds scaled down).",
     ),
-    "mems": Scenario(
-        name="mems",
-        duration_s=900.0,
-        **_MEMS_SENSORS,
-        outages=((500.0, 20.0),),
-        description="Consumer MEMS IMU at 400 Hz (PRESETS['mems']), 5 Hz GNSS of 1.5 m, "
-        "antenna lever arm, 120 ms delay, one 20 s GNSS outage; 15 min.",
-    ),
-    "gnss-correlated": Scenario(
+    "mems": _MEMS,
+    "gnss-correlated": dataclasses.replace(
+        _MEMS,
         name="gnss-correlated",
-        duration_s=900.0,
-        **{**_MEMS_SENSORS, "gnss_pos_sd_m": (0.5, 0.5, 1.0)},
+        outages=(),
+        gnss_pos_sd_m=(0.5, 0.5, 1.0),
         gnss_corr_sd_m=(1.4, 1.4, 2.8),
         gnss_corr_tau_s=120.0,
         description="The mems scenario with time-correlated GNSS position errors: white "
@@ -562,22 +560,23 @@ SCENARIOS: dict[str, Scenario] = {
         description="3 minutes: 60 s on the ground, one leg with a turn and a sideways move, "
         "hover, landing; MEMS IMU at 200 Hz, 5 Hz GNSS.",
     ),
-    "bench-1h": Scenario(
+    "bench-1h": dataclasses.replace(
+        _MEMS,
         name="bench-1h",
         duration_s=3600.0,
-        **_MEMS_SENSORS,
         outages=((1800.0, 30.0),),
         description="One hour of the mission pattern, 400 Hz MEMS IMU, 5 Hz GNSS, one 30 s "
         "outage: the benchmark.",
     ),
-    "survey": Scenario(
+    "survey": dataclasses.replace(
+        _MEMS,
         name="survey",
-        duration_s=1200.0,
         trajectory="survey",
+        duration_s=1200.0,
+        outages=(),
         cruise_speed_mps=6.0,
         altitude_m=60.0,
         course_deg=0.0,
-        **_MEMS_SENSORS,
         description="Lawnmower survey: 400 m lines 50 m apart at 6 m/s, U-turns; MEMS IMU "
         "400 Hz, 5 Hz GNSS; 20 min.",
     ),

@@ -267,6 +267,11 @@ def output_prefix(path: str | Path) -> Path | None:
     return None
 
 
+#: The columns of NAME.trajectory.csv read back for the velocity and the attitude.
+_VEL_COLUMNS = ("vn_mps", "ve_mps", "vd_mps")
+_RPY_COLUMNS = ("roll_deg", "pitch_deg", "yaw_deg")
+
+
 def signals_from_outputs(prefix: str | Path) -> FlightSignals:
     """:class:`FlightSignals` read back from ``process`` outputs ``PREFIX.*``."""
     import json
@@ -285,18 +290,7 @@ def signals_from_outputs(prefix: str | Path) -> FlightSignals:
         st = read_csv(files["states.csv"])
     except (OSError, ValueError, UnicodeDecodeError, IndexError) as err:
         raise LogReadError(f"cannot read process outputs: {err}", prefix) from err
-    need_t = (
-        "time_s",
-        "lat_deg",
-        "alt_m",
-        "vn_mps",
-        "ve_mps",
-        "vd_mps",
-        "roll_deg",
-        "pitch_deg",
-        "yaw_deg",
-        "sd_yaw_deg",
-    )
+    need_t = ("time_s", "lat_deg", "alt_m", *_VEL_COLUMNS, *_RPY_COLUMNS, "sd_yaw_deg")
     need_s = (
         "time_s",
         "gyro_drift_x_deg_h",
@@ -325,8 +319,8 @@ def signals_from_outputs(prefix: str | Path) -> FlightSignals:
         t=t,
         dphi=np.stack([st[f"att_err_{c}_arcmin"] for c in "ned"], 1) / _ARCMIN,
         gyro_drift=np.stack([st[f"gyro_drift_{c}_deg_h"] for c in "xyz"], 1) * deg_h,
-        rpy_deg=np.stack([traj[c] for c in ("roll_deg", "pitch_deg", "yaw_deg")], 1),
-        vel=np.stack([traj[c] for c in ("vn_mps", "ve_mps", "vd_mps")], 1),
+        rpy_deg=np.stack([traj[c] for c in _RPY_COLUMNS], 1),
+        vel=np.stack([traj[c] for c in _VEL_COLUMNS], 1),
         lat_deg=traj["lat_deg"],
         alt_m=traj["alt_m"],
         sd_yaw_deg=traj["sd_yaw_deg"],
@@ -505,128 +499,13 @@ def training_segments(
 
     See the module docstring for the rules. Without truth, dphi_z comes from manoeuvres.
     """
+    rules = _Rules(min_temp_rate, max_heading_sd_deg, rate_hz, min_segment_s)
     segs: list[TrainingSegment] = []
     rows: list[dict[str, Any]] = []
-    t = fs.t
-    truth = fs.dphi_z_true is not None
-    source = "truth" if truth else "manoeuvre"
-    x = fs.x
-    z_known: np.ndarray = fs.dphi_z_true if fs.dphi_z_true is not None else fs.dphi_z_filter
     for k, (i0, i1) in enumerate(fs.bounds):
-        ts = t[i0:i1]
-        if i1 - i0 < 3 or ts[-1] - ts[0] < min_segment_s:
-            rows.append(
-                _row(
-                    fs,
-                    k,
-                    i0,
-                    i1,
-                    source,
-                    "skipped",
-                    f"processed segment shorter than {min_segment_s:g} s",
-                )
-            )
-            continue
-        temp = fs.temp_c[i0:i1]
-        if not np.isfinite(temp).any():
-            rows.append(_row(fs, k, i0, i1, source, "skipped", "no IMU temperature logged"))
-            continue
-        rate = _temp_rate(ts, temp)
-        warm = np.abs(np.nan_to_num(rate)) >= min_temp_rate
-        max_rate = float(np.nanmax(np.abs(rate))) if np.isfinite(rate).any() else 0.0
-        if not warm.any():
-            rows.append(
-                _row(
-                    fs,
-                    k,
-                    i0,
-                    i1,
-                    source,
-                    "skipped",
-                    f"temperature steady (|dT/dt| at most {max_rate:.3g} °C/min, "
-                    f"threshold {min_temp_rate:g})",
-                    rate=max_rate,
-                )
-            )
-            continue
-        if truth:
-            known = np.isfinite(z_known[i0:i1])
-        else:
-            sd = fs.sd_yaw_deg[i0:i1]
-            if not sd[0] <= max_heading_sd_deg:
-                rows.append(
-                    _row(
-                        fs,
-                        k,
-                        i0,
-                        i1,
-                        source,
-                        "skipped",
-                        f"heading at the segment start not known (smoothed sd "
-                        f"{sd[0]:.3g} deg > {max_heading_sd_deg:g}): the increments "
-                        "would carry its error",
-                        rate=max_rate,
-                    )
-                )
-                continue
-            known = sd <= max_heading_sd_deg
-            if not known.any():
-                rows.append(
-                    _row(
-                        fs,
-                        k,
-                        i0,
-                        i1,
-                        source,
-                        "skipped",
-                        f"heading never observed well enough (smoothed sd at least "
-                        f"{float(np.nanmin(sd)):.3g} deg > {max_heading_sd_deg:g})",
-                        rate=max_rate,
-                    )
-                )
-                continue
-        use = warm & known
-        found = 0
-        for a, b in _runs(use):
-            ia, ib = i0 + a, i0 + b
-            dur = float(t[ib - 1] - t[ia])
-            r = float(np.nanmean(np.abs(rate[a:b])))
-            if dur < min_segment_s:
-                rows.append(
-                    _row(
-                        fs,
-                        k,
-                        ia,
-                        ib,
-                        source,
-                        "skipped",
-                        f"warm-up with known dphi_z only {dur:.0f} s long (< {min_segment_s:g} s)",
-                        rate=r,
-                    )
-                )
-                continue
-            dt = float(np.median(np.diff(t[ia:ib])))
-            stride = max(1, round(1.0 / (rate_hz * dt))) if dt > 0 else 1
-            idx = np.arange(ia, ib, stride)
-            y = z_known[idx] - z_known[i0]
-            label = f"{k}.{found}"
-            xr = (float(np.min(x[ia:ib])), float(np.max(x[ia:ib])))
-            segs.append(TrainingSegment(t[idx], x[idx], y, fs.source, label, source, xr))
-            rows.append(_row(fs, k, ia, ib, source, "used", samples=int(idx.size), rate=r))
-            found += 1
-        if not found and not any(r["segment"] == k for r in rows):
-            rows.append(
-                _row(
-                    fs,
-                    k,
-                    i0,
-                    i1,
-                    source,
-                    "skipped",
-                    "no warm-up stretch where dphi_z is known",
-                    rate=max_rate,
-                )
-            )
+        found, table = _processed_segment(fs, k, i0, i1, rules)
+        segs.extend(found)
+        rows.extend(table)
     if fs.heading_refs and rows:
         rows[-1] = {
             **rows[-1],
@@ -634,6 +513,110 @@ def training_segments(
             + ", ".join(fs.heading_refs)
             + " (not used as dphi_z: see sinsnav.training.data)",
         }
+    return segs, rows
+
+
+@dataclass(frozen=True)
+class _Rules:
+    """The thresholds of :func:`training_segments`."""
+
+    min_temp_rate: float
+    max_heading_sd_deg: float
+    rate_hz: float
+    min_segment_s: float
+
+
+def _source(fs: FlightSignals) -> str:
+    return "truth" if fs.dphi_z_true is not None else "manoeuvre"
+
+
+def _z_known(fs: FlightSignals) -> np.ndarray:
+    """dphi_z where it is known: the truth's, else the filter's (masked by the heading sd)."""
+    return fs.dphi_z_true if fs.dphi_z_true is not None else fs.dphi_z_filter
+
+
+def _processed_segment(
+    fs: FlightSignals, k: int, i0: int, i1: int, rules: _Rules
+) -> tuple[list[TrainingSegment], list[dict[str, Any]]]:
+    """The training segments of processed segment ``k`` (samples i0:i1) and its table rows."""
+    source = _source(fs)
+
+    def skipped(reason: str, rate: float | None = None) -> list[dict[str, Any]]:
+        return [_row(fs, k, i0, i1, source, "skipped", reason, rate=rate)]
+
+    ts = fs.t[i0:i1]
+    if i1 - i0 < 3 or ts[-1] - ts[0] < rules.min_segment_s:
+        return [], skipped(f"processed segment shorter than {rules.min_segment_s:g} s")
+    temp = fs.temp_c[i0:i1]
+    if not np.isfinite(temp).any():
+        return [], skipped("no IMU temperature logged")
+    rate = _temp_rate(ts, temp)
+    warm = np.abs(np.nan_to_num(rate)) >= rules.min_temp_rate
+    max_rate = float(np.nanmax(np.abs(rate))) if np.isfinite(rate).any() else 0.0
+    if not warm.any():
+        return [], skipped(
+            f"temperature steady (|dT/dt| at most {max_rate:.3g} °C/min, "
+            f"threshold {rules.min_temp_rate:g})",
+            max_rate,
+        )
+    known, reason = _known_heading(fs, i0, i1, rules.max_heading_sd_deg)
+    if reason:
+        return [], skipped(reason, max_rate)
+    segs, rows = _warm_stretches(fs, k, i0, warm & known, rate, rules)
+    if not segs and not rows:
+        rows = skipped("no warm-up stretch where dphi_z is known", max_rate)
+    return segs, rows
+
+
+def _known_heading(
+    fs: FlightSignals, i0: int, i1: int, max_sd_deg: float
+) -> tuple[np.ndarray, str]:
+    """Where dphi_z is known in samples i0:i1, or why the segment cannot train (a reason)."""
+    if fs.dphi_z_true is not None:
+        return np.isfinite(fs.dphi_z_true[i0:i1]), ""
+    sd = fs.sd_yaw_deg[i0:i1]
+    known = sd <= max_sd_deg
+    if not sd[0] <= max_sd_deg:
+        return known, (
+            f"heading at the segment start not known (smoothed sd "
+            f"{sd[0]:.3g} deg > {max_sd_deg:g}): the increments "
+            "would carry its error"
+        )
+    if not known.any():
+        return known, (
+            f"heading never observed well enough (smoothed sd at least "
+            f"{float(np.nanmin(sd)):.3g} deg > {max_sd_deg:g})"
+        )
+    return known, ""
+
+
+def _warm_stretches(
+    fs: FlightSignals, k: int, i0: int, use: np.ndarray, rate: np.ndarray, rules: _Rules
+) -> tuple[list[TrainingSegment], list[dict[str, Any]]]:
+    """The runs of ``use`` (from sample i0 of processed segment ``k``), resampled at
+    ``rules.rate_hz``, as training segments; a row for each, used or too short."""
+    t, x, source = fs.t, fs.x, _source(fs)
+    z_known = _z_known(fs)
+    segs: list[TrainingSegment] = []
+    rows: list[dict[str, Any]] = []
+    for a, b in _runs(use):
+        ia, ib = i0 + a, i0 + b
+        dur = float(t[ib - 1] - t[ia])
+        r = float(np.nanmean(np.abs(rate[a:b])))
+        if dur < rules.min_segment_s:
+            reason = (
+                f"warm-up with known dphi_z only {dur:.0f} s long (< {rules.min_segment_s:g} s)"
+            )
+            rows.append(_row(fs, k, ia, ib, source, "skipped", reason, rate=r))
+            continue
+        dt = float(np.median(np.diff(t[ia:ib])))
+        stride = max(1, round(1.0 / (rules.rate_hz * dt))) if dt > 0 else 1
+        idx = np.arange(ia, ib, stride)
+        y = z_known[idx] - z_known[i0]
+        label = f"{k}.{len(segs)}"
+        xr = (float(np.min(x[ia:ib])), float(np.max(x[ia:ib])))
+        segs.append(TrainingSegment(t[idx], x[idx], y, fs.source, label, source, xr))
+        rows.append(_row(fs, k, ia, ib, source, "used", samples=int(idx.size), rate=r))
     return segs, rows
 
 

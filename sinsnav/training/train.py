@@ -169,43 +169,37 @@ def train(
         )
     d = _scaled(xs, ys, tr, va)
     torch = _import_torch()
-    fit = _fit(
-        torch,
-        d,
-        n_hidden,
-        activation,
-        seed,
-        max_epochs,
-        iters_per_epoch,
-        patience,
-        weight_decay,
-        callback,
-    )
+    schedule = _Schedule(max_epochs, iters_per_epoch, patience, weight_decay)
+    fit = _fit(torch, d, n_hidden, activation, seed, schedule, callback)
     model = NNModel(
         w1=fit.w["w1"], b1=fit.w["b1"], w2=fit.w["w2"], b2=float(fit.w["b2"][0]),
         activation=activation, in_offset=d.in_off, in_scale=d.in_sc, out_offset=d.out_off,
         out_scale=d.out_sc, input_unit=units[0], output_unit=units[1],
     )  # fmt: skip
     report = _report(model, d, tr, va, fit, seed, segment_names)
+    training = {
+        "optimizer": "L-BFGS (full batch, float64, strong Wolfe)", "seed": seed,
+        "val_fraction": val_fraction, **asdict(schedule), "torch_version": torch.__version__,
+    }  # fmt: skip
     meta = new_metadata(
         training_inputs=training_inputs or [],
-        training={
-            "optimizer": "L-BFGS (full batch, float64, strong Wolfe)", "seed": seed,
-            "val_fraction": val_fraction, "max_epochs": max_epochs,
-            "iters_per_epoch": iters_per_epoch, "patience": patience,
-            "weight_decay": weight_decay, "torch_version": torch.__version__,
-        },
-        validation={
-            "n_segments": len(xs), "train_segments": tr, "val_segments": va,
-            "segment_names": report.segment_names, "train_rmse": report.train_rmse,
-            "val_rmse": report.val_rmse, "val_max_abs": report.val_max_abs,
-            "val_rel_error": report.val_rel_error, "units": units[1],
-            "stop": report.stop_reason,
-        },
-    )  # fmt: skip
+        training=training,
+        validation=_validation_metadata(report, units[1]),
+    )
     if created is not None:
         meta["created"] = created
     return replace(model, metadata=meta), report
+
+
+def _validation_metadata(report: TrainReport, unit: str) -> dict[str, Any]:
+    """The model metadata's ``validation`` block: the split and the errors, in ``unit``."""
+    return {
+        "n_segments": report.n_segments, "train_segments": report.train_segments,
+        "val_segments": report.val_segments, "segment_names": report.segment_names,
+        "train_rmse": report.train_rmse, "val_rmse": report.val_rmse,
+        "val_max_abs": report.val_max_abs, "val_rel_error": report.val_rel_error,
+        "units": unit, "stop": report.stop_reason,
+    }  # fmt: skip
 
 
 def _checked_segments(x_segments, y_segments) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -259,20 +253,21 @@ class _Fit:
     stop: str
 
 
-def _fit(
-    torch,
-    d: _Data,
-    n_hidden,
-    activation,
-    seed,
-    max_epochs,
-    iters_per_epoch,
-    patience,
-    weight_decay,
-    callback,
-) -> _Fit:
+@dataclass(frozen=True)
+class _Schedule:
+    """The epochs of :func:`_fit` (see :func:`train`); in this order in the metadata."""
+
+    max_epochs: int
+    iters_per_epoch: int
+    patience: int
+    weight_decay: float
+
+
+def _fit(torch, d: _Data, n_hidden, activation, seed, schedule: _Schedule, callback) -> _Fit:
     """L-BFGS epochs with early stopping (see :func:`train`), deterministic and on one thread
     (torch's settings restored after)."""
+    max_epochs, iters_per_epoch = schedule.max_epochs, schedule.iters_per_epoch
+    patience, weight_decay = schedule.patience, schedule.weight_decay
     was_det = torch.are_deterministic_algorithms_enabled()
     threads = torch.get_num_threads()
     torch.use_deterministic_algorithms(True)
@@ -372,9 +367,12 @@ def train_from_files(paths: Sequence[str | Path], **kwargs: Any) -> tuple[NNMode
     )  # fmt: skip
 
 
-def _train_segments(segments, rows, inputs, rules, **kwargs: Any) -> tuple[NNModel, TrainReport]:
+def _train_segments(
+    segments, rows, inputs, min_temp_rate: float, max_heading_sd_deg: float, **kwargs: Any
+) -> tuple[NNModel, TrainReport]:
     """:func:`train` on :class:`~sinsnav.training.data.TrainingSegment` s, with the metadata of
-    processed-flight training (signals, input range, rules, the segments table)."""
+    processed-flight training (signals, input range, the segment rules, the segments table)."""
+    rules = {"min_temp_rate_c_per_min": min_temp_rate, "max_heading_sd_deg": max_heading_sd_deg}
     if not segments:
         raise SinsnavError(
             "no training segment in the inputs (see the table: a segment needs a "
@@ -433,13 +431,7 @@ def train_from_signals(
         }
         for f in flights
     ]
-    model, report = _train_segments(
-        segments,
-        rows,
-        inputs,
-        {"min_temp_rate_c_per_min": rate, "max_heading_sd_deg": sd},
-        **kwargs,
-    )
+    model, report = _train_segments(segments, rows, inputs, rate, sd, **kwargs)
     return model, report, rows
 
 
@@ -514,11 +506,5 @@ def train_from_inputs(
         on_table(rows)
     if not segments and failures:
         raise SinsnavError("no training segment in the inputs; " + "; ".join(failures))
-    model, report = _train_segments(
-        segments,
-        rows,
-        inputs,
-        {"min_temp_rate_c_per_min": rate, "max_heading_sd_deg": sd},
-        **kwargs,
-    )
+    model, report = _train_segments(segments, rows, inputs, rate, sd, **kwargs)
     return model, report, rows
