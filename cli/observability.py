@@ -142,8 +142,8 @@ def command(flight, tau_a, tau_w, accels, tol, window_s, as_json):
                                          tol=tol)  # fmt: skip
         click.echo(json.dumps(along.to_dict(), indent=2) if as_json else _flight_text(along))
         return
-    tau_a = 100.0 if tau_a is None else tau_a
-    tau_w = 3600.0 if tau_w is None else tau_w
+    tau_a = obs.PAPER_TAU_A_S if tau_a is None else tau_a
+    tau_w = obs.PAPER_TAU_W_S if tau_w is None else tau_w
     accels = [tuple(a) for a in accels] or [(0.0, 0.0, obs.G0)]
     res = obs.paper_case(accels, tau_a=tau_a, tau_w=tau_w, tol=tol)
     if as_json:

@@ -59,6 +59,8 @@ from ..nav.states import ATT, BA, BG, N_STATES, PAPER_STATE_NAMES, POS, PSI_D, V
 
 G0 = 9.80665  # m/s^2, the gravity used for the paper's case and the scaling
 R_EARTH = 6371000.0  # m, the paper's Earth radius
+PAPER_TAU_A_S = 100.0  # s, the paper's accelerometer-bias correlation time
+PAPER_TAU_W_S = 3600.0  # s, the paper's gyro-drift correlation time
 DEFAULT_TIME_UNIT = 30.0  # s
 DEFAULT_TOL = 1e-8  # relative to the largest singular value
 
@@ -94,8 +96,8 @@ def _model(f, tau_a, tau_w, mat_nb, gm: np.ndarray) -> Segment:
 
 def paper_model(
     f=(0.0, 0.0, G0),
-    tau_a: float | Sequence[float] = 100.0,
-    tau_w: float | Sequence[float] = 3600.0,
+    tau_a: float | Sequence[float] = PAPER_TAU_A_S,
+    tau_w: float | Sequence[float] = PAPER_TAU_W_S,
     r: float = R_EARTH,
     mat_nb=None,
     g: float = G0,
@@ -127,8 +129,8 @@ def paper_model(
 
 def ned_model(
     f_n=(0.0, 0.0, -G0),
-    tau_a: float | Sequence[float] = 100.0,
-    tau_w: float | Sequence[float] = 3600.0,
+    tau_a: float | Sequence[float] = PAPER_TAU_A_S,
+    tau_w: float | Sequence[float] = PAPER_TAU_W_S,
     r: float = R_EARTH,
     mat_nb=None,
     g: float = G0,
@@ -342,8 +344,8 @@ def _rank_of(stacked, s, t, tol, names, n_segments) -> Observability:
 
 def paper_case(
     accels: Sequence[Sequence[float]] | None = None,
-    tau_a: float = 100.0,
-    tau_w: float = 3600.0,
+    tau_a: float = PAPER_TAU_A_S,
+    tau_w: float = PAPER_TAU_W_S,
     tol: float = DEFAULT_TOL,
     time_unit: float | None = None,
 ) -> Observability:
@@ -541,8 +543,8 @@ def heading_observability(
     mat_nb,
     window_s: float = 30.0,
     *,
-    tau_a: float = 100.0,
-    tau_w: float = 3600.0,
+    tau_a: float = PAPER_TAU_A_S,
+    tau_w: float = PAPER_TAU_W_S,
     segment_s: float = 5.0,
     step_s: float = 1.0,
     min_change: float = 0.5,
