@@ -59,6 +59,8 @@ from ..nav.states import ATT, BA, BG, N_STATES, PAPER_STATE_NAMES, POS, PSI_D, V
 
 G0 = 9.80665  # m/s^2, the gravity used for the paper's case and the scaling
 R_EARTH = 6371000.0  # m, the paper's Earth radius
+PAPER_TAU_A_S = 100.0  # s, the paper's accelerometer-bias correlation time
+PAPER_TAU_W_S = 3600.0  # s, the paper's gyro-drift correlation time
 DEFAULT_TIME_UNIT = 30.0  # s
 DEFAULT_TOL = 1e-8  # relative to the largest singular value
 
@@ -94,8 +96,8 @@ def _model(f, tau_a, tau_w, mat_nb, gm: np.ndarray) -> Segment:
 
 def paper_model(
     f=(0.0, 0.0, G0),
-    tau_a: float | Sequence[float] = 100.0,
-    tau_w: float | Sequence[float] = 3600.0,
+    tau_a: float | Sequence[float] = PAPER_TAU_A_S,
+    tau_w: float | Sequence[float] = PAPER_TAU_W_S,
     r: float = R_EARTH,
     mat_nb=None,
     g: float = G0,
@@ -127,8 +129,8 @@ def paper_model(
 
 def ned_model(
     f_n=(0.0, 0.0, -G0),
-    tau_a: float | Sequence[float] = 100.0,
-    tau_w: float | Sequence[float] = 3600.0,
+    tau_a: float | Sequence[float] = PAPER_TAU_A_S,
+    tau_w: float | Sequence[float] = PAPER_TAU_W_S,
     r: float = R_EARTH,
     mat_nb=None,
     g: float = G0,
@@ -342,8 +344,8 @@ def _rank_of(stacked, s, t, tol, names, n_segments) -> Observability:
 
 def paper_case(
     accels: Sequence[Sequence[float]] | None = None,
-    tau_a: float = 100.0,
-    tau_w: float = 3600.0,
+    tau_a: float = PAPER_TAU_A_S,
+    tau_w: float = PAPER_TAU_W_S,
     tol: float = DEFAULT_TOL,
     time_unit: float | None = None,
 ) -> Observability:
@@ -438,6 +440,8 @@ def _check_series(t, f_n, mat_nb=None):
         mat_nb = np.asarray(mat_nb, dtype=float)
         if mat_nb.shape != (t.size, 3, 3):
             raise ValueError(f"mat_nb must have shape ({t.size}, 3, 3), got {mat_nb.shape}")
+        if not np.all(np.isfinite(mat_nb)):
+            raise ValueError("mat_nb must be finite")
     return t, f_n, mat_nb
 
 
@@ -539,8 +543,8 @@ def heading_observability(
     mat_nb,
     window_s: float = 30.0,
     *,
-    tau_a: float = 100.0,
-    tau_w: float = 3600.0,
+    tau_a: float = PAPER_TAU_A_S,
+    tau_w: float = PAPER_TAU_W_S,
     segment_s: float = 5.0,
     step_s: float = 1.0,
     min_change: float = 0.5,
@@ -603,14 +607,7 @@ def heading_observability(
     flight at 50 Hz takes about 0.15 s.
     """
     t, f_n, mat_nb = _check_series(t, f_n, mat_nb)
-    if not np.all(np.isfinite(mat_nb)):
-        raise ValueError("mat_nb must be finite")
-    prior = dict(DEFAULT_PRIOR_SD)
-    if prior_sd:
-        unknown = set(prior_sd) - set(prior)
-        if unknown:
-            raise ConfigError(f"unknown prior_sd keys {sorted(unknown)}; known: {sorted(prior)}")
-        prior.update(prior_sd)
+    prior = _prior(prior_sd)
     change, fh_mean, n_win, nb, seg = _fh_change(t, f_n, window_s, segment_s)
 
     rank = _window_ranks(
@@ -620,7 +617,6 @@ def heading_observability(
         t, f_n, mat_nb, window_s, n_win, nb, seg, tau_a, tau_w, step_s, pos_sd, vel_sd, prior
     )
     t_start = t[0] + window_s * np.arange(n_win)
-    t_end = np.minimum(t_start + window_s, t[-1])
     params = {
         "model": "paper eq. 7 in NED (no Earth rate), GNSS position and velocity",
         "window_s": window_s, "segment_s": seg, "step_s": step_s, "tau_a_s": tau_a,
@@ -632,7 +628,7 @@ def heading_observability(
     }  # fmt: skip
     return WindowObservability(
         t_start=t_start,
-        t_end=t_end,
+        t_end=np.minimum(t_start + window_s, t[-1]),
         rank=rank,
         heading_degree=degree,
         heading_sd_deg=sd,
@@ -641,6 +637,17 @@ def heading_observability(
         unobservable=change < min_change,
         params=params,
     )
+
+
+def _prior(prior_sd: dict[str, float] | None) -> dict[str, float]:
+    """:data:`DEFAULT_PRIOR_SD` updated with ``prior_sd``; ConfigError for an unknown key."""
+    prior = dict(DEFAULT_PRIOR_SD)
+    if prior_sd:
+        unknown = set(prior_sd) - set(prior)
+        if unknown:
+            raise ConfigError(f"unknown prior_sd keys {sorted(unknown)}; known: {sorted(prior)}")
+        prior.update(prior_sd)
+    return prior
 
 
 def _window_ranks(t, f_n, mat_nb, n_win, nb, seg, tau_a, tau_w, min_change, min_rot_deg, tol):
