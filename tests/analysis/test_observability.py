@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -255,14 +254,13 @@ def test_unobservable_mask_per_sample():
     assert not unobservable_mask(t, f2, min_change=0.2)[(t > 100) & (t < 110)].any()
 
 
-def test_one_hour_flight_is_fast():
+def test_one_hour_flight_windows():
+    # A whole hour at 50 Hz in one call (its speed is measured by
+    # benchmarks/bench_observability.py, not here).
     t, f, c = _flight(duration=3600.0, noise=0.3, seed=1)
-    heading_observability(t[:5000], f[:5000], c[:5000])  # warm-up
-    t0 = time.perf_counter()
     res = heading_observability(t, f, c)
-    elapsed = time.perf_counter() - t0
     assert res.t_start.size == 120
-    assert elapsed < 1.5, f"{elapsed:.2f} s for a 1-hour flight at 50 Hz"
+    assert np.all(np.isfinite(res.heading_sd_deg))
 
 
 def test_input_checks():
