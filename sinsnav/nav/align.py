@@ -361,6 +361,108 @@ def _heading(
     return None
 
 
+@dataclass
+class _Start:
+    """What the alignment knows at the segment's start before the heading: position (rad,
+    rad, m), velocity (3,) m/s, roll and pitch (rad), their sd (rad), the start's velocity sd
+    (m/s) and position sd (m), and whether the vehicle is at rest."""
+
+    lat: float
+    lon: float
+    h: float
+    v: np.ndarray
+    roll: float
+    pitch: float
+    tilt_sd: float
+    vel_sd: float
+    pos_sd: Any
+    stationary: bool
+
+
+def _gsf_heading(
+    imu: ImuArrays,
+    i0: int,
+    i1: int,
+    start: _Start,
+    rest_n: int,
+    imu_model: ImuModel,
+    aiding: Aiding,
+    notes: list[str],
+) -> tuple[tuple[float, float, str] | None, dict[str, Any]]:
+    """(yaw rad, sd deg, source) from the Gaussian-sum yaw bank, or None where it did not
+    converge; with the bank's summary."""
+    s = start
+    gr = gsf.segment_start_heading(
+        imu,
+        i0,
+        i1,
+        s.lat,
+        s.lon,
+        s.roll,
+        s.pitch,
+        s.v,
+        imu_model,
+        aiding.velocity,
+        aiding.position,
+        s.stationary,
+        rest_n if s.stationary else 0,
+        s.tilt_sd,
+        s.vel_sd,
+        s.pos_sd,
+    )
+    gsf_info = gr.summary()
+    if not gr.converged:
+        return None, gsf_info
+    if gr.weak:
+        notes.append(f"GSF heading is weak (sd {gsf_info['sd_deg']:.1f} deg)")
+    head = (
+        float(gr.start_yaw_rad[gr.pick]),
+        gsf_info["sd_deg"],
+        f"gsf (Gaussian-sum yaw bank, {gsf_info['models']} models)",
+    )
+    return head, gsf_info
+
+
+def _motion_heading(
+    imu: ImuArrays,
+    i0: int,
+    i1: int,
+    seg_rest: BoolArray,
+    start: _Start,
+    imu_model: ImuModel,
+    aiding: Aiding,
+    filter_dt: float,
+    notes: list[str],
+) -> tuple[float, float, str]:
+    """(yaw rad, sd deg, source) from the bank of short forward runs (:func:`heading_bank`)
+    over the first :data:`HEADING_WINDOW_S` of motion."""
+    t = imu.t
+    s = start
+    c0 = euler_to_mat(s.roll, s.pitch, 0.0)
+    p0 = initial_covariance(
+        imu_model,
+        s.pos_sd,
+        s.vel_sd,
+        s.tilt_sd,
+        math.radians(YAW_SD_MOTION_DEG),
+        s.stationary,
+        c0,
+    )
+    base = make_nav(s.lat, s.lon, s.h, s.v, s.roll, s.pitch, 0.0)
+    moving = np.flatnonzero(~seg_rest)
+    t_mov = t[i0 + moving[0]] if moving.size else t[i0]
+    i_w = min(i1, int(np.searchsorted(t, t_mov + HEADING_WINDOW_S)))
+    yaw, margin = heading_bank(
+        imu, i0, i_w, base, p0, imu_model, [aiding.position, aiding.velocity], filter_dt
+    )
+    if margin < HEADING_MARGIN_WEAK:
+        notes.append(
+            f"heading from motion is weak (score margin {margin:.1f}): little "
+            "horizontal acceleration in the first minute of motion"
+        )
+    return yaw, YAW_SD_MOTION_DEG, "motion (yaw hypothesis bank)"
+
+
 def align_segment(
     imu: ImuArrays,
     rate_hz: float,
@@ -401,53 +503,12 @@ def align_segment(
         else 1.0
     )
     head = _heading(onboard, mags, t0, roll, pitch)
+    start = _Start(lat0, lon0, h0, v0, roll, pitch, tilt_sd, vel0_sd, pos_sd0, stationary)
     gsf_info = None
     if head is None:  # no trusted onboard heading, no magnetometer: the Gaussian-sum yaw bank
-        gr = gsf.segment_start_heading(
-            imu,
-            i0,
-            i1,
-            lat0,
-            lon0,
-            roll,
-            pitch,
-            v0,
-            imu_model,
-            aiding.velocity,
-            aiding.position,
-            stationary,
-            nq if stationary else 0,
-            tilt_sd,
-            vel0_sd,
-            pos_sd0,
-        )
-        gsf_info = gr.summary()
-        if gr.converged:
-            head = (
-                float(gr.start_yaw_rad[gr.pick]),
-                gsf_info["sd_deg"],
-                f"gsf (Gaussian-sum yaw bank, {gsf_info['models']} models)",
-            )
-            if gr.weak:
-                notes.append(f"GSF heading is weak (sd {gsf_info['sd_deg']:.1f} deg)")
+        head, gsf_info = _gsf_heading(imu, i0, i1, start, nq, imu_model, aiding, notes)
     if head is None:
-        c0 = euler_to_mat(roll, pitch, 0.0)
-        p0 = initial_covariance(
-            imu_model, pos_sd0, vel0_sd, tilt_sd, math.radians(YAW_SD_MOTION_DEG), stationary, c0
-        )
-        base = make_nav(lat0, lon0, h0, v0, roll, pitch, 0.0)
-        moving = np.flatnonzero(~seg_rest)
-        t_mov = t[i0 + moving[0]] if moving.size else t[i0]
-        i_w = min(i1, int(np.searchsorted(t, t_mov + HEADING_WINDOW_S)))
-        yaw, margin = heading_bank(
-            imu, i0, i_w, base, p0, imu_model, [aiding.position, aiding.velocity], filter_dt
-        )
-        head = (yaw, YAW_SD_MOTION_DEG, "motion (yaw hypothesis bank)")
-        if margin < HEADING_MARGIN_WEAK:
-            notes.append(
-                f"heading from motion is weak (score margin {margin:.1f}): little "
-                "horizontal acceleration in the first minute of motion"
-            )
+        head = _motion_heading(imu, i0, i1, seg_rest, start, imu_model, aiding, filter_dt, notes)
     yaw, yaw_sd_deg, head_src = head
     c0 = euler_to_mat(roll, pitch, yaw)
     p0 = initial_covariance(

@@ -36,6 +36,7 @@ explains), with a variance that includes the gyro-bias and white-noise terms of 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -364,6 +365,23 @@ class GsfResult:
         return d
 
 
+def _first_time(
+    t: np.ndarray, spans_s: tuple[float, ...], moved: Callable[[np.ndarray, np.ndarray], np.ndarray]
+) -> float | None:
+    """The earliest start t[i] of a window of one of spans_s over which ``moved(i, j)`` (the
+    window's first and last fix) is true, or None."""
+    found = []
+    for span in spans_s:
+        j = np.searchsorted(t, t + span)
+        i = np.flatnonzero(j < t.size)
+        if not i.size:
+            continue
+        hit = np.flatnonzero(moved(i, j[i]))
+        if hit.size:
+            found.append(float(t[i[hit[0]]]))
+    return min(found) if found else None
+
+
 def first_accel_time(
     t: np.ndarray,
     vel_ne: np.ndarray,
@@ -375,22 +393,18 @@ def first_accel_time(
     spans_s (the start of that window), each span's threshold raised to 5 sd of the
     difference of two fixes' noise (a noisy receiver at rest must not look like
     acceleration; the longer span sees a gentle push through a noisy one)."""
-    found = []
-    for span in spans_s:
-        j = np.searchsorted(t, t + span)
-        i = np.flatnonzero(j < t.size)
-        if not i.size:
-            continue
-        dt = t[j[i]] - t[i]
-        acc = np.linalg.norm(vel_ne[j[i]] - vel_ne[i], axis=1) / dt
+
+    def accelerated(i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        dt = t[j] - t[i]
+        acc = np.linalg.norm(vel_ne[j] - vel_ne[i], axis=1) / dt
         lim = np.full(i.size, thr)
         if sd_ne is not None:
-            noise = np.sqrt(np.sum(sd_ne[i] ** 2 + sd_ne[j[i]] ** 2, axis=1))
+            noise = np.sqrt(np.sum(sd_ne[i] ** 2 + sd_ne[j] ** 2, axis=1))
             lim = np.maximum(lim, 5.0 * noise / dt)
-        hit = np.flatnonzero(acc > lim)
-        if hit.size:
-            found.append(float(t[i[hit[0]]]))
-    return min(found) if found else None
+        out: np.ndarray = acc > lim
+        return out
+
+    return _first_time(t, spans_s, accelerated)
 
 
 def first_motion_time(
@@ -401,18 +415,70 @@ def first_motion_time(
 ) -> float | None:
     """First time the horizontal position moves by more than 5 sd of two fixes' noise
     within one of spans_s (the start of that window)."""
-    found = []
-    for span in spans_s:
-        j = np.searchsorted(t, t + span)
-        i = np.flatnonzero(j < t.size)
-        if not i.size:
-            continue
-        d = np.linalg.norm(pos_ne[j[i]] - pos_ne[i], axis=1)
-        noise = np.sqrt(np.sum(sd_ne[i] ** 2 + sd_ne[j[i]] ** 2, axis=1))
-        hit = np.flatnonzero(d > 5.0 * noise)
-        if hit.size:
-            found.append(float(t[i[hit[0]]]))
-    return min(found) if found else None
+
+    def moved(i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        d = np.linalg.norm(pos_ne[j] - pos_ne[i], axis=1)
+        noise = np.sqrt(np.sum(sd_ne[i] ** 2 + sd_ne[j] ** 2, axis=1))
+        out: np.ndarray = d > 5.0 * noise
+        return out
+
+    return _first_time(t, spans_s, moved)
+
+
+def _initial_models(
+    n: int,
+    imu_t: np.ndarray,
+    gyro: np.ndarray,
+    i0: int,
+    lat: float,
+    roll: float,
+    pitch: float,
+    imu_model: ImuModel,
+    stationary: bool,
+    rest_n: int,
+    tilt: float,
+    vel0_sd: float,
+    pos_sd: ArrayLike,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The n models' start: attitudes (n, 3, 3) at yaw_k = (k + 1/2) 2 pi / n, covariances
+    (n, 13, 13) and gyro-bias compensations (n, 3) (see :func:`run_gsf`)."""
+    spacing = 2 * math.pi / n
+    yaw_sd = spacing / 2.0
+    c0 = np.empty((n, 3, 3))
+    p0 = np.empty((n, N_X, N_X))
+    bg0 = np.zeros((n, 3))
+    for k in range(n):
+        yk = (k + 0.5) * spacing
+        ck = euler_to_mat(roll, pitch, yk)
+        c0[k] = ck
+        pk = al.initial_covariance(
+            imu_model, np.asarray(pos_sd, float), vel0_sd, tilt, yaw_sd, stationary, ck
+        )
+        if stationary and rest_n > 1:
+            dur = rest_n * float(np.median(np.diff(imu_t[i0 : i0 + rest_n])))
+            bg0[k] = al.gyro_bias_at_rest(gyro[i0 : i0 + rest_n], ck, lat, dur, imu_model, pk)
+        p0[k] = pk[np.ix_(_MAIN_IDX, _MAIN_IDX)]
+    return c0, p0, bg0
+
+
+def _pick_epoch(
+    tm: np.ndarray, v_y0: np.ndarray, t_acc: float | None, sd_converged_deg: float
+) -> tuple[int | None, bool]:
+    """(epoch, weak): the first epoch after t_acc whose start-heading sd is below
+    sd_converged_deg, else the best one after t_acc if below :data:`SD_USABLE_DEG` (weak),
+    else None."""
+    if t_acc is None:
+        return None, False
+    after = tm >= t_acc
+    sd0 = np.sqrt(v_y0)
+    ok = np.flatnonzero(after & (sd0 < math.radians(sd_converged_deg)))
+    if ok.size:
+        return int(ok[0]), False
+    j = np.flatnonzero(after)
+    best = int(j[np.argmin(sd0[j])])
+    if sd0[best] < math.radians(SD_USABLE_DEG):
+        return best, True
+    return None, False
 
 
 def run_gsf(
@@ -453,25 +519,12 @@ def run_gsf(
     and, at a stationary start over ``rest_n`` samples, its own gyro bias at rest (the Earth
     rate seen in the body depends on the heading too)."""
     n = n_models
-    spacing = 2 * math.pi / n
-    yaw_sd = spacing / 2.0
     tilt = (
         math.radians(0.05 if stationary else al.TILT_SD_FLIGHT_DEG) if tilt_sd is None else tilt_sd
     )
-    c0 = np.empty((n, 3, 3))
-    p0 = np.empty((n, N_X, N_X))
-    bg0 = np.zeros((n, 3))
-    for k in range(n):
-        yk = (k + 0.5) * spacing
-        ck = euler_to_mat(roll, pitch, yk)
-        c0[k] = ck
-        pk = al.initial_covariance(
-            imu_model, np.asarray(pos_sd, float), vel0_sd, tilt, yaw_sd, stationary, ck
-        )
-        if stationary and rest_n > 1:
-            dur = rest_n * float(np.median(np.diff(imu_t[i0 : i0 + rest_n])))
-            bg0[k] = al.gyro_bias_at_rest(gyro[i0 : i0 + rest_n], ck, lat, dur, imu_model, pk)
-        p0[k] = pk[np.ix_(_MAIN_IDX, _MAIN_IDX)]
+    c0, p0, bg0 = _initial_models(
+        n, imu_t, gyro, i0, lat, roll, pitch, imu_model, stationary, rest_n, tilt, vel0_sd, pos_sd
+    )
     sel = (t_vel >= imu_t[i0]) & (t_vel <= imu_t[i1])
     use_pos = sel.sum() < MIN_VEL_EPOCHS and positions is not None
     if use_pos and positions is not None:  # (use_pos says positions is not None)
@@ -516,18 +569,7 @@ def run_gsf(
     m_yaw, v_yaw = _merge(logw, yaw, vyaw) if tm.size else (np.zeros(0), np.zeros(0))
     m_y0, v_y0 = _merge(logw, y0, vy0) if tm.size else (np.zeros(0), np.zeros(0))
     t_acc = first_motion_time(tm, vm, sdm) if use_pos else first_accel_time(tm, vm, sdm)
-    pick, weak = None, False
-    if t_acc is not None:
-        after = tm >= t_acc
-        sd0 = np.sqrt(v_y0)
-        ok = np.flatnonzero(after & (sd0 < math.radians(sd_converged_deg)))
-        if ok.size:
-            pick = int(ok[0])
-        else:
-            j = np.flatnonzero(after)
-            best = int(j[np.argmin(sd0[j])])
-            if sd0[best] < math.radians(SD_USABLE_DEG):
-                pick, weak = best, True
+    pick, weak = _pick_epoch(tm, v_y0, t_acc, sd_converged_deg)
     return GsfResult(tm, m_yaw, np.sqrt(v_yaw), m_y0, np.sqrt(v_y0), w, t_acc, pick, weak)
 
 

@@ -74,21 +74,6 @@ def mat_mul(a: Any, b: Any) -> Any:
 
 
 @register_jitable
-def mat_mul_bt(a: Any, b: Any) -> Any:
-    """a @ b.T: (n, m) by (p, m)."""
-    n, m = a.shape
-    p = b.shape[0]
-    out = np.empty((n, p))
-    for i in range(n):
-        for j in range(p):
-            acc = 0.0
-            for k in range(m):
-                acc += a[i, k] * b[j, k]
-            out[i, j] = acc
-    return out
-
-
-@register_jitable
 def solve(a: Any, b: Any) -> Any:
     """x with a x = b: (n, n) by (n, p), Gaussian elimination with partial pivoting (the
     algorithm of LAPACK's dgesv). Raises ValueError when a is singular."""
