@@ -26,10 +26,24 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from ..geo import earth
-from ..geo.rotations import skew3
 from .states import ATT, BA, BG, N_STATES, POS, VEL
+
+
+@register_jitable
+def _put_neg_skew(F: Any, r: Any, c: Any, v0: Any, v1: Any, v2: Any) -> None:
+    """F[r:r+3, c:c+3] = -[v x], as the negated skew3(v) gives it (its diagonal -0.0)."""
+    F[r, c] = -0.0
+    F[r, c + 1] = v2
+    F[r, c + 2] = -v1
+    F[r + 1, c] = -v2
+    F[r + 1, c + 1] = -0.0
+    F[r + 1, c + 2] = v0
+    F[r + 2, c] = v1
+    F[r + 2, c + 1] = -v0
+    F[r + 2, c + 2] = -0.0
 
 
 @njit(cache=True)
@@ -37,25 +51,31 @@ def continuous_f(
     lat: Any, h: Any, vel: Any, mat_nb: Any, f_n: Any, tau_a: Any, tau_g: Any, earth_rates: Any
 ) -> Any:
     """F (15x15) at a nominal state. earth_rates=False drops Earth and transport rate."""
+    # written element by element (no slice assignments: each would compile numba's
+    # shape-mismatch error path), the same values as the block form of the module docstring
     F = np.zeros((15, 15))
     rm, rn = earth.radii(lat)
     g = earth.gravity(lat, h)
     r = np.sqrt(rm * rn) + h
     if earth_rates:
-        w_ie, w_en = earth.nav_rates(lat, h, vel[0], vel[1])
+        ie0, ie2 = earth.earth_rate_nd(lat)
+        en0, en1, en2 = earth.transport_rate_ned(lat, h, vel[0], vel[1])
+        ie1 = 0.0
     else:
-        w_ie = np.zeros(3)
-        w_en = np.zeros(3)
-    F[0:3, 0:3] = -skew3(w_en)
-    F[0:3, 3:6] = np.eye(3)
+        ie0 = ie1 = ie2 = en0 = en1 = en2 = 0.0
+    _put_neg_skew(F, 0, 0, en0, en1, en2)
+    for k in range(3):
+        F[k, 3 + k] = 1.0
     F[3, 0] = -g / r
     F[4, 1] = -g / r
     F[5, 2] = 2.0 * g / r
-    F[3:6, 3:6] = -skew3(2.0 * w_ie + w_en)
-    F[3:6, 6:9] = -skew3(f_n)
-    F[3:6, 9:12] = mat_nb
-    F[6:9, 6:9] = -skew3(w_ie + w_en)
-    F[6:9, 12:15] = mat_nb
+    _put_neg_skew(F, 3, 3, 2.0 * ie0 + en0, 2.0 * ie1 + en1, 2.0 * ie2 + en2)
+    _put_neg_skew(F, 3, 6, f_n[0], f_n[1], f_n[2])
+    _put_neg_skew(F, 6, 6, ie0 + en0, ie1 + en1, ie2 + en2)
+    for i in range(3):
+        for j in range(3):
+            F[3 + i, 9 + j] = mat_nb[i, j]
+            F[6 + i, 12 + j] = mat_nb[i, j]
     for i in range(9, 12):
         F[i, i] = -1.0 / tau_a
     for i in range(12, 15):
@@ -71,9 +91,16 @@ def discretize(F: Any, dt: Any, qdiag: Any) -> Any:
     attitude rows: gyro noise, bias rows: 2 sigma^2 / tau). Isotropic sensor noise is invariant
     under the body-to-NED rotation, so the input matrix is the identity.
     """
+    n = F.shape[0]
     Fdt = F * dt
-    phi = np.eye(15) + Fdt + 0.5 * (Fdt @ Fdt)
-    qc = np.diag(qdiag) * dt
+    f2 = Fdt @ Fdt
+    phi = np.empty((n, n))
+    qc = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            # (I + F dt) + (F dt)^2 / 2, summed in that order; qc = diag(qdiag) dt
+            phi[i, j] = ((1.0 if i == j else 0.0) + Fdt[i, j]) + 0.5 * f2[i, j]
+            qc[i, j] = (qdiag[i] if i == j else 0.0) * dt
     q = 0.5 * (phi @ qc @ phi.T + qc)
     return phi, q
 

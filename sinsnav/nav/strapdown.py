@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from ..geo import earth
 from .error_model import continuous_f, discretize
@@ -32,28 +33,64 @@ from .error_model import continuous_f, discretize
 NAV_SIZE = 10
 
 
-@njit(cache=True)
-def quat_mult(p: Any, q: Any) -> Any:
-    return np.array(
-        [
-            p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3],
-            p[0] * q[1] + p[1] * q[0] + p[2] * q[3] - p[3] * q[2],
-            p[0] * q[2] - p[1] * q[3] + p[2] * q[0] + p[3] * q[1],
-            p[0] * q[3] + p[1] * q[2] - p[2] * q[1] + p[3] * q[0],
-        ]
+# The per-sample code is written on scalars (a 3-vector as three floats) rather than with
+# small-array expressions: each of those compiles to an allocation and a loop of its own, and
+# a cold cache compiles the kernels in less time this way. The arithmetic is the same,
+# operation for operation and in the same order (signed zeros included: ``0.0 + x`` is kept
+# where the array form added a zero component), so the results are the same to the bit.
+
+
+@register_jitable
+def _qmul(p0: Any, p1: Any, p2: Any, p3: Any, q0: Any, q1: Any, q2: Any, q3: Any) -> Any:
+    """The quaternion product p q, on components."""
+    return (
+        p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
+        p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+        p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
+        p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0,
     )
 
 
-@njit(cache=True)
-def rotvec_quat(v: Any) -> Any:
-    th = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+@register_jitable
+def _rv_quat(v0: Any, v1: Any, v2: Any) -> Any:
+    """The quaternion of the rotation vector (v0, v1, v2), on components."""
+    th = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
     if th < 1e-9:
         s = 0.5 - th * th / 48.0
         c = 1.0 - th * th / 8.0
     else:
         s = np.sin(0.5 * th) / th
         c = np.cos(0.5 * th)
-    return np.array([c, s * v[0], s * v[1], s * v[2]])
+    return c, s * v0, s * v1, s * v2
+
+
+@register_jitable
+def _cr(a0: Any, a1: Any, a2: Any, b0: Any, b1: Any, b2: Any) -> Any:
+    """The cross product a x b of two 3-vectors given by their components."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@register_jitable
+def _vec3(x0: Any, x1: Any, x2: Any) -> Any:
+    out = np.empty(3)
+    out[0] = x0
+    out[1] = x1
+    out[2] = x2
+    return out
+
+
+@njit(cache=True)
+def quat_mult(p: Any, q: Any) -> Any:
+    out = np.empty(4)
+    out[0], out[1], out[2], out[3] = _qmul(p[0], p[1], p[2], p[3], q[0], q[1], q[2], q[3])
+    return out
+
+
+@njit(cache=True)
+def rotvec_quat(v: Any) -> Any:
+    out = np.empty(4)
+    out[0], out[1], out[2], out[3] = _rv_quat(v[0], v[1], v[2])
+    return out
 
 
 @njit(cache=True)
@@ -72,59 +109,104 @@ def quat_mat(q: Any) -> Any:
     return m
 
 
-@njit(cache=True)
-def _cross(a: Any, b: Any) -> Any:
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
-
-
-@njit(cache=True)
+@register_jitable
 def _rotation_increment(t: Any, gyro: Any, average: Any, i: Any, bg: Any) -> Any:
-    """Body rotation vector for step i (the attitude part of :func:`_increments`)."""
+    """Body rotation vector (three floats) for step i (the attitude part of
+    :func:`_increments`), with dt."""
     dt = t[i] - t[i - 1]
     if not average:
-        a = (gyro[i - 1] - bg) * dt
-        b = (gyro[i] - bg) * dt
-        return dt, 0.5 * (a + b) + _cross(a, b) / 12.0
-    th = (gyro[i] - bg) * dt
-    thp = (gyro[i - 1] - bg) * (t[i - 1] - t[i - 2]) if i >= 2 else th
-    return dt, th + _cross(thp, th) / 12.0
-
-
-@njit(cache=True)
-def _increments(t: Any, gyro: Any, accel: Any, average: Any, i: Any, bg: Any, ba: Any) -> Any:
-    """Body rotation vector and velocity increment (body frame at sample i-1) for step i."""
-    dt = t[i] - t[i - 1]
-    if not average:
-        a = (gyro[i - 1] - bg) * dt
-        b = (gyro[i] - bg) * dt
-        c = (accel[i - 1] - ba) * dt
-        d = (accel[i] - ba) * dt
-        th = 0.5 * (a + b)
-        rot = th + _cross(a, b) / 12.0
-        v0 = 0.5 * (c + d)
-        dv = (
-            v0
-            + 0.5 * _cross(a, c)
-            + _cross(a, d - c) / 3.0
-            + _cross(b - a, c) / 6.0
-            + _cross(b - a, d - c) / 8.0
-            # second-order rotation of the specific force within the step, 1/2 [theta x]^2
-            + _cross(th, _cross(th, v0)) / 6.0
+        a0 = (gyro[i - 1, 0] - bg[0]) * dt
+        a1 = (gyro[i - 1, 1] - bg[1]) * dt
+        a2 = (gyro[i - 1, 2] - bg[2]) * dt
+        b0 = (gyro[i, 0] - bg[0]) * dt
+        b1 = (gyro[i, 1] - bg[1]) * dt
+        b2 = (gyro[i, 2] - bg[2]) * dt
+        x0, x1, x2 = _cr(a0, a1, a2, b0, b1, b2)
+        return (
+            dt,
+            0.5 * (a0 + b0) + x0 / 12.0,
+            0.5 * (a1 + b1) + x1 / 12.0,
+            0.5 * (a2 + b2) + x2 / 12.0,
         )
+    t0 = (gyro[i, 0] - bg[0]) * dt
+    t1 = (gyro[i, 1] - bg[1]) * dt
+    t2 = (gyro[i, 2] - bg[2]) * dt
+    if i >= 2:
+        dtp = t[i - 1] - t[i - 2]
+        p0 = (gyro[i - 1, 0] - bg[0]) * dtp
+        p1 = (gyro[i - 1, 1] - bg[1]) * dtp
+        p2 = (gyro[i - 1, 2] - bg[2]) * dtp
     else:
-        th = (gyro[i] - bg) * dt
-        v = (accel[i] - ba) * dt
-        if i >= 2:
-            dtp = t[i - 1] - t[i - 2]
-            thp = (gyro[i - 1] - bg) * dtp
-            vp = (accel[i - 1] - ba) * dtp
-        else:
-            thp = th
-            vp = v
-        rot = th + _cross(thp, th) / 12.0
-        dv = v + 0.5 * _cross(th, v) + (_cross(thp, v) + _cross(vp, th)) / 12.0
+        p0, p1, p2 = t0, t1, t2
+    x0, x1, x2 = _cr(p0, p1, p2, t0, t1, t2)
+    return dt, t0 + x0 / 12.0, t1 + x1 / 12.0, t2 + x2 / 12.0
+
+
+@register_jitable
+def _increments(t: Any, gyro: Any, accel: Any, average: Any, i: Any, bg: Any, ba: Any) -> Any:
+    """Body rotation vector and velocity increment (body frame at sample i-1) for step i:
+    (dt, rot (3,), dv (3,))."""
+    dt = t[i] - t[i - 1]
+    if not average:
+        # rates and specific force linear over the step: a, b and c, d are the increments
+        # at its two ends
+        a0 = (gyro[i - 1, 0] - bg[0]) * dt
+        a1 = (gyro[i - 1, 1] - bg[1]) * dt
+        a2 = (gyro[i - 1, 2] - bg[2]) * dt
+        b0 = (gyro[i, 0] - bg[0]) * dt
+        b1 = (gyro[i, 1] - bg[1]) * dt
+        b2 = (gyro[i, 2] - bg[2]) * dt
+        c0 = (accel[i - 1, 0] - ba[0]) * dt
+        c1 = (accel[i - 1, 1] - ba[1]) * dt
+        c2 = (accel[i - 1, 2] - ba[2]) * dt
+        d0 = (accel[i, 0] - ba[0]) * dt
+        d1 = (accel[i, 1] - ba[1]) * dt
+        d2 = (accel[i, 2] - ba[2]) * dt
+        th0, th1, th2 = 0.5 * (a0 + b0), 0.5 * (a1 + b1), 0.5 * (a2 + b2)
+        x0, x1, x2 = _cr(a0, a1, a2, b0, b1, b2)
+        rot = _vec3(th0 + x0 / 12.0, th1 + x1 / 12.0, th2 + x2 / 12.0)
+        v0, v1, v2 = 0.5 * (c0 + d0), 0.5 * (c1 + d1), 0.5 * (c2 + d2)
+        p0, p1, p2 = _cr(a0, a1, a2, c0, c1, c2)
+        q0, q1, q2 = _cr(a0, a1, a2, d0 - c0, d1 - c1, d2 - c2)
+        r0, r1, r2 = _cr(b0 - a0, b1 - a1, b2 - a2, c0, c1, c2)
+        s0, s1, s2 = _cr(b0 - a0, b1 - a1, b2 - a2, d0 - c0, d1 - c1, d2 - c2)
+        # second-order rotation of the specific force within the step, 1/2 [theta x]^2
+        u0, u1, u2 = _cr(th0, th1, th2, v0, v1, v2)
+        w0, w1, w2 = _cr(th0, th1, th2, u0, u1, u2)
+        dv = _vec3(
+            v0 + 0.5 * p0 + q0 / 3.0 + r0 / 6.0 + s0 / 8.0 + w0 / 6.0,
+            v1 + 0.5 * p1 + q1 / 3.0 + r1 / 6.0 + s1 / 8.0 + w1 / 6.0,
+            v2 + 0.5 * p2 + q2 / 3.0 + r2 / 6.0 + s2 / 8.0 + w2 / 6.0,
+        )
+        return dt, rot, dv
+    # interval averages: the previous interval's increments for coning and sculling
+    t0 = (gyro[i, 0] - bg[0]) * dt
+    t1 = (gyro[i, 1] - bg[1]) * dt
+    t2 = (gyro[i, 2] - bg[2]) * dt
+    v0 = (accel[i, 0] - ba[0]) * dt
+    v1 = (accel[i, 1] - ba[1]) * dt
+    v2 = (accel[i, 2] - ba[2]) * dt
+    if i >= 2:
+        dtp = t[i - 1] - t[i - 2]
+        p0 = (gyro[i - 1, 0] - bg[0]) * dtp
+        p1 = (gyro[i - 1, 1] - bg[1]) * dtp
+        p2 = (gyro[i - 1, 2] - bg[2]) * dtp
+        e0 = (accel[i - 1, 0] - ba[0]) * dtp
+        e1 = (accel[i - 1, 1] - ba[1]) * dtp
+        e2 = (accel[i - 1, 2] - ba[2]) * dtp
+    else:
+        p0, p1, p2 = t0, t1, t2
+        e0, e1, e2 = v0, v1, v2
+    x0, x1, x2 = _cr(p0, p1, p2, t0, t1, t2)
+    rot = _vec3(t0 + x0 / 12.0, t1 + x1 / 12.0, t2 + x2 / 12.0)
+    a0, a1, a2 = _cr(t0, t1, t2, v0, v1, v2)
+    b0, b1, b2 = _cr(p0, p1, p2, v0, v1, v2)
+    f0, f1, f2 = _cr(e0, e1, e2, t0, t1, t2)
+    dv = _vec3(
+        v0 + 0.5 * a0 + (b0 + f0) / 12.0,
+        v1 + 0.5 * a1 + (b1 + f1) / 12.0,
+        v2 + 0.5 * a2 + (b2 + f2) / 12.0,
+    )
     return dt, rot, dv
 
 
@@ -134,35 +216,45 @@ def step(nav: Any, t: Any, gyro: Any, accel: Any, average: Any, i: Any, bg: Any,
     the specific-force velocity increment in NED (for the mean specific force of F)."""
     dt, rot, dv_b = _increments(t, gyro, accel, average, i, bg, ba)
     lat, h = nav[0], nav[2]
-    v = nav[3:6].copy()
-    q = nav[6:10].copy()
-    w_ie, w_en = earth.nav_rates(lat, h, v[0], v[1])
-    w_in = w_ie + w_en
-    c_nb = quat_mat(q)
-    dv_n = c_nb @ dv_b
-    dv_n = dv_n - 0.5 * _cross(w_in * dt, dv_n)
+    vn, ve, vd = nav[3], nav[4], nav[5]
+    # Earth rate (ie) and transport rate (en) in NED, as earth.nav_rates gives them
+    ie0, ie2 = earth.earth_rate_nd(lat)
+    en0, en1, en2 = earth.transport_rate_ned(lat, h, vn, ve)
+    in0, in1, in2 = ie0 + en0, 0.0 + en1, ie2 + en2
+    c_nb = quat_mat(nav[6:10])
+    f = c_nb @ dv_b
+    x0, x1, x2 = _cr(in0 * dt, in1 * dt, in2 * dt, f[0], f[1], f[2])
+    dn0, dn1, dn2 = f[0] - 0.5 * x0, f[1] - 0.5 * x1, f[2] - 0.5 * x2
     g = earth.gravity(lat, h)
-    cor = _cross(2.0 * w_ie + w_en, v)
-    v_new = v + dv_n + (np.array([0.0, 0.0, g]) - cor) * dt
+    k0, k1, k2 = _cr(2.0 * ie0 + en0, 2.0 * 0.0 + en1, 2.0 * ie2 + en2, vn, ve, vd)
+    vn_new = vn + dn0 + (0.0 - k0) * dt
+    ve_new = ve + dn1 + (0.0 - k1) * dt
+    vd_new = vd + dn2 + (g - k2) * dt
     # position: trapezoidal through the radii (evaluated at the mid height)
-    h_new = h - 0.5 * (v[2] + v_new[2]) * dt
+    h_new = h - 0.5 * (vd + vd_new) * dt
     hm = 0.5 * (h + h_new)
     rm, rn = earth.radii(lat)
-    lat_new = lat + 0.5 * (v[0] + v_new[0]) / (rm + hm) * dt
+    lat_new = lat + 0.5 * (vn + vn_new) / (rm + hm) * dt
     latm = 0.5 * (lat + lat_new)
     rm, rn = earth.radii(latm)
-    lon_new = nav[1] + 0.5 * (v[1] + v_new[1]) / ((rn + hm) * np.cos(latm)) * dt
+    lon_new = nav[1] + 0.5 * (ve + ve_new) / ((rn + hm) * np.cos(latm)) * dt
     # attitude: body rotation, then the rotation of the navigation frame
-    qb = rotvec_quat(rot)
-    qn = rotvec_quat(-w_in * dt)
-    q_new = quat_mult(qn, quat_mult(q, qb))
-    q_new = q_new / np.sqrt(np.sum(q_new * q_new))
+    b0, b1, b2, b3 = _rv_quat(rot[0], rot[1], rot[2])
+    n0, n1, n2, n3 = _rv_quat(-in0 * dt, -in1 * dt, -in2 * dt)
+    m0, m1, m2, m3 = _qmul(nav[6], nav[7], nav[8], nav[9], b0, b1, b2, b3)
+    q0, q1, q2, q3 = _qmul(n0, n1, n2, n3, m0, m1, m2, m3)
+    qs = np.sqrt(0.0 + q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
     nav[0] = lat_new
     nav[1] = lon_new
     nav[2] = h_new
-    nav[3:6] = v_new
-    nav[6:10] = q_new
-    return dt, dv_n
+    nav[3] = vn_new
+    nav[4] = ve_new
+    nav[5] = vd_new
+    nav[6] = q0 / qs
+    nav[7] = q1 / qs
+    nav[8] = q2 / qs
+    nav[9] = q3 / qs
+    return dt, _vec3(dn0, dn1, dn2)
 
 
 @njit(cache=True)
@@ -178,12 +270,23 @@ def integrate(nav0: Any, t: Any, gyro: Any, accel: Any, average: Any, bg: Any, b
     return out
 
 
-@njit(cache=True)
-def _interp_nav(a: Any, b: Any, w: Any) -> Any:
-    out = (1.0 - w) * a + w * b
-    qn = np.sqrt(np.sum(out[6:10] * out[6:10]))
-    out[6:10] = out[6:10] / qn
-    return out
+@register_jitable
+def _interp_nav(out: Any, k: Any, a: Any, b: Any, w: Any) -> None:
+    """out[k] = the nominal state a fraction w from a to b (quaternion renormalised)."""
+    for j in range(NAV_SIZE):
+        out[k, j] = (1.0 - w) * a[j] + w * b[j]
+    q0, q1, q2, q3 = out[k, 6], out[k, 7], out[k, 8], out[k, 9]
+    qn = np.sqrt(0.0 + q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    for j in range(6, 10):
+        out[k, j] = out[k, j] / qn
+
+
+@register_jitable
+def _put(dst: Any, src: Any) -> None:
+    """dst[:, :] = src for two (n, m) arrays (dst may be a row of a 3-D array)."""
+    for r in range(src.shape[0]):
+        for c in range(src.shape[1]):
+            dst[r, c] = src[r, c]
 
 
 @njit(cache=True)
@@ -234,26 +337,30 @@ def propagate_epochs(
     invent information separating tilt from accelerometer bias.
     """
     n_out = out_t.size
+    prev = np.empty(NAV_SIZE)
     for e in range(e0, e1):
         if hold[e] and (e == 0 or not hold[e - 1]):
-            c_hold[:, :] = quat_mat(nav[6:10])
+            _put(c_hold, quat_mat(nav[6:10]))
         i0 = epoch_idx[e]
         i1 = epoch_idx[e + 1]
         t0 = t[i0]
         span = t[i1] - t0
-        fsum = np.zeros(3)
+        f0 = f1 = f2 = 0.0
         for i in range(i0 + 1, i1 + 1):
-            prev = nav.copy()
+            for j in range(NAV_SIZE):
+                prev[j] = nav[j]
             dt, dv_n = step(nav, t, gyro, accel, average, i, bg, ba)
-            fsum += dv_n
+            f0 += dv_n[0]
+            f1 += dv_n[1]
+            f2 += dv_n[2]
             while out_k < n_out and out_t[out_k] <= t[i]:
                 if out_t[out_k] > t[i - 1]:
                     w = (out_t[out_k] - t[i - 1]) / dt
-                    out_nav[out_k] = _interp_nav(prev, nav, w)
+                    _interp_nav(out_nav, out_k, prev, nav, w)
                     out_epoch[out_k] = e
                     out_alpha[out_k] = (out_t[out_k] - t0) / span
                 out_k += 1
-        f_n = fsum / span
+        f_n = _vec3(f0 / span, f1 / span, f2 / span)
         c_nb = c_hold if hold[e] else quat_mat(nav[6:10])
         F = continuous_f(nav[0], nav[2], nav[3:6], c_nb, f_n, tau_a, tau_g, True)
         phi, q = discretize(F, span, qdiag)
@@ -261,12 +368,15 @@ def propagate_epochs(
         for k in range(3):
             Pn[6 + k, 6 + k] += q_sat[e, 0]
             Pn[3 + k, 3 + k] += q_sat[e, 1]
-        Pn = 0.5 * (Pn + Pn.T)
-        P[:, :] = Pn
-        hist_phi[e] = phi
-        hist_pprior[e + 1] = Pn
-        hist_ppost[e + 1] = Pn
-        hist_nav[e + 1] = nav
+        n_s = Pn.shape[0]
+        for r in range(n_s):
+            for c in range(n_s):
+                P[r, c] = 0.5 * (Pn[r, c] + Pn[c, r])
+        _put(hist_phi[e], phi)
+        _put(hist_pprior[e + 1], P)
+        _put(hist_ppost[e + 1], P)
+        for j in range(NAV_SIZE):
+            hist_nav[e + 1, j] = nav[j]
     return out_k
 
 
@@ -279,24 +389,35 @@ def free_attitude_at(
     per sample; returns the quaternions at the output times (K, 4)."""
     n_out = out_t.size
     out = np.empty((n_out, 4))
-    q = q0.copy()
+    u0, u1, u2, u3 = q0[0], q0[1], q0[2], q0[3]
     zero = np.zeros(3)
     k = 0
     while k < n_out and out_t[k] <= t[i0]:
-        out[k] = q
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = u0, u1, u2, u3
         k += 1
     for i in range(i0 + 1, i1 + 1):
-        dt, rot = _rotation_increment(t, gyro, average, i, zero)
-        qn = rotvec_quat(-0.5 * (w_in[i - 1] + w_in[i]) * dt)
-        q_new = quat_mult(qn, quat_mult(q, rotvec_quat(rot)))
-        q_new = q_new / np.sqrt(np.sum(q_new * q_new))
+        dt, r0, r1, r2 = _rotation_increment(t, gyro, average, i, zero)
+        n0, n1, n2, n3 = _rv_quat(
+            -0.5 * (w_in[i - 1, 0] + w_in[i, 0]) * dt,
+            -0.5 * (w_in[i - 1, 1] + w_in[i, 1]) * dt,
+            -0.5 * (w_in[i - 1, 2] + w_in[i, 2]) * dt,
+        )
+        b0, b1, b2, b3 = _rv_quat(r0, r1, r2)
+        m0, m1, m2, m3 = _qmul(u0, u1, u2, u3, b0, b1, b2, b3)
+        p0, p1, p2, p3 = _qmul(n0, n1, n2, n3, m0, m1, m2, m3)
+        ps = np.sqrt(0.0 + p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3)
+        p0, p1, p2, p3 = p0 / ps, p1 / ps, p2 / ps, p3 / ps
         while k < n_out and out_t[k] <= t[i]:
             w = (out_t[k] - t[i - 1]) / dt
-            qi = (1.0 - w) * q + w * q_new
-            out[k] = qi / np.sqrt(np.sum(qi * qi))
+            a0 = (1.0 - w) * u0 + w * p0
+            a1 = (1.0 - w) * u1 + w * p1
+            a2 = (1.0 - w) * u2 + w * p2
+            a3 = (1.0 - w) * u3 + w * p3
+            qs = np.sqrt(0.0 + a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3)
+            out[k, 0], out[k, 1], out[k, 2], out[k, 3] = a0 / qs, a1 / qs, a2 / qs, a3 / qs
             k += 1
-        q = q_new
+        u0, u1, u2, u3 = p0, p1, p2, p3
     while k < n_out:
-        out[k] = q
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = u0, u1, u2, u3
         k += 1
     return out
