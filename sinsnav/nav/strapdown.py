@@ -110,17 +110,19 @@ def quat_mat(q: Any) -> Any:
 
 
 @register_jitable
+def _inc(x: Any, i: Any, off: Any, dt: Any) -> Any:
+    """(x[i] - off) * dt on components: the increment of sample i of an (N, 3) series."""
+    return (x[i, 0] - off[0]) * dt, (x[i, 1] - off[1]) * dt, (x[i, 2] - off[2]) * dt
+
+
+@register_jitable
 def _rotation_increment(t: Any, gyro: Any, average: Any, i: Any, bg: Any) -> Any:
     """Body rotation vector (three floats) for step i (the attitude part of
     :func:`_increments`), with dt."""
     dt = t[i] - t[i - 1]
     if not average:
-        a0 = (gyro[i - 1, 0] - bg[0]) * dt
-        a1 = (gyro[i - 1, 1] - bg[1]) * dt
-        a2 = (gyro[i - 1, 2] - bg[2]) * dt
-        b0 = (gyro[i, 0] - bg[0]) * dt
-        b1 = (gyro[i, 1] - bg[1]) * dt
-        b2 = (gyro[i, 2] - bg[2]) * dt
+        a0, a1, a2 = _inc(gyro, i - 1, bg, dt)
+        b0, b1, b2 = _inc(gyro, i, bg, dt)
         x0, x1, x2 = _cr(a0, a1, a2, b0, b1, b2)
         return (
             dt,
@@ -128,14 +130,10 @@ def _rotation_increment(t: Any, gyro: Any, average: Any, i: Any, bg: Any) -> Any
             0.5 * (a1 + b1) + x1 / 12.0,
             0.5 * (a2 + b2) + x2 / 12.0,
         )
-    t0 = (gyro[i, 0] - bg[0]) * dt
-    t1 = (gyro[i, 1] - bg[1]) * dt
-    t2 = (gyro[i, 2] - bg[2]) * dt
+    t0, t1, t2 = _inc(gyro, i, bg, dt)
     if i >= 2:
         dtp = t[i - 1] - t[i - 2]
-        p0 = (gyro[i - 1, 0] - bg[0]) * dtp
-        p1 = (gyro[i - 1, 1] - bg[1]) * dtp
-        p2 = (gyro[i - 1, 2] - bg[2]) * dtp
+        p0, p1, p2 = _inc(gyro, i - 1, bg, dtp)
     else:
         p0, p1, p2 = t0, t1, t2
     x0, x1, x2 = _cr(p0, p1, p2, t0, t1, t2)
@@ -146,25 +144,16 @@ def _rotation_increment(t: Any, gyro: Any, average: Any, i: Any, bg: Any) -> Any
 def _increments(t: Any, gyro: Any, accel: Any, average: Any, i: Any, bg: Any, ba: Any) -> Any:
     """Body rotation vector and velocity increment (body frame at sample i-1) for step i:
     (dt, rot (3,), dv (3,))."""
-    dt = t[i] - t[i - 1]
+    dt, rot0, rot1, rot2 = _rotation_increment(t, gyro, average, i, bg)
+    rot = _vec3(rot0, rot1, rot2)
     if not average:
         # rates and specific force linear over the step: a, b and c, d are the increments
         # at its two ends
-        a0 = (gyro[i - 1, 0] - bg[0]) * dt
-        a1 = (gyro[i - 1, 1] - bg[1]) * dt
-        a2 = (gyro[i - 1, 2] - bg[2]) * dt
-        b0 = (gyro[i, 0] - bg[0]) * dt
-        b1 = (gyro[i, 1] - bg[1]) * dt
-        b2 = (gyro[i, 2] - bg[2]) * dt
-        c0 = (accel[i - 1, 0] - ba[0]) * dt
-        c1 = (accel[i - 1, 1] - ba[1]) * dt
-        c2 = (accel[i - 1, 2] - ba[2]) * dt
-        d0 = (accel[i, 0] - ba[0]) * dt
-        d1 = (accel[i, 1] - ba[1]) * dt
-        d2 = (accel[i, 2] - ba[2]) * dt
+        a0, a1, a2 = _inc(gyro, i - 1, bg, dt)
+        b0, b1, b2 = _inc(gyro, i, bg, dt)
+        c0, c1, c2 = _inc(accel, i - 1, ba, dt)
+        d0, d1, d2 = _inc(accel, i, ba, dt)
         th0, th1, th2 = 0.5 * (a0 + b0), 0.5 * (a1 + b1), 0.5 * (a2 + b2)
-        x0, x1, x2 = _cr(a0, a1, a2, b0, b1, b2)
-        rot = _vec3(th0 + x0 / 12.0, th1 + x1 / 12.0, th2 + x2 / 12.0)
         v0, v1, v2 = 0.5 * (c0 + d0), 0.5 * (c1 + d1), 0.5 * (c2 + d2)
         p0, p1, p2 = _cr(a0, a1, a2, c0, c1, c2)
         q0, q1, q2 = _cr(a0, a1, a2, d0 - c0, d1 - c1, d2 - c2)
@@ -180,25 +169,15 @@ def _increments(t: Any, gyro: Any, accel: Any, average: Any, i: Any, bg: Any, ba
         )
         return dt, rot, dv
     # interval averages: the previous interval's increments for coning and sculling
-    t0 = (gyro[i, 0] - bg[0]) * dt
-    t1 = (gyro[i, 1] - bg[1]) * dt
-    t2 = (gyro[i, 2] - bg[2]) * dt
-    v0 = (accel[i, 0] - ba[0]) * dt
-    v1 = (accel[i, 1] - ba[1]) * dt
-    v2 = (accel[i, 2] - ba[2]) * dt
+    t0, t1, t2 = _inc(gyro, i, bg, dt)
+    v0, v1, v2 = _inc(accel, i, ba, dt)
     if i >= 2:
         dtp = t[i - 1] - t[i - 2]
-        p0 = (gyro[i - 1, 0] - bg[0]) * dtp
-        p1 = (gyro[i - 1, 1] - bg[1]) * dtp
-        p2 = (gyro[i - 1, 2] - bg[2]) * dtp
-        e0 = (accel[i - 1, 0] - ba[0]) * dtp
-        e1 = (accel[i - 1, 1] - ba[1]) * dtp
-        e2 = (accel[i - 1, 2] - ba[2]) * dtp
+        p0, p1, p2 = _inc(gyro, i - 1, bg, dtp)
+        e0, e1, e2 = _inc(accel, i - 1, ba, dtp)
     else:
         p0, p1, p2 = t0, t1, t2
         e0, e1, e2 = v0, v1, v2
-    x0, x1, x2 = _cr(p0, p1, p2, t0, t1, t2)
-    rot = _vec3(t0 + x0 / 12.0, t1 + x1 / 12.0, t2 + x2 / 12.0)
     a0, a1, a2 = _cr(t0, t1, t2, v0, v1, v2)
     b0, b1, b2 = _cr(p0, p1, p2, v0, v1, v2)
     f0, f1, f2 = _cr(e0, e1, e2, t0, t1, t2)
