@@ -165,9 +165,7 @@ def test_function_lengths_counts_and_exempts():
 # tree, with their length then. Not met yet (the layout issue stays open for them): the list
 # may only shrink, and none of them may grow. Split one, then delete its line.
 OVER_LIMIT_AFTER_FORMAT = {
-    "sinsnav.nav.align.align_segment": 103,
     "sinsnav.nav.filter.run_forward": 149,
-    "sinsnav.nav.gsf.run_gsf": 114,
 }
 
 
