@@ -13,14 +13,16 @@ import socket
 import stat
 import tempfile
 import time
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Self
 
 from .errors import SinsnavError
 
 
-def atomic_write(path: Path, data: bytes | str) -> None:
-    """Write a file atomically: temporary file beside it, fsync, rename."""
+def atomic_write(path: Path, data: bytes | str | Iterable[bytes]) -> None:
+    """Write a file atomically: temporary file beside it, fsync, rename. ``data``: the
+    contents, or an iterable of byte blocks written in turn (never held whole)."""
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -32,7 +34,11 @@ def atomic_write(path: Path, data: bytes | str) -> None:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
         with os.fdopen(fd, "wb") as fh:
-            fh.write(data.encode() if isinstance(data, str) else data)
+            if isinstance(data, str | bytes):
+                fh.write(data.encode() if isinstance(data, str) else data)
+            else:
+                for block in data:
+                    fh.write(block)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)

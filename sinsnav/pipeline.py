@@ -215,6 +215,7 @@ def process_file(
         nn_label=None if nn_model is None else str(nn_model),
         passes=passes,
     )
+    del stream  # the decoded log (every IMU instance at full rate) is not needed to write
     if images is not None:
         if res.camera is None:
             warnings.warn(

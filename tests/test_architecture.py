@@ -169,7 +169,6 @@ OVER_LIMIT_AFTER_FORMAT = {
     "sinsnav.analysis.observability.heading_observability": 108,
     "sinsnav.batch._run_local": 105,
     "sinsnav.nav.align.align_segment": 103,
-    "sinsnav.nav.filter.run_forward": 149,
     "sinsnav.nav.gsf.run_gsf": 114,
     "sinsnav.nn.apply.apply_network": 120,
     "sinsnav.readers.ros.stream._build_gnss": 105,

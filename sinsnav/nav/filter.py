@@ -18,6 +18,7 @@ epoch, not per IMU sample, so an hour at 400 Hz fits in memory.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,7 +31,7 @@ from ..errors import EstimationError
 from ..geo import earth
 from .error_model import noise_psd
 from .measurements import measure
-from .states import N_STATES
+from .states import ATT, N_STATES
 from .strapdown import propagate_epochs, quat_mat, quat_mult, rotvec_quat
 
 # After this long without an accepted GNSS position, a rejected fix is taken as evidence that
@@ -98,6 +99,33 @@ def saturation_noise(imu: ImuArrays, epoch_idx: np.ndarray) -> np.ndarray:
 
 
 @dataclass
+class ForwardCov:
+    """What the forward solution's rows need of the filter's covariances: per epoch the
+    diagonal (E, 15) and the attitude block (E, 3, 3) of the posterior and of the prior."""
+
+    post_diag: np.ndarray
+    post_att: np.ndarray
+    prior_diag: np.ndarray
+    prior_att: np.ndarray
+
+    @staticmethod
+    def of(p_post: np.ndarray, p_prior: np.ndarray) -> ForwardCov:
+        def parts(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return np.diagonal(p, axis1=1, axis2=2).copy(), p[:, ATT, ATT].copy()
+
+        return ForwardCov(*parts(p_post), *parts(p_prior))
+
+    def interp(
+        self, ia: np.ndarray, ib: np.ndarray, a: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Diagonal (K, 15) and attitude block (K, 3, 3) of (1-a) posterior[ia] + a prior[ib]
+        (a: (K, 1)), without building (K, 15, 15) arrays."""
+        diag = (1 - a) * self.post_diag[ia] + a * self.prior_diag[ib]
+        a3 = a[:, :, None]
+        return diag, (1 - a3) * self.post_att[ia] + a3 * self.prior_att[ib]
+
+
+@dataclass
 class FilterHistory:
     epoch_t: np.ndarray  # (E,)
     epoch_idx: np.ndarray  # (E,) IMU sample index
@@ -115,6 +143,22 @@ class FilterHistory:
     innovations: list[tuple[Any, ...]] = field(default_factory=list)  # rows, see INNOVATION_COLUMNS
     # per source: used, rejected, resets
     counts: dict[str, dict[str, int]] = field(default_factory=dict)
+    # set once p_prior and p_post are dropped (see without_smoother_terms)
+    fwd_cov: ForwardCov | None = None
+
+    def forward_cov(self) -> ForwardCov:
+        """The diagonals and attitude blocks of the forward covariances."""
+        return (
+            self.fwd_cov if self.fwd_cov is not None else ForwardCov.of(self.p_post, self.p_prior)
+        )
+
+    def without_smoother_terms(self) -> FilterHistory:
+        """This history once smoothed: phi, p_prior and p_post (three (E, 15, 15) arrays only
+        the RTS pass needs) emptied to (0, 15, 15), what the forward rows need of the
+        covariances kept in ``fwd_cov``."""
+        empty = np.zeros((0, N_STATES, N_STATES))
+        cov = self.forward_cov()
+        return dataclasses.replace(self, phi=empty, p_prior=empty, p_post=empty, fwd_cov=cov)
 
 
 INNOVATION_COLUMNS = ("time_s", "source", "component", "innovation", "sd", "normalised", "accepted")
@@ -178,36 +222,35 @@ def _reset(P: np.ndarray, nu: np.ndarray, R: np.ndarray, since: float) -> None:
         P[k, k] += dv
 
 
+Bundle = tuple[Any, ...]
+# The kernels' arguments travel in tuples (numba takes them as they are):
+#   imu_b  (t, gyro, accel, average)
+#   ev     (epoch, source, row per event; kinds, params, gates, resets per source)
+#   state  (nav, ba, bg, P), updated in place
+#   model  (qdiag, tau_a, tau_g, q_sat, hold, c_hold)
+#   hist   (phi, p_prior, p_post, nav, dx, ba, bg) per epoch
+#   outs   (out_t, out_nav, out_epoch, out_alpha) per output row
+#   book   (rej, counts, inn_f, inn_i): the reset rule's rejected fixes, the counts per
+#          source, the innovation table
+
+
 @njit(cache=True)
 def _update_epoch(
     st: np.ndarray,
     fs: np.ndarray,
-    t: np.ndarray,
-    gyro: np.ndarray,
+    imu_b: Bundle,
     epoch_idx: np.ndarray,
-    ee: np.ndarray,
-    es: np.ndarray,
-    ev_rows: np.ndarray,
-    kinds: np.ndarray,
-    pars: np.ndarray,
-    gates: np.ndarray,
-    resets: np.ndarray,
-    nav: np.ndarray,
-    ba: np.ndarray,
-    bg: np.ndarray,
-    P: np.ndarray,
-    p_prior: np.ndarray,
-    p_post: np.ndarray,
-    hist_nav: np.ndarray,
-    dx_hist: np.ndarray,
-    hba: np.ndarray,
-    hbg: np.ndarray,
-    rej: np.ndarray,
-    counts: np.ndarray,
-    inn_f: np.ndarray,
-    inn_i: np.ndarray,
+    ev: Bundle,
+    state: Bundle,
+    hist: Bundle,
+    book: Bundle,
 ) -> int:
     """All events at the current epoch, in turn: gate, reset, Joseph update, feedback."""
+    t, gyro = imu_b[0], imu_b[1]
+    ee, es, ev_rows, kinds, pars, gates, resets = ev
+    nav, ba, bg, P = state
+    _, p_prior, p_post, hist_nav, dx_hist, hba, hbg = hist
+    rej, counts, inn_f, inn_i = book
     e = st[_S_EPOCH]
     i = epoch_idx[e]
     n_ev = ee.size
@@ -307,46 +350,23 @@ def _forward_kernel(
     st: np.ndarray,
     fs: np.ndarray,
     e_stop: int,
-    t: np.ndarray,
-    gyro: np.ndarray,
-    accel: np.ndarray,
-    average: bool,
+    imu_b: Bundle,
     epoch_idx: np.ndarray,
-    ee: np.ndarray,
-    es: np.ndarray,
-    ev_rows: np.ndarray,
-    kinds: np.ndarray,
-    pars: np.ndarray,
-    gates: np.ndarray,
-    resets: np.ndarray,
-    nav: np.ndarray,
-    ba: np.ndarray,
-    bg: np.ndarray,
-    P: np.ndarray,
-    qdiag: np.ndarray,
-    tau_a: float,
-    tau_g: float,
-    hist_phi: np.ndarray,
-    p_prior: np.ndarray,
-    p_post: np.ndarray,
-    hist_nav: np.ndarray,
-    dx_hist: np.ndarray,
-    hba: np.ndarray,
-    hbg: np.ndarray,
-    out_t: np.ndarray,
-    out_nav: np.ndarray,
-    out_epoch: np.ndarray,
-    out_alpha: np.ndarray,
-    rej: np.ndarray,
-    counts: np.ndarray,
-    inn_f: np.ndarray,
-    inn_i: np.ndarray,
-    q_sat: np.ndarray,
-    hold: np.ndarray,
-    c_hold: np.ndarray,
+    ev: Bundle,
+    state: Bundle,
+    model: Bundle,
+    hist: Bundle,
+    outs: Bundle,
+    book: Bundle,
 ) -> int:
     """The forward filter from the state in ``st`` (epoch, next event, next output row, ...)
     until the epoch e_stop is reached or passed; returns a status code."""
+    t, gyro, accel, average = imu_b
+    ee = ev[0]
+    nav, ba, bg, P = state
+    qdiag, tau_a, tau_g, q_sat, hold, c_hold = model
+    hist_phi, p_prior, p_post, hist_nav, _, hba, hbg = hist
+    out_t, out_nav, out_epoch, out_alpha = outs
     n_ep = epoch_idx.size
     n_ev = ee.size
     while True:
@@ -391,34 +411,7 @@ def _forward_kernel(
             st[_S_EPOCH] = e_next
         if p >= n_ev:
             return _DONE
-        code = _update_epoch(
-            st,
-            fs,
-            t,
-            gyro,
-            epoch_idx,
-            ee,
-            es,
-            ev_rows,
-            kinds,
-            pars,
-            gates,
-            resets,
-            nav,
-            ba,
-            bg,
-            P,
-            p_prior,
-            p_post,
-            hist_nav,
-            dx_hist,
-            hba,
-            hbg,
-            rej,
-            counts,
-            inn_f,
-            inn_i,
-        )
+        code = _update_epoch(st, fs, imu_b, epoch_idx, ev, state, hist, book)
         if code != _GO_ON:
             return code
         if st[_S_EPOCH] >= e_stop:
@@ -515,6 +508,74 @@ def _innovation_rows(
     )
 
 
+def _history(n_ep: int, state: Bundle) -> Bundle:
+    """The per-epoch history arrays (the kernels' ``hist``), epoch 0 set from ``state``."""
+    nav, ba, bg, P = state
+    hist_phi = np.zeros((n_ep, N_STATES, N_STATES))
+    hist_phi[-1] = np.eye(N_STATES)
+    p_prior = np.empty((n_ep, N_STATES, N_STATES))
+    p_post = np.empty((n_ep, N_STATES, N_STATES))
+    hist_nav = np.empty((n_ep, 10))
+    hba = np.empty((n_ep, 3))
+    hbg = np.empty((n_ep, 3))
+    p_prior[0], p_post[0], hist_nav[0], hba[0], hbg[0] = P, P, nav, ba, bg
+    return hist_phi, p_prior, p_post, hist_nav, np.zeros((n_ep, N_STATES)), hba, hbg
+
+
+def _outputs(out_t: np.ndarray, nav: np.ndarray, t_start: float, st: np.ndarray) -> Bundle:
+    """The output rows' arrays (the kernels' ``outs``); rows at the start (they belong to
+    epoch 0) get the initial nominal, and st's next output row is the first after them."""
+    n_out = out_t.size
+    out_t = np.ascontiguousarray(out_t, dtype=float)
+    out_nav = np.full((n_out, 10), np.nan)
+    while st[_S_OUT] < n_out and out_t[st[_S_OUT]] <= t_start:
+        out_nav[st[_S_OUT]] = nav
+        st[_S_OUT] += 1
+    return out_t, out_nav, np.zeros(n_out, dtype=np.int64), np.zeros(n_out)
+
+
+def _book(sources: list[Any], es: np.ndarray) -> Bundle:
+    """The kernels' ``book``: room for the rejected fixes, the counts and the innovations."""
+    m_max = max([len(s.components) for s in sources] + [1])
+    dims = np.array([len(s.components) for s in sources] + [0], dtype=np.int64)
+    n_inn = int(dims[es].sum()) if es.size else 0
+    return (
+        np.zeros((RESET_CONSISTENT_FIXES, 2 * m_max)),
+        np.zeros((len(sources), 3), dtype=np.int64),
+        np.empty((n_inn, 4)),
+        np.empty((n_inn, 3), dtype=np.int64),
+    )
+
+
+def _run_chunks(
+    st: np.ndarray,
+    fs: np.ndarray,
+    args: Bundle,
+    ep_t: np.ndarray,
+    sources: list[Any],
+    source_path: str,
+    progress: Callable[[float], object] | None,
+) -> None:
+    """:func:`_forward_kernel` to the end, in chunks of about 2 % of the epochs where
+    ``progress`` is called between them; its failures raised as EstimationError."""
+    n_ep = ep_t.size
+    chunk = max(1, n_ep // 50) if progress is not None else n_ep
+    code = _GO_ON
+    while code == _GO_ON:
+        try:
+            code = _forward_kernel(st, fs, int(st[_S_EPOCH]) + chunk, *args)
+        except np.linalg.LinAlgError:
+            raise EstimationError(
+                f"singular innovation covariance at t={ep_t[st[_S_AT_EPOCH]]:.3f} s "
+                f"({sources[int(st[_S_AT_SRC])].name})",
+                source_path,
+            ) from None
+        if code not in (_GO_ON, _DONE):
+            _raise(code, st, ep_t, source_path)
+        if progress is not None:
+            progress(float(st[_S_EPOCH]) / max(n_ep - 1, 1) if code == _GO_ON else 1.0)
+
+
 def run_forward(
     imu: ImuArrays,
     i_start: int,
@@ -545,108 +606,32 @@ def run_forward(
     """
     t = imu.t
     epoch_idx = build_epochs(t, i_start, i_end, filter_dt, [s.times for s in sources])
-    n_ep = epoch_idx.size
     ep_t = t[epoch_idx]
-    ee, es, ev_rows, kinds, pars, gates, resets = _event_table(sources, ep_t)
-    hist_phi = np.zeros((n_ep, N_STATES, N_STATES))
-    hist_phi[-1] = np.eye(N_STATES)
-    p_prior = np.empty((n_ep, N_STATES, N_STATES))
-    p_post = np.empty((n_ep, N_STATES, N_STATES))
-    hist_nav = np.empty((n_ep, 10))
-    dx_hist = np.zeros((n_ep, N_STATES))
-    nav = nav0.astype(float).copy()
-    ba = ba0.astype(float).copy()
-    bg = bg0.astype(float).copy()
-    P = np.ascontiguousarray(p0, dtype=float).copy()
-    p_prior[0] = P
-    p_post[0] = P
-    hist_nav[0] = nav
-    hba = np.empty((n_ep, 3))
-    hbg = np.empty((n_ep, 3))
-    hba[0] = ba
-    hbg[0] = bg
-    n_out = out_t.size
-    out_t = np.ascontiguousarray(out_t, dtype=float)
-    out_nav = np.full((n_out, 10), np.nan)
-    out_epoch = np.zeros(n_out, dtype=np.int64)
-    out_alpha = np.zeros(n_out)
+    ev = _event_table(sources, ep_t)
+    state = (
+        nav0.astype(float).copy(),
+        ba0.astype(float).copy(),
+        bg0.astype(float).copy(),
+        np.ascontiguousarray(p0, dtype=float).copy(),
+    )
+    hist = _history(epoch_idx.size, state)
     st = np.zeros(8, dtype=np.int64)
     st[_S_CHAIN] = 1  # the alignment anchored the start on the fixes
-    # an output time exactly at the start belongs to epoch 0
-    while st[_S_OUT] < n_out and out_t[st[_S_OUT]] <= t[i_start]:
-        out_nav[st[_S_OUT]] = nav
-        st[_S_OUT] += 1
+    outs = _outputs(out_t, state[0], t[i_start], st)
     fs = np.array([ep_t[0]])  # time of the last accepted GNSS position
-    m_max = max([len(s.components) for s in sources] + [1])
-    rej = np.zeros((RESET_CONSISTENT_FIXES, 2 * m_max))
-    counts_a = np.zeros((len(sources), 3), dtype=np.int64)
-    dims = np.array([len(s.components) for s in sources] + [0], dtype=np.int64)
-    n_inn = int(dims[es].sum()) if es.size else 0
-    inn_f = np.empty((n_inn, 4))
-    inn_i = np.empty((n_inn, 3), dtype=np.int64)
-    qdiag = noise_psd(imu_model)
+    book = _book(sources, ev[1])
     tau_a, tau_g = float(imu_model.accel_bias_tau_eff_s), float(imu_model.gyro_bias_tau_eff_s)
-    hold_ep = hold_epochs(hold, epoch_idx)
-    c_hold = np.eye(3)
-    chunk = max(1, n_ep // 50) if progress is not None else n_ep
-    args = (
-        t,
-        imu.gyro,
-        imu.accel,
-        bool(imu.average),
-        epoch_idx,
-        ee,
-        es,
-        ev_rows,
-        kinds,
-        pars,
-        gates,
-        resets,
-        nav,
-        ba,
-        bg,
-        P,
-        qdiag,
-        tau_a,
-        tau_g,
-        hist_phi,
-        p_prior,
-        p_post,
-        hist_nav,
-        dx_hist,
-        hba,
-        hbg,
-        out_t,
-        out_nav,
-        out_epoch,
-        out_alpha,
-        rej,
-        counts_a,
-        inn_f,
-        inn_i,
-        saturation_noise(imu, epoch_idx),
-        hold_ep,
-        c_hold,
-    )
-    code = _GO_ON
-    while code == _GO_ON:
-        try:
-            code = _forward_kernel(st, fs, int(st[_S_EPOCH]) + chunk, *args)
-        except np.linalg.LinAlgError:
-            raise EstimationError(
-                f"singular innovation covariance at t={ep_t[st[_S_AT_EPOCH]]:.3f} s "
-                f"({sources[int(st[_S_AT_SRC])].name})",
-                source_path,
-            ) from None
-        if code not in (_GO_ON, _DONE):
-            _raise(code, st, ep_t, source_path)
-        if progress is not None:
-            progress(float(st[_S_EPOCH]) / max(n_ep - 1, 1) if code == _GO_ON else 1.0)
+    q_sat = saturation_noise(imu, epoch_idx)
+    model = (noise_psd(imu_model), tau_a, tau_g, q_sat, hold_epochs(hold, epoch_idx), np.eye(3))
+    imu_b = (t, imu.gyro, imu.accel, bool(imu.average))
+    args = (imu_b, epoch_idx, ev, state, model, hist, outs, book)
+    _run_chunks(st, fs, args, ep_t, sources, source_path, progress)
+    counts_a, inn_f, inn_i = book[1], book[2][: st[_S_INNOV]], book[3][: st[_S_INNOV]]
     counts = {s.name: {"used": 0, "rejected": 0, "resets": 0} for s in sources}
     for si, s in enumerate(sources):
         for k, key in enumerate(("used", "rejected", "resets")):
             counts[s.name][key] += int(counts_a[si, k])
-    innov = _innovation_rows(sources, inn_f[: st[_S_INNOV]], inn_i[: st[_S_INNOV]])
+    phi, p_prior, p_post, hist_nav, dx_hist, hba, hbg = hist
     return FilterHistory(
         ep_t,
         epoch_idx,
@@ -655,12 +640,12 @@ def run_forward(
         hbg,
         p_prior,
         p_post,
-        hist_phi,
+        phi,
         dx_hist,
-        out_t,
-        out_nav,
-        out_epoch,
-        out_alpha,
-        innov,
+        outs[0],
+        outs[1],
+        outs[2],
+        outs[3],
+        _innovation_rows(sources, inn_f, inn_i),
         counts,
     )

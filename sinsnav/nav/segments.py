@@ -253,6 +253,7 @@ def solve(
     )
     ts = time.perf_counter()
     xs, ps = rts_backward(hist.phi, hist.p_prior, hist.p_post, hist.dx)
+    hist = hist.without_smoother_terms()  # kept until the outputs are written
     # free-running attitude (no corrections, raw gyro) for the attitude-error signals
     w_in = _nav_rate_at_samples(t, i0, i1, hist)
     q_free = free_attitude_at(

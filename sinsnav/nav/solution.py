@@ -24,7 +24,7 @@ from ..geo.rotations import (
 )
 from ..time import gps_offset_s, week_tow
 from ..types import FloatArray, IntArray
-from .filter import FilterHistory, ImuArrays
+from .filter import FilterHistory, ForwardCov, ImuArrays
 from .inputs import NavInputs
 from .segments import EventRows, Solved
 from .states import ATT, BA, BG, POS, VEL
@@ -59,6 +59,8 @@ class Solution:
 
     @staticmethod
     def concat(parts: list[Solution]) -> Solution:
+        if len(parts) == 1:  # one segment: its arrays as they are (no copy of an hour's rows)
+            return parts[0]
         return Solution(
             **{
                 k: np.concatenate([getattr(p, k) for p in parts])
@@ -132,12 +134,7 @@ def interp_cov(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Diagonal (K,15) and attitude block (K,3,3) of (1-a) p_a[ia] + a p_b[ib], without
     building (K,15,15) arrays (an hour at 50 Hz would need gigabytes)."""
-    da = np.diagonal(p_a, axis1=1, axis2=2)
-    db = np.diagonal(p_b, axis1=1, axis2=2)
-    diag = (1 - a) * da[ia] + a * db[ib]
-    a3 = a[:, :, None]
-    att = (1 - a3) * p_a[:, ATT, ATT][ia] + a3 * p_b[:, ATT, ATT][ib]
-    return diag, att
+    return ForwardCov.of(p_a, p_b).interp(ia, ib, a)
 
 
 def smoothed_error_at(
@@ -163,7 +160,7 @@ def forward_and_smoothed(
     a = hist.out_alpha[:, None]
     x, e1 = smoothed_error_at(hist, xs, e, a)
     # forward: the nominal itself; covariance between posterior at e and prior at e+1
-    fd, fa = interp_cov(hist.p_post, hist.p_prior, e, e1, a)
+    fd, fa = hist.forward_cov().interp(e, e1, a)
     zero = np.zeros((e.size, 15))
     fwd = compose(
         hist.out_t, hist.out_nav, zero, fd, fa, hist.ba[e], hist.bg[e], undulation, q_free, mat_bv

@@ -19,10 +19,16 @@ Files per log (``<name>`` = the log's file name without its suffix):
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from ..files import atomic_write, file_sha256
-from .csv import innovations_table, nn_columns, states_table, trajectory_table
+from .csv import innovations_spec, nn_columns, states_spec, table_chunks, trajectory_spec
+
+# The CSVs are written in this many threads at once: their number formatting runs in a
+# compiled kernel that releases the GIL, so a second core formats one table while the
+# first formats another.
+WRITE_THREADS = 2
 
 
 def write_all(res, out_dir: Path, stem: str, formats: tuple[str, ...] = ("csv",)) -> list[Path]:
@@ -31,17 +37,22 @@ def write_all(res, out_dir: Path, stem: str, formats: tuple[str, ...] = ("csv",)
     if "csv" in formats:
         nn = getattr(res, "nn", None)
         nn_traj, nn_states = nn_columns(nn) if nn is not None else ((), ())
-        files = {
-            f"{stem}.trajectory.csv": trajectory_table(
+        # each table is built in its worker and streamed to its file in blocks of rows
+        tables = {
+            f"{stem}.trajectory.csv": lambda: trajectory_spec(
                 res.smoothed, res.temp_c, res.gps_time, nn_traj
             ),
-            f"{stem}.forward.csv": trajectory_table(res.forward, res.temp_c, res.gps_time),
-            f"{stem}.states.csv": states_table(res.smoothed, res.temp_c, nn_states),
-            f"{stem}.innovations.csv": innovations_table(res.innovations),
+            f"{stem}.forward.csv": lambda: trajectory_spec(res.forward, res.temp_c, res.gps_time),
+            f"{stem}.states.csv": lambda: states_spec(res.smoothed, res.temp_c, nn_states),
+            f"{stem}.innovations.csv": lambda: innovations_spec(res.innovations),
         }
-        for name, text in files.items():
-            atomic_write(out_dir / name, text)
-            written.append(out_dir / name)
+
+        def write(name: str) -> Path:
+            atomic_write(out_dir / name, table_chunks(*tables[name]()))
+            return out_dir / name
+
+        with ThreadPoolExecutor(WRITE_THREADS) as pool:
+            written += list(pool.map(write, tables))
         if getattr(res, "camera", None) is not None:  # only for logs with triggers
             from .events import write_event_files
 

@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import csv
 import io
+import re
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-from .numfmt import format_body
+from .numfmt import iter_body
 
 TRAJECTORY_COLUMNS = (
     "time_s", "lat_deg", "lon_deg", "alt_m", "vn_mps", "ve_mps", "vd_mps",
@@ -58,6 +60,9 @@ RAD_H_TO_DEG_H = np.degrees(1.0) * 3600.0
 RAD_TO_ARCMIN = np.degrees(1.0) * 60.0
 
 
+_QUOTED = re.compile(r'[,"\r\n]')  # characters that make the csv module quote a field
+
+
 def format_table(columns: list[str], data: list, fmts: list[str]) -> str:
     """CSV text of equal-length columns.
 
@@ -65,14 +70,46 @@ def format_table(columns: list[str], data: list, fmts: list[str]) -> str:
         C-level ``%`` operation; NaN is written as an empty field), or ``""`` for a text column
         (strings; None is an empty field), which the ``csv`` module writes, quoted where needed.
     """
+    return b"".join(table_chunks(columns, data, fmts)).decode("utf-8")
+
+
+def table_chunks(columns: list[str], data: list, fmts: list[str]) -> Iterator[bytes]:
+    """:func:`format_table`'s text as UTF-8 bytes, in blocks of rows (so a table is never
+    held whole): the compiled formatter's, text columns included where none of their strings
+    (nor the column names) needs the ``csv`` module's quoting; else the ``csv`` module's."""
     text = [j for j, f in enumerate(fmts) if not f]
+    body = None
     if not text:
-        return ",".join(columns) + "\n" + _numeric_lines(data, fmts)
+        body = _numeric_blocks(data, fmts)
+    elif len(columns) > 1 and not any(
+        _needs_quotes(v) for v in [columns, *(data[j] for j in text)]
+    ):
+        body = iter_body([np.asarray(c) for c in data], fmts) if len(data[0]) else iter([])
+    if body is None:
+        yield _csv_module_table(columns, data, fmts).encode("utf-8")
+        return
+    yield (",".join(columns) + "\n").encode("utf-8")
+    yield from body
+
+
+def _needs_quotes(values) -> bool:
+    """True where a text column holds a value the ``csv`` module would quote or this module
+    cannot write as ASCII (anything not a str or None)."""
+    for v in set(values.tolist() if isinstance(values, np.ndarray) else values):
+        if v is not None and not (isinstance(v, str) and v.isascii() and not _QUOTED.search(v)):
+            return True
+    return False
+
+
+def _csv_module_table(columns: list[str], data: list, fmts: list[str]) -> str:
+    """The table through the ``csv`` module: numbers formatted first, text columns inserted
+    and quoted where needed."""
+    text = [j for j, f in enumerate(fmts) if not f]
     num = [j for j, f in enumerate(fmts) if f]
     n = len(data[0]) if data else 0
     if num and n:
-        lines = _numeric_lines([data[j] for j in num], [fmts[j] for j in num])
-        rows = [ln.split(",") for ln in lines.split("\n")[:-1]]
+        lines = b"".join(_numeric_blocks([data[j] for j in num], [fmts[j] for j in num]))
+        rows = [ln.split(",") for ln in lines.decode("ascii").split("\n")[:-1]]
     else:
         rows = [[] for _ in range(n)]
     for j in text:  # ascending: each lands at its own column
@@ -85,20 +122,30 @@ def format_table(columns: list[str], data: list, fmts: list[str]) -> str:
     return buf.getvalue()
 
 
-def _numeric_lines(data: list[np.ndarray], fmts: list[str]) -> str:
-    """The rows of numeric columns, each line ending in a newline ("" for no rows)."""
+def _numeric_blocks(data: list[np.ndarray], fmts: list[str]) -> Iterator[bytes]:
+    """The rows of numeric columns, each line ending in a newline, NaN an empty field."""
     n = data[0].shape[0] if data else 0
     if not n:
-        return ""
-    body = format_body([np.asarray(c) for c in data], fmts)
-    if body is None:  # a column type the kernel does not format: one %-format per row
-        fmt = ",".join(fmts)
-        rows = zip(*[np.asarray(c).tolist() for c in data], strict=False)
-        body = "\n".join(map(fmt.__mod__, rows)) + "\n"
-    return body.replace("nan", "")  # numbers only here: "nan" is always a whole field
+        return iter([])
+    body = iter_body([np.asarray(c) for c in data], fmts)
+    if body is not None:
+        return body
+    # a column type the kernel does not format: one %-format per row
+    fmt = ",".join(fmts)
+    rows = zip(*[np.asarray(c).tolist() for c in data], strict=False)
+    text = "\n".join(map(fmt.__mod__, rows)) + "\n"
+    return iter([text.replace("nan", "").encode("utf-8")])  # "nan" is always a whole field
+
+
+Table = tuple[list[str], list, list[str]]  # (columns, data, formats) of format_table
 
 
 def trajectory_table(sol, temp_c, gps_time, extra=()) -> str:
+    return format_table(*trajectory_spec(sol, temp_c, gps_time, extra))
+
+
+def trajectory_spec(sol, temp_c, gps_time, extra=()) -> Table:
+    """The trajectory (or forward) table's columns, data and formats."""
     cols = list(TRAJECTORY_COLUMNS)
     data = [
         sol.t,
@@ -140,10 +187,15 @@ def trajectory_table(sol, temp_c, gps_time, extra=()) -> str:
         cols.append(name)
         data.append(values)
         fmts.append(fmt)
-    return format_table(cols, data, fmts)
+    return cols, data, fmts
 
 
 def states_table(sol, temp_c, extra=()) -> str:
+    return format_table(*states_spec(sol, temp_c, extra))
+
+
+def states_spec(sol, temp_c, extra=()) -> Table:
+    """The states table's columns, data and formats."""
     from ..nav.states import paper_axes
 
     _, dphi_y, dphi_z = paper_axes(sol.dphi)
@@ -161,7 +213,7 @@ def states_table(sol, temp_c, extra=()) -> str:
         cols.append(name)
         data.append(values)
         fmts.append(fmt)
-    return format_table(cols, data, fmts)
+    return cols, data, fmts
 
 
 def nn_columns(nn) -> tuple[list, list]:
@@ -177,8 +229,15 @@ def nn_columns(nn) -> tuple[list, list]:
 
 
 def innovations_table(rows: list[tuple]) -> str:
+    return format_table(*innovations_spec(rows))
+
+
+def innovations_spec(rows: list[tuple]) -> Table:
+    """The innovations table's columns, data and formats (rows sorted by time, source and
+    component)."""
+    fmts = ["%.6f", "", "", "%.6f", "%.6f", "%.4f", "%d"]
     if not rows:
-        return ",".join(INNOVATION_COLUMNS) + "\n"
+        return list(INNOVATION_COLUMNS), [np.zeros(0)] * 7, fmts
     rows = sorted(rows, key=lambda r: (r[0], r[1], r[2]))
     cols = list(zip(*rows, strict=True))
     data = [
@@ -190,9 +249,7 @@ def innovations_table(rows: list[tuple]) -> str:
         np.asarray(cols[5], float),
         np.asarray(cols[6], bool).astype(np.int64),
     ]
-    return format_table(
-        list(INNOVATION_COLUMNS), data, ["%.6f", "", "", "%.6f", "%.6f", "%.4f", "%d"]
-    )
+    return list(INNOVATION_COLUMNS), data, fmts
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:

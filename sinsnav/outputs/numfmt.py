@@ -11,6 +11,7 @@ with Python's own %-formatting. So every byte is what ``%`` would write.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 
 import numpy as np
 from numba import njit
@@ -108,7 +109,8 @@ def _format_rows(fdata, idata, kinds, src, dec, strings, str_off, r0, r1, buf, r
 
 def _spec(data: list[np.ndarray], fmts: list[str]):
     """The kernel's column spec, or None where a column is not one it writes (then the
-    caller keeps Python's formatting for the table)."""
+    caller keeps Python's formatting for the table). Text columns (``%s``) hold ASCII
+    strings or None (an empty field)."""
     kinds, src, dec = [], [], []
     fcols: list[np.ndarray] = []
     icols: list[np.ndarray] = []
@@ -120,14 +122,14 @@ def _spec(data: list[np.ndarray], fmts: list[str]):
             kinds.append(COL_FLOAT)
             src.append(len(fcols))
             dec.append(int(m.group(1)))
-            fcols.append(col.astype(np.float64))
+            fcols.append(col)
         elif fmt == "%d" and col.dtype.kind in "iub":
             kinds.append(COL_INT)
             src.append(len(icols))
             dec.append(0)
-            icols.append(col.astype(np.int64))
+            icols.append(col)
         elif (fmt or "%s") == "%s" and col.dtype.kind in "OU":
-            vals = col.tolist()
+            vals = ["" if v is None else v for v in col.tolist()]
             if not all(isinstance(v, str) and v.isascii() for v in vals):
                 return None
             codes = [strings.setdefault(v, len(strings)) for v in vals]
@@ -137,15 +139,14 @@ def _spec(data: list[np.ndarray], fmts: list[str]):
             icols.append(np.asarray(codes, dtype=np.int64))
         else:
             return None
-    n = len(data[0])
     enc = [s.encode("ascii") for s in strings]
     str_off = np.zeros(len(enc) + 1, dtype=np.int64)
     str_off[1:] = np.cumsum([len(b) for b in enc]) if enc else []
     blob = np.frombuffer(b"".join(enc) or b"\0", dtype=np.uint8)
     width = sum(25 + d for d in dec) + sum(len(b) for b in enc) * kinds.count(COL_STR) + 1
     return (
-        np.array(fcols, dtype=np.float64).reshape(len(fcols), n),
-        np.array(icols, dtype=np.int64).reshape(len(icols), n),
+        fcols,
+        icols,
         np.array(kinds, np.int64),
         np.array(src, np.int64),
         np.array(dec, np.int64),
@@ -155,39 +156,69 @@ def _spec(data: list[np.ndarray], fmts: list[str]):
     )
 
 
-def format_body(data: list[np.ndarray], fmts: list[str]) -> str | None:
-    """The table's rows, as ``"\\n".join(fmt % row) + "\\n"`` would write them (NaN still
-    written as ``nan``), or None where a column's format or type is not supported."""
+def _block(cols: list[np.ndarray], dtype: type, r0: int, r1: int) -> np.ndarray:
+    """Rows r0..r1-1 of the columns as one (n_col, rows) array (one block at a time, so a
+    table's numbers are never copied whole)."""
+    out: np.ndarray = np.empty((len(cols), r1 - r0), dtype=dtype)
+    for j, c in enumerate(cols):
+        out[j] = c[r0:r1]
+    return out
+
+
+def iter_body(data: list[np.ndarray], fmts: list[str]) -> Iterator[bytes] | None:
+    """The table's rows as ``"\n".join(fmt % row) + "\n"`` would write them, NaN blanked
+    (an empty field) and None in a text column an empty field, as ASCII bytes in blocks of
+    rows; or None where a column's format or type is not supported."""
     spec = _spec(data, fmts)
     if spec is None:
         return None
-    fdata, idata, kinds, src, dec, blob, str_off, width = spec
+    return _blocks(data, fmts, spec)
+
+
+def _blocks(data: list[np.ndarray], fmts: list[str], spec: tuple) -> Iterator[bytes]:
+    fcols, icols, kinds, src, dec, blob, str_off, width = spec
     n = len(data[0])
     fmt = ",".join(f or "%s" for f in fmts)
-    parts = []
-    block = min(_ROW_BLOCK, n)
+    block = max(1, min(_ROW_BLOCK, n))
     buf = np.empty(block * width, dtype=np.uint8)
     row_end = np.empty(block, dtype=np.int64)
     for r0 in range(0, n, block):
         r1 = min(n, r0 + block)
         bad = np.zeros(r1 - r0, dtype=np.bool_)
-        used = _format_rows(fdata, idata, kinds, src, dec, blob, str_off, r0, r1, buf, row_end, bad)
-        text = buf[:used].tobytes().decode("ascii")
+        fdata = _block(fcols, np.float64, r0, r1)
+        idata = _block(icols, np.int64, r0, r1)
+        used = _format_rows(
+            fdata, idata, kinds, src, dec, blob, str_off, 0, r1 - r0, buf, row_end, bad
+        )
+        text = buf[:used].tobytes()
         if bad.any():
             text = _patch_rows(text, row_end[: r1 - r0], bad, data, fmt, r0)
-        parts.append(text)
-    return "".join(parts)
+        yield text.replace(b"nan", b"")  # numbers only here: "nan" is always a whole field
 
 
-def _patch_rows(text, row_end, bad, data, fmt, r0) -> str:
+def format_body(data: list[np.ndarray], fmts: list[str]) -> str | None:
+    """The table's rows, as ``"\n".join(fmt % row) + "\n"`` would write them (NaN written
+    as an empty field), or None where a column's format or type is not supported."""
+    blocks = iter_body(data, fmts)
+    return None if blocks is None else b"".join(blocks).decode("ascii")
+
+
+def _patch_rows(text: bytes, row_end, bad, data, fmt, r0) -> bytes:
     """Replace the marked rows by Python's %-formatting of them."""
     pieces = []
     start = 0
     for k in np.flatnonzero(bad).tolist():
         a = int(row_end[k - 1]) if k else 0
         pieces.append(text[start:a])
-        row = tuple(c[r0 + k].item() if hasattr(c[r0 + k], "item") else c[r0 + k] for c in data)
-        pieces.append(fmt % row + "\n")
+        row = tuple(_py(c[r0 + k]) for c in data)
+        pieces.append((fmt % row + "\n").encode("ascii"))
         start = int(row_end[k])
     pieces.append(text[start:])
-    return "".join(pieces)
+    return b"".join(pieces)
+
+
+def _py(v):
+    """A cell as %-formatting takes it: a Python number, a text cell's None as ''."""
+    if v is None:
+        return ""
+    return v.item() if hasattr(v, "item") else v
