@@ -12,6 +12,8 @@ processes it and writes the outputs (:mod:`sinsnav.outputs`).
 
 from __future__ import annotations
 
+import contextlib
+import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -161,6 +163,19 @@ def file_config(
     return resolve_config(stream, config_file, preset, imu_instance=imu_instance)
 
 
+def release_freed_memory() -> None:
+    """Have glibc's malloc hand blocks over 128 KiB back to the system when freed. By default
+    it raises that threshold to the largest block freed (up to 32 MiB), so the per-stage
+    arrays of a long log, once freed, stay resident and the next stage's pile on top (an
+    hour at 400 Hz: about 300 MB more peak). A no-op off Linux or without mallopt."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None).mallopt(-3, 128 * 1024)  # M_MMAP_THRESHOLD (fixed from then on)
+
+
 def process_file(
     path: str | Path,
     out_dir: str | Path,
@@ -191,6 +206,7 @@ def process_file(
     from .readers import read_log
 
     t0 = time.perf_counter()
+    release_freed_memory()
     topics = {k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v}
     model = None if nn_model is None else load_model(nn_model)  # a bad one fails first
     nav_passes.check_passes(passes)

@@ -33,7 +33,7 @@ from . import aiding as aid
 from .align import Alignment, BiasCarry, align_segment
 from .filter import FilterHistory, ImuArrays, apply_correction, run_forward
 from .inputs import NavInputs
-from .smoother import rts_backward
+from .smoother import rts_backward_into
 from .states import BA, BG
 from .strapdown import free_attitude_at
 
@@ -199,15 +199,19 @@ class SegmentSolution:
         )
 
 
+NAV_RATE_BLOCK = 65536  # IMU samples per block of _nav_rate_at_samples
+
+
 def _nav_rate_at_samples(t: np.ndarray, i0: int, i1: int, hist: FilterHistory) -> np.ndarray:
     """The navigation frame's rate (Earth rate + transport rate, NED) at samples i0..i1."""
-    ts = t[i0 : i1 + 1]
     et = hist.epoch_t
-    lat = np.interp(ts, et, hist.nav[:, 0])
-    h = np.interp(ts, et, hist.nav[:, 2])
-    vel = np.stack([np.interp(ts, et, hist.nav[:, 3 + k]) for k in range(3)], -1)
     w = np.zeros((t.size, 3))
-    w[i0 : i1 + 1] = earth.earth_rate_n(lat) + earth.transport_rate_n(lat, h, vel)
+    for a in range(i0, i1 + 1, NAV_RATE_BLOCK):  # in blocks: an hour's temporaries are 100s of MB
+        ts = t[a : min(i1 + 1, a + NAV_RATE_BLOCK)]
+        lat = np.interp(ts, et, hist.nav[:, 0])
+        h = np.interp(ts, et, hist.nav[:, 2])
+        vel = np.stack([np.interp(ts, et, hist.nav[:, 3 + k]) for k in range(3)], -1)
+        w[a : a + ts.size] = earth.earth_rate_n(lat) + earth.transport_rate_n(lat, h, vel)
     return w
 
 
@@ -252,8 +256,10 @@ def solve(
         hold,
     )
     ts = time.perf_counter()
-    xs, ps = rts_backward(hist.phi, hist.p_prior, hist.p_post, hist.dx)
-    hist = hist.without_smoother_terms()  # kept until the outputs are written
+    # the forward rows' covariance parts first: the smoother overwrites p_post with ps
+    fwd_cov = hist.forward_cov()
+    xs, ps = rts_backward_into(hist.phi, hist.p_prior, hist.p_post, hist.dx, hist.p_post)
+    hist = dataclasses.replace(hist, p_post=ps, fwd_cov=fwd_cov).without_smoother_terms()
     # free-running attitude (no corrections, raw gyro) for the attitude-error signals
     w_in = _nav_rate_at_samples(t, i0, i1, hist)
     q_free = free_attitude_at(

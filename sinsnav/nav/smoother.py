@@ -33,10 +33,20 @@ def rts_backward(
     dx : (E, 15) correction applied at each epoch (zero where no update).
     Returns xs (E, 15), ps (E, 15, 15).
     """
+    xs, ps = rts_backward_into(phi, p_prior, p_post, dx, np.empty_like(p_post))
+    return xs, ps
+
+
+@njit
+def rts_backward_into(
+    phi: np.ndarray, p_prior: np.ndarray, p_post: np.ndarray, dx: np.ndarray, ps: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`rts_backward` writing the smoothed covariances into ``ps`` (E, 15, 15), which
+    may be ``p_post`` itself: step k reads p_post[k] before it writes ps[k] and never reads
+    it again (an hour's history then needs no fourth (E, 15, 15) array)."""
     n = phi.shape[0]
     m = phi.shape[1]
     xs = np.zeros((n, m))
-    ps = np.empty_like(p_post)
     copy2(ps[n - 1], p_post[n - 1])
     for k in range(n - 2, -1, -1):
         pm = p_prior[k + 1]

@@ -147,6 +147,9 @@ def smoothed_error_at(
     return (1 - a) * xs[e] + a * (xs[e1] + hist.dx[e1]), e1
 
 
+COMPOSE_ROWS = 16384  # output rows composed at a time: their intermediates stay a few MB
+
+
 def forward_and_smoothed(
     hist: FilterHistory,
     xs: np.ndarray,
@@ -155,20 +158,62 @@ def forward_and_smoothed(
     undulation: float,
     mat_bv: np.ndarray | None = None,
 ) -> tuple[Solution, Solution]:
-    """A segment's forward and smoothed solutions at its output times."""
-    e = hist.out_epoch
-    a = hist.out_alpha[:, None]
+    """A segment's forward and smoothed solutions at its output times, composed in blocks
+    of :data:`COMPOSE_ROWS` rows into arrays of the full length (an hour's per-row
+    intermediates are never held whole)."""
+    n = hist.out_t.size
+    fwd = smo = None
+    covs = (hist.forward_cov(), ForwardCov.of(ps, ps))
+    for r0 in range(0, max(n, 1), COMPOSE_ROWS):
+        rows = slice(r0, min(n, r0 + COMPOSE_ROWS))
+        f, m = _rows_forward_and_smoothed(hist, xs, covs, q_free, undulation, mat_bv, rows)
+        fwd, smo = _put(fwd, f, r0, n), _put(smo, m, r0, n)
+    assert fwd is not None and smo is not None
+    return fwd, smo
+
+
+def _put(dst: Solution | None, part: Solution, r0: int, n: int) -> Solution:
+    """``part``'s rows into ``dst`` from row r0 (``dst`` made, n rows, where None)."""
+    if dst is None:
+        dst = Solution(
+            **{
+                k: np.empty((n, *getattr(part, k).shape[1:]), getattr(part, k).dtype)
+                for k in Solution.__dataclass_fields__
+            }
+        )
+    for k in Solution.__dataclass_fields__:
+        v = getattr(part, k)
+        getattr(dst, k)[r0 : r0 + v.shape[0]] = v
+    return dst
+
+
+def _rows_forward_and_smoothed(
+    hist: FilterHistory,
+    xs: np.ndarray,
+    covs: tuple[ForwardCov, ForwardCov],
+    q_free: np.ndarray,
+    undulation: float,
+    mat_bv: np.ndarray | None,
+    rows: slice,
+) -> tuple[Solution, Solution]:
+    """The forward and smoothed solutions at the output rows ``rows``; ``covs``: the
+    forward covariances' parts, and the smoothed ones' (as both posterior and prior)."""
+    e = hist.out_epoch[rows]
+    a = hist.out_alpha[rows, None]
     x, e1 = smoothed_error_at(hist, xs, e, a)
     # forward: the nominal itself; covariance between posterior at e and prior at e+1
-    fd, fa = hist.forward_cov().interp(e, e1, a)
+    fd, fa = covs[0].interp(e, e1, a)
     zero = np.zeros((e.size, 15))
-    fwd = compose(
-        hist.out_t, hist.out_nav, zero, fd, fa, hist.ba[e], hist.bg[e], undulation, q_free, mat_bv
+    t_out, nav, qf, ba, bg = (
+        hist.out_t[rows],
+        hist.out_nav[rows],
+        q_free[rows],
+        hist.ba[e],
+        hist.bg[e],
     )
-    sd_, sa = interp_cov(ps, ps, e, e1, a)
-    smo = compose(
-        hist.out_t, hist.out_nav, x, sd_, sa, hist.ba[e], hist.bg[e], undulation, q_free, mat_bv
-    )
+    fwd = compose(t_out, nav, zero, fd, fa, ba, bg, undulation, qf, mat_bv)
+    sd_, sa = covs[1].interp(e, e1, a)
+    smo = compose(t_out, nav, x, sd_, sa, ba, bg, undulation, qf, mat_bv)
     return fwd, smo
 
 

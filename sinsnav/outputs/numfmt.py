@@ -19,7 +19,7 @@ from numba import njit
 # column kinds of the kernel's spec
 COL_FLOAT, COL_INT, COL_STR = 0, 1, 2
 _FLOAT_FMT = re.compile(r"%\.(\d+)f")
-_ROW_BLOCK = 65536
+_ROW_BLOCK = 8192  # rows per kernel call: a block of a wide table is a few MB
 _POW10 = np.array([10.0**k for k in range(16)])  # exact in double
 
 
