@@ -76,7 +76,8 @@ def format_table(columns: list[str], data: list, fmts: list[str]) -> str:
 def table_chunks(columns: list[str], data: list, fmts: list[str]) -> Iterator[bytes]:
     """:func:`format_table`'s text as UTF-8 bytes, in blocks of rows (so a table is never
     held whole): the compiled formatter's, text columns included where none of their strings
-    (nor the column names) needs the ``csv`` module's quoting; else the ``csv`` module's."""
+    (nor the column names) needs the ``csv`` module's quoting (see :func:`_needs_quotes`);
+    else the ``csv`` module's, in one block."""
     text = [j for j, f in enumerate(fmts) if not f]
     body = None
     if not text:
@@ -93,10 +94,13 @@ def table_chunks(columns: list[str], data: list, fmts: list[str]) -> Iterator[by
 
 
 def _needs_quotes(values) -> bool:
-    """True where a text column holds a value the ``csv`` module would quote or this module
-    cannot write as ASCII (anything not a str or None)."""
+    """True where a text column holds a value the ``csv`` module would quote, one holding
+    "nan" (the compiled path blanks that in whole blocks) or one that is not an ASCII str or
+    None."""
     for v in set(values.tolist() if isinstance(values, np.ndarray) else values):
-        if v is not None and not (isinstance(v, str) and v.isascii() and not _QUOTED.search(v)):
+        if v is None:
+            continue
+        if not (isinstance(v, str) and v.isascii()) or _QUOTED.search(v) or "nan" in v:
             return True
     return False
 

@@ -61,3 +61,26 @@ def test_feedback_rts_matches_open_loop_rts():
     # the smoothed covariance is never larger than the filtered one
     for k in range(steps):
         assert np.all(np.linalg.eigvalsh(np.array(ppost)[k] - pss[k]) > -1e-12)
+
+
+def test_smoothed_covariances_written_over_the_posterior_ones():
+    """rts_backward_into with ps = p_post (what the pipeline does, to save an (E, 15, 15)
+    array) gives exactly rts_backward's result."""
+    from sinsnav.nav.smoother import rts_backward_into
+
+    rng = np.random.default_rng(4)
+    n, steps = 5, 30
+    a = rng.normal(size=(steps, n, n))
+    p_post = a @ np.transpose(a, (0, 2, 1)) + np.eye(n)
+    phi = np.eye(n) + 0.1 * rng.normal(size=(steps, n, n))
+    q = np.eye(n) * 0.05
+    p_prior = p_post.copy()
+    p_prior[1:] = phi[:-1] @ p_post[:-1] @ np.transpose(phi[:-1], (0, 2, 1)) + q
+    dx = rng.normal(size=(steps, n))
+    xs, ps = rts_backward(phi, p_prior, p_post, dx)
+    buf = p_post.copy()
+    xs2, ps2 = rts_backward_into(phi, p_prior, buf, dx, buf)
+    assert ps2 is buf
+    np.testing.assert_array_equal(xs2, xs)
+    np.testing.assert_array_equal(ps2, ps)
+    assert not np.array_equal(ps, p_post)  # it did smooth

@@ -226,3 +226,20 @@ def test_concat_keeps_every_field():
     both = Solution.concat([smo, smo])
     for k in Solution.__dataclass_fields__:
         assert getattr(both, k).shape[0] == 2 * getattr(smo, k).shape[0], k
+
+
+def test_rows_composed_in_blocks_and_history_without_smoother_terms(monkeypatch):
+    """Composing the rows in blocks, from a history whose smoother-only arrays were dropped,
+    gives exactly the solutions of one block from the full history."""
+    from sinsnav.nav import solution as sol_mod
+
+    hist, xs, ps = _history()
+    q_free = hist.out_nav[:, 6:10]
+    want = forward_and_smoothed(hist, xs, ps, q_free, 0.0)
+    small = hist.without_smoother_terms()
+    assert small.p_prior.shape == small.p_post.shape == small.phi.shape == (0, 15, 15)
+    monkeypatch.setattr(sol_mod, "COMPOSE_ROWS", 2)  # 5 rows: blocks of 2, 2, 1
+    got = forward_and_smoothed(small, xs, ps, q_free, 0.0)
+    for w, g in zip(want, got, strict=True):
+        for k in Solution.__dataclass_fields__:
+            np.testing.assert_array_equal(getattr(g, k), getattr(w, k), err_msg=k)

@@ -49,3 +49,24 @@ def test_text_column_first_and_empty_table(tmp_path):
     text = format_table(["image", "v"], [["a,b", "c"], np.array([np.nan, 2.0])], ["", "%.1f"])
     assert text == 'image,v\n"a,b",\nc,2.0\n'
     assert format_table(["image", "v"], [[], np.zeros(0)], ["", "%.1f"]) == "image,v\n"
+
+
+def test_text_columns_through_the_compiled_path_match_the_csv_module():
+    """Text columns that need no quoting go through the compiled formatter (in blocks of
+    rows); its bytes are the csv module's, and a name holding "nan" keeps it."""
+    from sinsnav.outputs import csv as out_csv
+    from sinsnav.outputs import numfmt
+
+    rng = np.random.default_rng(1)
+    n = 3 * numfmt._ROW_BLOCK + 17
+    src = np.array(rng.choice(["gnss_pos", "baro", None], n), dtype=object)
+    x = rng.normal(0, 10, n)
+    x[::5] = np.nan
+    cols, fmts = ["t", "source", "x"], ["%.6f", "", "%.4f"]
+    data = [np.arange(n) * 0.01, src, x]
+    blocks = list(out_csv.table_chunks(cols, data, fmts))
+    assert len(blocks) == 1 + 4  # the header, then one per block of rows
+    assert b"".join(blocks).decode() == out_csv._csv_module_table(cols, data, fmts)
+    src[7] = "banana"  # must not lose its "nan": the csv module's path, in one block
+    blocks = list(out_csv.table_chunks(cols, data, fmts))
+    assert len(blocks) == 1 and b"\n0.070000,banana," in blocks[0]
