@@ -88,7 +88,8 @@ def bench(label: str, runs: int) -> dict:
     print(
         f"{label}: {r['mb']:.0f} MB log; sinsnav {r['sinsnav_s']:.1f} s (runs {r['runs']}), "
         f"pymavlink read {r['pymavlink_s']:.1f} s (runs {r['read_runs']}), "
-        f"ratio {r['ratio']:.2f}, peak {r['peak_mb']:.0f} MB",
+        f"ratio {r['ratio']:.2f}, peak {r['peak_mb']:.0f} MB, "
+        f"load average {os.getloadavg()[0]:.1f}",
         flush=True,
     )
     split = ", ".join(f"{k} {v:.2f}" for k, v in timing.items())
@@ -111,7 +112,10 @@ def main() -> None:
     res = [bench(f, args.runs if f != "4h" else 1) for f in args.flights.split(",")]
     by = {r["flight"]: r for r in res}
     if "1h" in by and "4h" in by:
-        print(f"4 h / 1 h time: {by['4h']['sinsnav_s'] / by['1h']['sinsnav_s']:.2f}x")
+        print(
+            f"4 h / 1 h time: {by['4h']['sinsnav_s'] / by['1h']['sinsnav_s']:.2f}x, "
+            f"peak memory: {by['4h']['peak_mb'] / by['1h']['peak_mb']:.2f}x"
+        )
 
 
 if __name__ == "__main__":
