@@ -161,20 +161,9 @@ def test_function_lengths_counts_and_exempts():
     assert got == {"m.A.method": 4, "m.A.method.inner": 2, "m.plain": 121}
 
 
-# Functions over the limit once `ruff format` (one argument per line) ran over the merged
-# tree, with their length then. Not met yet (the layout issue stays open for them): the list
-# may only shrink, and none of them may grow. Split one, then delete its line.
-OVER_LIMIT_AFTER_FORMAT = {
-    "sinsnav.nav.filter.run_forward": 149,
-}
-
-
 def test_no_function_over_100_lines():
     long = long_functions()
-    new = {k: n for k, n in long.items() if n > OVER_LIMIT_AFTER_FORMAT.get(k, MAX_FUNCTION_LINES)}
-    assert not new, f"functions over {MAX_FUNCTION_LINES} lines (not numba kernels): {new}"
-    fixed = sorted(set(OVER_LIMIT_AFTER_FORMAT) - set(long))
-    assert not fixed, f"now under the limit: remove them from OVER_LIMIT_AFTER_FORMAT: {fixed}"
+    assert not long, f"functions over {MAX_FUNCTION_LINES} lines (not numba kernels): {long}"
 
 
 def test_no_issue_numbers_in_code():
