@@ -1,48 +1,57 @@
-"""The GNSS noise learned from a pass's innovations: one scale per component of the
-receiver's position (N, E, D) and velocity (N, E, D) sds, for the next pass.
+"""The GNSS noise learned from the log: one scale per component of the receiver's position
+(N, E, D) and velocity (N, E, D) sds, found before the pass that gives the solution.
 
-Receivers' accuracy fields are rarely right: u-blox hAcc is conservative (real logs show
-normalised position innovations of 0.0-0.5), and a config's or the defaults' sds are guesses.
-The estimate is the expectation-maximisation step for R of a linear-Gaussian smoother
-(Shumway and Stoffer): ``E[v^2 | all data] = r^2 + H Ps H'``, r the residual of the fix
-against the smoothed state, Ps the smoothed covariance, so ``s^2 = mean((r^2 + H Ps H') /
-R)`` over the fixes the forward filter accepted (the gate keeps the glitches out), bounded
-to :data:`SCALE_BOUNDS`. Unlike the forward innovations (``S = HPH' + R``), it does not
-blame the receiver for a pessimistic IMU model: with the tactical IMU of the ``paper``
-flights and the autopilot defaults, the forward innovations are small because HPH' is too
-large, not R; the smoothed residuals are small because the trajectory is good.
-The RMS of the first pass's normalised forward innovations is reported beside it.
+Receivers' accuracy fields are rarely right: u-blox hAcc is conservative (the real logs of
+../shared/logs show normalised position innovations of 0.07-0.6 on it), and a config's or
+the defaults' sds are guesses. The scale is found by innovation covariance matching on
+forward-only runs of the filter (:func:`match`): the scale s of a component is the one for
+which the filter run with ``s * sd`` sees innovations as large as it predicts, mean(nu^2 /
+S) = 1 with S = H P H' + s^2 R. One run cannot give it: the innovations and H P H' of a
+filter whose R is too large are themselves shrunk (a pessimistic R makes P pessimistic), so
+``mean(nu^2) - H P H'`` under-estimates R, on the real logs even below zero. The fixed
+point is found in log-log steps instead, each a forward run from the same alignment: first
+``s * rms(nu / sqrt(S))``, then the secant through the last two runs (the slope of
+log NIS against log s, -1 where R dominates S, flatter where the IMU's H P H' does), until
+the scales move by less than :data:`MATCH_TOL`, at most :data:`MATCH_RUNS` runs, bounded
+to :data:`SCALE_BOUNDS`. The accepted innovations only (the gate keeps glitches out).
+
+What this cannot separate: a pessimistic IMU model makes H P H' too large too, and the
+matching then lowers R in its place (on the ``paper`` flights without a config the velocity
+scale is 0.78-0.83 on a truthful receiver; README, Passes).
 
 Where the config file or the command line sets the receiver noise (``[gnss] pos_sd_m``,
-``vel_sd_m_s``), the scale is still measured and reported but not used (source ``config``).
+``vel_sd_m_s``), that source is not learned (source ``config``, scale 1).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 
+from ..config import SensorConfig
 from .aiding import Aiding
-from .filter import apply_correction
 from .inputs import NavInputs
-from .measurements import (
-    POS_SD_FLOOR_M,
-    VEL_SD_FLOOR_MPS,
-    GnssPosition,
-    GnssVelocity,
-    measure,
-)
-from .segments import SegmentSolution, Solved
-from .strapdown import quat_mat
+from .measurements import GnssPosition, GnssVelocity
+from .segments import Solved, solve_all
 
-# Real receivers (u-blox hAcc) overstate their position noise 5-9 times (raw scales 0.12-0.22
-# measured on the real logs of ../shared/logs): 0.1 lets them be learned, not hit a bound.
-SCALE_BOUNDS = (0.1, 3.0)
+# Real receivers (u-blox hAcc) overstate their position noise 5-20 times on the real logs of
+# ../shared/logs (their 5 Hz innovations are centimetres, hAcc says 0.5-2 m): the lower
+# bound lets that be learned; the upper one keeps a glitching stretch from washing out R.
+SCALE_BOUNDS = (0.02, 3.0)
+# Learned sds never below these: the logs' own resolution (1e-7 deg of latitude is 1.1 cm,
+# ArduPilot logs velocity in cm/s). The receivers' floors (measurements.POS_SD_FLOOR_M) are
+# for what a receiver claims; a learned sd is what the innovations show.
+LEARNED_POS_SD_FLOOR_M = 0.01
+LEARNED_VEL_SD_FLOOR_MPS = 0.01
 MIN_INNOVATIONS = 20  # fewer accepted innovations of a component: not learned (scale 1)
+MATCH_RUNS = 4  # forward runs at most, the receiver's own sds included
+MATCH_TOL = 0.05  # stop when no scale moves by more than this (relative)
+SLOPE_BOUNDS = (-1.5, -0.25)  # of log NIS against log s, for the secant step
+STEP_MAX = 5.0  # no run moves a scale by more than this factor
 COMPONENTS = {"gnss_pos": ("pn", "pe", "pd"), "gnss_vel": ("vn", "ve", "vd")}
 CONFIG_KEY = {"gnss_pos": "gnss.pos_sd_m", "gnss_vel": "gnss.vel_sd_m_s"}
 EXPLICIT = ("option", "config")  # config sources that set the receiver noise on purpose
@@ -51,170 +60,141 @@ EXPLICIT = ("option", "config")  # config sources that set the receiver noise on
 @dataclass
 class GnssNoise:
     """Per component (pn, pe, pd, vn, ve, vd): the scale used on the receiver's sds, the raw
-    estimate, the RMS of the accepted normalised innovations it came from and their number,
-    and where the scale used comes from (``learned``, ``config`` or ``default``)."""
+    estimate (before the bounds), the RMS of the accepted normalised innovations on the
+    receiver's own sds and their number, and where the scale used comes from (``learned``,
+    ``config`` or ``default``); ``runs``: the forward runs the matching took."""
 
     scale: dict[str, float]
     raw: dict[str, float | None]
     nis_rms: dict[str, float | None]
     n: dict[str, int]
     source: dict[str, str]
+    runs: int = 0
 
     def factors(self, name: str) -> np.ndarray:
         return np.array([self.scale[c] for c in COMPONENTS[name]])
 
-    def compose(self, earlier: GnssNoise) -> GnssNoise:
-        """This pass's scales on top of an earlier pass's (the scales multiply, bounded); the
-        raw figures stay the first pass's, as measured on the receiver's own sds."""
-        scale = {
-            c: float(np.clip(self.scale[c] * earlier.scale[c], *SCALE_BOUNDS))
-            if self.source[c] == "learned"
-            else earlier.scale[c]
-            for c in self.scale
-        }
-        return GnssNoise(scale, earlier.raw, earlier.nis_rms, earlier.n, earlier.source)
+    def learned(self) -> bool:
+        return any(v == "learned" for v in self.source.values())
 
     def to_dict(self) -> dict[str, Any]:
-        r = {k: (None if v is None else round(v, 4)) for k, v in self.raw.items()}
+        def r4(d: dict[str, float | None]) -> dict[str, float | None]:
+            return {k: (None if v is None else round(v, 4)) for k, v in d.items()}
+
         return {
             "scale": {k: round(v, 4) for k, v in self.scale.items()},
-            "raw_scale": r,
-            "raw_nis_rms": {
-                k: (None if v is None else round(v, 4)) for k, v in self.nis_rms.items()
-            },
+            "raw_scale": r4(self.raw),
+            "raw_nis_rms": r4(self.nis_rms),
             "innovations": self.n,
             "source": self.source,
             "bounds": list(SCALE_BOUNDS),
+            "method": "innovation covariance matching on forward runs",
+            "runs": self.runs,
         }
 
 
-@njit(cache=True)
-def _residuals(
-    kind: int,
-    rows: np.ndarray,
-    par: np.ndarray,
-    ek: np.ndarray,
-    t_ep: np.ndarray,
-    nav_post: np.ndarray,
-    hba: np.ndarray,
-    hbg: np.ndarray,
-    xs: np.ndarray,
-    ps: np.ndarray,
-    gyro_ep: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per event (rows (M, D), at epochs ``ek``): the residual against the smoothed state,
-    H Ps H' and R on the diagonal, (M, m) each."""
-    m = 3
-    res, hph, rr = (
-        np.zeros((rows.shape[0], m)),
-        np.zeros((rows.shape[0], m)),
-        np.zeros((rows.shape[0], m)),
-    )
-    for j in range(rows.shape[0]):
-        k = ek[j]
-        nav = nav_post[k].copy()
-        ba, bg = hba[k].copy(), hbg[k].copy()
-        apply_correction(nav, ba, bg, xs[k])
-        acc = np.zeros(3)
-        if k > 0 and t_ep[k] > t_ep[k - 1]:
-            prev = nav_post[k - 1].copy()
-            apply_correction(prev, hba[k - 1].copy(), hbg[k - 1].copy(), xs[k - 1])
-            acc = (nav[3:6] - prev[3:6]) / (t_ep[k] - t_ep[k - 1])
-        nu, H, R = measure(
-            kind, rows[j], par, t_ep[k], nav, quat_mat(nav[6:10]), gyro_ep[k] - bg, acc
-        )
-        hp = H @ ps[k] @ H.T
-        for c in range(m):
-            res[j, c] = nu[c]
-            hph[j, c] = hp[c, c]
-            rr[j, c] = R[c, c]
-    return res, hph, rr
-
-
-def _accepted_times(innovations: list[tuple[Any, ...]], name: str) -> np.ndarray:
-    return np.array(sorted({r[0] for r in innovations if r[1] == name and r[6]}), float)
-
-
-def _forward_nis(innovations: list[tuple[Any, ...]], name: str, comp: str) -> float | None:
-    z = np.array([r[5] for r in innovations if r[1] == name and r[2] == comp and r[6]], float)
-    z = z[np.isfinite(z)]
-    return float(np.sqrt(np.mean(z**2))) if z.size >= MIN_INNOVATIONS else None
-
-
-def segment_terms(sg: SegmentSolution, gyro: np.ndarray, name: str) -> np.ndarray | None:
-    """(r^2 + H Ps H') / R per accepted fix and component of the source ``name`` in one
-    solved segment, (M, 3); None where the segment has no such source."""
-    src = next((s for s in sg.sources if s.name == name), None)
-    if src is None or not src.times.size:
-        return None
-    h = sg.hist
-    acc_t = _accepted_times(h.innovations, name)
-    ok = np.isin(src.times, acc_t) & (src.times >= h.epoch_t[0]) & (src.times <= h.epoch_t[-1])
-    if not ok.any():
-        return None
-    mt, et = src.times[ok], h.epoch_t
-    k = np.clip(np.searchsorted(et, mt), 1, max(et.size - 1, 1))
-    k = np.where(np.abs(et[k - 1] - mt) <= np.abs(et[k] - mt), k - 1, k).astype(np.int64)
-    rows = np.ascontiguousarray(src.rows()[ok], dtype=float)
-    res, hph, rr = _residuals(
-        src.kind,
-        rows,
-        np.ascontiguousarray(src.params(), float),
-        k,
-        et,
-        h.nav,
-        h.ba,
-        h.bg,
-        sg.xs,
-        sg.ps,
-        np.ascontiguousarray(gyro[h.epoch_idx]),
-    )
-    terms: np.ndarray = (res**2 + hph) / rr
-    return terms
-
-
-def learn(solved: Solved, gyro: np.ndarray, sources: dict[str, str]) -> GnssNoise:
-    """The scales from one pass (its smoothed segments, over the sds they were solved with);
-    ``gyro``: the IMU's rates (N, 3); ``sources``: the config's sources by key
-    (``SensorConfig.sources``)."""
-    scale: dict[str, float] = {}
-    raw: dict[str, float | None] = {}
-    nis: dict[str, float | None] = {}
-    n: dict[str, int] = {}
-    src: dict[str, str] = {}
-    innov = [row for sg in solved.segments for row in sg.hist.innovations]
+def nis_rms(
+    solved: Solved, steady: np.ndarray | None = None
+) -> dict[str, tuple[float | None, int]]:
+    """Per GNSS component: (RMS of the accepted normalised innovations or None below
+    :data:`MIN_INNOVATIONS`, their number), over every segment. With ``steady`` (the times of
+    the position fixes whose step from the previous one agrees with the receiver's
+    velocities, :attr:`GnssPosition.consistent`), the rejected innovations at those times
+    count too: a gate that refuses a steady receiver's fixes says its noise is set too low,
+    and leaving them out would let the matching tighten R further (on the real logs, to 12-19
+    % of fixes rejected and 4 resets); the fixes that jump stay out."""
+    rows = [r for sg in solved.segments for r in sg.hist.innovations]
+    out: dict[str, tuple[float | None, int]] = {}
     for name, comps in COMPONENTS.items():
-        explicit = sources.get(CONFIG_KEY[name]) in EXPLICIT
-        parts = [x for sg in solved.segments if (x := segment_terms(sg, gyro, name)) is not None]
-        terms = np.concatenate(parts) if parts else np.zeros((0, 3))
-        terms = terms[np.isfinite(terms).all(axis=1)]
-        for k, c in enumerate(comps):
-            n[c] = int(terms.shape[0])
-            nis[c] = _forward_nis(innov, name, c)
-            if n[c] < MIN_INNOVATIONS:
-                scale[c], raw[c], src[c] = 1.0, None, "default"
-                continue
-            raw[c] = r = float(np.sqrt(np.mean(terms[:, k])))
-            src[c] = "config" if explicit else "learned"
-            scale[c] = 1.0 if explicit else float(np.clip(r, *SCALE_BOUNDS))
-    return GnssNoise(scale, raw, nis, n, src)
+        for c in comps:
+            sel = [r for r in rows if r[1] == name and r[2] == c]
+            use = np.array([r[6] for r in sel], bool)
+            if steady is not None and sel:
+                use |= np.isin(np.array([r[0] for r in sel], float), steady)
+            z = np.array([r[5] for r in sel], float)[use] if sel else np.zeros(0)
+            z = z[np.isfinite(z)]
+            out[c] = (float(np.sqrt(np.mean(z**2))) if z.size >= MIN_INNOVATIONS else None, z.size)
+    return out
+
+
+def _next_scale(points: list[tuple[float, float]]) -> float:
+    """The next scale from the (scale, NIS RMS) of the runs so far: a multiplicative step
+    from one, the log-log secant through the last two (slope and step bounded) from more."""
+    s1, n1 = points[-1]
+    if len(points) < 2 or abs(math.log(s1 / points[-2][0])) < 1e-6:
+        return s1 * n1
+    s0, n0 = points[-2]
+    slope = (math.log(n1) - math.log(n0)) / (math.log(s1) - math.log(s0))
+    slope = min(max(slope, SLOPE_BOUNDS[0]), SLOPE_BOUNDS[1])
+    step = min(max(-math.log(n1) / slope, -math.log(STEP_MAX)), math.log(STEP_MAX))
+    return s1 * math.exp(step)
+
+
+def match(
+    inp: NavInputs, cfg: SensorConfig, first: Solved, filter_dt: float = 0.2
+) -> tuple[GnssNoise, list[Solved]]:
+    """The GNSS noise scales by innovation covariance matching (see the module), from
+    ``first``: a forward run on the receiver's own sds (``solve_all(..., smooth=False)``).
+    Returns the noise and the further forward runs made."""
+    comps = [c for cs in COMPONENTS.values() for c in cs]
+    explicit = {
+        c: cfg.sources.get(CONFIG_KEY[name]) in EXPLICIT
+        for name, cs in COMPONENTS.items()
+        for c in cs
+    }
+    p = inp.aiding.position
+    steady = p.times[p.consistent]
+    nis0 = nis_rms(first, steady)
+    learn = [c for c in comps if not explicit[c] and nis0[c][0] not in (None, 0.0)]
+    points: dict[str, list[tuple[float, float]]] = {c: [(1.0, nis0[c][0] or 1.0)] for c in learn}
+    scale = {c: 1.0 for c in comps}
+    raw: dict[str, float | None] = {c: None for c in comps}
+    made: list[Solved] = []
+    runs = 1
+    while learn:
+        est = {c: _next_scale(points[c]) for c in learn}
+        raw.update(est)
+        new = {c: float(np.clip(est[c], *SCALE_BOUNDS)) for c in learn}
+        moved = max(abs(new[c] / scale[c] - 1.0) for c in learn)
+        scale.update(new)
+        if moved < MATCH_TOL or runs >= MATCH_RUNS:
+            break
+        noise = GnssNoise(scale, raw, {}, {}, {})
+        nxt = apply(inp, inp.aiding, noise)
+        made.append(solve_all(nxt, cfg, filter_dt, start=first, smooth=False, from_smoothed=False))
+        runs += 1
+        nis = nis_rms(made[-1], steady)
+        for c in learn:
+            v = nis[c][0]
+            if v is not None and v > 0:
+                points[c].append((scale[c], v))
+    source = {c: "config" if explicit[c] else "learned" if c in learn else "default" for c in comps}
+    return (
+        GnssNoise(
+            scale, raw, {c: nis0[c][0] for c in comps}, {c: nis0[c][1] for c in comps}, source, runs
+        ),
+        made,
+    )
 
 
 def apply(inp: NavInputs, base: Aiding, noise: GnssNoise) -> NavInputs:
-    """The inputs with the GNSS sds of ``base`` (the receiver's) scaled by ``noise``, no
-    lower than the floors on receiver accuracies."""
+    """The inputs with the GNSS sds of ``base`` (the receiver's) scaled by ``noise``: where a
+    component's scale is learned, no lower than the learned floors; elsewhere as they were
+    (with the receivers' floors)."""
     p, v = base.position, base.velocity
     fp, fv = noise.factors("gnss_pos"), noise.factors("gnss_vel")
 
-    def sd_p(sd: np.ndarray) -> np.ndarray:  # the floors still hold (an RTK fix's 1 cm)
-        out: np.ndarray = np.maximum(sd * fp, POS_SD_FLOOR_M)
+    def scaled(sd: np.ndarray, f: np.ndarray, floor: float) -> np.ndarray:
+        out: np.ndarray = np.where(f != 1.0, np.maximum(sd * f, floor), sd)
         return out
+
+    def sd_p(sd: np.ndarray) -> np.ndarray:
+        return scaled(sd, fp, LEARNED_POS_SD_FLOOR_M)
 
     def sd_v(sd: np.ndarray) -> np.ndarray:
-        out: np.ndarray = np.maximum(sd * fv, VEL_SD_FLOOR_MPS)
-        return out
+        return scaled(sd, fv, LEARNED_VEL_SD_FLOOR_MPS)
 
-    pos = GnssPosition(p.times, p.lat, p.lon, p.h, sd_p(p.sd), p.lever)
+    pos = GnssPosition(p.times, p.lat, p.lon, p.h, sd_p(p.sd), p.lever, p.consistent)
     vel = GnssVelocity(v.times, v.vel, sd_v(v.sd), v.lever)
     aiding = dataclasses.replace(
         base, pos_sd=sd_p(base.pos_sd), vel_sd=sd_v(base.vel_sd), position=pos, velocity=vel

@@ -1,8 +1,10 @@
-"""Solving a log in passes: the first pass aligns each segment, filters
-forward and smooths (:func:`sinsnav.nav.segments.solve_all`); each further pass solves the
-same segments again, started from the previous pass's smoothed start (position, velocity,
-attitude, biases and their covariance), with the GNSS noise learned from the previous pass's
-innovations (:mod:`sinsnav.nav.gnss_noise`).
+"""Solving a log in passes. Before the first, the GNSS noise is learned from the log where
+the config does not set it (:func:`sinsnav.nav.gnss_noise.match`: each segment aligned
+once, forward-only runs of the filter until its innovations match what it predicts); the
+first pass then filters forward and smooths each segment from the same alignment
+(:func:`sinsnav.nav.segments.solve_all`) with the learned noise. Each further pass solves
+the same segments again with that noise, started from the previous pass's smoothed start
+(position, velocity, attitude, biases where it observed them).
 
 A start far from the truth (a heading from a yaw bank, a tilt disturbed by an accelerometer
 bias) is linearised badly by the forward filter of the first pass; the second starts where
@@ -21,18 +23,18 @@ from .gnss_noise import GnssNoise
 from .inputs import NavInputs
 from .segments import Solved
 
-# One pass by default for now: measured on the simulated flights and the real logs, a second
-# pass with the learned GNSS noise makes roll worse without a config (mems:2 3.75' -> 5.63')
-# and moves the PX4 hover's unobserved heading (yaw against vehicle_attitude 2.4 -> 5.7 deg),
-# while it gains nothing measurable with a config (README, Passes). ``--passes 2`` runs it.
+# One pass by default: measured on the simulated flights and the real logs, a second pass
+# makes roll worse without a config (mems:2 3.75' -> 5.63') and gains nothing measurable with
+# one (README, Passes). ``--passes 2`` runs it.
 PASSES_DEFAULT = 1
 PASSES_MAX = 5
 
 
 @dataclass
 class Passes:
-    """The last pass's inputs (GNSS sds scaled) and solution, the noise it used (None with one
-    pass), and per pass the seconds spent forward and smoothing."""
+    """The last pass's inputs (GNSS sds scaled) and solution, the noise it used (None where
+    none was learned: the config sets it, or too few fixes), and per pass the seconds spent
+    forward and smoothing (the noise matching's forward runs count in the first)."""
 
     inputs: NavInputs
     solved: Solved
@@ -49,8 +51,16 @@ def check_passes(passes: int, source: str = "") -> int:
     return passes
 
 
-def _seconds(solved: Solved) -> dict[str, float]:
-    return {k: sum(sg.seconds[k] for sg in solved.segments) for k in ("forward", "smooth")}
+def _seconds(*solved: Solved) -> dict[str, float]:
+    return {
+        k: sum(sg.seconds[k] for s in solved for sg in s.segments) for k in ("forward", "smooth")
+    }
+
+
+def _learns(cfg: SensorConfig) -> bool:
+    """Whether any GNSS noise is left to learn (the config does not set both)."""
+    keys = gnss_noise.CONFIG_KEY.values()
+    return any(cfg.sources.get(k) not in gnss_noise.EXPLICIT for k in keys)
 
 
 def solve(
@@ -60,15 +70,22 @@ def solve(
     progress: Callable[[str, float], None] | None = None,
     passes: int = PASSES_DEFAULT,
 ) -> Passes:
-    """``passes`` passes over the log (1: the plain forward filter and smoother)."""
+    """``passes`` passes over the log, the first with the GNSS noise learned (see the
+    module)."""
     check_passes(passes, inp.log.source)
-    solved = segments.solve_all(inp, cfg, filter_dt, progress)
-    out = Passes(inp, solved, None, [_seconds(solved)])
-    base = inp.aiding
+    noise = None
+    if _learns(cfg):
+        first = segments.solve_all(inp, cfg, filter_dt, progress, smooth=False)
+        noise, runs = gnss_noise.match(inp, cfg, first, filter_dt)
+        inp = gnss_noise.apply(inp, inp.aiding, noise)
+        solved = segments.solve_all(inp, cfg, filter_dt, progress, first, from_smoothed=False)
+        used = _seconds(first, *runs, solved)
+        noise = noise if noise.learned() else None
+    else:
+        solved = segments.solve_all(inp, cfg, filter_dt, progress)
+        used = _seconds(solved)
+    out = Passes(inp, solved, noise, [used])
     for _ in range(passes - 1):
-        learned = gnss_noise.learn(out.solved, inp.imu.gyro, cfg.sources)
-        noise = learned if out.noise is None else learned.compose(out.noise)
-        nxt = gnss_noise.apply(inp, base, noise)
-        solved = segments.solve_all(nxt, cfg, filter_dt, progress, start=out.solved)
-        out = Passes(nxt, solved, noise, [*out.seconds, _seconds(solved)])
+        solved = segments.solve_all(inp, cfg, filter_dt, progress, start=out.solved)
+        out = Passes(inp, solved, noise, [*out.seconds, _seconds(solved)])
     return out

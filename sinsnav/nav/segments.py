@@ -224,10 +224,13 @@ def solve(
     source_path: str = "",
     progress: Callable[[float], None] | None = None,
     hold: np.ndarray | None = None,
+    smooth: bool = True,
 ) -> SegmentSolution:
     """Forward filter and smoother over a window, with output rows at ``rate_hz`` on the log
     clock and the camera triggers ``cam_t`` (solve clock) recorded exactly. hold : (N,) the
-    samples at rest on the ground (F at a fixed attitude there), or None."""
+    samples at rest on the ground (F at a fixed attitude there), or None. ``smooth`` False:
+    the forward filter only (for its innovations; ``xs`` zero, ``ps`` the forward
+    covariance, no free-running attitude)."""
     t = imu.t
     i0, i1 = window.i0, window.i1
     out_t = output_times(t[i0], t[i1], rate_hz, clock)
@@ -252,6 +255,11 @@ def solve(
         hold,
     )
     ts = time.perf_counter()
+    if not smooth:
+        xs, ps = np.zeros((hist.epoch_t.size, hist.dx.shape[1])), hist.p_post
+        hist, q_free, cam_rows = split_outputs(hist, np.zeros((out_t.size, 4)), cam_src)
+        seconds = {"forward": ts - tf, "smooth": 0.0}
+        return SegmentSolution(window, alignment, sources, hist, xs, ps, q_free, cam_rows, seconds)
     xs, ps = rts_backward(hist.phi, hist.p_prior, hist.p_post, hist.dx)
     # free-running attitude (no corrections, raw gyro) for the attitude-error signals
     w_in = _nav_rate_at_samples(t, i0, i1, hist)
@@ -338,11 +346,14 @@ def solve_all(
     filter_dt: float = 0.2,
     progress: Callable[[str, float], None] | None = None,
     start: Solved | None = None,
+    smooth: bool = True,
+    from_smoothed: bool = True,
 ) -> Solved:
     """Each window of the log aligned, filtered forward and smoothed, the biases carried
     across recording gaps; with ``start`` (a previous pass), its windows again, each from
-    its smoothed start (:func:`restart`). Raises MissingDataError where no window can be
-    solved."""
+    its smoothed start (:func:`restart`), or with ``from_smoothed`` False from its alignment
+    as there. ``smooth`` False: forward only (see :func:`solve`). Raises MissingDataError
+    where no window can be solved."""
     t = inp.imu.t
     if start is None:
         windows, skipped = plan(t, inp.aiding.position.times, inp.clock)
@@ -370,7 +381,7 @@ def solve_all(
             )
             notes += al.notes
         else:
-            al = restart(start.segments[k])
+            al = restart(start.segments[k]) if from_smoothed else start.segments[k].alignment
         zupt = aid.ground_zupt(t, inp.rest, w.i0, w.i1, inp.aiding.has_velocity)
         zr = aid.ground_zero_rate(t, inp.imu.gyro, inp.rest, w.i0, w.i1, cfg.imu.gyro_psd)
         sources = inp.aiding.sources() + [s for s in (zupt, zr) if s is not None]
@@ -394,6 +405,7 @@ def solve_all(
                 inp.log.source,
                 prog,
                 hold,
+                smooth,
             )
         )
     if not solved:

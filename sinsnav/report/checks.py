@@ -36,9 +36,15 @@ REJECT_WARN = 0.05
 RESETS_PASS = 0
 RESETS_WARN = 2
 #: smoothed heading sd (1 sigma), deg, at the 95th percentile of the flight; 5 deg is the prior
-#: an onboard heading gets at alignment: a heading no better than that was not estimated
+#: an onboard heading gets at alignment: a heading no better than that was not estimated. That
+#: is a warning about the heading, not a failure of the run: a heading the flight does not
+#: observe (a hover, no magnetometer aiding) is one the GNSS fixes are insensitive to, so the
+#: position and velocity are not hurt by it, and an honest wide sd is the right answer. The
+#: run fails only where the sd leaves the range the small-angle error model is linearised in:
+#: 15 deg, the widest prior an alignment starts from (a magnetometer heading; 3 sigma 45 deg)
 YAW_SD_PASS_DEG = 2.0
 YAW_SD_WARN_DEG = 5.0
+YAW_SD_FAIL_DEG = 15.0
 YAW_SD_PERCENTILE = 95.0
 #: longest run of windows where the heading is unobservable, s (no fail: it is the flight's
 #: nature, and the heading-uncertainty check judges the consequence)
@@ -338,19 +344,24 @@ def heading_uncertainty(out: FlightOutputs) -> Check:
     sd = sd[np.isfinite(sd)]
     crit = (
         f"smoothed heading sd, {YAW_SD_PERCENTILE:g}th percentile: pass <= "
-        f"{YAW_SD_PASS_DEG:g} deg, warn <= {YAW_SD_WARN_DEG:g} deg, else fail"
+        f"{YAW_SD_PASS_DEG:g} deg, warn <= {YAW_SD_FAIL_DEG:g} deg (the error model's linear "
+        "range), else fail"
     )
     if not sd.size:
         return Check("heading_sd", "Heading uncertainty", NA, "no heading sd", "", crit)
     p = float(np.percentile(sd, YAW_SD_PERCENTILE))
-    status = _upper(p, YAW_SD_PASS_DEG, YAW_SD_WARN_DEG)
+    status = _upper(p, YAW_SD_PASS_DEG, YAW_SD_FAIL_DEG)
     value = f"median {np.median(sd):.2f} deg, p{YAW_SD_PERCENTILE:g} {p:.2f}, max {sd.max():.2f}"
     detail = {
         PASS: "the heading was estimated well",
         WARN: "the heading is known only to a few degrees: little horizontal "
-        "acceleration, or an uncertain start",
-        FAIL: "the heading is no better known than at alignment: it was not observable "
-        "(hover, straight flight at constant speed)",
+        "acceleration, or an uncertain start"
+        if p <= YAW_SD_WARN_DEG
+        else "the heading is no better known than at alignment: the flight did not observe "
+        "it (hover, straight flight at constant speed) and nothing else held it; position "
+        "and velocity do not depend on it there, the yaw output does (its sd says how much)",
+        FAIL: "the heading sd left the range the error model is linearised in: the whole "
+        "solution is suspect once the vehicle accelerates",
     }[status]
     return Check(
         "heading_sd",
@@ -360,8 +371,8 @@ def heading_uncertainty(out: FlightOutputs) -> Check:
         detail,
         crit,
         {"p95": p},
-        f"p{YAW_SD_PERCENTILE:g} heading sd {fmt_vs(p, YAW_SD_WARN_DEG, min_nd=2)} deg > "
-        f"{YAW_SD_WARN_DEG:g} deg"
+        f"p{YAW_SD_PERCENTILE:g} heading sd {fmt_vs(p, YAW_SD_FAIL_DEG, min_nd=2)} deg > "
+        f"{YAW_SD_FAIL_DEG:g} deg"
         if status == FAIL
         else "",
     )

@@ -1,4 +1,4 @@
-"""The second pass and the GNSS noise learned from the first (issues 11 and 12)."""
+"""The second pass, and the GNSS noise learned before the first (issues 11 and 12)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from sinsnav.config import resolve
 from sinsnav.errors import ConfigError
-from sinsnav.nav import passes
+from sinsnav.nav import gnss_noise, passes
 from sinsnav.pipeline import process_stream, resolve_config
 from sinsnav.sim import simulate_flight
 from sinsnav.sim.evaluate import solution_errors
@@ -45,34 +45,49 @@ def mems_short():
 
 def test_summary_keys(mems_short):
     res = mems_short
-    r = process_stream(res.stream, resolve_config(res.stream, None, None), passes=2)
-    assert r.summary["passes"] == 2
-    g = r.summary["gnss_noise_scale"]
-    assert set(g["scale"]) == set(COMPS) == set(g["raw_scale"]) == set(g["raw_nis_rms"])
-    assert all(g["source"][c] == "learned" for c in COMPS)
-    assert all(0.3 <= g["scale"][c] <= 3.0 for c in COMPS)
-    one = process_stream(res.stream, resolve_config(res.stream, None, None), passes=1)
-    assert one.summary["passes"] == 1 and "gnss_noise_scale" not in one.summary
+    for n in (1, 2):
+        r = process_stream(res.stream, resolve_config(res.stream, None, None), passes=n)
+        assert r.summary["passes"] == n
+        g = r.summary["gnss_noise_scale"]
+        assert set(g["scale"]) == set(COMPS) == set(g["raw_scale"]) == set(g["raw_nis_rms"])
+        assert all(g["source"][c] == "learned" for c in COMPS)
+        assert all(0.3 <= g["scale"][c] <= 3.0 for c in COMPS)
+        assert 1 <= g["runs"] <= gnss_noise.MATCH_RUNS
+        # the pass that gives the solution sees innovations as large as it predicts
+        assert all(0.8 <= r.summary["nis_rms"][c] <= 1.25 for c in COMPS), r.summary["nis_rms"]
 
 
 def test_config_noise_wins(mems_short):
     res = mems_short
     cfg = resolve(res.config)  # the simulator's config sets pos_sd_m and vel_sd_m_s
-    g = process_stream(_inflated(res.stream, 3.0), cfg, passes=2).summary["gnss_noise_scale"]
-    assert all(g["source"][c] == "config" and g["scale"][c] == 1.0 for c in COMPS)
-    assert all(g["raw_scale"][c] < 0.5 for c in COMPS)  # still measured and reported
+    r = process_stream(_inflated(res.stream, 3.0), cfg)
+    assert "gnss_noise_scale" not in r.summary  # nothing learned: the config's noise is used
+    assert all(r.summary["nis_rms"][c] < 0.5 for c in COMPS)  # the inflation shows
+
+
+def test_matching_steps_in_log_log():
+    # one run: the multiplicative step; two: the secant, its slope bounded
+    assert gnss_noise._next_scale([(1.0, 0.25)]) == pytest.approx(0.25)
+    assert gnss_noise._next_scale([(1.0, 0.5), (0.5, 1.0)]) == pytest.approx(0.5)
+    # NIS = 0.8 s^-1.2: the secant lands on its root 0.8^(1/1.2)
+    steep = gnss_noise._next_scale([(1.0, 0.8), (0.8, 0.8 * 0.8**-1.2)])
+    assert steep == pytest.approx(0.8 ** (1 / 1.2), rel=1e-9)
+    # NIS hardly moves: the slope is bounded, and the step to a factor STEP_MAX
+    flat = gnss_noise._next_scale([(1.0, 0.9), (0.9, 0.9 * 1.001)])
+    assert flat == pytest.approx(0.9 * (0.9 * 1.001) ** (-1 / gnss_noise.SLOPE_BOUNDS[1]))
+    assert gnss_noise._next_scale([(1.0, 0.2), (0.2, 0.2)]) == pytest.approx(0.2 / 5.0)
 
 
 @pytest.mark.slow
 def test_learned_scale_recovers_receiver_pessimism():
     res = simulate_flight("mems", 2)
     stream = _inflated(res.stream, 3.0)
-    r = process_stream(stream, resolve_config(stream, None, None), passes=2)
+    r = process_stream(stream, resolve_config(stream, None, None))
     g = r.summary["gnss_noise_scale"]
     for c in COMPS:
         assert g["source"][c] == "learned"
         assert 0.25 <= g["scale"][c] <= 0.42, (c, g["scale"][c])
-    # the last pass's innovations, on the learned noise, are consistent again
+    # the pass's innovations, on the learned noise, are consistent again
     nis = r.summary["nis_rms"]
     assert all(0.8 <= nis[c] <= 1.25 for c in COMPS), nis
 

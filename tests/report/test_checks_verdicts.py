@@ -56,3 +56,19 @@ def test_gap_lengths_with_the_precision_of_the_rule():
     c = C.recording_gaps(_outputs(4.0, 0.1, gap=(100.0, 102.02)))
     assert c.status == C.FAIL and "longest 2.02 s" in c.value
     assert "IMU gap 2.02 s > 2 s" in c.reason
+
+
+def _yaw_sd(sd_deg: float) -> FlightOutputs:
+    t = np.arange(0.0, 60.0, 0.1)
+    traj = {"time_s": t, "sd_yaw_deg": np.linspace(sd_deg / 2, sd_deg, t.size)}
+    return FlightOutputs(Path("x"), traj, traj, {}, {}, {})
+
+
+def test_unobserved_heading_warns_and_only_a_heading_beyond_the_linear_range_fails():
+    assert C.heading_uncertainty(_yaw_sd(1.5)).status == C.PASS
+    hover = C.heading_uncertainty(_yaw_sd(8.6))  # the PX4 hover's p95 without aiding
+    assert hover.status == C.WARN and hover.reason == ""
+    assert "did not observe" in hover.detail and "position and velocity" in hover.detail
+    lost = C.heading_uncertainty(_yaw_sd(20.0))
+    assert lost.status == C.FAIL
+    assert lost.reason == f"p95 heading sd {lost.data['p95']:.2f} deg > 15 deg"
