@@ -35,18 +35,18 @@ import numpy as np
 from ..config import SensorConfig
 from .aiding import Aiding
 from .inputs import NavInputs
-from .measurements import GnssPosition, GnssVelocity
+from .measurements import POS_SD_FLOOR_M, VEL_SD_FLOOR_MPS, GnssPosition, GnssVelocity
 from .segments import Solved, solve_all
 
 # Real receivers (u-blox hAcc) overstate their position noise 5-20 times on the real logs of
-# ../shared/logs (their 5 Hz innovations are centimetres, hAcc says 0.5-2 m): the lower
-# bound lets that be learned; the upper one keeps a glitching stretch from washing out R.
-SCALE_BOUNDS = (0.02, 3.0)
-# Learned sds never below these: the logs' own resolution (1e-7 deg of latitude is 1.1 cm,
-# ArduPilot logs velocity in cm/s). The receivers' floors (measurements.POS_SD_FLOOR_M) are
-# for what a receiver claims; a learned sd is what the innovations show.
-LEARNED_POS_SD_FLOOR_M = 0.01
-LEARNED_VEL_SD_FLOOR_MPS = 0.01
+# ../shared/logs (their 5 Hz innovations are centimetres, hAcc says 0.5-2 m). Learned down to
+# that (scale 0.02, sds to 1 cm) the NIS is 0.9-1.1 there, but the gate then refuses 12-19 %
+# of the fixes with 4-6 resets (the receivers' errors are time-correlated; the filter's model
+# is white): the bounds and the receivers' floors stay. The upper bound keeps a glitching
+# stretch from washing out R.
+SCALE_BOUNDS = (0.1, 3.0)
+LEARNED_POS_SD_FLOOR_M = POS_SD_FLOOR_M
+LEARNED_VEL_SD_FLOOR_MPS = VEL_SD_FLOOR_MPS
 MIN_INNOVATIONS = 20  # fewer accepted innovations of a component: not learned (scale 1)
 MATCH_RUNS = 4  # forward runs at most, the receiver's own sds included
 MATCH_TOL = 0.05  # stop when no scale moves by more than this (relative)

@@ -1,7 +1,7 @@
-"""Solving a log in passes. Before the first, the GNSS noise is learned from the log where
-the config does not set it (:func:`sinsnav.nav.gnss_noise.match`: each segment aligned
-once, forward-only runs of the filter until its innovations match what it predicts); the
-first pass then filters forward and smooths each segment from the same alignment
+"""Solving a log in passes. With more than one, before the first the GNSS noise is learned
+from the log where the config does not set it (:func:`sinsnav.nav.gnss_noise.match`: each
+segment aligned once, forward-only runs of the filter until its innovations match what it
+predicts); the first pass then filters forward and smooths each segment from the same alignment
 (:func:`sinsnav.nav.segments.solve_all`) with the learned noise. Each further pass solves
 the same segments again with that noise, started from the previous pass's smoothed start
 (position, velocity, attitude, biases where it observed them).
@@ -23,9 +23,12 @@ from .gnss_noise import GnssNoise
 from .inputs import NavInputs
 from .segments import Solved
 
-# One pass by default: measured on the simulated flights and the real logs, a second pass
-# makes roll worse without a config (mems:2 3.75' -> 5.63') and gains nothing measurable with
-# one (README, Passes). ``--passes 2`` runs it.
+# One pass, and the receiver's own noise, by default: measured on the real logs, the learned
+# noise (tighter: scales 0.1-0.5 on u-blox hAcc) moves what the GNSS does not observe. The PX4
+# hover's heading goes 2.4 -> 6.6 deg off vehicle_attitude (even with the scales bounded to
+# 0.3-1.5), the dual-IMU log's pitch 1.5 -> 2.7 deg off ATT (its velocity scale is 2.1), and
+# the hover's track leaves its now small sigmas (tests/test_process_real.py,
+# test_recovery_real.py). ``--passes 2`` learns the noise and runs a second pass.
 PASSES_DEFAULT = 1
 PASSES_MAX = 5
 
@@ -74,7 +77,7 @@ def solve(
     module)."""
     check_passes(passes, inp.log.source)
     noise = None
-    if _learns(cfg):
+    if passes > 1 and _learns(cfg):
         first = segments.solve_all(inp, cfg, filter_dt, progress, smooth=False)
         noise, runs = gnss_noise.match(inp, cfg, first, filter_dt)
         inp = gnss_noise.apply(inp, inp.aiding, noise)

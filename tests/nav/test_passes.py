@@ -45,7 +45,9 @@ def mems_short():
 
 def test_summary_keys(mems_short):
     res = mems_short
-    for n in (1, 2):
+    one = process_stream(res.stream, resolve_config(res.stream, None, None), passes=1)
+    assert one.summary["passes"] == 1 and "gnss_noise_scale" not in one.summary
+    for n in (2, 3):
         r = process_stream(res.stream, resolve_config(res.stream, None, None), passes=n)
         assert r.summary["passes"] == n
         g = r.summary["gnss_noise_scale"]
@@ -60,7 +62,7 @@ def test_summary_keys(mems_short):
 def test_config_noise_wins(mems_short):
     res = mems_short
     cfg = resolve(res.config)  # the simulator's config sets pos_sd_m and vel_sd_m_s
-    r = process_stream(_inflated(res.stream, 3.0), cfg)
+    r = process_stream(_inflated(res.stream, 3.0), cfg, passes=2)
     assert "gnss_noise_scale" not in r.summary  # nothing learned: the config's noise is used
     assert all(r.summary["nis_rms"][c] < 0.5 for c in COMPS)  # the inflation shows
 
@@ -82,7 +84,7 @@ def test_matching_steps_in_log_log():
 def test_learned_scale_recovers_receiver_pessimism():
     res = simulate_flight("mems", 2)
     stream = _inflated(res.stream, 3.0)
-    r = process_stream(stream, resolve_config(stream, None, None))
+    r = process_stream(stream, resolve_config(stream, None, None), passes=2)
     g = r.summary["gnss_noise_scale"]
     for c in COMPS:
         assert g["source"][c] == "learned"
