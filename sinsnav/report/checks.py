@@ -167,7 +167,7 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
                 stat[c] = _band(rms[c], *bands)
         learned = _learned_low(out, src, rms, bands[1][0])
         for c in learned:
-            stat[c] = WARN  # pessimistic only below what the learned noise can reach
+            stat[c] = WARN  # pessimistic on receiver accuracies or learned noise: conservative
         status = worst(stat.values())
         if not rms:
             checks.append(
@@ -210,9 +210,10 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
             detail = "; ".join(parts)
             if learned:
                 detail += (
-                    f" ({', '.join(learned)}: the receiver's noise was learned from the "
-                    "first pass (summary gnss_noise_scale) and is smaller still than "
-                    "its bound or the accuracy floors allow: a warning, not a failure)"
+                    f" ({', '.join(learned)}: the receiver's own accuracies, or the noise "
+                    "learned from them (summary gnss_noise_scale) within its bound and the "
+                    "accuracy floors, include slowly varying errors the fix-to-fix "
+                    "innovations cannot see: a warning, not a failure)"
                 )
 
         def lim(v: float, bands: tuple = bands) -> float:
@@ -245,14 +246,19 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
 
 
 def _learned_low(out: FlightOutputs, src: str, rms: dict[str, float], low: float) -> list[str]:
-    """The components of ``src`` whose RMS is below ``low`` although their GNSS noise was
-    learned: the scale reached its lower bound, or the accuracy floors keep the
-    sds above the receiver's true noise (a simulator's perfect fixes). The smoothed
-    residuals, not the forward innovations, judged that noise; too small an RMS then says
-    the sds are conservative by construction, not that the run went wrong."""
-    g = (out.summary or {}).get("gnss_noise_scale") or {}
-    source = g.get("source") or {}
-    return [c for c, v in rms.items() if v < low and source.get(c) == "learned"]
+    """The GNSS components of ``src`` whose RMS is below ``low`` although their noise was
+    learned (the scale reached its lower bound, or the accuracy floors keep the sds above a
+    simulator's perfect fixes) or comes from the receiver's own accuracy fields. Those
+    (hAcc, vAcc, sAcc) state the receiver's whole error, its slowly varying part
+    (multipath, atmosphere) included, which fix-to-fix innovations cannot see: the inertial
+    solution follows it. Too small an RMS then says the sds are conservative by
+    construction, not that the run went wrong: a warning. Over-confidence still fails."""
+    s = out.summary or {}
+    source = (s.get("gnss_noise_scale") or {}).get("source") or {}
+    receiver = (s.get("gnss") or {}).get("noise_from") == "receiver accuracy fields"
+    if src not in ("gnss_pos", "gnss_vel"):
+        return []
+    return [c for c, v in rms.items() if v < low and (receiver or source.get(c) == "learned")]
 
 
 def rejected_fraction(out: FlightOutputs) -> Check:

@@ -72,3 +72,28 @@ def test_unobserved_heading_warns_and_only_a_heading_beyond_the_linear_range_fai
     lost = C.heading_uncertainty(_yaw_sd(20.0))
     assert lost.status == C.FAIL
     assert lost.reason == f"p95 heading sd {lost.data['p95']:.2f} deg > 15 deg"
+
+
+def _nis(rms: float, noise_from: str) -> FlightOutputs:
+    """Accepted GNSS position innovations whose normalised RMS is ``rms``."""
+    n = 100
+    z = np.where(np.arange(n) % 2 == 0, rms, -rms)
+    inn = {
+        "source": np.full(3 * n, "gnss_pos"),
+        "component": np.repeat(["pn", "pe", "pd"], n),
+        "normalised": np.tile(z, 3),
+        "accepted": np.ones(3 * n, bool),
+    }
+    summary = {"gnss": {"noise_from": noise_from}}
+    return FlightOutputs(Path("x"), {}, {}, {}, inn, summary)
+
+
+def test_pessimism_on_receiver_accuracies_warns_and_over_confidence_fails():
+    c, vel = C.innovation_consistency(_nis(0.1, "receiver accuracy fields"))
+    assert vel.key == "nis_gnss_vel" and vel.status == C.NA  # no velocity updates here
+    assert c.status == C.WARN and c.reason == ""
+    assert "slowly varying errors" in c.detail
+    c = C.innovation_consistency(_nis(0.1, "config"))[0]  # a config's noise set too high
+    assert c.status == C.FAIL and c.reason.endswith(": pessimistic")
+    c = C.innovation_consistency(_nis(3.0, "receiver accuracy fields"))[0]
+    assert c.status == C.FAIL and "pn RMS 3.00 outside 0.3-2.5" in c.reason
