@@ -1,7 +1,8 @@
 """RMS of the normalised GNSS position and velocity innovations per component on real logs
-(issue 12: 0.7-1.3 when the noise is right), after the passes, with the first pass's figure
-on the receiver's own accuracies and the learned scale beside it. Run:
-    python benchmarks/innovations.py [LOG_OR_FOLDER ...]   (default ../shared/logs)
+(issue 12: 0.7-1.3 when the noise is right), after the passes, with the figure on the
+receiver's own accuracies and the learned scale beside it (``--passes 2``: the noise learned,
+:mod:`sinsnav.nav.gnss_noise`; one pass uses the receiver's accuracies). Run:
+    python benchmarks/innovations.py [--passes N] [LOG_OR_FOLDER ...]   (default ../shared/logs)
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ def fmt(d: dict, c: str) -> str:
 
 
 def main(args: list[str]) -> None:
+    passes = 1
+    if args[:1] == ["--passes"]:
+        passes, args = int(args[1]), args[2:]
     print("| log | after passes: " + " / ".join(COMPS) + " | first pass | learned scale |")
     print("|---|---|---|---|")
     for p in logs(args):
@@ -41,7 +45,7 @@ def main(args: list[str]) -> None:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 stream = read_log(p)
-                r = process_stream(stream, resolve_config(stream, None, None))
+                r = process_stream(stream, resolve_config(stream, None, None), passes=passes)
         except SinsnavError as err:
             print(f"| {p.name} | no trajectory: {err} | | |")
             continue

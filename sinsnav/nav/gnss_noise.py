@@ -61,8 +61,10 @@ EXPLICIT = ("option", "config")  # config sources that set the receiver noise on
 class GnssNoise:
     """Per component (pn, pe, pd, vn, ve, vd): the scale used on the receiver's sds, the raw
     estimate (before the bounds), the RMS of the accepted normalised innovations on the
-    receiver's own sds and their number, and where the scale used comes from (``learned``,
-    ``config`` or ``default``); ``runs``: the forward runs the matching took."""
+    receiver's own sds and their number (as the summary's ``nis_rms`` counts them; the
+    matching counts the steady fixes the gate refused too, see :func:`nis_rms`), and where
+    the scale used comes from (``learned``, ``config`` or ``default``); ``runs``: the forward
+    runs the matching took."""
 
     scale: dict[str, float]
     raw: dict[str, float | None]
@@ -145,6 +147,7 @@ def match(
     p = inp.aiding.position
     steady = p.times[p.consistent]
     nis0 = nis_rms(first, steady)
+    reported = nis_rms(first)  # as the summary's nis_rms counts: accepted only
     learn = [c for c in comps if not explicit[c] and nis0[c][0] not in (None, 0.0)]
     points: dict[str, list[tuple[float, float]]] = {c: [(1.0, nis0[c][0] or 1.0)] for c in learn}
     scale = {c: 1.0 for c in comps}
@@ -171,7 +174,12 @@ def match(
     source = {c: "config" if explicit[c] else "learned" if c in learn else "default" for c in comps}
     return (
         GnssNoise(
-            scale, raw, {c: nis0[c][0] for c in comps}, {c: nis0[c][1] for c in comps}, source, runs
+            scale,
+            raw,
+            {c: reported[c][0] for c in comps},
+            {c: reported[c][1] for c in comps},
+            source,
+            runs,
         ),
         made,
     )

@@ -210,10 +210,9 @@ def innovation_consistency(out: FlightOutputs) -> list[Check]:
             detail = "; ".join(parts)
             if learned:
                 detail += (
-                    f" ({', '.join(learned)}: the receiver's own accuracies, or the noise "
-                    "learned from them (summary gnss_noise_scale) within its bound and the "
-                    "accuracy floors, include slowly varying errors the fix-to-fix "
-                    "innovations cannot see: a warning, not a failure)"
+                    f" ({', '.join(learned)}: the receiver's accuracies, or the noise learned "
+                    "from them within bounds and floors, hold slowly varying errors the "
+                    "fix-to-fix innovations cannot see: a warning, not a failure)"
                 )
 
         def lim(v: float, bands: tuple = bands) -> float:
