@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import SinsnavError
 from ..files import atomic_write
 from .checks import Check, run_checks, worst
@@ -166,6 +168,19 @@ def _meta(out: FlightOutputs) -> list[tuple[str, str]]:
     return rows
 
 
+def figure_weights(flight: FlightOutputs) -> list[float]:
+    """The expected drawing cost of each figure that needs only the outputs, in the order of
+    :func:`make_report`'s list (relative, measured: mostly the number of plots), so that the
+    child processes get equal shares."""
+    n_src = len({str(s) for s in flight.innovations["source"]})
+    cam = 2.0 if flight.events is not None and flight.events["time_s"].size else 0.1
+    temp = flight.states["temp_c"]
+    warm = (
+        2.0 if np.isfinite(temp).sum() >= 10 and np.nanmax(temp) - np.nanmin(temp) >= 0.5 else 0.1
+    )
+    return [2.0, 1.5, 2.5, 2.5, 4.0, cam, 2.5, warm, 2.2 * n_src, 1.1 * n_src]
+
+
 def make_report(
     prefix: Path,
     out: Path | None = None,
@@ -204,10 +219,8 @@ def make_report(
     notes: list[str] = [str(n) for n in flight.summary.get("notes", [])]
     if flight.time_base_note():
         notes.insert(0, flight.time_base_note())
-    say("observability timeline")
-    obs, obs_note = flight_timeline(flight)
     # the figures that need only the outputs: drawn (in child processes where that pays)
-    # while the log is read again for the others
+    # while the observability timeline is worked out and the log is read again for the others
     makers: list[tuple[str, Callable[[], Any]]] = [
         ("Track map", lambda: F.fig_track(flight)),
         ("Altitude", lambda: F.fig_altitude(flight)),
@@ -219,11 +232,12 @@ def make_report(
         ("Sensor errors against temperature", lambda: F.fig_bias_temperature(flight)),
         ("Innovations", lambda: F.fig_innovations(flight)),
         ("Normalised innovations", lambda: F.fig_normalised(flight)),
-        ("Observability timeline", lambda: F.fig_observability(flight, obs)),
     ]
-    drawing = parallel.start(makers, F.Skip, jobs)
+    drawing = parallel.start(makers, F.Skip, jobs, figure_weights(flight))
     if drawing is not None:
         say(f"drawing {len(makers)} figures in {len(drawing.children)} processes")
+    say("observability timeline")
+    obs, obs_note = flight_timeline(flight)
     say("reading the log again for the onboard attitude and IMU health")
     extras = load_extras(flight.summary)
     notes += extras.notes
@@ -233,6 +247,7 @@ def make_report(
     checks = run_checks(flight, obs, extras.health, health_note)
     overall = worst(c.status for c in checks)
     late: list[tuple[str, Callable[[], Any]]] = [
+        ("Observability timeline", lambda: F.fig_observability(flight, obs)),
         (
             "Differences from the onboard estimator",
             lambda: F.fig_onboard(flight, extras.attitude_ref),

@@ -29,6 +29,7 @@ from ..nav.measurements import GATE_3DOF
 from .checks import GROUPS
 from .data import FlightOutputs
 from .sources import ImuHealth
+from .ticks import draw_ticks
 
 DPI = 96
 WIDTH_IN = 10.0
@@ -110,6 +111,7 @@ def _png(fig: MplFigure) -> tuple[bytes, int, int]:
 
 def _done(key: str, title: str, caption: str, fig: MplFigure) -> Figure:
     """The figure as PNG, with its caption as one line (the constants wrap it)."""
+    draw_ticks(fig)
     png, w, h = _png(fig)
     return Figure(key, title, " ".join(caption.split()), png, w, h)
 

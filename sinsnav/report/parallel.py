@@ -16,6 +16,7 @@ then raised here, as without the children.
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import pickle
 import select
@@ -54,21 +55,46 @@ def workers_for(n_figures: int, jobs: int | None = None) -> int:
 
 
 def draw(make: Callable[[], Any], skip: type[Exception]) -> Outcome:
+    """One figure's outcome. The garbage collector is paused meanwhile: a figure is tens of
+    thousands of short-lived objects, and the collections they set off walk every object of
+    the process (15 % of the drawing time); the figure's cycles are collected after."""
+    paused = gc.isenabled()
+    gc.disable()
     try:
         return ("ok", make())
     except skip as why:
         return ("skip", str(why))
+    finally:
+        if paused:
+            gc.enable()
+
+
+def share(weights: Sequence[float], workers: int) -> list[list[int]]:
+    """The indices of ``weights`` split into ``workers`` lists of about equal total weight
+    (the heaviest first, each to the least loaded; each list in ascending order)."""
+    load = [0.0] * workers
+    parts: list[list[int]] = [[] for _ in range(workers)]
+    for i in sorted(range(len(weights)), key=lambda i: -weights[i]):
+        w = load.index(min(load))
+        parts[w].append(i)
+        load[w] += weights[i]
+    return [sorted(p) for p in parts]
 
 
 class Drawing:
     """Figures being drawn by child processes (see the module docstring)."""
 
-    def __init__(self, makers: Sequence[Maker], skip: type[Exception], workers: int) -> None:
+    def __init__(
+        self,
+        makers: Sequence[Maker],
+        skip: type[Exception],
+        workers: int,
+        weights: Sequence[float] | None = None,
+    ) -> None:
         self.makers = list(makers)
         self.skip = skip
         self.children: list[tuple[int, int, list[int]]] = []  # (pid, read fd, indices)
-        for w in range(workers):
-            idx = list(range(w, len(self.makers), workers))
+        for idx in share(weights or [1.0] * len(self.makers), workers):
             r, wfd = os.pipe()
             sys.stdout.flush()
             sys.stderr.flush()
@@ -120,11 +146,15 @@ class Drawing:
 
 
 def start(
-    makers: Sequence[Maker], skip: type[Exception], jobs: int | None = None
+    makers: Sequence[Maker],
+    skip: type[Exception],
+    jobs: int | None = None,
+    weights: Sequence[float] | None = None,
 ) -> Drawing | None:
-    """Start drawing ``makers`` in child processes; None where it does not pay (then the
-    caller draws them itself)."""
+    """Start drawing ``makers`` in child processes, shared by ``weights`` (a figure's
+    expected cost: its number of plots); None where it does not pay (then the caller draws
+    them itself)."""
     n = workers_for(len(makers), jobs)
     if not n:
         return None
-    return Drawing(makers, skip, n)
+    return Drawing(makers, skip, n, weights)

@@ -196,7 +196,7 @@ def test_figures_drawn_in_child_processes_give_the_same_page(sim, tmp_path) -> N
     one = make_report(sim["prefix"], tmp_path / "one.html", jobs=1)
     stages: list[str] = []
     two = make_report(sim["prefix"], tmp_path / "two.html", jobs=2, progress=stages.append)
-    assert any(s.startswith("drawing 11 figures in 2 processes") for s in stages), stages
+    assert any(s.startswith("drawing 10 figures in 2 processes") for s in stages), stages
     assert (tmp_path / "one.html").read_bytes() == (tmp_path / "two.html").read_bytes()
     assert one.figures == two.figures and one.skipped == two.skipped
 
