@@ -5,8 +5,11 @@ fresh process of the installed command (numba's cache warm: one untimed run firs
 alternate so that both see the same load on a shared machine; the best of the runs is the
 figure for each (the least disturbed), the median is printed too, wall and CPU time.
 
-Logs: sample_logs/paper-6min.bin and the real ArduPilot log 0036 (../shared/logs, skipped
-when absent). Run:  python benchmarks/bench_report.py [--runs N]
+Logs: sample_logs/paper-6min.bin and the real ArduPilot log 0036 of the corpus
+(tests/data/corpus.txt; from $SINSNAV_TEST_DATA, else ../shared/logs; skipped when absent).
+``--compare DIR``: also time the `report` of another checkout DIR (an older commit, run with
+PYTHONPATH=DIR) in the same alternation, on the same outputs.
+Run:  python benchmarks/bench_report.py [--runs N] [--compare DIR]
 """
 
 from __future__ import annotations
@@ -23,18 +26,19 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+CORPUS = Path(os.environ.get("SINSNAV_TEST_DATA") or ROOT.parent / "shared" / "logs")
 LOGS = [
     ROOT / "sample_logs" / "paper-6min.bin",
-    ROOT.parent / "shared" / "logs" / "ardupilot" / "discuss_copter344rc1_pixhawk_log0036.bin",
+    CORPUS / "ardupilot" / "discuss_copter344rc1_pixhawk_log0036.bin",
 ]
 SINSNAV = str(Path(sys.executable).parent / "sinsnav")  # the installed command
 
 
-def timed(cmd: list[str]) -> tuple[float, float]:
+def timed(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float]:
     """(wall s, CPU s of the process and its children) of one command."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, env=env)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -43,7 +47,11 @@ def timed(cmd: list[str]) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--compare", type=Path, help="another checkout whose report to time too")
     args = ap.parse_args()
+    other = None
+    if args.compare is not None:
+        other = {**os.environ, "PYTHONPATH": str(args.compare.resolve())}
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:
@@ -59,9 +67,14 @@ def main() -> None:
             subprocess.run(process, check=True)  # warm-up (numba's cache, the file cache)
             subprocess.run(report, check=True, stdout=subprocess.DEVNULL)
             runs: dict[str, list[tuple[float, float]]] = {"process": [], "report": []}
+            if other is not None:
+                subprocess.run(report, check=True, stdout=subprocess.DEVNULL, env=other)
+                runs[f"report of {args.compare.name}"] = []
             for _ in range(args.runs):
                 runs["process"].append(timed(process))
                 runs["report"].append(timed(report))
+                if other is not None:
+                    runs[f"report of {args.compare.name}"].append(timed(report, other))
             load = os.getloadavg()[0]
             print(f"{log.name} (load average {load:.1f}):")
             best = {}
