@@ -65,6 +65,7 @@ def _process(cache: Path, out: Path, *logs: Path, jobs: int | None = None):
     return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=900)
 
 
+@pytest.mark.slow  # compiles every kernel process needs from cold: minutes on a loaded machine
 def test_a_cold_cache_says_once_that_it_compiles(tmp_path):
     cold = tmp_path / "numba"
     cold.mkdir()

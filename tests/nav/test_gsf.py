@@ -95,7 +95,14 @@ def _bank(res):
     )
 
 
-@pytest.mark.parametrize("yaw", [52.5, 187.5, 292.5])
+@pytest.mark.parametrize(
+    "yaw",  # one heading in the inner loop; the other two (and the full circle below): slow
+    [
+        52.5,
+        pytest.param(187.5, marks=pytest.mark.slow),
+        pytest.param(292.5, marks=pytest.mark.slow),
+    ],
+)
 def test_bank_finds_the_start_heading(yaw):
     """Seed 2 (the sweep flies seed 1): the bank converges within 30 s of the first
     horizontal acceleration, its start heading within 2 deg of the truth and 3 of its sd,

@@ -176,14 +176,10 @@ def db3_file(
         )
     else:
         con.execute("ALTER TABLE topics_t RENAME TO topics")
-    data_col = (
-        "data BLOB GENERATED ALWAYS AS (hex(zeroblob(100000000))) VIRTUAL"
-        if generated
-        else "data BLOB"
-    )
     con.execute(
-        f"CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER, "
-        f"timestamp INTEGER, {data_col})"
+        "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER, timestamp INTEGER"
+        + ("" if generated else ", data BLOB")
+        + ")"
     )
     if recursive_schema:
         con.execute(
@@ -195,6 +191,11 @@ def db3_file(
             con.execute("INSERT INTO messages(topic_id, timestamp) VALUES (1, ?)", (i,))
         else:
             con.execute("INSERT INTO messages(topic_id, timestamp, data) VALUES (1, ?, ?)", (i, b))
+    if generated:  # added after the rows: SQLite computes the 200 MB value per row inserted
+        con.execute(
+            "ALTER TABLE messages ADD COLUMN "
+            "data BLOB GENERATED ALWAYS AS (hex(zeroblob(100000000))) VIRTUAL"
+        )
     con.commit()
     con.close()
     return path

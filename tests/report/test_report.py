@@ -176,10 +176,18 @@ def test_page_is_self_contained(sim) -> None:
 # -- library, errors, hooks -------------------------------------------------------------------
 
 
-def test_make_report_result(sim, tmp_path) -> None:
-    out = tmp_path / "r.html"
+@pytest.fixture(scope="module")
+def serial(sim, tmp_path_factory) -> dict:
+    """``make_report`` of the simulated flight with every figure drawn in this process: the
+    page the parallel runs must reproduce."""
+    out = tmp_path_factory.mktemp("serial") / "r.html"
     stages: list[str] = []
     res = make_report(sim["prefix"], out, progress=stages.append, jobs=1)
+    return {"res": res, "out": out, "stages": stages, "page": out.read_bytes()}
+
+
+def test_make_report_result(serial) -> None:
+    res, out, stages = serial["res"], serial["out"], serial["stages"]
     assert res.path == out and out.is_file()
     assert "figure: Track map" in stages and stages[-1] == f"writing {out}"
     assert res.overall == "pass"
@@ -192,20 +200,20 @@ def test_make_report_result(sim, tmp_path) -> None:
     not hasattr(os, "fork") or sys.platform == "darwin",
     reason="figures are drawn in forked processes only where fork is safe",
 )
-def test_figures_drawn_in_child_processes_give_the_same_page(sim, tmp_path) -> None:
-    one = make_report(sim["prefix"], tmp_path / "one.html", jobs=1)
+def test_figures_drawn_in_child_processes_give_the_same_page(sim, serial, tmp_path) -> None:
+    one = serial["res"]
     stages: list[str] = []
     two = make_report(sim["prefix"], tmp_path / "two.html", jobs=2, progress=stages.append)
     assert any(s.startswith("drawing 10 figures in 2 processes") for s in stages), stages
-    assert (tmp_path / "one.html").read_bytes() == (tmp_path / "two.html").read_bytes()
+    assert serial["page"] == (tmp_path / "two.html").read_bytes()
     assert one.figures == two.figures and one.skipped == two.skipped
 
 
-def test_a_failing_child_costs_only_time(sim, tmp_path, monkeypatch) -> None:
+def test_a_failing_child_costs_only_time(sim, serial, tmp_path, monkeypatch) -> None:
     """A figure whose child process dies is drawn by the parent: same page."""
     from sinsnav.report import parallel
 
-    one = make_report(sim["prefix"], tmp_path / "one.html", jobs=1)
+    one = serial["res"]
     real = parallel.draw
     parent = os.getpid()
 
@@ -216,7 +224,7 @@ def test_a_failing_child_costs_only_time(sim, tmp_path, monkeypatch) -> None:
 
     monkeypatch.setattr(parallel, "draw", dying)
     two = make_report(sim["prefix"], tmp_path / "two.html", jobs=2)
-    assert (tmp_path / "one.html").read_bytes() == (tmp_path / "two.html").read_bytes()
+    assert serial["page"] == (tmp_path / "two.html").read_bytes()
     assert one.figures == two.figures
 
 
