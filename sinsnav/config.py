@@ -19,6 +19,12 @@ Schema (every key optional)::
     [camera]
     lever_arm_m = [0.0, 0.0, 0.0]  # IMU to camera, body FRD
     mount_rpy_deg = [0.0, 0.0, 0.0]  # camera mounting rotation (roll, pitch, yaw) from body
+    [mag]
+    use = true                     # magnetometer heading aiding where the log has one
+    heading_sd_deg = 5.0           # its heading error (declination, soft iron, currents), deg
+
+``[imu] mount_rpy_deg`` (no default): the IMU-to-vehicle rotation (Z-Y-X roll, pitch, yaw,
+deg) of a ground vehicle's constraints; without it the log's, else estimated from the motion.
 
 Unknown keys are an error, except inside a ``[truth]`` table (the simulator's true error
 sources), which ``process`` ignores.
@@ -54,6 +60,7 @@ SCHEMA: dict[str, dict[str, str]] = {
         "accel_bias_sd_mg": "float",
         "accel_bias_tau_s": "float",
         "accel_turn_on_sd_mg": "float",
+        "mount_rpy_deg": "vec3",
     },
     "gnss": {
         "pos_sd_m": "vec3",
@@ -64,6 +71,10 @@ SCHEMA: dict[str, dict[str, str]] = {
     "camera": {
         "lever_arm_m": "vec3",
         "mount_rpy_deg": "vec3",
+    },
+    "mag": {
+        "use": "bool",
+        "heading_sd_deg": "float",
     },
 }
 
@@ -79,6 +90,7 @@ _NONNEGATIVE = {
     "vel_sd_m_s",
     "delay_s",
     "pos_sd_m",
+    "heading_sd_deg",
 }
 
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
@@ -139,6 +151,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "delay_s": 0.0,
     },
     "camera": {"lever_arm_m": [0.0, 0.0, 0.0], "mount_rpy_deg": [0.0, 0.0, 0.0]},
+    # a calibrated small-drone compass is good to a few degrees (motor currents, soft iron)
+    "mag": {"use": True, "heading_sd_deg": 5.0},
 }
 
 
@@ -215,6 +229,12 @@ class CameraModel:
 
 
 @dataclass(frozen=True)
+class MagModel:
+    use: bool = True
+    heading_sd_deg: float = 5.0
+
+
+@dataclass(frozen=True)
 class SensorConfig:
     """The resolved configuration, and where each value came from; ``learned``: what the log's
     data said (raw figures), whether or not used."""
@@ -224,9 +244,16 @@ class SensorConfig:
     camera: CameraModel
     sources: dict[str, str] = field(default_factory=dict)
     learned: dict[str, Any] = field(default_factory=dict)
+    mag: MagModel = field(default_factory=MagModel)
+    # IMU to vehicle rotation (Z-Y-X roll, pitch, yaw, deg) for ground-vehicle constraints;
+    # None: the log's, else estimated from the motion
+    imu_mount_rpy_deg: tuple[float, float, float] | None = None
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         out = {"imu": asdict(self.imu), "gnss": asdict(self.gnss), "camera": asdict(self.camera)}
+        out["mag"] = asdict(self.mag)
+        if self.imu_mount_rpy_deg is not None:
+            out["imu"]["mount_rpy_deg"] = list(self.imu_mount_rpy_deg)
         for sec in ("gnss", "camera"):
             for k, v in out[sec].items():
                 if isinstance(v, tuple):
@@ -242,6 +269,10 @@ class SensorConfig:
 def _check_value(path: str | None, section: str, key: str, value: Any) -> Any:
     kind = SCHEMA[section][key]
     where = f"[{section}] {key}"
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false, got {value!r}", path)
+        return value
     if kind == "float":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where} must be a number, got {value!r}", path)
@@ -352,6 +383,7 @@ def resolve(
                     break
     g = resolved["gnss"]
     c = resolved["camera"]
+    mount = resolved["imu"].pop("mount_rpy_deg", None)
     return SensorConfig(
         imu=ImuModel(**resolved["imu"]),
         gnss=GnssModel(
@@ -359,6 +391,8 @@ def resolve(
         ),
         camera=CameraModel(tuple(c["lever_arm_m"]), tuple(c["mount_rpy_deg"])),
         sources=sources,
+        mag=MagModel(**resolved["mag"]),
+        imu_mount_rpy_deg=None if mount is None else (mount[0], mount[1], mount[2]),
     )
 
 

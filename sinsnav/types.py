@@ -279,6 +279,28 @@ class MagData(_Series):
 
 
 @dataclass(frozen=True, eq=False)
+class OdometryData(_Series):
+    """Wheel odometry (ROS nav_msgs/Odometry): the vehicle's forward speed over the ground in
+    its own (child) frame, m/s (twist.linear.x, ROS x forward), and its yaw rate about the
+    vehicle's down axis, rad/s (FRD: minus twist.angular.z)."""
+
+    time_us: IntArray
+    speed_mps: FloatArray
+    yaw_rate_rps: FloatArray
+    name: str = "ODOM"
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time_us", _as_i(self.time_us))
+        object.__setattr__(self, "speed_mps", _as_f(self.speed_mps))
+        object.__setattr__(self, "yaw_rate_rps", _as_f(self.yaw_rate_rps))
+        _check_time(self.source, self.name, self.time_us)
+        n = self.time_us.size
+        _check_shape(self.source, self.name, "speed_mps", self.speed_mps, n, None)
+        _check_shape(self.source, self.name, "yaw_rate_rps", self.yaw_rate_rps, n, None)
+
+
+@dataclass(frozen=True, eq=False)
 class BaroData(_Series):
     """Barometer. alt_m : (N,) barometric altitude relative to its own zero (as logged);
     pressure_pa and temperature_c NaN where not logged."""
@@ -403,6 +425,7 @@ class LogStream:
         full-rate ``sensor_combined``), the rest in the log's order. ``ImuData.instance``
         keeps the log's own number, which ``--imu N`` selects by.
     gnss : all GNSS receivers (usually one).
+    odometry : wheel odometry (ROS nav_msgs/Odometry), most messages first; may be empty.
     params : the log's parameters (name -> value), last value logged wins.
     attitude_ref / position_ref : onboard estimates, best first (may be empty).
     gaps : recording gaps found by the reader (IMU and GNSS).
@@ -418,6 +441,7 @@ class LogStream:
     gnss: tuple[GnssData, ...] = ()
     mags: tuple[MagData, ...] = ()
     baros: tuple[BaroData, ...] = ()
+    odometry: tuple[OdometryData, ...] = ()
     camera: CameraEvents | None = None
     attitude_ref: tuple[AttitudeRef, ...] = ()
     position_ref: tuple[PositionRef, ...] = ()

@@ -1,6 +1,11 @@
 """The Husky ROS bag with GNSS withheld over three 20-s windows in which the robot turns:
 the smoothed track must be closer to the withheld fixes (median horizontal distance) than the
-straight line across each gap."""
+straight line across each gap.
+
+The turn of a window is the IMU's: its rate about the mean specific force (the vehicle's
+vertical), integrated. The fixes' course is no measure of it: at 55 s the fixes swing by
+204 deg (they step 2.3 m backwards in 1.6 s) while the gyro and the wheel odometry agree that
+the robot drove straight at 1 m/s, turning 5 deg."""
 
 import math
 import warnings
@@ -27,20 +32,29 @@ def _ne(lat_deg, lon_deg, lat0, lon0):
     )
 
 
-def turning_windows(t, ne, n=3, min_turn_deg=45.0):
-    """Non-overlapping WINDOW_S windows with the largest course change by the fixes (course
-    from 2-s position differences, only while moving), at least min_turn_deg each."""
+def imu_yaw(imu):
+    """(t, the IMU's integrated rate about its mean specific force, rad)."""
+    down = -imu.accel.mean(axis=0)
+    down /= np.linalg.norm(down)
+    w = imu.gyro @ down
+    return imu.t, np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(imu.t))])
+
+
+def turning_windows(t, ne, imu, n=3, min_turn_deg=45.0):
+    """Non-overlapping WINDOW_S windows with the largest turn by the IMU (module docstring),
+    while moving by the fixes (2-s position differences over 0.3 m/s), at least min_turn_deg
+    each."""
     lag = 5  # fixes at 2.5 Hz: 2 s
     d = ne[lag:] - ne[:-lag]
     spd = np.linalg.norm(d, axis=1) / (t[lag:] - t[:-lag])
-    course = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
     tc = 0.5 * (t[lag:] + t[:-lag])
+    ti, yaw = imu_yaw(imu)
     cands = []
     for start in np.arange(t[0] + 10.0, t[-1] - WINDOW_S - 10.0, 1.0):
         sel = (tc >= start) & (tc <= start + WINDOW_S) & (spd > 0.3)
         if sel.sum() < 10:
             continue
-        turn = math.degrees(abs(course[sel][-1] - course[sel][0]))
+        turn = math.degrees(abs(np.interp(start + WINDOW_S, ti, yaw) - np.interp(start, ti, yaw)))
         cands.append((turn, start))
     chosen = []
     for turn, start in sorted(cands, reverse=True):
@@ -67,7 +81,7 @@ def test_smoothed_track_bridges_turning_gaps_better_than_a_straight_line(husky):
     t = g.t[ok]
     lat0, lon0 = float(g.lat_deg[ok][0]), float(g.lon_deg[ok][0])
     ne = _ne(g.lat_deg[ok], g.lon_deg[ok], lat0, lon0)
-    windows = turning_windows(t, ne)
+    windows = turning_windows(t, ne, husky.imus[0])
     assert len(windows) == 3, windows
     keep = np.ones(len(g), bool)
     for _, s in windows:

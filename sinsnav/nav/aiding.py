@@ -8,19 +8,20 @@ decides what feeds them. Every time here is on the clock the solution is solved 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ..config import SensorConfig
-from ..types import BaroData, BoolArray, FloatArray, GnssData
+from ..types import BaroData, BoolArray, FloatArray, GnssData, MagData
 from .measurements import (
     POS_SD_FLOOR_M,
     VEL_SD_FLOOR_MPS,
     BaroHeight,
     GnssPosition,
     GnssVelocity,
+    MagHeading,
     ZeroRate,
     ZeroVelocity,
     baro_offset,
@@ -59,7 +60,8 @@ class Aiding:
     pos_sd, vel_sd : (N, 3) m, m/s, the sd each record is trusted with; noise_from says where
     they come from.  fix, vel_ok : (N,) records with a fix, and with a valid velocity too.
     position, velocity, baro : the measurement sources (baro None where the log has none or it
-    cannot be tied to the GNSS heights).
+    cannot be tied to the GNSS heights).  extra : the magnetometer and ground-vehicle sources.
+    vehicle : what the log is (air or ground, and why), its mount, the magnetometer's model.
     """
 
     gnss: GnssData
@@ -73,14 +75,23 @@ class Aiding:
     position: GnssPosition
     velocity: GnssVelocity
     baro: BaroHeight | None
+    extra: list[Any] = field(default_factory=list)
+    vehicle: dict[str, Any] = field(default_factory=dict)
 
     @property
     def has_velocity(self) -> bool:
         return bool(self.vel_ok.any())
 
+    def motion_sources(self) -> list[Any]:
+        """What tells the heading from the motion: the GNSS velocity and position, and a
+        ground vehicle's constraints (its heading from the first metres of driving)."""
+        ground = [x for x in self.extra if x.name in ("nhc", "odometry")]
+        return [self.position, self.velocity, *ground]
+
     def sources(self) -> list[Any]:
-        """The sources every segment uses: GNSS position and velocity, the barometer."""
-        return [self.position, self.velocity] + ([self.baro] if self.baro else [])
+        """The sources every segment uses: GNSS position and velocity, the barometer, the
+        magnetometer and a ground vehicle's constraints."""
+        return [self.position, self.velocity] + ([self.baro] if self.baro else []) + self.extra
 
 
 def undulation(gnss: GnssData) -> float:
@@ -107,19 +118,12 @@ def gnss_sigmas(gnss: GnssData, cfg: SensorConfig) -> tuple[FloatArray, FloatArr
     return pos, vel, src
 
 
-def consistent_fixes(
-    t: FloatArray,
-    lat_rad: FloatArray,
-    lon_rad: FloatArray,
-    h_m: FloatArray,
-    vel: FloatArray,
-    vel_ok: BoolArray,
-    vel_sd: FloatArray,
-) -> BoolArray:
-    """(M,) per fix: its step from the previous fix is consistent (see :data:`STEP_TOL_M`).
-    The first fix and the first after a gap are not (nothing to test them against). A fix
-    that jumps fails, and so does the one after it (the step back)."""
-    return step_checks(t, lat_rad, lon_rad, h_m, vel, vel_ok, vel_sd)[0]
+def consistent_fixes(*fixes: np.ndarray) -> BoolArray:
+    """(M,) per fix: its step from the previous fix is consistent (see :data:`STEP_TOL_M`);
+    the arguments of :func:`step_checks`. The first fix and the first after a gap are not
+    (nothing to test them against). A fix that jumps fails, and so does the one after it (the
+    step back)."""
+    return step_checks(*fixes)[0]
 
 
 def step_checks(
@@ -266,3 +270,121 @@ def ground_zero_rate(
     if not ends:
         return None
     return ZeroRate(t[np.asarray(ends)], np.asarray(dg), np.asarray(sd))
+
+
+MAG_DT_S = 1.0  # the magnetometer at 1 Hz: its errors are time-correlated
+# its heading errors (declination model, soft iron, currents) stay for about this long: each
+# 1 Hz update is trusted sqrt(MAG_CORR_S / MAG_DT_S) times less than heading_sd_deg, so that
+# the updates of one correlation time together say heading_sd_deg, not far less
+MAG_CORR_S = 30.0
+MAG_NORM_TOL = 0.25  # a field norm further than this fraction from the model's: interference
+MAG_INCL_TOL_DEG = 8.0
+# a residual hard-iron offset is fitted where the field's directions spread this far (the
+# sd of each axis of the unit vectors) and the offset found is under this fraction of the field
+HARD_IRON_SPREAD = 0.3
+HARD_IRON_MAX = 0.5
+_WMM = {2010: "WMM_2010.COF", 2015: "WMM_2015v2.COF", 2020: "WMM_2020.COF", 2025: "WMM_2025.COF"}
+
+
+def field_model(
+    lat_deg: float, lon_deg: float, h_m: float, year: float
+) -> tuple[float, float, float, str]:
+    """(declination deg, inclination deg, total field uT, model name) of the World Magnetic
+    Model shipped with pygeomag (the 2010-2025 coefficients, offline): the model whose 5-year
+    span holds the date, else the nearest, extrapolated (said in the name)."""
+    from pygeomag import GeoMag
+
+    ep = max([e for e in _WMM if e <= year] or [min(_WMM)])
+    inside = ep <= year < ep + 5
+    r = GeoMag(coefficients_file=f"wmm/{_WMM[ep]}").calculate(
+        glat=lat_deg, glon=lon_deg, alt=h_m / 1000.0, time=year, allow_date_outside_lifespan=True
+    )
+    name = f"WMM{ep}" + ("" if inside else f" extrapolated to {year:.1f}")
+    return float(r.d), float(r.i), float(r.f) / 1000.0, name
+
+
+def gnss_year(gnss: GnssData) -> float | None:
+    """The decimal year of the first fix with a GPS date, or None."""
+    wk = np.asarray(gnss.gps_week)
+    ok = np.flatnonzero((wk > 0) & (np.asarray(gnss.gps_tow_ms) >= 0))
+    if not ok.size:
+        return None
+    k = int(ok[0])
+    sec = float(wk[k]) * 604800.0 + float(gnss.gps_tow_ms[k]) / 1000.0  # since 1980-01-06
+    return 1980.0 + 5.0 / 365.25 + sec / (365.25 * 86400.0)
+
+
+def hard_iron(f: FloatArray, total_ut: float) -> FloatArray | None:
+    """A residual hard-iron offset (uT, body axes): the centre of the sphere the field
+    samples ``f`` lie on (linear least squares of |f - b|^2 = r^2), where their directions
+    spread over enough of the sphere (:data:`HARD_IRON_SPREAD`) and the centre found is
+    plausible (under :data:`HARD_IRON_MAX` of the model's field); else None."""
+    u = f / np.linalg.norm(f, axis=1, keepdims=True)
+    spread = np.sqrt(np.maximum(np.linalg.eigvalsh(np.cov(u.T)), 0.0))
+    if spread.min() <= HARD_IRON_SPREAD:
+        return None
+    a = np.column_stack([2 * f, np.ones(len(f))])
+    b = np.linalg.lstsq(a, np.sum(f * f, axis=1), rcond=None)[0][:3]
+    return b if np.linalg.norm(b) < HARD_IRON_MAX * total_ut else None
+
+
+def mag_source(
+    mags: tuple[MagData, ...], gnss: GnssData, cfg: SensorConfig
+) -> tuple[MagHeading | None, dict[str, Any]]:
+    """(the heading source or None, what was found): the first magnetometer's heading at
+    :data:`MAG_DT_S`, the declination and inclination of the model at the flight's median fix
+    and date, samples whose norm is off the model's by more than :data:`MAG_NORM_TOL` dropped
+    (motor currents), a residual hard-iron offset removed where the field turns enough."""
+    info: dict[str, Any] = {"use": bool(cfg.mag.use)}
+    if not cfg.mag.use or not mags or len(mags[0]) < 10:
+        info["reason"] = "off by [mag] use" if mags else "no magnetometer"
+        return None, info
+    year = gnss_year(gnss)
+    fix = gnss.has_fix
+    if year is None or not fix.any():
+        info["reason"] = "no GNSS date or position for the field model"
+        return None, info
+    m = mags[0]
+    decl, incl, total, model = field_model(
+        float(np.median(gnss.lat_deg[fix])),
+        float(np.median(gnss.lon_deg[fix])),
+        float(np.median(gnss.height_m[fix])),
+        year,
+    )
+    fin = np.isfinite(m.field_ut).all(axis=1) & (np.linalg.norm(m.field_ut, axis=1) > 0)
+    f, tm = m.field_ut[fin].copy(), m.t[fin]
+    if len(f) < 10:
+        info.update(name=m.name, reason="no valid magnetometer samples (zero or not finite)")
+        return None, info
+    b = hard_iron(f, total)
+    info["hard_iron"] = "not estimated: the field does not turn enough"
+    if b is not None:
+        f -= b
+        info["hard_iron"] = [round(float(x), 2) for x in b]
+    good = np.abs(np.linalg.norm(f, axis=1) / total - 1.0) <= MAG_NORM_TOL
+    info.update(
+        name=m.name,
+        model=model,
+        declination_deg=round(decl, 2),
+        inclination_deg=round(incl, 2),
+        field_ut=round(total, 2),
+        samples=len(f),
+        norm_rejected=int((~good).sum()),
+        heading_sd_deg=cfg.mag.heading_sd_deg,
+    )
+    t = tm[good]
+    if t.size < 10:
+        info["reason"] = "the field's norm disagrees with the model (interference)"
+        return None, info
+    k = np.unique(np.clip(np.searchsorted(t, np.arange(t[0], t[-1], MAG_DT_S)), 0, t.size - 1))
+    n = k.size
+    sd = np.radians(cfg.mag.heading_sd_deg) * np.sqrt(MAG_CORR_S / MAG_DT_S)
+    src = MagHeading(
+        t[k],
+        f[good][k],
+        np.full(n, np.radians(decl)),
+        np.full(n, np.radians(incl)),
+        sd,
+        np.radians(MAG_INCL_TOL_DEG),
+    )
+    return src, info

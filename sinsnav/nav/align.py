@@ -440,7 +440,7 @@ def align_segment(
         t_mov = t[i0 + moving[0]] if moving.size else t[i0]
         i_w = min(i1, int(np.searchsorted(t, t_mov + HEADING_WINDOW_S)))
         yaw, margin = heading_bank(
-            imu, i0, i_w, base, p0, imu_model, [aiding.position, aiding.velocity], filter_dt
+            imu, i0, i_w, base, p0, imu_model, aiding.motion_sources(), filter_dt
         )
         head = (yaw, YAW_SD_MOTION_DEG, "motion (yaw hypothesis bank)")
         if margin < HEADING_MARGIN_WEAK:

@@ -18,8 +18,9 @@ from ..config import SensorConfig
 from ..errors import MissingDataError
 from ..geo.rotations import euler_to_mat
 from ..time import LogClock, rescale_stamps
-from ..types import BoolArray, FloatArray, ImuData, ImuKind, LogStream
+from ..types import BoolArray, FloatArray, GnssData, ImuData, ImuKind, LogStream
 from . import aiding as aid
+from . import vehicle as veh
 from .align import rest_mask
 from .filter import ImuArrays
 
@@ -57,16 +58,66 @@ def choose_imu(stream: LogStream, instance: int | None) -> ImuData:
     return stream.imu(instance)
 
 
+def _mount(
+    stream: LogStream, solve: LogStream, gnss: GnssData, arr: ImuArrays, cfg: SensorConfig
+) -> veh.Mount | None:
+    """A ground vehicle's IMU-to-vehicle rotation: the config's, the log's, else the motion's."""
+    if cfg.imu_mount_rpy_deg is not None:
+        return veh.mount_from_rpy(cfg.imu_mount_rpy_deg, "config [imu] mount_rpy_deg")
+    if stream.imu_to_vehicle_rpy_deg is not None:
+        return veh.mount_from_rpy(stream.imu_to_vehicle_rpy_deg, "log")
+    odom = solve.odometry[0] if solve.odometry else None
+    st, sp = veh.speed_series(odom, gnss)
+    return veh.mount_from_motion(arr.t, arr.gyro, arr.accel, st, sp)
+
+
+def vehicle_aiding(
+    stream: LogStream,
+    solve: LogStream,
+    gnss: GnssData,
+    arr: ImuArrays,
+    aiding: aid.Aiding,
+    cfg: SensorConfig,
+    vehicle: str,
+) -> np.ndarray | None:
+    """The magnetometer and a ground vehicle's sources into ``aiding`` (``aiding.vehicle``
+    says what was found); returns the IMU-to-vehicle rotation ``mat_bv`` of a ground vehicle
+    whose mount is known, else None (the log's board trim stands)."""
+    mag, info = aid.mag_source(solve.mags, gnss, cfg)
+    if mag is not None:
+        aiding.extra.append(mag)
+    kind, why = veh.detect(stream, gnss, vehicle)
+    aiding.vehicle = {"type": kind, "type_from": why, "mag": info}
+    if kind != "ground":
+        return None
+    mount = _mount(stream, solve, gnss, arr, cfg)
+    if mount is None:
+        aiding.vehicle["mount"] = "unknown (too little driving): no vehicle constraints"
+        return None
+    odom = solve.odometry[0] if solve.odometry else None
+    aiding.vehicle.update(
+        mount_rpy_deg=[round(x, 2) for x in mount.rpy_deg],
+        mount_from=mount.source,
+        mount_coherence=None if mount.coherence is None else round(mount.coherence, 3),
+        odometry=None if odom is None else odom.name,
+    )
+    aiding.extra.extend(veh.ground_sources(arr.t, arr.gyro, mount, odom))
+    mat_bv: np.ndarray = mount.mat_vb.T.copy()
+    return mat_bv
+
+
 def prepare(
     stream: LogStream,
     cfg: SensorConfig,
     imu_instance: int | None = None,
     rate_hz: float | None = None,
     sat_range: FloatArray | None = None,
+    vehicle: str = "auto",
 ) -> NavInputs:
     """The inputs of a log's navigation. Raises MissingDataError without an IMU, a GNSS fix
     or an output rate. sat_range : (N, 2) per sample of the IMU, the gyro and accelerometer
-    range of saturated samples (0 elsewhere; ``ImuChoice.saturation_ranges``), or None."""
+    range of saturated samples (0 elsewhere; ``ImuChoice.saturation_ranges``), or None.
+    vehicle : "air", "ground" or "auto" (:func:`sinsnav.nav.vehicle.detect`)."""
     imu_log = choose_imu(stream, imu_instance)
     gnss_log = stream.primary_gnss()
     clock = LogClock.of(stream, int(imu_log.time_us[0]))
@@ -88,6 +139,9 @@ def prepare(
     if not (rate > 0 and np.isfinite(rate)):
         raise MissingDataError("cannot determine an output rate", stream.source)
     aiding = aid.build(gnss, solve.baros, cfg)
+    mat_vehicle = vehicle_aiding(stream, solve, gnss, arr, aiding, cfg, vehicle)
+    if mat_vehicle is not None:
+        mat_bv = mat_vehicle
     cam = stream.camera  # as logged: the trigger instants move exactly, not rounded to 1 us
     cam_t = clock.to_gps(cam.t) if cam is not None and len(cam) else np.zeros(0)
     resets = [(clock.solve_s(tr), d) for tr, d in stream.meta.get("attitude_resets") or ()]

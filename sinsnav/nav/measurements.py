@@ -41,7 +41,10 @@ GATE_3DOF = 21.11
 
 # the compiled models of measure(), by kind
 KIND_GNSS_POS, KIND_GNSS_VEL, KIND_ZUPT, KIND_BARO = 0, 1, 2, 3
+KIND_NHC, KIND_ODOMETRY, KIND_MAG_HEADING = 4, 5, 6
 KIND_ZERO_RATE = 20  # heading hold at rest (numbered apart from the other kinds)
+# chi-square 2-dof at 1 - 1e-4
+GATE_2DOF = 18.42
 
 
 @dataclass
@@ -53,13 +56,25 @@ class EpochContext:
     accel_n: np.ndarray  # (3,) mean kinematic acceleration over the last interval, m/s^2
 
 
-class GnssPosition:
+class _Compiled:
+    """A source whose (nu, H, R) is the compiled model of its ``kind`` (:func:`measure`)."""
+
+    kind: int
+
+    def rows(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def params(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def evaluate(self, j: int, ctx: EpochContext) -> Model:
+        return _evaluate(self, j, ctx)
+
+
+class GnssPosition(_Compiled):
     """INS minus GNSS antenna position, metres NED (the paper's eq. 8-9 position rows)."""
 
-    name = "gnss_pos"
-    components = ("pn", "pe", "pd")
-    gate = GATE_3DOF
-    kind = KIND_GNSS_POS
+    name, components, gate, kind = "gnss_pos", ("pn", "pe", "pd"), GATE_3DOF, KIND_GNSS_POS
 
     def __init__(
         self,
@@ -91,17 +106,11 @@ class GnssPosition:
     def params(self) -> np.ndarray:
         return self.lever.copy()
 
-    def evaluate(self, j: int, ctx: EpochContext) -> Model:
-        return _evaluate(self, j, ctx)
 
-
-class GnssVelocity:
+class GnssVelocity(_Compiled):
     """INS minus GNSS antenna velocity, m/s NED."""
 
-    name = "gnss_vel"
-    components = ("vn", "ve", "vd")
-    gate = GATE_3DOF
-    kind = KIND_GNSS_VEL
+    name, components, gate, kind = "gnss_vel", ("vn", "ve", "vd"), GATE_3DOF, KIND_GNSS_VEL
 
     def __init__(
         self, t_valid: ArrayLike, vel_ned: ArrayLike, sd: ArrayLike, lever_arm_b: ArrayLike
@@ -117,17 +126,11 @@ class GnssVelocity:
     def params(self) -> np.ndarray:
         return self.lever.copy()
 
-    def evaluate(self, j: int, ctx: EpochContext) -> Model:
-        return _evaluate(self, j, ctx)
 
-
-class ZeroVelocity:
+class ZeroVelocity(_Compiled):
     """Zero-velocity update where the vehicle was detected at rest (on the ground)."""
 
-    name = "zupt"
-    components = ("zvn", "zve", "zvd")
-    gate = GATE_3DOF
-    kind = KIND_ZUPT
+    name, components, gate, kind = "zupt", ("zvn", "zve", "zvd"), GATE_3DOF, KIND_ZUPT
 
     def __init__(self, times: ArrayLike, sd_mps: float = 0.02) -> None:
         self.times = np.asarray(times, float)
@@ -139,26 +142,20 @@ class ZeroVelocity:
     def params(self) -> np.ndarray:
         return np.array([self.sd_mps], float)
 
-    def evaluate(self, j: int, ctx: EpochContext) -> Model:
-        return _evaluate(self, j, ctx)
-
 
 # chi-square 1-dof at 1 - 1e-4
 GATE_1DOF = 15.14
 
 
-class BaroHeight:
+class BaroHeight(_Compiled):
     """Barometric height: the barometer's altitude plus an offset to the GNSS height datum,
     a down-position measurement. The offset is fixed from the GNSS (a robust median, see
     :func:`baro_offset`); baro drift and the offset's error are covered by a wide sd. It holds
     the vertical channel where GNSS height glitches or drops out."""
 
-    name = "baro"
-    components = ("bd",)
     # Not gated: barometer errors are metres (drift, prop wash), never the hundreds of metres
     # of a GNSS glitch, and the vertical channel must stay held when the GNSS is rejected.
-    gate = math.inf
-    kind = KIND_BARO
+    name, components, gate, kind = "baro", ("bd",), math.inf, KIND_BARO
 
     def __init__(self, times: ArrayLike, h_m: ArrayLike, sd_m: float = 2.0) -> None:
         self.times = np.asarray(times, float)
@@ -171,11 +168,8 @@ class BaroHeight:
     def params(self) -> np.ndarray:
         return np.array([self.sd_m], float)
 
-    def evaluate(self, j: int, ctx: EpochContext) -> Model:
-        return _evaluate(self, j, ctx)
 
-
-class ZeroRate:
+class ZeroRate(_Compiled):
     """Heading hold at rest: on the ground the heading does not change, so the vertical (NED)
     component of the bias-corrected gyro, averaged over a window, equals the Earth rate's.
     It observes the vertical gyro bias and stops the nominal heading from wandering (which
@@ -186,10 +180,7 @@ class ZeroRate:
     rebuilds the bias-corrected window mean from the epoch's rate alone. sd : (M,) rad/s, the
     white noise of the window mean (gyro PSD over the window), floored."""
 
-    name = "zero_rate"
-    components = ("wd",)
-    gate = GATE_1DOF
-    kind = KIND_ZERO_RATE
+    name, components, gate, kind = "zero_rate", ("wd",), GATE_1DOF, KIND_ZERO_RATE
 
     def __init__(self, times: ArrayLike, dgyro: ArrayLike, sd: ArrayLike) -> None:
         self.times = np.asarray(times, float)
@@ -202,8 +193,74 @@ class ZeroRate:
     def params(self) -> np.ndarray:
         return np.zeros(1)
 
-    def evaluate(self, j: int, ctx: EpochContext) -> Model:
-        return _evaluate(self, j, ctx)
+
+class NonHolonomic(_Compiled):
+    """A ground vehicle does not slide sideways or leave the ground: the lateral and vertical
+    velocity in the vehicle frame are zero (within ``sd_mps``, (M,) or one for all: skid,
+    suspension, the IMU away from the axle a turn is about). Rows: t, sd; params: the
+    IMU-to-vehicle rotation ``mat_vb`` (row-major: vehicle = mat_vb @ IMU)."""
+
+    name, components, gate, kind = "nhc", ("vy", "vz"), GATE_2DOF, KIND_NHC
+
+    def __init__(self, times: ArrayLike, mat_vb: ArrayLike, sd_mps: ArrayLike = 0.1) -> None:
+        self.times = np.asarray(times, float)
+        self.mat_vb = np.asarray(mat_vb, float)
+        self.sd = np.broadcast_to(np.asarray(sd_mps, float), self.times.shape).copy()
+
+    def rows(self) -> np.ndarray:
+        return np.column_stack([self.times, self.sd])
+
+    def params(self) -> np.ndarray:
+        return self.mat_vb.ravel().copy()
+
+
+class OdometrySpeed(_Compiled):
+    """Wheel odometry: the forward speed in the vehicle frame (rows: t, speed, sd; params:
+    ``mat_vb`` as :class:`NonHolonomic`)."""
+
+    name, components, gate, kind = "odometry", ("vx",), GATE_1DOF, KIND_ODOMETRY
+
+    def __init__(
+        self, times: ArrayLike, speed_mps: ArrayLike, sd_mps: ArrayLike, mat_vb: ArrayLike
+    ) -> None:
+        arrays = (np.asarray(x, float) for x in (times, speed_mps, sd_mps, mat_vb))
+        self.times, self.speed, self.sd, self.mat_vb = arrays
+
+    def rows(self) -> np.ndarray:
+        return np.column_stack([self.times, self.speed, self.sd])
+
+    def params(self) -> np.ndarray:
+        return self.mat_vb.ravel().copy()
+
+
+class MagHeading(_Compiled):
+    """Magnetometer heading: the body-frame field turned into NED with the filter's attitude
+    (tilt compensation), its horizontal direction against the model's declination. Rows: t,
+    field (3, body FRD, any unit), declination, model inclination (rad); params: sd (rad),
+    the inclination tolerance (rad): a field whose dip disagrees (motor currents, iron) is
+    skipped, and so is one too steep to give a direction (horizontal part under a tenth)."""
+
+    name, components, gate, kind = "mag", ("yaw",), GATE_1DOF, KIND_MAG_HEADING
+
+    def __init__(
+        self,
+        times: ArrayLike,
+        field_b: ArrayLike,
+        decl_rad: ArrayLike,
+        incl_rad: ArrayLike,
+        sd_rad: float,
+        incl_tol_rad: float,
+    ) -> None:
+        arrays = (np.asarray(x, float) for x in (times, field_b, decl_rad, incl_rad))
+        self.times, self.field, self.decl, self.incl = arrays
+        self.sd_rad = float(sd_rad)
+        self.incl_tol_rad = float(incl_tol_rad)
+
+    def rows(self) -> np.ndarray:
+        return np.column_stack([self.times, self.field, self.decl, self.incl])
+
+    def params(self) -> np.ndarray:
+        return np.array([self.sd_rad, self.incl_tol_rad], float)
 
 
 # (nu, H, R) of one event: innovation, measurement matrix, measurement covariance
@@ -312,6 +369,48 @@ def _zero_rate(row: np.ndarray, nav: np.ndarray, c_nb: np.ndarray, omega_b: np.n
 
 
 @njit(cache=True)
+def _vehicle_vel(mat_vb: np.ndarray, nav: np.ndarray, c_nb: np.ndarray) -> Model:
+    """Velocity in the vehicle frame, its H (velocity and attitude columns), no R."""
+    c_vn = mat_vb @ c_nb.T
+    v = nav[3:6].copy()
+    H = np.zeros((3, N_STATES))
+    H[:, 3:6] = c_vn
+    # v_n = (I - [psi x]) v_n (true) with the tilt error psi: d(C_vn v)/d psi = C_vn [v x]
+    H[:, 6:9] = c_vn @ skew3(v)
+    return c_vn @ v, H, np.zeros((0, 0))
+
+
+@njit(cache=True)
+def _nhc(row: np.ndarray, par: np.ndarray, nav: np.ndarray, c_nb: np.ndarray) -> Model:
+    v, H, _ = _vehicle_vel(par[0:9].reshape(3, 3), nav, c_nb)
+    return v[1:3].copy(), H[1:3].copy(), np.eye(2) * row[1] ** 2
+
+
+@njit(cache=True)
+def _odometry(row: np.ndarray, par: np.ndarray, nav: np.ndarray, c_nb: np.ndarray) -> Model:
+    v, H, _ = _vehicle_vel(par[0:9].reshape(3, 3), nav, c_nb)
+    return np.array([v[0] - row[1]]), H[0:1].copy(), np.full((1, 1), row[2] ** 2)
+
+
+@njit(cache=True)
+def _mag_heading(row: np.ndarray, par: np.ndarray, c_nb: np.ndarray) -> Model:
+    """Heading of the tilt-compensated field minus the declination (row: t, field(3), decl,
+    incl; par: sd, inclination tolerance)."""
+    m = c_nb @ row[1:4]
+    hh = m[0] ** 2 + m[1] ** 2
+    dip = np.arctan2(m[2], np.sqrt(hh))
+    if hh <= 0.01 * (hh + m[2] ** 2) or abs(dip - row[5]) > par[1]:
+        return np.zeros(0), np.zeros((0, N_STATES)), np.zeros((0, 0))
+    nu = np.arctan2(m[1], m[0]) - row[4]
+    nu = (nu + np.pi) % (2.0 * np.pi) - np.pi
+    H = np.zeros((1, N_STATES))
+    H[0, 6] = -m[2] * m[0] / hh
+    H[0, 7] = -m[2] * m[1] / hh
+    H[0, 8] = 1.0
+    return np.array([nu]), H, np.full((1, 1), par[0] ** 2)
+
+
+@njit(cache=True)
 def measure(
     kind: int,
     row: np.ndarray,
@@ -336,6 +435,12 @@ def measure(
         return _baro(row, par, t_ep, nav)
     if kind == KIND_ZERO_RATE:
         return _zero_rate(row, nav, c_nb, omega_b)
+    if kind == KIND_NHC:
+        return _nhc(row, par, nav, c_nb)
+    if kind == KIND_ODOMETRY:
+        return _odometry(row, par, nav, c_nb)
+    if kind == KIND_MAG_HEADING:
+        return _mag_heading(row, par, c_nb)
     return np.zeros(0), np.zeros((0, N_STATES)), np.zeros((0, 0))
 
 

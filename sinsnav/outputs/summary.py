@@ -103,6 +103,19 @@ def speed_note(speed: dict[str, Any]) -> str | None:
     )
 
 
+# the sources that observe heading after the start, by the names of their updates
+HEADING_AIDS = {"mag": "magnetometer", "nhc": "motion (ground vehicle)", "odometry": "odometry"}
+
+
+def _heading_aids(sg: SegmentSolution) -> dict[str, int]:
+    """Per heading source of the segment (:data:`HEADING_AIDS`), its accepted updates."""
+    return {
+        HEADING_AIDS[name]: int(c["used"])
+        for name, c in sg.hist.counts.items()
+        if name in HEADING_AIDS and c["used"]
+    }
+
+
 def _segment(sg: SegmentSolution, clock: LogClock) -> dict[str, Any]:
     al = sg.alignment
     return {
@@ -113,6 +126,7 @@ def _segment(sg: SegmentSolution, clock: LogClock) -> dict[str, Any]:
         "heading_from": al.heading_source,
         "heading_sd_deg": al.yaw_sd_deg,
         "heading_source": al.heading_kind,
+        "heading_aided_by": _heading_aids(sg),
         **({"gsf": al.gsf} if al.gsf is not None else {}),
     }
 
@@ -178,6 +192,7 @@ def build(
         "updates": counts,
         "nis_rms": _nis(joined.innovations),
         "segments": [_segment(sg, inp.clock) for sg in segments],
+        "vehicle": aiding.vehicle,
         "skipped_segments": [s.as_dict() for s in solved.skipped],
         "gaps": [
             {"series": g.series, "start_s": g.start_us * 1e-6, "end_s": g.end_us * 1e-6}

@@ -49,10 +49,13 @@ TWISTC_T = "geometry_msgs/msg/TwistWithCovarianceStamped"
 STRING_T = "std_msgs/msg/String"
 
 
+ODOM_T = "nav_msgs/msg/Odometry"
+
+
 INFO_TOPIC = "/sinsnav/stream_info"
 
 
-TYPES_READ = (IMU_T, FIX_T, MAG_T, TEMP_T, TWIST_T, TWISTC_T)
+TYPES_READ = (IMU_T, FIX_T, MAG_T, TEMP_T, TWIST_T, TWISTC_T, ODOM_T)
 
 
 # what damaged input makes numpy, the standard library and the container libraries raise
@@ -169,6 +172,15 @@ def _decode_fast(t: RawTopic) -> tuple[dict[str, np.ndarray], np.ndarray]:
         frame_at = base + 12
     cols: dict[str, np.ndarray] = {"stamp_ns": sec * 10**9 + nsec}
     for name, kind, cnt in _LAYOUTS[t.msgtype]:
+        if kind == "str":  # a string: u32 length, then its bytes (skipped)
+            if t.dialect == "cdr":
+                rel = _align(rel, 4)
+            pos = base + rel
+            ok &= pos + 4 <= end
+            ln = _u32(data, np.where(ok, pos, 0))
+            ok &= pos + 4 + ln <= end
+            rel = rel + 4 + np.where(ok, ln, 0)
+            continue
         size = _SIZES[kind]
         if t.dialect == "cdr":
             rel = _align(rel, size)
@@ -238,6 +250,16 @@ def _obj_columns(msgtype: str, msgs: list[Any]) -> dict[str, np.ndarray]:
         cols["ang"] = np.array([v3(x.angular) for x in tw], float).reshape(-1, 3)
         if msgtype == TWISTC_T:
             cols["cov"] = np.array([m.twist.covariance for m in msgs], float).reshape(-1, 36)
+    elif msgtype == ODOM_T:
+        cols["pose"] = np.array(
+            [
+                [*v3(m.pose.pose.position), *v3(m.pose.pose.orientation), m.pose.pose.orientation.w]
+                for m in msgs
+            ],
+            float,
+        ).reshape(-1, 7)
+        cols["lin"] = np.array([v3(m.twist.twist.linear) for m in msgs], float).reshape(-1, 3)
+        cols["ang"] = np.array([v3(m.twist.twist.angular) for m in msgs], float).reshape(-1, 3)
     cols["frame_id"] = np.array([msgs[0].header.frame_id if msgs else ""], dtype=object)
     return cols
 
@@ -324,6 +346,10 @@ def _strings(t: RawTopic) -> list[str]:
     return out
 
 
+# a twist with its covariance (TwistWithCovariance)
+_TWIST_COV = [("lin", "f8", 3), ("ang", "f8", 3), ("cov", "f8", 36)]
+
+
 # per type: the layout after the header, (ROS 1, CDR): list of (name, kind, count)
 _LAYOUTS: dict[str, list[tuple[str, str, int]]] = {
     IMU_T: [
@@ -344,7 +370,9 @@ _LAYOUTS: dict[str, list[tuple[str, str, int]]] = {
     MAG_T: [("field", "f8", 3), ("cov", "f8", 9)],
     TEMP_T: [("temp", "f8", 1), ("var", "f8", 1)],
     TWIST_T: [("lin", "f8", 3), ("ang", "f8", 3)],
-    TWISTC_T: [("lin", "f8", 3), ("ang", "f8", 3), ("cov", "f8", 36)],
+    TWISTC_T: _TWIST_COV,
+    # child_frame_id, pose (position, orientation, covariance), twist (linear, angular, cov.)
+    ODOM_T: [("child", "str", 1), ("pose", "f8", 7), ("pcov", "f8", 36), *_TWIST_COV],
 }
 
 

@@ -25,6 +25,7 @@ from ...types import (
     ImuKind,
     LogStream,
     MagData,
+    OdometryData,
     find_gaps,
 )
 from ..common import Notes, finish_stream, order_by_time
@@ -36,6 +37,7 @@ from .decode import (
     IMU_T,
     INFO_TOPIC,
     MAG_T,
+    ODOM_T,
     STRING_T,
     TEMP_T,
     TESLA_TO_UT,
@@ -397,6 +399,26 @@ def _build_mags(topics, path, notes, options) -> tuple[MagData, ...]:
     return tuple(out)
 
 
+def _build_odometry(
+    topics: dict[str, RawTopic], path: Path, notes: Notes
+) -> tuple[OdometryData, ...]:
+    """nav_msgs/Odometry: the forward speed (twist.linear.x, of the child frame) and the yaw
+    rate (FLU to FRD: minus twist.angular.z), most messages first."""
+    out: list[OdometryData] = []
+    for t in _pick(topics, (ODOM_T,), None, "odometry", path):
+        c = decode(t, notes) if t.offs.size else {}
+        if not c:
+            continue
+        tu = _times(c, t.topic, notes)
+        v = c["lin"][:, 0]
+        w = -c["ang"][:, 2]
+        idx = np.flatnonzero(np.isfinite(v) & np.isfinite(w))
+        idx = idx[order_by_time(tu[idx], t.topic, notes)]
+        if idx.size:
+            out.append(OdometryData(tu[idx], v[idx], w[idx], name=t.topic, source=str(path)))
+    return tuple(out)
+
+
 def build_stream(
     path: Path,
     fmt: str,
@@ -411,6 +433,7 @@ def build_stream(
         imus, atts = _build_imus(topics, path, notes, options, info, meta)
         gnss = _build_gnss(topics, path, notes, options, info, meta)
         mags = _build_mags(topics, path, notes, options)
+        odometry = _build_odometry(topics, path, notes)
     except SinsnavError:
         raise
     except DAMAGE_ERRORS as err:
@@ -440,6 +463,7 @@ def build_stream(
         imus=imus,
         gnss=gnss,
         mags=mags,
+        odometry=odometry,
         attitude_ref=atts,
         params={},
         firmware=firmware,
