@@ -63,6 +63,25 @@ def _evaluate(src, j, t, nav, c_nb, omega_b, acc):
             H,
             np.array([[src.sd[j] ** 2]]),
         )
+    if src.name in ("nhc", "odometry"):
+        # the velocity in the vehicle frame, written apart from the compiled model
+        c_vn = src.mat_vb @ c_nb.T
+        hv = np.zeros((3, N_STATES))
+        hv[:, VEL] = c_vn
+        hv[:, ATT] = c_vn @ skew(nav[3:6])
+        v_v = c_vn @ nav[3:6]
+        if src.name == "nhc":
+            return v_v[1:], hv[1:], np.eye(2) * src.sd[j] ** 2
+        return np.array([v_v[0] - src.speed[j]]), hv[:1], np.array([[src.sd[j] ** 2]])
+    if src.name == "mag":
+        m_n = c_nb @ src.field[j]
+        hh = float(m_n[:2] @ m_n[:2])
+        dip = np.arctan2(m_n[2], np.sqrt(hh))
+        if hh <= 0.01 * float(m_n @ m_n) or abs(dip - src.incl[j]) > src.incl_tol_rad:
+            return np.zeros(0), np.zeros((0, N_STATES)), np.zeros((0, 0))  # skipped
+        nu = np.angle(np.exp(1j * (np.arctan2(m_n[1], m_n[0]) - src.decl[j])))
+        H[0, ATT] = [-m_n[2] * m_n[0] / hh, -m_n[2] * m_n[1] / hh, 1.0]
+        return np.array([nu]), H, np.array([[src.sd_rad**2]])
     assert src.name == "baro"
     h_ins = nav[2] + nav[5] * (t - src.times[j])
     H[0, POS.start + 2] = 1.0
@@ -100,6 +119,8 @@ def _event(f, src, j, e):
     span = t[i] - t[i0]
     acc = (nav[3:6] - hist_nav[e - 1, 3:6]) / span if e > 0 and span > 0 else np.zeros(3)
     nu, H, R = _evaluate(src, j, float(t[i]), nav, quat_mat(nav[6:10]), f["gyro"][i] - f["bg"], acc)
+    if nu.size == 0:  # the model skips the event (a magnetometer field off the model's dip)
+        return False
     S = H @ P @ H.T + R
     Sinv = np.linalg.inv(S)
     accept = float(nu @ Sinv @ nu) <= src.gate
