@@ -20,6 +20,7 @@ from sinsnav.types import (
     ImuData,
     LogStream,
     MagData,
+    OdometryData,
     PositionRef,
 )
 
@@ -54,6 +55,7 @@ def _stream() -> LogStream:
         gnss=(g,),
         mags=(MagData(_t(20, 10_000), np.ones((20, 3))),),
         baros=(BaroData(_t(20, 10_000, T0_US + 3000), np.arange(20.0)),),
+        odometry=(OdometryData(_t(20, 10_000, T0_US + 4000), np.ones(20), np.zeros(20)),),
         camera=CameraEvents(_t(3, 500_000), np.arange(3)),
         attitude_ref=(AttitudeRef(_t(20, 10_000), np.zeros(20), np.zeros(20), np.zeros(20)),),
         position_ref=(
@@ -119,7 +121,7 @@ def test_every_stamp_of_the_stream_moves_onto_gps_time():
     new = rescale_stamps(s, clock)
     old_stamps, new_stamps = dict(_stamps(s)), dict(_stamps(new))
     assert old_stamps.keys() == new_stamps.keys()
-    assert len(old_stamps) == 10  # 2 IMUs, GNSS, mag, baro, camera, att, pos, gap start+end
+    assert len(old_stamps) == 11  # 2 IMUs, GNSS, mag, baro, odometry, camera, att, pos, gap x2
     for k, v in old_stamps.items():
         np.testing.assert_array_equal(new_stamps[k], _moved(v, clock), err_msg=k)
         assert not np.array_equal(new_stamps[k], v), k  # every one actually moved

@@ -283,6 +283,8 @@ MAG_INCL_TOL_DEG = 8.0
 # sd of each axis of the unit vectors) and the offset found is under this fraction of the field
 HARD_IRON_SPREAD = 0.3
 HARD_IRON_MAX = 0.5
+UNIX_2000_S, UNIX_2100_S = 946_684_800.0, 4_102_444_800.0
+UNDATED_YEAR = 2025.0  # a log with no date: the newest model's epoch
 _WMM = {2010: "WMM_2010.COF", 2015: "WMM_2015v2.COF", 2020: "WMM_2020.COF", 2025: "WMM_2025.COF"}
 
 
@@ -304,10 +306,14 @@ def field_model(
 
 
 def gnss_year(gnss: GnssData) -> float | None:
-    """The decimal year of the first fix with a GPS date, or None."""
+    """The decimal year of the first fix with a GPS date; else of its stamps where they are
+    Unix time (a ROS bag's header stamps: NavSatFix carries no GPS time); else None."""
     wk = np.asarray(gnss.gps_week)
     ok = np.flatnonzero((wk > 0) & (np.asarray(gnss.gps_tow_ms) >= 0))
     if not ok.size:
+        t0 = float(gnss.time_us[0]) * 1e-6 if len(gnss) else 0.0
+        if UNIX_2000_S < t0 < UNIX_2100_S:
+            return 1970.0 + t0 / (365.25 * 86400.0)
         return None
     k = int(ok[0])
     sec = float(wk[k]) * 604800.0 + float(gnss.gps_tow_ms[k]) / 1000.0  # since 1980-01-06
@@ -341,9 +347,12 @@ def mag_source(
         return None, info
     year = gnss_year(gnss)
     fix = gnss.has_fix
-    if year is None or not fix.any():
-        info["reason"] = "no GNSS date or position for the field model"
+    if not fix.any():
+        info["reason"] = "no GNSS position for the field model"
         return None, info
+    if year is None:  # the field changes by about 0.1 deg a year: far under heading_sd_deg
+        year = UNDATED_YEAR
+        info["date"] = f"unknown (no GPS time in the log): the field model at {year:.1f}"
     m = mags[0]
     decl, incl, total, model = field_model(
         float(np.median(gnss.lat_deg[fix])),
@@ -376,12 +385,18 @@ def mag_source(
     if t.size < 10:
         info["reason"] = "the field's norm disagrees with the model (interference)"
         return None, info
-    k = np.unique(np.clip(np.searchsorted(t, np.arange(t[0], t[-1], MAG_DT_S)), 0, t.size - 1))
-    n = k.size
+    # one update per MAG_DT_S: the mean field and instant of its samples (whatever their
+    # stamps' rounding, every format of a log gives the same updates)
+    b = np.floor((t - t[0]) / MAG_DT_S).astype(np.int64)
+    cnt = np.bincount(b)
+    keep = cnt > 0
+    tk = (np.bincount(b, t - t[0]) / np.maximum(cnt, 1))[keep] + t[0]
+    fk = np.column_stack([np.bincount(b, x)[keep] for x in f[good].T]) / cnt[keep, None]
+    n = tk.size
     sd = np.radians(cfg.mag.heading_sd_deg) * np.sqrt(MAG_CORR_S / MAG_DT_S)
     src = MagHeading(
-        t[k],
-        f[good][k],
+        tk,
+        fk,
         np.full(n, np.radians(decl)),
         np.full(n, np.radians(incl)),
         sd,

@@ -215,7 +215,8 @@ def test_mag_source_models_gating_and_off_switch():
     # a field twice the model's (motor currents): no heading
     src, info = aid.mag_source(_mag_stream(field=(40.0, 0.0, 90.0)), _dated_gnss(), cfg)
     assert src is None and "interference" in info["reason"]
-    assert aid.mag_source(_mag_stream(), _gnss(), cfg)[1]["reason"].startswith("no GNSS date")
+    src, info = aid.mag_source(_mag_stream(), _gnss(), cfg)  # no GPS time: the newest model
+    assert src is not None and info["model"] == "WMM2025" and info["date"].startswith("unknown")
 
 
 @pytest.mark.parametrize("att", [True, False], ids=["onboard", "no-onboard"])
