@@ -118,8 +118,8 @@ def test_magnetometer_hover_yaw_agrees_with_the_onboard_estimator(real_log):
     res = process_stream(st, resolve_config(st, None, None))
     mag = res.summary["vehicle"]["mag"]
     assert mag["model"].startswith("WMM") and mag["samples"] > 50
-    assert res.summary["updates"]["mag"]["used"] >= 8  # measured 9 (1-s means)
-    assert res.summary["segments"][0]["heading_aided_by"]["magnetometer"] >= 8
+    assert res.summary["updates"]["mag"]["used"] >= 10  # measured 12
+    assert res.summary["segments"][0]["heading_aided_by"]["magnetometer"] >= 10
     ref = st.attitude_ref[0]
     t_reset = max(t_us for t_us, _ in st.meta["attitude_resets"]) * 1e-6
     sol = res.smoothed
@@ -132,4 +132,4 @@ def test_magnetometer_hover_yaw_agrees_with_the_onboard_estimator(real_log):
         f"{ASCEND}: median |yaw - {ref.name}| {med:.2f} deg after its reset, yaw sd median "
         f"{np.median(sol.sd_rpy_deg[inside, 2]):.2f} deg"
     )
-    assert med < 5.0  # measured 4.06 (2.13 with [mag] use = false)
+    assert med < 5.0  # measured 3.61 (2.13 with [mag] use = false)

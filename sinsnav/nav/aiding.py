@@ -385,14 +385,8 @@ def mag_source(
     if t.size < 10:
         info["reason"] = "the field's norm disagrees with the model (interference)"
         return None, info
-    # one update per MAG_DT_S: the mean field and instant of its samples (whatever their
-    # stamps' rounding, every format of a log gives the same updates)
-    b = np.floor((t - t[0]) / MAG_DT_S).astype(np.int64)
-    cnt = np.bincount(b)
-    keep = cnt > 0
-    tk = (np.bincount(b, t - t[0]) / np.maximum(cnt, 1))[keep] + t[0]
-    fk = np.column_stack([np.bincount(b, x)[keep] for x in f[good].T]) / cnt[keep, None]
-    n = tk.size
+    k = np.unique(np.clip(np.searchsorted(t, np.arange(t[0], t[-1], MAG_DT_S)), 0, t.size - 1))
+    tk, fk, n = t[k], f[good][k], k.size
     sd = np.radians(cfg.mag.heading_sd_deg) * np.sqrt(MAG_CORR_S / MAG_DT_S)
     src = MagHeading(
         tk,
