@@ -144,6 +144,15 @@ def _report(rec, quiet: bool, single: bool) -> None:
     "gnss_noise_scale).",
 )
 @click.option(
+    "--vehicle",
+    type=click.Choice(["auto", "air", "ground"]),
+    default="auto",
+    show_default=True,
+    help="ground: a wheeled vehicle (no sideways or vertical velocity in its frame, the "
+    "wheel odometry's speed where the log has it); air: none of that; auto: from the "
+    "log's vehicle type, its odometry, else the motion (the summary's vehicle block).",
+)
+@click.option(
     "-j",
     "--jobs",
     type=click.IntRange(min=1),

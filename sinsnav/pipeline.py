@@ -12,8 +12,6 @@ processes it and writes the outputs (:mod:`sinsnav.outputs`).
 
 from __future__ import annotations
 
-import contextlib
-import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -26,7 +24,8 @@ import numpy as np
 from . import config as _config
 from .analysis import imu_choice, sensor_model
 from .config import SensorConfig
-from .files import file_sha256
+from .files import file_sha256, safe_name
+from .memory import release_freed_memory
 from .nav import inputs, solution
 from .nav import passes as nav_passes
 from .nav.filter import FilterHistory
@@ -81,19 +80,22 @@ def process_stream(
     nn_model: NNModel | None = None,
     nn_label: str | None = None,
     passes: int = nav_passes.PASSES_DEFAULT,
+    vehicle: str = "auto",
 ) -> ProcessResult:
     """Smooth one log's stream. Raises MissingDataError when it has no IMU or no GNSS fix.
 
     ``passes``: forward filter and smoother this many times, each pass after the first from
     the previous one's smoothed start with the GNSS noise learned from its innovations
-    (:mod:`sinsnav.nav.passes`).
+    (:mod:`sinsnav.nav.passes`). ``vehicle``: ``air``, ``ground`` (non-holonomic
+    constraints, wheel odometry) or ``auto`` (from the log's type, its odometry, else the
+    motion: :func:`sinsnav.nav.vehicle.detect`).
 
     ``nn_model``: also correct the heading with the paper's network where it is unobservable
     (:mod:`sinsnav.nn.apply`): ``result.nn`` and ``summary["nn"]``; ``nn_label`` names the
     model there."""
     t0 = time.perf_counter()
     pick = imu_choice.choose(stream, imu_instance)  # the best-scored IMU unless --imu
-    inp = inputs.prepare(stream, cfg, pick.instance, rate_hz, pick.saturation_ranges())
+    inp = inputs.prepare(stream, cfg, pick.instance, rate_hz, pick.saturation_ranges(), vehicle)
     t1 = time.perf_counter()
     solve = nav_passes.solve(inp, cfg, filter_dt, progress, passes)
     inp, solved = solve.inputs, solve.solved
@@ -163,25 +165,6 @@ def file_config(
     return resolve_config(stream, config_file, preset, imu_instance=imu_instance)
 
 
-# Freed blocks at least this large go back to the system at once (glibc's malloc). Below it
-# they are reused from the heap: blocks of 16384 rows (the composition's) stay there, as page
-# faults on fresh mappings for each would double that stage's time.
-MMAP_THRESHOLD = 2 << 20
-
-
-def release_freed_memory() -> None:
-    """Fix glibc's mmap threshold at :data:`MMAP_THRESHOLD`. By default malloc raises it to
-    the largest block freed (up to 32 MiB), so the per-stage arrays of a long log, once
-    freed, stay resident and the next stage's pile on top (an hour at 400 Hz: about 300 MB
-    more peak). A no-op off Linux or without mallopt."""
-    if not sys.platform.startswith("linux"):
-        return
-    import ctypes
-
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None).mallopt(-3, MMAP_THRESHOLD)  # M_MMAP_THRESHOLD (fixed from then on)
-
-
 def process_file(
     path: str | Path,
     out_dir: str | Path,
@@ -199,6 +182,7 @@ def process_file(
     match: str = "order",
     passes: int = nav_passes.PASSES_DEFAULT,
     reader: str = "sinsnav",
+    vehicle: str = "auto",
 ) -> dict[str, Any]:
     """Read, process and write one log; returns its summary. ``imu_topic`` / ``gnss_topic``
     choose the topics of a ROS bag (other readers ignore them); ``reader`` the decoder of a
@@ -207,25 +191,24 @@ def process_file(
     of ``train-nn`` or a built-in name (``paper-table1``) to apply the network with.
     ``images``: a folder of the flight's photos, named in the camera-event exports, matched
     to the triggers by ``match`` (``order`` or ``exif``; :mod:`sinsnav.outputs.events`).
-    ``passes``: see :func:`process_stream`."""
+    ``passes``, ``vehicle``: see :func:`process_stream`."""
     from . import outputs
     from .readers import read_log
 
     t0 = time.perf_counter()
+    say: Progress = progress or (lambda _stage, _fraction: None)
     release_freed_memory()
     topics = {k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v}
     model = None if nn_model is None else load_model(nn_model)  # a bad one fails first
     nav_passes.check_passes(passes)
-    if progress:
-        progress("read", 0.0)
+    say("read", 0.0)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         stream = read_log(path, reader=reader, **topics)
     for w in caught:
         warnings.warn(str(w.message), stacklevel=2)
     t_read = time.perf_counter() - t0
-    if progress:
-        progress("read", 1.0)
+    say("read", 1.0)
     cfg = resolve_config(stream, config_file, preset, imu_instance=imu_instance)
     res = process_stream(
         stream,
@@ -236,16 +219,12 @@ def process_file(
         nn_model=model,
         nn_label=None if nn_model is None else str(nn_model),
         passes=passes,
+        vehicle=vehicle,
     )
     del stream  # the decoded log (every IMU instance at full rate) is not needed to write
     if images is not None:
-        if res.camera is None:
-            warnings.warn(
-                f"{path}: the log has no camera triggers: the photos in {images} are not used",
-                stacklevel=2,
-            )
-        else:
-            res.camera = events.match_images(res.camera, images, match)
+        res.camera = events.attach_images(res.camera, path, images, match)
+        if res.camera is not None:
             res.summary["camera"] = events.summary(res.camera)
     res.summary["input"]["sha256"] = file_sha256(path)
     res.summary["options"] = run_options(
@@ -260,14 +239,11 @@ def process_file(
         match=match,
         passes=passes,
         reader=reader,
+        vehicle=vehicle,
     )
     res.summary["timing_s"] = {"read": round(t_read, 4), **res.summary["timing_s"]}
-    from .files import safe_name
-
     stem = safe_name(name or (Path(path).stem if Path(path).is_file() else Path(path).name))
-    if progress:
-        progress("write", 0.0)
+    say("write", 0.0)
     outputs.write_run(res, Path(out_dir), stem, formats, t0)
-    if progress:
-        progress("write", 1.0)
+    say("write", 1.0)
     return res.summary

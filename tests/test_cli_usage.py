@@ -142,6 +142,7 @@ def test_imu_not_in_the_log_says_how_many_it_has(tmp_path):
         (["process", "{log}", "-o", "{out}", "--preset", "nope"], ["'--preset'", "'nope'"]),
         (["process", "{log}", "-o", "{out}", "--reader", "nope"], ["'--reader'", "'nope'"]),
         (["process", "{log}", "-o", "{out}", "-j", "0"], ["'-j' / '--jobs'", "0"]),
+        (["process", "{log}", "-o", "{out}", "--vehicle", "boat"], ["'--vehicle'", "'boat'"]),
         (["process", "{log}", "-o", "{out}", "--nn", "{file}"], ["'--nn'", "afile"]),
         (["process", "{log}", "-o", "{out}", "--images", "{here}/none"], ["'--images'"]),
         (["process", "{log}", "-o", "{out}", "-j", "2", "--dask", "tcp://x:1"], ["-j or --dask"]),

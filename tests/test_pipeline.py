@@ -135,3 +135,17 @@ def test_one_clock_statement(flight):
     assert sum("GPS time" in n for n in notes) == 1
     assert not any("% slow" in n or "% fast" in n for n in notes)
     assert not any("GPS time" in n for n in flight["res"].summary["notes"])
+
+
+def test_vehicle_option_reaches_the_constraints(flight):
+    """--vehicle ground forces the ground-vehicle path (said in the summary, recorded in the
+    options), auto keeps the log's own answer."""
+    from sinsnav.outputs.summary import run_options
+
+    auto = flight["res"].summary["vehicle"]
+    assert auto["type"] == "air", auto
+    res = process_stream(flight["straight"], flight["cfg"], vehicle="ground")
+    got = res.summary["vehicle"]
+    assert got["type"] == "ground" and got["type_from"] == "--vehicle", got
+    assert "vehicle" not in run_options()
+    assert run_options(vehicle="ground")["vehicle"] == "ground"

@@ -664,6 +664,20 @@ def estimate_clock_offset(
     return offset, int((_pair(p, t, offset, tol) >= 0).sum())
 
 
+def attach_images(
+    cs: CameraSolution | None, log: str | Path, folder: str | Path, how: str = "order"
+) -> CameraSolution | None:
+    """:func:`match_images` for a log's camera solution; a log without triggers keeps None,
+    with a warning that the photos are not used."""
+    if cs is None:
+        warnings.warn(
+            f"{log}: the log has no camera triggers: the photos in {folder} are not used",
+            stacklevel=3,
+        )
+        return None
+    return match_images(cs, folder, how)
+
+
 def match_images(cs: CameraSolution, folder: str | Path, how: str = "order") -> CameraSolution:
     """Name the triggers' photos (module docstring); returns the solution with ``images``
     and ``image_match`` set. Warnings (``warnings.warn``) for counts that differ, photos

@@ -227,6 +227,7 @@ def run_options(
     match: str = "order",
     passes: int = 1,
     reader: str = "sinsnav",
+    vehicle: str = "auto",
 ) -> dict[str, Any]:
     """The processing options as :func:`sinsnav.pipeline.process_file` records them
     (``summary["options"]``).
@@ -235,7 +236,7 @@ def run_options(
     outputs are up to date (batch resumption). Options that only some runs use (ROS topics,
     a network, photos) are recorded only when given, so that the summaries of runs without
     them stay as they were. ``passes`` is always recorded (summaries from before the option
-    are out of date once); ``reader`` only when it is not the default decoder.
+    are out of date once); ``reader`` and ``vehicle`` only when not the default.
     """
     out: dict[str, Any] = {
         "config_file": str(config_file) if config_file else None,
@@ -253,4 +254,6 @@ def run_options(
         out["images"] = {"folder": str(images), "match": match}
     if reader != "sinsnav":  # the decoder, recorded only when not the default
         out["reader"] = reader
+    if vehicle != "auto":  # a forced vehicle type changes the constraints used
+        out["vehicle"] = vehicle
     return out
