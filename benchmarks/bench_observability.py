@@ -22,20 +22,16 @@ G = 9.80665
 
 
 def flight(duration: float = 3600.0, rate: float = 50.0, speed: float = 10.0, seed: int = 1):
+    """(t, f_n, mat_nb): level at `speed`, one 180-degree turn from 300 to 330 s."""
     t = np.arange(0.0, duration, 1.0 / rate)
-    yaw = np.zeros_like(t)
-    a, b = 300.0, 330.0
-    w = np.pi / (b - a)
-    m = (t >= a) & (t < b)
-    yaw[m] = w * (t[m] - a)
-    yaw[t >= b] = np.pi
-    f = np.zeros((t.size, 3))
-    f[:, 2] = -G
-    f[m, 0] = speed * w * -np.sin(yaw[m])
-    f[m, 1] = speed * w * np.cos(yaw[m])
+    yaw = np.pi * np.clip((t - 300.0) / 30.0, 0.0, 1.0)
+    rate_z = np.where((t >= 300.0) & (t < 330.0), np.pi / 30.0, 0.0)
+    centripetal = speed * rate_z  # to the right of the velocity
+    f = np.column_stack(
+        [-centripetal * np.sin(yaw), centripetal * np.cos(yaw), -G * np.ones_like(t)]
+    )
     f += np.random.default_rng(seed).normal(0.0, 0.3, f.shape)
-    c = euler_to_mat(np.zeros_like(t), np.zeros_like(t), yaw)
-    return t, f, c
+    return t, f, euler_to_mat(np.zeros_like(t), np.zeros_like(t), yaw)
 
 
 def main() -> None:
