@@ -94,6 +94,13 @@ def vehicle_aiding(
     if mount is None:
         aiding.vehicle["mount"] = "unknown (too little driving): no vehicle constraints"
         return None
+    if not veh.trusted(mount):
+        aiding.vehicle["mount"] = (
+            f"not trusted (estimated from the motion, coherence {mount.coherence:.2f} < "
+            f"{veh.MIN_MOUNT_COHERENCE:g}: the accelerations do not follow a wheeled "
+            "vehicle's): no vehicle constraints"
+        )
+        return None
     odom = solve.odometry[0] if solve.odometry else None
     aiding.vehicle.update(
         mount_rpy_deg=[round(x, 2) for x in mount.rpy_deg],

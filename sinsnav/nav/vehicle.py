@@ -42,6 +42,11 @@ ODO_SD_TURN_M = 1.0
 ODO_CORR_S = 10.0
 MOVING_MPS = 0.3
 MIN_DRIVE_S = 20.0  # the least driving a mount is estimated from
+# A mount estimated from the motion is trusted only where the IMU's horizontal accelerations
+# follow a wheeled vehicle's (along-track and v * yaw rate) at least this well: an aircraft
+# in level flight or a multirotor (thrust along its own axis) gives a mount that is noise
+# (0.03 on the simulated `paper` flight, 15 deg off), the Husky bag 0.54, a clean drive > 0.8.
+MIN_MOUNT_COHERENCE = 0.3
 # ArduPilot / PX4 / ROS vehicle types that drive, and those that fly
 GROUND_TYPES = ("rover", "boat", "ground", "car", "ugv")
 AIR_TYPES = ("copter", "plane", "heli", "vtol", "quadrotor", "fixed_wing", "air")
@@ -149,6 +154,12 @@ def mount_from_motion(
     r, p, y = mat_to_euler(mat_vb.T[None])
     rpy = (float(np.degrees(r[0])), float(np.degrees(p[0])), float(np.degrees(y[0])))
     return Mount(mat_vb, rpy, "estimated from the motion", float(abs(z) / den))
+
+
+def trusted(mount: Mount) -> bool:
+    """Whether a mount may carry vehicle constraints: a configured or logged one always; one
+    estimated from the motion where its coherence reaches :data:`MIN_MOUNT_COHERENCE`."""
+    return mount.coherence is None or mount.coherence >= MIN_MOUNT_COHERENCE
 
 
 def mount_from_rpy(rpy_deg: Any, source: str) -> Mount:

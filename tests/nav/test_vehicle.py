@@ -135,6 +135,39 @@ def test_mount_from_the_motion_recovers_the_imu_rotation(mount):
     assert m.coherence is not None and m.coherence > 0.8
 
 
+def test_a_mount_from_motion_that_does_not_follow_a_wheeled_vehicle_is_not_trusted():
+    # a multirotor: its accelerometers feel the thrust along their own axis, not the
+    # horizontal accelerations of the track
+    t, gyro, _, v = _drive(MOUNT_RPY)
+    accel = np.tile([0.0, 0.0, -9.81], (t.size, 1))
+    accel += np.random.default_rng(1).normal(0, 0.05, accel.shape)
+    m = veh.mount_from_motion(t, gyro, accel, t, v)
+    assert m is not None and m.coherence is not None
+    assert m.coherence < veh.MIN_MOUNT_COHERENCE and not veh.trusted(m)
+    t, gyro, accel, v = _drive(MOUNT_RPY)
+    assert veh.trusted(veh.mount_from_motion(t, gyro, accel, t, v))
+    assert veh.trusted(veh.mount_from_rpy((0.0, 0.0, 90.0), "config"))
+
+
+def test_a_level_flight_without_a_vehicle_type_gets_no_ground_constraints():
+    """The simulated `paper` flight (level, no vertical velocity) with its vehicle type
+    removed looks like a drive to the motion test; its mount from the motion is noise, so no
+    vehicle constraint is added."""
+    import dataclasses
+
+    from sinsnav.config import resolve
+    from sinsnav.nav import inputs
+    from sinsnav.sim import simulate_flight
+
+    sim = simulate_flight("paper", 1)
+    stream = dataclasses.replace(sim.stream, vehicle_type=None)
+    inp = inputs.prepare(stream, resolve(sim.config))
+    info = inp.aiding.vehicle
+    assert info["type"] == "ground" and info["type_from"].startswith("motion"), info
+    assert "not trusted" in info["mount"], info
+    assert not any(isinstance(x, veh.NonHolonomic) for x in inp.aiding.extra)
+
+
 def test_mount_from_the_motion_needs_driving():
     t, gyro, accel, v = _drive(MOUNT_RPY, n_s=15.0)
     assert veh.mount_from_motion(t, gyro, accel, t, v) is None
