@@ -827,8 +827,11 @@ def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
         if not all(log.has(name, c) for c in ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ")):
             continue
         t = _time(log, name, mask)
-        gyro = np.column_stack([_col(log, name, c, mask) for c in ("GyrX", "GyrY", "GyrZ")])
-        acc = np.column_stack([_col(log, name, c, mask) for c in ("AccX", "AccY", "AccZ")])
+        gyro = np.empty((t.size, 3))
+        acc = np.empty((t.size, 3))
+        for k in range(3):  # straight into the (N, 3) arrays: no per-axis copies kept
+            gyro[:, k] = _col(log, name, ("GyrX", "GyrY", "GyrZ")[k], mask)
+            acc[:, k] = _col(log, name, ("AccX", "AccY", "AccZ")[k], mask)
         temp = _first_col(log, name, ("T", "Temp"), mask)
         keep = _clean_time(t, series, notes)
         finite = np.isfinite(gyro).all(axis=1) & np.isfinite(acc).all(axis=1)
@@ -837,11 +840,13 @@ def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
                 f"{series}: dropped {int((~finite[keep]).sum())} samples with non-finite values"
             )
         keep &= finite
+        if not keep.all():  # gyro and acc are this function's own: copied only to drop
+            gyro, acc = gyro[keep], acc[keep]
         out.append(
             ImuData(
                 time_us=t[keep],
-                gyro=gyro[keep],
-                accel=acc[keep],
+                gyro=gyro,
+                accel=acc,
                 kind=ImuKind.SAMPLE,
                 temperature_c=None if temp is None else temp[keep],
                 instance=inst,
