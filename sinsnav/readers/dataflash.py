@@ -834,7 +834,7 @@ def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
             acc[:, k] = _col(log, name, ("AccX", "AccY", "AccZ")[k], mask)
         temp = _first_col(log, name, ("T", "Temp"), mask)
         keep = _clean_time(t, series, notes)
-        finite: np.ndarray = np.isfinite(gyro).all(axis=1) & np.isfinite(acc).all(axis=1)
+        finite = np.asarray(np.isfinite(gyro).all(axis=1) & np.isfinite(acc).all(axis=1))
         if not finite[keep].all():
             notes.add(
                 f"{series}: dropped {int((~finite[keep]).sum())} samples with non-finite values"
