@@ -24,7 +24,8 @@ def command(target: Path, out_dir: Path | None, quiet: bool) -> None:
 
     TARGET is the output prefix of `sinsnav process` (DIR/NAME, for the files
     DIR/NAME.trajectory.csv, .forward.csv, .states.csv, .innovations.csv and .summary.json;
-    naming one of those files works too), or a log: then it is processed first, with the
+    naming one of those files, or a folder holding one run's outputs, works too), or a log:
+    then it is processed first, with the
     default sensor model, into the folder given by -o (run `sinsnav process` yourself for
     other options).
 
@@ -47,6 +48,8 @@ def command(target: Path, out_dir: Path | None, quiet: bool) -> None:
             click.echo(f"sinsnav report: {msg}", err=True)
 
     prefix = split_prefix(target)
+    if prefix is None and target.is_dir():
+        prefix = _folder_prefix(target)
     if prefix is None:
         if not target.exists():
             raise SinsnavError(
@@ -73,3 +76,20 @@ def command(target: Path, out_dir: Path | None, quiet: bool) -> None:
     html = None if out_dir is None else out_dir / f"{prefix.name}{REPORT_SUFFIX}"
     result = make_report(prefix, html, progress=say)
     click.echo(format_result(result))
+
+
+def _folder_prefix(folder: Path) -> Path | None:
+    """The output prefix in a folder of `sinsnav process` outputs: the one run's prefix when
+    the folder holds one summary, None when it holds none (it may be a ROS 2 bag); several
+    runs are a usage error that names them."""
+    from sinsnav.report.data import split_prefix
+
+    runs = sorted(p for p in folder.glob("*.summary.json") if p.is_file())
+    if len(runs) > 1:
+        names = ", ".join(p.name[: -len(".summary.json")] for p in runs[:5])
+        more = f" and {len(runs) - 5} more" if len(runs) > 5 else ""
+        raise click.UsageError(
+            f"{folder} holds the outputs of {len(runs)} processed logs ({names}{more}): "
+            f"name one of them, e.g. {folder / runs[0].name}"
+        )
+    return split_prefix(runs[0]) if runs else None

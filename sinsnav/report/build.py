@@ -13,6 +13,7 @@ from ..errors import SinsnavError
 from ..files import atomic_write
 from .checks import Check, run_checks, worst
 from .data import REPORT_SUFFIX, FlightOutputs, load_outputs, output_path
+from .heading import segment_rows, vehicle_row
 from .observe import flight_timeline
 from .sources import load_extras
 
@@ -124,16 +125,10 @@ def key_numbers(out: FlightOutputs) -> list[tuple[str, str]]:
                 ),
             )
         )
-    for k, seg in enumerate(s.get("segments", [])):
-        rows.append(
-            (
-                f"segment {k + 1} alignment",
-                (
-                    f"{seg['start_s']:.1f}-{seg['end_s']:.1f} s; tilt from {seg['tilt_from']}; "
-                    f"heading from {seg['heading_from']} (sd {seg['heading_sd_deg']:g} deg)"
-                ),
-            )
-        )
+    veh = vehicle_row(s)
+    if veh is not None:
+        rows.append(veh)
+    rows.extend(segment_rows(s))
     return rows
 
 

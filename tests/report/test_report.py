@@ -253,6 +253,19 @@ def test_a_log_needs_an_output_folder_and_nonsense_is_refused(tmp_path) -> None:
     assert res.exit_code == 1 and "no such file" in res.output
 
 
+def test_a_folder_of_one_run_is_its_prefix_and_of_several_is_refused(sim, tmp_path) -> None:
+    for f in sim["prefix"].parent.glob(sim["prefix"].name + ".*"):
+        if not f.name.endswith(".report.html"):
+            (tmp_path / f.name).write_bytes(f.read_bytes())
+    res = CliRunner().invoke(main, ["report", str(tmp_path), "-q"])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "short.report.html").is_file()  # the folder's one run, reported
+    (tmp_path / "other.summary.json").write_text("{}")
+    res = CliRunner().invoke(main, ["report", str(tmp_path)])
+    assert res.exit_code == 2  # a usage error that names the runs to choose from
+    assert "holds the outputs of 2 processed logs (other, short)" in res.output
+
+
 def test_network_figure_appears_when_its_columns_exist(sim) -> None:
     flight = load_outputs(sim["prefix"])
     with pytest.raises(Skip, match="yaw_nn_deg"):
