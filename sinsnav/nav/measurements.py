@@ -30,21 +30,18 @@ from numpy.typing import ArrayLike
 
 from ..geo import earth
 from ..geo.rotations import skew3
+from .gates import GATE_1DOF, GATE_2DOF, GATE_3DOF
 from .states import N_STATES
 
 # Floors on receiver-reported accuracies: receivers (u-blox in particular) report optimistic
 # values, and an RTK fix of 1 cm would make one fix outweigh the whole inertial solution.
 POS_SD_FLOOR_M = 0.05
 VEL_SD_FLOOR_MPS = 0.03
-# chi-square 3-dof at 1 - 1e-4: a fix this inconsistent with the inertial solution is a glitch.
-GATE_3DOF = 21.11
 
 # the compiled models of measure(), by kind
 KIND_GNSS_POS, KIND_GNSS_VEL, KIND_ZUPT, KIND_BARO = 0, 1, 2, 3
 KIND_NHC, KIND_ODOMETRY, KIND_MAG_HEADING = 4, 5, 6
 KIND_ZERO_RATE = 20  # heading hold at rest (numbered apart from the other kinds)
-# chi-square 2-dof at 1 - 1e-4
-GATE_2DOF = 18.42
 
 
 @dataclass
@@ -141,10 +138,6 @@ class ZeroVelocity(_Compiled):
 
     def params(self) -> np.ndarray:
         return np.array([self.sd_mps], float)
-
-
-# chi-square 1-dof at 1 - 1e-4
-GATE_1DOF = 15.14
 
 
 class BaroHeight(_Compiled):

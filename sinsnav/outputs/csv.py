@@ -13,8 +13,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .numfmt import iter_body
-
 TRAJECTORY_COLUMNS = (
     "time_s", "lat_deg", "lon_deg", "alt_m", "vn_mps", "ve_mps", "vd_mps",
     "roll_deg", "pitch_deg", "yaw_deg",
@@ -85,12 +83,20 @@ def table_chunks(columns: list[str], data: list, fmts: list[str]) -> Iterator[by
     elif len(columns) > 1 and not any(
         _needs_quotes(v) for v in [columns, *(data[j] for j in text)]
     ):
-        body = iter_body([np.asarray(c) for c in data], fmts) if len(data[0]) else iter([])
+        body = _iter_body([np.asarray(c) for c in data], fmts) if len(data[0]) else iter([])
     if body is None:
         yield _csv_module_table(columns, data, fmts).encode("utf-8")
         return
     yield (",".join(columns) + "\n").encode("utf-8")
     yield from body
+
+
+def _iter_body(data: list[np.ndarray], fmts: list[str]) -> Iterator[bytes] | None:
+    """The compiled formatter's blocks (:func:`sinsnav.outputs.numfmt.iter_body`), imported
+    here: it brings numba, which reading the column names back (the report) does not need."""
+    from .numfmt import iter_body
+
+    return iter_body(data, fmts)
 
 
 def _needs_quotes(values) -> bool:
@@ -131,7 +137,7 @@ def _numeric_blocks(data: list[np.ndarray], fmts: list[str]) -> Iterator[bytes]:
     n = data[0].shape[0] if data else 0
     if not n:
         return iter([])
-    body = iter_body([np.asarray(c) for c in data], fmts)
+    body = _iter_body([np.asarray(c) for c in data], fmts)
     if body is not None:
         return body
     # a column type the kernel does not format: one %-format per row

@@ -15,7 +15,7 @@ from .checks import Check, run_checks, worst
 from .data import REPORT_SUFFIX, FlightOutputs, load_outputs, output_path
 from .heading import segment_rows, vehicle_row
 from .observe import flight_timeline
-from .sources import load_extras
+from .sources import LogExtras, load_extras
 
 
 @dataclass
@@ -204,62 +204,47 @@ def make_report(
     prefix = Path(prefix)
     say(f"reading {prefix}.*")
     flight = load_outputs(prefix)
-    try:
-        from . import figures as F
-    except ImportError as err:
-        raise SinsnavError(
-            f"the report needs matplotlib ({err}); install it with `pip install sinsnav[report]`"
-        ) from err
     target = Path(out) if out is not None else output_path(prefix, REPORT_SUFFIX)
-    notes: list[str] = [str(n) for n in flight.summary.get("notes", [])]
-    if flight.time_base_note():
-        notes.insert(0, flight.time_base_note())
-    # the figures that need only the outputs: drawn (in child processes where that pays)
-    # while the observability timeline is worked out and the log is read again for the others
-    makers: list[tuple[str, Callable[[], Any]]] = [
-        ("Track map", lambda: F.fig_track(flight)),
-        ("Altitude", lambda: F.fig_altitude(flight)),
-        ("Velocity", lambda: F.fig_velocity(flight)),
-        ("Attitude", lambda: F.fig_attitude(flight)),
-        ("Uncertainties", lambda: F.fig_sigmas(flight)),
-        ("Camera events", lambda: F.fig_events(flight)),
-        ("Sensor errors over time", lambda: F.fig_biases(flight)),
-        ("Sensor errors against temperature", lambda: F.fig_bias_temperature(flight)),
-        ("Innovations", lambda: F.fig_innovations(flight)),
-        ("Normalised innovations", lambda: F.fig_normalised(flight)),
-    ]
-    drawing = parallel.start(makers, F.Skip, jobs, figure_weights(flight))
-    if drawing is not None:
-        say(f"drawing {len(makers)} figures in {len(drawing.children)} processes")
+    # the analyses that start numba and read the log again: in a child process where that
+    # pays, forked before matplotlib is loaded so that the two start-ups overlap
     say("observability timeline")
-    obs, obs_note = flight_timeline(flight)
     say("reading the log again for the onboard attitude and IMU health")
-    extras = load_extras(flight.summary)
-    notes += extras.notes
-    if obs_note:
-        notes.append(obs_note)
-    health_note = "; ".join(extras.notes) if extras.health is None else ""
-    checks = run_checks(flight, obs, extras.health, health_note)
-    overall = worst(c.status for c in checks)
-    late: list[tuple[str, Callable[[], Any]]] = [
-        ("Observability timeline", lambda: F.fig_observability(flight, obs)),
-        (
-            "Differences from the onboard estimator",
-            lambda: F.fig_onboard(flight, extras.attitude_ref),
-        ),
-        ("IMU vibration", lambda: F.fig_imu_health(extras.health)),
-        ("The network's correction", lambda: F.fig_network(flight)),
-    ]
-    outcomes = []
-    if drawing is None:
-        for title, make in makers:
+    task = parallel.start_task(lambda: log_analyses(flight), jobs)
+    drawing = None
+    try:
+        F = _figures_module()
+        # the figures that need only the outputs: drawn (in child processes where that
+        # pays) while the analyses run
+        makers = early_figures(F, flight)
+        drawing = parallel.start(makers, F.Skip, jobs, figure_weights(flight))
+        if drawing is not None:
+            say(f"drawing {len(makers)} figures in {len(drawing.children)} processes")
+        analyses = task.result() if task is not None else log_analyses(flight)
+        obs, obs_note, extras = analyses
+        notes: list[str] = [str(n) for n in flight.summary.get("notes", [])]
+        if flight.time_base_note():
+            notes.insert(0, flight.time_base_note())
+        notes += extras.notes
+        if obs_note:
+            notes.append(obs_note)
+        health_note = "; ".join(extras.notes) if extras.health is None else ""
+        checks = run_checks(flight, obs, extras.health, health_note)
+        overall = worst(c.status for c in checks)
+        late = late_figures(F, flight, obs, extras)
+        outcomes = []
+        if drawing is None:
+            for title, make in makers:
+                say(f"figure: {title}")
+                outcomes.append(parallel.draw(make, F.Skip))
+        for title, make in late:
             say(f"figure: {title}")
             outcomes.append(parallel.draw(make, F.Skip))
-    for title, make in late:
-        say(f"figure: {title}")
-        outcomes.append(parallel.draw(make, F.Skip))
-    if drawing is not None:
-        outcomes = drawing.collect() + outcomes
+        if drawing is not None:
+            outcomes = drawing.collect() + outcomes
+    finally:  # children not collected (an error here): stopped, not left running
+        for child in (task, drawing):
+            if child is not None:
+                child.close()
     figs = []
     skipped = []
     for (title, _), (kind, value) in zip(makers + late, outcomes, strict=False):
@@ -273,6 +258,54 @@ def make_report(
     return ReportResult(
         target, overall, checks, key_numbers(flight), [f.key for f in figs], skipped, notes
     )
+
+
+def _figures_module() -> Any:
+    try:
+        from . import figures
+    except ImportError as err:
+        raise SinsnavError(
+            f"the report needs matplotlib ({err}); install it with `pip install sinsnav[report]`"
+        ) from err
+    return figures
+
+
+def log_analyses(flight: FlightOutputs) -> tuple[dict[str, Any] | None, str, LogExtras]:
+    """(observability timeline, its note, what the log read again gives): what the report
+    needs numba and the log for, and nothing of matplotlib."""
+    obs, obs_note = flight_timeline(flight)
+    return obs, obs_note, load_extras(flight.summary)
+
+
+def early_figures(F: Any, flight: FlightOutputs) -> list[tuple[str, Callable[[], Any]]]:
+    """The figures that need only the outputs, in the page's order."""
+    return [
+        ("Track map", lambda: F.fig_track(flight)),
+        ("Altitude", lambda: F.fig_altitude(flight)),
+        ("Velocity", lambda: F.fig_velocity(flight)),
+        ("Attitude", lambda: F.fig_attitude(flight)),
+        ("Uncertainties", lambda: F.fig_sigmas(flight)),
+        ("Camera events", lambda: F.fig_events(flight)),
+        ("Sensor errors over time", lambda: F.fig_biases(flight)),
+        ("Sensor errors against temperature", lambda: F.fig_bias_temperature(flight)),
+        ("Innovations", lambda: F.fig_innovations(flight)),
+        ("Normalised innovations", lambda: F.fig_normalised(flight)),
+    ]
+
+
+def late_figures(
+    F: Any, flight: FlightOutputs, obs: dict[str, Any] | None, extras: LogExtras
+) -> list[tuple[str, Callable[[], Any]]]:
+    """The figures that need the analyses too, in the page's order (after the others)."""
+    return [
+        ("Observability timeline", lambda: F.fig_observability(flight, obs)),
+        (
+            "Differences from the onboard estimator",
+            lambda: F.fig_onboard(flight, extras.attitude_ref),
+        ),
+        ("IMU vibration", lambda: F.fig_imu_health(extras.health)),
+        ("The network's correction", lambda: F.fig_network(flight)),
+    ]
 
 
 def render_page(flight, overall, checks, figs, skipped, notes) -> str:

@@ -25,7 +25,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure as MplFigure
 from matplotlib.ticker import FormatStrFormatter, LogLocator, MaxNLocator
 
-from ..nav.measurements import GATE_3DOF
+from ..nav.gates import GATE_3DOF
 from .checks import GROUPS
 from .data import FlightOutputs
 from .sources import ImuHealth

@@ -6,9 +6,13 @@ of the process (which share the loaded outputs, nothing to send), while the pare
 log again for the figures that need it. Each child returns its figures (PNG bytes) or the
 reason a figure was skipped through a pipe.
 
+The analyses that need numba and the log (the observability timeline, the log read again)
+run the same way in one more child (:func:`start_task`), forked before matplotlib is loaded:
+numba's start-up and matplotlib's then overlap on two cores.
+
 Used only where fork is safe and there is something to gain: POSIX but not macOS (forking a
 process that loaded Apple's frameworks is not), at least 2 cores available, at least
-:data:`MIN_FIGURES` figures. A child that fails or does not answer within
+:data:`MIN_FIGURES` figures (for :func:`start`). A child that fails or does not answer within
 :data:`CHILD_TIMEOUT_S` costs nothing but time: its figures are drawn here, and any error is
 then raised here, as without the children.
 """
@@ -41,15 +45,21 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+def _cores(jobs: int | None) -> int:
+    """The processes the caller allows (``jobs``; 1 = this one only, None = the available
+    cores); 1 where forking is not safe."""
+    if jobs is not None and jobs <= 1:
+        return 1
+    if not hasattr(os, "fork") or sys.platform == "darwin":
+        return 1
+    return available_cores() if jobs is None else jobs
+
+
 def workers_for(n_figures: int, jobs: int | None = None) -> int:
     """How many child processes to draw ``n_figures`` with (0: draw here). ``jobs``: the
     caller's choice (1 = none), else the available cores."""
-    if jobs is not None and jobs <= 1:
-        return 0
-    if not hasattr(os, "fork") or sys.platform == "darwin" or n_figures < MIN_FIGURES:
-        return 0
-    cores = available_cores() if jobs is None else jobs
-    if cores < 2:
+    cores = _cores(jobs)
+    if cores < 2 or n_figures < MIN_FIGURES:
         return 0
     return min(cores, n_figures // 2)
 
@@ -118,12 +128,24 @@ class Drawing:
             os.close(wfd)
             self.children.append((pid, r, idx))
 
+    def close(self) -> None:
+        """Stop and reap the children that have not been collected (the caller failed)."""
+        for pid, fd, _ in self.children:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+            with contextlib.suppress(OSError):
+                os.close(fd)
+            with contextlib.suppress(OSError):
+                os.waitpid(pid, 0)
+        self.children = []
+
     def collect(self) -> list[Outcome]:
         """Every figure's outcome, in the makers' order; what a child did not deliver is
         drawn here (raising here what drawing raises)."""
         got: dict[int, Outcome] = {}
         deadline = time.monotonic() + CHILD_TIMEOUT_S
-        for pid, fd, _ in self.children:
+        children, self.children = self.children, []
+        for pid, fd, _ in children:
             chunks: list[bytes] = []
             try:
                 while True:
@@ -158,3 +180,28 @@ def start(
     if not n:
         return None
     return Drawing(makers, skip, n, weights)
+
+
+class _Never(Exception):
+    """No task raises it: a task has no "skip" outcome."""
+
+
+class Task:
+    """One computation running in a child process (:func:`start_task`)."""
+
+    def __init__(self, make: Callable[[], Any]) -> None:
+        self.drawing = Drawing([("task", make)], _Never, 1)
+
+    def result(self) -> Any:
+        """The child's result; where the child did not deliver, the computation run here
+        (raising here what it raises)."""
+        return self.drawing.collect()[0][1]
+
+    def close(self) -> None:
+        self.drawing.close()
+
+
+def start_task(make: Callable[[], Any], jobs: int | None = None) -> Task | None:
+    """Start ``make()`` in a child process; None where that does not pay (one core, or
+    ``jobs`` = 1) or forking is not safe: then the caller runs it itself."""
+    return Task(make) if _cores(jobs) >= 2 else None
