@@ -203,7 +203,7 @@ def make_report(
     say = progress or (lambda _msg: None)
     prefix = Path(prefix)
     say(f"reading {prefix}.*")
-    flight = load_outputs(prefix)
+    flight = load_outputs(prefix, jobs)
     target = Path(out) if out is not None else output_path(prefix, REPORT_SUFFIX)
     # the analyses that start numba and read the log again: in a child process where that
     # pays, forked before matplotlib is loaded so that the two start-ups overlap

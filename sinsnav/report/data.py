@@ -171,9 +171,13 @@ class FlightOutputs:
         return float(t[-1] - t[0]) if t.size else 0.0
 
 
-def load_outputs(prefix: str | Path) -> FlightOutputs:
+def load_outputs(prefix: str | Path, jobs: int | None = 1) -> FlightOutputs:
     """Read the five files of an output prefix. A missing or malformed file raises
-    :class:`~sinsnav.errors.SinsnavError` naming it."""
+    :class:`~sinsnav.errors.SinsnavError` naming it. ``jobs``: as for ``make_report``; with
+    more than one, the forward and states tables are parsed in a child process meanwhile
+    (parsing is CPU-bound and holds the GIL, so threads would not overlap)."""
+    from .parallel import start_task
+
     prefix = Path(prefix)
     for suffix in OUTPUT_SUFFIXES:
         p = output_path(prefix, suffix)
@@ -190,10 +194,21 @@ def load_outputs(prefix: str | Path) -> FlightOutputs:
         raise SinsnavError(f"not a readable JSON summary: {err}", sp) from err
     if not isinstance(summary, dict) or "epochs" not in summary:
         raise SinsnavError("not a summary of `sinsnav process` (no 'epochs')", sp)
-    traj = _read_numeric(output_path(prefix, ".trajectory.csv"), TRAJECTORY_COLUMNS)
-    fwd = _read_numeric(output_path(prefix, ".forward.csv"), TRAJECTORY_COLUMNS)
-    states = _read_numeric(output_path(prefix, ".states.csv"), STATES_COLUMNS)
-    innov = _read_innovations(output_path(prefix, ".innovations.csv"))
+
+    def others() -> tuple[Columns, Columns]:
+        return (
+            _read_numeric(output_path(prefix, ".forward.csv"), TRAJECTORY_COLUMNS),
+            _read_numeric(output_path(prefix, ".states.csv"), STATES_COLUMNS),
+        )
+
+    task = start_task(others, jobs)
+    try:
+        traj = _read_numeric(output_path(prefix, ".trajectory.csv"), TRAJECTORY_COLUMNS)
+        fwd, states = task.result() if task is not None else others()
+        innov = _read_innovations(output_path(prefix, ".innovations.csv"))
+    finally:
+        if task is not None:
+            task.close()
     if fwd["time_s"].shape != traj["time_s"].shape or not np.allclose(
         fwd["time_s"], traj["time_s"]
     ):
