@@ -3,7 +3,8 @@
 Functions take latitude in radians and height in metres above the ellipsoid and work on
 scalars and on numpy arrays. :func:`radii` and :func:`gravity` are also compiled into the
 numba kernels that call them (``register_jitable``: plain numpy from Python, so no compiled
-specialisation per array type).
+specialisation per array type). The ellipsoid itself (its constants, :func:`radii`, ECEF
+and local NED coordinates) is :mod:`sinsnav.geo.ellipsoid`, which needs no numba.
 """
 
 from __future__ import annotations
@@ -16,12 +17,14 @@ from numba import njit
 from numba.extending import register_jitable
 from numpy.typing import ArrayLike
 
+from .ellipsoid import E2, A, B, F
+from .ellipsoid import lla_to_ecef as lla_to_ecef  # re-exported, as are the two below
+from .ellipsoid import mat_en as mat_en
+from .ellipsoid import ned_offset as ned_offset
+from .ellipsoid import radii as _radii
+
 FloatArray = npt.NDArray[np.float64]
 
-A = 6378137.0  # semi-major axis, m
-F = 1.0 / 298.257223563  # flattening
-B = A * (1.0 - F)
-E2 = F * (2.0 - F)  # first eccentricity squared
 OMEGA_IE = 7.292115e-5  # Earth rotation rate, rad/s
 GM = 3.986004418e14  # m^3/s^2
 # Somigliana normal gravity
@@ -31,14 +34,8 @@ K_SOM = (B * GAMMA_P - A * GAMMA_E) / (A * GAMMA_E)
 M_GRAV = OMEGA_IE**2 * A**2 * B / GM
 
 
-@register_jitable
-def radii(lat: Any) -> Any:
-    """Meridian (north-south) and prime-vertical (east-west) radii of curvature, m."""
-    s2 = np.sin(lat) ** 2
-    d = 1.0 - E2 * s2
-    rm = A * (1.0 - E2) / d**1.5
-    rn = A / np.sqrt(d)
-    return rm, rn
+# compiled into the kernels that call it too (numpy from Python)
+radii = register_jitable(_radii)
 
 
 @register_jitable
@@ -88,39 +85,6 @@ def transport_rate_n(lat: ArrayLike, h: ArrayLike, vel_ned: FloatArray) -> Float
     """Transport rate (rotation of NED relative to the Earth) in NED, rad/s."""
     lat = np.asarray(lat, dtype=float)
     return np.stack(_transport_rate(lat, h, vel_ned[..., 0], vel_ned[..., 1]), -1)
-
-
-def lla_to_ecef(lat, lon, h):
-    """Geodetic (rad, rad, m) to ECEF metres, shape (..., 3)."""
-    _, rn = radii(np.asarray(lat, dtype=float))
-    cl, sl = np.cos(lat), np.sin(lat)
-    x = (rn + h) * cl * np.cos(lon)
-    y = (rn + h) * cl * np.sin(lon)
-    z = (rn * (1.0 - E2) + h) * sl
-    return np.stack([x, y, z], -1)
-
-
-def mat_en(lat, lon):
-    """Rotation NED -> ECEF at (lat, lon): vec_e = mat_en @ vec_n. Shape (..., 3, 3)."""
-    sl, cl = np.sin(lat), np.cos(lat)
-    so, co = np.sin(lon), np.cos(lon)
-    m = np.empty((*np.shape(lat), 3, 3))
-    m[..., 0, 0] = -sl * co
-    m[..., 0, 1] = -so
-    m[..., 0, 2] = -cl * co
-    m[..., 1, 0] = -sl * so
-    m[..., 1, 1] = co
-    m[..., 1, 2] = -cl * so
-    m[..., 2, 0] = cl
-    m[..., 2, 1] = 0.0
-    m[..., 2, 2] = -sl
-    return m
-
-
-def ned_offset(lat, lon, h, lat0, lon0, h0):
-    """NED metres of points (lat, lon, h) from a reference point, exact through ECEF."""
-    d = lla_to_ecef(lat, lon, h) - lla_to_ecef(lat0, lon0, h0)
-    return np.einsum("ji,...j->...i", mat_en(lat0, lon0), d)
 
 
 def ned_difference(lat_a, lon_a, h_a, lat_b, lon_b, h_b):

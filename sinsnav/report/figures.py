@@ -251,7 +251,7 @@ def pivot(out: FlightOutputs, source: str) -> dict[str, np.ndarray]:
 
 def local_ned(out: FlightOutputs, cols: dict[str, np.ndarray]) -> np.ndarray:
     """(K, 3) NED metres of a trajectory's points from the smoothed start."""
-    from ..geo.earth import ned_offset
+    from ..geo.ellipsoid import ned_offset  # numpy only: the figure needs no numba
 
     tr = out.trajectory
     lat0, lon0, h0 = (
