@@ -277,6 +277,29 @@ def test_network_figure_appears_when_its_columns_exist(sim) -> None:
     assert fig.key == "network" and fig.png.startswith(b"\x89PNG")
 
 
+def test_outputs_and_their_figures_load_no_numba(sim) -> None:
+    """Reading the outputs back and drawing the figures that need only them load no numba
+    (its start-up is 0.75 s of CPU): only the analyses' child process does, while the
+    others draw."""
+    code = (
+        "import sys\n"
+        "from sinsnav.report import figures as F\n"
+        "from sinsnav.report.build import early_figures\n"
+        "from sinsnav.report.data import load_outputs\n"
+        f"flight = load_outputs({str(sim['prefix'])!r})\n"
+        "drawn = []\n"
+        "for title, make in early_figures(F, flight):\n"
+        "    try:\n"
+        "        drawn.append(make().key)\n"
+        "    except F.Skip:\n"
+        "        pass\n"
+        "assert 'track' in drawn and 'normalised' in drawn, drawn\n"
+        "bad = [m for m in sys.modules if m.split('.')[0] in ('numba', 'scipy', 'torch')]\n"
+        "assert not bad, bad[:3]\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
 def test_process_and_info_do_not_import_matplotlib() -> None:
     code = (
         "import sys, sinsnav.pipeline, sinsnav.outputs, sinsnav.analysis.info, "
