@@ -3,7 +3,9 @@
 For each log: `process LOG -o DIR --force -q`, then `report DIR/NAME -q`, alternately, each a
 fresh process of the installed command (numba's cache warm: one untimed run first). Runs
 alternate so that both see the same load on a shared machine; the best of the runs is the
-figure for each (the least disturbed), the median is printed too, wall and CPU time.
+figure for each (the least disturbed), the median is printed too, wall and CPU time. On a
+machine that other work keeps busy the report's child processes find no idle core, so its
+wall time follows its CPU time: the CPU ratio is printed too.
 
 Logs: sample_logs/paper-6min.bin and the real ArduPilot log 0036 of the corpus
 (tests/data/corpus.txt; from $SINSNAV_TEST_DATA, else ../shared/logs; skipped when absent).
@@ -77,16 +79,20 @@ def main() -> None:
                     runs[f"report of {args.compare.name}"].append(timed(report, other))
             load = os.getloadavg()[0]
             print(f"{log.name} (load average {load:.1f}):")
-            best = {}
+            best, best_cpu = {}, {}
             for name, r in runs.items():
                 walls = [w for w, _ in r]
                 cpus = [c for _, c in r]
-                best[name] = min(walls)
+                best[name], best_cpu[name] = min(walls), min(cpus)
                 print(
                     f"  {name:8s} wall best {min(walls):5.2f} s, median "
                     f"{statistics.median(walls):5.2f} s; CPU best {min(cpus):5.2f} s"
                 )
-            print(f"  report / process (best wall): {best['report'] / best['process']:.2f}")
+            print(
+                f"  report / process: best wall {best['report'] / best['process']:.2f}, "
+                f"best CPU {best_cpu['report'] / best_cpu['process']:.2f} (what a busy "
+                "machine's walls follow)"
+            )
 
 
 if __name__ == "__main__":
