@@ -190,8 +190,9 @@ def make_report(
         ``DIR/<name>.trajectory.csv`` etc. must exist).
     out : the HTML file to write; default ``DIR/<name>.report.html``.
     progress : called with one line per stage.
-    jobs : processes drawing the figures (:mod:`sinsnav.report.parallel`); default: as many
-        as pays on this machine; 1: all in this process. The page is the same either way.
+    jobs : processes at work (:mod:`sinsnav.report.parallel`: the figures, the analyses
+        that need numba and the log, two of the tables parsed); default: as many as pays on
+        this machine; 1: all in this process. The page is the same either way.
 
     Raises
     ------
