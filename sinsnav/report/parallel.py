@@ -2,8 +2,8 @@
 
 A figure costs 0.1-0.3 s of matplotlib (ticks, text, rasterising, PNG encoding) and the
 figures are independent, so on a machine with several cores they are drawn by forked copies
-of the process (which share the loaded outputs, nothing to send), while the parent reads the
-log again for the figures that need it. Each child returns its figures (PNG bytes) or the
+of the process (which share the loaded outputs, nothing to send), while the parent draws
+the figures that need the analyses. Each child returns its figures (PNG bytes) or the
 reason a figure was skipped through a pipe.
 
 The analyses that need numba and the log (the observability timeline, the log read again)
@@ -144,8 +144,8 @@ class Drawing:
         drawn here (raising here what drawing raises)."""
         got: dict[int, Outcome] = {}
         deadline = time.monotonic() + CHILD_TIMEOUT_S
-        children, self.children = self.children, []
-        for pid, fd, _ in children:
+        while self.children:  # those not reached stay for close()
+            pid, fd, _ = self.children.pop(0)
             chunks: list[bytes] = []
             try:
                 while True:
