@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 from enum import Enum
-from typing import TYPE_CHECKING, Any, Generic, Self, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, Self, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -103,19 +103,67 @@ def _as_f(a: Any, n: int | None = None, width: int | None = None) -> FloatArray:
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
-def _as_i(a: Any, n: int | None = None) -> IntArray:
+def _as_i(a: Any, n: int | None = None, width: int | None = None) -> IntArray:
     if a is None:
         assert n is not None
         return np.full(n, -1, dtype=np.int64)
     return np.ascontiguousarray(a, dtype=np.int64)
 
 
+def _as_b(a: Any, n: int | None = None, width: int | None = None) -> BoolArray:
+    return np.ascontiguousarray(a, dtype=bool)
+
+
+# a record field's annotation -> its conversion (value, N where optional, width)
+_CONVERT: dict[str, Any] = {
+    "FloatArray": _as_f,
+    "IntArray": _as_i,
+    "BoolArray": _as_b,
+    "ImuKind": lambda a, n, width: ImuKind(a),
+    "HeightDatum": lambda a, n, width: HeightDatum(a),
+}
+
+
 class _Series:
-    """Shared behaviour of the time-series record types."""
+    """Shared behaviour of the time-series record types, and their one validation.
+
+    A record's fields say what each holds by their annotation (``FloatArray``, ``IntArray``,
+    ``BoolArray``, ``_Filled[...]`` for an optional per-sample one, or an enum); a class adds
+    ``_vectors`` (its (N, 3) fields) and ``_finite`` (the fields that must be finite, each with
+    the name of the boolean attribute that says where, or None for everywhere). ``__post_init__``
+    converts every field by its annotation, then checks the time, every per-sample shape and
+    the finite fields, in that order.
+    """
 
     time_us: IntArray
     source: str
     name: str
+    _vectors: ClassVar[tuple[str, ...]] = ()
+    _finite: ClassVar[tuple[tuple[str, str | None], ...]] = ()
+
+    def __post_init__(self) -> None:
+        n = int(np.size(self.time_us))
+        arrays = []
+        for f in fields(self):  # type: ignore[arg-type]
+            kind = str(f.type)
+            filled = kind.startswith("_Filled[")
+            kind = kind.removeprefix("_Filled[").removesuffix("]")
+            if kind not in _CONVERT:
+                continue
+            width = 3 if f.name in self._vectors else None
+            v = _CONVERT[kind](getattr(self, f.name), n if filled else None, width)
+            object.__setattr__(self, f.name, v)
+            if isinstance(v, np.ndarray) and f.name != "time_us":
+                arrays.append((f.name, v, width))
+        _check_time(self.source, self.name, self.time_us)
+        n = self.time_us.size
+        for k, v, width in arrays:
+            _check_shape(self.source, self.name, k, v, n, width)
+        for k, where in self._finite:
+            a, t = getattr(self, k), self.time_us
+            if where is not None:
+                a, t = a[getattr(self, where)], t[getattr(self, where)]
+            _check_finite(self.source, self.name, k, a, t)
 
     @property
     def t(self) -> FloatArray:
@@ -155,22 +203,8 @@ class ImuData(_Series):
     instance: int = 0
     name: str = "IMU"
     source: str = ""
-
-    def __post_init__(self) -> None:
-        s = object.__setattr__
-        s(self, "time_us", _as_i(self.time_us))
-        n = self.time_us.size
-        s(self, "gyro", _as_f(self.gyro))
-        s(self, "accel", _as_f(self.accel))
-        s(self, "temperature_c", _as_f(self.temperature_c, n))
-        s(self, "kind", ImuKind(self.kind))
-        what = self.name
-        _check_time(self.source, what, self.time_us)
-        _check_shape(self.source, what, "gyro", self.gyro, n, 3)
-        _check_shape(self.source, what, "accel", self.accel, n, 3)
-        _check_shape(self.source, what, "temperature_c", self.temperature_c, n, None)
-        _check_finite(self.source, what, "gyro", self.gyro, self.time_us)
-        _check_finite(self.source, what, "accel", self.accel, self.time_us)
+    _vectors = ("gyro", "accel")
+    _finite = (("gyro", None), ("accel", None))
 
     @property
     def rate_hz(self) -> float:
@@ -213,47 +247,13 @@ class GnssData(_Series):
     instance: int = 0
     name: str = "GPS"
     source: str = ""
-
-    def __post_init__(self) -> None:
-        s = object.__setattr__
-        s(self, "time_us", _as_i(self.time_us))
-        n = self.time_us.size
-        for k in ("lat_deg", "lon_deg", "height_m"):
-            s(self, k, _as_f(getattr(self, k)))
-        s(self, "vel_ned", _as_f(self.vel_ned))
-        s(self, "vel_valid", np.ascontiguousarray(self.vel_valid, dtype=bool))
-        s(self, "fix_type", _as_i(self.fix_type))
-        s(self, "num_sats", _as_i(self.num_sats, n))
-        s(self, "height_datum", HeightDatum(self.height_datum))
-        for k in ("undulation_m", "h_acc_m", "v_acc_m", "s_acc_mps", "yaw_deg"):
-            s(self, k, _as_f(getattr(self, k), n))
-        s(self, "gps_week", _as_i(self.gps_week, n))
-        s(self, "gps_tow_ms", _as_i(self.gps_tow_ms, n))
-        what = self.name
-        _check_time(self.source, what, self.time_us)
-        for k in (
-            "lat_deg",
-            "lon_deg",
-            "height_m",
-            "vel_valid",
-            "fix_type",
-            "num_sats",
-            "undulation_m",
-            "h_acc_m",
-            "v_acc_m",
-            "s_acc_mps",
-            "yaw_deg",
-            "gps_week",
-            "gps_tow_ms",
-        ):
-            _check_shape(self.source, what, k, getattr(self, k), n, None)
-        _check_shape(self.source, what, "vel_ned", self.vel_ned, n, 3)
-        fix = self.fix_type >= 3
-        _check_finite(self.source, what, "lat_deg", self.lat_deg[fix], self.time_us[fix])
-        _check_finite(self.source, what, "lon_deg", self.lon_deg[fix], self.time_us[fix])
-        _check_finite(self.source, what, "height_m", self.height_m[fix], self.time_us[fix])
-        vv = self.vel_valid
-        _check_finite(self.source, what, "vel_ned", self.vel_ned[vv], self.time_us[vv])
+    _vectors = ("vel_ned",)
+    _finite = (
+        ("lat_deg", "has_fix"),
+        ("lon_deg", "has_fix"),
+        ("height_m", "has_fix"),
+        ("vel_ned", "vel_valid"),
+    )
 
     @property
     def has_fix(self) -> BoolArray:
@@ -270,12 +270,7 @@ class MagData(_Series):
     instance: int = 0
     name: str = "MAG"
     source: str = ""
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "time_us", _as_i(self.time_us))
-        object.__setattr__(self, "field_ut", _as_f(self.field_ut))
-        _check_time(self.source, self.name, self.time_us)
-        _check_shape(self.source, self.name, "field_ut", self.field_ut, self.time_us.size, 3)
+    _vectors = ("field_ut",)
 
 
 @dataclass(frozen=True, eq=False)
@@ -290,15 +285,6 @@ class OdometryData(_Series):
     name: str = "ODOM"
     source: str = ""
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "time_us", _as_i(self.time_us))
-        object.__setattr__(self, "speed_mps", _as_f(self.speed_mps))
-        object.__setattr__(self, "yaw_rate_rps", _as_f(self.yaw_rate_rps))
-        _check_time(self.source, self.name, self.time_us)
-        n = self.time_us.size
-        _check_shape(self.source, self.name, "speed_mps", self.speed_mps, n, None)
-        _check_shape(self.source, self.name, "yaw_rate_rps", self.yaw_rate_rps, n, None)
-
 
 @dataclass(frozen=True, eq=False)
 class BaroData(_Series):
@@ -312,16 +298,6 @@ class BaroData(_Series):
     instance: int = 0
     name: str = "BARO"
     source: str = ""
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "time_us", _as_i(self.time_us))
-        n = self.time_us.size
-        object.__setattr__(self, "alt_m", _as_f(self.alt_m))
-        object.__setattr__(self, "pressure_pa", _as_f(self.pressure_pa, n))
-        object.__setattr__(self, "temperature_c", _as_f(self.temperature_c, n))
-        _check_time(self.source, self.name, self.time_us)
-        for k in ("alt_m", "pressure_pa", "temperature_c"):
-            _check_shape(self.source, self.name, k, getattr(self, k), n, None)
 
 
 @dataclass(frozen=True, eq=False)
@@ -344,14 +320,6 @@ class CameraEvents(_Series):
     name: str = "CAM"
     source: str = ""
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "time_us", _as_i(self.time_us))
-        n = self.time_us.size
-        object.__setattr__(self, "seq", _as_i(self.seq))
-        for k in ("lat_deg", "lon_deg", "alt_m", "roll_deg", "pitch_deg", "yaw_deg"):
-            object.__setattr__(self, k, _as_f(getattr(self, k), n))
-        _check_time(self.source, self.name, self.time_us)
-
 
 @dataclass(frozen=True, eq=False)
 class AttitudeRef(_Series):
@@ -369,14 +337,6 @@ class AttitudeRef(_Series):
     source: str = ""
     heading_valid: bool = True
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "time_us", _as_i(self.time_us))
-        n = self.time_us.size
-        for k in ("roll_deg", "pitch_deg", "yaw_deg"):
-            object.__setattr__(self, k, _as_f(getattr(self, k)))
-            _check_shape(self.source, self.name, k, getattr(self, k), n, None)
-        _check_time(self.source, self.name, self.time_us)
-
 
 @dataclass(frozen=True, eq=False)
 class PositionRef(_Series):
@@ -391,16 +351,7 @@ class PositionRef(_Series):
     height_datum: HeightDatum = HeightDatum.MSL
     name: str = "POS"
     source: str = ""
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "time_us", _as_i(self.time_us))
-        n = self.time_us.size
-        for k in ("lat_deg", "lon_deg", "height_m"):
-            object.__setattr__(self, k, _as_f(getattr(self, k)))
-            _check_shape(self.source, self.name, k, getattr(self, k), n, None)
-        object.__setattr__(self, "vel_ned", _as_f(self.vel_ned, n, 3))
-        object.__setattr__(self, "height_datum", HeightDatum(self.height_datum))
-        _check_time(self.source, self.name, self.time_us)
+    _vectors = ("vel_ned",)
 
 
 @dataclass(frozen=True)
