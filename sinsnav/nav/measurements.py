@@ -312,16 +312,10 @@ def _gnss_pos(
 
 @njit(cache=True)
 def _gnss_vel(
-    row: np.ndarray,
-    par: np.ndarray,
-    t_ep: float,
-    nav: np.ndarray,
-    c_nb: np.ndarray,
-    omega_b: np.ndarray,
-    accel_n: np.ndarray,
+    row: np.ndarray, par: np.ndarray, v_fix: np.ndarray, c_nb: np.ndarray, omega_b: np.ndarray
 ) -> Model:
-    """INS minus GNSS antenna velocity (row: t, vn, ve, vd, sd(3); par: lever)."""
-    dt = t_ep - row[0]
+    """INS minus GNSS antenna velocity (row: t, vn, ve, vd, sd(3); par: lever; v_fix: the INS
+    velocity at the fix's instant)."""
     lever = par[0:3].copy()
     wxl = np.array(
         [
@@ -331,7 +325,7 @@ def _gnss_vel(
         ]
     )
     lever_v = c_nb @ wxl
-    nu = nav[3:6] - accel_n * dt + lever_v - row[1:4]
+    nu = v_fix + lever_v - row[1:4]
     H = np.zeros((3, N_STATES))
     for k in range(3):
         H[k, 3 + k] = 1.0
@@ -428,7 +422,9 @@ def measure(
     if kind == KIND_GNSS_POS:
         return _gnss_pos(row, par, t_ep, nav, c_nb)
     if kind == KIND_GNSS_VEL:
-        return _gnss_vel(row, par, t_ep, nav, c_nb, omega_b, accel_n)
+        # the epoch is t_ep - row[0] after the fix's instant
+        v_fix = nav[3:6] - accel_n * (t_ep - row[0])
+        return _gnss_vel(row, par, v_fix, c_nb, omega_b)
     if kind == KIND_ZUPT:
         return _zupt(par, nav)
     if kind == KIND_BARO:
