@@ -482,10 +482,7 @@ def _pick_epoch(
 
 
 def run_gsf(
-    imu_t: np.ndarray,
-    gyro: np.ndarray,
-    accel: np.ndarray,
-    average: bool,
+    imu: ImuArrays,
     i0: int,
     i1: int,
     lat: float,
@@ -506,7 +503,8 @@ def run_gsf(
     sd_converged_deg: float = SD_CONVERGED_DEG,
     positions: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> GsfResult:
-    """Run the bank over IMU samples i0..i1 with GNSS horizontal velocity (t_vel (M,) s on
+    """Run the bank over the samples i0..i1 of ``imu`` (an
+    :class:`~sinsnav.nav.filter.ImuArrays`) with GNSS horizontal velocity (t_vel (M,) s on
     the IMU clock, vel_ne (M,2) m/s, sd_ne (M,2) m/s). Where fewer than
     :data:`MIN_VEL_EPOCHS` velocities fall in the segment, ``positions`` = (t (P,) s,
     NE (P,2) m from the position at sample i0, sd (P,2) m) correct it instead, and the first
@@ -519,6 +517,7 @@ def run_gsf(
     and, at a stationary start over ``rest_n`` samples, its own gyro bias at rest (the Earth
     rate seen in the body depends on the heading too)."""
     n = n_models
+    imu_t, gyro = imu.t, imu.gyro
     tilt = (
         math.radians(0.05 if stationary else al.TILT_SD_FLIGHT_DEG) if tilt_sd is None else tilt_sd
     )
@@ -540,8 +539,8 @@ def run_gsf(
     logw, yaw, vyaw, y0, vy0, used = _gsf_kernel(
         np.ascontiguousarray(imu_t, float),
         np.ascontiguousarray(gyro, float),
-        np.ascontiguousarray(accel, float),
-        bool(average),
+        np.ascontiguousarray(imu.accel, float),
+        bool(imu.average),
         int(i0),
         int(i1),
         float(lat),
@@ -598,10 +597,7 @@ def segment_start_heading(
     rm, rn = earth.radii(lat)
     ne = np.stack([(pos_src.lat - lat) * rm, (pos_src.lon - lon) * rn * math.cos(lat)], 1)
     return run_gsf(
-        imu_arr.t,
-        imu_arr.gyro,
-        imu_arr.accel,
-        imu_arr.average,
+        imu_arr,
         i0,
         i1,
         lat,

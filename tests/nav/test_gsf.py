@@ -73,10 +73,7 @@ def _bank(res):
     nq = min(int(np.argmin(rest[i0:])), int(30 * imu.rate_hz))
     roll, pitch = al.level(arr.accel[i0 : i0 + nq].mean(0))
     return gsf.run_gsf(
-        t,
-        arr.gyro,
-        arr.accel,
-        arr.average,
+        arr,
         i0,
         t.size - 1,
         math.radians(res.scenario.lat0_deg),
