@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -94,14 +94,32 @@ def _model(f, tau_a, tau_w, mat_nb, gm: np.ndarray) -> Segment:
     return a, c
 
 
-def paper_model(
-    f=(0.0, 0.0, G0),
-    tau_a: float | Sequence[float] = PAPER_TAU_A_S,
-    tau_w: float | Sequence[float] = PAPER_TAU_W_S,
-    r: float = R_EARTH,
-    mat_nb=None,
-    g: float = G0,
-) -> Segment:
+def _segment_model(level_f: tuple[float, float, float]):
+    """Decorator: the (A, C) builder of one frame, from the function (g, r) -> the frame's 3x3
+    gravity gradient, whose name and docstring it takes. The builder's arguments are the same
+    in every frame: (f, tau_a, tau_w, r, mat_nb, g), f defaulting to ``level_f`` (level
+    unaccelerated flight in the frame)."""
+
+    def wrap(gravity_gradient: Callable[[float, float], np.ndarray]) -> Callable[..., Segment]:
+        def model(
+            f=level_f,
+            tau_a: float | Sequence[float] = PAPER_TAU_A_S,
+            tau_w: float | Sequence[float] = PAPER_TAU_W_S,
+            r: float = R_EARTH,
+            mat_nb=None,
+            g: float = G0,
+        ) -> Segment:
+            return _model(f, tau_a, tau_w, mat_nb, gravity_gradient(g, r))
+
+        model.__name__ = model.__qualname__ = gravity_gradient.__name__
+        model.__doc__ = gravity_gradient.__doc__
+        return model
+
+    return wrap
+
+
+@_segment_model(level_f=(0.0, 0.0, G0))
+def paper_model(g: float, r: float) -> np.ndarray:
     """The paper's A (15x15) and C (6x15), exactly as eq. 7 and 9 (corrected in PAPER.md).
 
     Parameters
@@ -123,27 +141,22 @@ def paper_model(
     nu2 = g / r
     eps = 3.0 * nu2 / r**2
     rv = np.array([0.0, 0.0, r])
-    gm = eps * np.outer(rv, rv) - nu2 * np.eye(3)
-    return _model(f, tau_a, tau_w, mat_nb, gm)
+    gm: np.ndarray = eps * np.outer(rv, rv) - nu2 * np.eye(3)
+    return gm
 
 
-def ned_model(
-    f_n=(0.0, 0.0, -G0),
-    tau_a: float | Sequence[float] = PAPER_TAU_A_S,
-    tau_w: float | Sequence[float] = PAPER_TAU_W_S,
-    r: float = R_EARTH,
-    mat_nb=None,
-    g: float = G0,
-) -> Segment:
+@_segment_model(level_f=(0.0, 0.0, -G0))
+def ned_model(g: float, r: float) -> np.ndarray:
     """Our error model (NED, body FRD, psi-angle) with Earth and transport rate zero: (F, H).
 
     The paper's model in our frames: ``G = diag(-nu^2, -nu^2, 2 nu^2)``, ``F[VEL, ATT] =
-    -[f_n x]``, ``F[VEL, BA] = F[ATT, BG] = mat_nb``. ``f_n`` is the specific force in NED,
-    (0, 0, -g) at rest. State order: ``sinsnav.nav.states.STATE_NAMES``. Equal to
-    ``T15 @ paper_model(T f_n, ..., T mat_nb T) @ T15`` with ``T15 = paper_state_transform()``.
+    -[f x]``, ``F[VEL, BA] = F[ATT, BG] = mat_nb``. ``f`` is the specific force in NED,
+    (0, 0, -g) at rest; the other arguments as :func:`paper_model`'s. State order:
+    ``sinsnav.nav.states.STATE_NAMES``. Equal to ``T15 @ paper_model(T f, ..., T mat_nb T) @
+    T15`` with ``T15 = paper_state_transform()``.
     """
     nu2 = g / r
-    return _model(f_n, tau_a, tau_w, mat_nb, np.diag([-nu2, -nu2, 2.0 * nu2]))
+    return np.diag([-nu2, -nu2, 2.0 * nu2])
 
 
 # --------------------------------------------------------------------------------------------
