@@ -12,6 +12,7 @@ import warnings
 from pathlib import Path
 
 from sinsnav.errors import SinsnavError
+from sinsnav.options import ProcessOptions
 from sinsnav.pipeline import process_stream, resolve_config
 from sinsnav.readers import read_log
 
@@ -45,7 +46,7 @@ def main(args: list[str]) -> None:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 stream = read_log(p)
-                r = process_stream(stream, resolve_config(stream, None, None), passes=passes)
+                r = process_stream(stream, resolve_config(stream), ProcessOptions(passes=passes))
         except SinsnavError as err:
             print(f"| {p.name} | no trajectory: {err} | | |")
             continue

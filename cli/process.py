@@ -4,8 +4,9 @@ Thin: :mod:`sinsnav.batch` finds the logs, runs them (here, in worker processes 
 and writes ``batch.csv``; this module parses options and shows progress and results.
 Every option the batch itself does not consume (``--config``, ``--preset``, ``--imu``,
 ``--rate``, ``--format``, ...) is passed through as the keyword argument of the same name of
-:func:`sinsnav.pipeline.process_file`: a new per-log option is one ``click.option`` here and
-one parameter there (and in :func:`sinsnav.pipeline.run_options` if it changes outputs).
+:func:`sinsnav.pipeline.process_file`, a field of :class:`sinsnav.options.ProcessOptions`: a
+new per-log option is one ``click.option`` here and one field there (and a line in
+:func:`sinsnav.outputs.summary.run_options` if it changes outputs).
 """
 
 from __future__ import annotations

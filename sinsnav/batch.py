@@ -333,8 +333,7 @@ def up_to_date(job: Job, options: Mapping[str, Any]) -> dict[str, Any] | None:
     The cheap comparisons come first; only when they all hold is the log read to resolve its
     config (the config depends on the log's parameters) and compare ``config_sha256``.
     """
-    import inspect
-
+    from .options import ProcessOptions
     from .pipeline import file_config, file_sha256, run_options
 
     try:
@@ -344,11 +343,8 @@ def up_to_date(job: Job, options: Mapping[str, Any]) -> dict[str, Any] | None:
     if not isinstance(summary, dict):
         return None
 
-    def accepted(fn: Callable[..., Any]) -> dict[str, Any]:
-        keys = inspect.signature(fn).parameters
-        return {k: v for k, v in options.items() if k in keys}
-
-    recorded = run_options(**accepted(run_options))
+    opts = ProcessOptions(**options)
+    recorded = run_options(opts)
     outputs = summary.get("outputs")
     if (
         summary.get("sinsnav_version") != __version__
@@ -359,7 +355,7 @@ def up_to_date(job: Job, options: Mapping[str, Any]) -> dict[str, Any] | None:
     ):
         return None
     try:
-        cfg = file_config(job.path, **accepted(file_config))
+        cfg = file_config(job.path, opts)
     except SinsnavError:
         return None  # not decidable here: processing reports the error properly
     return summary if summary.get("config_sha256") == cfg.hash() else None

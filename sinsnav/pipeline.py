@@ -31,6 +31,7 @@ from .nav import passes as nav_passes
 from .nav.filter import FilterHistory
 from .nav.solution import Solution
 from .nn.model import NNModel, load_model
+from .options import DEFAULT_OPTIONS, ProcessOptions
 from .outputs import events
 from .outputs import summary as out_summary
 from .outputs.events import CameraSolution
@@ -73,31 +74,30 @@ def apply_network(res: ProcessResult, model: NNModel, label: str | None) -> Proc
 def process_stream(
     stream: LogStream,
     cfg: SensorConfig,
-    imu_instance: int | None = None,
-    rate_hz: float | None = None,
+    options: ProcessOptions = DEFAULT_OPTIONS,
+    *,
     filter_dt: float = 0.2,
     progress: Progress | None = None,
     nn_model: NNModel | None = None,
-    nn_label: str | None = None,
-    passes: int = nav_passes.PASSES_DEFAULT,
-    vehicle: str = "auto",
 ) -> ProcessResult:
     """Smooth one log's stream. Raises MissingDataError when it has no IMU or no GNSS fix.
 
-    ``passes``: forward filter and smoother this many times, each pass after the first from
+    Of the ``options``, ``imu_instance``, ``rate_hz``, ``passes`` and ``vehicle`` apply here:
+    ``passes``, forward filter and smoother this many times, each pass after the first from
     the previous one's smoothed start with the GNSS noise learned from its innovations
-    (:mod:`sinsnav.nav.passes`). ``vehicle``: ``air``, ``ground`` (non-holonomic
+    (:mod:`sinsnav.nav.passes`); ``vehicle``, ``air``, ``ground`` (non-holonomic
     constraints, wheel odometry) or ``auto`` (from the log's type, its odometry, else the
     motion: :func:`sinsnav.nav.vehicle.detect`).
 
     ``nn_model``: also correct the heading with the paper's network where it is unobservable
-    (:mod:`sinsnav.nn.apply`): ``result.nn`` and ``summary["nn"]``; ``nn_label`` names the
-    model there."""
+    (:mod:`sinsnav.nn.apply`): ``result.nn`` and ``summary["nn"]``, which names the model by
+    ``options.nn_model``."""
     t0 = time.perf_counter()
-    pick = imu_choice.choose(stream, imu_instance)  # the best-scored IMU unless --imu
-    inp = inputs.prepare(stream, cfg, pick.instance, rate_hz, pick.saturation_ranges(), vehicle)
+    pick = imu_choice.choose(stream, options.imu_instance)  # the best-scored IMU unless --imu
+    sat = pick.saturation_ranges()
+    inp = inputs.prepare(stream, cfg, pick.instance, options.rate_hz, sat, options.vehicle)
     t1 = time.perf_counter()
-    solve = nav_passes.solve(inp, cfg, filter_dt, progress, passes)
+    solve = nav_passes.solve(inp, cfg, filter_dt, progress, options.passes)
     inp, solved = solve.inputs, solve.solved
     t2 = time.perf_counter()
     joined = solution.join(inp, solved)
@@ -127,123 +127,81 @@ def process_stream(
         gnss_fixes=stream.primary_gnss(),
         camera=camera,
     )
-    return res if nn_model is None else apply_network(res, nn_model, nn_label)
+    if nn_model is None:
+        return res
+    return apply_network(res, nn_model, None if options.nn_model is None else str(options.nn_model))
 
 
 def resolve_config(
-    stream: LogStream,
-    config_file: str | Path | None,
-    preset: str | None,
-    overrides: dict | None = None,
-    imu_instance: int | None = None,
+    stream: LogStream, options: ProcessOptions = DEFAULT_OPTIONS, overrides: dict | None = None
 ) -> SensorConfig:
-    """The configuration of a log (:func:`sinsnav.config.resolve_config`), with the sensor
-    model learned from the data of the IMU it will be solved with."""
-    learned = sensor_model.learn(stream, preset, imu_instance)
-    return _config.resolve_config(stream, config_file, preset, overrides, learned)
+    """The configuration of a log under ``options`` (its ``config_file`` and ``preset``:
+    :func:`sinsnav.config.resolve_config`), with the sensor model learned from the data of
+    the IMU it will be solved with (``imu_instance``) and ``overrides`` (config tables)."""
+    learned = sensor_model.learn(stream, options.preset, options.imu_instance)
+    return _config.resolve_config(stream, options.config_file, options.preset, overrides, learned)
 
 
-def file_config(
-    path: str | Path,
-    config_file: str | Path | None = None,
-    preset: str | None = None,
-    imu_topic: str | None = None,
-    gnss_topic: str | None = None,
-    imu_instance: int | None = None,
-    reader: str = "sinsnav",
-) -> SensorConfig:
+def file_config(path: str | Path, options: ProcessOptions = DEFAULT_OPTIONS) -> SensorConfig:
     """The configuration :func:`process_file` would use for the log at ``path``, without
     processing it: reads the log (with the same reader options) for its parameters; its
     warnings are dropped here, processing reports them. ``file_config(...).hash()`` is the
     summary's ``config_sha256``."""
     from .readers import read_log
 
-    topics = {k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        stream = read_log(path, reader=reader, **topics)
-    return resolve_config(stream, config_file, preset, imu_instance=imu_instance)
+        stream = read_log(path, reader=options.reader, **options.read_options())
+    return resolve_config(stream, options)
 
 
 def process_file(
     path: str | Path,
     out_dir: str | Path,
     config_file: str | Path | None = None,
-    preset: str | None = None,
-    imu_instance: int | None = None,
-    rate_hz: float | None = None,
-    formats: tuple[str, ...] = ("csv",),
+    *,
     progress: Progress | None = None,
     name: str | None = None,
-    imu_topic: str | None = None,
-    gnss_topic: str | None = None,
-    nn_model: str | Path | None = None,
-    images: str | Path | None = None,
-    match: str = "order",
-    passes: int = nav_passes.PASSES_DEFAULT,
-    reader: str = "sinsnav",
-    vehicle: str = "auto",
+    **options: Any,
 ) -> dict[str, Any]:
-    """Read, process and write one log; returns its summary. ``imu_topic`` / ``gnss_topic``
-    choose the topics of a ROS bag (other readers ignore them); ``reader`` the decoder of a
-    DataFlash log (:func:`sinsnav.readers.read_log`). ``progress(stage, fraction)`` is
-    called as the stages go: read, forward, smooth, compose, write. ``nn_model``: a model file
-    of ``train-nn`` or a built-in name (``paper-table1``) to apply the network with.
-    ``images``: a folder of the flight's photos, named in the camera-event exports, matched
-    to the triggers by ``match`` (``order`` or ``exif``; :mod:`sinsnav.outputs.events`).
-    ``passes``, ``vehicle``: see :func:`process_stream`."""
+    """Read, process and write one log; returns its summary. ``config_file`` and the keyword
+    ``options`` are the fields of :class:`sinsnav.options.ProcessOptions`: ``imu_topic`` /
+    ``gnss_topic`` choose the topics of a ROS bag (other readers ignore them); ``reader`` the
+    decoder of a DataFlash log (:func:`sinsnav.readers.read_log`); ``nn_model`` a model file
+    of ``train-nn`` or a built-in name (``paper-table1``) to apply the network with;
+    ``images`` a folder of the flight's photos, named in the camera-event exports, matched to
+    the triggers by ``match`` (``order`` or ``exif``; :mod:`sinsnav.outputs.events`);
+    ``passes``, ``vehicle``: see :func:`process_stream`. ``progress(stage, fraction)`` is
+    called as the stages go: read, forward, smooth, compose, write."""
     from . import outputs
     from .readers import read_log
 
     t0 = time.perf_counter()
+    opts = ProcessOptions(config_file=config_file, **options)
     say: Progress = progress or (lambda _stage, _fraction: None)
     release_freed_memory()
-    topics = {k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v}
-    model = None if nn_model is None else load_model(nn_model)  # a bad one fails first
-    nav_passes.check_passes(passes)
+    model = None if opts.nn_model is None else load_model(opts.nn_model)  # a bad one fails first
+    nav_passes.check_passes(opts.passes)
     say("read", 0.0)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        stream = read_log(path, reader=reader, **topics)
+        stream = read_log(path, reader=opts.reader, **opts.read_options())
     for w in caught:
         warnings.warn(str(w.message), stacklevel=2)
     t_read = time.perf_counter() - t0
     say("read", 1.0)
-    cfg = resolve_config(stream, config_file, preset, imu_instance=imu_instance)
-    res = process_stream(
-        stream,
-        cfg,
-        imu_instance,
-        rate_hz,
-        progress=progress,
-        nn_model=model,
-        nn_label=None if nn_model is None else str(nn_model),
-        passes=passes,
-        vehicle=vehicle,
-    )
+    cfg = resolve_config(stream, opts)
+    res = process_stream(stream, cfg, opts, progress=progress, nn_model=model)
     del stream  # the decoded log (every IMU instance at full rate) is not needed to write
-    if images is not None:
-        res.camera = events.attach_images(res.camera, path, images, match)
+    if opts.images is not None:
+        res.camera = events.attach_images(res.camera, path, opts.images, opts.match)
         if res.camera is not None:
             res.summary["camera"] = events.summary(res.camera)
     res.summary["input"]["sha256"] = file_sha256(path)
-    res.summary["options"] = run_options(
-        config_file,
-        preset,
-        imu_instance,
-        rate_hz,
-        formats,
-        **topics,
-        nn_model=nn_model,
-        images=images,
-        match=match,
-        passes=passes,
-        reader=reader,
-        vehicle=vehicle,
-    )
+    res.summary["options"] = run_options(opts)
     res.summary["timing_s"] = {"read": round(t_read, 4), **res.summary["timing_s"]}
     stem = safe_name(name or (Path(path).stem if Path(path).is_file() else Path(path).name))
     say("write", 0.0)
-    outputs.write_run(res, Path(out_dir), stem, formats, t0)
+    outputs.write_run(res, Path(out_dir), stem, opts.formats, t0)
     say("write", 1.0)
     return res.summary

@@ -89,7 +89,7 @@ def test_smoothed_track_bridges_turning_gaps_better_than_a_straight_line(husky):
     import dataclasses
 
     stream = dataclasses.replace(husky, gnss=(g.select(keep),))
-    res = process_stream(stream, resolve_config(stream, None, None))
+    res = process_stream(stream, resolve_config(stream))
     sol = res.smoothed
     sne = _ne(sol.lat_deg, sol.lon_deg, lat0, lon0)
     for turn, s in windows:

@@ -12,6 +12,7 @@ from sinsnav.config import resolve
 from sinsnav.nav import inputs, segments, solution
 from sinsnav.nav import passes as nav_passes
 from sinsnav.nav.solution import Joined, Solution
+from sinsnav.options import ProcessOptions
 from sinsnav.pipeline import ProcessResult, process_stream
 from sinsnav.sim import simulate_flight
 from sinsnav.types import BaroData, LogStream
@@ -144,8 +145,8 @@ def test_vehicle_option_reaches_the_constraints(flight):
 
     auto = flight["res"].summary["vehicle"]
     assert auto["type"] == "air", auto
-    res = process_stream(flight["straight"], flight["cfg"], vehicle="ground")
+    res = process_stream(flight["straight"], flight["cfg"], ProcessOptions(vehicle="ground"))
     got = res.summary["vehicle"]
     assert got["type"] == "ground" and got["type_from"] == "--vehicle", got
     assert "vehicle" not in run_options()
-    assert run_options(vehicle="ground")["vehicle"] == "ground"
+    assert run_options(ProcessOptions(vehicle="ground"))["vehicle"] == "ground"

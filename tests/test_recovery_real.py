@@ -12,6 +12,7 @@ import pytest
 from sinsnav.analysis.track_check import off_track
 from sinsnav.errors import MissingDataError
 from sinsnav.nav.aiding import consistent_fixes
+from sinsnav.options import ProcessOptions
 from sinsnav.pipeline import process_stream, resolve_config
 from sinsnav.readers import read_log
 
@@ -29,9 +30,9 @@ def test_track_stays_with_consistent_fixes(real_log, name, imu):
         s = read_log(log)
         if not s.gnss or not s.primary_gnss().has_fix.any():
             return  # no GNSS: nothing to compare
-        cfg = resolve_config(s, None, None, imu_instance=imu)
+        cfg = resolve_config(s, ProcessOptions(imu_instance=imu))
         try:
-            res = process_stream(s, cfg, imu_instance=imu)
+            res = process_stream(s, cfg, ProcessOptions(imu_instance=imu))
         except MissingDataError:
             return  # too short to smooth (test_process_real checks the one-line reason)
     ot = off_track(s, res.smoothed, cfg)

@@ -36,7 +36,7 @@ def husky(real_log):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         st = read_log(real_log(HUSKY))
-    return st, process_stream(st, resolve_config(st, None, None))
+    return st, process_stream(st, resolve_config(st))
 
 
 def course_fits(st, sol):
@@ -94,7 +94,7 @@ def test_husky_yaw_follows_the_gnss_course(husky):
 
 def test_husky_vertical_gyro_bias_stays_near_its_at_rest_reading(husky):
     st, res = husky
-    inp = inputs.prepare(st, resolve_config(st, None, None))
+    inp = inputs.prepare(st, resolve_config(st))
     down = -inp.imu.accel[inp.rest].mean(axis=0)
     down /= np.linalg.norm(down)
     lat = math.radians(float(np.median(st.primary_gnss().lat_deg)))
@@ -115,7 +115,7 @@ def test_magnetometer_hover_yaw_agrees_with_the_onboard_estimator(real_log):
     """The PX4 hover (33 s): compared after the onboard estimator's yaw reset (-22 deg at
     1099 s: its heading before is off by that, the log says so)."""
     st = read_log(real_log(ASCEND))
-    res = process_stream(st, resolve_config(st, None, None))
+    res = process_stream(st, resolve_config(st))
     mag = res.summary["vehicle"]["mag"]
     assert mag["model"].startswith("WMM") and mag["samples"] > 50
     assert res.summary["updates"]["mag"]["used"] >= 10  # measured 12

@@ -16,6 +16,7 @@ from ..files import atomic_write, file_sha256
 from ..nav.inputs import NavInputs
 from ..nav.segments import MODEL_FAILURE_SIGMAS, SegmentSolution, Solved, model_failures
 from ..nav.solution import Joined, Solution
+from ..options import DEFAULT_OPTIONS, ProcessOptions
 from ..time import LogClock
 
 # The fastest each kind of vehicle plausibly moves over the ground (m/s): a solution faster
@@ -214,21 +215,7 @@ def build(
     }
 
 
-def run_options(
-    config_file: str | Path | None = None,
-    preset: str | None = None,
-    imu_instance: int | None = None,
-    rate_hz: float | None = None,
-    formats: tuple[str, ...] = ("csv",),
-    imu_topic: str | None = None,
-    gnss_topic: str | None = None,
-    nn_model: str | Path | None = None,
-    images: str | Path | None = None,
-    match: str = "order",
-    passes: int = 1,
-    reader: str = "sinsnav",
-    vehicle: str = "auto",
-) -> dict[str, Any]:
+def run_options(options: ProcessOptions = DEFAULT_OPTIONS) -> dict[str, Any]:
     """The processing options as :func:`sinsnav.pipeline.process_file` records them
     (``summary["options"]``).
 
@@ -238,22 +225,23 @@ def run_options(
     them stay as they were. ``passes`` is always recorded (summaries from before the option
     are out of date once); ``reader`` and ``vehicle`` only when not the default.
     """
+    o = options
     out: dict[str, Any] = {
-        "config_file": str(config_file) if config_file else None,
-        "preset": preset,
-        "imu": imu_instance,
-        "rate_hz": rate_hz,
-        "formats": list(formats),
-        "passes": passes,
+        "config_file": str(o.config_file) if o.config_file else None,
+        "preset": o.preset,
+        "imu": o.imu_instance,
+        "rate_hz": o.rate_hz,
+        "formats": list(o.formats),
+        "passes": o.passes,
     }
-    out.update({k: v for k, v in (("imu_topic", imu_topic), ("gnss_topic", gnss_topic)) if v})
-    if nn_model is not None:  # the model, and its content, decide the network's outputs
-        p = Path(nn_model)
-        out["nn"] = {"model": str(nn_model), "sha256": file_sha256(p) if p.is_file() else None}
-    if images is not None:  # the photos are named in the geotags
-        out["images"] = {"folder": str(images), "match": match}
-    if reader != "sinsnav":  # the decoder, recorded only when not the default
-        out["reader"] = reader
-    if vehicle != "auto":  # a forced vehicle type changes the constraints used
-        out["vehicle"] = vehicle
+    out.update(o.read_options())
+    if o.nn_model is not None:  # the model, and its content, decide the network's outputs
+        p = Path(o.nn_model)
+        out["nn"] = {"model": str(o.nn_model), "sha256": file_sha256(p) if p.is_file() else None}
+    if o.images is not None:  # the photos are named in the geotags
+        out["images"] = {"folder": str(o.images), "match": o.match}
+    if o.reader != "sinsnav":  # the decoder, recorded only when not the default
+        out["reader"] = o.reader
+    if o.vehicle != "auto":  # a forced vehicle type changes the constraints used
+        out["vehicle"] = o.vehicle
     return out

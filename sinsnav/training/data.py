@@ -636,6 +636,7 @@ class InputReport:
 
 
 def _process_log(path: Path, config_file, preset, progress) -> FlightSignals:
+    from ..options import ProcessOptions
     from ..pipeline import process_stream, resolve_config
     from ..readers import read_log
 
@@ -644,7 +645,7 @@ def _process_log(path: Path, config_file, preset, progress) -> FlightSignals:
         stream = read_log(path)
     for w in caught:
         warnings.warn(str(w.message), stacklevel=3)
-    cfg = resolve_config(stream, config_file, preset)
+    cfg = resolve_config(stream, ProcessOptions(config_file=config_file, preset=preset))
     res = process_stream(stream, cfg, progress=progress)
     fs = signals_from_result(res, path.stem if path.is_file() else path.name, str(path), stream)
     fs.files = [path]
@@ -771,13 +772,15 @@ def signals_from_simulation(
 ) -> FlightSignals:
     """Process a simulated flight (:class:`sinsnav.sim.SimResult`) in memory, with the sensor
     model it was written with (``result.config``, as ``--config X.toml`` would) unless
-    ``config`` is given, and attach its truth: for evaluations and tests."""
+    ``config`` is given, and attach its truth: for evaluations and tests. ``process_options``:
+    fields of :class:`sinsnav.options.ProcessOptions` (``passes``, ``vehicle``, ...)."""
+    from ..options import ProcessOptions
     from ..pipeline import process_stream, resolve_config
 
-    cfg = resolve_config(result.stream, None, None, overrides=config or result.config)
+    cfg = resolve_config(result.stream, overrides=config or result.config)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = process_stream(result.stream, cfg, **process_options)
+        res = process_stream(result.stream, cfg, ProcessOptions(**process_options))
     sc = result.scenario
     name = f"{sc.name}:seed={result.seed}" + (
         f":track={sc.track_seed}" if sc.track_seed is not None else ""

@@ -9,6 +9,7 @@ import pytest
 
 from sinsnav.analysis import sensor_model as sm
 from sinsnav.config import PRESETS, load_toml
+from sinsnav.options import ProcessOptions
 from sinsnav.pipeline import resolve_config
 from sinsnav.sim import simulate_flight
 from sinsnav.types import ImuData
@@ -34,7 +35,7 @@ def test_white_noise_learned_on_a_simulated_flight(short):
 
 def test_off_by_default_figures_still_reported(short):
     assert sm.LEARN_BY_DEFAULT is False  # see its comment: not better on simulation yet
-    cfg = resolve_config(short.stream, None, None)
+    cfg = resolve_config(short.stream)
     assert "learned" not in cfg.sources.values()
     assert cfg.learned["enabled"] is False
     assert cfg.learned["gyro_arw_deg_rt_h"] == pytest.approx(0.3, rel=0.15)
@@ -42,7 +43,7 @@ def test_off_by_default_figures_still_reported(short):
 
 def test_sources_learned_but_config_and_options_win(short, tmp_path, monkeypatch):
     monkeypatch.setattr(sm, "LEARN_BY_DEFAULT", True)
-    cfg = resolve_config(short.stream, None, None)
+    cfg = resolve_config(short.stream)
     assert cfg.sources["imu.gyro_arw_deg_rt_h"] == "learned"
     assert cfg.sources["imu.accel_vrw_m_s_rt_h"] == "learned"
     assert cfg.sources["imu.gyro_bias_sd_deg_h"] == "default"
@@ -50,7 +51,11 @@ def test_sources_learned_but_config_and_options_win(short, tmp_path, monkeypatch
     assert cfg.learned["enabled"] and cfg.learned["imu"] == "IMU[0]"
     toml = tmp_path / "c.toml"
     toml.write_text("[imu]\ngyro_arw_deg_rt_h = 0.7\n")
-    cfg2 = resolve_config(short.stream, toml, None, overrides={"imu": {"accel_vrw_m_s_rt_h": 0.4}})
+    cfg2 = resolve_config(
+        short.stream,
+        ProcessOptions(config_file=toml),
+        overrides={"imu": {"accel_vrw_m_s_rt_h": 0.4}},
+    )
     assert cfg2.sources["imu.gyro_arw_deg_rt_h"] == "config"
     assert cfg2.imu.gyro_arw_deg_rt_h == 0.7
     assert cfg2.sources["imu.accel_vrw_m_s_rt_h"] == "option"

@@ -10,6 +10,7 @@ import pytest
 
 from sinsnav.nav import segments as solve_stage
 from sinsnav.nav.filter import run_forward
+from sinsnav.options import ProcessOptions
 from sinsnav.pipeline import process_file
 
 from ._reference_filter import run_forward_reference
@@ -107,7 +108,9 @@ def _glitched_outputs(tmp_path, fn):
     mp = pytest.MonkeyPatch()
     mp.setattr(solve_stage, "run_forward", fn)
     try:
-        res = process_stream(stream, resolve_config(stream, SHORT.with_suffix(".toml"), None))
+        res = process_stream(
+            stream, resolve_config(stream, ProcessOptions(config_file=SHORT.with_suffix(".toml")))
+        )
     finally:
         mp.undo()
     write_all(res, tmp_path, "short")

@@ -10,6 +10,7 @@ import pytest
 from sinsnav.config import resolve
 from sinsnav.errors import ConfigError
 from sinsnav.nav import gnss_noise, passes
+from sinsnav.options import ProcessOptions
 from sinsnav.pipeline import process_stream, resolve_config
 from sinsnav.sim import simulate_flight
 from sinsnav.sim.evaluate import solution_errors
@@ -45,10 +46,10 @@ def mems_short():
 
 def test_summary_keys(mems_short):
     res = mems_short
-    one = process_stream(res.stream, resolve_config(res.stream, None, None), passes=1)
+    one = process_stream(res.stream, resolve_config(res.stream), ProcessOptions(passes=1))
     assert one.summary["passes"] == 1 and "gnss_noise_scale" not in one.summary
     for n in (2, 3):
-        r = process_stream(res.stream, resolve_config(res.stream, None, None), passes=n)
+        r = process_stream(res.stream, resolve_config(res.stream), ProcessOptions(passes=n))
         assert r.summary["passes"] == n
         g = r.summary["gnss_noise_scale"]
         assert set(g["scale"]) == set(COMPS) == set(g["raw_scale"]) == set(g["raw_nis_rms"])
@@ -62,7 +63,7 @@ def test_summary_keys(mems_short):
 def test_config_noise_wins(mems_short):
     res = mems_short
     cfg = resolve(res.config)  # the simulator's config sets pos_sd_m and vel_sd_m_s
-    r = process_stream(_inflated(res.stream, 3.0), cfg, passes=2)
+    r = process_stream(_inflated(res.stream, 3.0), cfg, ProcessOptions(passes=2))
     assert "gnss_noise_scale" not in r.summary  # nothing learned: the config's noise is used
     assert all(r.summary["nis_rms"][c] < 0.5 for c in COMPS)  # the inflation shows
 
@@ -84,7 +85,7 @@ def test_matching_steps_in_log_log():
 def test_learned_scale_recovers_receiver_pessimism():
     res = simulate_flight("mems", 2)
     stream = _inflated(res.stream, 3.0)
-    r = process_stream(stream, resolve_config(stream, None, None), passes=2)
+    r = process_stream(stream, resolve_config(stream), ProcessOptions(passes=2))
     g = r.summary["gnss_noise_scale"]
     for c in COMPS:
         assert g["source"][c] == "learned"
@@ -99,7 +100,7 @@ def test_learned_scale_recovers_receiver_pessimism():
 def test_second_pass_no_worse(name):
     res = simulate_flight(name, 1)
     cfg = resolve(res.config)
-    one = _rms(process_stream(res.stream, cfg, passes=1), res.truth)
-    two = _rms(process_stream(res.stream, cfg, passes=2), res.truth)
+    one = _rms(process_stream(res.stream, cfg, ProcessOptions(passes=1)), res.truth)
+    two = _rms(process_stream(res.stream, cfg, ProcessOptions(passes=2)), res.truth)
     for a, b in zip(one, two, strict=True):
         assert b <= a * 1.05, (one, two)

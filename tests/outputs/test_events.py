@@ -20,6 +20,7 @@ from click.testing import CliRunner
 from sinsnav.cli.main import main
 from sinsnav.config import resolve
 from sinsnav.geo.earth import ned_difference
+from sinsnav.options import ProcessOptions
 from sinsnav.outputs import events, write_all
 from sinsnav.outputs.csv import read_csv
 from sinsnav.outputs.exif import capture_time, minimal_jpeg
@@ -47,7 +48,7 @@ def survey(tmp_path_factory):
     sim = simulate_flight("survey", 1, **SURVEY)
     paths = write_simulation(sim, d / "survey.bin", truth_rate_hz=10.0)
     stream = read_log(paths["bin"])
-    cfg = resolve_config(stream, paths["toml"], None)
+    cfg = resolve_config(stream, ProcessOptions(config_file=paths["toml"]))
     res = process_stream(stream, cfg)
     out = d / "out"
     write_all(res, out, "survey")

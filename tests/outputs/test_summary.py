@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from sinsnav.nav.solution import Solution
+from sinsnav.options import ProcessOptions
 from sinsnav.outputs.summary import (
     SPEED_MAX_ANY_MPS,
     VEHICLE_SPEED_MAX_MPS,
@@ -73,17 +74,22 @@ def test_options_recorded_only_when_given(tmp_path):
     model = tmp_path / "m.json"
     model.write_text("{}")
     full = run_options(
-        "c.toml",
-        "mems",
-        1,
-        25.0,
-        ("csv", "mcap"),
-        imu_topic="/imu",
-        nn_model=model,
-        images=tmp_path,
-        match="exif",
+        ProcessOptions(
+            "c.toml",
+            "mems",
+            1,
+            25.0,
+            ("csv", "mcap"),
+            imu_topic="/imu",
+            nn_model=model,
+            images=tmp_path,
+            match="exif",
+        )
     )
     assert full["imu_topic"] == "/imu" and "gnss_topic" not in full
     assert full["nn"]["model"] == str(model) and len(full["nn"]["sha256"]) == 64
     assert full["images"] == {"folder": str(tmp_path), "match": "exif"}
-    assert run_options(nn_model="paper-table1")["nn"] == {"model": "paper-table1", "sha256": None}
+    assert run_options(ProcessOptions(nn_model="paper-table1"))["nn"] == {
+        "model": "paper-table1",
+        "sha256": None,
+    }
