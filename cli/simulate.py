@@ -49,6 +49,16 @@ def _positive(name: str, metavar: str, help: str) -> opt.Decorator:
     return click.option(name, type=positive, default=None, metavar=metavar, help=help)
 
 
+def _non_negative(
+    name: str, default: float, help: str, metavar: str | None = None
+) -> opt.Decorator:
+    """A number at least zero, its default shown: whole for an int default."""
+    at_least_zero = (click.IntRange if isinstance(default, int) else click.FloatRange)(min=0)
+    return click.option(
+        name, type=at_least_zero, default=default, show_default=True, metavar=metavar, help=help
+    )
+
+
 def _list_scenarios() -> None:
     from sinsnav.sim import SCENARIOS
 
@@ -74,26 +84,18 @@ def _list_scenarios() -> None:
     metavar="NAME",
     help="Scenario name (see --list).",
 )
-@click.option(
-    "--seed",
-    type=click.IntRange(min=0),
-    default=0,
-    show_default=True,
-    help="Seed: the flight is a pure function of scenario, seed and options.",
-)
+@_non_negative("--seed", 0, "Seed: the flight is a pure function of scenario, seed and options.")
 @_positive("--duration", "S", "Flight length in seconds (default: the scenario's).")
 @_positive("--imu-rate", "HZ", "IMU sample rate (a whole number of microseconds per sample).")
 @_positive("--gnss-rate", "HZ", "GNSS fix rate (a whole number of milliseconds per fix).")
 @click.option("--no-mag", is_flag=True, help="Do not write MAG records.")
 @click.option("--no-att", is_flag=True, help="Do not write the onboard attitude (ATT).")
-@click.option(
+@_non_negative(
     "--truth-rate",
-    type=click.FloatRange(min=0),
-    default=50.0,
-    show_default=True,
+    50.0,
+    "Rows per second of OUT.truth.csv (the IMU rate divided by a whole number); 0 = every IMU "
+    "sample.",
     metavar="HZ",
-    help="Rows per second of OUT.truth.csv (the IMU rate divided by a whole "
-    "number); 0 = every IMU sample.",
 )
 @click.option(
     "--set",
