@@ -12,6 +12,8 @@ import math
 import os
 import shutil
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -221,7 +223,8 @@ def _ros_messages(
     return out
 
 
-_DEFAULT_TOPICS = {
+# the topic of each kind of message written
+_TOPICS = {
     "imu": "/imu/data",
     "gnss": "/fix",
     "gnss_vel": "/fix_velocity",
@@ -238,12 +241,7 @@ def _replace_into(tmp: Path, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def write_bag(
-    stream: LogStream,
-    path: str | Path,
-    log_config: dict | None = None,
-    topics: dict[str, str] | None = None,
-) -> Path:
+def write_bag(stream: LogStream, path: str | Path, log_config: dict | None = None) -> Path:
     """Write a stream as a ROS 1 bag (uncompressed, v2.0): the first IMU on ``/imu/data``
     (FRD -> FLU; orientation from the first attitude reference, if any), the primary receiver
     on ``/fix`` (NavSatFix, height as the stream has it, covariance from h/v accuracy) and
@@ -255,16 +253,12 @@ def write_bag(
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS1_NOETIC)
-    msgs = _ros_messages(stream, ts, True, log_config, {**_DEFAULT_TOPICS, **(topics or {})})
+    msgs = _ros_messages(stream, ts, True, log_config, _TOPICS)
     return _write_atomically(Path(path), Writer, ts, ts.serialize_ros1, msgs)
 
 
 def write_ros2_bag(
-    stream: LogStream,
-    path: str | Path,
-    storage: str = "sqlite3",
-    log_config: dict | None = None,
-    topics: dict[str, str] | None = None,
+    stream: LogStream, path: str | Path, storage: str = "sqlite3", log_config: dict | None = None
 ) -> Path:
     """Write a stream as a ROS 2 bag folder (``storage`` "sqlite3" or "mcap"), the same topics
     as :func:`write_bag`, CDR, message definitions of ROS 2 Humble."""
@@ -273,7 +267,7 @@ def write_ros2_bag(
 
     plugin = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}[storage]
     ts = get_typestore(Stores.ROS2_HUMBLE)
-    msgs = _ros_messages(stream, ts, False, log_config, {**_DEFAULT_TOPICS, **(topics or {})})
+    msgs = _ros_messages(stream, ts, False, log_config, _TOPICS)
     return _write_atomically(
         Path(path),
         lambda p: Writer(p, version=9, storage_plugin=plugin),
@@ -286,10 +280,8 @@ def write_ros2_bag(
 def _write_atomically(path: Path, writer, ts, serialize, msgs) -> Path:
     """The messages (topic, type, stamp ns, message) through a rosbags ``writer(path)``
     into a temporary bag beside ``path``, then renamed to it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmpd = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-    tmp = tmpd / path.name
-    try:
+    with _folder_beside(path) as tmpd:
+        tmp = tmpd / path.name
         with writer(tmp) as w:
             conns: dict[str, Any] = {}
             for topic, typ, tns, msg in msgs:
@@ -297,28 +289,26 @@ def _write_atomically(path: Path, writer, ts, serialize, msgs) -> Path:
                     conns[topic] = w.add_connection(topic, typ, typestore=ts)
                 w.write(conns[topic], max(tns, 1), serialize(msg, typ))
         _replace_into(tmp, path)
-    finally:
-        shutil.rmtree(tmpd, ignore_errors=True)
     return path
 
 
-def write_mcap_ros2(
-    stream: LogStream,
-    path: str | Path,
-    log_config: dict | None = None,
-    topics: dict[str, str] | None = None,
-) -> Path:
-    """Write a stream as one bare ``.mcap`` file with ROS 2 (CDR) messages and ``ros2msg``
-    schemas, the topics of :func:`write_bag`."""
-    path = Path(path)
+@contextmanager
+def _folder_beside(path: Path) -> Iterator[Path]:
+    """A temporary folder beside ``path`` (so that a rename out of it stays on one file
+    system), removed with whatever is left in it."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmpd = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     try:
-        bag = write_ros2_bag(
-            stream, tmpd / "bag", storage="mcap", log_config=log_config, topics=topics
-        )
-        inner = next(bag.glob("*.mcap"))
-        os.replace(inner, path)
+        yield tmpd
     finally:
         shutil.rmtree(tmpd, ignore_errors=True)
+
+
+def write_mcap_ros2(stream: LogStream, path: str | Path, log_config: dict | None = None) -> Path:
+    """Write a stream as one bare ``.mcap`` file with ROS 2 (CDR) messages and ``ros2msg``
+    schemas, the topics of :func:`write_bag`."""
+    path = Path(path)
+    with _folder_beside(path) as tmpd:
+        bag = write_ros2_bag(stream, tmpd / "bag", storage="mcap", log_config=log_config)
+        os.replace(next(bag.glob("*.mcap")), path)
     return path
