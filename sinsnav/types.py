@@ -131,8 +131,8 @@ class _Series:
     ``BoolArray``, ``_Filled[...]`` for an optional per-sample one, or an enum); a class adds
     ``_vectors`` (its (N, 3) fields) and ``_finite`` (the fields that must be finite, each with
     the name of the boolean attribute that says where, or None for everywhere). ``__post_init__``
-    converts every field by its annotation, then checks the time, every per-sample shape and
-    the finite fields, in that order.
+    converts every field by its annotation (a field of another type is left as given), then
+    checks the time, every per-sample shape and the finite fields, in that order.
     """
 
     time_us: IntArray
@@ -145,7 +145,7 @@ class _Series:
         n = int(np.size(self.time_us))
         arrays = []
         for f in fields(self):  # type: ignore[arg-type]
-            kind = str(f.type)
+            kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
             filled = kind.startswith("_Filled[")
             kind = kind.removeprefix("_Filled[").removesuffix("]")
             if kind not in _CONVERT:
@@ -155,15 +155,16 @@ class _Series:
             object.__setattr__(self, f.name, v)
             if isinstance(v, np.ndarray) and f.name != "time_us":
                 arrays.append((f.name, v, width))
-        _check_time(self.source, self.name, self.time_us)
+        what = getattr(self, "name", type(self).__name__)
+        _check_time(self.source, what, self.time_us)
         n = self.time_us.size
         for k, v, width in arrays:
-            _check_shape(self.source, self.name, k, v, n, width)
+            _check_shape(self.source, what, k, v, n, width)
         for k, where in self._finite:
             a, t = getattr(self, k), self.time_us
             if where is not None:
                 a, t = a[getattr(self, where)], t[getattr(self, where)]
-            _check_finite(self.source, self.name, k, a, t)
+            _check_finite(self.source, what, k, a, t)
 
     @property
     def t(self) -> FloatArray:
