@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-HEAD1, HEAD2 = 0xA3, 0x95
+from ..readers.dataflash import FORMAT_CHARS, HEAD1, HEAD2
 
 #: name -> (type, length, format, columns, unit ids, multiplier ids), ArduCopter 4.7.
 FORMATS: dict[str, tuple[int, int, str, str, str, str]] = {
@@ -154,36 +154,16 @@ MULTS: tuple[tuple[int, float], ...] = (
     (47, 3600.0),
 )
 
-_CODES = {
-    "b": "i1",
-    "B": "u1",
-    "h": "<i2",
-    "H": "<u2",
-    "i": "<i4",
-    "I": "<u4",
-    "f": "<f4",
-    "d": "<f8",
-    "n": "S4",
-    "N": "S16",
-    "Z": "S64",
-    "c": "<i2",
-    "C": "<u2",
-    "e": "<i4",
-    "E": "<u4",
-    "L": "<i4",
-    "M": "u1",
-    "q": "<i8",
-    "Q": "<u8",
-}
-# pymavlink's scaling of the integer encodings
-_SCALE = {"c": 0.01, "C": 0.01, "e": 0.01, "E": 0.01, "L": 1e-7}
+# pymavlink's scaling of the integer encodings (value = stored * scale), from the reader's
+# table of the format characters
+_SCALE = {ch: scale for ch, (_, scale) in FORMAT_CHARS.items() if scale is not None}
 
 
 def dtype(name: str) -> np.dtype:
     """Packed structured dtype of a whole record (3 header bytes, then the fields)."""
     _, length, fmt, cols, _, _ = FORMATS[name]
     fields = [("_h1", "u1"), ("_h2", "u1"), ("_type", "u1")]
-    fields += [(c, _CODES[f]) for c, f in zip(cols.split(","), fmt, strict=True)]
+    fields += [(c, FORMAT_CHARS[f][0]) for c, f in zip(cols.split(","), fmt, strict=True)]
     dt = np.dtype(fields)
     if dt.itemsize != length:  # the table above is wrong if this ever fires
         raise AssertionError(f"{name}: record length {dt.itemsize} != {length}")
