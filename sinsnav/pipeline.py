@@ -12,6 +12,7 @@ processes it and writes the outputs (:mod:`sinsnav.outputs`).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from collections.abc import Callable
@@ -35,12 +36,14 @@ from .outputs import events
 from .outputs import summary as out_summary
 from .outputs.events import CameraSolution
 from .outputs.summary import run_options
+from .time import gps_offset_s
 from .types import GnssData, LogStream
 
 if TYPE_CHECKING:
     from .nn.apply import NNApplication
 
 Progress = Callable[[str, float], None]  # (stage, fraction done)
+FILTER_DT_S = 0.2  # the filter's epoch step where no measurement comes sooner
 
 
 @dataclass
@@ -75,7 +78,7 @@ def process_stream(
     cfg: SensorConfig,
     imu_instance: int | None = None,
     rate_hz: float | None = None,
-    filter_dt: float = 0.2,
+    filter_dt: float = FILTER_DT_S,
     progress: Progress | None = None,
     nn_model: NNModel | None = None,
     nn_label: str | None = None,
@@ -93,6 +96,42 @@ def process_stream(
     ``nn_model``: also correct the heading with the paper's network where it is unobservable
     (:mod:`sinsnav.nn.apply`): ``result.nn`` and ``summary["nn"]``; ``nn_label`` names the
     model there."""
+    solving = _solve(stream, cfg, imu_instance, rate_hz, filter_dt, progress, passes, vehicle)
+    return _result(solving, nn_model, nn_label)
+
+
+@dataclass
+class _Solving:
+    """A log solved, with what its later stages take from the IMU's samples (the camera at
+    the triggers, the temperature at the output rows, the IMU choice's summary), so that
+    :meth:`without_samples` can let go of them before the outputs are composed."""
+
+    cfg: SensorConfig
+    solve: nav_passes.Passes
+    camera: CameraSolution | None
+    temp_c: np.ndarray
+    imu_choice: dict[str, Any]
+    gnss_fixes: GnssData | None
+    prepare_s: float  # seconds spent preparing the inputs
+    solved_at: float  # time.perf_counter() once the segments were solved
+
+    def without_samples(self) -> _Solving:
+        """This, its inputs holding no IMU sample (:func:`sinsnav.nav.inputs.without_samples`)."""
+        inp = inputs.without_samples(self.solve.inputs)
+        return dataclasses.replace(self, solve=dataclasses.replace(self.solve, inputs=inp))
+
+
+def _solve(
+    stream: LogStream,
+    cfg: SensorConfig,
+    imu_instance: int | None,
+    rate_hz: float | None,
+    filter_dt: float,
+    progress: Progress | None,
+    passes: int,
+    vehicle: str,
+) -> _Solving:
+    """:func:`process_stream`'s stages up to the smoothed segments (and the camera)."""
     t0 = time.perf_counter()
     pick = imu_choice.choose(stream, imu_instance)  # the best-scored IMU unless --imu
     inp = inputs.prepare(stream, cfg, pick.instance, rate_hz, pick.saturation_ranges(), vehicle)
@@ -100,22 +139,32 @@ def process_stream(
     solve = nav_passes.solve(inp, cfg, filter_dt, progress, passes)
     inp, solved = solve.inputs, solve.solved
     t2 = time.perf_counter()
-    joined = solution.join(inp, solved)
-    camera = events.camera_at_triggers(inp, solved, cfg.camera, joined.gps_offset_s)
+    off = gps_offset_s(inp.aiding.gnss, inp.aiding.delay_s)
+    camera = events.camera_at_triggers(inp, solved, cfg.camera, off)
+    temp_c = solution.output_temperature(inp, solved)
+    choice = pick.to_dict(inp.imu_log)
+    return _Solving(cfg, solve, camera, temp_c, choice, stream.primary_gnss(), t1 - t0, t2)
+
+
+def _result(s: _Solving, nn_model: NNModel | None, nn_label: str | None) -> ProcessResult:
+    """:func:`process_stream`'s stages after :func:`_solve`: the solutions composed and
+    joined, the summary."""
+    cfg, solve, inp, solved = s.cfg, s.solve, s.solve.inputs, s.solve.solved
+    joined = solution.join(inp, solved, s.temp_c)
     timing = {
-        "prepare": t1 - t0,
-        "forward": sum(s["forward"] for s in solve.seconds),
-        "smooth": sum(s["smooth"] for s in solve.seconds),
-        "compose": time.perf_counter() - t2,
+        "prepare": s.prepare_s,
+        "forward": sum(x["forward"] for x in solve.seconds),
+        "smooth": sum(x["smooth"] for x in solve.seconds),
+        "compose": time.perf_counter() - s.solved_at,
     }
     summary = out_summary.build(inp, solved, joined, cfg, timing)
     summary["passes"] = len(solve.seconds)
     if solve.noise is not None:
         summary["gnss_noise_scale"] = solve.noise.to_dict()
-    summary["imu_choice"] = pick.to_dict(inp.imu_log)
+    summary["imu_choice"] = s.imu_choice
     summary["sensor_model_learned"] = cfg.learned
-    if camera is not None:
-        summary["camera"] = events.summary(camera)
+    if s.camera is not None:
+        summary["camera"] = events.summary(s.camera)
     res = ProcessResult(
         joined.smoothed,
         joined.forward,
@@ -124,8 +173,8 @@ def process_stream(
         joined.innovations,
         summary,
         [sg.hist for sg in solved.segments],
-        gnss_fixes=stream.primary_gnss(),
-        camera=camera,
+        gnss_fixes=s.gnss_fixes,
+        camera=s.camera,
     )
     return res if nn_model is None else apply_network(res, nn_model, nn_label)
 
@@ -210,18 +259,12 @@ def process_file(
     t_read = time.perf_counter() - t0
     say("read", 1.0)
     cfg = resolve_config(stream, config_file, preset, imu_instance=imu_instance)
-    res = process_stream(
-        stream,
-        cfg,
-        imu_instance,
-        rate_hz,
-        progress=progress,
-        nn_model=model,
-        nn_label=None if nn_model is None else str(nn_model),
-        passes=passes,
-        vehicle=vehicle,
-    )
-    del stream  # the decoded log (every IMU instance at full rate) is not needed to write
+    solving = _solve(
+        stream, cfg, imu_instance, rate_hz, FILTER_DT_S, progress, passes, vehicle
+    ).without_samples()
+    del stream  # the decoded log (every IMU instance at full rate): none of it is needed now
+    label = None if nn_model is None else str(nn_model)
+    res = _result(solving, model, label)
     if images is not None:
         res.camera = events.attach_images(res.camera, path, images, match)
         if res.camera is not None:

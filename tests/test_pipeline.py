@@ -149,3 +149,31 @@ def test_vehicle_option_reaches_the_constraints(flight):
     assert got["type"] == "ground" and got["type_from"] == "--vehicle", got
     assert "vehicle" not in run_options()
     assert run_options(vehicle="ground")["vehicle"] == "ground"
+
+
+@pytest.mark.parametrize("log", ["straight", "slow"])
+def test_the_stages_after_solving_need_no_imu_sample(flight, log):
+    """process_file lets go of the decoded log's IMU samples once the segments are solved
+    (an hour at 400 Hz: about 100 MB): joined and summarised from inputs holding no IMU
+    sample, the result is the one process_stream gives, to the bit."""
+    from sinsnav.pipeline import FILTER_DT_S, _result, _solve
+
+    stream, cfg = flight[log], flight["cfg"]
+    solving = _solve(stream, cfg, None, None, FILTER_DT_S, None, 1, "auto").without_samples()
+    inp = solving.solve.inputs
+    assert inp.imu.t.size == 0 and inp.imu.gyro.shape == (0, 3)
+    for s in (inp.log, inp.stream):
+        assert s.imus and all(len(i) == 0 and i.gyro.shape == (0, 3) for i in s.imus)
+    assert inp.imu_log in inp.log.imus and inp.imu_log.name == stream.imus[0].name
+    assert (inp.stream is inp.log) == (log == "straight")
+    got, ref = _result(solving, None, None), flight["res" if log == "straight" else "res_slow"]
+    for name in Solution.__dataclass_fields__:
+        for sol in ("smoothed", "forward"):
+            a, b = getattr(getattr(got, sol), name), getattr(getattr(ref, sol), name)
+            np.testing.assert_array_equal(a, b, err_msg=f"{sol}.{name}")
+    np.testing.assert_array_equal(got.temp_c, ref.temp_c)
+    assert got.innovations == ref.innovations
+    a, b = dict(got.summary), dict(ref.summary)
+    a.pop("timing_s"), b.pop("timing_s")
+    assert a == b
+    assert a["imu"]["rate_hz"] == round(stream.imus[0].rate_hz, 3) > 0

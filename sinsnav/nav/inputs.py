@@ -9,7 +9,7 @@ the log clock (:func:`sinsnav.nav.solution.join`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -37,6 +37,8 @@ class NavInputs:
     second.  mat_bv : IMU to vehicle axes (the board trim), for the reported attitude, or
     None.  rest : (N,) at rest, per IMU sample.  cam_t : camera trigger instants, s.
     heading_resets : (time s, deg) of the onboard estimator's heading resets.
+    imu_log_rate_hz : the chosen IMU's median rate on the log clock (``imu_log.rate_hz``,
+    kept for the summary: :func:`without_samples` empties ``imu_log``).
     """
 
     log: LogStream
@@ -51,6 +53,7 @@ class NavInputs:
     rest: BoolArray
     cam_t: FloatArray
     heading_resets: list[tuple[float, Any]]
+    imu_log_rate_hz: float
 
 
 def choose_imu(stream: LogStream, instance: int | None) -> ImuData:
@@ -140,7 +143,8 @@ def prepare(
         average=imu.kind == ImuKind.AVERAGE,
         sat_range=sat_range,
     )
-    rate = rate_hz if rate_hz else min(OUTPUT_RATE_MAX_HZ, imu_log.rate_hz)
+    log_rate = imu_log.rate_hz
+    rate = rate_hz if rate_hz else min(OUTPUT_RATE_MAX_HZ, log_rate)
     rpy = stream.imu_to_vehicle_rpy_deg
     mat_bv = None if rpy is None else euler_to_mat(*np.radians(rpy))
     if not (rate > 0 and np.isfinite(rate)):
@@ -165,4 +169,26 @@ def prepare(
         rest_mask(arr, aiding),
         cam_t,
         resets,
+        log_rate,
     )
+
+
+_NO_SAMPLE = np.zeros(0, np.int64)
+
+
+def _without_imu_samples(stream: LogStream) -> LogStream:
+    return replace(stream, imus=tuple(s.select(_NO_SAMPLE) for s in stream.imus))
+
+
+def without_samples(inp: NavInputs) -> NavInputs:
+    """``inp`` once solved and its camera triggers composed, for the stages after (joining
+    the solutions, the summary), which need the IMU's name and rate but none of its samples:
+    every IMU series of its streams and ``imu`` emptied to no sample. Where nothing else
+    holds the log (``process_file``'s own), an hour at 400 Hz frees about 100 MB before the
+    outputs are composed."""
+    log = _without_imu_samples(inp.log)
+    solve = log if inp.stream is inp.log else _without_imu_samples(inp.stream)
+    k = inp.log.imus.index(inp.imu_log)
+    a = inp.imu
+    empty = ImuArrays(a.t[:0].copy(), a.gyro[:0].copy(), a.accel[:0].copy(), a.average)
+    return replace(inp, log=log, stream=solve, imu_log=log.imus[k], imu=empty)

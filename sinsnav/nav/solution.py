@@ -232,8 +232,25 @@ class Joined:
     notes: list[str]
 
 
-def join(inp: NavInputs, solved: Solved) -> Joined:
-    """The segments' forward and smoothed solutions joined and put back on the log clock."""
+def output_temperature(inp: NavInputs, solved: Solved) -> FloatArray:
+    """The IMU temperature at the segments' output rows (NaN where not logged), interpolated
+    on the log clock: what :func:`join` gives, from the inputs' IMU samples."""
+    t_out = np.concatenate([sg.hist.out_t for sg in solved.segments])
+    t, clock = inp.imu.t, inp.clock
+    if clock.corrected:
+        t_out, t = clock.to_log(t_out), clock.to_log(t)
+    temp_c = inp.imu_log.temperature_c
+    if not np.isfinite(temp_c).any():
+        return np.full(t_out.size, np.nan)
+    temp: FloatArray = np.interp(t_out, t, temp_c)
+    return temp
+
+
+def join(inp: NavInputs, solved: Solved, temp_c: FloatArray | None = None) -> Joined:
+    """The segments' forward and smoothed solutions joined and put back on the log clock.
+    ``temp_c``: the IMU temperature at the output rows where already taken
+    (:func:`output_temperature`: the inputs may hold no IMU sample by now)."""
+    temp = output_temperature(inp, solved) if temp_c is None else temp_c
     und, clock, notes = inp.aiding.undulation_m, inp.clock, []
     parts = [
         forward_and_smoothed(sg.hist, sg.xs, sg.ps, sg.q_free, und, inp.mat_bv)
@@ -241,17 +258,14 @@ def join(inp: NavInputs, solved: Solved) -> Joined:
     ]
     fwd = Solution.concat([f for f, _ in parts])
     smo = Solution.concat([m for _, m in parts])
-    t = inp.imu.t
+    del parts
     if clock.corrected:
         for sol in (fwd, smo):
             sol.t = clock.to_log(sol.t)
-        t = clock.to_log(t)
         notes.append(
             "solved on GPS time to undo the log clock's rate error the reader "
             "measured; outputs are on the log clock"
         )
-    temp_c = inp.imu_log.temperature_c
-    temp = np.interp(smo.t, t, temp_c) if np.isfinite(temp_c).any() else np.full(smo.t.size, np.nan)
     off = gps_offset_s(inp.aiding.gnss, inp.aiding.delay_s)
     gps_time = None if off is None else week_tow(clock.to_gps(smo.t) + off)
     innovations = clock.rows_to_log([r for sg in solved.segments for r in sg.hist.innovations])

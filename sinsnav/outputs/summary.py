@@ -164,7 +164,7 @@ def build(
         "imu": {
             "instance": imu.instance,
             "name": imu.name,
-            "rate_hz": round(imu.rate_hz, 3),
+            "rate_hz": round(inp.imu_log_rate_hz, 3),
             "kind": imu.kind.value,
         },
         "gnss": {
