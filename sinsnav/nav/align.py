@@ -75,6 +75,9 @@ class Alignment:
         return self.heading_source.split(" ", 1)[0]
 
 
+STATIONARY_BLOCK = 65536  # samples per block of stationary_mask: its temporaries stay a few MB
+
+
 def stationary_mask(
     t: np.ndarray,
     gyro: np.ndarray,
@@ -85,28 +88,46 @@ def stationary_mask(
 ) -> np.ndarray:
     """Per IMU sample: True where the IMU looks at rest over the surrounding window
     (standard deviation of |f| below accel_std_max m/s^2 and mean |omega| below gyro_max
-    rad/s). Vectorised with cumulative sums."""
+    rad/s). Vectorised with cumulative sums, in blocks of :data:`STATIONARY_BLOCK` samples."""
     n = t.size
     if n < 3:
         return np.zeros(n, bool)
     dt = float(np.median(np.diff(t)))
     w = max(3, round(window_s / dt))
-    fn = np.linalg.norm(accel, axis=1)
-    wn = np.linalg.norm(gyro, axis=1)
-    c1 = np.concatenate([[0.0], np.cumsum(fn)])
-    c2 = np.concatenate([[0.0], np.cumsum(fn * fn)])
-    cw = np.concatenate([[0.0], np.cumsum(wn)])
-    lo = np.clip(np.arange(n) - w // 2, 0, n)
-    hi = np.clip(lo + w, 0, n)
-    lo = np.maximum(hi - w, 0)
-    cnt = (hi - lo).astype(float)
-    mean = (c1[hi] - c1[lo]) / cnt
-    var = np.maximum((c2[hi] - c2[lo]) / cnt - mean**2, 0.0)
-    wmean = (cw[hi] - cw[lo]) / cnt
+    c1, c2, cw = _cumulative_norms(gyro, accel)
     g = 9.80665
-    rest: np.ndarray = (np.sqrt(var) < accel_std_max) & (wmean < gyro_max)
-    rest &= np.abs(mean - g) < 0.5
+    rest = np.empty(n, bool)
+    for a in range(0, n, STATIONARY_BLOCK):
+        i = np.arange(a, min(n, a + STATIONARY_BLOCK))
+        lo = np.clip(i - w // 2, 0, n)
+        hi = np.clip(lo + w, 0, n)
+        lo = np.maximum(hi - w, 0)
+        cnt = (hi - lo).astype(float)
+        mean = (c1[hi] - c1[lo]) / cnt
+        var = np.maximum((c2[hi] - c2[lo]) / cnt - mean**2, 0.0)
+        wmean = (cw[hi] - cw[lo]) / cnt
+        r = (np.sqrt(var) < accel_std_max) & (wmean < gyro_max)
+        r &= np.abs(mean - g) < 0.5
+        rest[a : a + i.size] = r
     return rest
+
+
+def _cumulative_norms(gyro: np.ndarray, accel: np.ndarray) -> np.ndarray:
+    """(3, N + 1): the running sums (from 0) of |f|, |f|^2 and |omega|, summed in sample
+    order block by block (each block's sums go on from the last one's: the same additions,
+    in the same order, as one cumsum over the whole log)."""
+    n = accel.shape[0]
+    c = np.empty((3, n + 1))
+    c[:, 0] = 0.0
+    seg = np.empty(STATIONARY_BLOCK + 1)
+    for a in range(0, n, STATIONARY_BLOCK):
+        b = min(n, a + STATIONARY_BLOCK)
+        fn = np.linalg.norm(accel[a:b], axis=1)
+        for row, x in zip(c, (fn, fn * fn, np.linalg.norm(gyro[a:b], axis=1)), strict=True):
+            part = seg[: b - a + 1]
+            part[0], part[1:] = row[a], x
+            np.cumsum(part, out=row[a : b + 1])
+    return c
 
 
 def level(f_b: np.ndarray) -> tuple[float, float]:

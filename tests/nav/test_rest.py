@@ -136,3 +136,28 @@ def test_attitude_consistent_on_the_ground_pooled():
         w3 = (np.concatenate(parts) < 3).mean(0)
         print(label, "within 3 sd", w3.round(4))
         assert np.all(w3 >= 0.98), (label, w3)
+
+
+def test_stationary_mask_in_blocks_is_the_one_pass_mask(monkeypatch):
+    """The rest detection summed block by block gives, to the bit, the running sums and the
+    mask of one cumsum over the whole series (rest and motion stretches across the blocks'
+    edges, windows clipped at both ends)."""
+    from sinsnav.nav import align
+
+    rng = np.random.default_rng(3)
+    n = 4000
+    t = np.arange(n) / 400.0
+    moving = (np.arange(n) // 700) % 2 == 1
+    accel = np.tile([0.0, 0.0, -9.80665], (n, 1)) + rng.normal(0, 0.02, (n, 3))
+    accel[moving] += rng.normal(0, 1.0, (moving.sum(), 3))
+    gyro = rng.normal(0, 0.002, (n, 3)) + np.where(moving[:, None], 0.2, 0.0)
+    fn, wn = np.linalg.norm(accel, axis=1), np.linalg.norm(gyro, axis=1)
+    whole = [np.concatenate([[0.0], np.cumsum(x)]) for x in (fn, fn * fn, wn)]
+    ref = align.stationary_mask(t, gyro, accel)  # one block: STATIONARY_BLOCK > n
+    assert 0.2 < ref.mean() < 0.7 and not ref[moving].any()
+    for block in (7, 256, 1000):
+        monkeypatch.setattr(align, "STATIONARY_BLOCK", block)
+        sums = align._cumulative_norms(gyro, accel)
+        for got, want in zip(sums, whole, strict=True):
+            np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(align.stationary_mask(t, gyro, accel), ref)
