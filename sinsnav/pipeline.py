@@ -16,6 +16,7 @@ import dataclasses
 import time
 import warnings
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -258,6 +259,9 @@ def process_file(
         warnings.warn(str(w.message), stacklevel=2)
     t_read = time.perf_counter() - t0
     say("read", 1.0)
+    # the log's hash on the other core while it is solved (hashlib lets go of the GIL)
+    hashing = ThreadPoolExecutor(1, thread_name_prefix="sinsnav-sha256")
+    input_sha = hashing.submit(file_sha256, path)
     cfg = resolve_config(stream, config_file, preset, imu_instance=imu_instance)
     solving = _solve(
         stream, cfg, imu_instance, rate_hz, FILTER_DT_S, progress, passes, vehicle
@@ -265,11 +269,13 @@ def process_file(
     del stream  # the decoded log (every IMU instance at full rate): none of it is needed now
     label = None if nn_model is None else str(nn_model)
     res = _result(solving, model, label)
+    del solving  # the smoothed covariances and the segments' sources: not written
     if images is not None:
         res.camera = events.attach_images(res.camera, path, images, match)
         if res.camera is not None:
             res.summary["camera"] = events.summary(res.camera)
-    res.summary["input"]["sha256"] = file_sha256(path)
+    res.summary["input"]["sha256"] = input_sha.result()
+    hashing.shutdown()
     res.summary["options"] = run_options(
         config_file,
         preset,
