@@ -30,6 +30,7 @@ cheap (a few ms) and decide the cases seen so far.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -313,6 +314,19 @@ def score(stream: LogStream) -> list[ImuScore]:
     return out
 
 
+# The scores of the streams scored and still alive: process_file chooses twice over the same
+# stream (the sensor model learns from the chosen IMU, then the pipeline solves with it), and
+# scoring passes over every sample of every instance (an hour at 400 Hz: about 0.3 s).
+_SCORED: weakref.WeakKeyDictionary[LogStream, list[ImuScore]] = weakref.WeakKeyDictionary()
+
+
+def _scores(stream: LogStream) -> list[ImuScore]:
+    """:func:`score` of ``stream``, once per stream object (streams are frozen)."""
+    if stream not in _SCORED:
+        _SCORED[stream] = score(stream)
+    return list(_SCORED[stream])
+
+
 def choose(stream: LogStream, instance: int | None = None) -> ImuChoice:
     """The IMU to navigate with: ``instance`` if given (``--imu N``; an instance the log lacks
     raises MissingDataError naming those it has), else the best scored (module docstring)."""
@@ -320,7 +334,7 @@ def choose(stream: LogStream, instance: int | None = None) -> ImuChoice:
         stream.imu(instance)  # the error names the instances the log has
     else:
         stream.imu()  # no IMU at all: MissingDataError
-    scores = score(stream)
+    scores = _scores(stream)
     if instance is not None:
         return ImuChoice(
             instance,

@@ -84,6 +84,31 @@ def test_clipped_instance_is_scored_and_not_chosen(clipped):
         imu_choice.choose(stream, 5)
 
 
+def test_a_stream_is_scored_once(clipped, monkeypatch):
+    """Choosing again over the same stream (process_file: the sensor model, then the
+    pipeline) reuses its scores; a new stream object, the same data, is scored afresh, and a
+    stream let go of leaves nothing behind."""
+    import gc
+
+    _, stream, _ = clipped
+    calls = []
+    real = imu_choice.score
+    monkeypatch.setattr(imu_choice, "score", lambda s: calls.append(s) or real(s))
+    fresh = dataclasses.replace(stream)
+    a, b, c = (imu_choice.choose(fresh), imu_choice.choose(fresh), imu_choice.choose(fresh, 0))
+    assert calls == [fresh]
+    assert a.to_dict(fresh.imus[1]) == b.to_dict(fresh.imus[1]) and a.scores is not b.scores
+    assert c.by == "option" and c.scores == a.scores
+    other = dataclasses.replace(stream)
+    assert imu_choice.choose(other).to_dict(other.imus[1]) == a.to_dict(fresh.imus[1])
+    assert calls == [fresh, other]
+    n = len(imu_choice._SCORED)
+    calls.clear()
+    del fresh, other, a, b, c
+    gc.collect()
+    assert len(imu_choice._SCORED) == n - 2
+
+
 def test_process_uses_the_unclipped_instance_and_says_why(clipped):
     sim, stream, _ = clipped
     cfg = resolve(sim.config)
