@@ -16,7 +16,6 @@ import dataclasses
 import time
 import warnings
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -259,9 +258,6 @@ def process_file(
         warnings.warn(str(w.message), stacklevel=2)
     t_read = time.perf_counter() - t0
     say("read", 1.0)
-    # the log's hash on the other core while it is solved (hashlib lets go of the GIL)
-    hashing = ThreadPoolExecutor(1, thread_name_prefix="sinsnav-sha256")
-    input_sha = hashing.submit(file_sha256, path)
     cfg = resolve_config(stream, config_file, preset, imu_instance=imu_instance)
     solving = _solve(
         stream, cfg, imu_instance, rate_hz, FILTER_DT_S, progress, passes, vehicle
@@ -274,8 +270,7 @@ def process_file(
         res.camera = events.attach_images(res.camera, path, images, match)
         if res.camera is not None:
             res.summary["camera"] = events.summary(res.camera)
-    res.summary["input"]["sha256"] = input_sha.result()
-    hashing.shutdown()
+    res.summary["input"]["sha256"] = file_sha256(path)
     res.summary["options"] = run_options(
         config_file,
         preset,

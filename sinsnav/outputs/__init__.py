@@ -31,16 +31,8 @@ from .csv import innovations_spec, nn_columns, states_spec, table_chunks, trajec
 WRITE_THREADS = 2
 
 
-def write_all(
-    res,
-    out_dir: Path,
-    stem: str,
-    formats: tuple[str, ...] = ("csv",),
-    hashes: dict[str, str] | None = None,
-) -> list[Path]:
-    """Write the CSV (and other requested) outputs of a :class:`ProcessResult`; ``hashes``,
-    where given, gets each CSV's SHA-256 by file name, taken in the thread that wrote it (one
-    file is hashed while the other thread formats the next)."""
+def write_all(res, out_dir: Path, stem: str, formats: tuple[str, ...] = ("csv",)) -> list[Path]:
+    """Write the CSV (and other requested) outputs of a :class:`ProcessResult`."""
     written = []
     if "csv" in formats:
         nn = getattr(res, "nn", None)
@@ -57,8 +49,6 @@ def write_all(
 
         def write(name: str) -> Path:
             atomic_write(out_dir / name, table_chunks(*tables[name]()))
-            if hashes is not None:
-                hashes[name] = file_sha256(out_dir / name)
             return out_dir / name
 
         with ThreadPoolExecutor(WRITE_THREADS) as pool:
@@ -83,12 +73,11 @@ def write_run(res, out_dir: Path, stem: str, formats: tuple[str, ...], started: 
     from .summary import write_summary
 
     tw = time.perf_counter()
-    hashes: dict[str, str] = {}
-    written = write_all(res, out_dir, stem, formats, hashes)
+    written = write_all(res, out_dir, stem, formats)
     # the summary is written last: its presence, with this list and the outputs' hashes,
     # marks a complete output set (resumption compares the hashes)
     res.summary["outputs"] = [p.name for p in written] + [f"{stem}.summary.json"]
-    res.summary["output_sha256"] = {p.name: hashes.get(p.name) or file_sha256(p) for p in written}
+    res.summary["output_sha256"] = {p.name: file_sha256(p) for p in written}
     res.summary["timing_s"]["write"] = round(time.perf_counter() - tw, 4)
     res.summary["timing_s"]["total"] = round(time.perf_counter() - started, 4)
     write_summary(res.summary, out_dir, stem)
