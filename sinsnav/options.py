@@ -38,6 +38,11 @@ class ProcessOptions:
         topics = (("imu_topic", self.imu_topic), ("gnss_topic", self.gnss_topic))
         return {k: v for k, v in topics if v}
 
+    @property
+    def nn_label(self) -> str | None:
+        """The network's name in the summary: its model file or built-in name as given."""
+        return None if self.nn_model is None else str(self.nn_model)
+
 
 # every option at its default (frozen, so one value serves as every function's default)
 DEFAULT_OPTIONS = ProcessOptions()

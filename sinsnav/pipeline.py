@@ -12,6 +12,7 @@ processes it and writes the outputs (:mod:`sinsnav.outputs`).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from collections.abc import Callable
@@ -36,12 +37,14 @@ from .outputs import events
 from .outputs import summary as out_summary
 from .outputs.events import CameraSolution
 from .outputs.summary import run_options
+from .time import gps_offset_s
 from .types import GnssData, LogStream
 
 if TYPE_CHECKING:
     from .nn.apply import NNApplication
 
 Progress = Callable[[str, float], None]  # (stage, fraction done)
+FILTER_DT_S = 0.2  # the filter's epoch step where no measurement comes sooner
 
 
 @dataclass
@@ -76,7 +79,7 @@ def process_stream(
     cfg: SensorConfig,
     options: ProcessOptions = DEFAULT_OPTIONS,
     *,
-    filter_dt: float = 0.2,
+    filter_dt: float = FILTER_DT_S,
     progress: Progress | None = None,
     nn_model: NNModel | None = None,
 ) -> ProcessResult:
@@ -92,6 +95,38 @@ def process_stream(
     ``nn_model``: also correct the heading with the paper's network where it is unobservable
     (:mod:`sinsnav.nn.apply`): ``result.nn`` and ``summary["nn"]``, which names the model by
     ``options.nn_model``."""
+    solving = _solve(stream, cfg, options, filter_dt, progress)
+    return _result(solving, nn_model, options)
+
+
+@dataclass
+class _Solving:
+    """A log solved, with what the later stages take from its IMU samples (camera, output
+    temperature, IMU choice), so that :meth:`without_samples` can let them go."""
+
+    cfg: SensorConfig
+    solve: nav_passes.Passes
+    camera: CameraSolution | None
+    temp_c: np.ndarray
+    imu_choice: dict[str, Any]
+    gnss_fixes: GnssData | None
+    prepare_s: float  # seconds spent preparing the inputs
+    solved_at: float  # time.perf_counter() once the segments were solved
+
+    def without_samples(self) -> _Solving:
+        """This, its inputs holding no IMU sample (:func:`sinsnav.nav.inputs.without_samples`)."""
+        inp = inputs.without_samples(self.solve.inputs)
+        return dataclasses.replace(self, solve=dataclasses.replace(self.solve, inputs=inp))
+
+
+def _solve(
+    stream: LogStream,
+    cfg: SensorConfig,
+    options: ProcessOptions,
+    filter_dt: float,
+    progress: Progress | None,
+) -> _Solving:
+    """:func:`process_stream`'s stages up to the smoothed segments (and the camera)."""
     t0 = time.perf_counter()
     pick = imu_choice.choose(stream, options.imu_instance)  # the best-scored IMU unless --imu
     sat = pick.saturation_ranges()
@@ -100,22 +135,27 @@ def process_stream(
     solve = nav_passes.solve(inp, cfg, filter_dt, progress, options.passes)
     inp, solved = solve.inputs, solve.solved
     t2 = time.perf_counter()
-    joined = solution.join(inp, solved)
-    camera = events.camera_at_triggers(inp, solved, cfg.camera, joined.gps_offset_s)
-    timing = {
-        "prepare": t1 - t0,
-        "forward": sum(s["forward"] for s in solve.seconds),
-        "smooth": sum(s["smooth"] for s in solve.seconds),
-        "compose": time.perf_counter() - t2,
-    }
+    off = gps_offset_s(inp.aiding.gnss, inp.aiding.delay_s)
+    camera = events.camera_at_triggers(inp, solved, cfg.camera, off)
+    temp_c = solution.output_temperature(inp, solved)
+    choice = pick.to_dict(inp.imu_log)
+    return _Solving(cfg, solve, camera, temp_c, choice, stream.primary_gnss(), t1 - t0, t2)
+
+
+def _result(s: _Solving, nn_model: NNModel | None, options: ProcessOptions) -> ProcessResult:
+    """:func:`process_stream`'s stages after :func:`_solve`: join, summary."""
+    cfg, solve, inp, solved = s.cfg, s.solve, s.solve.inputs, s.solve.solved
+    joined = solution.join(inp, solved, s.temp_c)
+    compose_s = time.perf_counter() - s.solved_at
+    timing = {"prepare": s.prepare_s, **solve.total_seconds(), "compose": compose_s}
     summary = out_summary.build(inp, solved, joined, cfg, timing)
     summary["passes"] = len(solve.seconds)
     if solve.noise is not None:
         summary["gnss_noise_scale"] = solve.noise.to_dict()
-    summary["imu_choice"] = pick.to_dict(inp.imu_log)
+    summary["imu_choice"] = s.imu_choice
     summary["sensor_model_learned"] = cfg.learned
-    if camera is not None:
-        summary["camera"] = events.summary(camera)
+    if s.camera is not None:
+        summary["camera"] = events.summary(s.camera)
     res = ProcessResult(
         joined.smoothed,
         joined.forward,
@@ -124,12 +164,10 @@ def process_stream(
         joined.innovations,
         summary,
         [sg.hist for sg in solved.segments],
-        gnss_fixes=stream.primary_gnss(),
-        camera=camera,
+        gnss_fixes=s.gnss_fixes,
+        camera=s.camera,
     )
-    if nn_model is None:
-        return res
-    return apply_network(res, nn_model, None if options.nn_model is None else str(options.nn_model))
+    return res if nn_model is None else apply_network(res, nn_model, options.nn_label)
 
 
 def resolve_config(
@@ -191,8 +229,10 @@ def process_file(
     t_read = time.perf_counter() - t0
     say("read", 1.0)
     cfg = resolve_config(stream, opts)
-    res = process_stream(stream, cfg, opts, progress=progress, nn_model=model)
-    del stream  # the decoded log (every IMU instance at full rate) is not needed to write
+    solving = _solve(stream, cfg, opts, FILTER_DT_S, progress).without_samples()
+    del stream  # the decoded log (every IMU instance at full rate): none of it is needed now
+    res = _result(solving, model, opts)
+    del solving  # the smoothed covariances and the segments' sources: not written
     if opts.images is not None:
         res.camera = events.attach_images(res.camera, path, opts.images, opts.match)
         if res.camera is not None:

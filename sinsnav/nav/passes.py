@@ -44,6 +44,10 @@ class Passes:
     noise: GnssNoise | None
     seconds: list[dict[str, float]] = field(default_factory=list)
 
+    def total_seconds(self) -> dict[str, float]:
+        """The seconds forward and smoothing, summed over the passes."""
+        return {k: sum(s[k] for s in self.seconds) for k in ("forward", "smooth")}
+
 
 def check_passes(passes: int, source: str = "") -> int:
     """``passes`` as an int in 1..PASSES_MAX, or a ConfigError naming it."""
