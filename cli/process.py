@@ -223,6 +223,10 @@ def command(logs, out_dir, jobs, dask_address, timeout_s, force, quiet, **proces
     if process_options.get("images") and len(plan.jobs) > 1:
         raise click.UsageError("--images names the photos of one flight: give one log")
     single = len(plan.jobs) == 1 and not dask_address
+    if single and not timeout_s:  # this process runs the log: a cold cache on two cores
+        from sinsnav import jit
+
+        jit.compile_in_helper("sinsnav.nav.first_run")
     prog = StageProgress(terminal_safe(plan.jobs[0].display), not quiet) if single else None
     bar = _BatchBar(len(plan.jobs), not quiet and not single)
 

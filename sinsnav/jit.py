@@ -16,12 +16,24 @@ imports numba) points ``NUMBA_CACHE_DIR`` at a user cache folder instead,
 :func:`on_compile` registers a callback called once per process when numba starts compiling
 one of sinsnav's kernels (a cache miss); the command line prints one line for it, and asks
 for a cheaper optimisation level (:func:`prefer_fast_compile`).
+
+A cold cache is compiled on two cores: :func:`compile_in_helper` names kernels that one
+helper process compiles into the cache, started at this process's first compilation, while
+this process compiles the rest. Where this process then needs one of those kernels and does
+not find it in the cache, it waits for the helper and loads it from there; when the helper
+fails or exits without it, this process compiles it itself (slower, the same code). The
+helper exits when its kernels are done, or when this process exits (its stdin closes).
 """
 
 from __future__ import annotations
 
+import atexit
+import importlib
 import os
+import queue
+import subprocess
 import sys
+import threading
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -33,7 +45,7 @@ KERNEL_DIRS = ("geo", "nav", "outputs", "readers", "readers/ros", "sim")
 COMPILE_MESSAGE = "compiling the numerical kernels (first run only)"
 
 _callbacks: list[Callable[[], None]] = []
-_state = {"listening": False, "fired": False}
+_state = {"listening": False, "fired": False, "no_helper": False}
 
 
 def user_cache_dir(environ: Mapping[str, str] | None = None, platform: str | None = None) -> Path:
@@ -108,8 +120,10 @@ def on_compile(callback: Callable[[], None]) -> None:
 def suppress_compile_callbacks() -> None:
     """From now on in this process, compile callbacks are not called (for tests that compare
     a command's stderr line by line: with a cold cache the line would land in whichever test
-    compiles first)."""
+    compiles first); nor is a compile helper started (:func:`compile_in_helper`)."""
     _state["fired"] = True
+    _state["no_helper"] = True
+    _helper.plan = ""
 
 
 def compiling_elsewhere() -> None:
@@ -137,6 +151,7 @@ def _listen() -> None:
             disp = (ev.data or {}).get("dispatcher")
             mod = getattr(getattr(disp, "py_func", None), "__module__", "") or ""
             if mod.startswith("sinsnav."):
+                _start_helper()
                 _fire()
 
         def on_end(self, ev: Any) -> None:
@@ -155,3 +170,127 @@ def njit(func: Callable[..., Any] | None = None, **options: Any) -> Any:
     if func is None:
         return numba.njit(**options)
     return numba.njit(**options)(func)
+
+
+# ----- the compile helper -----
+
+HELPER_ENV = "SINSNAV_COMPILE_HELPER"  # "0": compile every kernel in this process
+HELPER_TIMEOUT_S = 600.0  # waiting longer for one kernel: stop the helper, compile here
+
+
+class _Helper:
+    def __init__(self) -> None:
+        self.plan = ""  # the module that lists the helper's kernels
+        self.proc: subprocess.Popen[str] | None = None
+        self.lines: queue.Queue[str | None] = queue.Queue()
+        self.done: set[str] = set()
+        self.ended = False
+
+
+_helper = _Helper()
+
+
+def compile_in_helper(plan: str) -> None:
+    """Plan a helper process for a cold cache: once this process compiles its first kernel
+    (never while the cache is warm), the helper compiles the kernels that the module ``plan``
+    lists (its ``kernels()``: (name, dispatcher, argument types) in the order this process
+    needs them) into the cache. Not done with ``SINSNAV_COMPILE_HELPER=0``, on one core, or
+    after :func:`suppress_compile_callbacks`."""
+    if not _state["no_helper"] and _helper.proc is None:
+        _helper.plan = plan
+        _listen()
+
+
+def _cores() -> int:
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity else os.cpu_count() or 1
+
+
+def _start_helper() -> None:
+    plan, _helper.plan = _helper.plan, ""
+    if not plan or os.environ.get(HELPER_ENV) == "0" or _cores() < 2:
+        return
+    code = "from sinsnav.jit import helper_main; helper_main()"
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", code, plan],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
+    except OSError:
+        return
+    _helper.proc = proc
+    atexit.register(stop_helper)
+    threading.Thread(target=_read_helper, args=(proc,), daemon=True).start()
+    for name, disp, _ in importlib.import_module(plan).kernels():
+        disp._cache = _HelperCache(disp._cache, name)
+
+
+def _read_helper(proc: subprocess.Popen[str]) -> None:
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        _helper.lines.put(line.strip())
+    _helper.lines.put(None)
+
+
+def _wait_for(name: str) -> bool:
+    """Whether the helper compiled the kernel ``name`` (waiting while it works on it)."""
+    while name not in _helper.done and not _helper.ended:
+        try:
+            line = _helper.lines.get(timeout=HELPER_TIMEOUT_S)
+        except queue.Empty:
+            line = None
+        if line is None:  # the helper exited (or took too long)
+            _helper.ended = True
+            stop_helper()
+        else:
+            _helper.done.add(line)
+    return name in _helper.done
+
+
+class _HelperCache:
+    """A kernel's numba cache that, on a miss, waits for the helper to compile the kernel
+    and looks again."""
+
+    def __init__(self, cache: Any, name: str) -> None:
+        self._cache = cache
+        self._name = name
+
+    def load_overload(self, sig: Any, target_context: Any) -> Any:
+        cres = self._cache.load_overload(sig, target_context)
+        if cres is None and _wait_for(self._name):
+            cres = self._cache.load_overload(sig, target_context)
+        return cres
+
+    def __getattr__(self, attr: str) -> Any:
+        return getattr(self._cache, attr)
+
+
+def stop_helper() -> None:
+    """End the compile helper (if one runs) and wait for it to exit."""
+    proc, _helper.proc = _helper.proc, None
+    if proc is None:
+        return
+    if proc.stdin is not None:
+        proc.stdin.close()  # the helper's signal to stop
+    try:
+        proc.wait(timeout=5)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def helper_main(plan: str | None = None) -> None:
+    """The helper process: compile the plan's kernels into the cache, printing each one's
+    name when done; exit as soon as stdin closes (the parent is done or gone)."""
+
+    def watch_parent() -> None:
+        sys.stdin.read()
+        os._exit(1)
+
+    threading.Thread(target=watch_parent, daemon=True).start()
+    for name, disp, sig in importlib.import_module(plan or sys.argv[1]).kernels():
+        disp.compile(sig)
+        print(name, flush=True)

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from sinsnav import jit
+from sinsnav.nav import first_run
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ROOT / "sample_logs" / "short.bin"
@@ -75,6 +76,11 @@ def test_a_cold_cache_says_once_that_it_compiles(tmp_path):
     assert lines.count(NOTICE) == 1, r.stderr
     assert lines.index(NOTICE) < len(lines) - 1  # before the log's own line
     assert any(f.suffix == ".nbi" for f in cold.rglob("*"))  # the cache was filled
+    # the compile helper's kernels were compiled once each: for the argument types the
+    # pipeline calls them with (a mismatch would compile a second specialisation here)
+    for name, disp, _ in first_run.kernels():
+        stem = f"{disp.py_func.__module__.rsplit('.', 1)[-1]}.{name}-"
+        assert len([f for f in cold.rglob(f"{stem}*.nbc")]) == 1, name
     warm = _process(cold, tmp_path / "out", SHORT)
     assert warm.returncode == 0 and NOTICE not in warm.stderr, warm.stderr
     # Batch workers compile in their own processes; the parent says it once. One kernel
@@ -122,3 +128,77 @@ def test_command_line_compiles_at_a_cheap_level_unless_told(given, want):
     assert r.returncode == 0, r.stderr
     level, opt = r.stdout.split()
     assert level == want and opt == want
+
+
+# ----- the compile helper (a second process compiling into the cache on a cold first run) -----
+
+PLAN = """
+import sys, time
+from numba import njit, types
+
+@njit(cache=True)
+def f(x):
+    return x + 1
+
+def kernels():
+    if sys.argv[:1] == ["-c"] and {sleep}:  # in the helper only
+        time.sleep(60)
+    return [("f", f, ({sig},))]
+"""
+
+
+@pytest.fixture
+def helper_plan(tmp_path, monkeypatch):
+    """Write a plan module (one tiny kernel) importable here and by the helper; returns a
+    function that starts the helper on it (as this process's first compilation would)."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(tmp_path), *sys.path]))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(jit, "_helper", jit._Helper())
+    monkeypatch.setitem(jit._state, "no_helper", False)
+    monkeypatch.delenv(jit.HELPER_ENV, raising=False)
+    import numba
+
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path / "numba"))
+
+    def start(name: str, sig: str = "types.int64", sleep: bool = False):
+        (tmp_path / f"{name}.py").write_text(PLAN.format(sig=sig, sleep=sleep))
+        jit.compile_in_helper(name)
+        jit._start_helper()
+        assert jit._helper.proc is not None
+        return __import__(name), jit._helper.proc
+
+    yield start
+    jit.stop_helper()
+
+
+def test_the_helper_compiles_and_this_process_loads(helper_plan):
+    mod, proc = helper_plan("plan_ok")
+    assert mod.f(1) == 2
+    # loaded from the cache the helper wrote, not compiled here
+    assert sum(mod.f.stats.cache_hits.values()) == 1, mod.f.stats
+    assert not mod.f.stats.cache_misses
+    assert proc.wait(timeout=60) == 0
+
+
+def test_a_failed_helper_leaves_the_compiling_here(helper_plan):
+    # the helper cannot compile f for a string: it exits without it, and f is compiled here
+    mod, proc = helper_plan("plan_bad", sig="types.unicode_type")
+    assert mod.f(1) == 2
+    assert sum(mod.f.stats.cache_misses.values()) == 1, mod.f.stats
+    assert proc.poll() not in (None, 0)
+    assert jit._helper.proc is None  # reaped
+
+
+def test_the_helper_stops_with_this_process(helper_plan):
+    _, proc = helper_plan("plan_slow", sleep=True)
+    assert proc.poll() is None
+    jit.stop_helper()  # as at exit: the helper does not outlive this process
+    assert proc.poll() is not None and jit._helper.proc is None
+
+
+def test_no_helper_when_switched_off(helper_plan, monkeypatch):
+    monkeypatch.setenv(jit.HELPER_ENV, "0")
+    jit.compile_in_helper("plan_never")
+    jit._start_helper()
+    assert jit._helper.proc is None

@@ -125,9 +125,14 @@ def skew3(v):
 
 @njit(cache=True)
 def _skew_rows(v):
+    # element by element: out[i] = skew3(v[i]) would compile numba's shape-mismatch error
+    # message, with its string formatting, on a cold cache
     out = np.empty((v.shape[0], 3, 3))
     for i in range(v.shape[0]):
-        out[i] = skew3(v[i])
+        m = skew3(v[i])
+        for r in range(3):
+            for c in range(3):
+                out[i, r, c] = m[r, c]
     return out
 
 

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from ..config import ImuModel
 from ..errors import EstimationError
@@ -32,7 +33,7 @@ from ..geo import earth
 from .error_model import noise_psd
 from .measurements import measure
 from .states import ATT, N_STATES
-from .strapdown import propagate_epochs, quat_mat, quat_mult, rotvec_quat
+from .strapdown import _put, _qmul, _rv_quat, propagate_epochs, quat_mat
 
 # After this long without an accepted GNSS position, a rejected fix is taken as evidence that
 # the inertial solution, not the receiver, has drifted: the position and velocity covariance is
@@ -197,11 +198,18 @@ def apply_correction(nav: np.ndarray, ba: np.ndarray, bg: np.ndarray, dx: np.nda
     nav[0] = lat - dx[0] / (rm + h)
     nav[1] = nav[1] - dx[1] / ((rn + h) * np.cos(lat))
     nav[2] = h + dx[2]
-    nav[3:6] -= dx[3:6]
-    q = quat_mult(rotvec_quat(-dx[6:9]), nav[6:10])
-    nav[6:10] = q / np.sqrt(np.sum(q * q))
-    ba += dx[9:12]
-    bg += dx[12:15]
+    # on scalars (slice arithmetic compiles numba's array-expression and shape-check machinery
+    # on a cold cache), the same operations in the same order: quat_mult(rotvec_quat(-dx[6:9]),
+    # q) normalised by the square root of np.sum(q * q), which adds from 0.0 left to right
+    for k in range(3, 6):
+        nav[k] = nav[k] - dx[k]
+    r0, r1, r2, r3 = _rv_quat(-dx[6], -dx[7], -dx[8])
+    q0, q1, q2, q3 = _qmul(r0, r1, r2, r3, nav[6], nav[7], nav[8], nav[9])
+    qs = np.sqrt(0.0 + q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    nav[6], nav[7], nav[8], nav[9] = q0 / qs, q1 / qs, q2 / qs, q3 / qs
+    for k in range(3):
+        ba[k] = ba[k] + dx[9 + k]
+        bg[k] = bg[k] + dx[12 + k]
 
 
 # status codes of _forward_kernel
@@ -222,6 +230,14 @@ def _reset(P: np.ndarray, nu: np.ndarray, R: np.ndarray, since: float) -> None:
         P[k, k] += dv
 
 
+@register_jitable
+def _put_row(dst: np.ndarray, k: int, src: np.ndarray) -> None:
+    """dst[k] = src, element by element (an array assignment compiles numba's shape-mismatch
+    error message, with its string formatting, on a cold cache)."""
+    for j in range(src.size):
+        dst[k, j] = src[j]
+
+
 Bundle = tuple[Any, ...]
 # The kernels' arguments travel in tuples (numba takes them as they are):
 #   imu_b  (t, gyro, accel, average)
@@ -234,7 +250,7 @@ Bundle = tuple[Any, ...]
 #          source, the innovation table
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _update_epoch(
     st: np.ndarray,
     fs: np.ndarray,
@@ -279,11 +295,12 @@ def _update_epoch(
         if not accept and resets[s]:
             n = st[_S_REJ]
             if n == rej.shape[0]:
-                rej[:-1] = rej[1:].copy()
+                _put(rej[:-1], rej[1:])  # row r from row r + 1, read before it is written
                 n -= 1
             half = rej.shape[1] // 2
-            rej[n, :m] = nu
-            rej[n, half : half + m] = np.sqrt(np.diag(R))
+            for c in range(m):
+                rej[n, c] = nu[c]
+                rej[n, half + c] = np.sqrt(R[c, c])
             st[_S_REJ] = n + 1
             if row[ROW_CONSISTENT] == 0.0:
                 st[_S_CHAIN] = 0
@@ -294,9 +311,9 @@ def _update_epoch(
                 _reset(P, nu, R, since)
                 # The inflation is process noise of the interval ending here: the prior must
                 # say so, or the RTS pass (which divides by the prior) is no longer valid.
-                p_prior[e] = P
+                _put(p_prior[e], P)
                 if e == 0:
-                    p_post[0] = P
+                    _put(p_post[0], P)
                 S = H @ P @ H.T + R
                 Sinv = np.linalg.inv(S)
                 accept = True
@@ -326,9 +343,12 @@ def _update_epoch(
         dx = K @ nu
         IKH = np.eye(N_STATES) - K @ H
         Pn = IKH @ P @ IKH.T + K @ R @ K.T
-        P[:, :] = 0.5 * (Pn + Pn.T)
+        for r in range(N_STATES):
+            for c in range(N_STATES):
+                P[r, c] = 0.5 * (Pn[r, c] + Pn[c, r])  # 0.5 * (Pn + Pn.T)
         apply_correction(nav, ba, bg, dx)
-        dx_total += dx
+        for k in range(N_STATES):
+            dx_total[k] = dx_total[k] + dx[k]
         updated = True
     if not updated:
         return _GO_ON
@@ -337,11 +357,11 @@ def _update_epoch(
     for k in range(N_STATES):
         if P[k, k] <= 0:
             return _NOT_PD
-    p_post[e] = P
-    hist_nav[e] = nav
-    dx_hist[e] = dx_total
-    hba[e] = ba
-    hbg[e] = bg
+    _put(p_post[e], P)
+    _put_row(hist_nav, e, nav)
+    _put_row(dx_hist, e, dx_total)
+    _put_row(hba, e, ba)
+    _put_row(hbg, e, bg)
     return _GO_ON
 
 
@@ -403,8 +423,8 @@ def _forward_kernel(
                 c_hold,
             )
             for e in range(e_cur + 1, e_next + 1):
-                hba[e] = ba
-                hbg[e] = bg
+                _put_row(hba, e, ba)
+                _put_row(hbg, e, bg)
             st[_S_AT_EPOCH] = e_next
             if not (np.isfinite(P).all() and np.isfinite(nav).all()):
                 return _NONFINITE_PROP

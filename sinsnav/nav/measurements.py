@@ -26,6 +26,7 @@ from typing import Protocol
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 from numpy.typing import ArrayLike
 
 from ..geo import earth
@@ -289,6 +290,15 @@ def _evaluate(src: _Source, j: int, ctx: EpochContext) -> Model:
     return model
 
 
+@register_jitable
+def _put_at(dst: np.ndarray, r0: int, c0: int, src: np.ndarray) -> None:
+    """dst[r0:, c0:] = src (2-D), element by element: a slice assignment compiles numba's
+    shape-mismatch error message, with its string formatting, on a cold cache."""
+    for r in range(src.shape[0]):
+        for c in range(src.shape[1]):
+            dst[r0 + r, c0 + c] = src[r, c]
+
+
 @njit(cache=True)
 def _gnss_pos(
     row: np.ndarray, par: np.ndarray, t_ep: float, nav: np.ndarray, c_nb: np.ndarray
@@ -306,7 +316,7 @@ def _gnss_pos(
     H = np.zeros((3, N_STATES))
     for k in range(3):
         H[k, k] = 1.0
-    H[:, 6:9] = -skew3(lever_n)
+    _put_at(H, 0, 6, -skew3(lever_n))
     return nu, H, np.diag(row[4:7] ** 2)
 
 
@@ -335,8 +345,8 @@ def _gnss_vel(
     H = np.zeros((3, N_STATES))
     for k in range(3):
         H[k, 3 + k] = 1.0
-    H[:, 6:9] = -skew3(lever_v)
-    H[:, 12:15] = -(c_nb @ skew3(lever))
+    _put_at(H, 0, 6, -skew3(lever_v))
+    _put_at(H, 0, 12, -(c_nb @ skew3(lever)))
     return nu, H, np.diag(row[4:7] ** 2)
 
 
@@ -363,8 +373,8 @@ def _zero_rate(row: np.ndarray, nav: np.ndarray, c_nb: np.ndarray, omega_b: np.n
     w_n = c_nb @ (omega_b + row[1:4])
     w_ie_d = -earth.OMEGA_IE * np.sin(nav[0])
     H = np.zeros((1, N_STATES))
-    H[0, 12:15] = c_nb[2, :]  # the gyro drift residual, body axes
-    H[0, 6:9] = -skew3(w_n)[2, :]  # (I + [psi x]) rotates the rate
+    _put_at(H, 0, 12, c_nb[2:3, :])  # the gyro drift residual, body axes
+    _put_at(H, 0, 6, -skew3(w_n)[2:3, :])  # (I + [psi x]) rotates the rate
     return np.array([w_n[2] - w_ie_d]), H, np.full((1, 1), row[4] ** 2)
 
 
@@ -374,9 +384,9 @@ def _vehicle_vel(mat_vb: np.ndarray, nav: np.ndarray, c_nb: np.ndarray) -> Model
     c_vn = mat_vb @ c_nb.T
     v = nav[3:6].copy()
     H = np.zeros((3, N_STATES))
-    H[:, 3:6] = c_vn
+    _put_at(H, 0, 3, c_vn)
     # v_n = (I - [psi x]) v_n (true) with the tilt error psi: d(C_vn v)/d psi = C_vn [v x]
-    H[:, 6:9] = c_vn @ skew3(v)
+    _put_at(H, 0, 6, c_vn @ skew3(v))
     return c_vn @ v, H, np.zeros((0, 0))
 
 
