@@ -17,12 +17,13 @@ imports numba) points ``NUMBA_CACHE_DIR`` at a user cache folder instead,
 one of sinsnav's kernels (a cache miss); the command line prints one line for it, and asks
 for a cheaper optimisation level (:func:`prefer_fast_compile`).
 
-A cold cache is compiled on two cores: :func:`compile_in_helper` names kernels that one
-helper process compiles into the cache, started at this process's first compilation, while
-this process compiles the rest. Where this process then needs one of those kernels and does
-not find it in the cache, it waits for the helper and loads it from there; when the helper
-fails or exits without it, this process compiles it itself (slower, the same code). The
-helper exits when its kernels are done, or when this process exits (its stdin closes).
+A cold cache is compiled on two cores where one is idle: :func:`compile_in_helper` names
+kernels that one helper process compiles into the cache, started at this process's first
+compilation, while this process compiles the rest. Where this process then needs one of
+those kernels and does not find it in the cache, it waits for the helper and loads it from
+there; when the helper fails or exits without it, this process compiles it itself (slower,
+the same code). The helper exits when its kernels are done, or when this process exits (its
+stdin closes).
 """
 
 from __future__ import annotations
@@ -194,8 +195,8 @@ def compile_in_helper(plan: str) -> None:
     """Plan a helper process for a cold cache: once this process compiles its first kernel
     (never while the cache is warm), the helper compiles the kernels that the module ``plan``
     lists (its ``kernels()``: (name, dispatcher, argument types) in the order this process
-    needs them) into the cache. Not done with ``SINSNAV_COMPILE_HELPER=0``, on one core, or
-    after :func:`suppress_compile_callbacks`."""
+    needs them) into the cache. Not done with ``SINSNAV_COMPILE_HELPER=0``, on one core, on a
+    machine whose load leaves no core idle, or after :func:`suppress_compile_callbacks`."""
     if not _state["no_helper"] and _helper.proc is None:
         _helper.plan = plan
         _listen()
@@ -206,9 +207,19 @@ def _cores() -> int:
     return len(affinity(0)) if affinity else os.cpu_count() or 1
 
 
+def _core_free() -> bool:
+    """Whether a second core is free for the helper: two or more cores, and the load average
+    (last minute) leaves one idle. On a busy machine the helper would only add its share of
+    duplicated work (its own start-up and numba's library functions, about 20 % more CPU)."""
+    cores = _cores()
+    getloadavg = getattr(os, "getloadavg", None)
+    load = getloadavg()[0] if getloadavg else 0.0
+    return cores >= 2 and load <= cores - 1
+
+
 def _start_helper() -> None:
     plan, _helper.plan = _helper.plan, ""
-    if not plan or os.environ.get(HELPER_ENV) == "0" or _cores() < 2:
+    if not plan or os.environ.get(HELPER_ENV) == "0" or not _core_free():
         return
     code = "from sinsnav.jit import helper_main; helper_main()"
     try:

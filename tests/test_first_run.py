@@ -157,6 +157,8 @@ def helper_plan(tmp_path, monkeypatch):
     monkeypatch.setattr(jit, "_helper", jit._Helper())
     monkeypatch.setitem(jit._state, "no_helper", False)
     monkeypatch.delenv(jit.HELPER_ENV, raising=False)
+    monkeypatch.setattr(jit, "_cores", lambda: 2)
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.5, 0.5, 0.5))  # a core idle
     import numba
 
     monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path / "numba"))
@@ -199,6 +201,18 @@ def test_the_helper_stops_with_this_process(helper_plan):
 
 def test_no_helper_when_switched_off(helper_plan, monkeypatch):
     monkeypatch.setenv(jit.HELPER_ENV, "0")
+    jit.compile_in_helper("plan_never")
+    jit._start_helper()
+    assert jit._helper.proc is None
+
+
+def test_no_helper_without_an_idle_core(helper_plan, monkeypatch):
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.5, 1.0, 1.0))  # both cores busy
+    jit.compile_in_helper("plan_never")
+    jit._start_helper()
+    assert jit._helper.proc is None
+    monkeypatch.setattr(jit, "_cores", lambda: 1)
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
     jit.compile_in_helper("plan_never")
     jit._start_helper()
     assert jit._helper.proc is None
