@@ -175,7 +175,8 @@ def njit(func: Callable[..., Any] | None = None, **options: Any) -> Any:
 
 # ----- the compile helper -----
 
-HELPER_ENV = "SINSNAV_COMPILE_HELPER"  # "0": compile every kernel in this process
+# "0": compile every kernel in this process; "1": a helper even on a busy machine (2+ cores)
+HELPER_ENV = "SINSNAV_COMPILE_HELPER"
 HELPER_TIMEOUT_S = 600.0  # waiting longer for one kernel: stop the helper, compile here
 
 
@@ -196,7 +197,8 @@ def compile_in_helper(plan: str) -> None:
     (never while the cache is warm), the helper compiles the kernels that the module ``plan``
     lists (its ``kernels()``: (name, dispatcher, argument types) in the order this process
     needs them) into the cache. Not done with ``SINSNAV_COMPILE_HELPER=0``, on one core, on a
-    machine whose load leaves no core idle, or after :func:`suppress_compile_callbacks`."""
+    machine whose load leaves no core idle (unless ``SINSNAV_COMPILE_HELPER=1``), or after
+    :func:`suppress_compile_callbacks`."""
     if not _state["no_helper"] and _helper.proc is None:
         _helper.plan = plan
         _listen()
@@ -212,6 +214,8 @@ def _core_free() -> bool:
     (last minute) leaves one idle. On a busy machine the helper would only add its share of
     duplicated work (its own start-up and numba's library functions, about 20 % more CPU)."""
     cores = _cores()
+    if cores >= 2 and os.environ.get(HELPER_ENV) == "1":
+        return True
     getloadavg = getattr(os, "getloadavg", None)
     load = getloadavg()[0] if getloadavg else 0.0
     return cores >= 2 and load <= cores - 1

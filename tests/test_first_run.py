@@ -58,8 +58,10 @@ def test_package_folders_are_writable_here():
     assert jit.cache_dir_for({}) is None
 
 
-def _process(cache: Path, out: Path, *logs: Path, jobs: int | None = None):
+def _process(cache: Path, out: Path, *logs: Path, jobs: int | None = None, helper: bool = True):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    if not helper:
+        env[jit.HELPER_ENV] = "0"
     cmd = [SINSNAV, "process", *map(str, logs), "-o", str(out), "--force"]
     if jobs:
         cmd += ["-j", str(jobs)]
@@ -70,14 +72,29 @@ def _process(cache: Path, out: Path, *logs: Path, jobs: int | None = None):
 def test_a_cold_cache_says_once_that_it_compiles(tmp_path):
     cold = tmp_path / "numba"
     cold.mkdir()
-    r = _process(cold, tmp_path / "out", SHORT)
+    # the compile helper's kernels first (as the helper compiles them), then the run without a
+    # helper: it must find them for the argument types it calls them with
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cold), NUMBA_OPT=jit.CLI_OPT_LEVEL)
+    code = "from sinsnav.jit import helper_main; helper_main()"
+    helper = subprocess.Popen(
+        [sys.executable, "-c", code, "sinsnav.nav.first_run"],
+        env=env,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    out = helper.stdout.read()  # until the helper exits
+    helper.stdin.close()
+    assert helper.wait(timeout=60) == 0
+    assert out.split() == [name for name, _, _ in first_run.kernels()]
+    r = _process(cold, tmp_path / "out", SHORT, helper=False)
     assert r.returncode == 0, r.stderr
     lines = r.stderr.splitlines()
     assert lines.count(NOTICE) == 1, r.stderr
     assert lines.index(NOTICE) < len(lines) - 1  # before the log's own line
     assert any(f.suffix == ".nbi" for f in cold.rglob("*"))  # the cache was filled
-    # the compile helper's kernels were compiled once each: for the argument types the
-    # pipeline calls them with (a mismatch would compile a second specialisation here)
+    # the helper's kernels compiled once each (a signature that does not match the pipeline's
+    # call would have made the run compile a second specialisation)
     for name, disp, _ in first_run.kernels():
         stem = f"{disp.py_func.__module__.rsplit('.', 1)[-1]}.{name}-"
         assert len([f for f in cold.rglob(f"{stem}*.nbc")]) == 1, name
@@ -211,6 +228,8 @@ def test_no_helper_without_an_idle_core(helper_plan, monkeypatch):
     jit.compile_in_helper("plan_never")
     jit._start_helper()
     assert jit._helper.proc is None
+    monkeypatch.setenv(jit.HELPER_ENV, "1")  # asked for: even so
+    assert jit._core_free()
     monkeypatch.setattr(jit, "_cores", lambda: 1)
     monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
     jit.compile_in_helper("plan_never")
