@@ -5,12 +5,15 @@ compiled; the warm runs then use that folder's cache. All runs are fresh process
 installed command on ``sample_logs/short.bin`` with ``--force`` (never the up-to-date skip).
 Prints the wall time and the CPU time (user + system) of each run, the extra time of the
 cold run, whether it said "compiling the numerical kernels" (once), and the machine's load
-(at the start and at the end: on a shared machine, compare figures of one run only).
+(at the start and at the end: on a shared machine, compare figures of one run only). The CPU
+time includes the compile helper's (``sinsnav.jit.compile_in_helper``: it runs only where the
+load leaves a core idle; ``SINSNAV_COMPILE_HELPER=1`` forces it, ``=0`` turns it off).
 
 ``--kernels N`` adds one more cold run that records every numba compilation (numba's
 ``numba:compile`` events) and lists the N functions that took the most compile time, each
 with its own time only (the functions it compiled on the way subtracted) and how many
-specialisations (argument types) were compiled: where the first run's time goes.
+specialisations (argument types) were compiled: where the first run's time goes (in the
+`process` itself: a compile helper's share is not listed).
 
 Run:  python benchmarks/bench_first_run.py [--cold N] [--warm N] [--kernels N]
 """
