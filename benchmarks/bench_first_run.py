@@ -160,17 +160,18 @@ def main() -> None:
             f"CPU {', '.join(f'{c:.1f}' for _, c in runs)} s"
         )
 
-    show("cold cache (first run)", cold)
-    show("warm cache", warm)
-    w_cold = min(w for w, _ in cold)
-    c_cold = min(c for _, c in cold)
-    w_warm = min(w for w, _ in warm)
-    c_warm = min(c for _, c in warm)
-    print(
-        f"first-run extra (best cold - best warm): wall {w_cold - w_warm:.1f} s, "
-        f"CPU {c_cold - c_warm:.1f} s"
-    )
-    print(f"'{NOTICE}' lines: cold runs {notices['cold']}, warm runs {notices['warm']}")
+    if cold and warm:  # (--cold 0: the profile only)
+        show("cold cache (first run)", cold)
+        show("warm cache", warm)
+        w_cold = min(w for w, _ in cold)
+        c_cold = min(c for _, c in cold)
+        w_warm = min(w for w, _ in warm)
+        c_warm = min(c for _, c in warm)
+        print(
+            f"first-run extra (best cold - best warm): wall {w_cold - w_warm:.1f} s, "
+            f"CPU {c_cold - c_warm:.1f} s"
+        )
+        print(f"'{NOTICE}' lines: cold runs {notices['cold']}, warm runs {notices['warm']}")
     for line in profiled:
         print(line)
 
