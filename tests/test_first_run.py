@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from sinsnav import jit
+from sinsnav.nav import first_run
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ROOT / "sample_logs" / "short.bin"
@@ -57,8 +58,10 @@ def test_package_folders_are_writable_here():
     assert jit.cache_dir_for({}) is None
 
 
-def _process(cache: Path, out: Path, *logs: Path, jobs: int | None = None):
+def _process(cache: Path, out: Path, *logs: Path, jobs: int | None = None, helper: bool = True):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    if not helper:
+        env[jit.HELPER_ENV] = "0"
     cmd = [SINSNAV, "process", *map(str, logs), "-o", str(out), "--force"]
     if jobs:
         cmd += ["-j", str(jobs)]
@@ -69,12 +72,32 @@ def _process(cache: Path, out: Path, *logs: Path, jobs: int | None = None):
 def test_a_cold_cache_says_once_that_it_compiles(tmp_path):
     cold = tmp_path / "numba"
     cold.mkdir()
-    r = _process(cold, tmp_path / "out", SHORT)
+    # the compile helper's kernels first (as the helper compiles them), then the run without a
+    # helper: it must find them for the argument types it calls them with
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cold), NUMBA_OPT=jit.CLI_OPT_LEVEL)
+    code = "from sinsnav.jit import helper_main; helper_main()"
+    helper = subprocess.Popen(
+        [sys.executable, "-c", code, "sinsnav.nav.first_run"],
+        env=env,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    out = helper.stdout.read()  # until the helper exits
+    helper.stdin.close()
+    assert helper.wait(timeout=60) == 0
+    assert out.split() == [name for name, _, _ in first_run.kernels()]
+    r = _process(cold, tmp_path / "out", SHORT, helper=False)
     assert r.returncode == 0, r.stderr
     lines = r.stderr.splitlines()
     assert lines.count(NOTICE) == 1, r.stderr
     assert lines.index(NOTICE) < len(lines) - 1  # before the log's own line
     assert any(f.suffix == ".nbi" for f in cold.rglob("*"))  # the cache was filled
+    # the helper's kernels compiled once each (a signature that does not match the pipeline's
+    # call would have made the run compile a second specialisation)
+    for name, disp, _ in first_run.kernels():
+        stem = f"{disp.py_func.__module__.rsplit('.', 1)[-1]}.{name}-"
+        assert len([f for f in cold.rglob(f"{stem}*.nbc")]) == 1, name
     warm = _process(cold, tmp_path / "out", SHORT)
     assert warm.returncode == 0 and NOTICE not in warm.stderr, warm.stderr
     # Batch workers compile in their own processes; the parent says it once. One kernel
@@ -122,3 +145,93 @@ def test_command_line_compiles_at_a_cheap_level_unless_told(given, want):
     assert r.returncode == 0, r.stderr
     level, opt = r.stdout.split()
     assert level == want and opt == want
+
+
+# ----- the compile helper (a second process compiling into the cache on a cold first run) -----
+
+PLAN = """
+import sys, time
+from numba import njit, types
+
+@njit(cache=True)
+def f(x):
+    return x + 1
+
+def kernels():
+    if sys.argv[:1] == ["-c"] and {sleep}:  # in the helper only
+        time.sleep(60)
+    return [("f", f, ({sig},))]
+"""
+
+
+@pytest.fixture
+def helper_plan(tmp_path, monkeypatch):
+    """Write a plan module (one tiny kernel) importable here and by the helper; returns a
+    function that starts the helper on it (as this process's first compilation would)."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(tmp_path), *sys.path]))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(jit, "_helper", jit._Helper())
+    monkeypatch.setitem(jit._state, "no_helper", False)
+    monkeypatch.delenv(jit.HELPER_ENV, raising=False)
+    monkeypatch.setattr(jit, "_cores", lambda: 2)
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.5, 0.5, 0.5))  # a core idle
+    import numba
+
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path / "numba"))
+
+    def start(name: str, sig: str = "types.int64", sleep: bool = False):
+        (tmp_path / f"{name}.py").write_text(PLAN.format(sig=sig, sleep=sleep))
+        jit.compile_in_helper(name)
+        jit._start_helper()
+        assert jit._helper.proc is not None
+        return __import__(name), jit._helper.proc
+
+    yield start
+    jit.stop_helper()
+
+
+def test_the_helper_compiles_and_this_process_loads(helper_plan):
+    mod, proc = helper_plan("plan_ok")
+    assert mod.f(1) == 2
+    # loaded from the cache the helper wrote, not compiled here
+    assert sum(mod.f.stats.cache_hits.values()) == 1, mod.f.stats
+    assert not mod.f.stats.cache_misses
+    assert proc.wait(timeout=60) == 0
+
+
+def test_a_failed_helper_leaves_the_compiling_here(helper_plan):
+    # the helper cannot compile f for a string: it exits without it, and f is compiled here
+    mod, proc = helper_plan("plan_bad", sig="types.unicode_type")
+    assert mod.f(1) == 2
+    assert sum(mod.f.stats.cache_misses.values()) == 1, mod.f.stats
+    assert proc.poll() not in (None, 0)
+    assert jit._helper.proc is None  # reaped
+
+
+def test_the_helper_stops_with_this_process(helper_plan):
+    _, proc = helper_plan("plan_slow", sleep=True)
+    assert proc.poll() is None
+    jit.stop_helper()  # as at exit: the helper does not outlive this process
+    assert proc.poll() is not None and jit._helper.proc is None
+
+
+def test_no_helper_when_switched_off(helper_plan, monkeypatch):
+    monkeypatch.setenv(jit.HELPER_ENV, "0")
+    jit.compile_in_helper("plan_never")
+    jit._start_helper()
+    assert jit._helper.proc is None
+
+
+def test_no_helper_without_an_idle_core(helper_plan, monkeypatch):
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.5, 1.0, 1.0))  # both cores busy
+    jit.compile_in_helper("plan_never")
+    jit._start_helper()
+    assert jit._helper.proc is None
+    monkeypatch.setenv(jit.HELPER_ENV, "1")  # asked for: even so
+    assert jit._core_free()
+    monkeypatch.setattr(jit, "_cores", lambda: 1)
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    jit.compile_in_helper("plan_never")
+    jit._start_helper()
+    assert jit._helper.proc is None
