@@ -47,6 +47,39 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             item.add_marker(pytest.mark.corpus)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _kernel_cache_filled(tmp_path_factory) -> None:
+    """Fill numba's on-disk cache once per run, before the first test: the tests that run the
+    command in a subprocess check its stderr line by line and its time, and a subprocess that
+    meets a cold cache compiles (a minute on a loaded machine) and says so. Run one after
+    another, earlier in-process tests used to fill the cache for them; with pytest-xdist a
+    worker may start on those tests first. One simulated flight in every format, smoothed
+    in-process (what tests/readers/test_cross_format.py does), reaches every reader's and the
+    smoother's kernels. Under xdist the first worker does it, the others wait on the lock."""
+    import warnings
+
+    from filelock import FileLock
+
+    from sinsnav.pipeline import process_file
+    from sinsnav.sim import simulate_flight, write_simulation
+
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base  # one run's
+    done = shared / "kernel-cache-filled"
+    with FileLock(str(shared / "kernel-cache.lock")):
+        if done.exists():
+            return
+        d = tmp_path_factory.mktemp("kernels")
+        res = simulate_flight("short", 3, att=False)
+        for fmt in ("bin", "ulg", "bag", "mcap", "db3"):
+            name = "f_db3" if fmt == "db3" else f"f.{fmt}"  # a ROS 2 bag is a folder
+            paths = write_simulation(res, d / name, truth_rate_hz=10.0, fmt=fmt)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                process_file(paths["bin"], d / "out", config_file=paths["toml"])
+        done.touch()
+
+
 @pytest.fixture(scope="session")
 def short_flight():
     """The simulator's ``short`` scenario (3 min, 200 Hz MEMS IMU, 5 Hz GNSS, lever arm,
