@@ -55,7 +55,8 @@ def _kernel_cache_filled(tmp_path_factory) -> None:
     another, earlier in-process tests used to fill the cache for them; with pytest-xdist a
     worker may start on those tests first. One simulated flight in every format, smoothed
     in-process (what tests/readers/test_cross_format.py does), reaches every reader's and the
-    smoother's kernels. Under xdist the first worker does it, the others wait on the lock."""
+    smoother's kernels: about 5 s of CPU when the cache is warm already. Under xdist the first
+    worker does it, the others wait on the lock."""
     import warnings
 
     from filelock import FileLock
@@ -70,7 +71,8 @@ def _kernel_cache_filled(tmp_path_factory) -> None:
         if done.exists():
             return
         d = tmp_path_factory.mktemp("kernels")
-        res = simulate_flight("short", 3, att=False)
+        # a 50 Hz IMU: what a kernel compiles for is its argument types, not the flight's length
+        res = simulate_flight("short", 3, att=False, imu_rate_hz=50.0)
         for fmt in ("bin", "ulg", "bag", "mcap", "db3"):
             name = "f_db3" if fmt == "db3" else f"f.{fmt}"  # a ROS 2 bag is a folder
             paths = write_simulation(res, d / name, truth_rate_hz=10.0, fmt=fmt)
