@@ -48,18 +48,23 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 
 @pytest.fixture(scope="session", autouse=True)
-def _kernel_cache_filled(tmp_path_factory) -> None:
+def _kernel_cache_filled(request, tmp_path_factory) -> None:
     """Fill numba's on-disk cache once per run, before the first test: the tests that run the
     command in a subprocess check its stderr line by line and its time, and a subprocess that
     meets a cold cache compiles (a minute on a loaded machine) and says so. Run one after
     another, earlier in-process tests used to fill the cache for them; with pytest-xdist a
     worker may start on those tests first. One simulated flight in every format, smoothed
     in-process (what tests/readers/test_cross_format.py does), reaches every reader's and the
-    smoother's kernels: about 5 s of CPU when the cache is warm already. Under xdist the first
-    worker does it, the others wait on the lock."""
+    smoother's kernels: about 5 s of CPU when the cache is warm already, spent only where the
+    run holds a test from a module that imports subprocess. Under xdist the first worker does
+    it, the others wait on the lock."""
     import warnings
 
     from filelock import FileLock
+
+    # only a run with such a test pays for it (a one-file run of in-process tests does not)
+    if not any(hasattr(getattr(it, "module", None), "subprocess") for it in request.session.items):
+        return
 
     from sinsnav.pipeline import process_file
     from sinsnav.sim import simulate_flight, write_simulation
