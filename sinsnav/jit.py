@@ -239,8 +239,11 @@ def _start_helper() -> None:
     _helper.proc = proc
     atexit.register(stop_helper)
     threading.Thread(target=_read_helper, args=(proc,), daemon=True).start()
-    for name, disp, _ in importlib.import_module(plan).kernels():
-        disp._cache = _HelperCache(disp._cache, name)
+    try:
+        for name, disp, _ in importlib.import_module(plan).kernels():
+            disp._cache = _HelperCache(disp._cache, name)
+    except AttributeError:  # a numba whose dispatchers keep their cache elsewhere: no helper
+        stop_helper()
 
 
 def _read_helper(proc: subprocess.Popen[str]) -> None:
