@@ -25,15 +25,15 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from numba.extending import register_jitable
 
 from ..config import ImuModel
 from ..errors import EstimationError
 from ..geo import earth
 from .error_model import noise_psd
+from .linalg import copy1, copy2
 from .measurements import measure
 from .states import ATT, N_STATES
-from .strapdown import _put, _qmul, _rv_quat, propagate_epochs, quat_mat
+from .strapdown import _qmul, _rv_quat, propagate_epochs, quat_mat
 
 # After this long without an accepted GNSS position, a rejected fix is taken as evidence that
 # the inertial solution, not the receiver, has drifted: the position and velocity covariance is
@@ -230,14 +230,6 @@ def _reset(P: np.ndarray, nu: np.ndarray, R: np.ndarray, since: float) -> None:
         P[k, k] += dv
 
 
-@register_jitable
-def _put_row(dst: np.ndarray, k: int, src: np.ndarray) -> None:
-    """dst[k] = src, element by element (an array assignment compiles numba's shape-mismatch
-    error message, with its string formatting, on a cold cache)."""
-    for j in range(src.size):
-        dst[k, j] = src[j]
-
-
 Bundle = tuple[Any, ...]
 # The kernels' arguments travel in tuples (numba takes them as they are):
 #   imu_b  (t, gyro, accel, average)
@@ -295,7 +287,7 @@ def _update_epoch(
         if not accept and resets[s]:
             n = st[_S_REJ]
             if n == rej.shape[0]:
-                _put(rej[:-1], rej[1:])  # row r from row r + 1, read before it is written
+                copy2(rej[:-1], rej[1:])  # row r from row r + 1, read before it is written
                 n -= 1
             half = rej.shape[1] // 2
             for c in range(m):
@@ -311,9 +303,9 @@ def _update_epoch(
                 _reset(P, nu, R, since)
                 # The inflation is process noise of the interval ending here: the prior must
                 # say so, or the RTS pass (which divides by the prior) is no longer valid.
-                _put(p_prior[e], P)
+                copy2(p_prior[e], P)
                 if e == 0:
-                    _put(p_post[0], P)
+                    copy2(p_post[0], P)
                 S = H @ P @ H.T + R
                 Sinv = np.linalg.inv(S)
                 accept = True
@@ -357,11 +349,11 @@ def _update_epoch(
     for k in range(N_STATES):
         if P[k, k] <= 0:
             return _NOT_PD
-    _put(p_post[e], P)
-    _put_row(hist_nav, e, nav)
-    _put_row(dx_hist, e, dx_total)
-    _put_row(hba, e, ba)
-    _put_row(hbg, e, bg)
+    copy2(p_post[e], P)
+    copy1(hist_nav[e], nav)
+    copy1(dx_hist[e], dx_total)
+    copy1(hba[e], ba)
+    copy1(hbg[e], bg)
     return _GO_ON
 
 
@@ -423,8 +415,8 @@ def _forward_kernel(
                 c_hold,
             )
             for e in range(e_cur + 1, e_next + 1):
-                _put_row(hba, e, ba)
-                _put_row(hbg, e, bg)
+                copy1(hba[e], ba)
+                copy1(hbg[e], bg)
             st[_S_AT_EPOCH] = e_next
             if not (np.isfinite(P).all() and np.isfinite(nav).all()):
                 return _NONFINITE_PROP

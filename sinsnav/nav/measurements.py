@@ -26,12 +26,12 @@ from typing import Protocol
 
 import numpy as np
 from numba import njit
-from numba.extending import register_jitable
 from numpy.typing import ArrayLike
 
 from ..geo import earth
 from ..geo.rotations import skew3
 from .gates import GATE_1DOF, GATE_2DOF, GATE_3DOF
+from .linalg import copy2
 from .states import N_STATES
 
 # Floors on receiver-reported accuracies: receivers (u-blox in particular) report optimistic
@@ -283,15 +283,6 @@ def _evaluate(src: _Source, j: int, ctx: EpochContext) -> Model:
     return model
 
 
-@register_jitable
-def _put_at(dst: np.ndarray, r0: int, c0: int, src: np.ndarray) -> None:
-    """dst[r0:, c0:] = src (2-D), element by element: a slice assignment compiles numba's
-    shape-mismatch error message, with its string formatting, on a cold cache."""
-    for r in range(src.shape[0]):
-        for c in range(src.shape[1]):
-            dst[r0 + r, c0 + c] = src[r, c]
-
-
 @njit(cache=True)
 def _gnss_pos(
     row: np.ndarray, par: np.ndarray, t_ep: float, nav: np.ndarray, c_nb: np.ndarray
@@ -309,7 +300,7 @@ def _gnss_pos(
     H = np.zeros((3, N_STATES))
     for k in range(3):
         H[k, k] = 1.0
-    _put_at(H, 0, 6, -skew3(lever_n))
+    copy2(H[:, 6:9], -skew3(lever_n))
     return nu, H, np.diag(row[4:7] ** 2)
 
 
@@ -332,8 +323,8 @@ def _gnss_vel(
     H = np.zeros((3, N_STATES))
     for k in range(3):
         H[k, 3 + k] = 1.0
-    _put_at(H, 0, 6, -skew3(lever_v))
-    _put_at(H, 0, 12, -(c_nb @ skew3(lever)))
+    copy2(H[:, 6:9], -skew3(lever_v))
+    copy2(H[:, 12:15], -(c_nb @ skew3(lever)))
     return nu, H, np.diag(row[4:7] ** 2)
 
 
@@ -360,8 +351,8 @@ def _zero_rate(row: np.ndarray, nav: np.ndarray, c_nb: np.ndarray, omega_b: np.n
     w_n = c_nb @ (omega_b + row[1:4])
     w_ie_d = -earth.OMEGA_IE * np.sin(nav[0])
     H = np.zeros((1, N_STATES))
-    _put_at(H, 0, 12, c_nb[2:3, :])  # the gyro drift residual, body axes
-    _put_at(H, 0, 6, -skew3(w_n)[2:3, :])  # (I + [psi x]) rotates the rate
+    copy2(H[:, 12:15], c_nb[2:3, :])  # the gyro drift residual, body axes
+    copy2(H[:, 6:9], -skew3(w_n)[2:3, :])  # (I + [psi x]) rotates the rate
     return np.array([w_n[2] - w_ie_d]), H, np.full((1, 1), row[4] ** 2)
 
 
@@ -371,9 +362,9 @@ def _vehicle_vel(mat_vb: np.ndarray, nav: np.ndarray, c_nb: np.ndarray) -> Model
     c_vn = mat_vb @ c_nb.T
     v = nav[3:6].copy()
     H = np.zeros((3, N_STATES))
-    _put_at(H, 0, 3, c_vn)
+    copy2(H[:, 3:6], c_vn)
     # v_n = (I - [psi x]) v_n (true) with the tilt error psi: d(C_vn v)/d psi = C_vn [v x]
-    _put_at(H, 0, 6, c_vn @ skew3(v))
+    copy2(H[:, 6:9], c_vn @ skew3(v))
     return c_vn @ v, H, np.zeros((0, 0))
 
 

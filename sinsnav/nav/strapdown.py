@@ -29,6 +29,7 @@ from numba.extending import register_jitable
 
 from ..geo import earth
 from .error_model import continuous_f, discretize
+from .linalg import copy2
 
 NAV_SIZE = 10
 
@@ -260,14 +261,6 @@ def _interp_nav(out: Any, k: Any, a: Any, b: Any, w: Any) -> None:
         out[k, j] = out[k, j] / qn
 
 
-@register_jitable
-def _put(dst: Any, src: Any) -> None:
-    """dst[:, :] = src for two (n, m) arrays (dst may be a row of a 3-D array)."""
-    for r in range(src.shape[0]):
-        for c in range(src.shape[1]):
-            dst[r, c] = src[r, c]
-
-
 @njit(cache=True)
 def propagate_epochs(
     t: Any,
@@ -319,7 +312,7 @@ def propagate_epochs(
     prev = np.empty(NAV_SIZE)
     for e in range(e0, e1):
         if hold[e] and (e == 0 or not hold[e - 1]):
-            _put(c_hold, quat_mat(nav[6:10]))
+            copy2(c_hold, quat_mat(nav[6:10]))
         i0 = epoch_idx[e]
         i1 = epoch_idx[e + 1]
         t0 = t[i0]
@@ -351,9 +344,9 @@ def propagate_epochs(
         for r in range(n_s):
             for c in range(n_s):
                 P[r, c] = 0.5 * (Pn[r, c] + Pn[c, r])
-        _put(hist_phi[e], phi)
-        _put(hist_pprior[e + 1], P)
-        _put(hist_ppost[e + 1], P)
+        copy2(hist_phi[e], phi)
+        copy2(hist_pprior[e + 1], P)
+        copy2(hist_ppost[e + 1], P)
         for j in range(NAV_SIZE):
             hist_nav[e + 1, j] = nav[j]
     return out_k
