@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -201,6 +202,8 @@ def make_report(
     """
     from . import parallel
 
+    if importlib.util.find_spec("matplotlib") is None:  # before any work, not after it
+        raise SinsnavError(_NEEDS_MATPLOTLIB.format("No module named 'matplotlib'"))
     say = progress or (lambda _msg: None)
     prefix = Path(prefix)
     say(f"reading {prefix}.*")
@@ -261,13 +264,16 @@ def make_report(
     )
 
 
+_NEEDS_MATPLOTLIB = (
+    "the report needs matplotlib ({}); install it with `pip install sinsnav[report]`"
+)
+
+
 def _figures_module() -> Any:
     try:
         from . import figures
     except ImportError as err:
-        raise SinsnavError(
-            f"the report needs matplotlib ({err}); install it with `pip install sinsnav[report]`"
-        ) from err
+        raise SinsnavError(_NEEDS_MATPLOTLIB.format(err)) from err
     return figures
 
 

@@ -311,3 +311,18 @@ def test_process_and_info_do_not_import_matplotlib() -> None:
         "assert not bad, bad[:3]\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_without_matplotlib_the_report_says_so_before_any_work(tmp_path, monkeypatch) -> None:
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util,
+        "find_spec",
+        lambda name, *a: None if name == "matplotlib" else real(name, *a),
+    )
+    said: list[str] = []
+    with pytest.raises(SinsnavError, match=re.escape("pip install sinsnav[report]")):
+        make_report(tmp_path / "nothing", progress=said.append)  # no outputs there either
+    assert said == [] and not list(tmp_path.iterdir())  # nothing read, nothing written
