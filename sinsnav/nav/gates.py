@@ -1,6 +1,7 @@
 """The chi-square gates of the measurement updates (an innovation whose squared normalised
-size exceeds its gate is rejected): plain numbers in a module without numba, so that the
-report can draw them without loading the compiled measurement models."""
+size exceeds its gate is rejected), and the updates that observe heading: plain values in a
+module without numba, so that the report can use them without loading the compiled
+measurement models."""
 
 from __future__ import annotations
 
@@ -10,3 +11,7 @@ GATE_3DOF = 21.11
 GATE_2DOF = 18.42
 # chi-square 1-dof at 1 - 1e-4
 GATE_1DOF = 15.14
+
+# the sources that observe heading after the start, by the names of their updates (the
+# innovation table's ``source``), with the words the summary and the report use for them
+HEADING_AIDS = {"mag": "magnetometer", "nhc": "motion (ground vehicle)", "odometry": "odometry"}

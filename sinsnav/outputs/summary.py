@@ -13,6 +13,7 @@ import numpy as np
 from .. import __version__
 from ..config import SensorConfig
 from ..files import atomic_write, file_sha256
+from ..nav.gates import HEADING_AIDS
 from ..nav.inputs import NavInputs
 from ..nav.segments import MODEL_FAILURE_SIGMAS, SegmentSolution, Solved, model_failures
 from ..nav.solution import Joined, Solution
@@ -102,10 +103,6 @@ def speed_note(speed: dict[str, Any]) -> str | None:
         f"{speed['over_limit_s']:.1f} s (up to {speed['horizontal_max_mps']:.1f} m/s, p95 "
         f"{speed['horizontal_p95_mps']:.1f} m/s): it is not to be trusted there"
     )
-
-
-# the sources that observe heading after the start, by the names of their updates
-HEADING_AIDS = {"mag": "magnetometer", "nhc": "motion (ground vehicle)", "odometry": "odometry"}
 
 
 def _heading_aids(sg: SegmentSolution) -> dict[str, int]:

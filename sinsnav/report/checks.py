@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ..nav.gates import HEADING_AIDS
 from .data import FlightOutputs
 from .sources import ImuHealth
 
@@ -399,9 +400,28 @@ def heading_uncertainty(out: FlightOutputs) -> Check:
     )
 
 
-def unobservable_spans(obs: dict[str, Any] | None, duration_s: float) -> Check:
+def _aided_windows(obs: dict[str, Any], inn: Any) -> tuple[np.ndarray, list[str]]:
+    """Per window of the timeline: an accepted update of a heading aid (magnetometer, a ground
+    vehicle's motion or odometry: :data:`sinsnav.nav.gates.HEADING_AIDS`) falls inside it;
+    and the aids seen. Horizontal acceleration is not all that observes heading."""
+    t0, t1 = np.asarray(obs["t_start"], float), np.asarray(obs["t_end"], float)
+    if inn is None or not len(inn["source"]):
+        return np.zeros(t0.size, bool), []
+    src = np.asarray(inn["source"]).astype(str)
+    sel = np.isin(src, list(HEADING_AIDS)) & (np.asarray(inn["accepted"]) > 0)
+    t = np.sort(np.asarray(inn["time_s"], float)[sel])
+    aids = [HEADING_AIDS[k] for k in HEADING_AIDS if np.any(src[sel] == k)]
+    inside = np.searchsorted(t, t1, "right") > np.searchsorted(t, t0, "left")
+    return inside, aids
+
+
+def unobservable_spans(obs: dict[str, Any] | None, duration_s: float, inn: Any = None) -> Check:
+    """The longest run of windows where nothing observes the heading: no horizontal
+    acceleration change (``obs``) and no accepted update of a heading aid (``inn``, the
+    innovation table)."""
     crit = (
-        f"longest run of heading-unobservable windows: pass <= {UNOBS_SPAN_PASS_S:g} s, else warn"
+        f"longest run of heading-unobservable windows (no horizontal acceleration change and "
+        f"no heading aid): pass <= {UNOBS_SPAN_PASS_S:g} s, else warn"
     )
     if obs is None:
         return Check(
@@ -412,7 +432,9 @@ def unobservable_spans(obs: dict[str, Any] | None, duration_s: float) -> Check:
             "the observability analysis could not run",
             crit,
         )
-    t0, t1, un = obs["t_start"], obs["t_end"], obs["unobservable"]
+    t0, t1 = obs["t_start"], obs["t_end"]
+    aided, aids = _aided_windows(obs, inn)
+    un = np.asarray(obs["unobservable"], bool) & ~aided
     spans = []
     k = 0
     while k < un.size:
@@ -431,8 +453,12 @@ def unobservable_spans(obs: dict[str, Any] | None, duration_s: float) -> Check:
         f"longest {longest:.0f} s; {total:.0f} s of {duration_s:.0f} s "
         f"({100 * total / duration_s if duration_s else 0:.0f} %)"
     )
+    n_aided = int(np.sum(np.asarray(obs["unobservable"], bool) & aided))
+    if n_aided:
+        value += f"; {n_aided} window(s) without acceleration change aided by " + ", ".join(aids)
     detail = (
         "the heading was observable most of the time"
+        + (f" (acceleration changes, {', '.join(aids)})" if aids else "")
         if status == PASS
         else "long stretches without horizontal acceleration change: the heading drifted "
         "with the vertical gyro there (where the heading network, process --nn, applies)"
@@ -696,7 +722,7 @@ def run_checks(
         rejected_fraction(out),
         resets(out),
         heading_uncertainty(out),
-        unobservable_spans(obs, out.duration_s),
+        unobservable_spans(obs, out.duration_s, out.innovations),
         recording_gaps(out),
         imu_health(health, health_note),
         forward_vs_smoothed(out),

@@ -97,3 +97,29 @@ def test_pessimism_on_receiver_accuracies_warns_and_over_confidence_fails():
     assert c.status == C.FAIL and c.reason.endswith(": pessimistic")
     c = C.innovation_consistency(_nis(3.0, "receiver accuracy fields"))[0]
     assert c.status == C.FAIL and "pn RMS 3.00 outside 0.3-2.5" in c.reason
+
+
+def _timeline(n: int) -> dict:
+    t0 = 30.0 * np.arange(n)
+    return {"t_start": t0, "t_end": t0 + 30.0, "unobservable": np.ones(n, bool), "t_last": 30.0 * n}
+
+
+def test_a_heading_aid_observes_what_acceleration_does_not():
+    """A hover of 8 windows without acceleration change: unobservable for 240 s without aid;
+    a magnetometer accepted in the first 5 windows leaves the last 3 (90 s); rejected or
+    other updates do not count."""
+    obs = _timeline(8)
+    plain = C.unobservable_spans(obs, 240.0)
+    assert plain.status == C.WARN and plain.data["longest_s"] == 240.0
+    t = np.array([5.0, 35.0, 65.0, 95.0, 125.0, 155.0, 185.0, 215.0])
+    inn = {
+        "time_s": np.concatenate([t, t]),
+        "source": np.array(["mag"] * 5 + ["gnss_pos"] * 3 + ["gnss_pos"] * 5 + ["mag"] * 3),
+        "accepted": np.array([1] * 8 + [1] * 5 + [0] * 3),
+    }
+    c = C.unobservable_spans(obs, 240.0, inn)
+    assert c.status == C.WARN and c.data["spans"] == [(150.0, 240.0)]
+    assert "5 window(s) without acceleration change aided by magnetometer" in c.value
+    inn["accepted"][-3:] = 1  # the last three magnetometer updates accepted: all observed
+    c = C.unobservable_spans(obs, 240.0, inn)
+    assert c.status == C.PASS and c.data["longest_s"] == 0.0 and "magnetometer" in c.detail
