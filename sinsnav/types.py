@@ -216,7 +216,18 @@ class ImuData(_Series):
 
 
 @dataclass(frozen=True, eq=False)
-class GnssData(_Series):
+class _Positions(_Series):
+    """The fields of a position series: lat_deg, lon_deg (N,) WGS-84, height_m (N,) above
+    the subclass's ``height_datum``."""
+
+    time_us: IntArray
+    lat_deg: FloatArray
+    lon_deg: FloatArray
+    height_m: FloatArray
+
+
+@dataclass(frozen=True, eq=False)
+class GnssData(_Positions):
     """GNSS fixes of one receiver.
 
     time_us : (N,) log clock stamp of the fix as logged (receiver latency not removed).
@@ -229,10 +240,6 @@ class GnssData(_Series):
     gps_week, gps_tow_ms : GPS time where logged, -1 where not.
     """
 
-    time_us: IntArray
-    lat_deg: FloatArray
-    lon_deg: FloatArray
-    height_m: FloatArray
     vel_ned: FloatArray
     vel_valid: BoolArray
     fix_type: IntArray
@@ -340,14 +347,10 @@ class AttitudeRef(_Series):
 
 
 @dataclass(frozen=True, eq=False)
-class PositionRef(_Series):
+class PositionRef(_Positions):
     """The onboard estimator's position (and velocity where logged); height above
     ``height_datum``; NaN where a field is absent."""
 
-    time_us: IntArray
-    lat_deg: FloatArray
-    lon_deg: FloatArray
-    height_m: FloatArray
     vel_ned: _Filled[FloatArray] = _NOT_LOGGED
     height_datum: HeightDatum = HeightDatum.MSL
     name: str = "POS"

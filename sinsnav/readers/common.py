@@ -126,6 +126,12 @@ def order_by_time(t: np.ndarray, what: str, notes: Notes, glitches: bool = False
     return order[keep]
 
 
+def take(rows: np.ndarray, **columns: np.ndarray | None) -> dict[str, Any]:
+    """The columns at ``rows`` (a boolean mask or an index array), as keyword arguments of a
+    record type; a column that is None (not logged) stays None, so its field is filled."""
+    return {k: None if v is None else v[rows] for k, v in columns.items()}
+
+
 def _glitches(x: np.ndarray) -> np.ndarray:
     """Isolated values far outside their neighbours' order (see :func:`order_by_time`);
     the first and last value against the next two (a wider margin: a gap may be real)."""

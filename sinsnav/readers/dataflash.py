@@ -42,9 +42,10 @@ import math
 import mmap
 import os
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -64,7 +65,7 @@ from ..types import (
     PositionRef,
     find_gaps,
 )
-from .common import Notes, finish_stream, gnss_log_config
+from .common import Notes, finish_stream, gnss_log_config, take
 
 FORMAT_NAME = "ardupilot-dataflash"
 
@@ -84,29 +85,24 @@ HEAD2 = 0x95
 FMT_TYPE = 0x80
 FMT_LEN = 89  # 3 header bytes + B B n N Z
 
-# format char -> (numpy dtype, multiplier), after pymavlink DFReader.FORMAT_TO_STRUCT
+
+def _format_chars(spec: str) -> dict[str, tuple[Any, float | None]]:
+    """{char: (numpy dtype, multiplier or None)} from comma-separated "char dtype [multiplier]"."""
+    table: dict[str, tuple[Any, float | None]] = {}
+    for entry in spec.split(","):
+        ch, dtype, *mult = entry.split()
+        table[ch] = (dtype, float(mult[0]) if mult else None)
+    return table
+
+
+# format char -> (numpy dtype, multiplier), after pymavlink DFReader.FORMAT_TO_STRUCT, in its
+# order: "a" is 32 int16, the scaled integers carry their multiplier
 FORMAT_CHARS: dict[str, tuple[Any, float | None]] = {
     "a": (("<i2", (32,)), None),
-    "b": ("<i1", None),
-    "B": ("<u1", None),
-    "g": ("<f2", None),
-    "h": ("<i2", None),
-    "H": ("<u2", None),
-    "i": ("<i4", None),
-    "I": ("<u4", None),
-    "f": ("<f4", None),
-    "d": ("<f8", None),
-    "n": ("S4", None),
-    "N": ("S16", None),
-    "Z": ("S64", None),
-    "c": ("<i2", 0.01),
-    "C": ("<u2", 0.01),
-    "e": ("<i4", 0.01),
-    "E": ("<u4", 0.01),
-    "L": ("<i4", 1.0e-7),
-    "M": ("<i1", None),
-    "q": ("<i8", None),
-    "Q": ("<u8", None),
+    **_format_chars(
+        "b <i1, B <u1, g <f2, h <i2, H <u2, i <i4, I <u4, f <f4, d <f8, n S4, N S16, Z S64,"
+        " c <i2 0.01, C <u2 0.01, e <i4 0.01, E <u4 0.01, L <i4 1e-7, M <i1, q <i8, Q <u8"
+    ),
 }
 
 _STRING_CHARS = frozenset("nNZ")
@@ -945,22 +941,25 @@ def _build_gnss(log: DataFlashLog, notes: Notes) -> tuple[GnssData, ...]:
             keep &= ~bad_pos
         out.append(
             GnssData(
-                time_us=t[keep],
-                lat_deg=lat[keep],
-                lon_deg=lon[keep],
-                height_m=alt[keep],
-                vel_ned=vel[keep],
-                vel_valid=vel_valid[keep],
-                fix_type=fix[keep],
-                num_sats=None if sats is None else sats[keep],
+                **take(
+                    keep,
+                    time_us=t,
+                    lat_deg=lat,
+                    lon_deg=lon,
+                    height_m=alt,
+                    vel_ned=vel,
+                    vel_valid=vel_valid,
+                    fix_type=fix,
+                    num_sats=sats,
+                    undulation_m=acc["und"],
+                    h_acc_m=acc["hacc"],
+                    v_acc_m=acc["vacc"],
+                    s_acc_mps=acc["sacc"],
+                    yaw_deg=acc["yaw"],
+                    gps_week=week,
+                    gps_tow_ms=tow,
+                ),
                 height_datum=HeightDatum.MSL,
-                undulation_m=acc["und"][keep],
-                h_acc_m=acc["hacc"][keep],
-                v_acc_m=acc["vacc"][keep],
-                s_acc_mps=acc["sacc"][keep],
-                yaw_deg=acc["yaw"][keep],
-                gps_week=week[keep],
-                gps_tow_ms=tow[keep],
                 instance=inst,
                 name=series,
                 source=str(log.path),
@@ -1055,48 +1054,52 @@ def _accuracy_from_ubx3(
             acc[dst][ok] = np.where(a > 0, a, np.nan)
 
 
-def _build_mags(log: DataFlashLog, notes: Notes) -> tuple[MagData, ...]:
+_R = TypeVar("_R", MagData, BaroData)
+
+
+def _per_instance(
+    log: DataFlashLog,
+    notes: Notes,
+    record: type[_R],
+    sensor: tuple[str, tuple[str, ...]],
+    columns: Callable[[str, np.ndarray | None], dict[str, np.ndarray | None] | None],
+) -> tuple[_R, ...]:
+    """One ``record`` per instance of ``sensor`` (its message name, and the separate names
+    older logs number instances by) for which ``columns(name, mask)`` gives the record's
+    columns (None: not logged), stamps cleaned, sorted by instance."""
     out = []
-    for name, inst, series, mask in _instances(log, "MAG", ("MAG", "MAG2", "MAG3"), "I"):
-        if not all(log.has(name, c) for c in ("MagX", "MagY", "MagZ")):
+    for name, inst, series, mask in _instances(log, *sensor, "I"):
+        cols = columns(name, mask)
+        if cols is None:
             continue
         t = _time(log, name, mask)
-        m = np.column_stack([_col(log, name, c, mask) for c in ("MagX", "MagY", "MagZ")])
         keep = _clean_time(t, series, notes)
-        out.append(
-            MagData(
-                time_us=t[keep],
-                field_ut=m[keep] * _MILLIGAUSS_TO_UT,
-                instance=inst,
-                name=series,
-                source=str(log.path),
-            )
-        )
+        fields = take(keep, time_us=t, **cols)
+        out.append(record(**fields, instance=inst, name=series, source=str(log.path)))
     return tuple(sorted(out, key=lambda d: d.instance))
+
+
+def _build_mags(log: DataFlashLog, notes: Notes) -> tuple[MagData, ...]:
+    def logged(name: str, mask: np.ndarray | None) -> dict[str, np.ndarray | None] | None:
+        if not all(log.has(name, c) for c in ("MagX", "MagY", "MagZ")):
+            return None
+        m = np.column_stack([_col(log, name, c, mask) for c in ("MagX", "MagY", "MagZ")])
+        return {"field_ut": m * _MILLIGAUSS_TO_UT}
+
+    return _per_instance(log, notes, MagData, ("MAG", ("MAG", "MAG2", "MAG3")), logged)
 
 
 def _build_baros(log: DataFlashLog, notes: Notes) -> tuple[BaroData, ...]:
-    out = []
-    for name, inst, series, mask in _instances(log, "BARO", ("BARO", "BAR2", "BAR3"), "I"):
+    def logged(name: str, mask: np.ndarray | None) -> dict[str, np.ndarray | None] | None:
         if not log.has(name, "Alt"):
-            continue
-        t = _time(log, name, mask)
-        alt = _col(log, name, "Alt", mask)
-        press = _first_col(log, name, ("Press",), mask)
-        temp = _first_col(log, name, ("Temp",), mask)
-        keep = _clean_time(t, series, notes)
-        out.append(
-            BaroData(
-                time_us=t[keep],
-                alt_m=alt[keep],
-                pressure_pa=None if press is None else press[keep],
-                temperature_c=None if temp is None else temp[keep],
-                instance=inst,
-                name=series,
-                source=str(log.path),
-            )
-        )
-    return tuple(sorted(out, key=lambda d: d.instance))
+            return None
+        return {
+            "alt_m": _col(log, name, "Alt", mask),
+            "pressure_pa": _first_col(log, name, ("Press",), mask),
+            "temperature_c": _first_col(log, name, ("Temp",), mask),
+        }
+
+    return _per_instance(log, notes, BaroData, ("BARO", ("BARO", "BAR2", "BAR3")), logged)
 
 
 def _build_camera(log: DataFlashLog, notes: Notes) -> CameraEvents | None:
@@ -1127,9 +1130,7 @@ def _build_camera(log: DataFlashLog, notes: Notes) -> CameraEvents | None:
             )
         }
         return CameraEvents(
-            time_us=t[keep],
-            seq=seq[keep],
-            **{k: None if v is None else v[keep] for k, v in cols.items()},
+            **take(keep, time_us=t, seq=seq, **cols),
             name=name,
             source=str(log.path),
         )
@@ -1154,10 +1155,13 @@ def _build_attitude(log: DataFlashLog, notes: Notes) -> tuple[AttitudeRef, ...]:
         keep = _clean_time(t, name, notes)
         out.append(
             AttitudeRef(
-                time_us=t[keep],
-                roll_deg=_col(log, name, "Roll", mask)[keep],
-                pitch_deg=_col(log, name, "Pitch", mask)[keep],
-                yaw_deg=_col(log, name, "Yaw", mask)[keep],
+                **take(
+                    keep,
+                    time_us=t,
+                    roll_deg=_col(log, name, "Roll", mask),
+                    pitch_deg=_col(log, name, "Pitch", mask),
+                    yaw_deg=_col(log, name, "Yaw", mask),
+                ),
                 name=name,
                 source=str(log.path),
             )
@@ -1181,10 +1185,7 @@ def _build_position(log: DataFlashLog, notes: Notes) -> tuple[PositionRef, ...]:
             continue
         out.append(
             PositionRef(
-                time_us=t[keep],
-                lat_deg=lat[keep],
-                lon_deg=lon[keep],
-                height_m=alt[keep],
+                **take(keep, time_us=t, lat_deg=lat, lon_deg=lon, height_m=alt),
                 height_datum=HeightDatum.MSL,
                 name=name,
                 source=str(log.path),

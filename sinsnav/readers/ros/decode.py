@@ -346,33 +346,30 @@ def _strings(t: RawTopic) -> list[str]:
     return out
 
 
+def _layout(spec: str) -> list[tuple[str, str, int]]:
+    """(name, kind, count) fields from comma-separated "name [count]kind": "lla 3f8" is three
+    float64, "status i1" one int8, "child str" a string."""
+    fields = []
+    for entry in spec.split(","):
+        name, kind = entry.split()
+        digits = len(kind) - len(kind.lstrip("0123456789"))
+        fields.append((name, kind[digits:], int(kind[:digits] or 1)))
+    return fields
+
+
 # a twist with its covariance (TwistWithCovariance)
-_TWIST_COV = [("lin", "f8", 3), ("ang", "f8", 3), ("cov", "f8", 36)]
+_TWIST_COV = _layout("lin 3f8, ang 3f8, cov 36f8")
 
-
-# per type: the layout after the header, (ROS 1, CDR): list of (name, kind, count)
+# per type: the layout after the header, (ROS 1, CDR)
 _LAYOUTS: dict[str, list[tuple[str, str, int]]] = {
-    IMU_T: [
-        ("q", "f8", 4),
-        ("ocov", "f8", 9),
-        ("gyro", "f8", 3),
-        ("gcov", "f8", 9),
-        ("acc", "f8", 3),
-        ("acov", "f8", 9),
-    ],
-    FIX_T: [
-        ("status", "i1", 1),
-        ("service", "u2", 1),
-        ("lla", "f8", 3),
-        ("cov", "f8", 9),
-        ("cov_type", "u1", 1),
-    ],
-    MAG_T: [("field", "f8", 3), ("cov", "f8", 9)],
-    TEMP_T: [("temp", "f8", 1), ("var", "f8", 1)],
-    TWIST_T: [("lin", "f8", 3), ("ang", "f8", 3)],
+    IMU_T: _layout("q 4f8, ocov 9f8, gyro 3f8, gcov 9f8, acc 3f8, acov 9f8"),
+    FIX_T: _layout("status i1, service u2, lla 3f8, cov 9f8, cov_type u1"),
+    MAG_T: _layout("field 3f8, cov 9f8"),
+    TEMP_T: _layout("temp f8, var f8"),
+    TWIST_T: _layout("lin 3f8, ang 3f8"),
     TWISTC_T: _TWIST_COV,
     # child_frame_id, pose (position, orientation, covariance), twist (linear, angular, cov.)
-    ODOM_T: [("child", "str", 1), ("pose", "f8", 7), ("pcov", "f8", 36), *_TWIST_COV],
+    ODOM_T: [*_layout("child str, pose 7f8, pcov 36f8"), *_TWIST_COV],
 }
 
 
