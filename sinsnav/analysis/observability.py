@@ -63,6 +63,11 @@ PAPER_TAU_A_S = 100.0  # s, the paper's accelerometer-bias correlation time
 PAPER_TAU_W_S = 3600.0  # s, the paper's gyro-drift correlation time
 DEFAULT_TIME_UNIT = 30.0  # s
 DEFAULT_TOL = 1e-8  # relative to the largest singular value
+# the defaults of the flight criteria (unobservable_mask, heading_observability): windows of
+# WINDOW_S, sub-segment means over SEGMENT_S, a change of MIN_CHANGE_MPS2 in specific force
+WINDOW_S = 30.0  # s
+SEGMENT_S = 5.0  # s
+MIN_CHANGE_MPS2 = 0.5  # m/s^2
 
 Segment = tuple[np.ndarray, np.ndarray]  # (A, C)
 
@@ -501,7 +506,11 @@ def _fh_change(t, f_n, window_s, segment_s):
 
 
 def unobservable_mask(
-    t, f_n, window_s: float = 30.0, segment_s: float = 5.0, min_change: float = 0.5
+    t,
+    f_n,
+    window_s: float = WINDOW_S,
+    segment_s: float = SEGMENT_S,
+    min_change: float = MIN_CHANGE_MPS2,
 ) -> np.ndarray:
     """Per sample: True where heading counts as unobservable (the network may be applied).
 
@@ -554,13 +563,13 @@ def heading_observability(
     t,
     f_n,
     mat_nb,
-    window_s: float = 30.0,
+    window_s: float = WINDOW_S,
     *,
     tau_a: float = PAPER_TAU_A_S,
     tau_w: float = PAPER_TAU_W_S,
-    segment_s: float = 5.0,
+    segment_s: float = SEGMENT_S,
     step_s: float = 1.0,
-    min_change: float = 0.5,
+    min_change: float = MIN_CHANGE_MPS2,
     min_rotation_deg: float = 10.0,
     pos_sd: float = 2.0,
     vel_sd: float = 0.2,
@@ -851,7 +860,7 @@ def trajectory_path(prefix: str | Path) -> Path:
 
 def flight_observability(
     prefix: str | Path,
-    window_s: float = 30.0,
+    window_s: float = WINDOW_S,
     tau_a: float | None = None,
     tau_w: float | None = None,
     **kwargs: Any,
