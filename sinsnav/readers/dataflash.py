@@ -95,8 +95,8 @@ def _format_chars(spec: str) -> dict[str, tuple[Any, float | None]]:
     return table
 
 
-# format char -> (numpy dtype, multiplier), after pymavlink DFReader.FORMAT_TO_STRUCT, in its
-# order: "a" is 32 int16, the scaled integers carry their multiplier
+# format char -> (numpy dtype, multiplier), after pymavlink DFReader.FORMAT_TO_STRUCT: "a" is
+# 32 int16, the scaled integers carry their multiplier
 FORMAT_CHARS: dict[str, tuple[Any, float | None]] = {
     "a": (("<i2", (32,)), None),
     **_format_chars(
