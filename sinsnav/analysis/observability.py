@@ -812,7 +812,7 @@ def trajectory_specific_force(traj: dict[str, np.ndarray]):
     (down); Coriolis and transport-rate terms (< 2e-3 m/s^2 for a drone) are neglected, which
     is far below the thresholds used here.
     """
-    from ..geo.earth import gravity  # numba; only for flights
+    from ..geo.ellipsoid import gravity
     from ..geo.rotations import euler_to_mat
 
     t = traj["time_s"]

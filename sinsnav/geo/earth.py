@@ -3,13 +3,11 @@
 Functions take latitude in radians and height in metres above the ellipsoid and work on
 scalars and on numpy arrays. :func:`radii` and :func:`gravity` are also compiled into the
 numba kernels that call them (``register_jitable``: plain numpy from Python, so no compiled
-specialisation per array type). The ellipsoid itself (its constants, :func:`radii`, ECEF
-and local NED coordinates) is :mod:`sinsnav.geo.ellipsoid`, which needs no numba.
+specialisation per array type). The ellipsoid itself (its constants, :func:`radii`, normal
+gravity, ECEF and local NED coordinates) is :mod:`sinsnav.geo.ellipsoid`, which needs no numba.
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -17,36 +15,28 @@ from numba import njit
 from numba.extending import register_jitable
 from numpy.typing import ArrayLike
 
-from .ellipsoid import E2, A, B, F
-from .ellipsoid import lla_to_ecef as lla_to_ecef  # re-exported, as are the two below
+# the ellipsoid's constants and coordinates, re-exported
+from .ellipsoid import E2 as E2
+from .ellipsoid import GAMMA_E as GAMMA_E
+from .ellipsoid import GAMMA_P as GAMMA_P
+from .ellipsoid import GM as GM
+from .ellipsoid import K_SOM as K_SOM
+from .ellipsoid import M_GRAV as M_GRAV
+from .ellipsoid import OMEGA_IE as OMEGA_IE
+from .ellipsoid import A as A
+from .ellipsoid import B as B
+from .ellipsoid import F as F
+from .ellipsoid import gravity as _gravity
+from .ellipsoid import lla_to_ecef as lla_to_ecef
 from .ellipsoid import mat_en as mat_en
 from .ellipsoid import ned_offset as ned_offset
 from .ellipsoid import radii as _radii
 
 FloatArray = npt.NDArray[np.float64]
 
-OMEGA_IE = 7.292115e-5  # Earth rotation rate, rad/s
-GM = 3.986004418e14  # m^3/s^2
-# Somigliana normal gravity
-GAMMA_E = 9.7803253359
-GAMMA_P = 9.8321849378
-K_SOM = (B * GAMMA_P - A * GAMMA_E) / (A * GAMMA_E)
-M_GRAV = OMEGA_IE**2 * A**2 * B / GM
-
-
-# compiled into the kernels that call it too (numpy from Python)
+# compiled into the kernels that call them too (numpy from Python)
 radii = register_jitable(_radii)
-
-
-@register_jitable
-def gravity(lat: Any, h: Any) -> Any:
-    """Normal gravity magnitude (Somigliana, with the second-order height term), m/s^2.
-
-    Points down along the ellipsoid normal; the small north component (< 1e-5 g) is neglected.
-    """
-    s2 = np.sin(lat) ** 2
-    g0 = GAMMA_E * (1.0 + K_SOM * s2) / np.sqrt(1.0 - E2 * s2)
-    return g0 * (1.0 - 2.0 / A * (1.0 + F + M_GRAV - 2.0 * F * s2) * h + 3.0 / A**2 * h * h)
+gravity = register_jitable(_gravity)
 
 
 def _earth_rate(lat):

@@ -1,6 +1,7 @@
 """The WGS-84 ellipsoid in plain numpy (no numba, so that readers of the outputs, the report,
-need not load it): its constants, the radii of curvature, ECEF and local NED coordinates.
-:mod:`sinsnav.geo.earth` re-exports all of it and compiles :func:`radii` into its kernels.
+need not load it): its constants, the radii of curvature, normal gravity, ECEF and local NED
+coordinates. :mod:`sinsnav.geo.earth` re-exports all of it and compiles :func:`radii` and
+:func:`gravity` into its kernels.
 """
 
 from __future__ import annotations
@@ -13,6 +14,13 @@ A = 6378137.0  # semi-major axis, m
 F = 1.0 / 298.257223563  # flattening
 B = A * (1.0 - F)
 E2 = F * (2.0 - F)  # first eccentricity squared
+OMEGA_IE = 7.292115e-5  # Earth rotation rate, rad/s
+GM = 3.986004418e14  # m^3/s^2
+# Somigliana normal gravity
+GAMMA_E = 9.7803253359
+GAMMA_P = 9.8321849378
+K_SOM = (B * GAMMA_P - A * GAMMA_E) / (A * GAMMA_E)
+M_GRAV = OMEGA_IE**2 * A**2 * B / GM
 
 
 def radii(lat: Any) -> Any:
@@ -22,6 +30,16 @@ def radii(lat: Any) -> Any:
     rm = A * (1.0 - E2) / d**1.5
     rn = A / np.sqrt(d)
     return rm, rn
+
+
+def gravity(lat: Any, h: Any) -> Any:
+    """Normal gravity magnitude (Somigliana, with the second-order height term), m/s^2.
+
+    Points down along the ellipsoid normal; the small north component (< 1e-5 g) is neglected.
+    """
+    s2 = np.sin(lat) ** 2
+    g0 = GAMMA_E * (1.0 + K_SOM * s2) / np.sqrt(1.0 - E2 * s2)
+    return g0 * (1.0 - 2.0 / A * (1.0 + F + M_GRAV - 2.0 * F * s2) * h + 3.0 / A**2 * h * h)
 
 
 def lla_to_ecef(lat, lon, h):

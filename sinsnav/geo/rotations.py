@@ -3,14 +3,14 @@
 ``mat_nb`` rotates body (FRD) vectors into NED. Euler angles (roll, pitch, yaw) are the
 aerospace Z-Y-X sequence: mat_nb = Rz(yaw) @ Ry(pitch) @ Rx(roll). Quaternions are scalar
 first, [w, x, y, z], representing the same rotation as mat_nb. All functions accept stacks
-(leading dimensions) and work in radians; :func:`skew3` is compiled for the numba kernels.
+(leading dimensions) and work in radians. Plain numpy: importing it does not start numba (the
+kernels' one-vector cross-product matrix is :func:`sinsnav.nav.linalg.skew3`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-from numba import njit
 from numpy.typing import ArrayLike
 
 FloatArray = npt.NDArray[np.float64]
@@ -110,37 +110,20 @@ def mat_to_quat(m: ArrayLike) -> FloatArray:
     return q * np.where(q[..., :1] < 0, -1.0, 1.0)
 
 
-@njit(cache=True)
-def skew3(v):
-    """Cross-product matrix [v x] of one vector (3,), shape (3, 3); callable from kernels."""
-    m = np.zeros((3, 3))
-    m[0, 1] = -v[2]
-    m[0, 2] = v[1]
-    m[1, 0] = v[2]
-    m[1, 2] = -v[0]
-    m[2, 0] = -v[1]
-    m[2, 1] = v[0]
-    return m
-
-
-@njit(cache=True)
-def _skew_rows(v):
-    # element by element: out[i] = skew3(v[i]) would compile numba's shape-mismatch error
-    # message, with its string formatting, on a cold cache
-    out = np.empty((v.shape[0], 3, 3))
-    for i in range(v.shape[0]):
-        m = skew3(v[i])
-        for r in range(3):
-            for c in range(3):
-                out[i, r, c] = m[r, c]
-    return out
+# [v x]: the entries (row, column) that hold +-v[k], for :func:`skew` (zeros elsewhere)
+_SKEW_ROW = [0, 0, 1, 1, 2, 2]
+_SKEW_COL = [1, 2, 0, 2, 0, 1]
+_SKEW_K = [2, 1, 2, 0, 1, 0]
+_SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
 
 
 def skew(v: ArrayLike) -> FloatArray:
-    """Cross-product matrix [v x], shape (..., 3, 3) (:func:`skew3` for each vector)."""
+    """Cross-product matrix [v x], shape (..., 3, 3) (numpy; the kernels' one-vector form is
+    :func:`sinsnav.nav.linalg.skew3`, the same entries)."""
     v = np.asarray(v, dtype=float)
-    rows = np.ascontiguousarray(v.reshape(-1, 3))
-    return _skew_rows(rows).reshape((*v.shape[:-1], 3, 3))
+    out = np.zeros((*v.shape[:-1], 3, 3))
+    out[..., _SKEW_ROW, _SKEW_COL] = v[..., _SKEW_K] * _SKEW_SIGN
+    return out
 
 
 def rotvec_to_mat(rv: ArrayLike) -> FloatArray:

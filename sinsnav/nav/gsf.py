@@ -45,8 +45,9 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from ..geo import earth
-from ..geo.rotations import euler_to_mat, skew3
+from ..geo.rotations import euler_to_mat
 from . import initial as al
+from .linalg import skew3
 from .states import ATT, BA, BG, POS, VEL
 
 if TYPE_CHECKING:

@@ -115,3 +115,17 @@ def solve(a: Any, b: Any) -> Any:
                 acc -= lu[c, k] * x[k, j]
             x[c, j] = acc * inv
     return x
+
+
+@register_jitable
+def skew3(v: Any) -> Any:
+    """Cross-product matrix [v x] of one vector (3,), shape (3, 3) (for stacks from Python:
+    :func:`sinsnav.geo.rotations.skew`)."""
+    m = np.zeros((3, 3))
+    m[0, 1] = -v[2]
+    m[0, 2] = v[1]
+    m[1, 0] = v[2]
+    m[1, 2] = -v[0]
+    m[2, 0] = -v[1]
+    m[2, 1] = v[0]
+    return m

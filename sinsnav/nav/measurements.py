@@ -29,9 +29,8 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from ..geo import earth
-from ..geo.rotations import skew3
 from .gates import GATE_1DOF, GATE_2DOF, GATE_3DOF
-from .linalg import copy2
+from .linalg import copy2, skew3
 from .states import N_STATES
 
 # Floors on receiver-reported accuracies: receivers (u-blox in particular) report optimistic

@@ -14,6 +14,7 @@ from click.testing import CliRunner
 from sinsnav.analysis.observability import (
     G0,
     R_EARTH,
+    TRAJECTORY_COLUMNS,
     heading_observability,
     ned_model,
     observability_rank,
@@ -360,6 +361,31 @@ def test_command_in_a_subprocess():
                          text=True, timeout=60)  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert "Rank: 13 of 15" in out.stdout
+
+
+def test_the_analysis_starts_no_numba(tmp_path):
+    """The paper's case and a flight's timeline are numpy: numba's start-up (about 1 s of CPU,
+    scipy.linalg included, which numba imports for its BLAS check) is not paid by the
+    ``observability`` command, nor by the report's analysis of a trajectory."""
+    t = np.arange(0.0, 120.0, 0.1)
+    vn = 5.0 * np.sin(0.05 * t)
+    head = ",".join(TRAJECTORY_COLUMNS)
+    rows = [
+        f"{ti:.2f},47.0,8.0,500.0,{vn:.4f},0.0,0.0,0.0,0.0,{10 * ti % 360:.2f}"
+        for ti, vn in zip(t, vn, strict=True)
+    ]
+    traj = tmp_path / "f.trajectory.csv"
+    traj.write_text(head + "\n" + "\n".join(rows) + "\n")
+    code = (
+        "import sys; from sinsnav.cli.main import main\n"
+        "try:\n    main(prog_name='sinsnav')\n"
+        "finally:\n    print('numba loaded:', 'numba' in sys.modules)"
+    )
+    for args in (["observability"], ["observability", str(traj)]):
+        out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True,
+                             text=True, timeout=60)  # fmt: skip
+        assert out.returncode == 0, (args, out.stderr)
+        assert "numba loaded: False" in out.stdout, (args, out.stdout, out.stderr)
 
 
 def test_heading_degree_matches_a_direct_gramian():
