@@ -35,6 +35,7 @@ import queue
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -209,16 +210,47 @@ def _cores() -> int:
     return len(affinity(0)) if affinity else os.cpu_count() or 1
 
 
+IDLE_SAMPLE_S = 0.1  # how long the machine's idle time is sampled before a helper starts
+
+
+def _cpu_times() -> list[int] | None:
+    """The machine's CPU time counters (user, nice, system, idle, iowait, irq, softirq,
+    steal; jiffies), or None where there is no /proc/stat."""
+    try:
+        with open("/proc/stat", encoding="ascii") as fh:
+            head = fh.readline().split()
+        return [int(x) for x in head[1:9]] if head and head[0] == "cpu" else None
+    except (OSError, ValueError):
+        return None
+
+
+def _others_busy() -> float:
+    """How many cores other processes keep busy now: the machine's idle time over
+    :data:`IDLE_SAMPLE_S` while this process sleeps (/proc/stat), else the last minute's load
+    average less this process. The load average lags by a minute: right after other work it
+    still says busy, and the helper stayed off on a machine that had gone quiet."""
+    before = _cpu_times()
+    if before is not None:
+        time.sleep(IDLE_SAMPLE_S)
+        after = _cpu_times()
+        if after is not None:
+            total = sum(after) - sum(before)
+            idle = (after[3] + after[4]) - (before[3] + before[4])
+            if total > 0:
+                return _cores() * (1.0 - idle / total)
+    getloadavg = getattr(os, "getloadavg", None)
+    return (getloadavg()[0] if getloadavg else 1.0) - 1.0
+
+
 def _core_free() -> bool:
-    """Whether a second core is free for the helper: two or more cores, and the load average
-    (last minute) leaves one idle. On a busy machine the helper would only add its share of
-    duplicated work (its own start-up and numba's library functions, about 20 % more CPU)."""
+    """Whether a second core is free for the helper: two or more cores, and the others' work
+    leaves one idle beside this process (half a core of slack). On a busy machine the helper
+    would only add its share of duplicated work (its own start-up and numba's library
+    functions, about 20 % more CPU)."""
     cores = _cores()
     if cores >= 2 and os.environ.get(HELPER_ENV) == "1":
         return True
-    getloadavg = getattr(os, "getloadavg", None)
-    load = getloadavg()[0] if getloadavg else 0.0
-    return cores >= 2 and load <= cores - 1
+    return cores >= 2 and _others_busy() <= cores - 1.5
 
 
 def _start_helper() -> None:

@@ -3,6 +3,7 @@ they are being compiled (a cold numba cache), from a single log and from batch w
 
 from __future__ import annotations
 
+import itertools
 import os
 import shutil
 import subprocess
@@ -175,7 +176,7 @@ def helper_plan(tmp_path, monkeypatch):
     monkeypatch.setitem(jit._state, "no_helper", False)
     monkeypatch.delenv(jit.HELPER_ENV, raising=False)
     monkeypatch.setattr(jit, "_cores", lambda: 2)
-    monkeypatch.setattr(os, "getloadavg", lambda: (0.5, 0.5, 0.5))  # a core idle
+    monkeypatch.setattr(jit, "_others_busy", lambda: 0.3)  # a core idle beside this one
     import numba
 
     monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path / "numba"))
@@ -224,14 +225,44 @@ def test_no_helper_when_switched_off(helper_plan, monkeypatch):
 
 
 def test_no_helper_without_an_idle_core(helper_plan, monkeypatch):
-    monkeypatch.setattr(os, "getloadavg", lambda: (1.5, 1.0, 1.0))  # both cores busy
+    monkeypatch.setattr(jit, "_others_busy", lambda: 0.9)  # the second core busy
     jit.compile_in_helper("plan_never")
     jit._start_helper()
     assert jit._helper.proc is None
     monkeypatch.setenv(jit.HELPER_ENV, "1")  # asked for: even so
     assert jit._core_free()
     monkeypatch.setattr(jit, "_cores", lambda: 1)
-    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    monkeypatch.setattr(jit, "_others_busy", lambda: 0.0)
     jit.compile_in_helper("plan_never")
     jit._start_helper()
     assert jit._helper.proc is None
+
+
+def test_busy_cores_are_measured_now_not_a_minute_ago(monkeypatch):
+    """The machine's idle time over a short sample decides, not the lagging load average;
+    without /proc/stat the load average less this process does."""
+
+    def counters(*samples):  # each call of _cpu_times takes the next sample, round again
+        it = itertools.cycle(samples)
+        monkeypatch.setattr(jit, "_cpu_times", lambda: next(it))
+
+    monkeypatch.setattr(jit, "_cores", lambda: 2)
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.9, 1.9, 1.9))  # a minute of busy
+    # 40 busy jiffies of 200 on 2 cores: 0.4 of a core, the second core free
+    counters([100, 0, 50, 1000, 0, 0, 0, 0], [130, 0, 60, 1160, 0, 0, 0, 0])
+    assert jit._others_busy() == pytest.approx(0.4)
+    assert jit._core_free()
+    counters([0, 0, 0, 0, 0, 0, 0, 0], [90, 0, 90, 20, 0, 0, 0, 0])
+    assert not jit._core_free()  # 1.8 cores busy now, whatever the load average says
+    monkeypatch.setattr(jit, "_cpu_times", lambda: None)  # no /proc/stat
+    assert jit._others_busy() == pytest.approx(0.9)
+    assert not jit._core_free()
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.4, 0.4, 0.4))
+    assert jit._core_free()
+
+
+def test_the_machine_counters_read_where_linux_has_them():
+    if not os.path.exists("/proc/stat"):
+        pytest.skip("no /proc/stat on this system: the load average decides")
+    t = jit._cpu_times()
+    assert t is not None and len(t) == 8 and sum(t) > 0
