@@ -77,14 +77,15 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis.observability import MIN_CHANGE_MPS2, SEGMENT_S, WINDOW_S
 from ..nav.states import paper_axes
 from .model import NNModel
 
 RAD_TO_ARCMIN = 180.0 * 60.0 / math.pi
-#: unobservable_mask parameters (its defaults, written here so the summary can state them)
-MASK_WINDOW_S = 30.0
-MASK_SEGMENT_S = 5.0
-MASK_MIN_CHANGE = 0.5
+#: unobservable_mask parameters (its defaults, named here so the summary can state them)
+MASK_WINDOW_S = WINDOW_S
+MASK_SEGMENT_S = SEGMENT_S
+MASK_MIN_CHANGE = MIN_CHANGE_MPS2
 RANGE_MARGIN = 0.0  # fraction of the training span added on each side: no extrapolation
 #: warn when the network disagrees, where heading is observable, by more than this many
 #: times the median smoothed heading sd there (and by more than 1 arc-minute)

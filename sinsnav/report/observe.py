@@ -14,12 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis.observability import MIN_CHANGE_MPS2, SEGMENT_S, WINDOW_S
 from ..errors import SinsnavError
 from .data import FlightOutputs
-
-WINDOW_S = 30.0
-SEGMENT_S = 5.0
-MIN_CHANGE_MPS2 = 0.5
 
 
 def _taus(summary: dict[str, Any]) -> tuple[float, float]:
