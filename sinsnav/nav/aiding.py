@@ -15,6 +15,7 @@ import numpy as np
 
 from ..config import SensorConfig
 from ..types import BaroData, BoolArray, FloatArray, GnssData, MagData
+from .gates import GATE_3DOF
 from .measurements import (
     POS_SD_FLOOR_M,
     VEL_SD_FLOOR_MPS,
@@ -45,6 +46,21 @@ STEP_TOL_M = 1.0
 STEP_VEL_SD_MAX = 0.5
 STEP_ACCEL_MAX = 5.0
 STEP_GAP_S = 2.0
+# The attitude-free bound on a velocity fix's change (:func:`velocity_screen`): whatever the
+# attitude, v(t_k) - v(t_j) = int C f dt + int g dt, so |dv| <= int |f| dt + G_MAX (t_k - t_j)
+# (the IMU's specific force in any direction plus gravity), widened by the antenna's
+# rotation |l| (|w_j| + |w_k|), VEL_SCREEN_TOL_MPS (Coriolis and transport rate, under
+# 0.01 m/s over a fix interval; rounding) and the integral over VEL_SCREEN_PAD_S more on
+# each side (stamp jitter). A pair of consecutive velocity fixes fails when its change exceeds
+# that by more than sqrt(GATE_3DOF) times the sd of the two fixes' difference (their stated
+# accuracies): for honest receivers a false alarm of 1e-4, like the filter's gate. A fix both
+# of whose pairs fail is refused (a spike: either it or both its neighbours are wrong). Not
+# tested: pairs farther apart than STEP_GAP_S, or whose interval the IMU does not cover
+# (an IMU gap over VEL_SCREEN_IMU_GAP_S, a saturated sample: its |f| is unknown).
+G_MAX = 9.84  # m/s^2, gravity's largest magnitude near the Earth's surface
+VEL_SCREEN_PAD_S = 0.05
+VEL_SCREEN_TOL_MPS = 0.1
+VEL_SCREEN_IMU_GAP_S = 0.1
 # Heading hold at rest: the gyro averaged over windows of this length, its sd floored
 ZERO_RATE_WINDOW_S = 1.0
 ZERO_RATE_SD_FLOOR_RAD_S = np.radians(0.5) / 3600.0
@@ -62,6 +78,8 @@ class Aiding:
     position, velocity, baro : the measurement sources (baro None where the log has none or it
     cannot be tied to the GNSS heights).  extra : the magnetometer and ground-vehicle sources.
     vehicle : what the log is (air or ground, and why), its mount, the magnetometer's model.
+    vel_screen : the velocity fixes :func:`screen_velocity` refused and tested (counts), once
+    it has run.
     """
 
     gnss: GnssData
@@ -77,6 +95,7 @@ class Aiding:
     baro: BaroHeight | None
     extra: list[Any] = field(default_factory=list)
     vehicle: dict[str, Any] = field(default_factory=dict)
+    vel_screen: dict[str, int] = field(default_factory=dict)
 
     @property
     def has_velocity(self) -> bool:
@@ -168,6 +187,88 @@ def step_checks(
     tested[1:] = near & (both | np.concatenate([[False], near[:-1]]))
     out[1:] = np.where(both, ok_v, ok_p) & tested[1:]
     return out, tested
+
+
+def velocity_screen(
+    t: FloatArray,
+    vel: FloatArray,
+    vel_sd: FloatArray,
+    imu_t: FloatArray,
+    accel: FloatArray,
+    gyro: FloatArray,
+    lever_m: FloatArray,
+    sat_range: FloatArray | None = None,
+) -> tuple[BoolArray, BoolArray]:
+    """(refused, tested), (M,) each, over the M velocity fixes at ``t`` (s, on the IMU's clock;
+    ``vel`` (M, 3) m/s NED, ``vel_sd`` (M, 3) their stated sds): the fixes whose change from
+    both neighbours exceeds what any attitude allows (:data:`VEL_SCREEN_PAD_S`), and the
+    fixes with at least one pair tested. A vectorised pass over the fixes: one cumulative
+    integral of |f| over the IMU samples, read at the fixes' instants."""
+    m = t.size
+    refused, tested = np.zeros(m, bool), np.zeros(m, bool)
+    if m < 3 or imu_t.size < 2:
+        return refused, tested
+    dti = np.diff(imu_t)
+    fn = np.linalg.norm(accel, axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (fn[1:] + fn[:-1]) * dti)])
+    bad = dti > VEL_SCREEN_IMU_GAP_S
+    if sat_range is not None:
+        bad |= np.any(np.asarray(sat_range)[1:] > 0, axis=1)
+    n_bad = np.concatenate([[0], np.cumsum(bad)])
+    a, b = t[:-1] - VEL_SCREEN_PAD_S, t[1:] + VEL_SCREEN_PAD_S
+    ia = np.searchsorted(imu_t, a, side="right") - 1
+    ib = np.searchsorted(imu_t, b)
+    covered = (ia >= 0) & (ib < imu_t.size)
+    ia, ib = np.clip(ia, 0, imu_t.size - 1), np.clip(ib, 0, imu_t.size - 1)
+    covered &= n_bad[ib] == n_bad[ia]
+    w = _rate_near(imu_t, gyro, t)
+    bound = (
+        np.interp(b, imu_t, cum)
+        - np.interp(a, imu_t, cum)
+        + G_MAX * (b - a)
+        + float(np.linalg.norm(lever_m)) * (w[:-1] + w[1:])
+        + VEL_SCREEN_TOL_MPS
+    )
+    dt = np.diff(t)
+    pair = covered & (dt > 0) & (dt <= STEP_GAP_S)
+    sd = np.max(vel_sd, axis=1)
+    allow = np.sqrt(GATE_3DOF) * np.sqrt(sd[1:] ** 2 + sd[:-1] ** 2)
+    fail = pair & (np.linalg.norm(np.diff(vel, axis=0), axis=1) - bound > allow)
+    refused[1:-1] = fail[:-1] & fail[1:]
+    tested[1:] |= pair
+    tested[:-1] |= pair
+    return refused, tested
+
+
+def screen_velocity(
+    aiding: Aiding,
+    imu_t: FloatArray,
+    accel: FloatArray,
+    gyro: FloatArray,
+    sat_range: FloatArray | None = None,
+) -> None:
+    """Drop from ``aiding`` the velocity fixes :func:`velocity_screen` refuses (the source and
+    ``vel_ok``), counting them in ``aiding.vel_screen``. The IMU on the solve clock."""
+    v = aiding.velocity
+    refused, tested = velocity_screen(v.times, v.vel, v.sd, imu_t, accel, gyro, v.lever, sat_range)
+    aiding.vel_screen = {"refused": int(refused.sum()), "tested": int(tested.sum())}
+    if not refused.any():
+        return
+    keep = ~refused
+    aiding.velocity = GnssVelocity(v.times[keep], v.vel[keep], v.sd[keep], v.lever)
+    ok = np.flatnonzero(aiding.vel_ok)
+    aiding.vel_ok = aiding.vel_ok.copy()
+    aiding.vel_ok[ok[refused]] = False
+
+
+def _rate_near(imu_t: FloatArray, gyro: FloatArray, t: FloatArray) -> FloatArray:
+    """(M,) the largest |gyro| (rad/s) of the IMU samples within VEL_SCREEN_PAD_S of each
+    instant ``t`` (the nearest sample where none is)."""
+    w = np.append(np.linalg.norm(gyro, axis=1), 0.0)
+    s = np.clip(np.searchsorted(imu_t, t - VEL_SCREEN_PAD_S), 0, imu_t.size - 1)
+    e = np.maximum(np.searchsorted(imu_t, t + VEL_SCREEN_PAD_S, side="right"), s + 1)
+    out: FloatArray = np.maximum.reduceat(w, np.column_stack([s, e]).ravel())[::2]
+    return out
 
 
 def baro_source(

@@ -150,6 +150,7 @@ def prepare(
     if not (rate > 0 and np.isfinite(rate)):
         raise MissingDataError("cannot determine an output rate", stream.source)
     aiding = aid.build(gnss, solve.baros, cfg)
+    aid.screen_velocity(aiding, arr.t, arr.accel, arr.gyro, sat_range)
     mat_vehicle = vehicle_aiding(stream, solve, gnss, arr, aiding, cfg, vehicle)
     if mat_vehicle is not None:
         mat_bv = mat_vehicle

@@ -170,6 +170,10 @@ def build(
             "instance": gnss.instance,
             "noise_from": aiding.noise_from,
             "velocity_updates": bool(gnss.vel_valid.any()),
+            # velocity fixes refused before the filter: a change from both neighbours that
+            # no attitude allows (nav.aiding.velocity_screen), of those tested
+            "velocity_refused": aiding.vel_screen.get("refused", 0),
+            "velocity_screened": aiding.vel_screen.get("tested", 0),
         },
         "height_datum": (
             f"{gnss.height_datum.value}"

@@ -288,14 +288,17 @@ def rejected_fraction(out: FlightOutputs) -> Check:
     )
     frac: dict[str, float] = {}
     counts: dict[str, tuple[int, int]] = {}
+    refused = int((out.summary.get("gnss") or {}).get("velocity_refused", 0))
     for src in ("gnss_pos", "gnss_vel"):
         c = upd.get(src)
         if c is None:
             continue
-        n = int(c.get("used", 0)) + int(c.get("rejected", 0))
+        # velocity fixes refused before the filter (a change no attitude allows) count too
+        r = int(c.get("rejected", 0)) + (refused if src == "gnss_vel" else 0)
+        n = int(c.get("used", 0)) + r
         if n:
-            frac[src] = int(c["rejected"]) / n
-            counts[src] = (int(c["rejected"]), n)
+            frac[src] = r / n
+            counts[src] = (r, n)
     if not frac:
         return Check(
             "rejected",
@@ -319,6 +322,11 @@ def rejected_fraction(out: FlightOutputs) -> Check:
             "fixes the gate refused as inconsistent with the inertial solution: GNSS "
             "glitches (multipath, few satellites), or the inertial solution drifting "
             "(bad alignment, wrong sensor model); the innovation figure shows when"
+        )
+    if refused:
+        detail += (
+            f"; {refused} of the velocity fixes counted were refused before the filter: "
+            "their change from both neighbours exceeds what any attitude allows"
         )
     if zr:
         detail += f"; {zr} zero-velocity updates were also rejected"

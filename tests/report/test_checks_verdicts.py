@@ -123,3 +123,24 @@ def test_a_heading_aid_observes_what_acceleration_does_not():
     inn["accepted"][-3:] = 1  # the last three magnetometer updates accepted: all observed
     c = C.unobservable_spans(obs, 240.0, inn)
     assert c.status == C.PASS and c.data["longest_s"] == 0.0 and "magnetometer" in c.detail
+
+
+def _updates(refused: int) -> FlightOutputs:
+    inn = {"source": np.zeros(0, str), "component": np.zeros(0, str), "accepted": np.zeros(0, bool)}
+    summary = {
+        "updates": {
+            "gnss_pos": {"used": 1000, "rejected": 0},
+            "gnss_vel": {"used": 1000 - refused, "rejected": 0},
+        },
+        "gnss": {"velocity_refused": refused},
+    }
+    return FlightOutputs(Path("x"), {}, {}, {}, inn, summary)
+
+
+def test_velocity_fixes_refused_before_the_filter_count_as_rejected():
+    c = C.rejected_fraction(_updates(0))
+    assert c.status == C.PASS and "refused" not in c.detail
+    c = C.rejected_fraction(_updates(80))  # 8 % of the velocity fixes: no attitude allows them
+    assert c.status == C.FAIL and "velocity 8.0 % rejected > 5 %" in c.reason
+    assert c.value.endswith("velocity 80/1000 (8.0 %)")
+    assert "80 of the velocity fixes counted were refused before the filter" in c.detail
