@@ -67,6 +67,12 @@ def test_every_log_gives_a_trajectory_or_one_line_reason(name, tmp_path, real_lo
         "tested",
     )
     assert summary["gnss"]["velocity_refused"] == 0
+    # position fixes that jumped (their step against the receiver's own velocities): the
+    # glitch log's, and three of the dual-IMU log's during its 15 m/s speed spike (vertical
+    # steps 1.3-1.6 m off the receiver's vertical velocity in 0.2 s); none elsewhere
+    jumped = summary["gnss"]["position_jumped"]
+    print(log.name, "position fixes that jumped", jumped)
+    assert jumped == {"gpsglitch": 348, "dualIMU": 3}.get(log.stem.split("_")[-1], 0)
 
 
 @pytest.mark.parametrize(
@@ -135,11 +141,13 @@ def test_gps_glitch_rejected_and_no_divergence(tmp_path, real_log):
     sp = summary["speed"]
     flagged = any(n.startswith("the solution moves faster than a copter") for n in notes)
     assert flagged == (sp["horizontal_max_mps"] > sp["limit_mps"])
-    # Not the 15 m/s of the target: a regression bound on what is reached (28.0 m/s). The
+    # Not the 15 m/s of the target: a regression bound on what is reached (22.4 m/s, 28.0
+    # before the fixes that jump were rejected; the top speed 29.6 m/s, 47.3 before). The
     # onboard EKF1, fed by the same receiver, says p95 31 m/s; the IMU and barometer alone
     # allow 15-25 m/s of horizontal speed change over 10-20 s of this stretch.
     print("glitch log horizontal speed p95", sp["horizontal_p95_mps"])
-    assert sp["horizontal_p95_mps"] < 28.5
+    assert sp["horizontal_p95_mps"] < 23.0
+    assert summary["gnss"]["position_jumped"] >= 300
 
 
 OTHER = corpus.names("px4", (".ulg",)) + corpus.names("rosbag1", (".bag",))
@@ -164,6 +172,7 @@ def test_px4_and_ros_logs_give_a_trajectory_or_one_line_reason(name, tmp_path, r
         assert np.isfinite(traj[c]).all(), c
     print(log.name, "velocity fixes refused", summary["gnss"]["velocity_refused"])
     assert summary["gnss"]["velocity_refused"] == 0  # (the ROS bag has no GNSS velocity)
+    assert summary["gnss"]["position_jumped"] == 0
 
 
 def test_px4_ascend_hover_roll_pitch_agree_with_vehicle_attitude(tmp_path, real_log):

@@ -61,6 +61,13 @@ G_MAX = 9.84  # m/s^2, gravity's largest magnitude near the Earth's surface
 VEL_SCREEN_PAD_S = 0.05
 VEL_SCREEN_TOL_MPS = 0.1
 VEL_SCREEN_IMU_GAP_S = 0.1
+# A fix that jumped (:func:`jumps`: its step fails that test) is rejected by the filter, but
+# only from a receiver whose steps are smooth: the quarter of its tested steps that fit best
+# agree with its velocities within JUMP_SMOOTH_M (0.01-0.12 m on the real logs, the glitch
+# log included; 0.8-8 m on the simulated receivers, whose position noise is white, so that
+# the 1-m test would refuse true fixes there), over at least JUMP_MIN_STEPS steps.
+JUMP_SMOOTH_M = 0.25
+JUMP_MIN_STEPS = 20
 # Heading hold at rest: the gyro averaged over windows of this length, its sd floored
 ZERO_RATE_WINDOW_S = 1.0
 ZERO_RATE_SD_FLOOR_RAD_S = np.radians(0.5) / 3600.0
@@ -145,7 +152,27 @@ def consistent_fixes(*fixes: np.ndarray) -> BoolArray:
     return step_checks(*fixes)[0]
 
 
-def step_checks(
+def jumps(*fixes: np.ndarray) -> BoolArray:
+    """(M,) per fix: it jumped, its step from the previous fix tested and failed
+    (:func:`step_checks`, the same arguments), unless it is the step back from a jump: the
+    previous fix jumped and the step from the one before that into this one passes. None
+    where the receiver's steps are not smooth enough for the test (:data:`JUMP_SMOOTH_M`)."""
+    ok, tested, resid = _step_fit(*fixes)
+    r = resid[tested & np.isfinite(resid)]
+    if r.size < JUMP_MIN_STEPS or np.percentile(r, 25.0) > JUMP_SMOOTH_M:
+        return np.zeros(ok.size, bool)
+    failed = tested & ~ok
+    back = np.zeros_like(failed)
+    for par in (0, 1):  # the steps k-2 -> k, over every other fix
+        ok2, _ = step_checks(*(np.asarray(x)[par::2] for x in fixes))
+        back[par::2] = ok2
+    back[1:] &= failed[:-1]
+    back[0] = False
+    out: BoolArray = failed & ~back
+    return out
+
+
+def _step_fit(
     t: FloatArray,
     lat_rad: FloatArray,
     lon_rad: FloatArray,
@@ -153,14 +180,15 @@ def step_checks(
     vel: FloatArray,
     vel_ok: BoolArray,
     vel_sd: FloatArray,
-) -> tuple[BoolArray, BoolArray]:
-    """(consistent, tested), (M,) each: the step into each fix passed, and it was tested
-    (not the first fix, nor the first after a gap, nor the second without velocities)."""
+) -> tuple[BoolArray, BoolArray, FloatArray]:
+    """:func:`step_checks`, and (M,) the step's largest residual against the velocities' (m,
+    NaN without them and for the first fix)."""
     m = t.size
     out = np.zeros(m, bool)
     tested = np.zeros(m, bool)
+    resid = np.full(m, np.nan)
     if m < 2:
-        return out, tested
+        return out, tested, resid
     ned = np.column_stack(
         [
             (lat_rad - lat_rad[0]) * 6.371e6,
@@ -186,7 +214,16 @@ def step_checks(
     near = (dt <= STEP_GAP_S) & (dt > 0)
     tested[1:] = near & (both | np.concatenate([[False], near[:-1]]))
     out[1:] = np.where(both, ok_v, ok_p) & tested[1:]
-    return out, tested
+    resid[1:] = np.where(both, r.max(axis=1), np.nan)
+    return out, tested, resid
+
+
+def step_checks(*fixes: np.ndarray) -> tuple[BoolArray, BoolArray]:
+    """(consistent, tested), (M,) each: the step into each fix passed, and it was tested
+    (not the first fix, nor the first after a gap, nor the second without velocities).
+    fixes: t, lat_rad, lon_rad, h_m, vel (M, 3), vel_ok, vel_sd (M, 3)."""
+    ok, tested, _ = _step_fit(*fixes)
+    return ok, tested
 
 
 def velocity_screen(
@@ -299,8 +336,10 @@ def build(gnss: GnssData, baros: tuple[BaroData, ...], cfg: SensorConfig) -> Aid
     h_ell = gnss.height_m + und
     vv = fix & gnss.vel_valid
     lat, lon = np.radians(gnss.lat_deg[fix]), np.radians(gnss.lon_deg[fix])
-    agree, _ = step_checks(tg[fix], lat, lon, h_ell[fix], gnss.vel_ned[fix], vv[fix], vel_sd[fix])
-    pos = GnssPosition(tg[fix], lat, lon, h_ell[fix], pos_sd[fix], lever, agree)
+    args = (tg[fix], lat, lon, h_ell[fix], gnss.vel_ned[fix], vv[fix], vel_sd[fix])
+    agree = consistent_fixes(*args)
+    # a fix whose step disagrees with the receiver's own velocities is not used at all
+    pos = GnssPosition(tg[fix], lat, lon, h_ell[fix], pos_sd[fix], lever, agree, jumps(*args))
     vel = GnssVelocity(tg[vv], gnss.vel_ned[vv], vel_sd[vv], lever)
     baro = baro_source(baros, tg[fix], h_ell[fix], gnss.v_acc_m[fix])
     return Aiding(gnss, und, delay, pos_sd, vel_sd, noise_src, fix, vv, pos, vel, baro)

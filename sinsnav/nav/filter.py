@@ -42,7 +42,10 @@ RESET_AFTER_S = 10.0
 # Recovery: sooner, after this long, when every fix since the last accepted one is
 # consistent with the one before it (``GnssPosition.consistent``: steps against the receiver's
 # own velocities, or a smooth track): the receiver has not jumped, so the inertial solution has
-# drifted. A chain broken by a jump leaves only the rule above.
+# drifted. A chain broken by a jump leaves only the rule above. A fix that jumped (its step
+# tested and failed, ``GnssPosition.jumped``: -1 in that column) is rejected whatever its
+# innovation (counted and written, as any rejection) and is otherwise left out, as if the
+# receiver had not sent it: neither a reset nor a part of the rejected fixes that lead to one.
 RECOVER_AFTER_S = 3.0
 ROW_CONSISTENT = 7  # the column of a gnss_pos row holding that flag
 
@@ -283,8 +286,12 @@ def _update_epoch(
         Sinv = np.linalg.inv(S)  # LinAlgError when singular: the caller names the time
         nis = nu @ Sinv @ nu
         accept = nis <= gates[s]
+        # a fix whose step from the previous one disagrees with the receiver's velocities
+        jumped = resets[s] and row[ROW_CONSISTENT] < 0.0
+        if jumped:
+            accept = False
         reset = False
-        if not accept and resets[s]:
+        if not accept and resets[s] and not jumped:
             n = st[_S_REJ]
             if n == rej.shape[0]:
                 copy2(rej[:-1], rej[1:])  # row r from row r + 1, read before it is written

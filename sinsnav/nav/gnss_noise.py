@@ -202,7 +202,7 @@ def apply(inp: NavInputs, base: Aiding, noise: GnssNoise) -> NavInputs:
     def sd_v(sd: np.ndarray) -> np.ndarray:
         return scaled(sd, fv, LEARNED_VEL_SD_FLOOR_MPS)
 
-    pos = GnssPosition(p.times, p.lat, p.lon, p.h, sd_p(p.sd), p.lever, p.consistent)
+    pos = GnssPosition(p.times, p.lat, p.lon, p.h, sd_p(p.sd), p.lever, p.consistent, p.jumped)
     vel = GnssVelocity(v.times, v.vel, sd_v(v.sd), v.lever)
     aiding = dataclasses.replace(
         base, pos_sd=sd_p(base.pos_sd), vel_sd=sd_v(base.vel_sd), position=pos, velocity=vel

@@ -83,6 +83,7 @@ class GnssPosition(_Compiled):
         sd_ned: ArrayLike,
         lever_arm_b: ArrayLike,
         consistent: ArrayLike | None = None,
+        jumped: ArrayLike | None = None,
     ) -> None:
         self.times = np.asarray(t_valid, float)
         self.lat = np.asarray(lat_rad, float)
@@ -95,11 +96,15 @@ class GnssPosition(_Compiled):
         self.consistent = (
             np.zeros(self.times.size, bool) if consistent is None else np.asarray(consistent, bool)
         )
+        # (M,) the step into the fix was tested and failed (a jump, or the step back from
+        # one): refused by the filter whatever its innovation, never a reset (see filter.py)
+        self.jumped = (
+            np.zeros(self.times.size, bool) if jumped is None else np.asarray(jumped, bool)
+        )
 
     def rows(self) -> np.ndarray:
-        return np.column_stack(
-            [self.times, self.lat, self.lon, self.h, self.sd, self.consistent.astype(float)]
-        )
+        flag = np.where(self.jumped, -1.0, self.consistent.astype(float))
+        return np.column_stack([self.times, self.lat, self.lon, self.h, self.sd, flag])
 
     def params(self) -> np.ndarray:
         return self.lever.copy()
@@ -287,7 +292,8 @@ def _evaluate(src: _Source, j: int, ctx: EpochContext) -> Model:
 def _gnss_pos(
     row: np.ndarray, par: np.ndarray, t_ep: float, nav: np.ndarray, c_nb: np.ndarray
 ) -> Model:
-    """INS minus GNSS antenna position (row: t, lat, lon, h, sd_n, sd_e, sd_d, consistent;
+    """INS minus GNSS antenna position (row: t, lat, lon, h, sd_n, sd_e, sd_d, consistent
+    (1, 0, or -1 where the fix jumped);
     par: lever)."""
     lat, lon, h = nav[0], nav[1], nav[2]
     rm, rn = earth.radii(lat)

@@ -174,6 +174,9 @@ def build(
             # no attitude allows (nav.aiding.velocity_screen), of those tested
             "velocity_refused": aiding.vel_screen.get("refused", 0),
             "velocity_screened": aiding.vel_screen.get("tested", 0),
+            # position fixes rejected because their step from the previous fix disagrees with
+            # the receiver's own velocities (counted in epochs.rejected too)
+            "position_jumped": int(aiding.position.jumped.sum()),
         },
         "height_datum": (
             f"{gnss.height_datum.value}"

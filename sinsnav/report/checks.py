@@ -289,6 +289,7 @@ def rejected_fraction(out: FlightOutputs) -> Check:
     frac: dict[str, float] = {}
     counts: dict[str, tuple[int, int]] = {}
     refused = int((out.summary.get("gnss") or {}).get("velocity_refused", 0))
+    jumped = int((out.summary.get("gnss") or {}).get("position_jumped", 0))
     for src in ("gnss_pos", "gnss_vel"):
         c = upd.get(src)
         if c is None:
@@ -322,6 +323,11 @@ def rejected_fraction(out: FlightOutputs) -> Check:
             "fixes the gate refused as inconsistent with the inertial solution: GNSS "
             "glitches (multipath, few satellites), or the inertial solution drifting "
             "(bad alignment, wrong sensor model); the innovation figure shows when"
+        )
+    if jumped:
+        detail += (
+            f"; {jumped} of the position fixes rejected jumped: their step from the previous "
+            "fix disagrees with the receiver's own velocities"
         )
     if refused:
         detail += (

@@ -124,8 +124,10 @@ def _event(f, src, j, e):
     S = H @ P @ H.T + R
     Sinv = np.linalg.inv(S)
     accept = float(nu @ Sinv @ nu) <= src.gate
+    jumped = src.name == "gnss_pos" and bool(src.jumped[j])
+    accept = accept and not jumped
     reset = False
-    if not accept and src.name == "gnss_pos":
+    if not accept and src.name == "gnss_pos" and not jumped:
         f["rejected"].append((nu.copy(), np.sqrt(np.diag(R))))
         del f["rejected"][:-RESET_CONSISTENT_FIXES]
         # recovery (issue 12): every fix since the last accepted one consistent with the one

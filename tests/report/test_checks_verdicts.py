@@ -132,7 +132,7 @@ def _updates(refused: int) -> FlightOutputs:
             "gnss_pos": {"used": 1000, "rejected": 0},
             "gnss_vel": {"used": 1000 - refused, "rejected": 0},
         },
-        "gnss": {"velocity_refused": refused},
+        "gnss": {"velocity_refused": refused, "position_jumped": 0},
     }
     return FlightOutputs(Path("x"), {}, {}, {}, inn, summary)
 
@@ -144,3 +144,12 @@ def test_velocity_fixes_refused_before_the_filter_count_as_rejected():
     assert c.status == C.FAIL and "velocity 8.0 % rejected > 5 %" in c.reason
     assert c.value.endswith("velocity 80/1000 (8.0 %)")
     assert "80 of the velocity fixes counted were refused before the filter" in c.detail
+
+
+def test_position_fixes_that_jumped_are_named_among_the_rejected():
+    out = _updates(0)
+    out.summary["updates"]["gnss_pos"] = {"used": 500, "rejected": 500}
+    out.summary["gnss"]["position_jumped"] = 350
+    c = C.rejected_fraction(out)
+    assert c.status == C.FAIL and "position 50.0 % rejected > 5 %" in c.reason
+    assert "350 of the position fixes rejected jumped" in c.detail

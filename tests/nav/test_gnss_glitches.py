@@ -1,7 +1,12 @@
-"""The attitude-free bound on GNSS velocity changes (``aiding.velocity_screen``): a velocity fix
-whose change from both neighbours exceeds what the IMU's specific force and gravity allow in
-any attitude (beyond the fixes' stated accuracy) is refused before the filter; a true fix is
-not, and an interval the IMU does not cover (a gap, saturation) is not judged."""
+"""GNSS glitches refused on physical grounds, before or by the filter, never true fixes:
+
+* velocity (``aiding.velocity_screen``): a fix whose change from both neighbours exceeds what
+  the IMU's specific force and gravity allow in any attitude (beyond the fixes' stated
+  accuracy) is refused before the filter; an interval the IMU does not cover (a gap,
+  saturation) is not judged;
+* position (``aiding.jumps``): a fix whose step from the previous one disagrees with the
+  receiver's own velocities is rejected by the filter whatever its innovation, and is no part
+  of a reset; the step back from such a jump is not."""
 
 from __future__ import annotations
 
@@ -122,3 +127,46 @@ def test_a_simulated_flight_injected_velocity_glitches_refused(flight):
     rms = np.sqrt(np.mean(ev**2, axis=0))
     print("smoothed velocity RMS with the glitches refused", rms)
     assert np.all(rms < 0.1)
+
+
+def test_white_position_noise_is_no_jump(flight):
+    """The simulated receivers' position noise is white (metres from fix to fix): their steps
+    are no test of jumps, and no fix is rejected for one."""
+    sim, cfg = flight
+    pos = inputs.prepare(sim.stream, cfg).aiding.position
+    assert not pos.consistent.all() and not pos.jumped.any()
+
+
+def test_a_simulated_flight_position_jumps_rejected_the_step_back_kept():
+    """A receiver like the real ones: centimetres of white noise from fix to fix, metres of
+    slowly varying error."""
+    smooth = {"gnss_pos_sd_m": (0.03, 0.03, 0.06), "gnss_corr_sd_m": (1.5, 1.5, 3.0)}
+    sim = simulate_flight("short", 7, gnss_corr_tau_s=60.0, **smooth)
+    cfg = resolve(sim.config)
+    g = sim.stream.primary_gnss()
+    ok = np.flatnonzero(g.has_fix)
+    lat = g.lat_deg.copy()
+    hit = ok[30:-30:50]  # one fix in 50 (10 s) 20 m north: a spike
+    assert hit.size >= 8
+    try:
+        clean = inputs.prepare(sim.stream, cfg).aiding.position
+        ref = process_stream(sim.stream, cfg)
+        g.lat_deg[hit] += 20.0 / 111e3
+        inp = inputs.prepare(sim.stream, cfg)
+        res = process_stream(sim.stream, cfg)
+    finally:
+        g.lat_deg[:] = lat
+    assert not clean.jumped.any()  # no true fix of the flight
+    pos = inp.aiding.position
+    np.testing.assert_array_equal(np.flatnonzero(pos.jumped), np.searchsorted(ok, hit))
+    s = res.summary
+    assert s["gnss"]["position_jumped"] == hit.size
+    # rejected whatever their innovation; the fixes after them used (no reset needed)
+    assert s["updates"]["gnss_pos"]["rejected"] == hit.size
+    assert s["updates"]["gnss_pos"]["resets"] == 0
+    # as good as without the jumps (the receiver's slowly varying error dominates both)
+    rms = [
+        np.sqrt(np.mean(solution_errors(r.smoothed, sim.truth)[0] ** 2, axis=0)) for r in (ref, res)
+    ]
+    print("smoothed position RMS without / with the jumps", rms)
+    np.testing.assert_allclose(rms[1], rms[0], rtol=0.02)
