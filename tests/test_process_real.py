@@ -144,7 +144,9 @@ def test_gps_glitch_rejected_and_no_divergence(tmp_path, real_log):
     # Not the 15 m/s of the target: a regression bound on what is reached (22.4 m/s, 28.0
     # before the fixes that jump were rejected; the top speed 29.6 m/s, 47.3 before). The
     # onboard EKF1, fed by the same receiver, says p95 31 m/s; the IMU and barometer alone
-    # allow 15-25 m/s of horizontal speed change over 10-20 s of this stretch.
+    # allow 15-25 m/s of horizontal speed change over 10-20 s of this stretch. The figure is
+    # sensitive to which fixes are rejected: with the jump test at 1.5-3 m instead of the
+    # step test's 1 m it is 25.6-36.9 m/s.
     print("glitch log horizontal speed p95", sp["horizontal_p95_mps"])
     assert sp["horizontal_p95_mps"] < 23.0
     assert summary["gnss"]["position_jumped"] >= 300
