@@ -56,6 +56,23 @@ def test_every_log_gives_a_trajectory_or_one_line_reason(name, tmp_path, real_lo
     for c in cols:
         assert np.isfinite(traj[c]).all(), c
     assert summary["epochs"]["used"] > 0
+    # no velocity fix of a real log changes by more than any attitude allows beyond its
+    # stated accuracy (the glitch log's jumps of 10-78 m/s come with sAcc 5-20 m/s)
+    print(
+        log.name,
+        "velocity fixes refused",
+        summary["gnss"]["velocity_refused"],
+        "of",
+        summary["gnss"]["velocity_screened"],
+        "tested",
+    )
+    assert summary["gnss"]["velocity_refused"] == 0
+    # position fixes that jumped (their step against the receiver's own velocities): the
+    # glitch log's, and three of the dual-IMU log's during its 15 m/s speed spike (vertical
+    # steps 1.3-1.6 m off the receiver's vertical velocity in 0.2 s); none elsewhere
+    jumped = summary["gnss"]["position_jumped"]
+    print(log.name, "position fixes that jumped", jumped)
+    assert jumped == {"gpsglitch": 348, "dualIMU": 3}.get(log.stem.split("_")[-1], 0)
 
 
 @pytest.mark.parametrize(
@@ -124,6 +141,15 @@ def test_gps_glitch_rejected_and_no_divergence(tmp_path, real_log):
     sp = summary["speed"]
     flagged = any(n.startswith("the solution moves faster than a copter") for n in notes)
     assert flagged == (sp["horizontal_max_mps"] > sp["limit_mps"])
+    # Not the 15 m/s of the target: a regression bound on what is reached (22.4 m/s, 28.0
+    # before the fixes that jump were rejected; the top speed 29.6 m/s, 47.3 before). The
+    # onboard EKF1, fed by the same receiver, says p95 31 m/s; the IMU and barometer alone
+    # allow 15-25 m/s of horizontal speed change over 10-20 s of this stretch. The figure is
+    # sensitive to which fixes are rejected: with the jump test at 1.5-3 m instead of the
+    # step test's 1 m it is 25.6-36.9 m/s.
+    print("glitch log horizontal speed p95", sp["horizontal_p95_mps"])
+    assert sp["horizontal_p95_mps"] < 23.0
+    assert summary["gnss"]["position_jumped"] >= 300
 
 
 OTHER = corpus.names("px4", (".ulg",)) + corpus.names("rosbag1", (".bag",))
@@ -146,6 +172,9 @@ def test_px4_and_ros_logs_give_a_trajectory_or_one_line_reason(name, tmp_path, r
     assert summary["epochs"]["used"] > 50
     for c in ("lat_deg", "lon_deg", "alt_m", "roll_deg", "sd_yaw_deg"):
         assert np.isfinite(traj[c]).all(), c
+    print(log.name, "velocity fixes refused", summary["gnss"]["velocity_refused"])
+    assert summary["gnss"]["velocity_refused"] == 0  # (the ROS bag has no GNSS velocity)
+    assert summary["gnss"]["position_jumped"] == 0
 
 
 def test_px4_ascend_hover_roll_pitch_agree_with_vehicle_attitude(tmp_path, real_log):
