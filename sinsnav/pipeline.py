@@ -152,6 +152,8 @@ def _result(s: _Solving, nn_model: NNModel | None, options: ProcessOptions) -> P
     summary["passes"] = len(solve.seconds)
     if solve.noise is not None:
         summary["gnss_noise_scale"] = solve.noise.to_dict()
+    if solve.correlation is not None:
+        summary["gnss_correlation"] = solve.correlation.to_dict()
     summary["imu_choice"] = s.imu_choice
     summary["sensor_model_learned"] = cfg.learned
     if s.camera is not None:

@@ -1,4 +1,8 @@
-"""Solving a log in passes. With more than one, before the first the GNSS noise is learned
+"""Solving a log in passes. Before the first, the GNSS position fixes are thinned to the
+correlation time of their errors where their innovations say they are correlated
+(:func:`sinsnav.nav.gnss_corr.learn`: from the first run, forward runs from the same
+alignment); a log whose innovations are white keeps its first run as the solution. With more
+than one, before the first the GNSS noise is learned
 from the log where the config does not set it (:func:`sinsnav.nav.gnss_noise.match`: each
 segment aligned once, forward-only runs of the filter until its innovations match what it
 predicts); the first pass then filters forward and smooths each segment from the same alignment
@@ -18,7 +22,8 @@ from dataclasses import dataclass, field
 
 from ..config import SensorConfig
 from ..errors import ConfigError
-from . import gnss_noise, segments
+from . import gnss_corr, gnss_noise, segments
+from .gnss_corr import GnssCorrelation
 from .gnss_noise import GnssNoise
 from .inputs import NavInputs
 from .segments import Solved
@@ -35,14 +40,16 @@ PASSES_MAX = 5
 
 @dataclass
 class Passes:
-    """The last pass's inputs (GNSS sds scaled) and solution, the noise it used (None where
-    none was learned: the config sets it, or too few fixes), and per pass the seconds spent
-    forward and smoothing (the noise matching's forward runs count in the first)."""
+    """The last pass's inputs (GNSS position fixes thinned, sds scaled) and solution, the
+    noise it used (None where none was learned: the config sets it, or too few fixes), per
+    pass the seconds spent forward and smoothing (the forward runs of the noise matching and
+    of the correlation count in the first), and the GNSS position errors' correlation."""
 
     inputs: NavInputs
     solved: Solved
     noise: GnssNoise | None
     seconds: list[dict[str, float]] = field(default_factory=list)
+    correlation: GnssCorrelation | None = None
 
     def total_seconds(self) -> dict[str, float]:
         """The seconds forward and smoothing, summed over the passes."""
@@ -77,22 +84,32 @@ def solve(
     progress: Callable[[str, float], None] | None = None,
     passes: int = PASSES_DEFAULT,
 ) -> Passes:
-    """``passes`` passes over the log, the first with the GNSS noise learned (see the
+    """``passes`` passes over the log, the first with the GNSS position fixes thinned to
+    their correlation time and, with more than one, the GNSS noise learned (see the
     module)."""
     check_passes(passes, inp.log.source)
+    learn_noise = passes > 1 and _learns(cfg)
+    # one pass: the first run is the solution where the errors are white (no extra cost)
+    first = segments.solve_all(inp, cfg, filter_dt, progress, smooth=not learn_noise)
+    corr, inp, fwd = gnss_corr.learn(inp, cfg, first, filter_dt)
+    made = [first] + ([fwd] if fwd is not None else [])  # the runs, for their seconds
     noise = None
-    if passes > 1 and _learns(cfg):
-        first = segments.solve_all(inp, cfg, filter_dt, progress, smooth=False)
-        noise, runs = gnss_noise.match(inp, cfg, first, filter_dt)
+    if learn_noise:
+        if corr.thinned() and fwd is None:
+            fwd = segments.solve_all(
+                inp, cfg, filter_dt, start=first, smooth=False, from_smoothed=False
+            )
+            made.append(fwd)
+        noise, runs = gnss_noise.match(inp, cfg, fwd or first, filter_dt)
+        made += runs
         inp = gnss_noise.apply(inp, inp.aiding, noise)
-        solved = segments.solve_all(inp, cfg, filter_dt, progress, first, from_smoothed=False)
-        used = _seconds(first, *runs, solved)
         noise = noise if noise.learned() else None
-    else:
-        solved = segments.solve_all(inp, cfg, filter_dt, progress)
-        used = _seconds(solved)
-    out = Passes(inp, solved, noise, [used])
+    solved = first
+    if learn_noise or corr.thinned():
+        solved = segments.solve_all(inp, cfg, filter_dt, progress, first, from_smoothed=False)
+        made.append(solved)
+    out = Passes(inp, solved, noise, [_seconds(*made)], corr)
     for _ in range(passes - 1):
         solved = segments.solve_all(inp, cfg, filter_dt, progress, start=out.solved)
-        out = Passes(inp, solved, noise, [*out.seconds, _seconds(solved)])
+        out = Passes(inp, solved, noise, [*out.seconds, _seconds(solved)], corr)
     return out
