@@ -194,23 +194,34 @@ class GnssCorrelation:
 
 def thin(p: GnssPosition, interval_s: float) -> GnssPosition:
     """The fixes of ``p`` at least ``interval_s`` apart (each kept one the first at least that
-    long after the previous kept one; every fix where interval_s is 0). A kept fix is
-    consistent (:attr:`GnssPosition.consistent`) only where every step since the previous kept
-    one was: a jump among the dropped fixes still breaks the chain the re-anchoring needs."""
+    long after the previous kept one; every fix where interval_s is 0). A fix that jumped
+    (:attr:`GnssPosition.jumped`) stays, flagged, so that the filter rejects it and the
+    outputs and counts show it as with every fix; where it was the one due, the next fix that
+    did not jump stands in for it, and the rest of the schedule is as without it. A kept
+    fix is consistent (:attr:`GnssPosition.consistent`) only where every step since the
+    previous kept one was: a jump among the dropped fixes still breaks the chain the
+    re-anchoring needs."""
     if interval_s <= 0.0 or p.times.size < 2:
         return p
-    keep = np.zeros(p.times.size, bool)
+    keep = p.jumped.copy()
     last = -np.inf
+    stand_in = False  # the fix due jumped: the next one that did not stands for it
     for i, t in enumerate(p.times):  # one per fix (not per IMU sample)
         if t - last >= interval_s:
+            last = t  # the schedule as without the jump: one fix stands in, nothing shifts
+            stand_in = bool(p.jumped[i])
             keep[i] = True
-            last = t
+        elif stand_in and not p.jumped[i]:
+            keep[i] = True
+            stand_in = False
     idx = np.flatnonzero(keep)
     # consistent since the previous kept fix: no failed step in (prev, idx]
     bad = np.concatenate([[0], np.cumsum(~p.consistent)])
     prev = np.concatenate([[-1], idx[:-1]])
     steady = (bad[idx + 1] - bad[prev + 1] == 0) & p.consistent[idx]
-    return GnssPosition(p.times[idx], p.lat[idx], p.lon[idx], p.h[idx], p.sd[idx], p.lever, steady)
+    return GnssPosition(
+        p.times[idx], p.lat[idx], p.lon[idx], p.h[idx], p.sd[idx], p.lever, steady, p.jumped[idx]
+    )
 
 
 def apply(inp: NavInputs, base: GnssPosition, interval_s: float) -> NavInputs:

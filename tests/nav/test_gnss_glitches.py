@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from sinsnav.config import resolve
-from sinsnav.nav import aiding, inputs
+from sinsnav.nav import aiding, gnss_corr, inputs
 from sinsnav.pipeline import process_stream
 from sinsnav.sim import simulate_flight
 from sinsnav.sim.evaluate import solution_errors
@@ -137,9 +137,12 @@ def test_white_position_noise_is_no_jump(flight):
     assert not pos.consistent.all() and not pos.jumped.any()
 
 
-def test_a_simulated_flight_position_jumps_rejected_the_step_back_kept():
+def test_a_simulated_flight_position_jumps_rejected_the_step_back_kept(monkeypatch):
     """A receiver like the real ones: centimetres of white noise from fix to fix, metres of
-    slowly varying error."""
+    slowly varying error. Its fixes are thinned to one per correlation time
+    (:mod:`sinsnav.nav.gnss_corr`); the interval is held at what the clean run learns (26.7 s)
+    so that both runs keep the same fixes but for the jumps' stand-ins."""
+    monkeypatch.setattr(gnss_corr, "_interval", lambda iac, dt: 26.7)
     smooth = {"gnss_pos_sd_m": (0.03, 0.03, 0.06), "gnss_corr_sd_m": (1.5, 1.5, 3.0)}
     sim = simulate_flight("short", 7, gnss_corr_tau_s=60.0, **smooth)
     cfg = resolve(sim.config)
