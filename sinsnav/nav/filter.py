@@ -30,7 +30,7 @@ from ..config import ImuModel
 from ..errors import EstimationError
 from ..geo import earth
 from .error_model import noise_psd
-from .linalg import copy1, copy2
+from .linalg import copy1, copy2, pack_sym, sym_index
 from .measurements import measure
 from .states import ATT, N_STATES
 from .strapdown import _qmul, _rv_quat, propagate_epochs, quat_mat
@@ -99,6 +99,65 @@ def saturation_noise(imu: ImuArrays, epoch_idx: np.ndarray) -> np.ndarray:
     return out
 
 
+N_PACKED = N_STATES * (N_STATES + 1) // 2  # values of a packed symmetric covariance
+_SYM = sym_index(N_STATES)
+
+
+@dataclass
+class PackedCov:
+    """A (15, 15) covariance per epoch, symmetric, kept as its upper triangle row by row
+    (``packed`` (E, 120), :func:`~sinsnav.nav.linalg.pack_sym`: 47 % less than (E, 15, 15));
+    ``first`` (15, 15) is epoch 0's exactly as the filter had it (a start covariance built
+    from products need not be symmetric to the last bit, so its triangle alone could change
+    a number)."""
+
+    packed: np.ndarray
+    first: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.packed.shape[0])
+
+    @staticmethod
+    def of(p: np.ndarray | PackedCov) -> PackedCov:
+        """``p`` itself, or the (E, 15, 15) array ``p`` packed (epoch 0 kept whole)."""
+        if isinstance(p, PackedCov):
+            return p
+        iu = np.triu_indices(N_STATES)
+        first = p[0].copy() if len(p) else np.zeros((N_STATES, N_STATES))
+        return PackedCov(np.ascontiguousarray(p[:, iu[0], iu[1]]), first)
+
+    def full(self, e: int) -> np.ndarray:
+        """The (15, 15) matrix at epoch e (negative counts from the end)."""
+        e = e + len(self) if e < 0 else e
+        return self.first.copy() if e == 0 else self.packed[e][_SYM]
+
+    def at(self, idx: np.ndarray) -> np.ndarray:
+        """(K, 15, 15) the matrices at epochs idx."""
+        out: np.ndarray = self.packed[idx][:, _SYM]
+        out[np.asarray(idx) == 0] = self.first
+        return out
+
+    @staticmethod
+    def rows_at(p: np.ndarray | PackedCov, idx: np.ndarray) -> np.ndarray:
+        """(K, 15, 15) the matrices at epochs idx of (E, 15, 15) ``p`` or of a PackedCov."""
+        return p.at(idx) if isinstance(p, PackedCov) else p[idx]
+
+    def parts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per epoch the diagonal (E, 15) and the attitude block (E, 3, 3)."""
+        diag = self.packed[:, np.diagonal(_SYM)]
+        att = self.packed[:, _SYM[ATT, ATT]]
+        if len(self):
+            diag[0], att[0] = np.diagonal(self.first), self.first[ATT, ATT]
+        return diag, att
+
+
+def _parts(p: np.ndarray | PackedCov) -> tuple[np.ndarray, np.ndarray]:
+    """Per epoch the diagonal (E, 15) and the attitude block (E, 3, 3) of ``p``."""
+    if isinstance(p, PackedCov):
+        return p.parts()
+    return np.diagonal(p, axis1=1, axis2=2).copy(), p[:, ATT, ATT].copy()
+
+
 @dataclass
 class ForwardCov:
     """What the forward solution's rows need of the filter's covariances: per epoch the
@@ -110,11 +169,16 @@ class ForwardCov:
     prior_att: np.ndarray
 
     @staticmethod
-    def of(p_post: np.ndarray, p_prior: np.ndarray) -> ForwardCov:
-        def parts(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return np.diagonal(p, axis1=1, axis2=2).copy(), p[:, ATT, ATT].copy()
+    def of(p_post: np.ndarray | PackedCov, p_prior: np.ndarray | PackedCov) -> ForwardCov:
+        """From the per-epoch covariances, (E, 15, 15) arrays or :class:`PackedCov`."""
+        return ForwardCov(*_parts(p_post), *_parts(p_prior))
 
-        return ForwardCov(*parts(p_post), *parts(p_prior))
+    @staticmethod
+    def both(p: np.ndarray | PackedCov) -> ForwardCov:
+        """``of(p, p)`` holding one copy of p's parts (the smoothed covariance, which is its
+        own prior and posterior)."""
+        diag, att = _parts(p)
+        return ForwardCov(diag, att, diag, att)
 
     def interp(
         self, ia: np.ndarray, ib: np.ndarray, a: np.ndarray
@@ -133,8 +197,8 @@ class FilterHistory:
     nav: np.ndarray  # (E, 10) posterior nominal
     ba: np.ndarray  # (E, 3) accelerometer bias compensation in force after epoch e
     bg: np.ndarray  # (E, 3)
-    p_prior: np.ndarray  # (E, 15, 15)
-    p_post: np.ndarray  # (E, 15, 15)
+    p_prior: np.ndarray | PackedCov  # (E, 15, 15), or packed (what the filter keeps)
+    p_post: np.ndarray | PackedCov
     phi: np.ndarray  # (E, 15, 15), k -> k+1
     dx: np.ndarray  # (E, 15) correction applied at e
     out_t: np.ndarray  # (K,) output times
@@ -236,7 +300,8 @@ Bundle = tuple[Any, ...]
 #   ev     (epoch, source, row per event; kinds, params, gates, resets per source)
 #   state  (nav, ba, bg, P), updated in place
 #   model  (qdiag, tau_a, tau_g, q_sat, hold, c_hold)
-#   hist   (phi, p_prior, p_post, nav, dx, ba, bg) per epoch
+#   hist   (phi, p_prior, p_post, nav, dx, ba, bg) per epoch, p_prior and p_post packed
+#          (E, 120) (pack_sym); first (2, 15, 15): epoch 0's prior and posterior as they are
 #   outs   (out_t, out_nav, out_epoch, out_alpha) per output row
 #   book   (rej, counts, inn_f, inn_i): the reset rule's rejected fixes, the counts per
 #          source, the innovation table
@@ -257,7 +322,7 @@ def _update_epoch(
     t, gyro = imu_b[0], imu_b[1]
     ee, es, ev_rows, kinds, pars, gates, resets = ev
     nav, ba, bg, P = state
-    _, p_prior, p_post, hist_nav, dx_hist, hba, hbg = hist
+    _, p_prior, p_post, hist_nav, dx_hist, hba, hbg, first = hist
     rej, counts, inn_f, inn_i = book
     e = st[_S_EPOCH]
     i = epoch_idx[e]
@@ -303,9 +368,11 @@ def _update_epoch(
                 _reset(P, nu, R, since)
                 # The inflation is process noise of the interval ending here: the prior must
                 # say so, or the RTS pass (which divides by the prior) is no longer valid.
-                copy2(p_prior[e], P)
+                pack_sym(p_prior[e], P)
                 if e == 0:
-                    copy2(p_post[0], P)
+                    pack_sym(p_post[0], P)
+                    copy2(first[0], P)
+                    copy2(first[1], P)
                 S = H @ P @ H.T + R
                 Sinv = np.linalg.inv(S)
                 accept = True
@@ -349,7 +416,9 @@ def _update_epoch(
     for k in range(N_STATES):
         if P[k, k] <= 0:
             return _NOT_PD
-    copy2(p_post[e], P)
+    pack_sym(p_post[e], P)
+    if e == 0:
+        copy2(first[1], P)
     copy1(hist_nav[e], nav)
     copy1(dx_hist[e], dx_total)
     copy1(hba[e], ba)
@@ -377,7 +446,7 @@ def _forward_kernel(
     ee = ev[0]
     nav, ba, bg, P = state
     qdiag, tau_a, tau_g, q_sat, hold, c_hold = model
-    hist_phi, p_prior, p_post, hist_nav, _, hba, hbg = hist
+    hist_phi, p_prior, p_post, hist_nav, _, hba, hbg, _ = hist
     out_t, out_nav, out_epoch, out_alpha = outs
     n_ep = epoch_idx.size
     n_ev = ee.size
@@ -525,13 +594,16 @@ def _history(n_ep: int, state: Bundle) -> Bundle:
     nav, ba, bg, P = state
     hist_phi = np.zeros((n_ep, N_STATES, N_STATES))
     hist_phi[-1] = np.eye(N_STATES)
-    p_prior = np.empty((n_ep, N_STATES, N_STATES))
-    p_post = np.empty((n_ep, N_STATES, N_STATES))
+    p_prior = np.empty((n_ep, N_PACKED))
+    p_post = np.empty((n_ep, N_PACKED))
     hist_nav = np.empty((n_ep, 10))
     hba = np.empty((n_ep, 3))
     hbg = np.empty((n_ep, 3))
-    p_prior[0], p_post[0], hist_nav[0], hba[0], hbg[0] = P, P, nav, ba, bg
-    return hist_phi, p_prior, p_post, hist_nav, np.zeros((n_ep, N_STATES)), hba, hbg
+    pack_sym(p_prior[0], P)
+    pack_sym(p_post[0], P)
+    hist_nav[0], hba[0], hbg[0] = nav, ba, bg
+    first = np.stack([P, P])
+    return hist_phi, p_prior, p_post, hist_nav, np.zeros((n_ep, N_STATES)), hba, hbg, first
 
 
 def _outputs(out_t: np.ndarray, nav: np.ndarray, t_start: float, st: np.ndarray) -> Bundle:
@@ -643,15 +715,15 @@ def run_forward(
     for si, s in enumerate(sources):
         for k, key in enumerate(("used", "rejected", "resets")):
             counts[s.name][key] += int(counts_a[si, k])
-    phi, p_prior, p_post, hist_nav, dx_hist, hba, hbg = hist
+    phi, p_prior, p_post, hist_nav, dx_hist, hba, hbg, first = hist
     return FilterHistory(
         ep_t,
         epoch_idx,
         hist_nav,
         hba,
         hbg,
-        p_prior,
-        p_post,
+        PackedCov(p_prior, first[0]),
+        PackedCov(p_post, first[1]),
         phi,
         dx_hist,
         outs[0],

@@ -129,3 +129,38 @@ def skew3(v: Any) -> Any:
     m[2, 0] = -v[1]
     m[2, 1] = v[0]
     return m
+
+
+@register_jitable
+def pack_sym(dst: Any, a: Any) -> Any:
+    """dst[:] = the upper triangle of the (n, n) a, row by row (n (n + 1) / 2 values; in
+    place): all of a symmetric matrix."""
+    n = a.shape[0]
+    k = 0
+    for i in range(n):
+        for j in range(i, n):
+            dst[k] = a[i, j]
+            k += 1
+
+
+@register_jitable
+def unpack_sym(src: Any, n: Any) -> Any:
+    """The symmetric (n, n) matrix whose upper triangle :func:`pack_sym` packed into src."""
+    out = np.empty((n, n))
+    k = 0
+    for i in range(n):
+        for j in range(i, n):
+            out[i, j] = src[k]
+            out[j, i] = src[k]
+            k += 1
+    return out
+
+
+def sym_index(n: int) -> np.ndarray:
+    """(n, n) int: where :func:`pack_sym` puts element (i, j) (and (j, i)) of a symmetric
+    matrix, for numpy's fancy indexing of packed rows."""
+    idx = np.empty((n, n), np.int64)
+    iu = np.triu_indices(n)
+    idx[iu] = np.arange(iu[0].size)
+    idx[iu[1], iu[0]] = idx[iu]
+    return idx

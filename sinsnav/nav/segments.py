@@ -31,10 +31,11 @@ from ..time import LogClock
 from ..types import FloatArray
 from . import aiding as aid
 from .align import Alignment, BiasCarry, align_segment
-from .filter import FilterHistory, ImuArrays, apply_correction, run_forward
+from .filter import FilterHistory, ImuArrays, PackedCov, apply_correction, run_forward
 from .inputs import NavInputs
+from .linalg import unpack_sym
 from .smoother import rts_backward_into
-from .states import BA, BG
+from .states import BA, BG, N_STATES
 from .strapdown import free_attitude_at
 
 GAP_SPLIT_S = 0.5  # IMU gaps longer than this split the flight into separately solved segments
@@ -174,7 +175,7 @@ def split_outputs(
 @dataclass
 class SegmentSolution:
     """Everything solved for one window: its alignment and sources, the forward history
-    (output rows only), the smoothed errors ``xs`` (E, 15) and covariances ``ps`` (E, 15, 15)
+    (output rows only), the smoothed errors ``xs`` (E, 15) and covariances ``ps`` (packed)
     at the filter epochs, the free-running attitude ``q_free`` (K, 4) at the output rows, the
     forward record at the window's camera triggers, and the seconds spent per stage."""
 
@@ -183,7 +184,7 @@ class SegmentSolution:
     sources: list[Any]
     hist: FilterHistory
     xs: np.ndarray
-    ps: np.ndarray
+    ps: PackedCov
     q_free: np.ndarray
     cam: EventRows | None = None
     seconds: dict[str, float] = field(default_factory=dict)
@@ -195,7 +196,7 @@ class SegmentSolution:
             float(h.epoch_t[-1]),
             h.ba[-1] + xs[-1, BA],
             h.bg[-1] + xs[-1, BG],
-            self.ps[-1][9:15, 9:15].copy(),
+            self.ps.full(-1)[9:15, 9:15].copy(),
         )
 
 
@@ -260,14 +261,19 @@ def solve(
     )
     ts = time.perf_counter()
     if not smooth:
-        xs, ps = np.zeros((hist.epoch_t.size, hist.dx.shape[1])), hist.p_post
+        xs, ps = np.zeros((hist.epoch_t.size, hist.dx.shape[1])), PackedCov.of(hist.p_post)
         hist = hist.without_smoother_terms()
         hist, q_free, cam_rows = split_outputs(hist, np.zeros((out_t.size, 4)), cam_src)
         seconds = {"forward": ts - tf, "smooth": 0.0}
         return SegmentSolution(window, alignment, sources, hist, xs, ps, q_free, cam_rows, seconds)
     # the forward rows' covariance parts first: the smoother overwrites p_post with ps
     fwd_cov = hist.forward_cov()
-    xs, ps = rts_backward_into(hist.phi, hist.p_prior, hist.p_post, hist.dx, hist.p_post)
+    post = PackedCov.of(hist.p_post)
+    pre = PackedCov.of(hist.p_prior).packed
+    xs, packed = rts_backward_into(hist.phi, pre, post.packed, post.first, hist.dx, post.packed)
+    # epoch 0's smoothed covariance is symmetric (made so), unless it is the only epoch
+    first = post.first if len(post) == 1 else unpack_sym(packed[0], N_STATES)
+    ps = PackedCov(packed, first)
     hist = dataclasses.replace(hist, p_post=ps, fwd_cov=fwd_cov).without_smoother_terms()
     # free-running attitude (no corrections, raw gyro) for the attitude-error signals
     w_in = _nav_rate_at_samples(t, i0, i1, hist)
@@ -343,7 +349,7 @@ def restart(sg: SegmentSolution) -> Alignment:
     :data:`RESTART_OBSERVED_VAR_RATIO`); the covariance stays the alignment's."""
     h, al = sg.hist, sg.alignment
     nav, ba, bg = h.nav[0].copy(), h.ba[0].copy(), h.bg[0].copy()
-    observed = np.diag(sg.ps[0]) < RESTART_OBSERVED_VAR_RATIO * np.diag(al.p0)
+    observed = np.diag(sg.ps.full(0)) < RESTART_OBSERVED_VAR_RATIO * np.diag(al.p0)
     apply_correction(nav, ba, bg, np.where(observed, sg.xs[0], 0.0))
     return dataclasses.replace(al, nav0=nav, p0=al.p0.copy(), ba0=ba, bg0=bg)
 

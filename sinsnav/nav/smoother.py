@@ -20,40 +20,60 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import njit
-from .linalg import copy1, copy2, mat_mul, mat_vec, solve, transpose
+from .linalg import copy1, mat_mul, mat_vec, pack_sym, solve, sym_index, transpose, unpack_sym
 
 
-@njit
 def rts_backward(
     phi: np.ndarray, p_prior: np.ndarray, p_post: np.ndarray, dx: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Smoothed error states and covariances.
+    """Smoothed error states and covariances, from full matrices (:func:`rts_backward_into`
+    on their upper triangles, epoch 0's posterior as it is).
 
     phi : (E, 15, 15) transition k -> k+1 (last unused).   p_prior, p_post : (E, 15, 15).
     dx : (E, 15) correction applied at each epoch (zero where no update).
     Returns xs (E, 15), ps (E, 15, 15).
     """
-    xs, ps = rts_backward_into(phi, p_prior, p_post, dx, np.empty_like(p_post))
-    return xs, ps
+    n, m = p_post.shape[:2]
+    idx = sym_index(m)
+    iu = np.triu_indices(m)
+    pre, post = p_prior[:, iu[0], iu[1]].copy(), p_post[:, iu[0], iu[1]].copy()
+    first = np.ascontiguousarray(p_post[0]) if n else np.zeros((m, m))
+    xs, ps = rts_backward_into(np.ascontiguousarray(phi), pre, post, first, dx, post)
+    full = ps[:, idx]
+    if n == 1:
+        full[0] = first
+    return xs, full
 
 
 @njit
 def rts_backward_into(
-    phi: np.ndarray, p_prior: np.ndarray, p_post: np.ndarray, dx: np.ndarray, ps: np.ndarray
+    phi: np.ndarray,
+    p_prior: np.ndarray,
+    p_post: np.ndarray,
+    first: np.ndarray,
+    dx: np.ndarray,
+    ps: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`rts_backward` writing the smoothed covariances into ``ps`` (E, 15, 15), which
-    may be ``p_post`` itself: step k reads p_post[k] before it writes ps[k] and never reads
-    it again (an hour's history then needs no fourth (E, 15, 15) array)."""
+    """The RTS pass on the filter's packed history: p_prior, p_post (E, n (n + 1) / 2), the
+    upper triangles of the (n, n) covariances (:func:`~sinsnav.nav.linalg.pack_sym`); first
+    (n, n) the posterior at epoch 0 as it is (not necessarily symmetric); phi (E, n, n).
+    Writes the smoothed covariances, packed, into ``ps``, which may be ``p_post`` itself:
+    step k reads p_post[k] before it writes ps[k] and never reads it again (an hour's
+    history then needs no fourth array). With one epoch ps[0] is ``first``'s triangle
+    (``first`` itself is the smoothed covariance then)."""
     n = phi.shape[0]
     m = phi.shape[1]
     xs = np.zeros((n, m))
-    copy2(ps[n - 1], p_post[n - 1])
+    nxt = first.copy() if n == 1 else unpack_sym(p_post[n - 1], m)
+    pack_sym(ps[n - 1], nxt)
     for k in range(n - 2, -1, -1):
-        pm = p_prior[k + 1]
+        pm = unpack_sym(p_prior[k + 1], m)
+        post = first if k == 0 else unpack_sym(p_post[k], m)
         # C = P+ Phi^T Pm^-1  <=>  Pm C^T = Phi P+  (Pm symmetric)
-        ct = solve(pm, mat_mul(phi[k], p_post[k]))
+        ct = solve(pm, mat_mul(phi[k], post))
         c = transpose(ct)
         copy1(xs[k], mat_vec(c, xs[k + 1] + dx[k + 1]))
-        pk = p_post[k] + mat_mul(mat_mul(c, ps[k + 1] - pm), ct)
-        copy2(ps[k], 0.5 * (pk + pk.T))
+        pk = post + mat_mul(mat_mul(c, nxt - pm), ct)
+        nxt = 0.5 * (pk + pk.T)
+        pack_sym(ps[k], nxt)
     return xs, ps

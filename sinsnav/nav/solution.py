@@ -24,7 +24,7 @@ from ..geo.rotations import (
 )
 from ..time import gps_offset_s, week_tow
 from ..types import FloatArray, IntArray
-from .filter import FilterHistory, ForwardCov, ImuArrays
+from .filter import FilterHistory, ForwardCov, ImuArrays, PackedCov
 from .inputs import NavInputs
 from .segments import EventRows, Solved
 from .states import ATT, BA, BG, POS, VEL
@@ -153,7 +153,7 @@ COMPOSE_ROWS = 16384  # output rows composed at a time: their intermediates stay
 def forward_and_smoothed(
     hist: FilterHistory,
     xs: np.ndarray,
-    ps: np.ndarray,
+    ps: np.ndarray | PackedCov,
     q_free: np.ndarray,
     undulation: float,
     mat_bv: np.ndarray | None = None,
@@ -163,7 +163,7 @@ def forward_and_smoothed(
     intermediates are never held whole)."""
     n = hist.out_t.size
     fwd = smo = None
-    covs = (hist.forward_cov(), ForwardCov.of(ps, ps))
+    covs = (hist.forward_cov(), ForwardCov.both(ps))
     for r0 in range(0, max(n, 1), COMPOSE_ROWS):
         rows = slice(r0, min(n, r0 + COMPOSE_ROWS))
         f, m = _rows_forward_and_smoothed(hist, xs, covs, q_free, undulation, mat_bv, rows)
@@ -309,7 +309,7 @@ def event_part(
     rows: EventRows,
     hist: FilterHistory,
     xs: np.ndarray,
-    ps: np.ndarray,
+    ps: np.ndarray | PackedCov,
     imu: ImuArrays,
     undulation: float,
     mat_bv: np.ndarray | None,
@@ -321,7 +321,7 @@ def event_part(
     a = rows.alpha[:, None]
     x, e1 = smoothed_error_at(hist, xs, e, a)
     a3 = a[:, :, None]
-    p = (1 - a3) * ps[e] + a3 * ps[e1]
+    p = (1 - a3) * PackedCov.rows_at(ps, e) + a3 * PackedCov.rows_at(ps, e1)
     sol = compose(
         rows.t,
         rows.nav,

@@ -29,7 +29,7 @@ from numba.extending import register_jitable
 
 from ..geo import earth
 from .error_model import continuous_f, discretize
-from .linalg import copy2
+from .linalg import copy2, pack_sym
 
 NAV_SIZE = 10
 
@@ -294,7 +294,8 @@ def propagate_epochs(
 
     epoch_idx : (E,) IMU sample index of each filter epoch.  nav, ba, bg, P : modified in place
     (P becomes the prior covariance at e1). hist_phi[e] receives the transition e -> e+1,
-    hist_pprior[e+1] and hist_ppost[e+1] the prior covariance at e+1 (the filter overwrites
+    hist_pprior[e+1] and hist_ppost[e+1] the prior covariance at e+1, packed (E, 120) rows of
+    :func:`~sinsnav.nav.linalg.pack_sym` (the filter overwrites
     the posterior where it updates), hist_nav[e+1] the nominal state. Output rows (times
     out_t, from index out_k) falling in (t[epoch e], t[epoch e+1]] get the interpolated
     nominal state, the epoch e and the fraction alpha of the interval. q_sat : (E, 2) extra
@@ -345,8 +346,8 @@ def propagate_epochs(
             for c in range(n_s):
                 P[r, c] = 0.5 * (Pn[r, c] + Pn[c, r])
         copy2(hist_phi[e], phi)
-        copy2(hist_pprior[e + 1], P)
-        copy2(hist_ppost[e + 1], P)
+        pack_sym(hist_pprior[e + 1], P)
+        pack_sym(hist_ppost[e + 1], P)
         for j in range(NAV_SIZE):
             hist_nav[e + 1, j] = nav[j]
     return out_k

@@ -37,6 +37,7 @@ Field versions handled (see ../shared/logs/README.md)
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import math
 import mmap
@@ -284,11 +285,40 @@ def _walk(
 def _gather(buf: np.ndarray, offs: np.ndarray, start: int, width: int) -> np.ndarray:
     """Bytes ``buf[o + start : o + start + width]`` of each record o: (len(offs), width) uint8."""
     out = np.empty((offs.size, width), np.uint8)
+    _gather_into(buf, offs, start, width, out)
+    return out
+
+
+@njit
+def _gather_into(
+    buf: np.ndarray, offs: np.ndarray, start: int, width: int, out: np.ndarray
+) -> None:
+    """:func:`_gather` into ``out`` (len(offs), width) uint8."""
     for r in range(offs.size):
         o = offs[r] + start
         for c in range(width):
             out[r, c] = buf[o + c]
-    return out
+
+
+# records gathered from a memory map between two releases of its pages: at most this many,
+# lying within this many bytes of the file
+GATHER_ROWS = 1 << 18
+GATHER_BYTES = 16 << 20
+
+
+def release_pages(buf: np.ndarray, start: int = 0, stop: int | None = None) -> None:
+    """Give back the pages of a memory-mapped ``buf`` from byte ``start`` to ``stop`` (the
+    end where None), whole pages only: read again, they are mapped again from the page
+    cache. Resident pages of a mapping count in the process's memory, so a log's pages are
+    let go once read (a 4-hour log holds 330 MB of them). A no-op for other buffers."""
+    mm = getattr(buf, "_mmap", None)
+    if mm is None:
+        return
+    a = -(-start // mmap.PAGESIZE) * mmap.PAGESIZE
+    b = int(buf.size if stop is None else stop) // mmap.PAGESIZE * mmap.PAGESIZE
+    if b > a:
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            mm.madvise(mmap.MADV_DONTNEED, a, b - a)
 
 
 def _checked_gather(
@@ -304,7 +334,26 @@ def _checked_gather(
             f"file ({buf.size} bytes): damaged format definitions",
             path,
         )
-    return _gather(buf, offs, start, width)
+    if getattr(buf, "_mmap", None) is None:
+        return _gather(buf, offs, start, width)
+    # a memory map: in blocks of records (file order), each block's pages given back once
+    # gathered, so that the file's pages never pile up beside what is decoded from them
+    # (even a message type of a few records a second maps most of the file: each page
+    # fault maps its neighbours too)
+    out = np.empty((offs.size, width), np.uint8)
+    if not offs.size:
+        return out
+    n = offs.size
+    spans = np.searchsorted(offs, np.arange(GATHER_BYTES, int(offs[-1]) + 1, GATHER_BYTES))
+    edges = np.unique(np.concatenate([spans, np.arange(0, n, GATHER_ROWS), [n]]))
+    done = 0
+    for a, b in zip(edges[:-1].tolist(), edges[1:].tolist(), strict=True):
+        _gather_into(buf, offs[a:b], start, width, out[a:b])
+        reached = int(offs[b - 1]) + start
+        release_pages(buf, done, reached)
+        done = max(done, reached // mmap.PAGESIZE * mmap.PAGESIZE)
+    release_pages(buf, done)
+    return out
 
 
 WALK_WINDOW = 64 << 20  # bytes walked between two releases of the pages already walked
@@ -583,7 +632,7 @@ class DataFlashLog:
             f = self.formats[name]
             i = f.index(column)
             ch = f.format[i]
-            v = self.raw(name)[f"f{i}"]
+            v = self._field(name, i)
             mult = FORMAT_CHARS[ch][1]
             if mult is not None:
                 # pymavlink divides by 1/mult for 0 < mult < 1 (more accurate than multiplying)
@@ -596,6 +645,32 @@ class DataFlashLog:
                     v = np.array([_to_str(x) for x in v.tolist()], dtype=object)
             self._cols[key] = v
         return self._cols[key]
+
+    def _field(self, name: str, i: int) -> np.ndarray:
+        """Field ``f{i}`` of a message type's raw bodies: from :meth:`raw` where it is
+        decoded already, else gathered alone (only that field's bytes of each record are
+        copied, not the whole bodies)."""
+        key = f"f{i}"
+        if name in self._raw:
+            return self._raw[name][key]
+        f = self.formats[name]
+        if f.dtype is None:
+            raise LogReadError(f"cannot decode message {name}: {f.problem}", self.path)
+        fields = f.dtype.fields
+        assert fields is not None  # a structured dtype (Format.build)
+        dt, at = fields[key][:2]
+        b = _checked_gather(self.buf, self._offsets[name], 3 + at, dt.itemsize, self.path)
+        return b.view(np.dtype([(key, dt)])).reshape(-1)[key]
+
+    def forget(self, name: str, column: str | None = None) -> None:
+        """Drop what is decoded of a message type (its raw bodies and columns; with
+        ``column``, only that column): decoded again when asked for."""
+        if column is not None:
+            self._cols.pop((name, column), None)
+            return
+        self._raw.pop(name, None)
+        for key in [k for k in self._cols if k[0] == name]:
+            del self._cols[key]
 
     def columns(self, name: str) -> dict[str, np.ndarray]:
         """All columns of a message type (see :meth:`column`)."""
@@ -715,7 +790,9 @@ def index_log(path: str | Path) -> DataFlashLog:
             "bytes are not DataFlash records)",
             p,
         )
-    return DataFlashLog(p, buf, offsets, int(trunc), skipped)
+    log = DataFlashLog(p, buf, offsets, int(trunc), skipped)
+    release_pages(buf)  # the index read a byte of every record: every page of the file
+    return log
 
 
 def read(path: str | Path, imu: int | None = None, **options: Any) -> LogStream:
@@ -784,8 +861,9 @@ def _instances(
     out: list[tuple[str, int, str, np.ndarray | None]] = []
     if name in log and log.has(name, field):
         inst = log.column(name, field).astype(np.int64)
-        for k in np.unique(inst).tolist():
-            out.append((name, int(k), f"{name}[{k}]", inst == k))
+        ks = np.unique(inst).tolist()
+        for k in ks:  # one instance: every row, no mask (its copies would cost memory)
+            out.append((name, int(k), f"{name}[{k}]", inst == k if len(ks) > 1 else None))
         return out
     for k, n in enumerate(numbered):
         if n in log and log.count(n):
@@ -819,15 +897,18 @@ def _time(log: DataFlashLog, name: str, mask: np.ndarray | None) -> np.ndarray:
 
 def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
     out = []
-    for name, inst, series, mask in _instances(log, "IMU", ("IMU", "IMU2", "IMU3"), "I"):
+    found = _instances(log, "IMU", ("IMU", "IMU2", "IMU3"), "I")
+    for name, inst, series, mask in found:
         if not all(log.has(name, c) for c in ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ")):
             continue
         t = _time(log, name, mask)
+        log.forget(name, "TimeUS")
         gyro = np.empty((t.size, 3))
         acc = np.empty((t.size, 3))
         for k in range(3):  # straight into the (N, 3) arrays: no per-axis copies kept
-            gyro[:, k] = _col(log, name, ("GyrX", "GyrY", "GyrZ")[k], mask)
-            acc[:, k] = _col(log, name, ("AccX", "AccY", "AccZ")[k], mask)
+            for dst, c in ((gyro, ("GyrX", "GyrY", "GyrZ")[k]), (acc, ("AccX", "AccY", "AccZ")[k])):
+                dst[:, k] = _col(log, name, c, mask)
+                log.forget(name, c)  # copied: the column (a 4-hour log: 23 MB) can go
         temp = _first_col(log, name, ("T", "Temp"), mask)
         keep = _clean_time(t, series, notes)
         finite = np.asarray(np.isfinite(gyro).all(axis=1) & np.isfinite(acc).all(axis=1))
@@ -850,6 +931,8 @@ def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
                 source=str(log.path),
             )
         )
+    for name in {d[0] for d in found}:
+        log.forget(name)  # the samples are copied out: the columns (100s of MB) can go
     out.sort(key=lambda d: d.instance)
     return tuple(out)
 

@@ -185,6 +185,10 @@ class PymavlinkLog(df.DataFlashLog):
     def raw(self, name: str) -> np.ndarray:
         raise LogReadError(f"raw bytes of {name} are not kept by the pymavlink decoder", self.path)
 
+    def forget(self, name: str, column: str | None = None) -> None:
+        """Nothing: the columns pymavlink decoded are all this log has (none is decoded
+        again from the file)."""
+
     def column(self, name: str, column: str) -> np.ndarray:
         key = (name, column)
         if key not in self._cols:

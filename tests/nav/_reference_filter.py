@@ -22,6 +22,7 @@ from sinsnav.nav.filter import (
     hold_epochs,
     saturation_noise,
 )
+from sinsnav.nav.linalg import sym_index
 from sinsnav.nav.states import ATT, BA, BG, N_STATES, POS, VEL
 from sinsnav.nav.strapdown import propagate_epochs, quat_mat, quat_mult, rotvec_quat
 
@@ -239,6 +240,9 @@ def run_forward_reference(
     q_sat = saturation_noise(imu, epoch_idx)
     hold_ep, c_hold = hold_epochs(hold, epoch_idx), np.eye(3)
     e_cur = 0
+    # the kernel writes the propagated covariances packed (upper triangles); kept whole here
+    packed = np.empty((n_ep, N_STATES * (N_STATES + 1) // 2))
+    sym = sym_index(N_STATES)
     by_epoch: dict[int, list] = {}
     for ee, si, j in ev:
         by_epoch.setdefault(ee, []).append((si, j))
@@ -260,8 +264,8 @@ def run_forward_reference(
                 imu_model.accel_bias_tau_eff_s,
                 imu_model.gyro_bias_tau_eff_s,
                 phi,
-                f["p_prior"],
-                f["p_post"],
+                packed,
+                packed,
                 f["hist_nav"],
                 out_t,
                 out_k,
@@ -272,6 +276,8 @@ def run_forward_reference(
                 hold_ep,
                 c_hold,
             )
+            f["p_prior"][e_cur + 1 : e + 1] = packed[e_cur + 1 : e + 1][:, sym]
+            f["p_post"][e_cur + 1 : e + 1] = f["p_prior"][e_cur + 1 : e + 1]
             if not np.isfinite(f["P"]).all() or not np.isfinite(f["nav"]).all():
                 raise EstimationError(f"non-finite before t={ep_t[e]:.3f} s", source_path)
             hba[e_cur + 1 : e + 1], hbg[e_cur + 1 : e + 1] = f["ba"], f["bg"]

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sinsnav.nav.filter import FilterHistory
+from sinsnav.nav.filter import FilterHistory, PackedCov
 from sinsnav.nav.segments import (
     MIN_SEGMENT_FIXES,
     MIN_SEGMENT_S,
@@ -131,7 +131,7 @@ def test_carry_gives_the_smoothed_biases_at_the_end():
     hist.ba[-1], hist.bg[-1] = [0.1, 0.2, 0.3], [1e-4, 2e-4, 3e-4]
     xs = np.zeros((2, 15))
     xs[-1, 9:12], xs[-1, 12:15] = 0.01, 1e-5
-    ps = np.tile(np.diag(np.arange(15.0)), (2, 1, 1))
+    ps = PackedCov.of(np.tile(np.diag(np.arange(15.0)), (2, 1, 1)))
     seg = SegmentSolution(Window(0, 10, 0, 10), None, [], hist, xs, ps, np.zeros((0, 4)))
     t_end, ba, bg, pb = seg.carry()
     assert t_end == 10.0

@@ -64,8 +64,10 @@ def test_feedback_rts_matches_open_loop_rts():
 
 
 def test_smoothed_covariances_written_over_the_posterior_ones():
-    """rts_backward_into with ps = p_post (what the pipeline does, to save an (E, 15, 15)
-    array) gives exactly rts_backward's result."""
+    """rts_backward_into on the packed history with ps = p_post (what the pipeline does, to
+    save a fourth array) gives exactly rts_backward's result, and epoch 0's posterior is
+    taken as it is (``first``), not from its upper triangle."""
+    from sinsnav.nav.linalg import sym_index
     from sinsnav.nav.smoother import rts_backward_into
 
     rng = np.random.default_rng(4)
@@ -76,11 +78,20 @@ def test_smoothed_covariances_written_over_the_posterior_ones():
     q = np.eye(n) * 0.05
     p_prior = p_post.copy()
     p_prior[1:] = phi[:-1] @ p_post[:-1] @ np.transpose(phi[:-1], (0, 2, 1)) + q
+    p_prior = 0.5 * (p_prior + np.transpose(p_prior, (0, 2, 1)))  # as the filter keeps them
+    p_post = 0.5 * (p_post + np.transpose(p_post, (0, 2, 1)))
+    p_post[0, 0, 1] += 1e-3  # a start covariance off symmetric (products of the alignment)
     dx = rng.normal(size=(steps, n))
     xs, ps = rts_backward(phi, p_prior, p_post, dx)
-    buf = p_post.copy()
-    xs2, ps2 = rts_backward_into(phi, p_prior, buf, dx, buf)
+    iu = np.triu_indices(n)
+    pre, buf = p_prior[:, iu[0], iu[1]].copy(), p_post[:, iu[0], iu[1]].copy()
+    xs2, ps2 = rts_backward_into(phi, pre, buf, p_post[0].copy(), dx, buf)
     assert ps2 is buf
     np.testing.assert_array_equal(xs2, xs)
-    np.testing.assert_array_equal(ps2, ps)
+    np.testing.assert_array_equal(ps2[:, sym_index(n)], ps)
     assert not np.array_equal(ps, p_post)  # it did smooth
+    # the start taken whole: its lower triangle moves the smoothed start
+    xs3, _ = rts_backward_into(
+        phi, pre, p_post[:, iu[0], iu[1]].copy(), p_post[0].T.copy(), dx, np.empty_like(pre)
+    )
+    assert not np.array_equal(xs3[0], xs[0])
