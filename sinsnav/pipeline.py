@@ -233,6 +233,7 @@ def process_file(
     del stream  # the decoded log (every IMU instance at full rate): none of it is needed now
     res = _result(solving, model, opts)
     del solving  # the smoothed covariances and the segments' sources: not written
+    res.histories = []  # nor the filter histories (4 h at 400 Hz: 130 MB kept through writing)
     if opts.images is not None:
         res.camera = events.attach_images(res.camera, path, opts.images, opts.match)
         if res.camera is not None:

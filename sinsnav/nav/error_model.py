@@ -105,6 +105,28 @@ def discretize(F: Any, dt: Any, qdiag: Any) -> Any:
     return phi, q
 
 
+def _phi_pattern() -> np.ndarray:
+    """(15, 15) bool: the entries of :func:`discretize`'s Phi that can be nonzero. F (see
+    :func:`continuous_f`) couples position to position and velocity; velocity to position,
+    velocity, attitude and accelerometer bias; attitude to attitude and gyro drift; each bias
+    only to itself. Phi = (I + F dt) + (F dt)^2 / 2 then has exact zeros (+0.0: every product
+    of such an entry has a zero factor) in the attitude rows' position, velocity and
+    accelerometer-bias columns, the position rows' gyro-drift columns and the bias rows off
+    the diagonal: 120 of 225 entries (``tests/nav/test_error_model.py`` checks)."""
+    nz = np.zeros((N_STATES, N_STATES), np.bool_)
+    nz[POS, 0:12] = True
+    nz[VEL, :] = True
+    nz[ATT, 6:9] = True
+    nz[ATT, 12:15] = True
+    nz[np.arange(9, 15), np.arange(9, 15)] = True
+    return nz
+
+
+PHI_NONZERO = _phi_pattern()
+# where the filter's history keeps each stored entry of Phi (row by row): (105,) rows, columns
+PHI_ROWS, PHI_COLS = (np.ascontiguousarray(a, np.int64) for a in np.nonzero(PHI_NONZERO))
+
+
 def noise_psd(imu_model: Any) -> np.ndarray:
     """(15,) continuous PSDs for :func:`discretize` from a :class:`~sinsnav.config.ImuModel`."""
     q = np.zeros(N_STATES)

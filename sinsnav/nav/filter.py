@@ -29,7 +29,7 @@ from numba import njit
 from ..config import ImuModel
 from ..errors import EstimationError
 from ..geo import earth
-from .error_model import noise_psd
+from .error_model import PHI_COLS, PHI_ROWS, noise_psd
 from .linalg import copy1, copy2, pack_sym, sym_index
 from .measurements import measure
 from .states import ATT, N_STATES
@@ -199,7 +199,7 @@ class FilterHistory:
     bg: np.ndarray  # (E, 3)
     p_prior: np.ndarray | PackedCov  # (E, 15, 15), or packed (what the filter keeps)
     p_post: np.ndarray | PackedCov
-    phi: np.ndarray  # (E, 15, 15), k -> k+1
+    phi: np.ndarray  # (E, 105), k -> k+1: the entries at error_model.PHI_ROWS, PHI_COLS
     dx: np.ndarray  # (E, 15) correction applied at e
     out_t: np.ndarray  # (K,) output times
     out_nav: np.ndarray  # (K, 10) forward nominal at the output times
@@ -592,8 +592,8 @@ def _innovation_rows(
 def _history(n_ep: int, state: Bundle) -> Bundle:
     """The per-epoch history arrays (the kernels' ``hist``), epoch 0 set from ``state``."""
     nav, ba, bg, P = state
-    hist_phi = np.zeros((n_ep, N_STATES, N_STATES))
-    hist_phi[-1] = np.eye(N_STATES)
+    hist_phi = np.zeros((n_ep, PHI_ROWS.size))
+    hist_phi[-1] = np.eye(N_STATES)[PHI_ROWS, PHI_COLS]
     p_prior = np.empty((n_ep, N_PACKED))
     p_post = np.empty((n_ep, N_PACKED))
     hist_nav = np.empty((n_ep, 10))

@@ -23,11 +23,12 @@ from .strapdown import free_attitude_at
 
 def kernels() -> list[tuple[str, Any, tuple[Any, ...]]]:
     """(name, dispatcher, argument types) of each kernel, in the order the pipeline needs them."""
-    vec, mat, cube = types.float64[::1], types.float64[:, ::1], types.float64[:, :, ::1]
+    vec, mat = types.float64[::1], types.float64[:, ::1]
     i8, f8, b1 = types.int64, types.float64, types.boolean
+    ivec = types.int64[::1]
     return [
         # measure(kind, event row, params, epoch time, nominal, mat_nb, rate, acceleration)
         ("measure", measure, (i8, vec, vec, f8, vec, mat, vec, vec)),
-        ("rts_backward_into", rts_backward_into, (cube, mat, mat, mat, mat, mat)),
+        ("rts_backward_into", rts_backward_into, (mat, ivec, ivec, mat, mat, mat, mat, mat)),
         ("free_attitude_at", free_attitude_at, (vec, mat, b1, i8, i8, vec, mat, vec)),
     ]

@@ -164,3 +164,12 @@ def sym_index(n: int) -> np.ndarray:
     idx[iu] = np.arange(iu[0].size)
     idx[iu[1], iu[0]] = idx[iu]
     return idx
+
+
+@register_jitable
+def unpack_pattern(src: Any, rows: Any, cols: Any, n: Any) -> Any:
+    """The (n, n) matrix, zero but at (rows[k], cols[k]) = src[k]."""
+    out = np.zeros((n, n))
+    for k in range(rows.shape[0]):
+        out[rows[k], cols[k]] = src[k]
+    return out

@@ -31,6 +31,7 @@ from ..time import LogClock
 from ..types import FloatArray
 from . import aiding as aid
 from .align import Alignment, BiasCarry, align_segment
+from .error_model import PHI_COLS, PHI_ROWS
 from .filter import FilterHistory, ImuArrays, PackedCov, apply_correction, run_forward
 from .inputs import NavInputs
 from .linalg import unpack_sym
@@ -270,7 +271,10 @@ def solve(
     fwd_cov = hist.forward_cov()
     post = PackedCov.of(hist.p_post)
     pre = PackedCov.of(hist.p_prior).packed
-    xs, packed = rts_backward_into(hist.phi, pre, post.packed, post.first, hist.dx, post.packed)
+    xs, packed = rts_backward_into(
+        hist.phi, PHI_ROWS, PHI_COLS, pre, post.packed, post.first, hist.dx, post.packed
+    )
+    del pre  # the priors (4 h at 400 Hz: 83 MB) go with phi, before the free-running attitude
     # epoch 0's smoothed covariance is symmetric (made so), unless it is the only epoch
     first = post.first if len(post) == 1 else unpack_sym(packed[0], N_STATES)
     ps = PackedCov(packed, first)

@@ -20,7 +20,17 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import njit
-from .linalg import copy1, mat_mul, mat_vec, pack_sym, solve, sym_index, transpose, unpack_sym
+from .linalg import (
+    copy1,
+    mat_mul,
+    mat_vec,
+    pack_sym,
+    solve,
+    sym_index,
+    transpose,
+    unpack_pattern,
+    unpack_sym,
+)
 
 
 def rts_backward(
@@ -38,7 +48,9 @@ def rts_backward(
     iu = np.triu_indices(m)
     pre, post = p_prior[:, iu[0], iu[1]].copy(), p_post[:, iu[0], iu[1]].copy()
     first = np.ascontiguousarray(p_post[0]) if n else np.zeros((m, m))
-    xs, ps = rts_backward_into(np.ascontiguousarray(phi), pre, post, first, dx, post)
+    rows, cols = (np.ascontiguousarray(a.ravel(), np.int64) for a in np.indices((m, m)))
+    phi_c = np.ascontiguousarray(phi.reshape(n, m * m))  # every entry, row by row
+    xs, ps = rts_backward_into(phi_c, rows, cols, pre, post, first, dx, post)
     full = ps[:, idx]
     if n == 1:
         full[0] = first
@@ -48,6 +60,8 @@ def rts_backward(
 @njit
 def rts_backward_into(
     phi: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
     p_prior: np.ndarray,
     p_post: np.ndarray,
     first: np.ndarray,
@@ -56,13 +70,15 @@ def rts_backward_into(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The RTS pass on the filter's packed history: p_prior, p_post (E, n (n + 1) / 2), the
     upper triangles of the (n, n) covariances (:func:`~sinsnav.nav.linalg.pack_sym`); first
-    (n, n) the posterior at epoch 0 as it is (not necessarily symmetric); phi (E, n, n).
+    (n, n) the posterior at epoch 0 as it is (not necessarily symmetric); phi (E, r) the
+    transitions' entries at (rows, cols) (r,), the others zero (the filter's:
+    :data:`~sinsnav.nav.error_model.PHI_ROWS`, ``PHI_COLS``).
     Writes the smoothed covariances, packed, into ``ps``, which may be ``p_post`` itself:
     step k reads p_post[k] before it writes ps[k] and never reads it again (an hour's
     history then needs no fourth array). With one epoch ps[0] is ``first``'s triangle
     (``first`` itself is the smoothed covariance then)."""
     n = phi.shape[0]
-    m = phi.shape[1]
+    m = first.shape[0]
     xs = np.zeros((n, m))
     nxt = first.copy() if n == 1 else unpack_sym(p_post[n - 1], m)
     pack_sym(ps[n - 1], nxt)
@@ -70,7 +86,7 @@ def rts_backward_into(
         pm = unpack_sym(p_prior[k + 1], m)
         post = first if k == 0 else unpack_sym(p_post[k], m)
         # C = P+ Phi^T Pm^-1  <=>  Pm C^T = Phi P+  (Pm symmetric)
-        ct = solve(pm, mat_mul(phi[k], post))
+        ct = solve(pm, mat_mul(unpack_pattern(phi[k], rows, cols, m), post))
         c = transpose(ct)
         copy1(xs[k], mat_vec(c, xs[k + 1] + dx[k + 1]))
         pk = post + mat_mul(mat_mul(c, nxt - pm), ct)

@@ -28,7 +28,7 @@ from numba import njit
 from numba.extending import register_jitable
 
 from ..geo import earth
-from .error_model import continuous_f, discretize
+from .error_model import PHI_COLS, PHI_ROWS, continuous_f, discretize
 from .linalg import copy2, pack_sym
 
 NAV_SIZE = 10
@@ -293,7 +293,8 @@ def propagate_epochs(
     """Strapdown from epoch e0 to epoch e1 with covariance propagation per epoch.
 
     epoch_idx : (E,) IMU sample index of each filter epoch.  nav, ba, bg, P : modified in place
-    (P becomes the prior covariance at e1). hist_phi[e] receives the transition e -> e+1,
+    (P becomes the prior covariance at e1). hist_phi[e] receives the transition e -> e+1
+    (its entries at PHI_ROWS, PHI_COLS: (E, 105), the others are zero),
     hist_pprior[e+1] and hist_ppost[e+1] the prior covariance at e+1, packed (E, 120) rows of
     :func:`~sinsnav.nav.linalg.pack_sym` (the filter overwrites
     the posterior where it updates), hist_nav[e+1] the nominal state. Output rows (times
@@ -345,7 +346,8 @@ def propagate_epochs(
         for r in range(n_s):
             for c in range(n_s):
                 P[r, c] = 0.5 * (Pn[r, c] + Pn[c, r])
-        copy2(hist_phi[e], phi)
+        for k in range(PHI_ROWS.size):  # the entries that can be nonzero (PHI_NONZERO)
+            hist_phi[e, k] = phi[PHI_ROWS[k], PHI_COLS[k]]
         pack_sym(hist_pprior[e + 1], P)
         pack_sym(hist_ppost[e + 1], P)
         for j in range(NAV_SIZE):

@@ -11,7 +11,7 @@ import numpy as np
 from sinsnav.errors import EstimationError
 from sinsnav.geo import earth
 from sinsnav.geo.rotations import skew
-from sinsnav.nav.error_model import noise_psd
+from sinsnav.nav.error_model import PHI_COLS, PHI_ROWS, noise_psd
 from sinsnav.nav.filter import (
     RECOVER_AFTER_S,
     RESET_AFTER_S,
@@ -224,8 +224,8 @@ def run_forward_reference(
         "chain": True,
         "counts": {s.name: {"used": 0, "rejected": 0, "resets": 0} for s in sources},
     }
-    phi = z
-    phi[-1] = np.eye(N_STATES)
+    phi = np.zeros((n_ep, PHI_ROWS.size))  # the entries of each transition that can be nonzero
+    phi[-1] = np.eye(N_STATES)[PHI_ROWS, PHI_COLS]
     f["p_prior"][0] = f["p_post"][0] = f["P"]
     f["hist_nav"][0] = f["nav"]
     hba, hbg = np.empty((n_ep, 3)), np.empty((n_ep, 3))

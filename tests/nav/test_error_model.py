@@ -174,3 +174,21 @@ def test_F_against_finite_differences_of_the_strapdown():
             # (radius and gravity taken constant); every other block to ~1e-6
             rtol = 1e-2 if (rn, cn) == ("vel", "pos") else 1e-5
             assert np.linalg.norm(got - model) <= rtol * size, (rn, cn, got, model)
+
+
+def test_phi_is_zero_outside_the_pattern_the_history_keeps():
+    """The filter keeps only PHI_NONZERO's entries of each transition: every other entry of
+    discretize's Phi is exactly +0.0 (what the smoother puts back), over random states,
+    specific forces, attitudes and intervals."""
+    from sinsnav.nav.error_model import PHI_COLS, PHI_NONZERO, PHI_ROWS, discretize
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        lat, h = rng.uniform(-1.4, 1.4), rng.uniform(-100, 5000)
+        c = euler_to_mat(*rng.uniform(-math.pi, math.pi, 3))
+        F = continuous_f(lat, h, rng.normal(0, 20, 3), c, rng.normal(0, 10, 3), 300.0, 500.0, True)
+        phi, _ = discretize(F, rng.uniform(1e-3, 0.5), np.full(15, 1e-6))
+        off = phi[~PHI_NONZERO]
+        assert np.all(off == 0.0) and not np.any(np.signbit(off))
+    assert PHI_ROWS.size == int(PHI_NONZERO.sum()) == 105
+    assert np.array_equal(PHI_NONZERO[PHI_ROWS, PHI_COLS], np.ones(105, bool))

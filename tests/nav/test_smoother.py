@@ -85,13 +85,15 @@ def test_smoothed_covariances_written_over_the_posterior_ones():
     xs, ps = rts_backward(phi, p_prior, p_post, dx)
     iu = np.triu_indices(n)
     pre, buf = p_prior[:, iu[0], iu[1]].copy(), p_post[:, iu[0], iu[1]].copy()
-    xs2, ps2 = rts_backward_into(phi, pre, buf, p_post[0].copy(), dx, buf)
+    rows, cols = (a.ravel() for a in np.indices((n, n)))
+    phi_c = phi.reshape(steps, n * n).copy()
+    xs2, ps2 = rts_backward_into(phi_c, rows, cols, pre, buf, p_post[0].copy(), dx, buf)
     assert ps2 is buf
     np.testing.assert_array_equal(xs2, xs)
     np.testing.assert_array_equal(ps2[:, sym_index(n)], ps)
     assert not np.array_equal(ps, p_post)  # it did smooth
     # the start taken whole: its lower triangle moves the smoothed start
-    xs3, _ = rts_backward_into(
-        phi, pre, p_post[:, iu[0], iu[1]].copy(), p_post[0].T.copy(), dx, np.empty_like(pre)
-    )
+    start = p_post[0].T.copy()
+    post = p_post[:, iu[0], iu[1]].copy()
+    xs3, _ = rts_backward_into(phi_c, rows, cols, pre, post, start, dx, np.empty_like(pre))
     assert not np.array_equal(xs3[0], xs[0])
