@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -57,7 +57,7 @@ class ProcessResult:
     forward: Solution
     temp_c: np.ndarray  # (K,) IMU temperature at output times (NaN where not logged)
     gps_time: tuple[np.ndarray, np.ndarray] | None  # (week, tow_s) at output times
-    innovations: list[tuple]
+    innovations: Sequence[tuple]
     summary: dict[str, Any]
     histories: list[FilterHistory] = field(default_factory=list)
     gnss_fixes: GnssData | None = None  # the receiver's raw fixes on the log clock (MCAP)

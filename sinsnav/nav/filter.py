@@ -19,9 +19,9 @@ epoch, not per IMU sample, so an hour at 400 Hz fits in memory.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numba import njit
@@ -205,7 +205,8 @@ class FilterHistory:
     out_nav: np.ndarray  # (K, 10) forward nominal at the output times
     out_epoch: np.ndarray  # (K,) epoch whose interval holds the output time
     out_alpha: np.ndarray  # (K,) fraction of that interval
-    innovations: list[tuple[Any, ...]] = field(default_factory=list)  # rows, see INNOVATION_COLUMNS
+    # rows, see INNOVATION_COLUMNS (the filter's: an InnovationTable)
+    innovations: Sequence[tuple[Any, ...]] = field(default_factory=list)
     # per source: used, rejected, resets
     counts: dict[str, dict[str, int]] = field(default_factory=dict)
     # set once p_prior and p_post are dropped (see without_smoother_terms)
@@ -563,30 +564,80 @@ def _raise(code: int, st: np.ndarray, ep_t: np.ndarray, source_path: str) -> Non
     )
 
 
-def _innovation_rows(
-    sources: list[Any], inn_f: np.ndarray, inn_i: np.ndarray
-) -> list[tuple[Any, ...]]:
-    """The kernel's innovation table as rows (see INNOVATION_COLUMNS)."""
-    if not inn_f.shape[0]:
-        return []
-    names = np.array([s.name for s in sources], dtype=object)
-    c_max = max(len(s.components) for s in sources)
-    comps = np.full((len(sources), c_max), "", dtype=object)
-    for si, s in enumerate(sources):
-        comps[si, : len(s.components)] = s.components
-    src, comp = inn_i[:, 0], inn_i[:, 1]
-    return list(
-        zip(
-            inn_f[:, 0].tolist(),
-            names[src].tolist(),
-            comps[src, comp].tolist(),
-            inn_f[:, 1].tolist(),
-            inn_f[:, 2].tolist(),
-            inn_f[:, 3].tolist(),
-            (inn_i[:, 2] != 0).tolist(),
-            strict=True,
-        )
-    )
+class InnovationTable(Sequence[tuple[Any, ...]]):
+    """The filter's innovations, rows of :data:`INNOVATION_COLUMNS`, kept as the kernel wrote
+    them (per row 4 floats and 3 integers: 56 bytes, where a Python tuple of them costs about
+    200): each row is made a tuple only when asked for, in blocks when iterated. Compares
+    equal to any sequence of the same rows."""
+
+    BLOCK = 65536  # rows made at a time when iterated
+
+    def __init__(self, sources: list[Any], inn_f: np.ndarray, inn_i: np.ndarray) -> None:
+        self._names = [s.name for s in sources]
+        self._comps = [list(s.components) for s in sources]
+        self._f, self._i = inn_f, inn_i
+
+    @staticmethod
+    def concat(tables: Sequence[InnovationTable]) -> InnovationTable:
+        """The rows of ``tables`` in turn (each with its own sources)."""
+        out = InnovationTable([], np.zeros((0, 4)), np.zeros((0, 3), np.int64))
+        parts_i = []
+        for tb in tables:
+            i = tb._i.copy()
+            i[:, 0] += len(out._names)
+            parts_i.append(i)
+            out._names += tb._names
+            out._comps += tb._comps
+        if tables:
+            out._f = np.concatenate([tb._f for tb in tables])
+            out._i = np.concatenate(parts_i)
+        return out
+
+    def times(self) -> np.ndarray:
+        """(n,) the rows' times."""
+        return self._f[:, 0].copy()
+
+    def with_times(self, t: np.ndarray) -> InnovationTable:
+        """These rows at the times ``t`` (n,)."""
+        f = self._f.copy()
+        f[:, 0] = t
+        out = InnovationTable([], f, self._i)
+        out._names, out._comps = self._names, self._comps
+        return out
+
+    def __len__(self) -> int:
+        return int(self._f.shape[0])
+
+    def _rows(self, a: int, b: int) -> list[tuple[Any, ...]]:
+        f, i = self._f[a:b], self._i[a:b]
+        src, comp = i[:, 0].tolist(), i[:, 1].tolist()
+        names = [self._names[s] for s in src]
+        comps = [self._comps[s][c] for s, c in zip(src, comp, strict=True)]
+        cols = (f[:, 0].tolist(), names, comps, f[:, 1].tolist(), f[:, 2].tolist())
+        return list(zip(*cols, f[:, 3].tolist(), (i[:, 2] != 0).tolist(), strict=True))
+
+    @overload
+    def __getitem__(self, k: int) -> tuple[Any, ...]: ...
+    @overload
+    def __getitem__(self, k: slice) -> list[tuple[Any, ...]]: ...
+    def __getitem__(self, k: int | slice) -> tuple[Any, ...] | list[tuple[Any, ...]]:
+        if isinstance(k, slice):
+            return [self._rows(j, j + 1)[0] for j in range(*k.indices(len(self)))]
+        j = k + len(self) if k < 0 else k
+        if not 0 <= j < len(self):
+            raise IndexError("innovation row out of range")
+        return self._rows(j, j + 1)[0]
+
+    def __iter__(self) -> Iterator[tuple[Any, ...]]:
+        for a in range(0, len(self), self.BLOCK):
+            yield from self._rows(a, a + self.BLOCK)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Sequence):
+            return NotImplemented
+        return len(self) == len(other) and all(a == b for a, b in zip(self, other, strict=True))
+
+    __hash__ = None  # type: ignore[assignment]
 
 
 def _history(n_ep: int, state: Bundle) -> Bundle:
@@ -730,6 +781,6 @@ def run_forward(
         outs[1],
         outs[2],
         outs[3],
-        _innovation_rows(sources, inn_f, inn_i),
+        InnovationTable(sources, inn_f, inn_i),
         counts,
     )

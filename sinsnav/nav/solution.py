@@ -10,6 +10,7 @@ the segments' solutions together, on the log clock.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,9 +23,9 @@ from ..geo.rotations import (
     quat_to_mat,
     rotvec_to_mat,
 )
-from ..time import gps_offset_s, week_tow
+from ..time import LogClock, gps_offset_s, week_tow
 from ..types import FloatArray, IntArray
-from .filter import FilterHistory, ForwardCov, ImuArrays, PackedCov
+from .filter import FilterHistory, ForwardCov, ImuArrays, InnovationTable, PackedCov
 from .inputs import NavInputs
 from .segments import EventRows, Solved
 from .states import ATT, BA, BG, POS, VEL
@@ -228,7 +229,7 @@ class Joined:
     temp_c: FloatArray
     gps_time: tuple[np.ndarray, np.ndarray] | None
     gps_offset_s: float | None
-    innovations: list[tuple[Any, ...]]
+    innovations: Sequence[tuple[Any, ...]]  # rows of INNOVATION_COLUMNS
     notes: list[str]
 
 
@@ -244,6 +245,20 @@ def output_temperature(inp: NavInputs, solved: Solved) -> FloatArray:
         return np.full(t_out.size, np.nan)
     temp: FloatArray = np.interp(t_out, t, temp_c)
     return temp
+
+
+def _innovations_on_log_clock(
+    parts: list[Sequence[tuple[Any, ...]]], clock: LogClock
+) -> Sequence[tuple[Any, ...]]:
+    """The segments' innovation rows in turn, their times on the log clock: the filter's
+    tables joined as tables (no row made a tuple yet: 4 h at 400 Hz has 450,000), rows given
+    otherwise as a list (:meth:`sinsnav.time.LogClock.rows_to_log`)."""
+    if not all(isinstance(p, InnovationTable) for p in parts):
+        return clock.rows_to_log([r for p in parts for r in p])
+    table = InnovationTable.concat([p for p in parts if isinstance(p, InnovationTable)])
+    if not clock.corrected or not len(table):
+        return table
+    return table.with_times(np.asarray(clock.to_log(table.times()), float))
 
 
 def join(inp: NavInputs, solved: Solved, temp_c: FloatArray | None = None) -> Joined:
@@ -268,7 +283,7 @@ def join(inp: NavInputs, solved: Solved, temp_c: FloatArray | None = None) -> Jo
         )
     off = gps_offset_s(inp.aiding.gnss, inp.aiding.delay_s)
     gps_time = None if off is None else week_tow(clock.to_gps(smo.t) + off)
-    innovations = clock.rows_to_log([r for sg in solved.segments for r in sg.hist.innovations])
+    innovations = _innovations_on_log_clock([sg.hist.innovations for sg in solved.segments], clock)
     return Joined(fwd, smo, temp, gps_time, off, innovations, notes)
 
 

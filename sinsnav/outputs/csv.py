@@ -8,7 +8,7 @@ from __future__ import annotations
 import csv
 import io
 import re
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -242,7 +242,7 @@ def innovations_table(rows: list[tuple]) -> str:
     return format_table(*innovations_spec(rows))
 
 
-def innovations_spec(rows: list[tuple]) -> Table:
+def innovations_spec(rows: Sequence[tuple]) -> Table:
     """The innovations table's columns, data and formats (rows sorted by time, source and
     component)."""
     fmts = ["%.6f", "", "", "%.6f", "%.6f", "%.4f", "%d"]

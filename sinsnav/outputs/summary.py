@@ -5,6 +5,7 @@ atomically (:func:`write_summary`).
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +58,7 @@ def _counts(segments: list[SegmentSolution]) -> dict[str, dict[str, int]]:
     return counts
 
 
-def _nis(innovations: list[tuple]) -> dict[str, float | None]:
+def _nis(innovations: Sequence[tuple]) -> dict[str, float | None]:
     """RMS of the accepted normalised innovations per component."""
     nis: dict[str, float | None] = {}
     if innovations:
