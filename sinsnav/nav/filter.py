@@ -19,9 +19,9 @@ epoch, not per IMU sample, so an hour at 400 Hz fits in memory.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numba import njit
@@ -29,8 +29,8 @@ from numba import njit
 from ..config import ImuModel
 from ..errors import EstimationError
 from ..geo import earth
-from .error_model import noise_psd
-from .linalg import copy1, copy2
+from .error_model import PHI_COLS, PHI_ROWS, noise_psd
+from .linalg import copy1, copy2, pack_sym, sym_index
 from .measurements import measure
 from .states import ATT, N_STATES
 from .strapdown import _qmul, _rv_quat, propagate_epochs, quat_mat
@@ -102,6 +102,65 @@ def saturation_noise(imu: ImuArrays, epoch_idx: np.ndarray) -> np.ndarray:
     return out
 
 
+N_PACKED = N_STATES * (N_STATES + 1) // 2  # values of a packed symmetric covariance
+_SYM = sym_index(N_STATES)
+
+
+@dataclass
+class PackedCov:
+    """A (15, 15) covariance per epoch, symmetric, kept as its upper triangle row by row
+    (``packed`` (E, 120), :func:`~sinsnav.nav.linalg.pack_sym`: 47 % less than (E, 15, 15));
+    ``first`` (15, 15) is epoch 0's exactly as the filter had it (a start covariance built
+    from products need not be symmetric to the last bit, so its triangle alone could change
+    a number)."""
+
+    packed: np.ndarray
+    first: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.packed.shape[0])
+
+    @staticmethod
+    def of(p: np.ndarray | PackedCov) -> PackedCov:
+        """``p`` itself, or the (E, 15, 15) array ``p`` packed (epoch 0 kept whole)."""
+        if isinstance(p, PackedCov):
+            return p
+        iu = np.triu_indices(N_STATES)
+        first = p[0].copy() if len(p) else np.zeros((N_STATES, N_STATES))
+        return PackedCov(np.ascontiguousarray(p[:, iu[0], iu[1]]), first)
+
+    def full(self, e: int) -> np.ndarray:
+        """The (15, 15) matrix at epoch e (negative counts from the end)."""
+        e = e + len(self) if e < 0 else e
+        return self.first.copy() if e == 0 else self.packed[e][_SYM]
+
+    def at(self, idx: np.ndarray) -> np.ndarray:
+        """(K, 15, 15) the matrices at epochs idx."""
+        out: np.ndarray = self.packed[idx][:, _SYM]
+        out[np.asarray(idx) == 0] = self.first
+        return out
+
+    @staticmethod
+    def rows_at(p: np.ndarray | PackedCov, idx: np.ndarray) -> np.ndarray:
+        """(K, 15, 15) the matrices at epochs idx of (E, 15, 15) ``p`` or of a PackedCov."""
+        return p.at(idx) if isinstance(p, PackedCov) else p[idx]
+
+    def parts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per epoch the diagonal (E, 15) and the attitude block (E, 3, 3)."""
+        diag = self.packed[:, np.diagonal(_SYM)]
+        att = self.packed[:, _SYM[ATT, ATT]]
+        if len(self):
+            diag[0], att[0] = np.diagonal(self.first), self.first[ATT, ATT]
+        return diag, att
+
+
+def _parts(p: np.ndarray | PackedCov) -> tuple[np.ndarray, np.ndarray]:
+    """Per epoch the diagonal (E, 15) and the attitude block (E, 3, 3) of ``p``."""
+    if isinstance(p, PackedCov):
+        return p.parts()
+    return np.diagonal(p, axis1=1, axis2=2).copy(), p[:, ATT, ATT].copy()
+
+
 @dataclass
 class ForwardCov:
     """What the forward solution's rows need of the filter's covariances: per epoch the
@@ -113,11 +172,16 @@ class ForwardCov:
     prior_att: np.ndarray
 
     @staticmethod
-    def of(p_post: np.ndarray, p_prior: np.ndarray) -> ForwardCov:
-        def parts(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return np.diagonal(p, axis1=1, axis2=2).copy(), p[:, ATT, ATT].copy()
+    def of(p_post: np.ndarray | PackedCov, p_prior: np.ndarray | PackedCov) -> ForwardCov:
+        """From the per-epoch covariances, (E, 15, 15) arrays or :class:`PackedCov`."""
+        return ForwardCov(*_parts(p_post), *_parts(p_prior))
 
-        return ForwardCov(*parts(p_post), *parts(p_prior))
+    @staticmethod
+    def both(p: np.ndarray | PackedCov) -> ForwardCov:
+        """``of(p, p)`` holding one copy of p's parts (the smoothed covariance, which is its
+        own prior and posterior)."""
+        diag, att = _parts(p)
+        return ForwardCov(diag, att, diag, att)
 
     def interp(
         self, ia: np.ndarray, ib: np.ndarray, a: np.ndarray
@@ -136,15 +200,16 @@ class FilterHistory:
     nav: np.ndarray  # (E, 10) posterior nominal
     ba: np.ndarray  # (E, 3) accelerometer bias compensation in force after epoch e
     bg: np.ndarray  # (E, 3)
-    p_prior: np.ndarray  # (E, 15, 15)
-    p_post: np.ndarray  # (E, 15, 15)
-    phi: np.ndarray  # (E, 15, 15), k -> k+1
+    p_prior: np.ndarray | PackedCov  # (E, 15, 15), or packed (what the filter keeps)
+    p_post: np.ndarray | PackedCov
+    phi: np.ndarray  # (E, 105), k -> k+1: the entries at error_model.PHI_ROWS, PHI_COLS
     dx: np.ndarray  # (E, 15) correction applied at e
     out_t: np.ndarray  # (K,) output times
     out_nav: np.ndarray  # (K, 10) forward nominal at the output times
     out_epoch: np.ndarray  # (K,) epoch whose interval holds the output time
     out_alpha: np.ndarray  # (K,) fraction of that interval
-    innovations: list[tuple[Any, ...]] = field(default_factory=list)  # rows, see INNOVATION_COLUMNS
+    # rows, see INNOVATION_COLUMNS (the filter's: an InnovationTable)
+    innovations: Sequence[tuple[Any, ...]] = field(default_factory=list)
     # per source: used, rejected, resets
     counts: dict[str, dict[str, int]] = field(default_factory=dict)
     # set once p_prior and p_post are dropped (see without_smoother_terms)
@@ -239,7 +304,8 @@ Bundle = tuple[Any, ...]
 #   ev     (epoch, source, row per event; kinds, params, gates, resets per source)
 #   state  (nav, ba, bg, P), updated in place
 #   model  (qdiag, tau_a, tau_g, q_sat, hold, c_hold)
-#   hist   (phi, p_prior, p_post, nav, dx, ba, bg) per epoch
+#   hist   (phi, p_prior, p_post, nav, dx, ba, bg) per epoch, p_prior and p_post packed
+#          (E, 120) (pack_sym); first (2, 15, 15): epoch 0's prior and posterior as they are
 #   outs   (out_t, out_nav, out_epoch, out_alpha) per output row
 #   book   (rej, counts, inn_f, inn_i): the reset rule's rejected fixes, the counts per
 #          source, the innovation table
@@ -260,7 +326,7 @@ def _update_epoch(
     t, gyro = imu_b[0], imu_b[1]
     ee, es, ev_rows, kinds, pars, gates, resets = ev
     nav, ba, bg, P = state
-    _, p_prior, p_post, hist_nav, dx_hist, hba, hbg = hist
+    _, p_prior, p_post, hist_nav, dx_hist, hba, hbg, first = hist
     rej, counts, inn_f, inn_i = book
     e = st[_S_EPOCH]
     i = epoch_idx[e]
@@ -310,9 +376,11 @@ def _update_epoch(
                 _reset(P, nu, R, since)
                 # The inflation is process noise of the interval ending here: the prior must
                 # say so, or the RTS pass (which divides by the prior) is no longer valid.
-                copy2(p_prior[e], P)
+                pack_sym(p_prior[e], P)
                 if e == 0:
-                    copy2(p_post[0], P)
+                    pack_sym(p_post[0], P)
+                    copy2(first[0], P)
+                    copy2(first[1], P)
                 S = H @ P @ H.T + R
                 Sinv = np.linalg.inv(S)
                 accept = True
@@ -356,7 +424,9 @@ def _update_epoch(
     for k in range(N_STATES):
         if P[k, k] <= 0:
             return _NOT_PD
-    copy2(p_post[e], P)
+    pack_sym(p_post[e], P)
+    if e == 0:
+        copy2(first[1], P)
     copy1(hist_nav[e], nav)
     copy1(dx_hist[e], dx_total)
     copy1(hba[e], ba)
@@ -384,7 +454,7 @@ def _forward_kernel(
     ee = ev[0]
     nav, ba, bg, P = state
     qdiag, tau_a, tau_g, q_sat, hold, c_hold = model
-    hist_phi, p_prior, p_post, hist_nav, _, hba, hbg = hist
+    hist_phi, p_prior, p_post, hist_nav, _, hba, hbg, _ = hist
     out_t, out_nav, out_epoch, out_alpha = outs
     n_ep = epoch_idx.size
     n_ev = ee.size
@@ -501,44 +571,97 @@ def _raise(code: int, st: np.ndarray, ep_t: np.ndarray, source_path: str) -> Non
     )
 
 
-def _innovation_rows(
-    sources: list[Any], inn_f: np.ndarray, inn_i: np.ndarray
-) -> list[tuple[Any, ...]]:
-    """The kernel's innovation table as rows (see INNOVATION_COLUMNS)."""
-    if not inn_f.shape[0]:
-        return []
-    names = np.array([s.name for s in sources], dtype=object)
-    c_max = max(len(s.components) for s in sources)
-    comps = np.full((len(sources), c_max), "", dtype=object)
-    for si, s in enumerate(sources):
-        comps[si, : len(s.components)] = s.components
-    src, comp = inn_i[:, 0], inn_i[:, 1]
-    return list(
-        zip(
-            inn_f[:, 0].tolist(),
-            names[src].tolist(),
-            comps[src, comp].tolist(),
-            inn_f[:, 1].tolist(),
-            inn_f[:, 2].tolist(),
-            inn_f[:, 3].tolist(),
-            (inn_i[:, 2] != 0).tolist(),
-            strict=True,
-        )
-    )
+class InnovationTable(Sequence[tuple[Any, ...]]):
+    """The filter's innovations, rows of :data:`INNOVATION_COLUMNS`, kept as the kernel wrote
+    them (per row 4 floats and 3 integers: 56 bytes, where a Python tuple of them costs about
+    200): each row is made a tuple only when asked for, in blocks when iterated. Compares
+    equal to any sequence of the same rows."""
+
+    BLOCK = 65536  # rows made at a time when iterated
+
+    def __init__(self, sources: list[Any], inn_f: np.ndarray, inn_i: np.ndarray) -> None:
+        self._names = [s.name for s in sources]
+        self._comps = [list(s.components) for s in sources]
+        self._f, self._i = inn_f, inn_i
+
+    @staticmethod
+    def concat(tables: Sequence[InnovationTable]) -> InnovationTable:
+        """The rows of ``tables`` in turn (each with its own sources)."""
+        out = InnovationTable([], np.zeros((0, 4)), np.zeros((0, 3), np.int64))
+        parts_i = []
+        for tb in tables:
+            i = tb._i.copy()
+            i[:, 0] += len(out._names)
+            parts_i.append(i)
+            out._names += tb._names
+            out._comps += tb._comps
+        if tables:
+            out._f = np.concatenate([tb._f for tb in tables])
+            out._i = np.concatenate(parts_i)
+        return out
+
+    def times(self) -> np.ndarray:
+        """(n,) the rows' times."""
+        return self._f[:, 0].copy()
+
+    def with_times(self, t: np.ndarray) -> InnovationTable:
+        """These rows at the times ``t`` (n,)."""
+        f = self._f.copy()
+        f[:, 0] = t
+        out = InnovationTable([], f, self._i)
+        out._names, out._comps = self._names, self._comps
+        return out
+
+    def __len__(self) -> int:
+        return int(self._f.shape[0])
+
+    def _rows(self, a: int, b: int) -> list[tuple[Any, ...]]:
+        f, i = self._f[a:b], self._i[a:b]
+        src, comp = i[:, 0].tolist(), i[:, 1].tolist()
+        names = [self._names[s] for s in src]
+        comps = [self._comps[s][c] for s, c in zip(src, comp, strict=True)]
+        cols = (f[:, 0].tolist(), names, comps, f[:, 1].tolist(), f[:, 2].tolist())
+        return list(zip(*cols, f[:, 3].tolist(), (i[:, 2] != 0).tolist(), strict=True))
+
+    @overload
+    def __getitem__(self, k: int) -> tuple[Any, ...]: ...
+    @overload
+    def __getitem__(self, k: slice) -> list[tuple[Any, ...]]: ...
+    def __getitem__(self, k: int | slice) -> tuple[Any, ...] | list[tuple[Any, ...]]:
+        if isinstance(k, slice):
+            return [self._rows(j, j + 1)[0] for j in range(*k.indices(len(self)))]
+        j = k + len(self) if k < 0 else k
+        if not 0 <= j < len(self):
+            raise IndexError("innovation row out of range")
+        return self._rows(j, j + 1)[0]
+
+    def __iter__(self) -> Iterator[tuple[Any, ...]]:
+        for a in range(0, len(self), self.BLOCK):
+            yield from self._rows(a, a + self.BLOCK)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Sequence):
+            return NotImplemented
+        return len(self) == len(other) and all(a == b for a, b in zip(self, other, strict=True))
+
+    __hash__ = None  # type: ignore[assignment]
 
 
 def _history(n_ep: int, state: Bundle) -> Bundle:
     """The per-epoch history arrays (the kernels' ``hist``), epoch 0 set from ``state``."""
     nav, ba, bg, P = state
-    hist_phi = np.zeros((n_ep, N_STATES, N_STATES))
-    hist_phi[-1] = np.eye(N_STATES)
-    p_prior = np.empty((n_ep, N_STATES, N_STATES))
-    p_post = np.empty((n_ep, N_STATES, N_STATES))
+    hist_phi = np.zeros((n_ep, PHI_ROWS.size))
+    hist_phi[-1] = np.eye(N_STATES)[PHI_ROWS, PHI_COLS]
+    p_prior = np.empty((n_ep, N_PACKED))
+    p_post = np.empty((n_ep, N_PACKED))
     hist_nav = np.empty((n_ep, 10))
     hba = np.empty((n_ep, 3))
     hbg = np.empty((n_ep, 3))
-    p_prior[0], p_post[0], hist_nav[0], hba[0], hbg[0] = P, P, nav, ba, bg
-    return hist_phi, p_prior, p_post, hist_nav, np.zeros((n_ep, N_STATES)), hba, hbg
+    pack_sym(p_prior[0], P)
+    pack_sym(p_post[0], P)
+    hist_nav[0], hba[0], hbg[0] = nav, ba, bg
+    first = np.stack([P, P])
+    return hist_phi, p_prior, p_post, hist_nav, np.zeros((n_ep, N_STATES)), hba, hbg, first
 
 
 def _outputs(out_t: np.ndarray, nav: np.ndarray, t_start: float, st: np.ndarray) -> Bundle:
@@ -650,21 +773,21 @@ def run_forward(
     for si, s in enumerate(sources):
         for k, key in enumerate(("used", "rejected", "resets")):
             counts[s.name][key] += int(counts_a[si, k])
-    phi, p_prior, p_post, hist_nav, dx_hist, hba, hbg = hist
+    phi, p_prior, p_post, hist_nav, dx_hist, hba, hbg, first = hist
     return FilterHistory(
         ep_t,
         epoch_idx,
         hist_nav,
         hba,
         hbg,
-        p_prior,
-        p_post,
+        PackedCov(p_prior, first[0]),
+        PackedCov(p_post, first[1]),
         phi,
         dx_hist,
         outs[0],
         outs[1],
         outs[2],
         outs[3],
-        _innovation_rows(sources, inn_f, inn_i),
+        InnovationTable(sources, inn_f, inn_i),
         counts,
     )

@@ -10,6 +10,7 @@ the segments' solutions together, on the log clock.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,9 +23,9 @@ from ..geo.rotations import (
     quat_to_mat,
     rotvec_to_mat,
 )
-from ..time import gps_offset_s, week_tow
+from ..time import LogClock, gps_offset_s, week_tow
 from ..types import FloatArray, IntArray
-from .filter import FilterHistory, ForwardCov, ImuArrays
+from .filter import FilterHistory, ForwardCov, ImuArrays, InnovationTable, PackedCov
 from .inputs import NavInputs
 from .segments import EventRows, Solved
 from .states import ATT, BA, BG, POS, VEL
@@ -153,7 +154,7 @@ COMPOSE_ROWS = 16384  # output rows composed at a time: their intermediates stay
 def forward_and_smoothed(
     hist: FilterHistory,
     xs: np.ndarray,
-    ps: np.ndarray,
+    ps: np.ndarray | PackedCov,
     q_free: np.ndarray,
     undulation: float,
     mat_bv: np.ndarray | None = None,
@@ -163,7 +164,7 @@ def forward_and_smoothed(
     intermediates are never held whole)."""
     n = hist.out_t.size
     fwd = smo = None
-    covs = (hist.forward_cov(), ForwardCov.of(ps, ps))
+    covs = (hist.forward_cov(), ForwardCov.both(ps))
     for r0 in range(0, max(n, 1), COMPOSE_ROWS):
         rows = slice(r0, min(n, r0 + COMPOSE_ROWS))
         f, m = _rows_forward_and_smoothed(hist, xs, covs, q_free, undulation, mat_bv, rows)
@@ -228,7 +229,7 @@ class Joined:
     temp_c: FloatArray
     gps_time: tuple[np.ndarray, np.ndarray] | None
     gps_offset_s: float | None
-    innovations: list[tuple[Any, ...]]
+    innovations: Sequence[tuple[Any, ...]]  # rows of INNOVATION_COLUMNS
     notes: list[str]
 
 
@@ -244,6 +245,20 @@ def output_temperature(inp: NavInputs, solved: Solved) -> FloatArray:
         return np.full(t_out.size, np.nan)
     temp: FloatArray = np.interp(t_out, t, temp_c)
     return temp
+
+
+def _innovations_on_log_clock(
+    parts: list[Sequence[tuple[Any, ...]]], clock: LogClock
+) -> Sequence[tuple[Any, ...]]:
+    """The segments' innovation rows in turn, their times on the log clock: the filter's
+    tables joined as tables (no row made a tuple yet: 4 h at 400 Hz has 450,000), rows given
+    otherwise as a list (:meth:`sinsnav.time.LogClock.rows_to_log`)."""
+    if not all(isinstance(p, InnovationTable) for p in parts):
+        return clock.rows_to_log([r for p in parts for r in p])
+    table = InnovationTable.concat([p for p in parts if isinstance(p, InnovationTable)])
+    if not clock.corrected or not len(table):
+        return table
+    return table.with_times(np.asarray(clock.to_log(table.times()), float))
 
 
 def join(inp: NavInputs, solved: Solved, temp_c: FloatArray | None = None) -> Joined:
@@ -268,7 +283,7 @@ def join(inp: NavInputs, solved: Solved, temp_c: FloatArray | None = None) -> Jo
         )
     off = gps_offset_s(inp.aiding.gnss, inp.aiding.delay_s)
     gps_time = None if off is None else week_tow(clock.to_gps(smo.t) + off)
-    innovations = clock.rows_to_log([r for sg in solved.segments for r in sg.hist.innovations])
+    innovations = _innovations_on_log_clock([sg.hist.innovations for sg in solved.segments], clock)
     return Joined(fwd, smo, temp, gps_time, off, innovations, notes)
 
 
@@ -309,7 +324,7 @@ def event_part(
     rows: EventRows,
     hist: FilterHistory,
     xs: np.ndarray,
-    ps: np.ndarray,
+    ps: np.ndarray | PackedCov,
     imu: ImuArrays,
     undulation: float,
     mat_bv: np.ndarray | None,
@@ -321,7 +336,7 @@ def event_part(
     a = rows.alpha[:, None]
     x, e1 = smoothed_error_at(hist, xs, e, a)
     a3 = a[:, :, None]
-    p = (1 - a3) * ps[e] + a3 * ps[e1]
+    p = (1 - a3) * PackedCov.rows_at(ps, e) + a3 * PackedCov.rows_at(ps, e1)
     sol = compose(
         rows.t,
         rows.nav,

@@ -11,7 +11,7 @@ import numpy as np
 from sinsnav.errors import EstimationError
 from sinsnav.geo import earth
 from sinsnav.geo.rotations import skew
-from sinsnav.nav.error_model import noise_psd
+from sinsnav.nav.error_model import PHI_COLS, PHI_ROWS, noise_psd
 from sinsnav.nav.filter import (
     RECOVER_AFTER_S,
     RESET_AFTER_S,
@@ -22,6 +22,7 @@ from sinsnav.nav.filter import (
     hold_epochs,
     saturation_noise,
 )
+from sinsnav.nav.linalg import sym_index
 from sinsnav.nav.states import ATT, BA, BG, N_STATES, POS, VEL
 from sinsnav.nav.strapdown import propagate_epochs, quat_mat, quat_mult, rotvec_quat
 
@@ -225,8 +226,8 @@ def run_forward_reference(
         "chain": True,
         "counts": {s.name: {"used": 0, "rejected": 0, "resets": 0} for s in sources},
     }
-    phi = z
-    phi[-1] = np.eye(N_STATES)
+    phi = np.zeros((n_ep, PHI_ROWS.size))  # the entries of each transition that can be nonzero
+    phi[-1] = np.eye(N_STATES)[PHI_ROWS, PHI_COLS]
     f["p_prior"][0] = f["p_post"][0] = f["P"]
     f["hist_nav"][0] = f["nav"]
     hba, hbg = np.empty((n_ep, 3)), np.empty((n_ep, 3))
@@ -241,6 +242,9 @@ def run_forward_reference(
     q_sat = saturation_noise(imu, epoch_idx)
     hold_ep, c_hold = hold_epochs(hold, epoch_idx), np.eye(3)
     e_cur = 0
+    # the kernel writes the propagated covariances packed (upper triangles); kept whole here
+    packed = np.empty((n_ep, N_STATES * (N_STATES + 1) // 2))
+    sym = sym_index(N_STATES)
     by_epoch: dict[int, list] = {}
     for ee, si, j in ev:
         by_epoch.setdefault(ee, []).append((si, j))
@@ -262,8 +266,8 @@ def run_forward_reference(
                 imu_model.accel_bias_tau_eff_s,
                 imu_model.gyro_bias_tau_eff_s,
                 phi,
-                f["p_prior"],
-                f["p_post"],
+                packed,
+                packed,
                 f["hist_nav"],
                 out_t,
                 out_k,
@@ -274,6 +278,8 @@ def run_forward_reference(
                 hold_ep,
                 c_hold,
             )
+            f["p_prior"][e_cur + 1 : e + 1] = packed[e_cur + 1 : e + 1][:, sym]
+            f["p_post"][e_cur + 1 : e + 1] = f["p_prior"][e_cur + 1 : e + 1]
             if not np.isfinite(f["P"]).all() or not np.isfinite(f["nav"]).all():
                 raise EstimationError(f"non-finite before t={ep_t[e]:.3f} s", source_path)
             hba[e_cur + 1 : e + 1], hbg[e_cur + 1 : e + 1] = f["ba"], f["bg"]
