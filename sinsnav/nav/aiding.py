@@ -245,23 +245,18 @@ def velocity_screen(
     refused, tested = np.zeros(m, bool), np.zeros(m, bool)
     if m < 3 or imu_t.size < 2:
         return refused, tested
-    dti = np.diff(imu_t)
-    fn = np.linalg.norm(accel, axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(0.5 * (fn[1:] + fn[:-1]) * dti)])
-    bad = dti > VEL_SCREEN_IMU_GAP_S
-    if sat_range is not None:
-        bad |= np.any(np.asarray(sat_range)[1:] > 0, axis=1)
-    n_bad = np.concatenate([[0], np.cumsum(bad)])
     a, b = t[:-1] - VEL_SCREEN_PAD_S, t[1:] + VEL_SCREEN_PAD_S
+    cum_a, cum_b, w, bad = _imu_pass(imu_t, accel, gyro, sat_range, a, b)
     ia = np.searchsorted(imu_t, a, side="right") - 1
     ib = np.searchsorted(imu_t, b)
     covered = (ia >= 0) & (ib < imu_t.size)
     ia, ib = np.clip(ia, 0, imu_t.size - 1), np.clip(ib, 0, imu_t.size - 1)
-    covered &= n_bad[ib] == n_bad[ia]
-    w = _rate_near(imu_t, gyro, t)
+    # no IMU gap or saturated sample in the intervals (ia, ib]
+    covered &= np.searchsorted(bad, ib) == np.searchsorted(bad, ia)
+    w = _rate_near(imu_t, w, t)
     bound = (
-        np.interp(b, imu_t, cum)
-        - np.interp(a, imu_t, cum)
+        cum_b
+        - cum_a
         + G_MAX * (b - a)
         + float(np.linalg.norm(lever_m)) * (w[:-1] + w[1:])
         + VEL_SCREEN_TOL_MPS
@@ -298,10 +293,52 @@ def screen_velocity(
     aiding.vel_ok[ok[refused]] = False
 
 
-def _rate_near(imu_t: FloatArray, gyro: FloatArray, t: FloatArray) -> FloatArray:
-    """(M,) the largest |gyro| (rad/s) of the IMU samples within VEL_SCREEN_PAD_S of each
-    instant ``t`` (the nearest sample where none is)."""
-    w = np.append(np.linalg.norm(gyro, axis=1), 0.0)
+SCREEN_BLOCK = 65536  # IMU samples per block of the screen's pass over the IMU
+
+
+def _imu_pass(
+    imu_t: FloatArray,
+    accel: FloatArray,
+    gyro: FloatArray,
+    sat_range: FloatArray | None,
+    a: FloatArray,
+    b: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, np.ndarray]:
+    """One pass over the IMU in blocks of :data:`SCREEN_BLOCK` samples (an hour at 400 Hz
+    held whole as per-sample temporaries was hundreds of MB): the integral of |f| dt
+    (trapezoid, from the first sample; linear between samples, held at the ends) at the sorted
+    instants ``a`` and ``b``; |gyro| per sample (N,); and the sorted indices j of the intervals
+    j -> j+1 that cannot be judged (an IMU gap over :data:`VEL_SCREEN_IMU_GAP_S`, sample j+1
+    saturated). The integral is summed in the same order as one cumulative sum over the whole
+    log."""
+    n = imu_t.size
+    cum_a, cum_b = np.empty(a.size), np.empty(b.size)
+    w = np.empty(n)
+    bad: list[np.ndarray] = []
+    carry = 0.0
+    for s in range(0, n - 1, SCREEN_BLOCK):
+        e = min(s + SCREEN_BLOCK, n - 1)  # samples s..e: the next block starts at e
+        tt = imu_t[s : e + 1]
+        fn = np.linalg.norm(accel[s : e + 1], axis=1)
+        w[s : e + 1] = np.linalg.norm(gyro[s : e + 1], axis=1)
+        dti = np.diff(tt)
+        cum = np.cumsum(np.concatenate([[carry], 0.5 * (fn[1:] + fn[:-1]) * dti]))
+        for q, out in ((a, cum_a), (b, cum_b)):
+            lo = int(np.searchsorted(q, tt[0])) if s > 0 else 0
+            hi = int(np.searchsorted(q, tt[-1], side="right")) if e < n - 1 else q.size
+            out[lo:hi] = np.interp(q[lo:hi], tt, cum)
+        gap = dti > VEL_SCREEN_IMU_GAP_S
+        if sat_range is not None:
+            gap |= np.any(np.asarray(sat_range[s + 1 : e + 1]) > 0, axis=1)
+        bad.append(np.flatnonzero(gap) + s)
+        carry = float(cum[-1])
+    return cum_a, cum_b, w, np.concatenate(bad)
+
+
+def _rate_near(imu_t: FloatArray, w_abs: FloatArray, t: FloatArray) -> FloatArray:
+    """(M,) the largest |gyro| (``w_abs``, rad/s per sample) of the IMU samples within
+    VEL_SCREEN_PAD_S of each instant ``t`` (the nearest sample where none is)."""
+    w = np.append(w_abs, 0.0)
     s = np.clip(np.searchsorted(imu_t, t - VEL_SCREEN_PAD_S), 0, imu_t.size - 1)
     e = np.maximum(np.searchsorted(imu_t, t + VEL_SCREEN_PAD_S, side="right"), s + 1)
     out: FloatArray = np.maximum.reduceat(w, np.column_stack([s, e]).ravel())[::2]

@@ -173,3 +173,29 @@ def test_a_simulated_flight_position_jumps_rejected_the_step_back_kept(monkeypat
     ]
     print("smoothed position RMS without / with the jumps", rms)
     np.testing.assert_allclose(rms[1], rms[0], rtol=0.02)
+
+
+def test_the_screen_pass_over_the_imu_does_not_depend_on_its_blocks(monkeypatch):
+    """The IMU is passed in blocks (memory); blocks of 7 samples, with an IMU gap, saturated
+    samples and fixes before the first and after the last sample, give what one block does."""
+    rng = np.random.default_rng(3)
+    n = 2000
+    ti = np.cumsum(rng.uniform(0.002, 0.006, n))
+    ti[n // 2 :] += 0.3  # an IMU gap
+    f = rng.normal(0.0, 3.0, (n, 3)) - [0.0, 0.0, 9.8]
+    w = rng.normal(0.0, 1.0, (n, 3))
+    sat = np.zeros((n, 2))
+    sat[[100, 101, 1500]] = [30.0, 150.0]
+    m = 40
+    t = np.sort(rng.uniform(ti[0] - 0.2, ti[-1] + 0.2, m))
+    vel = rng.normal(0.0, 8.0, (m, 3))
+    sd = rng.uniform(0.05, 0.5, (m, 3))
+    lever = np.array([0.1, -0.2, 0.3])
+    results = []
+    for block in (7, 10**9):
+        monkeypatch.setattr(aiding, "SCREEN_BLOCK", block)
+        results.append(aiding.velocity_screen(t, vel, sd, ti, f, w, lever, sat))
+    (r_small, t_small), (r_one, t_one) = results
+    assert r_one.any() and t_one.any() and not t_one.all()  # refusals, and untested fixes
+    np.testing.assert_array_equal(r_small, r_one)
+    np.testing.assert_array_equal(t_small, t_one)
