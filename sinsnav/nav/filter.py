@@ -571,6 +571,39 @@ def _raise(code: int, st: np.ndarray, ep_t: np.ndarray, source_path: str) -> Non
     )
 
 
+@dataclass(frozen=True)
+class InnovationColumns:
+    """Innovation rows (:data:`INNOVATION_COLUMNS`) by column, for statistics over them:
+    time (n,) s, source and component (n,) str, normalised (n,), accepted (n,) bool."""
+
+    time: np.ndarray
+    source: np.ndarray
+    component: np.ndarray
+    normalised: np.ndarray
+    accepted: np.ndarray
+
+    @staticmethod
+    def of(rows: Sequence[tuple[Any, ...]]) -> InnovationColumns:
+        """The columns of ``rows``: an :class:`InnovationTable`'s arrays, or a list's."""
+        if isinstance(rows, InnovationTable):
+            return rows.columns()
+        if not len(rows):
+            return InnovationColumns(*(np.zeros(0, d) for d in (float, str, str, float, bool)))
+        t, src, comp, _nu, _sd, nz, acc = zip(*rows, strict=True)
+        return InnovationColumns(
+            np.asarray(t, float),
+            np.asarray(src, str),
+            np.asarray(comp, str),
+            np.asarray(nz, float),
+            np.asarray(acc, bool),
+        )
+
+    def of_component(self, component: str, source: str | None = None) -> np.ndarray:
+        """(n,) bool: the rows of ``component`` (of ``source`` where given)."""
+        sel: np.ndarray = self.component == component
+        return sel & (self.source == source) if source is not None else sel
+
+
 class InnovationTable(Sequence[tuple[Any, ...]]):
     """The filter's innovations, rows of :data:`INNOVATION_COLUMNS`, kept as the kernel wrote
     them (per row 4 floats and 3 integers: 56 bytes, where a Python tuple of them costs about
@@ -638,6 +671,16 @@ class InnovationTable(Sequence[tuple[Any, ...]]):
     def __iter__(self) -> Iterator[tuple[Any, ...]]:
         for a in range(0, len(self), self.BLOCK):
             yield from self._rows(a, a + self.BLOCK)
+
+    def columns(self) -> InnovationColumns:
+        """The columns that the statistics read, as arrays (no row made a tuple)."""
+        offset = np.cumsum([0] + [len(c) for c in self._comps])
+        names = np.array(self._names or [""])
+        comps = np.array([c for cs in self._comps for c in cs] or [""])
+        src, comp = self._i[:, 0], self._i[:, 1]
+        return InnovationColumns(
+            self._f[:, 0], names[src], comps[offset[src] + comp], self._f[:, 3], self._i[:, 2] != 0
+        )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Sequence):

@@ -44,6 +44,7 @@ import numpy as np
 
 from ..config import SensorConfig
 from . import gnss_noise
+from .filter import InnovationColumns
 from .inputs import NavInputs
 from .measurements import GnssPosition
 from .segments import Solved, solve_all
@@ -93,13 +94,13 @@ def innovation_iac(
 ) -> dict[str, float | None]:
     """Per component of ``source``: the integrated autocorrelation (in events) of the
     accepted normalised innovations of a run, each segment a sequence."""
+    cols = [InnovationColumns.of(sg.hist.innovations) for sg in solved.segments]
     out: dict[str, float | None] = {}
     for c in comps:
         seqs = []
-        for sg in solved.segments:
-            z = [r[5] for r in sg.hist.innovations if r[1] == source and r[2] == c and r[6]]
-            zz = np.asarray(z, float)
-            seqs.append(zz[np.isfinite(zz)])
+        for col in cols:
+            z = col.normalised[col.of_component(c, source) & col.accepted]
+            seqs.append(z[np.isfinite(z)])
         out[c] = integrated_autocorr(seqs)
     return out
 

@@ -34,6 +34,7 @@ import numpy as np
 
 from ..config import SensorConfig
 from .aiding import Aiding
+from .filter import InnovationColumns
 from .inputs import NavInputs
 from .measurements import POS_SD_FLOOR_M, VEL_SD_FLOOR_MPS, GnssPosition, GnssVelocity
 from .segments import Solved, solve_all
@@ -105,15 +106,18 @@ def nis_rms(
     count too: a gate that refuses a steady receiver's fixes says its noise is set too low,
     and leaving them out would let the matching tighten R further (on the real logs, to 12-19
     % of fixes rejected and 4 resets); the fixes that jump stay out."""
-    rows = [r for sg in solved.segments for r in sg.hist.innovations]
+    cols = [InnovationColumns.of(sg.hist.innovations) for sg in solved.segments]
     out: dict[str, tuple[float | None, int]] = {}
     for name, comps in COMPONENTS.items():
         for c in comps:
-            sel = [r for r in rows if r[1] == name and r[2] == c]
-            use = np.array([r[6] for r in sel], bool)
-            if steady is not None and sel:
-                use |= np.isin(np.array([r[0] for r in sel], float), steady)
-            z = np.array([r[5] for r in sel], float)[use] if sel else np.zeros(0)
+            parts = []
+            for col in cols:
+                sel = col.of_component(c, name)
+                use = col.accepted[sel]
+                if steady is not None:
+                    use = use | np.isin(col.time[sel], steady)
+                parts.append(col.normalised[sel][use])
+            z = np.concatenate(parts) if parts else np.zeros(0)
             z = z[np.isfinite(z)]
             out[c] = (float(np.sqrt(np.mean(z**2))) if z.size >= MIN_INNOVATIONS else None, z.size)
     return out

@@ -14,6 +14,7 @@ import numpy as np
 from .. import __version__
 from ..config import SensorConfig
 from ..files import atomic_write, file_sha256
+from ..nav.filter import InnovationColumns
 from ..nav.gates import HEADING_AIDS
 from ..nav.inputs import NavInputs
 from ..nav.segments import MODEL_FAILURE_SIGMAS, SegmentSolution, Solved, model_failures
@@ -61,13 +62,10 @@ def _counts(segments: list[SegmentSolution]) -> dict[str, dict[str, int]]:
 def _nis(innovations: Sequence[tuple]) -> dict[str, float | None]:
     """RMS of the accepted normalised innovations per component."""
     nis: dict[str, float | None] = {}
-    if innovations:
-        comp = np.array([r[2] for r in innovations])
-        nz = np.array([r[5] for r in innovations])
-        acc = np.array([r[6] for r in innovations])
-        for c in dict.fromkeys(comp.tolist()):
-            sel = (comp == c) & acc
-            nis[c] = _rms(nz[sel])
+    cols = InnovationColumns.of(innovations)
+    first = np.unique(cols.component, return_index=True)[1]
+    for c in cols.component[np.sort(first)].tolist():  # in the order they first come
+        nis[c] = _rms(cols.normalised[cols.of_component(c) & cols.accepted])
     return nis
 
 
