@@ -155,7 +155,7 @@ def consistent_fixes(*fixes: np.ndarray) -> BoolArray:
 def jumps(*fixes: np.ndarray) -> BoolArray:
     """(M,) per fix: it jumped, its step from the previous fix tested and failed
     (:func:`step_checks`, the same arguments), unless it is the step back from a jump: the
-    previous fix jumped and the step from the one before that into this one passes. None
+    previous fix jumped and the step from the one before that into this one passes. No fix
     where the receiver's steps are not smooth enough for the test (:data:`JUMP_SMOOTH_M`)."""
     ok, tested, resid = _step_fit(*fixes)
     r = resid[tested & np.isfinite(resid)]
