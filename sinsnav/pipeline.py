@@ -38,7 +38,7 @@ from .outputs import summary as out_summary
 from .outputs.events import CameraSolution
 from .outputs.summary import run_options
 from .time import gps_offset_s
-from .types import GnssData, LogStream
+from .types import AttitudeRef, GnssData, ImuHealth, LogStream
 
 if TYPE_CHECKING:
     from .nn.apply import NNApplication
@@ -63,6 +63,8 @@ class ProcessResult:
     gnss_fixes: GnssData | None = None  # the receiver's raw fixes on the log clock (MCAP)
     nn: NNApplication | None = None  # the network's heading correction, with --nn
     camera: CameraSolution | None = None  # the camera at every trigger; None without any
+    onboard_attitude: AttitudeRef | None = None  # the log's (first) onboard estimate, its clock
+    imu_health: ImuHealth | None = None  # the log's IMU health records where read
 
 
 def apply_network(res: ProcessResult, model: NNModel, label: str | None) -> ProcessResult:
@@ -110,6 +112,7 @@ class _Solving:
     temp_c: np.ndarray
     imu_choice: dict[str, Any]
     gnss_fixes: GnssData | None
+    logged: tuple[AttitudeRef | None, ImuHealth | None]  # what the outputs copy from the log
     prepare_s: float  # seconds spent preparing the inputs
     solved_at: float  # time.perf_counter() once the segments were solved
 
@@ -138,8 +141,9 @@ def _solve(
     off = gps_offset_s(inp.aiding.gnss, inp.aiding.delay_s)
     camera = events.camera_at_triggers(inp, solved, cfg.camera, off)
     temp_c = solution.output_temperature(inp, solved)
-    choice = pick.to_dict(inp.imu_log)
-    return _Solving(cfg, solve, camera, temp_c, choice, stream.primary_gnss(), t1 - t0, t2)
+    choice, fixes = pick.to_dict(inp.imu_log), stream.primary_gnss()
+    logged = (stream.attitude_ref[0] if stream.attitude_ref else None, stream.imu_health)
+    return _Solving(cfg, solve, camera, temp_c, choice, fixes, logged, t1 - t0, t2)
 
 
 def _result(s: _Solving, nn_model: NNModel | None, options: ProcessOptions) -> ProcessResult:
@@ -149,15 +153,10 @@ def _result(s: _Solving, nn_model: NNModel | None, options: ProcessOptions) -> P
     compose_s = time.perf_counter() - s.solved_at
     timing = {"prepare": s.prepare_s, **solve.total_seconds(), "compose": compose_s}
     summary = out_summary.build(inp, solved, joined, cfg, timing)
-    summary["passes"] = len(solve.seconds)
-    if solve.noise is not None:
-        summary["gnss_noise_scale"] = solve.noise.to_dict()
-    if solve.correlation is not None:
-        summary["gnss_correlation"] = solve.correlation.to_dict()
-    summary["imu_choice"] = s.imu_choice
-    summary["sensor_model_learned"] = cfg.learned
+    summary.update(solve.summary(), imu_choice=s.imu_choice, sensor_model_learned=cfg.learned)
     if s.camera is not None:
         summary["camera"] = events.summary(s.camera)
+    summary.update(out_summary.logged(*s.logged))
     res = ProcessResult(
         joined.smoothed,
         joined.forward,
@@ -168,6 +167,8 @@ def _result(s: _Solving, nn_model: NNModel | None, options: ProcessOptions) -> P
         [sg.hist for sg in solved.segments],
         gnss_fixes=s.gnss_fixes,
         camera=s.camera,
+        onboard_attitude=s.logged[0],
+        imu_health=s.logged[1],
     )
     return res if nn_model is None else apply_network(res, nn_model, options.nn_label)
 
@@ -206,13 +207,11 @@ def process_file(
 ) -> dict[str, Any]:
     """Read, process and write one log; returns its summary. ``config_file`` and the keyword
     ``options`` are the fields of :class:`sinsnav.options.ProcessOptions`: ``imu_topic`` /
-    ``gnss_topic`` choose the topics of a ROS bag (other readers ignore them); ``reader`` the
-    decoder of a DataFlash log (:func:`sinsnav.readers.read_log`); ``nn_model`` a model file
-    of ``train-nn`` or a built-in name (``paper-table1``) to apply the network with;
-    ``images`` a folder of the flight's photos, named in the camera-event exports, matched to
-    the triggers by ``match`` (``order`` or ``exif``; :mod:`sinsnav.outputs.events`);
-    ``passes``, ``vehicle``: see :func:`process_stream`. ``progress(stage, fraction)`` is
-    called as the stages go: read, forward, smooth, compose, write."""
+    ``gnss_topic``, a ROS bag's topics; ``reader``, a DataFlash log's decoder
+    (:func:`sinsnav.readers.read_log`); ``nn_model``, a model file of ``train-nn`` or a
+    built-in name (``paper-table1``); ``images``, the flight's photos, matched to the triggers
+    by ``match`` (``order`` or ``exif``; :mod:`sinsnav.outputs.events`); ``passes``,
+    ``vehicle``: :func:`process_stream`. ``progress(stage, fraction)``: as the stages go."""
     from . import outputs
     from .readers import read_log
 

@@ -371,6 +371,26 @@ class Gap:
         return (self.end_us - self.start_us) * 1e-6
 
 
+@dataclass
+class ImuHealth:
+    """The IMU health records a log keeps, per IMU instance (``series`` names like
+    ``IMU[0]``; ``IMU`` where one vibration record covers every instance), which the series
+    above do not carry.
+
+    vibe_t : dict series -> (N,) s on the log clock.   vibe : dict series -> (N, 3) m/s^2
+    (VibeX/Y/Z, the autopilot's vibration metric: standard deviation of the high-passed
+    acceleration).   clip : dict series -> accelerometer clipping events over the log.
+    errors : dict series -> (gyro errors, accel errors) over the log.
+    available : what was found, one phrase each (for the report's text).
+    """
+
+    vibe_t: dict[str, FloatArray] = field(default_factory=dict)
+    vibe: dict[str, FloatArray] = field(default_factory=dict)
+    clip: dict[str, int] = field(default_factory=dict)
+    errors: dict[str, tuple[int, int]] = field(default_factory=dict)
+    available: list[str] = field(default_factory=list)
+
+
 @dataclass(frozen=True, eq=False)
 class LogStream:
     """Everything a reader got out of one log.
@@ -383,6 +403,8 @@ class LogStream:
     odometry : wheel odometry (ROS nav_msgs/Odometry), most messages first; may be empty.
     params : the log's parameters (name -> value), last value logged wins.
     attitude_ref / position_ref : onboard estimates, best first (may be empty).
+    imu_health : the IMU health records (vibration, clipping, error counts) where the format
+        has them and the reader reads them, else None.
     gaps : recording gaps found by the reader (IMU and GNSS).
     warnings : what the reader had to tell (truncation, dropped records), one line each.
     imu_to_vehicle_rpy_deg : the rotation (Z-Y-X roll, pitch, yaw, deg) from the IMU's axes to
@@ -408,6 +430,7 @@ class LogStream:
     truncated: bool = False
     meta: dict[str, Any] = field(default_factory=dict)
     imu_to_vehicle_rpy_deg: tuple[float, float, float] | None = None
+    imu_health: ImuHealth | None = None
 
     def imu(self, instance: int | None = None) -> ImuData:
         """The IMU with the given instance number (default: the first in ``imus``)."""

@@ -90,7 +90,14 @@ def _snapshot(out: Path) -> dict[str, object]:
 def _expected_files(stem_rel: str) -> set[str]:
     return {
         f"{stem_rel}.{k}"
-        for k in ("trajectory.csv", "forward.csv", "states.csv", "innovations.csv", "summary.json")
+        for k in (
+            "trajectory.csv",
+            "forward.csv",
+            "states.csv",
+            "innovations.csv",
+            "onboard.csv",  # the simulated logs carry an onboard attitude (ATT)
+            "summary.json",
+        )
     }
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from ..config import SensorConfig
 from ..errors import ConfigError
@@ -54,6 +55,15 @@ class Passes:
     def total_seconds(self) -> dict[str, float]:
         """The seconds forward and smoothing, summed over the passes."""
         return {k: sum(s[k] for s in self.seconds) for k in ("forward", "smooth")}
+
+    def summary(self) -> dict[str, Any]:
+        """The summary's record of the passes: how many, and what was learned for the last."""
+        out: dict[str, Any] = {"passes": len(self.seconds)}
+        if self.noise is not None:
+            out["gnss_noise_scale"] = self.noise.to_dict()
+        if self.correlation is not None:
+            out["gnss_correlation"] = self.correlation.to_dict()
+        return out
 
 
 def check_passes(passes: int, source: str = "") -> int:

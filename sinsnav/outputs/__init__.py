@@ -12,6 +12,10 @@ Files per log (``<name>`` = the log's file name without its suffix):
 * With ``process --nn``: :data:`NN_TRAJECTORY_COLUMNS` after the trajectory's columns
   and :data:`NN_STATES_COLUMNS` after the states' (``<name>.forward.csv`` unchanged).
 * ``<name>.innovations.csv`` one row per measurement event and component.
+* ``<name>.onboard.csv`` where the log has an onboard attitude estimate: that estimate as
+  logged, :data:`ONBOARD_COLUMNS` (its record is named in the summary's ``onboard_attitude``);
+  ``<name>.vibration.csv`` where it has vibration records (ArduPilot VIBE),
+  :data:`VIBRATION_COLUMNS`. The report compares against them without the log.
 * ``<name>.summary.json``.
 * ``<name>.mcap`` with ``--format mcap``: the same results for Foxglove
   (:mod:`sinsnav.outputs.mcap`).
@@ -23,7 +27,15 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from ..files import atomic_write, file_sha256
-from .csv import innovations_spec, nn_columns, states_spec, table_chunks, trajectory_spec
+from .csv import (
+    innovations_spec,
+    nn_columns,
+    onboard_spec,
+    states_spec,
+    table_chunks,
+    trajectory_spec,
+    vibration_spec,
+)
 
 # The CSVs are written in this many threads at once: their number formatting runs in a
 # compiled kernel that releases the GIL, so a second core formats one table while the
@@ -46,6 +58,11 @@ def write_all(res, out_dir: Path, stem: str, formats: tuple[str, ...] = ("csv",)
             f"{stem}.states.csv": lambda: states_spec(res.smoothed, res.temp_c, nn_states),
             f"{stem}.innovations.csv": lambda: innovations_spec(res.innovations),
         }
+        att, health = getattr(res, "onboard_attitude", None), getattr(res, "imu_health", None)
+        if att is not None and len(att):  # only for logs with an onboard estimate
+            tables[f"{stem}.onboard.csv"] = lambda: onboard_spec(att)
+        if health is not None and health.vibe:  # only for logs with vibration records
+            tables[f"{stem}.vibration.csv"] = lambda: vibration_spec(health)
 
         def write(name: str) -> Path:
             atomic_write(out_dir / name, table_chunks(*tables[name]()))

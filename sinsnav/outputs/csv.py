@@ -52,6 +52,14 @@ STATES_COLUMNS = (
 INNOVATION_COLUMNS = ("time_s", "source", "component", "innovation", "sd", "normalised", "accepted")
 
 
+# where the log has one: the onboard estimator's attitude as logged, on the outputs' clock
+ONBOARD_COLUMNS = ("time_s", "roll_deg", "pitch_deg", "yaw_deg")
+
+
+# where the log has them: the autopilot's vibration metric, one row per record and IMU series
+VIBRATION_COLUMNS = ("time_s", "imu", "vibe_x_mps2", "vibe_y_mps2", "vibe_z_mps2")
+
+
 RAD_H_TO_DEG_H = np.degrees(1.0) * 3600.0
 
 
@@ -260,6 +268,26 @@ def innovations_spec(rows: Sequence[tuple]) -> Table:
         np.asarray(cols[6], bool).astype(np.int64),
     ]
     return list(INNOVATION_COLUMNS), data, fmts
+
+
+def onboard_spec(att) -> Table:
+    """The onboard attitude table of an :class:`sinsnav.types.AttitudeRef` (log clock)."""
+    data = [att.t, att.roll_deg, att.pitch_deg, att.yaw_deg]
+    return list(ONBOARD_COLUMNS), data, ["%.6f", "%.4f", "%.4f", "%.4f"]
+
+
+def vibration_spec(health) -> Table:
+    """The vibration table of an :class:`sinsnav.types.ImuHealth`, series after series."""
+    keys = list(health.vibe)
+    v = np.concatenate([health.vibe[k] for k in keys]).reshape(-1, 3)
+    data = [
+        np.concatenate([health.vibe_t[k] for k in keys]),
+        np.concatenate([np.full(len(health.vibe_t[k]), k, dtype=object) for k in keys]),
+        v[:, 0],
+        v[:, 1],
+        v[:, 2],
+    ]
+    return list(VIBRATION_COLUMNS), data, ["%.6f", "", "%.3f", "%.3f", "%.3f"]
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:

@@ -21,6 +21,7 @@ from ..nav.segments import MODEL_FAILURE_SIGMAS, SegmentSolution, Solved, model_
 from ..nav.solution import Joined, Solution
 from ..options import DEFAULT_OPTIONS, ProcessOptions
 from ..time import LogClock
+from ..types import AttitudeRef, ImuHealth
 
 # The fastest each kind of vehicle plausibly moves over the ground (m/s): a solution faster
 # than this is not to be trusted there (a glitch let through, a diverged filter).
@@ -215,6 +216,24 @@ def build(
         "smoothed": _stats(joined.smoothed),
         "speed": speed,
         "timing_s": {k: round(v, 4) for k, v in timing.items()},
+    }
+
+
+def logged(attitude: AttitudeRef | None, health: ImuHealth | None) -> dict[str, Any]:
+    """What the outputs copy from the log itself (``<name>.onboard.csv``,
+    ``<name>.vibration.csv``): the onboard estimate's record and rows, and the IMU health
+    records' counts by series; ``None`` where the log has none (or its reader reads none)."""
+    att = None if attitude is None else {"name": attitude.name, "rows": len(attitude)}
+    if health is None:
+        return {"onboard_attitude": att, "imu_health": None}
+    return {
+        "onboard_attitude": att,
+        "imu_health": {
+            "available": list(health.available),
+            "vibration_series": list(health.vibe),
+            "clip": dict(health.clip),
+            "errors": {k: list(v) for k, v in health.errors.items()},
+        },
     }
 
 

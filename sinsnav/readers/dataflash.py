@@ -60,6 +60,7 @@ from ..types import (
     GnssData,
     HeightDatum,
     ImuData,
+    ImuHealth,
     ImuKind,
     LogStream,
     MagData,
@@ -973,6 +974,32 @@ def _imu_counters(log: DataFlashLog) -> dict[int, dict[str, int]]:
     return out
 
 
+def _imu_health(log: DataFlashLog, counters: dict[int, dict[str, int]]) -> ImuHealth:
+    """The vibration metric (VIBE VibeX/Y/Z, per IMU where the record has an ``IMU`` field)
+    and the counters of :func:`_imu_counters`, as the report shows them (empty where the
+    log keeps neither)."""
+    h = ImuHealth()
+    axes = ("VibeX", "VibeY", "VibeZ")
+    if "VIBE" in log and log.count("VIBE") and all(log.has("VIBE", c) for c in axes):
+        t = log.boot_time_us("VIBE").astype(np.float64) * 1e-6
+        v = np.column_stack([_col(log, "VIBE", c, None) for c in axes])
+        if log.has("VIBE", "IMU"):
+            inst = log.column("VIBE", "IMU").astype(np.int64)
+            for k in np.unique(inst).tolist():
+                h.vibe_t[f"IMU[{k}]"], h.vibe[f"IMU[{k}]"] = t[inst == k], v[inst == k]
+        else:
+            h.vibe_t["IMU"], h.vibe["IMU"] = t, v
+        h.available.append("VIBE (vibration, clipping)")
+    for k, c in sorted(counters.items()):
+        if "accel_clips" in c:
+            h.clip[f"IMU[{k}]"] = c["accel_clips"]
+        if "gyro_errors" in c:
+            h.errors[f"IMU[{k}]"] = (c["gyro_errors"], c["accel_errors"])
+    if h.errors:
+        h.available.append("IMU error counts")
+    return h
+
+
 def _match_rows(t_a: np.ndarray, t_b: np.ndarray) -> np.ndarray:
     """For each stamp of a, the index of the record of b with the same stamp, else -1.
     Both are sorted (file order of one receiver); the last of equal stamps in b wins."""
@@ -1376,6 +1403,7 @@ def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
             "and rates on the log clock are off by that much"
         )
     params = _params(log)
+    counters = _imu_counters(log)
     messages = _messages(log)
     firmware, vehicle, meta = _firmware(log, messages)
     meta.update(
@@ -1387,7 +1415,7 @@ def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
             "truncated_at": log.truncated_at,
             "clock_rate_vs_gps": clock,
             "skipped_bytes": [list(s) for s in log.skipped],
-            "imu_counters": _imu_counters(log),
+            "imu_counters": counters,
             "decoder": log.decoder,
         }
     )
@@ -1409,6 +1437,7 @@ def build_stream(log: DataFlashLog, imu: int | None = None) -> LogStream:
         truncated=truncated,
         meta=meta,
         imu_to_vehicle_rpy_deg=_board_trim(params),
+        imu_health=_imu_health(log, counters),
     )
     return finish_stream(stream, notes, nav_params, imu)
 

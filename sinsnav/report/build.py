@@ -13,10 +13,10 @@ import numpy as np
 from ..errors import SinsnavError
 from ..files import atomic_write
 from .checks import Check, run_checks, worst
-from .data import REPORT_SUFFIX, FlightOutputs, load_outputs, output_path
+from .data import REPORT_SUFFIX, FlightOutputs, check_outputs, load_outputs, output_path
 from .heading import segment_rows, vehicle_row
 from .observe import flight_timeline
-from .sources import LogExtras, load_extras
+from .sources import LogExtras, load_extras, stored_extras
 
 
 @dataclass
@@ -164,17 +164,31 @@ def _meta(out: FlightOutputs) -> list[tuple[str, str]]:
     return rows
 
 
-def figure_weights(flight: FlightOutputs) -> list[float]:
-    """The expected drawing cost of each figure that needs only the outputs, in the order of
-    :func:`make_report`'s list (relative, measured: mostly the number of plots), so that the
-    child processes get equal shares."""
+def figure_weights(flight: FlightOutputs, extras: LogExtras) -> list[float]:
+    """The expected drawing cost of each figure, in the order of :func:`figure_makers`
+    (CPU ms, measured on paper-6min and a real copter log; about 1 ms for one that is
+    skipped), so that the most costly are drawn first."""
     n_src = len({str(s) for s in flight.innovations["source"]})
-    cam = 2.0 if flight.events is not None and flight.events["time_s"].size else 0.1
+    cam = 100.0 if flight.events is not None and flight.events["time_s"].size else 1.0
     temp = flight.states["temp_c"]
-    warm = (
-        2.0 if np.isfinite(temp).sum() >= 10 and np.nanmax(temp) - np.nanmin(temp) >= 0.5 else 0.1
-    )
-    return [2.0, 1.5, 2.5, 2.5, 4.0, cam, 2.5, warm, 2.2 * n_src, 1.1 * n_src]
+    warm = np.isfinite(temp).sum() >= 10 and np.nanmax(temp) - np.nanmin(temp) >= 0.5
+    n_vibe = len(extras.health.vibe) if extras.health is not None else 0
+    return [
+        75.0,  # track
+        70.0,  # altitude
+        125.0,  # velocity
+        115.0,  # attitude
+        155.0,  # sigmas
+        cam,
+        150.0,  # biases
+        135.0 if warm else 1.0,
+        15.0 + 85.0 * n_src,  # innovations
+        20.0 + 55.0 * n_src,  # normalised
+        130.0,  # observability
+        125.0 if extras.attitude_ref is not None else 1.0,
+        10.0 + 55.0 * n_vibe if n_vibe else 1.0,
+        100.0 if "yaw_nn_deg" in flight.trajectory else 1.0,
+    ]
 
 
 def make_report(
@@ -191,9 +205,9 @@ def make_report(
         ``DIR/<name>.trajectory.csv`` etc. must exist).
     out : the HTML file to write; default ``DIR/<name>.report.html``.
     progress : called with one line per stage.
-    jobs : processes at work (:mod:`sinsnav.report.parallel`: the figures, the analyses
-        that need numba and the log, two of the tables parsed); default: as many as pays on
-        this machine; 1: all in this process. The page is the same either way.
+    jobs : processes at work (:mod:`sinsnav.report.parallel`: the outputs parsed and
+        analysed while matplotlib loads, then the figures); default: as many as pays on this
+        machine; 1: all in this process. The page is the same either way.
 
     Raises
     ------
@@ -207,24 +221,23 @@ def make_report(
     say = progress or (lambda _msg: None)
     prefix = Path(prefix)
     say(f"reading {prefix}.*")
-    flight = load_outputs(prefix, jobs)
+    check_outputs(prefix)  # a missing file fails here, before any child starts
     target = Path(out) if out is not None else output_path(prefix, REPORT_SUFFIX)
-    # the analyses that start numba and read the log again: in a child process where that
-    # pays, forked before matplotlib is loaded so that the two start-ups overlap
     say("observability timeline")
-    say("reading the log again for the onboard attitude and IMU health")
-    task = parallel.start_task(lambda: log_analyses(flight), jobs)
+    # the outputs parsed and analysed in a child process while matplotlib loads here
+    task = parallel.start_task(lambda: read_and_analyse(prefix), jobs)
     drawing = None
     try:
         F = _figures_module()
-        # the figures that need only the outputs: drawn (in child processes where that
-        # pays) while the analyses run
-        makers = early_figures(F, flight)
-        drawing = parallel.start(makers, F.Skip, jobs, figure_weights(flight))
+        flight, obs, obs_note, extras = (
+            task.result() if task is not None else read_and_analyse(prefix, jobs)
+        )
+        if flight.summary.get("imu_health", False) is False:
+            say("the outputs predate the copies of the log's records: the log was read again")
+        makers = figure_makers(F, flight, obs, extras)
+        drawing = parallel.start(makers, F.Skip, jobs, figure_weights(flight, extras))
         if drawing is not None:
             say(f"drawing {len(makers)} figures in {len(drawing.children)} processes")
-        analyses = task.result() if task is not None else log_analyses(flight)
-        obs, obs_note, extras = analyses
         notes: list[str] = [str(n) for n in flight.summary.get("notes", [])]
         if flight.time_base_note():
             notes.insert(0, flight.time_base_note())
@@ -234,24 +247,20 @@ def make_report(
         health_note = "; ".join(extras.notes) if extras.health is None else ""
         checks = run_checks(flight, obs, extras.health, health_note)
         overall = worst(c.status for c in checks)
-        late = late_figures(F, flight, obs, extras)
-        outcomes = []
-        if drawing is None:
+        if drawing is not None:
+            outcomes = drawing.collect()
+        else:
+            outcomes = []
             for title, make in makers:
                 say(f"figure: {title}")
                 outcomes.append(parallel.draw(make, F.Skip))
-        for title, make in late:
-            say(f"figure: {title}")
-            outcomes.append(parallel.draw(make, F.Skip))
-        if drawing is not None:
-            outcomes = drawing.collect() + outcomes
     finally:  # children not collected (an error here): stopped, not left running
         for child in (task, drawing):
             if child is not None:
                 child.close()
     figs = []
     skipped = []
-    for (title, _), (kind, value) in zip(makers + late, outcomes, strict=False):
+    for (title, _), (kind, value) in zip(makers, outcomes, strict=False):
         if kind == "ok":
             figs.append(value)
         else:
@@ -277,15 +286,23 @@ def _figures_module() -> Any:
     return figures
 
 
-def log_analyses(flight: FlightOutputs) -> tuple[dict[str, Any] | None, str, LogExtras]:
-    """(observability timeline, its note, what the log read again gives): what the report
-    needs numba and the log for, and nothing of matplotlib."""
+def read_and_analyse(
+    prefix: Path, jobs: int | None = 1
+) -> tuple[FlightOutputs, dict[str, Any] | None, str, LogExtras]:
+    """(the outputs, their observability timeline and its note, the log's own records):
+    what the report needs before drawing, and nothing of matplotlib. The log's records come
+    from the outputs, or for outputs written before ``process`` copied them, from the log
+    read again."""
+    flight = load_outputs(prefix, jobs)
     obs, obs_note = flight_timeline(flight)
-    return obs, obs_note, load_extras(flight.summary)
+    extras = stored_extras(flight)
+    return flight, obs, obs_note, extras if extras is not None else load_extras(flight.summary)
 
 
-def early_figures(F: Any, flight: FlightOutputs) -> list[tuple[str, Callable[[], Any]]]:
-    """The figures that need only the outputs, in the page's order."""
+def figure_makers(
+    F: Any, flight: FlightOutputs, obs: dict[str, Any] | None, extras: LogExtras
+) -> list[tuple[str, Callable[[], Any]]]:
+    """The figures, in the page's order."""
     return [
         ("Track map", lambda: F.fig_track(flight)),
         ("Altitude", lambda: F.fig_altitude(flight)),
@@ -297,14 +314,6 @@ def early_figures(F: Any, flight: FlightOutputs) -> list[tuple[str, Callable[[],
         ("Sensor errors against temperature", lambda: F.fig_bias_temperature(flight)),
         ("Innovations", lambda: F.fig_innovations(flight)),
         ("Normalised innovations", lambda: F.fig_normalised(flight)),
-    ]
-
-
-def late_figures(
-    F: Any, flight: FlightOutputs, obs: dict[str, Any] | None, extras: LogExtras
-) -> list[tuple[str, Callable[[], Any]]]:
-    """The figures that need the analyses too, in the page's order (after the others)."""
-    return [
         ("Observability timeline", lambda: F.fig_observability(flight, obs)),
         (
             "Differences from the onboard estimator",

@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 
 from ..nav.gates import HEADING_AIDS
+from ..types import ImuHealth
 from .data import FlightOutputs
-from .sources import ImuHealth
 
 PASS, WARN, FAIL, NA = "pass", "warn", "fail", "n/a"
 _RANK = {NA: -1, PASS: 0, WARN: 1, FAIL: 2}

@@ -17,7 +17,13 @@ from typing import Any
 import numpy as np
 
 from ..errors import SinsnavError
-from ..outputs.csv import INNOVATION_COLUMNS, STATES_COLUMNS, TRAJECTORY_COLUMNS
+from ..outputs.csv import (
+    INNOVATION_COLUMNS,
+    ONBOARD_COLUMNS,
+    STATES_COLUMNS,
+    TRAJECTORY_COLUMNS,
+    VIBRATION_COLUMNS,
+)
 
 #: Suffixes of the files of an output prefix, in the order they are looked for.
 OUTPUT_SUFFIXES = (
@@ -134,6 +140,8 @@ class FlightOutputs:
     summary : the parsed ``<name>.summary.json``.
     events : the camera events ``<name>.events.csv`` where the log has triggers,
     else None; numeric columns (NaN where empty), ``image`` as strings when present.
+    onboard, vibration : ``<name>.onboard.csv`` and ``<name>.vibration.csv`` where the run
+    wrote them (the summary lists them), else None; ``imu`` as strings.
     """
 
     prefix: Path
@@ -143,6 +151,8 @@ class FlightOutputs:
     innovations: Columns
     summary: dict[str, Any]
     events: Columns | None = None
+    onboard: Columns | None = None
+    vibration: Columns | None = None
 
     @property
     def name(self) -> str:
@@ -171,14 +181,9 @@ class FlightOutputs:
         return float(t[-1] - t[0]) if t.size else 0.0
 
 
-def load_outputs(prefix: str | Path, jobs: int | None = 1) -> FlightOutputs:
-    """Read the five files of an output prefix. A missing or malformed file raises
-    :class:`~sinsnav.errors.SinsnavError` naming it. ``jobs``: as for ``make_report``; with
-    more than one, the forward and states tables are parsed in a child process meanwhile
-    (parsing is CPU-bound and holds the GIL, so threads would not overlap)."""
-    from .parallel import start_task
-
-    prefix = Path(prefix)
+def check_outputs(prefix: Path) -> None:
+    """A :class:`~sinsnav.errors.SinsnavError` naming the first of the five files of an
+    output prefix that is not there."""
     for suffix in OUTPUT_SUFFIXES:
         p = output_path(prefix, suffix)
         if not p.is_file():
@@ -187,6 +192,17 @@ def load_outputs(prefix: str | Path, jobs: int | None = 1) -> FlightOutputs:
                 f"{prefix.name} ({', '.join('*' + s for s in OUTPUT_SUFFIXES)})",
                 p,
             )
+
+
+def load_outputs(prefix: str | Path, jobs: int | None = 1) -> FlightOutputs:
+    """Read the five files of an output prefix. A missing or malformed file raises
+    :class:`~sinsnav.errors.SinsnavError` naming it. ``jobs``: as for ``make_report``; with
+    more than one, the forward and states tables are parsed in a child process meanwhile
+    (parsing is CPU-bound and holds the GIL, so threads would not overlap)."""
+    from .parallel import start_task
+
+    prefix = Path(prefix)
+    check_outputs(prefix)
     sp = output_path(prefix, ".summary.json")
     try:
         summary = json.loads(sp.read_text(encoding="utf-8"))
@@ -219,7 +235,33 @@ def load_outputs(prefix: str | Path, jobs: int | None = 1) -> FlightOutputs:
         )
     ev_path = output_path(prefix, ".events.csv")
     events = _read_events(ev_path) if ev_path.is_file() else None
-    return FlightOutputs(prefix, traj, fwd, states, innov, summary, events)
+    listed = set(summary.get("outputs") or ())
+    onboard = vibration = None
+    if f"{prefix.name}.onboard.csv" in listed:
+        onboard = _read_numeric(output_path(prefix, ".onboard.csv"), ONBOARD_COLUMNS)
+    if f"{prefix.name}.vibration.csv" in listed:
+        vibration = _read_vibration(output_path(prefix, ".vibration.csv"))
+    return FlightOutputs(prefix, traj, fwd, states, innov, summary, events, onboard, vibration)
+
+
+def _read_vibration(path: Path) -> Columns:
+    """``<name>.vibration.csv``: numbers, except the ``imu`` series names."""
+    try:
+        head, _, body = path.read_text(encoding="utf-8").partition("\n")
+    except OSError as err:
+        raise SinsnavError(f"cannot read: {err.strerror or err}", path) from err
+    if tuple(h.strip() for h in head.split(",")) != VIBRATION_COLUMNS:
+        raise SinsnavError(
+            f"not a vibration file: the header must be {','.join(VIBRATION_COLUMNS)}", path
+        )
+    try:
+        num = np.loadtxt(
+            io.StringIO(_fill_empty(body)), delimiter=",", usecols=(0, 2, 3, 4), ndmin=2
+        )
+        imu = np.loadtxt(io.StringIO(body), delimiter=",", usecols=1, dtype=str, ndmin=1)
+    except ValueError as err:
+        raise SinsnavError(f"not numeric where numbers are expected: {err}", path) from err
+    return {"time_s": num[:, 0], "imu": imu, "vibe": num[:, 1:4]}
 
 
 def _read_events(path: Path) -> Columns:

@@ -26,9 +26,9 @@ from matplotlib.figure import Figure as MplFigure
 from matplotlib.ticker import FormatStrFormatter, LogLocator, MaxNLocator
 
 from ..nav.gates import GATE_3DOF
+from ..types import ImuHealth
 from .checks import GROUPS
 from .data import FlightOutputs
-from .sources import ImuHealth
 from .ticks import draw_ticks
 
 DPI = 96

@@ -1,14 +1,14 @@
 """Drawing the report's figures in forked processes, where that pays.
 
-A figure costs 0.1-0.3 s of matplotlib (ticks, text, rasterising, PNG encoding) and the
+A figure costs 0.05-0.3 s of matplotlib (ticks, text, rasterising, PNG encoding) and the
 figures are independent, so on a machine with several cores they are drawn by forked copies
-of the process (which share the loaded outputs, nothing to send), while the parent draws
-the figures that need the analyses. Each child returns its figures (PNG bytes) or the
-reason a figure was skipped through a pipe.
+of the process (which share the loaded outputs, nothing to send), each taking the next
+figure from a queue when it is free, while the parent waits. Each child returns its figures
+(PNG bytes) or the reason a figure was skipped through a pipe.
 
-The analyses that need numba and the log (the observability timeline, the log read again)
-run the same way in one more child (:func:`start_task`), forked before matplotlib is loaded:
-numba's start-up and matplotlib's then overlap on two cores.
+What comes before the figures (the outputs parsed, the observability timeline, for outputs
+of older versions the log read again) runs the same way in one child (:func:`start_task`),
+forked before matplotlib is loaded: that work and matplotlib's start-up overlap on two cores.
 
 Used only where fork is safe and there is something to gain: POSIX but not macOS (forking a
 process that loaded Apple's frameworks is not), at least 2 cores available, at least
@@ -79,20 +79,11 @@ def draw(make: Callable[[], Any], skip: type[Exception]) -> Outcome:
             gc.enable()
 
 
-def share(weights: Sequence[float], workers: int) -> list[list[int]]:
-    """The indices of ``weights`` split into ``workers`` lists of about equal total weight
-    (the heaviest first, each to the least loaded; each list in ascending order)."""
-    load = [0.0] * workers
-    parts: list[list[int]] = [[] for _ in range(workers)]
-    for i in sorted(range(len(weights)), key=lambda i: -weights[i]):
-        w = load.index(min(load))
-        parts[w].append(i)
-        load[w] += weights[i]
-    return [sorted(p) for p in parts]
-
-
 class Drawing:
-    """Figures being drawn by child processes (see the module docstring)."""
+    """Figures being drawn by child processes (see the module docstring). The figures wait
+    in a pipe, heaviest first, one byte each; each child takes the next one whenever it is
+    free (a pipe's reads are atomic, so no figure is taken twice), so the children finish
+    together however far the expected costs are off."""
 
     def __init__(
         self,
@@ -103,34 +94,48 @@ class Drawing:
     ) -> None:
         self.makers = list(makers)
         self.skip = skip
-        self.children: list[tuple[int, int, list[int]]] = []  # (pid, read fd, indices)
-        for idx in share(weights or [1.0] * len(self.makers), workers):
-            r, wfd = os.pipe()
-            sys.stdout.flush()
-            sys.stderr.flush()
-            pid = os.fork()
-            if pid == 0:  # the child: draw, send, leave without running the parent's exits
-                os.close(r)
-                code = 0
-                try:
-                    signal.signal(signal.SIGINT, signal.SIG_DFL)
-                    out = {}
-                    for i in idx:
-                        with contextlib.suppress(Exception):
-                            out[i] = draw(self.makers[i][1], skip)
-                    data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
-                    with os.fdopen(wfd, "wb") as fh:
-                        fh.write(data)
-                except BaseException:
-                    code = 1
-                finally:
-                    os._exit(code)
-            os.close(wfd)
-            self.children.append((pid, r, idx))
+        self.children: list[tuple[int, int]] = []  # (pid, read fd)
+        if len(self.makers) > 255:
+            raise ValueError(f"{len(self.makers)} figures: at most 255 go through the queue")
+        w = list(weights) if weights is not None else [1.0] * len(self.makers)
+        order = sorted(range(len(self.makers)), key=lambda i: -w[i])
+        queue, fill = os.pipe()
+        os.write(fill, bytes(order))  # far below a pipe's buffer
+        os.close(fill)  # before forking: once the queue is empty, a read returns b""
+        try:
+            for _ in range(workers):
+                self._fork(queue)
+        finally:
+            os.close(queue)
+
+    def _fork(self, queue: int) -> None:
+        r, wfd = os.pipe()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:  # the child: draw, send, leave without running the parent's exits
+            os.close(r)
+            code = 0
+            try:
+                signal.signal(signal.SIGINT, signal.SIG_DFL)
+                out = {}
+                while taken := os.read(queue, 1):
+                    i = taken[0]
+                    with contextlib.suppress(Exception):
+                        out[i] = draw(self.makers[i][1], self.skip)
+                data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
+                with os.fdopen(wfd, "wb") as fh:
+                    fh.write(data)
+            except BaseException:
+                code = 1
+            finally:
+                os._exit(code)
+        os.close(wfd)
+        self.children.append((pid, r))
 
     def close(self) -> None:
         """Stop and reap the children that have not been collected (the caller failed)."""
-        for pid, fd, _ in self.children:
+        for pid, fd in self.children:
             with contextlib.suppress(OSError):
                 os.kill(pid, signal.SIGKILL)
             with contextlib.suppress(OSError):
@@ -145,7 +150,7 @@ class Drawing:
         got: dict[int, Outcome] = {}
         deadline = time.monotonic() + CHILD_TIMEOUT_S
         while self.children:  # those not reached stay for close()
-            pid, fd, _ = self.children.pop(0)
+            pid, fd = self.children.pop(0)
             chunks: list[bytes] = []
             try:
                 while True:
@@ -173,9 +178,8 @@ def start(
     jobs: int | None = None,
     weights: Sequence[float] | None = None,
 ) -> Drawing | None:
-    """Start drawing ``makers`` in child processes, shared by ``weights`` (a figure's
-    expected cost: its number of plots); None where it does not pay (then the caller draws
-    them itself)."""
+    """Start drawing ``makers`` in child processes, the heaviest by ``weights`` (a figure's
+    expected cost) first; None where it does not pay (then the caller draws them itself)."""
     n = workers_for(len(makers), jobs)
     if not n:
         return None

@@ -9,10 +9,13 @@ The browser tests skip only where no ``chromium`` is installed (``.ci/run`` inst
 from __future__ import annotations
 
 import html
+import json
 import os
 import re
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -158,7 +161,8 @@ def test_glitch_log_shows_rejections_and_a_warning(glitch) -> None:
     assert m and int(m.group(2)) > 0
     row = re.search(r'<tr id="check-rejected".*?</tr>', glitch["html"]).group(0)
     assert f"position {m.group(2)}/" in row  # the page shows the count
-    # the log was read again: the onboard comparison is there, the missing VIBE is said
+    # the log's own records, copied by process: the onboard comparison is there, the
+    # missing VIBE is said
     assert '<figure id="fig-onboard">' in glitch["html"]
     assert st["imu_health"] == "n/a"
 
@@ -204,7 +208,7 @@ def test_figures_drawn_in_child_processes_give_the_same_page(sim, serial, tmp_pa
     one = serial["res"]
     stages: list[str] = []
     two = make_report(sim["prefix"], tmp_path / "two.html", jobs=2, progress=stages.append)
-    assert any(s.startswith("drawing 10 figures in 2 processes") for s in stages), stages
+    assert any(s.startswith("drawing 14 figures in 2 processes") for s in stages), stages
     assert serial["page"] == (tmp_path / "two.html").read_bytes()
     assert one.figures == two.figures and one.skipped == two.skipped
 
@@ -277,23 +281,25 @@ def test_network_figure_appears_when_its_columns_exist(sim) -> None:
     assert fig.key == "network" and fig.png.startswith(b"\x89PNG")
 
 
-def test_outputs_and_their_figures_load_no_numba(sim) -> None:
-    """Reading the outputs back and drawing the figures that need only them load no numba
-    (its start-up is 0.75 s of CPU): only the analyses' child process does, while the
-    others draw."""
+def test_a_report_loads_no_numba_and_needs_no_log(sim, tmp_path) -> None:
+    """The report of outputs that hold the log's own records (the onboard attitude, the IMU
+    health) loads no numba (its start-up is 0.75 s of CPU) and does not read the log: the
+    outputs are copied where the log is not, and the page still has its onboard comparison."""
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    for f in Path(sim["prefix"]).parent.glob(Path(sim["prefix"]).name + ".*"):
+        if not f.name.endswith(".html"):
+            shutil.copy(f, moved / f.name)
+    prefix = moved / Path(sim["prefix"]).name
+    summary = json.loads(Path(f"{prefix}.summary.json").read_text())
+    summary["input"]["path"] = str(tmp_path / "no-such-log.bin")
+    Path(f"{prefix}.summary.json").write_text(json.dumps(summary))
     code = (
         "import sys\n"
-        "from sinsnav.report import figures as F\n"
-        "from sinsnav.report.build import early_figures\n"
-        "from sinsnav.report.data import load_outputs\n"
-        f"flight = load_outputs({str(sim['prefix'])!r})\n"
-        "drawn = []\n"
-        "for title, make in early_figures(F, flight):\n"
-        "    try:\n"
-        "        drawn.append(make().key)\n"
-        "    except F.Skip:\n"
-        "        pass\n"
-        "assert 'track' in drawn and 'normalised' in drawn, drawn\n"
+        "from sinsnav.report import make_report\n"
+        f"res = make_report({str(prefix)!r}, jobs=1)\n"
+        "assert 'onboard' in res.figures and 'track' in res.figures, res.figures\n"
+        "assert not any('no longer there' in n for n in res.notes), res.notes\n"
         "bad = [m for m in sys.modules if m.split('.')[0] in ('numba', 'scipy', 'torch')]\n"
         "assert not bad, bad[:3]\n"
     )
