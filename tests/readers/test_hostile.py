@@ -161,7 +161,14 @@ def test_names_never_leave_the_output_folder(tmp_path) -> None:
     assert (tmp_path / ".summary.json").read_text() == "keep"
     assert _tree(tmp_path) == {"logs", "logs/..bin", ".summary.json", "o"} | {
         f"o/__.{k}"
-        for k in ("trajectory.csv", "forward.csv", "states.csv", "innovations.csv", "summary.json")
+        for k in (
+            "trajectory.csv",
+            "forward.csv",
+            "states.csv",
+            "innovations.csv",
+            "onboard.csv",  # the simulated log carries an onboard attitude (ATT)
+            "summary.json",
+        )
     }
 
 
