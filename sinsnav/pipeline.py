@@ -114,9 +114,43 @@ class _Solving:
     solved_at: float  # time.perf_counter() once the segments were solved
 
     def without_samples(self) -> _Solving:
-        """This, its inputs holding no IMU sample (:func:`sinsnav.nav.inputs.without_samples`)."""
+        """This, its inputs holding no IMU sample (:func:`sinsnav.nav.inputs.without_samples`)
+        and its segments no smoothed covariance but what the output rows need of it
+        (:meth:`sinsnav.nav.segments.SegmentSolution.without_smoothed_cov`)."""
         inp = inputs.without_samples(self.solve.inputs)
-        return dataclasses.replace(self, solve=dataclasses.replace(self.solve, inputs=inp))
+        old = self.solve.solved
+        segs = [sg.without_smoothed_cov() for sg in old.segments]
+        solved = dataclasses.replace(old, segments=segs)
+        return dataclasses.replace(
+            self, solve=dataclasses.replace(self.solve, inputs=inp, solved=solved)
+        )
+
+
+@dataclass
+class _Prepared:
+    """A log's inputs, their streams holding no IMU sample (the chosen IMU's arrays kept:
+    :func:`sinsnav.nav.inputs.without_log_samples`), with what the later stages take from
+    the log's own samples: the temperature at the output rows, the IMU choice."""
+
+    cfg: SensorConfig
+    inputs: inputs.NavInputs
+    temperature: solution.OutputTemperature
+    imu_choice: dict[str, Any]
+    gnss_fixes: GnssData | None
+    prepare_s: float  # seconds spent preparing the inputs
+
+
+def _prepare(stream: LogStream, cfg: SensorConfig, options: ProcessOptions) -> _Prepared:
+    """:func:`process_stream`'s stages up to the inputs of the solve (none holds ``stream``)."""
+    t0 = time.perf_counter()
+    pick = imu_choice.choose(stream, options.imu_instance)  # the best-scored IMU unless --imu
+    sat = pick.saturation_ranges()
+    inp = inputs.prepare(stream, cfg, pick.instance, options.rate_hz, sat, options.vehicle)
+    temperature = solution.OutputTemperature.of(inp)
+    choice = pick.to_dict(inp.imu_log)
+    inp = inputs.without_log_samples(inp)
+    dt = time.perf_counter() - t0
+    return _Prepared(cfg, inp, temperature, choice, stream.primary_gnss(), dt)
 
 
 def _solve(
@@ -127,19 +161,23 @@ def _solve(
     progress: Progress | None,
 ) -> _Solving:
     """:func:`process_stream`'s stages up to the smoothed segments (and the camera)."""
-    t0 = time.perf_counter()
-    pick = imu_choice.choose(stream, options.imu_instance)  # the best-scored IMU unless --imu
-    sat = pick.saturation_ranges()
-    inp = inputs.prepare(stream, cfg, pick.instance, options.rate_hz, sat, options.vehicle)
-    t1 = time.perf_counter()
-    solve = nav_passes.solve(inp, cfg, filter_dt, progress, options.passes)
+    return _solve_prepared(_prepare(stream, cfg, options), options, filter_dt, progress)
+
+
+def _solve_prepared(
+    prep: _Prepared, options: ProcessOptions, filter_dt: float, progress: Progress | None
+) -> _Solving:
+    """:func:`_solve` from the prepared inputs."""
+    cfg = prep.cfg
+    solve = nav_passes.solve(prep.inputs, cfg, filter_dt, progress, options.passes)
     inp, solved = solve.inputs, solve.solved
     t2 = time.perf_counter()
     off = gps_offset_s(inp.aiding.gnss, inp.aiding.delay_s)
     camera = events.camera_at_triggers(inp, solved, cfg.camera, off)
-    temp_c = solution.output_temperature(inp, solved)
-    choice = pick.to_dict(inp.imu_log)
-    return _Solving(cfg, solve, camera, temp_c, choice, stream.primary_gnss(), t1 - t0, t2)
+    temp_c = prep.temperature.at(solved)
+    return _Solving(
+        cfg, solve, camera, temp_c, prep.imu_choice, prep.gnss_fixes, prep.prepare_s, t2
+    )
 
 
 def _result(s: _Solving, nn_model: NNModel | None, options: ProcessOptions) -> ProcessResult:
@@ -230,9 +268,13 @@ def process_file(
         warnings.warn(str(w.message), stacklevel=2)
     t_read = time.perf_counter() - t0
     say("read", 1.0)
-    cfg = resolve_config(stream, opts)
-    solving = _solve(stream, cfg, opts, FILTER_DT_S, progress).without_samples()
-    del stream  # the decoded log (every IMU instance at full rate): none of it is needed now
+    prep = _prepare(stream, resolve_config(stream, opts), opts)
+    # the decoded log (every IMU instance at full rate): the solve needs only the chosen IMU's
+    # arrays (its time stamps and temperatures go before the forward pass)
+    del stream
+    solving = _solve_prepared(prep, opts, FILTER_DT_S, progress)
+    del prep
+    solving = solving.without_samples()
     res = _result(solving, model, opts)
     del solving  # the smoothed covariances and the segments' sources: not written
     res.histories = []  # nor the filter histories (4 h at 400 Hz: 130 MB kept through writing)

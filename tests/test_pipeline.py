@@ -167,6 +167,9 @@ def test_the_stages_after_solving_need_no_imu_sample(flight, log):
         assert s.imus and all(len(i) == 0 and i.gyro.shape == (0, 3) for i in s.imus)
     assert inp.imu_log in inp.log.imus and inp.imu_log.name == stream.imus[0].name
     assert (inp.stream is inp.log) == (log == "straight")
+    # the smoothed covariances kept only as the output rows need them
+    for sg in solving.solve.solved.segments:
+        assert len(sg.ps) == 0 and sg.ps_rows is not None
     got, ref = (
         _result(solving, None, ProcessOptions()),
         flight["res" if log == "straight" else "res_slow"],
@@ -181,3 +184,53 @@ def test_the_stages_after_solving_need_no_imu_sample(flight, log):
     a.pop("timing_s"), b.pop("timing_s")
     assert a == b
     assert a["imu"]["rate_hz"] == round(stream.imus[0].rate_hz, 3) > 0
+
+
+@pytest.mark.parametrize("log", ["straight", "slow"])
+def test_output_temperature_taken_before_solving_is_the_samples(flight, log):
+    """The temperature at the output rows taken from the output grid before solving (so
+    that the log's samples can go: OutputTemperature) is the one interpolated from the IMU
+    samples at the solved rows, to the bit, also on a log solved on GPS time."""
+    from types import SimpleNamespace
+
+    stream, cfg = flight[log], flight["cfg"]
+    res = flight["res" if log == "straight" else "res_slow"]
+    inp = inputs.prepare(stream, cfg)
+    assert inp.clock.corrected == (log == "slow")
+    temp = stream.imus[0].temperature_c
+    assert np.isfinite(temp).all() and np.ptp(temp) > 0  # a temperature that moves
+    solved = SimpleNamespace(segments=[SimpleNamespace(hist=h) for h in res.histories])
+    grid = solution.OutputTemperature.of(inp)
+    got = grid.at(solved)
+    np.testing.assert_array_equal(got, solution.output_temperature(inp, solved))
+    np.testing.assert_array_equal(got, res.temp_c)
+    assert grid.t.size > got.size > 0  # the grid spans the whole IMU, the rows the fixes
+    off = SimpleNamespace(segments=[SimpleNamespace(hist=SimpleNamespace(out_t=got[:1] + 1e-4))])
+    with pytest.raises(RuntimeError, match="output grid"):
+        grid.at(off)
+
+
+@pytest.mark.parametrize("block", [997, 4096, 10**9])
+def test_free_attitude_in_blocks_is_one_span(flight, block, monkeypatch):
+    """The free-running attitude integrated a block of samples at a time (its rates made
+    per block) is the one integrated over the span at once, to the bit."""
+    from sinsnav.geo import earth
+    from sinsnav.nav.strapdown import free_attitude_at
+
+    cfg, res = flight["cfg"], flight["res"]
+    inp = inputs.prepare(flight["straight"], cfg)
+    hist = res.histories[0]
+    i0, i1 = int(hist.epoch_idx[0]), int(hist.epoch_idx[-1])
+    assert i1 - i0 > 3 * 4096
+    imu, out_t, q0 = inp.imu, hist.out_t, res.histories[0].nav[0, 6:10]
+    monkeypatch.setattr(segments, "NAV_RATE_BLOCK", block)
+    got = segments.free_attitude(imu, i0, i1, q0, hist, out_t)
+    ts, et = imu.t[i0 : i1 + 1], hist.epoch_t
+    lat, h = np.interp(ts, et, hist.nav[:, 0]), np.interp(ts, et, hist.nav[:, 2])
+    vel = np.stack([np.interp(ts, et, hist.nav[:, 3 + k]) for k in range(3)], -1)
+    w = earth.earth_rate_n(lat) + earth.transport_rate_n(lat, h, vel)
+    ref, q = np.empty((out_t.size, 4)), np.array(q0, dtype=float)
+    k = free_attitude_at(imu.t, imu.gyro, imu.average, i0, i1, q, w, out_t, ref, 0)
+    ref[k:] = q
+    np.testing.assert_array_equal(got, ref)
+    assert np.ptp(got[:, 3]) > 0.01  # it turns

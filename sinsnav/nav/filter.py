@@ -619,7 +619,10 @@ class InnovationTable(Sequence[tuple[Any, ...]]):
 
     @staticmethod
     def concat(tables: Sequence[InnovationTable]) -> InnovationTable:
-        """The rows of ``tables`` in turn (each with its own sources)."""
+        """The rows of ``tables`` in turn (each with its own sources); one table is itself (a
+        table is not changed in place: no copy of 4 h's 450,000 rows)."""
+        if len(tables) == 1:
+            return tables[0]
         out = InnovationTable([], np.zeros((0, 4)), np.zeros((0, 3), np.int64))
         parts_i = []
         for tb in tables:

@@ -30,5 +30,5 @@ def kernels() -> list[tuple[str, Any, tuple[Any, ...]]]:
         # measure(kind, event row, params, epoch time, nominal, mat_nb, rate, acceleration)
         ("measure", measure, (i8, vec, vec, f8, vec, mat, vec, vec)),
         ("rts_backward_into", rts_backward_into, (mat, ivec, ivec, mat, mat, mat, mat, mat)),
-        ("free_attitude_at", free_attitude_at, (vec, mat, b1, i8, i8, vec, mat, vec)),
+        ("free_attitude_at", free_attitude_at, (vec, mat, b1, i8, i8, vec, mat, vec, mat, i8)),
     ]

@@ -181,15 +181,25 @@ def _without_imu_samples(stream: LogStream) -> LogStream:
     return replace(stream, imus=tuple(s.select(_NO_SAMPLE) for s in stream.imus))
 
 
+def without_log_samples(inp: NavInputs) -> NavInputs:
+    """``inp`` with every IMU series of its streams emptied to no sample, ``imu`` (the chosen
+    IMU's arrays the filter runs on) kept: once what the later stages take from the log's
+    own samples is taken (the temperature at the output rows:
+    :class:`~sinsnav.nav.solution.OutputTemperature`), solving needs no more of them.
+    Where nothing else holds the log (``process_file``'s own), its time stamps and
+    temperatures go before the forward pass (4 h at 400 Hz: 92 MB)."""
+    log = _without_imu_samples(inp.log)
+    solve = log if inp.stream is inp.log else _without_imu_samples(inp.stream)
+    k = inp.log.imus.index(inp.imu_log)
+    return replace(inp, log=log, stream=solve, imu_log=log.imus[k])
+
+
 def without_samples(inp: NavInputs) -> NavInputs:
     """``inp`` once solved and its camera triggers composed, for the stages after (joining
     the solutions, the summary), which need the IMU's name and rate but none of its samples:
     every IMU series of its streams and ``imu`` emptied to no sample. Where nothing else
     holds the log (``process_file``'s own), an hour at 400 Hz frees about 100 MB before the
     outputs are composed."""
-    log = _without_imu_samples(inp.log)
-    solve = log if inp.stream is inp.log else _without_imu_samples(inp.stream)
-    k = inp.log.imus.index(inp.imu_log)
     a = inp.imu
     empty = ImuArrays(a.t[:0].copy(), a.gyro[:0].copy(), a.accel[:0].copy(), a.average)
-    return replace(inp, log=log, stream=solve, imu_log=log.imus[k], imu=empty)
+    return replace(without_log_samples(inp), imu=empty)

@@ -32,7 +32,14 @@ from ..types import FloatArray
 from . import aiding as aid
 from .align import Alignment, BiasCarry, align_segment
 from .error_model import PHI_COLS, PHI_ROWS
-from .filter import FilterHistory, ImuArrays, PackedCov, apply_correction, run_forward
+from .filter import (
+    FilterHistory,
+    ForwardCov,
+    ImuArrays,
+    PackedCov,
+    apply_correction,
+    run_forward,
+)
 from .inputs import NavInputs
 from .linalg import unpack_sym
 from .smoother import rts_backward_into
@@ -143,8 +150,12 @@ def merge_output_times(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The output times with the triggers inside [t0, t1] merged in, sorted (stable: an
     output row and a trigger at the same instant both stay), and for each merged row the
-    trigger's position in the events (-1 for a regular output row)."""
+    trigger's position in the events (-1 for a regular output row; without a trigger
+    inside, the output times as they are and a read-only -1 for every row, no array of them:
+    4 h at 50 Hz, 6 MB held through the filter)."""
     idx = np.flatnonzero((trig_t >= t0) & (trig_t <= t1))
+    if not idx.size:
+        return out_t, np.broadcast_to(np.int64(-1), out_t.shape)
     merged = np.concatenate([out_t, trig_t[idx]])
     src = np.concatenate([np.full(out_t.size, -1, np.int64), idx.astype(np.int64)])
     order = np.argsort(merged, kind="stable")
@@ -189,6 +200,19 @@ class SegmentSolution:
     q_free: np.ndarray
     cam: EventRows | None = None
     seconds: dict[str, float] = field(default_factory=dict)
+    # what the output rows need of ps, once ps is let go (see without_smoothed_cov)
+    ps_rows: ForwardCov | None = None
+
+    def smoothed_cov(self) -> ForwardCov:
+        """The diagonals and attitude blocks of the smoothed covariances (the output rows')."""
+        return self.ps_rows if self.ps_rows is not None else ForwardCov.both(self.ps)
+
+    def without_smoothed_cov(self) -> SegmentSolution:
+        """This segment for composing its rows only: ``ps`` emptied to no epoch, what the
+        rows need of it kept (``ps_rows``; 4 h at 400 Hz: 83 -> 17 MB). It cannot start
+        another pass or another segment then (:func:`restart`, :meth:`carry`)."""
+        ps = PackedCov(self.ps.packed[:0].copy(), self.ps.first)
+        return dataclasses.replace(self, ps=ps, ps_rows=self.smoothed_cov())
 
     def carry(self) -> BiasCarry:
         """The smoothed biases at the end, for the next segment across a recording gap."""
@@ -201,20 +225,40 @@ class SegmentSolution:
         )
 
 
-NAV_RATE_BLOCK = 65536  # IMU samples per block of _nav_rate_at_samples
+NAV_RATE_BLOCK = 65536  # IMU samples per block of the free-running attitude's rates
 
 
-def _nav_rate_at_samples(t: np.ndarray, i0: int, i1: int, hist: FilterHistory) -> np.ndarray:
-    """The navigation frame's rate (Earth rate + transport rate, NED) at samples i0..i1."""
+def _nav_rate(ts: np.ndarray, hist: FilterHistory) -> np.ndarray:
+    """The navigation frame's rate (Earth rate + transport rate, NED) at the times ``ts``."""
     et = hist.epoch_t
-    w = np.zeros((t.size, 3))
-    for a in range(i0, i1 + 1, NAV_RATE_BLOCK):  # in blocks: an hour's temporaries are 100s of MB
-        ts = t[a : min(i1 + 1, a + NAV_RATE_BLOCK)]
-        lat = np.interp(ts, et, hist.nav[:, 0])
-        h = np.interp(ts, et, hist.nav[:, 2])
-        vel = np.stack([np.interp(ts, et, hist.nav[:, 3 + k]) for k in range(3)], -1)
-        w[a : a + ts.size] = earth.earth_rate_n(lat) + earth.transport_rate_n(lat, h, vel)
+    lat = np.interp(ts, et, hist.nav[:, 0])
+    h = np.interp(ts, et, hist.nav[:, 2])
+    vel = np.stack([np.interp(ts, et, hist.nav[:, 3 + k]) for k in range(3)], -1)
+    w: np.ndarray = earth.earth_rate_n(lat) + earth.transport_rate_n(lat, h, vel)
     return w
+
+
+def free_attitude(
+    imu: ImuArrays, i0: int, i1: int, q0: np.ndarray, hist: FilterHistory, out_t: np.ndarray
+) -> np.ndarray:
+    """The free-running attitude (:func:`~sinsnav.nav.strapdown.free_attitude_at`) from q0
+    at sample i0 to i1, at the output times (K, 4), with the navigation frame's rate taken
+    from the forward history a block of :data:`NAV_RATE_BLOCK` samples at a time (the rates
+    of every sample at once: 4 h at 400 Hz, 138 MB)."""
+    t = imu.t
+    out, q, k = np.empty((out_t.size, 4)), np.array(q0, dtype=float), 0
+    prev = np.zeros((0, 3))
+    for a in range(i0, i1 + 1, NAV_RATE_BLOCK):
+        w = _nav_rate(t[a : min(i1 + 1, a + NAV_RATE_BLOCK)], hist)
+        # each span after the first starts at the last one's end: its rate leads the block's
+        s0 = a - prev.shape[0]
+        w_in = np.concatenate([prev, w]) if prev.size else w
+        k = free_attitude_at(
+            t, imu.gyro, imu.average, s0, a + w.shape[0] - 1, q, w_in, out_t, out, k
+        )
+        prev = w[-1:]
+    out[k:] = q
+    return out
 
 
 def solve(
@@ -267,23 +311,25 @@ def solve(
         hist, q_free, cam_rows = split_outputs(hist, np.zeros((out_t.size, 4)), cam_src)
         seconds = {"forward": ts - tf, "smooth": 0.0}
         return SegmentSolution(window, alignment, sources, hist, xs, ps, q_free, cam_rows, seconds)
-    # the forward rows' covariance parts first: the smoother overwrites p_post with ps
-    fwd_cov = hist.forward_cov()
+    # the forward rows' covariance parts: the posterior's first, as the smoother overwrites
+    # p_post with ps; the prior's after it (4 h at 400 Hz: 17 MB less held through the pass)
     post = PackedCov.of(hist.p_post)
-    pre = PackedCov.of(hist.p_prior).packed
+    post_parts = post.parts()
+    pre = PackedCov.of(hist.p_prior)
     xs, packed = rts_backward_into(
-        hist.phi, PHI_ROWS, PHI_COLS, pre, post.packed, post.first, hist.dx, post.packed
+        hist.phi, PHI_ROWS, PHI_COLS, pre.packed, post.packed, post.first, hist.dx, post.packed
     )
-    del pre  # the priors (4 h at 400 Hz: 83 MB) go with phi, before the free-running attitude
+    # the transitions (4 h at 400 Hz: 73 MB) go before the priors' parts are taken, the
+    # priors (83 MB) after, both before the free-running attitude
+    hist = dataclasses.replace(hist, phi=hist.phi[:0].copy())
+    fwd_cov = ForwardCov(*post_parts, *pre.parts())
+    del pre
     # epoch 0's smoothed covariance is symmetric (made so), unless it is the only epoch
     first = post.first if len(post) == 1 else unpack_sym(packed[0], N_STATES)
     ps = PackedCov(packed, first)
     hist = dataclasses.replace(hist, p_post=ps, fwd_cov=fwd_cov).without_smoother_terms()
     # free-running attitude (no corrections, raw gyro) for the attitude-error signals
-    w_in = _nav_rate_at_samples(t, i0, i1, hist)
-    q_free = free_attitude_at(
-        t, imu.gyro, imu.average, i0, i1, alignment.nav0[6:10].copy(), w_in, out_t
-    )
+    q_free = free_attitude(imu, i0, i1, alignment.nav0[6:10], hist, out_t)
     seconds = {"forward": ts - tf, "smooth": time.perf_counter() - ts}
     hist, q_free, cam_rows = split_outputs(hist, q_free, cam_src)
     return SegmentSolution(window, alignment, sources, hist, xs, ps, q_free, cam_rows, seconds)

@@ -27,7 +27,7 @@ from ..time import LogClock, gps_offset_s, week_tow
 from ..types import FloatArray, IntArray
 from .filter import FilterHistory, ForwardCov, ImuArrays, InnovationTable, PackedCov
 from .inputs import NavInputs
-from .segments import EventRows, Solved
+from .segments import EventRows, Solved, output_times
 from .states import ATT, BA, BG, POS, VEL
 
 
@@ -154,17 +154,18 @@ COMPOSE_ROWS = 16384  # output rows composed at a time: their intermediates stay
 def forward_and_smoothed(
     hist: FilterHistory,
     xs: np.ndarray,
-    ps: np.ndarray | PackedCov,
+    ps: np.ndarray | PackedCov | ForwardCov,
     q_free: np.ndarray,
     undulation: float,
     mat_bv: np.ndarray | None = None,
 ) -> tuple[Solution, Solution]:
     """A segment's forward and smoothed solutions at its output times, composed in blocks
     of :data:`COMPOSE_ROWS` rows into arrays of the full length (an hour's per-row
-    intermediates are never held whole)."""
+    intermediates are never held whole). ``ps``: the smoothed covariances, or already
+    what the rows need of them (``ForwardCov.both(ps)``)."""
     n = hist.out_t.size
     fwd = smo = None
-    covs = (hist.forward_cov(), ForwardCov.both(ps))
+    covs = (hist.forward_cov(), ps if isinstance(ps, ForwardCov) else ForwardCov.both(ps))
     for r0 in range(0, max(n, 1), COMPOSE_ROWS):
         rows = slice(r0, min(n, r0 + COMPOSE_ROWS))
         f, m = _rows_forward_and_smoothed(hist, xs, covs, q_free, undulation, mat_bv, rows)
@@ -233,10 +234,9 @@ class Joined:
     notes: list[str]
 
 
-def output_temperature(inp: NavInputs, solved: Solved) -> FloatArray:
-    """The IMU temperature at the segments' output rows (NaN where not logged), interpolated
-    on the log clock: what :func:`join` gives, from the inputs' IMU samples."""
-    t_out = np.concatenate([sg.hist.out_t for sg in solved.segments])
+def _temperature_at(inp: NavInputs, t_out: FloatArray) -> FloatArray:
+    """The IMU temperature at the times ``t_out`` (solve clock; NaN where not logged),
+    interpolated on the log clock, from the inputs' IMU samples."""
     t, clock = inp.imu.t, inp.clock
     if clock.corrected:
         t_out, t = clock.to_log(t_out), clock.to_log(t)
@@ -245,6 +245,44 @@ def output_temperature(inp: NavInputs, solved: Solved) -> FloatArray:
         return np.full(t_out.size, np.nan)
     temp: FloatArray = np.interp(t_out, t, temp_c)
     return temp
+
+
+def _output_rows(solved: Solved) -> FloatArray:
+    return np.concatenate([sg.hist.out_t for sg in solved.segments])
+
+
+def output_temperature(inp: NavInputs, solved: Solved) -> FloatArray:
+    """The IMU temperature at the segments' output rows (NaN where not logged), interpolated
+    on the log clock: what :func:`join` gives, from the inputs' IMU samples."""
+    return _temperature_at(inp, _output_rows(solved))
+
+
+@dataclass
+class OutputTemperature:
+    """The IMU temperature at every output row the log can have: the output times
+    (:func:`~sinsnav.nav.segments.output_times`) over its whole IMU span, ``t`` (G,) on the
+    solve clock, and the temperature there ``temp_c`` (G,). Taken before solving
+    (:meth:`of`), it lets the log's IMU temperatures and time stamps go during the forward
+    pass (4 h at 400 Hz: 92 MB); :meth:`at` gives what :func:`output_temperature` would,
+    to the bit (each segment's rows are times of this grid, computed alike)."""
+
+    t: FloatArray
+    temp_c: FloatArray
+
+    @staticmethod
+    def of(inp: NavInputs) -> OutputTemperature:
+        t = inp.imu.t
+        grid = output_times(float(t[0]), float(t[-1]), inp.rate_hz, inp.clock)
+        return OutputTemperature(grid, _temperature_at(inp, grid))
+
+    def at(self, solved: Solved) -> FloatArray:
+        """The temperature at the segments' output rows."""
+        t_out = _output_rows(solved)
+        i = np.searchsorted(self.t, t_out)
+        if t_out.size and (i.max() >= self.t.size or not np.array_equal(self.t[i], t_out)):
+            raise RuntimeError("the output rows are not on the log's output grid")
+        temp: FloatArray = self.temp_c[i]
+        return temp
 
 
 def _innovations_on_log_clock(
@@ -268,7 +306,7 @@ def join(inp: NavInputs, solved: Solved, temp_c: FloatArray | None = None) -> Jo
     temp = output_temperature(inp, solved) if temp_c is None else temp_c
     und, clock, notes = inp.aiding.undulation_m, inp.clock, []
     parts = [
-        forward_and_smoothed(sg.hist, sg.xs, sg.ps, sg.q_free, und, inp.mat_bv)
+        forward_and_smoothed(sg.hist, sg.xs, sg.smoothed_cov(), sg.q_free, und, inp.mat_bv)
         for sg in solved.segments
     ]
     fwd = Solution.concat([f for f, _ in parts])

@@ -357,25 +357,38 @@ def propagate_epochs(
 
 @njit(cache=True)
 def free_attitude_at(
-    t: Any, gyro: Any, average: Any, i0: Any, i1: Any, q0: Any, w_in: Any, out_t: Any
+    t: Any,
+    gyro: Any,
+    average: Any,
+    s0: Any,
+    s1: Any,
+    q: Any,
+    w_in: Any,
+    out_t: Any,
+    out: Any,
+    k: Any,
 ) -> Any:
     """Attitude of a free-running gyro integration (raw rates, no bias compensation, no
-    corrections) from q0 at sample i0, with the navigation-frame rate w_in (N, 3) supplied
-    per sample; returns the quaternions at the output times (K, 4)."""
+    corrections) over samples s0..s1, from ``q`` (4,) at sample s0, with the
+    navigation-frame rate ``w_in`` (s1 - s0 + 1, 3) supplied per sample from s0 on. Writes
+    the quaternions at the output times ``out_t[k:]`` up to t[s1] into ``out`` (K, 4), leaves
+    the attitude at s1 in ``q`` and returns the next output row: a long span goes in
+    consecutive calls (each from the last one's s1, q and row), so that the rates are
+    needed only a block of samples at a time. The rows after the last span's end are the
+    caller's to fill (the attitude at its end)."""
     n_out = out_t.size
-    out = np.empty((n_out, 4))
-    u0, u1, u2, u3 = q0[0], q0[1], q0[2], q0[3]
+    u0, u1, u2, u3 = q[0], q[1], q[2], q[3]
     zero = np.zeros(3)
-    k = 0
-    while k < n_out and out_t[k] <= t[i0]:
+    while k < n_out and out_t[k] <= t[s0]:
         out[k, 0], out[k, 1], out[k, 2], out[k, 3] = u0, u1, u2, u3
         k += 1
-    for i in range(i0 + 1, i1 + 1):
+    for i in range(s0 + 1, s1 + 1):
+        j = i - s0
         dt, r0, r1, r2 = _rotation_increment(t, gyro, average, i, zero)
         n0, n1, n2, n3 = _rv_quat(
-            -0.5 * (w_in[i - 1, 0] + w_in[i, 0]) * dt,
-            -0.5 * (w_in[i - 1, 1] + w_in[i, 1]) * dt,
-            -0.5 * (w_in[i - 1, 2] + w_in[i, 2]) * dt,
+            -0.5 * (w_in[j - 1, 0] + w_in[j, 0]) * dt,
+            -0.5 * (w_in[j - 1, 1] + w_in[j, 1]) * dt,
+            -0.5 * (w_in[j - 1, 2] + w_in[j, 2]) * dt,
         )
         b0, b1, b2, b3 = _rv_quat(r0, r1, r2)
         m0, m1, m2, m3 = _qmul(u0, u1, u2, u3, b0, b1, b2, b3)
@@ -392,7 +405,5 @@ def free_attitude_at(
             out[k, 0], out[k, 1], out[k, 2], out[k, 3] = a0 / qs, a1 / qs, a2 / qs, a3 / qs
             k += 1
         u0, u1, u2, u3 = p0, p1, p2, p3
-    while k < n_out:
-        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = u0, u1, u2, u3
-        k += 1
-    return out
+    q[0], q[1], q[2], q[3] = u0, u1, u2, u3
+    return k

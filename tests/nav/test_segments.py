@@ -124,6 +124,11 @@ def test_triggers_ride_along_and_are_split_off_again():
     np.testing.assert_array_equal(rows.alpha, [0.2, 0.35])
     same, q3, none = split_outputs(_hist(out), q[:10], np.full(10, -1))
     assert none is None and same.out_t is out and q3.shape == (10, 4)
+    # no trigger inside: the rows as they are, each marked -1 (no array of them is made)
+    alone, src = merge_output_times(out, trig, 4.0, 9.0)
+    assert alone is out and src.tolist() == [-1] * out.size and src.strides == (0,)
+    same, _, none = split_outputs(_hist(out), q[:10], src)
+    assert none is None and same.out_t is out
 
 
 def test_carry_gives_the_smoothed_biases_at_the_end():
