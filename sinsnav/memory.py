@@ -22,3 +22,15 @@ def release_freed_memory() -> None:
 
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL(None).mallopt(-3, MMAP_THRESHOLD)  # M_MMAP_THRESHOLD (fixed from then on)
+
+
+def return_free_pages() -> None:
+    """Give the heap's free pages back to the system (glibc's ``malloc_trim``): blocks under
+    :data:`MMAP_THRESHOLD` freed below live ones stay resident otherwise, and a stage that
+    follows (the writing) piles on top of them. A no-op off Linux or without malloc_trim."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None).malloc_trim(0)

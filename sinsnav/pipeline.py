@@ -26,7 +26,7 @@ from . import config as _config
 from .analysis import imu_choice, sensor_model
 from .config import SensorConfig
 from .files import file_sha256, safe_name
-from .memory import release_freed_memory
+from .memory import release_freed_memory, return_free_pages
 from .nav import inputs, solution
 from .nav import passes as nav_passes
 from .nav.filter import FilterHistory
@@ -286,6 +286,7 @@ def process_file(
     res.summary["options"] = run_options(opts)
     res.summary["timing_s"] = {"read": round(t_read, 4), **res.summary["timing_s"]}
     stem = safe_name(name or (Path(path).stem if Path(path).is_file() else Path(path).name))
+    return_free_pages()  # what the stages before freed, before the writing's buffers
     say("write", 0.0)
     outputs.write_run(res, Path(out_dir), stem, opts.formats, t0)
     say("write", 1.0)

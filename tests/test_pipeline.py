@@ -204,8 +204,9 @@ def test_output_temperature_taken_before_solving_is_the_samples(flight, log):
     got = grid.at(solved)
     np.testing.assert_array_equal(got, solution.output_temperature(inp, solved))
     np.testing.assert_array_equal(got, res.temp_c)
-    assert grid.t.size > got.size > 0  # the grid spans the whole IMU, the rows the fixes
-    off = SimpleNamespace(segments=[SimpleNamespace(hist=SimpleNamespace(out_t=got[:1] + 1e-4))])
+    assert grid.temp_c.size > got.size > 0  # the grid spans the whole IMU, the rows the fixes
+    between = res.histories[0].out_t[:2] + 1e-4  # times between two rows of the grid
+    off = SimpleNamespace(segments=[SimpleNamespace(hist=SimpleNamespace(out_t=between))])
     with pytest.raises(RuntimeError, match="output grid"):
         grid.at(off)
 

@@ -260,26 +260,34 @@ def output_temperature(inp: NavInputs, solved: Solved) -> FloatArray:
 @dataclass
 class OutputTemperature:
     """The IMU temperature at every output row the log can have: the output times
-    (:func:`~sinsnav.nav.segments.output_times`) over its whole IMU span, ``t`` (G,) on the
-    solve clock, and the temperature there ``temp_c`` (G,). Taken before solving
-    (:meth:`of`), it lets the log's IMU temperatures and time stamps go during the forward
-    pass (4 h at 400 Hz: 92 MB); :meth:`at` gives what :func:`output_temperature` would,
-    to the bit (each segment's rows are times of this grid, computed alike)."""
+    (:func:`~sinsnav.nav.segments.output_times`, k / ``rate_hz`` on the log clock) over its
+    whole IMU span, from row ``k0`` on, ``temp_c`` (G,). Taken before solving (:meth:`of`),
+    it lets the log's IMU temperatures and time stamps go during the forward pass (4 h at
+    400 Hz: 92 MB); :meth:`at` gives what :func:`output_temperature` would, to the bit
+    (each segment's rows are times of this grid, computed alike)."""
 
-    t: FloatArray
+    k0: int
     temp_c: FloatArray
+    rate_hz: float
+    clock: LogClock
 
     @staticmethod
     def of(inp: NavInputs) -> OutputTemperature:
-        t = inp.imu.t
-        grid = output_times(float(t[0]), float(t[-1]), inp.rate_hz, inp.clock)
-        return OutputTemperature(grid, _temperature_at(inp, grid))
+        t, clock = inp.imu.t, inp.clock
+        grid = output_times(float(t[0]), float(t[-1]), inp.rate_hz, clock)
+        k0 = int(np.rint(clock.to_log(grid[0]) * inp.rate_hz)) if grid.size else 0
+        return OutputTemperature(k0, _temperature_at(inp, grid), inp.rate_hz, clock)
 
     def at(self, solved: Solved) -> FloatArray:
         """The temperature at the segments' output rows."""
         t_out = _output_rows(solved)
-        i = np.searchsorted(self.t, t_out)
-        if t_out.size and (i.max() >= self.t.size or not np.array_equal(self.t[i], t_out)):
+        k = np.rint(self.clock.to_log(t_out) * self.rate_hz).astype(np.int64)
+        i = k - self.k0
+        if t_out.size and (
+            i.min() < 0
+            or i.max() >= self.temp_c.size
+            or not np.array_equal(self.clock.to_gps(k / self.rate_hz), t_out)
+        ):
             raise RuntimeError("the output rows are not on the log's output grid")
         temp: FloatArray = self.temp_c[i]
         return temp
