@@ -6,16 +6,16 @@ values (docs/ARCHITECTURE.md has the map):
       --nav.solution.join--> Joined (+ outputs.events.camera_at_triggers: CameraSolution)
       --outputs.summary.build--> ProcessResult --apply_network--> --outputs.write_run-->
 
-:func:`process_stream` is the library core (no files); :func:`process_file` reads a log,
-processes it and writes the outputs (:mod:`sinsnav.outputs`).
+The stages up to the smoothed segments, and what each lets go of, are in
+:mod:`sinsnav.stages`. :func:`process_stream` is the library core (no files);
+:func:`process_file` reads a log, processes it and writes the outputs (:mod:`sinsnav.outputs`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -23,12 +23,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import config as _config
-from .analysis import imu_choice, sensor_model
+from . import stages
+from .analysis import sensor_model
 from .config import SensorConfig
 from .files import file_sha256, safe_name
-from .memory import release_freed_memory
-from .nav import inputs, solution
+from .memory import release_freed_memory, return_free_pages
 from .nav import passes as nav_passes
+from .nav import solution
 from .nav.filter import FilterHistory
 from .nav.solution import Solution
 from .nn.model import NNModel, load_model
@@ -37,13 +38,12 @@ from .outputs import events
 from .outputs import summary as out_summary
 from .outputs.events import CameraSolution
 from .outputs.summary import run_options
-from .time import gps_offset_s
+from .stages import Progress, Solving
 from .types import AttitudeRef, GnssData, ImuHealth, LogStream
 
 if TYPE_CHECKING:
     from .nn.apply import NNApplication
 
-Progress = Callable[[str, float], None]  # (stage, fraction done)
 FILTER_DT_S = 0.2  # the filter's epoch step where no measurement comes sooner
 
 
@@ -101,52 +101,18 @@ def process_stream(
     return _result(solving, nn_model, options)
 
 
-@dataclass
-class _Solving:
-    """A log solved, with what the later stages take from its IMU samples (camera, output
-    temperature, IMU choice), so that :meth:`without_samples` can let them go."""
-
-    cfg: SensorConfig
-    solve: nav_passes.Passes
-    camera: CameraSolution | None
-    temp_c: np.ndarray
-    imu_choice: dict[str, Any]
-    gnss_fixes: GnssData | None
-    logged: tuple[AttitudeRef | None, ImuHealth | None]  # what the outputs copy from the log
-    prepare_s: float  # seconds spent preparing the inputs
-    solved_at: float  # time.perf_counter() once the segments were solved
-
-    def without_samples(self) -> _Solving:
-        """This, its inputs holding no IMU sample (:func:`sinsnav.nav.inputs.without_samples`)."""
-        inp = inputs.without_samples(self.solve.inputs)
-        return dataclasses.replace(self, solve=dataclasses.replace(self.solve, inputs=inp))
-
-
 def _solve(
     stream: LogStream,
     cfg: SensorConfig,
     options: ProcessOptions,
     filter_dt: float,
     progress: Progress | None,
-) -> _Solving:
+) -> Solving:
     """:func:`process_stream`'s stages up to the smoothed segments (and the camera)."""
-    t0 = time.perf_counter()
-    pick = imu_choice.choose(stream, options.imu_instance)  # the best-scored IMU unless --imu
-    sat = pick.saturation_ranges()
-    inp = inputs.prepare(stream, cfg, pick.instance, options.rate_hz, sat, options.vehicle)
-    t1 = time.perf_counter()
-    solve = nav_passes.solve(inp, cfg, filter_dt, progress, options.passes)
-    inp, solved = solve.inputs, solve.solved
-    t2 = time.perf_counter()
-    off = gps_offset_s(inp.aiding.gnss, inp.aiding.delay_s)
-    camera = events.camera_at_triggers(inp, solved, cfg.camera, off)
-    temp_c = solution.output_temperature(inp, solved)
-    choice, fixes = pick.to_dict(inp.imu_log), stream.primary_gnss()
-    logged = (stream.attitude_ref[0] if stream.attitude_ref else None, stream.imu_health)
-    return _Solving(cfg, solve, camera, temp_c, choice, fixes, logged, t1 - t0, t2)
+    return stages.solve(stages.prepare(stream, cfg, options), options, filter_dt, progress)
 
 
-def _result(s: _Solving, nn_model: NNModel | None, options: ProcessOptions) -> ProcessResult:
+def _result(s: Solving, nn_model: NNModel | None, options: ProcessOptions) -> ProcessResult:
     """:func:`process_stream`'s stages after :func:`_solve`: join, summary."""
     cfg, solve, inp, solved = s.cfg, s.solve, s.solve.inputs, s.solve.solved
     joined = solution.join(inp, solved, s.temp_c)
@@ -229,9 +195,13 @@ def process_file(
         warnings.warn(str(w.message), stacklevel=2)
     t_read = time.perf_counter() - t0
     say("read", 1.0)
-    cfg = resolve_config(stream, opts)
-    solving = _solve(stream, cfg, opts, FILTER_DT_S, progress).without_samples()
-    del stream  # the decoded log (every IMU instance at full rate): none of it is needed now
+    prep = stages.prepare(stream, resolve_config(stream, opts), opts)
+    # the decoded log (every IMU instance at full rate): the solve needs only the chosen IMU's
+    # arrays (its time stamps and temperatures go before the forward pass)
+    del stream
+    solving = stages.solve(prep, opts, FILTER_DT_S, progress)
+    del prep
+    solving = solving.without_samples()
     res = _result(solving, model, opts)
     del solving  # the smoothed covariances and the segments' sources: not written
     res.histories = []  # nor the filter histories (4 h at 400 Hz: 130 MB kept through writing)
@@ -243,6 +213,7 @@ def process_file(
     res.summary["options"] = run_options(opts)
     res.summary["timing_s"] = {"read": round(t_read, 4), **res.summary["timing_s"]}
     stem = safe_name(name or (Path(path).stem if Path(path).is_file() else Path(path).name))
+    return_free_pages()  # what the stages before freed, before the writing's buffers
     say("write", 0.0)
     outputs.write_run(res, Path(out_dir), stem, opts.formats, t0)
     say("write", 1.0)
