@@ -3,8 +3,12 @@ pay for (or import) what ``train-nn`` needs."""
 
 from __future__ import annotations
 
+import atexit
 import importlib
 import importlib.util
+import os
+import sys
+import threading
 
 import click
 
@@ -52,3 +56,35 @@ def main() -> None:
     sensor errors with their uncertainties.
     """
     TERMINAL.reset()  # one invocation's state (tests run many in one process)
+
+
+def run() -> None:
+    """The console script ``sinsnav``: :func:`main`, then a quick exit.
+
+    Tearing the interpreter down after a command costs more than many commands: 0.25-0.3 s
+    after a ``process`` (numba's loaded kernels are finalised one by one), 0.08 s after a
+    ``report``, for nothing a finished command needs. So once the command has returned and
+    only this thread is left, stdout and stderr are flushed, the ``atexit`` handlers run as
+    at a normal exit, and the process ends with the command's status without the teardown.
+    Every output file is closed by then (the writers close, or rename into place, what they
+    write). Anything else (another thread still running, an exception out of a command)
+    exits the normal way."""
+    try:
+        main()  # click's standalone mode: always ends in SystemExit
+    except SystemExit as done:
+        code = done.code
+    else:  # pragma: no cover - standalone mode does not return
+        code = 0
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):
+        print(code, file=sys.stderr)  # what sys.exit("message") prints
+        code = 1
+    if threading.active_count() > 1:
+        sys.exit(code)  # a thread may still have work to finish: Python joins it
+    sys.stdout.flush()
+    sys.stderr.flush()
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
