@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from expected import SIM_LOG_OUTPUTS
 
 from sinsnav import batch
 from sinsnav.cli.main import main
@@ -88,17 +89,7 @@ def _snapshot(out: Path) -> dict[str, object]:
 
 
 def _expected_files(stem_rel: str) -> set[str]:
-    return {
-        f"{stem_rel}.{k}"
-        for k in (
-            "trajectory.csv",
-            "forward.csv",
-            "states.csv",
-            "innovations.csv",
-            "onboard.csv",  # the simulated logs carry an onboard attitude (ATT)
-            "summary.json",
-        )
-    }
+    return {f"{stem_rel}.{k}" for k in SIM_LOG_OUTPUTS}
 
 
 # --------------------------------------------------------------------------------------------

@@ -19,6 +19,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import hostile
+from expected import SIM_LOG_OUTPUTS
 
 SHORT = hostile.SHORT
 CONFIG = SHORT.with_suffix(".toml")
@@ -159,17 +160,8 @@ def test_names_never_leave_the_output_folder(tmp_path) -> None:
     p = _process(str(logs / "..bin"), "--config", str(CONFIG), "-o", str(out), "-q")
     assert p.returncode == 0, p.stderr
     assert (tmp_path / ".summary.json").read_text() == "keep"
-    assert _tree(tmp_path) == {"logs", "logs/..bin", ".summary.json", "o"} | {
-        f"o/__.{k}"
-        for k in (
-            "trajectory.csv",
-            "forward.csv",
-            "states.csv",
-            "innovations.csv",
-            "onboard.csv",  # the simulated log carries an onboard attitude (ATT)
-            "summary.json",
-        )
-    }
+    expected = {f"o/__.{k}" for k in SIM_LOG_OUTPUTS}
+    assert _tree(tmp_path) == {"logs", "logs/..bin", ".summary.json", "o"} | expected
 
 
 def test_mirrored_folder_that_is_a_symlink_out_is_refused(tmp_path) -> None:
