@@ -82,6 +82,14 @@ class Notes:
         return tuple(f"{self.path}: {line}" for line in self.lines)
 
 
+def counter_rise(counter: np.ndarray) -> int:
+    """Events a cumulative counter counted while the log recorded (a drop, e.g. a reboot,
+    restarts the count; NaN readings are skipped)."""
+    c = np.asarray(counter, dtype=float)
+    d = np.diff(c[np.isfinite(c)])
+    return int(np.sum(d[d > 0]))
+
+
 def order_by_time(t: np.ndarray, what: str, notes: Notes, glitches: bool = False) -> np.ndarray:
     """Indices that sort ``t`` (stable) and keep the first of equal stamps. Unordered or
     duplicate stamps are said in the notes, with counts.

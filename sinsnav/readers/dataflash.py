@@ -67,7 +67,7 @@ from ..types import (
     PositionRef,
     find_gaps,
 )
-from .common import Notes, finish_stream, gnss_log_config, take
+from .common import Notes, counter_rise, finish_stream, gnss_log_config, take
 
 FORMAT_NAME = "ardupilot-dataflash"
 
@@ -938,14 +938,6 @@ def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
     return tuple(out)
 
 
-def _rise(counter: np.ndarray) -> int:
-    """Events a cumulative counter counted while the log recorded (a drop, e.g. a reboot,
-    restarts the count)."""
-    c = np.asarray(counter, dtype=float)
-    d = np.diff(c[np.isfinite(c)])
-    return int(np.sum(d[d > 0]))
-
-
 def _imu_counters(log: DataFlashLog) -> dict[int, dict[str, int]]:
     """The IMU health counters the log keeps, per instance (for the IMU choice): gyro and
     accelerometer error counts (``EG``/``EA``, older ``ErrG``/``ErrA``) and accelerometer
@@ -955,20 +947,20 @@ def _imu_counters(log: DataFlashLog) -> dict[int, dict[str, int]]:
         for ge, ae in (("EG", "EA"), ("ErrG", "ErrA")):
             if log.has(name, ge) and log.has(name, ae):
                 d = out.setdefault(inst, {})
-                d["gyro_errors"] = _rise(_col(log, name, ge, mask))
-                d["accel_errors"] = _rise(_col(log, name, ae, mask))
+                d["gyro_errors"] = counter_rise(_col(log, name, ge, mask))
+                d["accel_errors"] = counter_rise(_col(log, name, ae, mask))
                 break
     if "VIBE" in log and log.count("VIBE"):
         if log.has("VIBE", "IMU") and log.has("VIBE", "Clip"):
             vi = log.column("VIBE", "IMU").astype(np.int64)
             for k in np.unique(vi).tolist():
-                out.setdefault(int(k), {})["accel_clips"] = _rise(
+                out.setdefault(int(k), {})["accel_clips"] = counter_rise(
                     _col(log, "VIBE", "Clip", vi == k)
                 )
         else:
             for k in range(3):
                 if log.has("VIBE", f"Clip{k}"):
-                    out.setdefault(k, {})["accel_clips"] = _rise(
+                    out.setdefault(k, {})["accel_clips"] = counter_rise(
                         _col(log, "VIBE", f"Clip{k}", None)
                     )
     return out

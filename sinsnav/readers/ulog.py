@@ -45,6 +45,11 @@ What is read, and how (PX4 semantics checked against the PX4 source, v1.11-v1.15
             ``vehicle_local_position`` (x, y, z about its reference, PX4's azimuthal-equidistant
             map projection inverted, height ref_alt - z).
     Camera  ``camera_capture`` (else ``camera_trigger``) -> CameraEvents.
+    Health  ``vehicle_imu_status[k]`` (the IMU whose ``vehicle_imu`` has its accel_device_id,
+            else instance k): accelerometer and gyro clipping per axis and the error counts,
+            cumulative counters counted while the log recorded -> ``stream.imu_health`` and
+            ``meta["imu_counters"]`` (the IMU choice). Its vibration metric is not read (not
+            ArduPilot's VIBE; see :func:`_imu_health`).
     Frames  PX4 is body FRD and world NED already: no conversion.
     Time    ``timestamp_sample`` where a topic has it (and it is non-zero), else ``timestamp``:
             the boot clock in microseconds (SITL: the simulation clock, which can be epoch us).
@@ -81,13 +86,21 @@ from ..types import (
     GnssData,
     HeightDatum,
     ImuData,
+    ImuHealth,
     ImuKind,
     LogStream,
     MagData,
     PositionRef,
     find_gaps,
 )
-from .common import Notes, finish_stream, gnss_log_config, order_by_time, quat_to_euler_deg
+from .common import (
+    Notes,
+    counter_rise,
+    finish_stream,
+    gnss_log_config,
+    order_by_time,
+    quat_to_euler_deg,
+)
 
 FORMAT_NAME = "px4-ulog"
 
@@ -1018,6 +1031,47 @@ def _firmware(info: dict[str, Any]) -> str:
     return f"{sysname} {str(sw)[:8]}" if sw else sysname
 
 
+def _imu_health(tp: _Topics) -> tuple[ImuHealth, dict[int, dict[str, int]]]:
+    """The IMU health counters of ``vehicle_imu_status[k]`` (IMU instance k, as
+    ``vehicle_imu[k]``), counted while the log recorded (they are cumulative): accelerometer
+    and gyro clipping (per axis, summed) and error counts. As the report shows them (``clip``:
+    accelerometer plus gyro clipping), and per instance for the IMU choice (the DataFlash
+    reader's keys, with ``gyro_clips`` added). PX4's ``accel_vibration_metric`` is not read
+    into the vibration series: it is a different metric from ArduPilot's VIBE (a filtered
+    sample-to-sample difference, not a standard deviation), and the report's vibration
+    thresholds are VIBE's."""
+    h = ImuHealth()
+    counters: dict[int, dict[str, int]] = {}
+    by_device = {}  # accel device id -> the IMU instance (vehicle_imu multi_id)
+    for k in tp.instances("vehicle_imu"):
+        dev = _mode(_f(tp.get("vehicle_imu", k) or {}, "accel_device_id"))
+        if dev:
+            by_device[dev] = k
+    for j in tp.instances("vehicle_imu_status"):
+        d = tp.get("vehicle_imu_status", j)
+        if d is None or not len(d.get("timestamp", ())):
+            continue
+        k = by_device.get(_mode(_f(d, "accel_device_id")) or 0, j)
+        c: dict[str, int] = {}
+        for sensor in ("accel", "gyro"):
+            axes = [d[f] for f in (f"{sensor}_clipping[{i}]" for i in range(3)) if f in d]
+            if axes:
+                c[f"{sensor}_clips"] = sum(counter_rise(a) for a in axes)
+        if "gyro_error_count" in d and "accel_error_count" in d:
+            c["gyro_errors"] = counter_rise(d["gyro_error_count"])
+            c["accel_errors"] = counter_rise(d["accel_error_count"])
+            h.errors[f"IMU[{k}]"] = (c["gyro_errors"], c["accel_errors"])
+        if "accel_clips" in c or "gyro_clips" in c:
+            h.clip[f"IMU[{k}]"] = c.get("accel_clips", 0) + c.get("gyro_clips", 0)
+        if c:
+            counters[k] = c
+    if h.clip:
+        h.available.append("vehicle_imu_status (accelerometer and gyro clipping)")
+    if h.errors:
+        h.available.append("IMU error counts")
+    return h, counters
+
+
 def _build(p: Path, buf: bytes, ulog, notes: Notes, imu: int | None) -> LogStream:
     arr = np.frombuffer(buf, np.uint8)
     walked, reached, status = _walk(arr, HEADER_LEN, _ULOG_TYPES)
@@ -1049,6 +1103,7 @@ def _build(p: Path, buf: bytes, ulog, notes: Notes, imu: int | None) -> LogStrea
     for d in (*imus, *gnss):
         gaps.extend(find_gaps(d.name, d.time_us))
     params = _params(ulog)
+    health, meta["imu_counters"] = _imu_health(tp)
     drop = list(getattr(ulog, "dropouts", []) or [])
     if drop:
         total = sum(int(x.duration) for x in drop)
@@ -1084,6 +1139,7 @@ def _build(p: Path, buf: bytes, ulog, notes: Notes, imu: int | None) -> LogStrea
         attitude_ref=_build_attitude(tp, p, notes, meta),
         position_ref=_build_position(tp, p, notes),
         params=params,
+        imu_health=health,
         firmware=_firmware(info),
         vehicle_type=vehicle,
         gaps=tuple(gaps),

@@ -6,7 +6,7 @@ counts), which ``process`` copies into its outputs (``<name>.onboard.csv``,
 the log is read again, when it is still there and unchanged (:func:`load_extras`).
 
 IMU health is read where the format's reader reads it (``LogStream.imu_health``: ArduPilot
-DataFlash); a format without it reports "not available".
+DataFlash, PX4 ULog's ``vehicle_imu_status``); a format without it reports "not available".
 """
 
 from __future__ import annotations

@@ -527,3 +527,77 @@ def test_helpers_leap_seconds_and_quaternions() -> None:
     q = mat_to_quat(euler_to_mat(np.radians(10.0), np.radians(-20.0), np.radians(-30.0)))
     r, p, y = rcommon.quat_to_euler_deg(q[None])
     np.testing.assert_allclose([r[0], p[0], y[0]], [10.0, -20.0, 330.0], atol=1e-9)
+
+
+def _imu_status_topic(k, t, dev, accel_clip, gyro_clip, errors):
+    """``vehicle_imu_status`` instance k: cumulative counters per sample."""
+    n = len(t)
+    cols = {
+        "timestamp": np.asarray(t),
+        "accel_device_id": np.full(n, dev),
+        "accel_error_count": np.asarray(errors[1]),
+        "gyro_error_count": np.asarray(errors[0]),
+    }
+    for i in range(3):
+        cols[f"accel_clipping[{i}]"] = np.asarray(accel_clip[i])
+        cols[f"gyro_clipping[{i}]"] = np.asarray(gyro_clip[i])
+    fields = [
+        ("uint64_t", "timestamp", 0),
+        ("uint32_t", "accel_device_id", 0),
+        ("uint32_t", "accel_error_count", 0),
+        ("uint32_t", "gyro_error_count", 0),
+        ("uint32_t", "accel_clipping", 3),
+        ("uint32_t", "gyro_clipping", 3),
+    ]
+    return ("vehicle_imu_status", k, fields, cols)
+
+
+def test_imu_status_counters_become_health_and_the_imu_choices_counters(tmp_path: Path) -> None:
+    """Cumulative counters count what rose while the log recorded: 5 accelerometer clips
+    logged before the start count nothing, 3 + 2 clips during it count 5, a reboot's drop to
+    zero restarts the count; the instance follows the device id."""
+    t = np.arange(200) * 4000 + 1_000_000
+    ts = np.array([1_000_000, 1_200_000, 1_400_000, 1_600_000])
+    z = [0, 0, 0, 0]
+    status = _imu_status_topic(
+        0,
+        ts,
+        77,
+        accel_clip=([5, 5, 8, 8], [0, 0, 0, 2], z),
+        gyro_clip=(z, [1, 1, 0, 4], z),  # 1 before the start; a reset to 0, then 4
+        errors=([0, 1, 1, 1], [2, 2, 2, 2]),
+    )
+    p = tmp_path / "health.ulg"
+    p.write_bytes(wul.ulog_bytes([_sc_topic(t), status]))
+    s = ul.read(p)
+    h = s.imu_health
+    assert h is not None
+    assert h.clip == {"IMU[0]": 3 + 2 + 4}
+    assert h.errors == {"IMU[0]": (1, 0)}
+    assert s.meta["imu_counters"] == {
+        0: {"accel_clips": 5, "gyro_clips": 4, "gyro_errors": 1, "accel_errors": 0}
+    }
+    assert any("clipping" in a for a in h.available)
+    assert not h.vibe  # PX4's vibration metric is not ArduPilot's VIBE: not read
+
+
+def test_a_ulog_without_imu_status_has_empty_health(tmp_path: Path) -> None:
+    p = tmp_path / "bare.ulg"
+    p.write_bytes(wul.ulog_bytes([_sc_topic(np.arange(50) * 4000 + 1_000_000)]))
+    h = ul.read(p).imu_health
+    assert h is not None and not h.available and not h.clip and not h.errors
+
+
+def test_ascend_imu_health_counts_only_what_rose_while_logging(real_log) -> None:
+    """The Ascend hover's third IMU had counted 1 and 2 gyro clips (y, z) before the log
+    started and none after: 0 clips; its status counters are read for every instance."""
+    from pyulog import ULog
+
+    path = real_log(ASCEND)
+    h = stream(path).imu_health
+    assert h is not None and set(h.clip) == {"IMU[0]", "IMU[1]", "IMU[2]"}
+    raw = ULog(str(path), message_name_filter_list=["vehicle_imu_status"])
+    status = {d.multi_id: d.data for d in raw.data_list}
+    assert status[2]["gyro_clipping[2]"][0] == 2  # counted before the log started
+    assert h.clip == {"IMU[0]": 0, "IMU[1]": 0, "IMU[2]": 0}
+    assert h.errors == {"IMU[0]": (0, 0), "IMU[1]": (0, 0), "IMU[2]": (0, 0)}
