@@ -727,19 +727,50 @@ class _LocalWorkers:
             f"the worker process died while processing this log ({_death(slot.proc.exitcode)})"
         )
         self.batch.finish(i, LogRecord(job.display, FAILED, output=job.output, reason=reason))
+        self._retire(slot)
+
+    def overdue(self, now: float) -> None:
+        """Stop every worker past the timeout, all at once (each one's grace period runs while
+        the others' do: stopped one after the other, a later one would run on for the earlier
+        ones' grace and finish its log). A worker whose record came in before it stopped
+        finished its log: that record stands (its outputs are complete); the others' logs
+        fail as timed out."""
+        late = [
+            s
+            for s in self.slots
+            if s.task is not None and self.timeout and now - s.started > self.timeout
+        ]
+        _stop(*(s.proc for s in late))
+        for s in late:
+            got = self._delivered(s)
+            if got is None:
+                self.died(
+                    s, f"timed out: still running after {self.timeout:g} s (--timeout); stopped"
+                )
+            else:
+                self.batch.finish(*got)
+                self._retire(s)
+
+    def _delivered(self, s: _Slot) -> tuple[int, LogRecord] | None:
+        """The record a stopped worker sent for its log before it stopped (notices passed on),
+        or None."""
+        with contextlib.suppress(EOFError, OSError):
+            while s.conn.poll():
+                got = s.conn.recv()
+                if got[0] == NOTICE:
+                    if self.on_notice:
+                        self.on_notice(got[1])
+                elif s.task is not None and got[0] == s.task[0]:
+                    return got
+        return None
+
+    def _retire(self, slot: _Slot) -> None:
+        """A stopped worker's slot goes; a fresh worker takes the next log."""
         slot.task = None
         slot.conn.close()
         self.slots.remove(slot)
         if self.pending:
             self.start()
-
-    def overdue(self, now: float) -> None:
-        for s in [s for s in self.slots if s.task is not None]:
-            if self.timeout and now - s.started > self.timeout:
-                _stop(s.proc)
-                self.died(
-                    s, f"timed out: still running after {self.timeout:g} s (--timeout); stopped"
-                )
 
     def receive(self, s: _Slot) -> None:
         """What a ready worker sent: a record (then its next log), a notice, or its death."""
@@ -793,15 +824,19 @@ class _LocalWorkers:
         _reap(self.slots, 10.0)
 
 
-def _stop(proc: Any, grace: float = 3.0) -> None:
-    """SIGTERM (the worker unwinds, removing its lock and temporary files), then SIGKILL for
-    one stuck in compiled code."""
-    if proc.is_alive():
-        proc.terminate()
-        proc.join(grace)
-    if proc.is_alive():
-        proc.kill()
-        proc.join()
+def _stop(*procs: Any, grace: float = 3.0) -> None:
+    """SIGTERM to each (a worker unwinds, removing its lock and temporary files), then, after
+    one grace period for them all, SIGKILL for any stuck in compiled code."""
+    alive = [p for p in procs if p.is_alive()]
+    for p in alive:
+        p.terminate()
+    end = time.monotonic() + grace
+    for p in alive:
+        p.join(max(0.0, end - time.monotonic()))
+    for p in alive:
+        if p.is_alive():
+            p.kill()
+            p.join()
 
 
 def _reap(slots: Iterable[_Slot], timeout: float) -> None:

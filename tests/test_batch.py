@@ -224,6 +224,46 @@ def test_process_one_records_errors_and_bugs(tmp_path, monkeypatch):
         batch.process_one(job)
 
 
+@pytest.mark.skipif(sys.platform != "linux", reason="the fake worker is forked (Linux)")
+def test_timeouts_stop_workers_together_and_a_delivered_record_stands(tmp_path):
+    """Two workers past the timeout: both get SIGTERM at once (one grace period, not one each,
+    during which the other would run on and finish its log). One had sent its record before
+    it was stopped: that log finished, and its record stands; the other times out."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    finished: list[tuple[int, str, str]] = []
+
+    jobs = [
+        batch.Job(str(tmp_path / f"{k}.bin"), f"{k}.bin", str(tmp_path), str(k), str(k))
+        for k in range(2)
+    ]
+
+    class Batch:
+        def __init__(self) -> None:
+            self.jobs, self.options, self.force = jobs, {}, False
+
+        def finish(self, i, rec):
+            finished.append((i, rec.status, rec.reason))
+
+    workers = batch._LocalWorkers(Batch(), 2, 0.5, None)  # type: ignore[arg-type]
+    workers.pending.clear()
+    for k in range(2):
+        here, there = ctx.Pipe()
+        proc = ctx.Process(target=time.sleep, args=(60,), daemon=True)
+        proc.start()
+        if k == 1:
+            there.send((1, batch.LogRecord("1.bin", batch.OK, output="1")))
+        slot = batch._Slot(proc, here, task=(k, jobs[k]), started=time.monotonic() - 5)
+        workers.slots.append(slot)
+    t0 = time.monotonic()
+    workers.overdue(time.monotonic())
+    assert time.monotonic() - t0 < 2.5  # sleep() dies at SIGTERM: no grace period waited out
+    assert sorted(finished)[0][:2] == (0, batch.FAILED) and "timed out" in sorted(finished)[0][2]
+    assert sorted(finished)[1] == (1, batch.OK, "")
+    assert not workers.slots
+
+
 def test_usage_errors_exit_2(tmp_path):
     code, err = _cli(str(tmp_path / "missing.bin"), "-o", str(tmp_path / "out"))
     assert code == 2 and "no such file or folder" in err
