@@ -23,6 +23,7 @@ Files per log (``<name>`` = the log's file name without its suffix):
 
 from __future__ import annotations
 
+import contextlib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -44,8 +45,29 @@ WRITE_THREADS = 2
 
 
 def write_all(res, out_dir: Path, stem: str, formats: tuple[str, ...] = ("csv",)) -> list[Path]:
-    """Write the CSV (and other requested) outputs of a :class:`ProcessResult`."""
-    written = []
+    """Write the CSV (and other requested) outputs of a :class:`ProcessResult`. Interrupted
+    (Ctrl-C, a batch's timeout, any error), it removes what it had written, once the files
+    being written are done (no half-written set of this run is left)."""
+    done: list[Path] = []
+    try:
+        return _write_all(res, out_dir, stem, formats, done)
+    except BaseException:
+        _remove(done)
+        raise
+
+
+def _remove(paths: list[Path]) -> None:
+    for p in paths:
+        with contextlib.suppress(OSError):
+            p.unlink()
+
+
+def _write_all(
+    res, out_dir: Path, stem: str, formats: tuple[str, ...], done: list[Path]
+) -> list[Path]:
+    """:func:`write_all`: the files in the order of the tables, and each in ``done`` as soon
+    as it is complete."""
+    written: list[Path] = []
     if "csv" in formats:
         nn = getattr(res, "nn", None)
         nn_traj, nn_states = nn_columns(nn) if nn is not None else ((), ())
@@ -66,18 +88,25 @@ def write_all(res, out_dir: Path, stem: str, formats: tuple[str, ...] = ("csv",)
 
         def write(name: str) -> Path:
             atomic_write(out_dir / name, table_chunks(*tables[name]()))
+            done.append(out_dir / name)  # list.append is atomic: no lock needed
             return out_dir / name
 
-        with ThreadPoolExecutor(WRITE_THREADS) as pool:
-            written += list(pool.map(write, tables))
+        pool = ThreadPoolExecutor(WRITE_THREADS)
+        try:
+            written += [f.result() for f in [pool.submit(write, name) for name in tables]]
+        finally:  # interrupted: the files not begun are dropped, those begun are finished
+            pool.shutdown(wait=True, cancel_futures=True)
         if getattr(res, "camera", None) is not None:  # only for logs with triggers
             from .events import write_event_files
 
-            written += write_event_files(res.camera, out_dir, stem)
+            events = write_event_files(res.camera, out_dir, stem)
+            done += events
+            written += events
     if "mcap" in formats:
         from .mcap import write_mcap
 
         written.append(write_mcap(res, out_dir / f"{stem}.mcap"))
+        done.append(written[-1])
     return written
 
 
@@ -91,10 +120,14 @@ def write_run(res, out_dir: Path, stem: str, formats: tuple[str, ...], started: 
 
     tw = time.perf_counter()
     written = write_all(res, out_dir, stem, formats)
-    # the summary is written last: its presence, with this list and the outputs' hashes,
-    # marks a complete output set (resumption compares the hashes)
-    res.summary["outputs"] = [p.name for p in written] + [f"{stem}.summary.json"]
-    res.summary["output_sha256"] = {p.name: file_sha256(p) for p in written}
-    res.summary["timing_s"]["write"] = round(time.perf_counter() - tw, 4)
-    res.summary["timing_s"]["total"] = round(time.perf_counter() - started, 4)
-    write_summary(res.summary, out_dir, stem)
+    try:
+        # the summary is written last: its presence, with this list and the outputs' hashes,
+        # marks a complete output set (resumption compares the hashes)
+        res.summary["outputs"] = [p.name for p in written] + [f"{stem}.summary.json"]
+        res.summary["output_sha256"] = {p.name: file_sha256(p) for p in written}
+        res.summary["timing_s"]["write"] = round(time.perf_counter() - tw, 4)
+        res.summary["timing_s"]["total"] = round(time.perf_counter() - started, 4)
+        write_summary(res.summary, out_dir, stem)
+    except BaseException:  # interrupted before the set was marked complete: none of it stays
+        _remove(written)
+        raise
