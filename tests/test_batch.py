@@ -224,16 +224,22 @@ def test_process_one_records_errors_and_bugs(tmp_path, monkeypatch):
         batch.process_one(job)
 
 
+def _stuck_worker() -> None:
+    """A worker stuck in compiled code: it does not answer SIGTERM (only SIGKILL)."""
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    time.sleep(60)
+
+
 @pytest.mark.skipif(sys.platform != "linux", reason="the fake worker is forked (Linux)")
 def test_timeouts_stop_workers_together_and_a_delivered_record_stands(tmp_path):
-    """Two workers past the timeout: both get SIGTERM at once (one grace period, not one each,
-    during which the other would run on and finish its log). One had sent its record before
-    it was stopped: that log finished, and its record stands; the other times out."""
+    """Two workers past the timeout, neither answering SIGTERM: both are stopped in one grace
+    period (3 s), not one each, during which the other would run on and finish its log. One
+    had sent its record before it was stopped: that log finished, and its record stands; the
+    other times out."""
     import multiprocessing as mp
 
     ctx = mp.get_context("fork")
     finished: list[tuple[int, str, str]] = []
-
     jobs = [
         batch.Job(str(tmp_path / f"{k}.bin"), f"{k}.bin", str(tmp_path), str(k), str(k))
         for k in range(2)
@@ -248,17 +254,22 @@ def test_timeouts_stop_workers_together_and_a_delivered_record_stands(tmp_path):
 
     workers = batch._LocalWorkers(Batch(), 2, 0.5, None)  # type: ignore[arg-type]
     workers.pending.clear()
+    procs = []
     for k in range(2):
         here, there = ctx.Pipe()
-        proc = ctx.Process(target=time.sleep, args=(60,), daemon=True)
+        proc = ctx.Process(target=_stuck_worker, daemon=True)
         proc.start()
+        procs.append(proc)
         if k == 1:
             there.send((1, batch.LogRecord("1.bin", batch.OK, output="1")))
         slot = batch._Slot(proc, here, task=(k, jobs[k]), started=time.monotonic() - 5)
         workers.slots.append(slot)
+    time.sleep(0.2)  # both have set SIGTERM aside
     t0 = time.monotonic()
     workers.overdue(time.monotonic())
-    assert time.monotonic() - t0 < 2.5  # sleep() dies at SIGTERM: no grace period waited out
+    took = time.monotonic() - t0
+    assert 2.9 < took < 5.0, took  # one grace period of 3 s (one each: 6 s)
+    assert not any(p.is_alive() for p in procs)
     assert sorted(finished)[0][:2] == (0, batch.FAILED) and "timed out" in sorted(finished)[0][2]
     assert sorted(finished)[1] == (1, batch.OK, "")
     assert not workers.slots
