@@ -631,6 +631,21 @@ class _Slot:
     conn: Any
     task: tuple[int, Job] | None = None
     started: float = 0.0  # time.monotonic() when the task was sent
+    started_wall: float = 0.0  # time.time() then (to compare with file times)
+
+
+def _written_since(job: Job, since: float) -> dict[str, Any] | None:
+    """The job's summary where this task wrote it (its file time at or after ``since``,
+    ``time.time()``): the output set it marks is complete. None otherwise (an older run's
+    summary is removed before a log is processed, but a worker can die before that)."""
+    path = _summary_path(job)
+    try:
+        if path.stat().st_mtime < since:
+            return None
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return summary if isinstance(summary, dict) else None
 
 
 def _clean_after(job: Job, pid: int | None) -> None:
@@ -702,7 +717,7 @@ class _LocalWorkers:
 
     def feed(self, slot: _Slot) -> None:
         slot.task = self.pending.popleft() if self.pending else None
-        slot.started = time.monotonic()
+        slot.started, slot.started_wall = time.monotonic(), time.time()
         b = self.batch
         with contextlib.suppress(OSError):  # dead already: its sentinel says so
             slot.conn.send(None if slot.task is None else (*slot.task, b.options, b.force))
@@ -723,6 +738,14 @@ class _LocalWorkers:
         assert slot.task is not None
         i, job = slot.task
         _clean_after(job, slot.proc.pid)
+        summary = _written_since(job, slot.started_wall)
+        if summary is not None:  # it finished its log (the set is complete) but sent nothing
+            rec = LogRecord(job.display, OK, output=job.output)
+            _from_summary(rec, summary)
+            rec.time_s = round(time.monotonic() - slot.started, 3)
+            self.batch.finish(i, rec)
+            self._retire(slot)
+            return
         reason = reason or (
             f"the worker process died while processing this log ({_death(slot.proc.exitcode)})"
         )

@@ -231,18 +231,19 @@ def _stuck_worker() -> None:
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="the fake worker is forked (Linux)")
-def test_timeouts_stop_workers_together_and_a_delivered_record_stands(tmp_path):
-    """Two workers past the timeout, neither answering SIGTERM: both are stopped in one grace
-    period (3 s), not one each, during which the other would run on and finish its log. One
-    had sent its record before it was stopped: that log finished, and its record stands; the
-    other times out."""
+def test_timeouts_stop_workers_together_and_finished_logs_stand(tmp_path):
+    """Three workers past the timeout, none answering SIGTERM: all are stopped in one grace
+    period (3 s), not one each, during which the others would run on and finish their logs.
+    Worker 1 had sent its record before it was stopped: that record stands. Worker 2 had
+    written its log's summary (a complete set) but sent nothing: its log finished, recorded
+    from that summary. Worker 0's log times out."""
     import multiprocessing as mp
 
     ctx = mp.get_context("fork")
-    finished: list[tuple[int, str, str]] = []
+    finished: dict[int, batch.LogRecord] = {}
     jobs = [
         batch.Job(str(tmp_path / f"{k}.bin"), f"{k}.bin", str(tmp_path), str(k), str(k))
-        for k in range(2)
+        for k in range(3)
     ]
 
     class Batch:
@@ -250,28 +251,32 @@ def test_timeouts_stop_workers_together_and_a_delivered_record_stands(tmp_path):
             self.jobs, self.options, self.force = jobs, {}, False
 
         def finish(self, i, rec):
-            finished.append((i, rec.status, rec.reason))
+            finished[i] = rec
 
-    workers = batch._LocalWorkers(Batch(), 2, 0.5, None)  # type: ignore[arg-type]
+    workers = batch._LocalWorkers(Batch(), 3, 0.5, None)  # type: ignore[arg-type]
     workers.pending.clear()
     procs = []
-    for k in range(2):
+    for k in range(3):
         here, there = ctx.Pipe()
         proc = ctx.Process(target=_stuck_worker, daemon=True)
         proc.start()
         procs.append(proc)
         if k == 1:
             there.send((1, batch.LogRecord("1.bin", batch.OK, output="1")))
-        slot = batch._Slot(proc, here, task=(k, jobs[k]), started=time.monotonic() - 5)
-        workers.slots.append(slot)
-    time.sleep(0.2)  # both have set SIGTERM aside
+        ago = time.monotonic() - 5, time.time() - 5
+        workers.slots.append(batch._Slot(proc, here, (k, jobs[k]), *ago))
+    (tmp_path / "2.summary.json").write_text(
+        json.dumps({"segments": [{"start_s": 1.0, "end_s": 11.0}], "outputs": []})
+    )
+    time.sleep(0.2)  # all have set SIGTERM aside
     t0 = time.monotonic()
     workers.overdue(time.monotonic())
     took = time.monotonic() - t0
-    assert 2.9 < took < 5.0, took  # one grace period of 3 s (one each: 6 s)
+    assert 2.9 < took < 5.0, took  # one grace period of 3 s (one each: 9 s)
     assert not any(p.is_alive() for p in procs)
-    assert sorted(finished)[0][:2] == (0, batch.FAILED) and "timed out" in sorted(finished)[0][2]
-    assert sorted(finished)[1] == (1, batch.OK, "")
+    assert finished[0].status == batch.FAILED and "timed out" in finished[0].reason
+    assert (finished[1].status, finished[1].reason) == (batch.OK, "")
+    assert (finished[2].status, finished[2].duration_s) == (batch.OK, 10.0)
     assert not workers.slots
 
 
