@@ -379,7 +379,8 @@ class ImuHealth:
 
     vibe_t : dict series -> (N,) s on the log clock.   vibe : dict series -> (N, 3) m/s^2
     (VibeX/Y/Z, the autopilot's vibration metric: standard deviation of the high-passed
-    acceleration).   clip : dict series -> accelerometer clipping events over the log.
+    acceleration).   clip : dict series -> clipping events over the log (the
+    accelerometer's; plus the gyro's where the log counts them: PX4).
     errors : dict series -> (gyro errors, accel errors) over the log.
     available : what was found, one phrase each (for the report's text).
     """

@@ -11,7 +11,6 @@ DataFlash, PX4 ULog's ``vehicle_imu_status``); a format without it reports "not 
 
 from __future__ import annotations
 
-import hashlib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SinsnavError
+from ..files import file_sha256
 from ..types import AttitudeRef, ImuHealth
 from .data import FlightOutputs
 
@@ -65,20 +65,12 @@ def stored_extras(flight: FlightOutputs) -> LogExtras | None:
         available=[str(a) for a in h.get("available") or ()],
     )
     vib = flight.vibration
-    for k in h.get("vibration_series") or ():
-        if vib is not None:
+    if vib is not None:
+        for k in h.get("vibration_series") or ():
             m = vib["imu"] == k
             health.vibe_t[k], health.vibe[k] = vib["time_s"][m], vib["vibe"][m]
     out.health = health
     return out
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def load_extras(summary: dict[str, Any]) -> LogExtras:
@@ -99,7 +91,7 @@ def load_extras(summary: dict[str, Any]) -> LogExtras:
     want = inp.get("sha256")
     if want and path.is_file():
         try:
-            if _sha256(path) != want:
+            if file_sha256(path) != want:
                 out.notes.append(f"the log {path} has changed since it was processed")
                 return out
         except OSError as err:
