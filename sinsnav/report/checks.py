@@ -643,6 +643,11 @@ def imu_health(health: ImuHealth | None, why_not: str = "") -> Check:
         "unreliable in those stretches",
         NA: "",
     }[status]
+    if status == PASS and not vib:  # counters only (PX4): no vibration was judged
+        detail = (
+            "the IMU logged no clipping and no errors; its vibration is not judged (the log "
+            "has no VIBE record)"
+        )
     reasons = []
     if vib and max(vib.values()) > VIBE_WARN:
         reasons.append(
