@@ -333,8 +333,9 @@ def up_to_date(job: Job, options: Mapping[str, Any]) -> dict[str, Any] | None:
     The cheap comparisons come first; only when they all hold is the log read to resolve its
     config (the config depends on the log's parameters) and compare ``config_sha256``.
     """
+    from .files import file_sha256
     from .options import ProcessOptions
-    from .pipeline import file_config, file_sha256, run_options
+    from .pipeline import file_config, run_options
 
     try:
         summary = json.loads(_summary_path(job).read_text())
@@ -364,7 +365,7 @@ def up_to_date(job: Job, options: Mapping[str, Any]) -> dict[str, Any] | None:
 def _outputs_intact(job: Job, outputs: list[Any], hashes: Any) -> bool:
     """Every output the summary lists exists and has the SHA-256 the summary recorded (a run
     killed half way through rewriting an output set leaves files of two runs side by side)."""
-    from .pipeline import file_sha256
+    from .files import file_sha256
 
     if not isinstance(hashes, dict):
         return False

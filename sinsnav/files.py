@@ -20,10 +20,15 @@ from typing import Self
 from .errors import SinsnavError
 
 
-def atomic_write(path: Path, data: bytes | str | Iterable[bytes]) -> None:
+def atomic_write(
+    path: Path, data: bytes | str | Iterable[bytes], *, digest: bool = False
+) -> str | None:
     """Write a file atomically: temporary file beside it, fsync, rename. ``data``: the
-    contents, or an iterable of byte blocks written in turn (never held whole)."""
+    contents, or an iterable of byte blocks written in turn (never held whole). With
+    ``digest``, returns the SHA-256 of what was written (:func:`file_sha256` of the file),
+    hashed block by block as it is written instead of reading the file again; else None."""
     path = Path(path)
+    h = hashlib.sha256() if digest else None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -34,11 +39,12 @@ def atomic_write(path: Path, data: bytes | str | Iterable[bytes]) -> None:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
         with os.fdopen(fd, "wb") as fh:
-            if isinstance(data, str | bytes):
-                fh.write(data.encode() if isinstance(data, str) else data)
-            else:
-                for block in data:
-                    fh.write(block)
+            if isinstance(data, str):
+                data = data.encode()
+            for block in [data] if isinstance(data, bytes) else data:
+                fh.write(block)
+                if h is not None:
+                    h.update(block)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -46,6 +52,36 @@ def atomic_write(path: Path, data: bytes | str | Iterable[bytes]) -> None:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+    return None if h is None else h.hexdigest()
+
+
+class BackgroundHash:
+    """:func:`file_sha256` of a file computed in a thread while the caller goes on (hashlib
+    hashes without the interpreter lock, so on a second core), e.g. a log's hash while it is
+    read and processed. :meth:`result` waits for it and raises what hashing raised."""
+
+    def __init__(self, path: str | Path) -> None:
+        import threading
+
+        self._value: str | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(
+            target=self._run, args=(path,), name="sinsnav-hash", daemon=True
+        )
+        self._thread.start()
+
+    def _run(self, path: str | Path) -> None:
+        try:
+            self._value = file_sha256(path)
+        except BaseException as err:  # handed to the caller by result()
+            self._error = err
+
+    def result(self) -> str:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        assert self._value is not None
+        return self._value
 
 
 def file_sha256(path: str | Path) -> str:

@@ -26,7 +26,7 @@ from . import config as _config
 from . import stages
 from .analysis import sensor_model
 from .config import SensorConfig
-from .files import file_sha256, safe_name
+from .files import BackgroundHash, safe_name
 from .memory import release_freed_memory, return_free_pages
 from .nav import passes as nav_passes
 from .nav import solution
@@ -195,6 +195,9 @@ def process_file(
         warnings.warn(str(w.message), stacklevel=2)
     t_read = time.perf_counter() - t0
     say("read", 1.0)
+    # hashed on the second core while it is solved (after the read: a file the reader
+    # refuses, such as a FIFO, is never opened here)
+    sha256 = BackgroundHash(path)
     prep = stages.prepare(stream, resolve_config(stream, opts), opts)
     # the decoded log (every IMU instance at full rate): the solve needs only the chosen IMU's
     # arrays (its time stamps and temperatures go before the forward pass)
@@ -209,7 +212,7 @@ def process_file(
         res.camera = events.attach_images(res.camera, path, opts.images, opts.match)
         if res.camera is not None:
             res.summary["camera"] = events.summary(res.camera)
-    res.summary["input"]["sha256"] = file_sha256(path)
+    res.summary["input"]["sha256"] = sha256.result()
     res.summary["options"] = run_options(opts)
     res.summary["timing_s"] = {"read": round(t_read, 4), **res.summary["timing_s"]}
     stem = safe_name(name or (Path(path).stem if Path(path).is_file() else Path(path).name))

@@ -88,6 +88,8 @@ def _check_shape(
 
 def _check_finite(source: str, what: str, name: str, a: np.ndarray, time_us: IntArray) -> None:
     ok = np.isfinite(a)
+    if ok.all():  # over all elements at once: a fraction of the time of one test per row
+        return
     if ok.ndim > 1:
         ok = ok.all(axis=1)
     if not ok.all():

@@ -117,6 +117,14 @@ _SKEW_K = [2, 1, 2, 0, 1, 0]
 _SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
 
 
+def row_norms(v: FloatArray) -> FloatArray:
+    """The Euclidean norm of each row of (N, 3) ``v``: ``np.linalg.norm(v, axis=1)`` to the
+    bit (the same squares added in the same order), in a third of its time (numpy reduces a
+    row of 3 with a loop set-up per row)."""
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    return np.sqrt(x * x + y * y + z * z)
+
+
 def skew(v: ArrayLike) -> FloatArray:
     """Cross-product matrix [v x], shape (..., 3, 3) (numpy; the kernels' one-vector form is
     :func:`sinsnav.nav.linalg.skew3`, the same entries)."""

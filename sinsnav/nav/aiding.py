@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..config import SensorConfig
+from ..geo.rotations import row_norms
 from ..types import BaroData, BoolArray, FloatArray, GnssData, MagData
 from .gates import GATE_3DOF
 from .measurements import (
@@ -319,8 +320,8 @@ def _imu_pass(
     for s in range(0, n - 1, SCREEN_BLOCK):
         e = min(s + SCREEN_BLOCK, n - 1)  # samples s..e: the next block starts at e
         tt = imu_t[s : e + 1]
-        fn = np.linalg.norm(accel[s : e + 1], axis=1)
-        w[s : e + 1] = np.linalg.norm(gyro[s : e + 1], axis=1)
+        fn = row_norms(accel[s : e + 1])
+        w[s : e + 1] = row_norms(gyro[s : e + 1])
         dti = np.diff(tt)
         cum = np.cumsum(np.concatenate([[carry], 0.5 * (fn[1:] + fn[:-1]) * dti]))
         for q, out in ((a, cum_a), (b, cum_b)):

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..config import ImuModel
 from ..geo import earth
-from ..geo.rotations import euler_to_mat, mat_to_euler, mat_to_quat, quat_to_mat
+from ..geo.rotations import euler_to_mat, mat_to_euler, mat_to_quat, quat_to_mat, row_norms
 from ..types import AttitudeRef, BoolArray, GnssData, MagData
 from . import gsf
 from .aiding import Aiding
@@ -122,8 +122,8 @@ def _cumulative_norms(gyro: np.ndarray, accel: np.ndarray) -> np.ndarray:
     seg = np.empty(STATIONARY_BLOCK + 1)
     for a in range(0, n, STATIONARY_BLOCK):
         b = min(n, a + STATIONARY_BLOCK)
-        fn = np.linalg.norm(accel[a:b], axis=1)
-        for row, x in zip(c, (fn, fn * fn, np.linalg.norm(gyro[a:b], axis=1)), strict=True):
+        fn = row_norms(accel[a:b])
+        for row, x in zip(c, (fn, fn * fn, row_norms(gyro[a:b])), strict=True):
             part = seg[: b - a + 1]
             part[0], part[1:] = row[a], x
             np.cumsum(part, out=row[a : b + 1])

@@ -44,13 +44,20 @@ from .csv import (
 WRITE_THREADS = 2
 
 
-def write_all(res, out_dir: Path, stem: str, formats: tuple[str, ...] = ("csv",)) -> list[Path]:
+def write_all(
+    res,
+    out_dir: Path,
+    stem: str,
+    formats: tuple[str, ...] = ("csv",),
+    digests: dict[str, str] | None = None,
+) -> list[Path]:
     """Write the CSV (and other requested) outputs of a :class:`ProcessResult`. Interrupted
     (Ctrl-C, a batch's timeout, any error), it removes what it had written, once the files
-    being written are done (no half-written set of this run is left)."""
+    being written are done (no half-written set of this run is left). ``digests``: receives
+    the SHA-256 of the files it hashed while writing them (by file name)."""
     done: list[Path] = []
     try:
-        return _write_all(res, out_dir, stem, formats, done)
+        return _write_all(res, out_dir, stem, formats, done, digests)
     except BaseException:
         _remove(done)
         raise
@@ -63,10 +70,17 @@ def _remove(paths: list[Path]) -> None:
 
 
 def _write_all(
-    res, out_dir: Path, stem: str, formats: tuple[str, ...], done: list[Path]
+    res,
+    out_dir: Path,
+    stem: str,
+    formats: tuple[str, ...],
+    done: list[Path],
+    digests: dict[str, str] | None = None,
 ) -> list[Path]:
     """:func:`write_all`: the files in the order of the tables, and each in ``done`` as soon
-    as it is complete."""
+    as it is complete; the CSVs' SHA-256, hashed as they are written, in ``digests``."""
+    if digests is None:
+        digests = {}
     written: list[Path] = []
     if "csv" in formats:
         nn = getattr(res, "nn", None)
@@ -87,8 +101,10 @@ def _write_all(
             tables[f"{stem}.vibration.csv"] = lambda: vibration_spec(health)
 
         def write(name: str) -> Path:
-            atomic_write(out_dir / name, table_chunks(*tables[name]()))
-            done.append(out_dir / name)  # list.append is atomic: no lock needed
+            sha = atomic_write(out_dir / name, table_chunks(*tables[name]()), digest=True)
+            assert sha is not None
+            digests[name] = sha  # dict and list updates are atomic: no lock needed
+            done.append(out_dir / name)
             return out_dir / name
 
         pool = ThreadPoolExecutor(WRITE_THREADS)
@@ -119,12 +135,15 @@ def write_run(res, out_dir: Path, stem: str, formats: tuple[str, ...], started: 
     from .summary import write_summary
 
     tw = time.perf_counter()
-    written = write_all(res, out_dir, stem, formats)
+    digests: dict[str, str] = {}
+    written = write_all(res, out_dir, stem, formats, digests)
     try:
         # the summary is written last: its presence, with this list and the outputs' hashes,
         # marks a complete output set (resumption compares the hashes)
         res.summary["outputs"] = [p.name for p in written] + [f"{stem}.summary.json"]
-        res.summary["output_sha256"] = {p.name: file_sha256(p) for p in written}
+        res.summary["output_sha256"] = {
+            p.name: digests[p.name] if p.name in digests else file_sha256(p) for p in written
+        }
         res.summary["timing_s"]["write"] = round(time.perf_counter() - tw, 4)
         res.summary["timing_s"]["total"] = round(time.perf_counter() - started, 4)
         write_summary(res.summary, out_dir, stem)

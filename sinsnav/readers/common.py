@@ -210,9 +210,18 @@ def _gnss_bad(g: Any) -> tuple[np.ndarray, str]:
     return bad, first
 
 
+def _beyond(v: np.ndarray, limit: float) -> np.ndarray:
+    """Rows of (N, 3) ``v`` with a component beyond +-``limit``. The whole array's extremes
+    are checked first: a reduction over all elements takes a fraction of one per row (3
+    elements each), and a log's samples are nearly always all within range."""
+    if not v.size or (v.max() <= limit and v.min() >= -limit):
+        return np.zeros(v.shape[0], bool)
+    return np.abs(v).max(axis=1) > limit
+
+
 def _imu_bad(imu: Any) -> tuple[np.ndarray, str]:
-    g = np.abs(imu.gyro).max(axis=1) > MAX_GYRO_RAD_S
-    a = np.abs(imu.accel).max(axis=1) > MAX_ACCEL_MPS2
+    g = _beyond(imu.gyro, MAX_GYRO_RAD_S)
+    a = _beyond(imu.accel, MAX_ACCEL_MPS2)
     first = ""
     if g.any():
         first = f"rate {float(np.abs(imu.gyro[np.argmax(g)]).max()):.6g} rad/s"

@@ -557,7 +557,7 @@ class DataFlashLog:
         st = types[order]
         so = offsets[order]
         bounds = np.searchsorted(st, np.arange(257))
-        for mtype in np.unique(st).tolist():
+        for mtype in _distinct(st):
             offs = so[bounds[mtype] : bounds[mtype + 1]]
             dl = defs.get(mtype)
             if not dl:  # cannot happen: the walk only accepts types with a length
@@ -862,7 +862,7 @@ def _instances(
     out: list[tuple[str, int, str, np.ndarray | None]] = []
     if name in log and log.has(name, field):
         inst = log.column(name, field).astype(np.int64)
-        ks = np.unique(inst).tolist()
+        ks = _distinct(inst)
         for k in ks:  # one instance: every row, no mask (its copies would cost memory)
             out.append((name, int(k), f"{name}[{k}]", inst == k if len(ks) > 1 else None))
         return out
@@ -896,6 +896,27 @@ def _time(log: DataFlashLog, name: str, mask: np.ndarray | None) -> np.ndarray:
     return t if mask is None else t[mask]
 
 
+def _distinct(v: np.ndarray) -> list[int]:
+    """The distinct values of an integer array, ascending (``np.unique(v).tolist()``):
+    counted where they are small non-negative numbers (instance numbers, message types),
+    which takes a fraction of the sort or hash ``np.unique`` does over a log's rows."""
+    if v.size and v.dtype.kind in "iu" and v.min() >= 0 and v.max() < 1 << 16:
+        return np.flatnonzero(np.bincount(v)).tolist()
+    return np.unique(v).tolist()
+
+
+def _finite_rows(*arrays: np.ndarray) -> np.ndarray:
+    """Rows where every (N, k) array is finite; the whole arrays are tested first (one
+    reduction over all elements is far cheaper than one per row of 3)."""
+    n = arrays[0].shape[0]
+    if all(np.isfinite(a).all() for a in arrays):
+        return np.ones(n, bool)
+    ok = np.ones(n, bool)
+    for a in arrays:
+        ok &= np.isfinite(a).all(axis=1)
+    return ok
+
+
 def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
     out = []
     found = _instances(log, "IMU", ("IMU", "IMU2", "IMU3"), "I")
@@ -912,7 +933,7 @@ def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
                 log.forget(name, c)  # copied: the column (a 4-hour log: 23 MB) can go
         temp = _first_col(log, name, ("T", "Temp"), mask)
         keep = _clean_time(t, series, notes)
-        finite = np.asarray(np.isfinite(gyro).all(axis=1) & np.isfinite(acc).all(axis=1))
+        finite = _finite_rows(gyro, acc)
         if not finite[keep].all():
             notes.add(
                 f"{series}: dropped {int((~finite[keep]).sum())} samples with non-finite values"
@@ -953,7 +974,7 @@ def _imu_counters(log: DataFlashLog) -> dict[int, dict[str, int]]:
     if "VIBE" in log and log.count("VIBE"):
         if log.has("VIBE", "IMU") and log.has("VIBE", "Clip"):
             vi = log.column("VIBE", "IMU").astype(np.int64)
-            for k in np.unique(vi).tolist():
+            for k in _distinct(vi):
                 out.setdefault(int(k), {})["accel_clips"] = counter_rise(
                     _col(log, "VIBE", "Clip", vi == k)
                 )
@@ -977,7 +998,7 @@ def _imu_health(log: DataFlashLog, counters: dict[int, dict[str, int]]) -> ImuHe
         v = np.column_stack([_col(log, "VIBE", c, None) for c in axes])
         if log.has("VIBE", "IMU"):
             inst = log.column("VIBE", "IMU").astype(np.int64)
-            for k in np.unique(inst).tolist():
+            for k in _distinct(inst):
                 h.vibe_t[f"IMU[{k}]"], h.vibe[f"IMU[{k}]"] = t[inst == k], v[inst == k]
         else:
             h.vibe_t["IMU"], h.vibe["IMU"] = t, v
@@ -1013,7 +1034,7 @@ def _build_gnss(log: DataFlashLog, notes: Notes) -> tuple[GnssData, ...]:
     ubx_inst: dict[int, tuple[str, np.ndarray | None]] = {}
     if "UBX3" in log and log.has("UBX3", "Instance") and log.has("UBX3", "hAcc"):
         ui = log.column("UBX3", "Instance").astype(np.int64)
-        for k in np.unique(ui).tolist():
+        for k in _distinct(ui):
             ubx_inst[int(k)] = ("UBX3", ui == k)
     for name, inst, series, mask in gps_inst:
         f = log.formats[name]

@@ -63,3 +63,16 @@ def test_ros_layout_specs() -> None:
     # Odometry: child frame id, pose with covariance, then the twist with covariance
     assert _LAYOUTS[ODOM_T][0] == ("child", "str", 1)
     assert _LAYOUTS[ODOM_T][-3:] == _TWIST_COV == _layout("lin 3f8, ang 3f8, cov 36f8")
+
+
+def test_implausible_imu_rows_with_the_whole_array_checked_first():
+    from sinsnav.readers.common import MAX_GYRO_RAD_S, _beyond
+
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(50_000, 3))
+    assert not _beyond(v, MAX_GYRO_RAD_S).any()  # the fast path: nothing beyond
+    v[[10, 20, 30]] = [[MAX_GYRO_RAD_S * 1.01, 0, 0], [0, -MAX_GYRO_RAD_S * 2, 0], [np.nan, 0, 0]]
+    want = np.abs(v).max(axis=1) > MAX_GYRO_RAD_S  # the per-row test it replaces
+    assert np.array_equal(_beyond(v, MAX_GYRO_RAD_S), want)
+    assert np.flatnonzero(want).tolist() == [10, 20]  # NaN is not "beyond" (refused elsewhere)
+    assert _beyond(np.empty((0, 3)), 1.0).shape == (0,)

@@ -596,3 +596,23 @@ def test_old_camera_records_take_the_file_clock(tmp_path: Path) -> None:
     np.testing.assert_array_equal(s.camera.seq, [0, 1])
     np.testing.assert_array_equal(s.gnss[0].time_us, [1003_000, 1103_000, 1203_000, 1303_000])
     assert s.gnss[0].gps_tow_ms[1] == 401000
+
+
+def test_distinct_instances_and_finite_rows_match_numpy():
+    rng = np.random.default_rng(5)
+    for v in (
+        rng.integers(0, 3, 100_000),
+        rng.integers(0, 256, 1000).astype(np.uint8),
+        np.array([70000, 3, 3], np.int64),  # beyond the counting range
+        np.array([-1, 2, 2]),
+        np.array([], np.int64),
+    ):
+        got = df._distinct(v)
+        assert got == np.unique(v).tolist()
+        assert all(type(k) is int for k in got)
+    g, a = rng.normal(size=(1000, 3)), rng.normal(size=(1000, 3))
+    assert df._finite_rows(g, a).all()
+    g[4, 1], a[9, 2] = np.nan, np.inf
+    want = np.isfinite(g).all(axis=1) & np.isfinite(a).all(axis=1)
+    assert np.array_equal(df._finite_rows(g, a), want)
+    assert np.flatnonzero(~want).tolist() == [4, 9]
