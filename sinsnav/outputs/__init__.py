@@ -40,8 +40,11 @@ from .csv import (
 
 # The CSVs are written in this many threads at once: their number formatting runs in a
 # compiled kernel that releases the GIL, so a second core formats one table while the
-# first formats another.
-WRITE_THREADS = 2
+# first formats another. Three, on two cores: the three large tables (trajectory, forward,
+# states, ~35 MB each at 1 h) then share both cores to the end, where two threads left one
+# core idle while the other wrote the last large table (1 h: write 1.14-1.27 -> 0.95-1.06 s;
+# 4 h: 4.59 -> 4.14 s, the peak unchanged at 915 MB: it is the forward pass's).
+WRITE_THREADS = 3
 
 
 def write_all(
