@@ -118,9 +118,7 @@ def _write_all(
         if getattr(res, "camera", None) is not None:  # only for logs with triggers
             from .events import write_event_files
 
-            events = write_event_files(res.camera, out_dir, stem)
-            done += events
-            written += events
+            written += write_event_files(res.camera, out_dir, stem, done)
     if "mcap" in formats:
         from .mcap import write_mcap
 

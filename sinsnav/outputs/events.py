@@ -547,9 +547,12 @@ def odm_geo_table(cs: CameraSolution) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_event_files(cs: CameraSolution, out_dir: Path, stem: str) -> list[Path]:
+def write_event_files(
+    cs: CameraSolution, out_dir: Path, stem: str, done: list[Path] | None = None
+) -> list[Path]:
     """Write ``<stem>.events.csv``, ``<stem>.geotags.csv`` (and ``<stem>.geo.txt`` when photos
-    were matched), atomically; returns their paths."""
+    were matched), atomically; returns their paths. ``done``: each file is appended to it as
+    soon as it is complete (so that a caller interrupted half way knows what to remove)."""
     from ..files import atomic_write
 
     files = {f"{stem}.events.csv": events_table(cs), f"{stem}.geotags.csv": geotags_table(cs)}
@@ -559,6 +562,8 @@ def write_event_files(cs: CameraSolution, out_dir: Path, stem: str) -> list[Path
     for name, text in files.items():
         atomic_write(Path(out_dir) / name, text)
         out.append(Path(out_dir) / name)
+        if done is not None:
+            done.append(out[-1])
     return out
 
 

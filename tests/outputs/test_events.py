@@ -574,3 +574,24 @@ def test_report_draws_the_events(survey):
     no_events = dataclasses.replace(flight, events=None)
     with pytest.raises(figures.Skip, match="no camera triggers"):
         figures.fig_events(no_events)
+
+
+def test_an_interrupted_event_write_leaves_no_file_of_the_set(survey, tmp_path, monkeypatch):
+    """Interrupted between the camera's files (after events.csv, at geotags.csv): every file
+    of the set written so far, the event file included, is removed."""
+    import sinsnav.files as files
+
+    real = files.atomic_write
+
+    def stop_at_geotags(path, data, **kw):
+        if Path(path).name.endswith(".geotags.csv"):
+            raise KeyboardInterrupt
+        return real(path, data, **kw)
+
+    monkeypatch.setattr(files, "atomic_write", stop_at_geotags)
+    with pytest.raises(KeyboardInterrupt):
+        write_all(survey["res"], tmp_path, "survey")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    monkeypatch.setattr(files, "atomic_write", real)
+    names = {p.name for p in write_all(survey["res"], tmp_path, "survey")}
+    assert {"survey.events.csv", "survey.geotags.csv"} <= names
