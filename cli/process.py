@@ -145,6 +145,15 @@ def _report(rec, quiet: bool, single: bool) -> None:
     "gnss_noise_scale).",
 )
 @click.option(
+    "--learn-imu/--no-learn-imu",
+    "learn_imu",
+    default=False,
+    show_default=True,
+    help="Learn the IMU's noise level (gyro and accelerometer, each a factor on the "
+    "config's or preset's noise keys) from the GNSS innovations of forward runs, where "
+    "the config does not set it (the summary's imu_noise_scale).",
+)
+@click.option(
     "--vehicle",
     type=click.Choice(["auto", "air", "ground"]),
     default="auto",

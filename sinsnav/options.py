@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from .nav.passes import PASSES_DEFAULT
+from .nav.passes import LEARN_IMU_DEFAULT, PASSES_DEFAULT
 
 
 @dataclass(frozen=True)
@@ -31,6 +31,9 @@ class ProcessOptions:
     passes: int = PASSES_DEFAULT  # forward filter and smoother this many times
     reader: str = "sinsnav"  # the DataFlash decoder: "sinsnav" or "pymavlink"
     vehicle: str = "auto"  # "auto", "air" or "ground"
+    # the IMU noise learned from the GNSS innovations where the config does not set it
+    # (sinsnav.nav.imu_noise)
+    learn_imu: bool = LEARN_IMU_DEFAULT
 
     def read_options(self) -> dict[str, str]:
         """The keyword arguments of :func:`sinsnav.readers.read_log` besides ``reader``: the

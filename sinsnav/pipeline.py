@@ -120,6 +120,7 @@ def _result(s: Solving, nn_model: NNModel | None, options: ProcessOptions) -> Pr
     timing = {"prepare": s.prepare_s, **solve.total_seconds(), "compose": compose_s}
     summary = out_summary.build(inp, solved, joined, cfg, timing)
     summary.update(solve.summary(), imu_choice=s.imu_choice, sensor_model_learned=cfg.learned)
+    summary["config_sha256"] = s.config_sha256 or summary["config_sha256"]
     if s.camera is not None:
         summary["camera"] = events.summary(s.camera)
     summary.update(out_summary.logged(*s.logged))

@@ -60,6 +60,9 @@ class Solving:
     logged: tuple[AttitudeRef | None, ImuHealth | None]
     prepare_s: float
     solved_at: float  # time.perf_counter() once the segments were solved
+    # the hash of the configuration as resolved before anything was learned from the data
+    # (what sinsnav.pipeline.file_config gives: batch resumption compares it)
+    config_sha256: str = ""
 
     def without_samples(self) -> Solving:
         """This, its inputs holding no IMU sample (:func:`sinsnav.nav.inputs.without_samples`)
@@ -94,12 +97,16 @@ def solve(
 ) -> Solving:
     """The passes over the prepared inputs (:func:`sinsnav.nav.passes.solve`), the camera at
     its triggers and the IMU temperature at the output rows."""
-    cfg = prep.cfg
-    solve = nav_passes.solve(prep.inputs, cfg, filter_dt, progress, options.passes)
+    solve = nav_passes.solve(
+        prep.inputs, prep.cfg, filter_dt, progress, options.passes, options.learn_imu
+    )
+    cfg = solve.cfg or prep.cfg  # with the IMU noise learned, where it was
     inp, solved = solve.inputs, solve.solved
     t2 = time.perf_counter()
     off = gps_offset_s(inp.aiding.gnss, inp.aiding.delay_s)
     camera = events.camera_at_triggers(inp, solved, cfg.camera, off)
     temp_c = prep.temperature.at(solved)
     choice, fixes, logged = prep.imu_choice, prep.gnss_fixes, prep.logged
-    return Solving(cfg, solve, camera, temp_c, choice, fixes, logged, prep.prepare_s, t2)
+    return Solving(
+        cfg, solve, camera, temp_c, choice, fixes, logged, prep.prepare_s, t2, prep.cfg.hash()
+    )

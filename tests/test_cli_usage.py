@@ -299,3 +299,25 @@ def test_progress_line_on_a_terminal_is_cleared_before_the_final_line(tmp_path):
         ["process", str(SHORT), "-o", str(tmp_path), "--force", "-q"], tmp_path
     )
     assert q_code == 0 and q_text == "", repr(q_text)
+
+
+def test_learn_imu_option_is_recorded_and_a_rerun_is_up_to_date(tmp_path):
+    """`--learn-imu` learns the IMU noise (the summary's imu_noise_scale, the option in
+    its options) and the same command again finds the outputs up to date."""
+    import json
+
+    run = CliRunner().invoke
+    res = run(main, ["process", str(SHORT), "-o", str(tmp_path), "--learn-imu", "-q"])
+    assert res.exit_code == 0, res.output
+    s = json.loads((tmp_path / "short.summary.json").read_text())
+    assert s["options"]["learn_imu"] is True
+    assert set(s["imu_noise_scale"]) >= {"gyro_scale", "accel_scale", "scales_tried"}
+    again = run(main, ["process", str(SHORT), "-o", str(tmp_path), "--learn-imu"])
+    assert again.exit_code == 0 and "up to date" in again.output + (again.stderr or ""), (
+        again.output
+    )
+    # the option changes what the outputs are made with: without it they are out of date
+    plain = run(main, ["process", str(SHORT), "-o", str(tmp_path), "--no-learn-imu", "-q"])
+    assert plain.exit_code == 0
+    s0 = json.loads((tmp_path / "short.summary.json").read_text())
+    assert "learn_imu" not in s0["options"] and "imu_noise_scale" not in s0

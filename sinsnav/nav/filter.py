@@ -636,6 +636,12 @@ class InnovationTable(Sequence[tuple[Any, ...]]):
             out._i = np.concatenate(parts_i)
         return out
 
+    def sd_and_normalised(self, sources: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+        """(sd, normalised) of the rows of the named sources (every row, accepted or not)."""
+        idx = [k for k, n in enumerate(self._names) if n in sources]
+        sel = np.isin(self._i[:, 0], idx)
+        return self._f[sel, 2].copy(), self._f[sel, 3].copy()
+
     def times(self) -> np.ndarray:
         """(n,) the rows' times."""
         return self._f[:, 0].copy()

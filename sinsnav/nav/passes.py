@@ -23,9 +23,10 @@ from typing import Any
 
 from ..config import SensorConfig
 from ..errors import ConfigError
-from . import gnss_corr, gnss_noise, segments
+from . import gnss_corr, gnss_noise, imu_noise, segments
 from .gnss_corr import GnssCorrelation
 from .gnss_noise import GnssNoise
+from .imu_noise import ImuNoise
 from .inputs import NavInputs
 from .segments import Solved
 
@@ -37,6 +38,7 @@ from .segments import Solved
 # test_recovery_real.py). ``--passes 2`` learns the noise and runs a second pass.
 PASSES_DEFAULT = 1
 PASSES_MAX = 5
+LEARN_IMU_DEFAULT = False
 
 
 @dataclass
@@ -51,6 +53,8 @@ class Passes:
     noise: GnssNoise | None
     seconds: list[dict[str, float]] = field(default_factory=list)
     correlation: GnssCorrelation | None = None
+    cfg: SensorConfig | None = None  # the configuration solved with (IMU noise learned)
+    imu_noise: ImuNoise | None = None  # the IMU noise search, where it ran
 
     def total_seconds(self) -> dict[str, float]:
         """The seconds forward and smoothing, summed over the passes."""
@@ -63,6 +67,8 @@ class Passes:
             out["gnss_noise_scale"] = self.noise.to_dict()
         if self.correlation is not None:
             out["gnss_correlation"] = self.correlation.to_dict()
+        if self.imu_noise is not None:
+            out["imu_noise_scale"] = self.imu_noise.to_dict()
         return out
 
 
@@ -93,16 +99,23 @@ def solve(
     filter_dt: float = 0.2,
     progress: Callable[[str, float], None] | None = None,
     passes: int = PASSES_DEFAULT,
+    learn_imu: bool = LEARN_IMU_DEFAULT,
 ) -> Passes:
     """``passes`` passes over the log, the first with the GNSS position fixes thinned to
     their correlation time and, with more than one, the GNSS noise learned (see the
-    module)."""
+    module); with ``learn_imu``, before all that the IMU noise the config does not set
+    learned from the GNSS innovations (:func:`sinsnav.nav.imu_noise.learn`)."""
     check_passes(passes, inp.log.source)
+    imu = None
+    learn_runs: list[Solved] = []
+    if learn_imu:
+        imu, learn_runs = imu_noise.learn(inp, cfg, filter_dt)
+        cfg = imu_noise.scaled(cfg, imu.gyro, imu.accel, imu.keys)
     learn_noise = passes > 1 and _learns(cfg)
     # one pass: the first run is the solution where the errors are white (no extra cost)
     first = segments.solve_all(inp, cfg, filter_dt, progress, smooth=not learn_noise)
     corr, inp, fwd = gnss_corr.learn(inp, cfg, first, filter_dt)
-    made = [first] + ([fwd] if fwd is not None else [])  # the runs, for their seconds
+    made = [*learn_runs, first] + ([fwd] if fwd is not None else [])  # for their seconds
     noise = None
     if learn_noise:
         if corr.thinned() and fwd is None:
@@ -118,8 +131,8 @@ def solve(
     if learn_noise or corr.thinned():
         solved = segments.solve_all(inp, cfg, filter_dt, progress, first, from_smoothed=False)
         made.append(solved)
-    out = Passes(inp, solved, noise, [_seconds(*made)], corr)
+    out = Passes(inp, solved, noise, [_seconds(*made)], corr, cfg, imu)
     for _ in range(passes - 1):
         solved = segments.solve_all(inp, cfg, filter_dt, progress, start=out.solved)
-        out = Passes(inp, solved, noise, [*out.seconds, _seconds(solved)], corr)
+        out = Passes(inp, solved, noise, [*out.seconds, _seconds(solved)], corr, cfg, imu)
     return out

@@ -404,6 +404,20 @@ def restart(sg: SegmentSolution) -> Alignment:
     return dataclasses.replace(al, nav0=nav, p0=al.p0.copy(), ba0=ba, bg0=bg)
 
 
+def _first_seconds(windows: list[Window], t: FloatArray, span_s: float) -> list[Window]:
+    """The windows cut to their first ``span_s`` seconds in all (at least one window, cut
+    no shorter than :data:`MIN_SEGMENT_S`)."""
+    out: list[Window] = []
+    left = span_s
+    for w in windows:
+        if out and left < MIN_SEGMENT_S:
+            break
+        i1 = min(w.i1, int(np.searchsorted(t, t[w.i0] + max(left, MIN_SEGMENT_S))))
+        out.append(Window(w.s0, min(w.s1, i1), w.i0, i1))
+        left -= float(t[i1] - t[w.i0])
+    return out
+
+
 def solve_all(
     inp: NavInputs,
     cfg: SensorConfig,
@@ -412,15 +426,19 @@ def solve_all(
     start: Solved | None = None,
     smooth: bool = True,
     from_smoothed: bool = True,
+    span_s: float | None = None,
 ) -> Solved:
     """Each window of the log aligned, filtered forward and smoothed, the biases carried
     across recording gaps; with ``start`` (a previous pass), its windows again, each from
     its smoothed start (:func:`restart`), or with ``from_smoothed`` False from its alignment
-    as there. ``smooth`` False: forward only (see :func:`solve`). Raises MissingDataError
-    where no window can be solved."""
+    as there. ``smooth`` False: forward only (see :func:`solve`). ``span_s``: only the first
+    this many seconds of solved log, the windows cut there (runs that learn from a part of
+    the log). Raises MissingDataError where no window can be solved."""
     t = inp.imu.t
     if start is None:
         windows, skipped = plan(t, inp.aiding.position.times, inp.clock)
+        if span_s is not None:
+            windows = _first_seconds(windows, t, span_s)
         notes: list[str] = []
     else:
         windows = [sg.window for sg in start.segments]

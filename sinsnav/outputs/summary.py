@@ -262,6 +262,8 @@ def run_options(options: ProcessOptions = DEFAULT_OPTIONS) -> dict[str, Any]:
         out["nn"] = {"model": str(o.nn_model), "sha256": file_sha256(p) if p.is_file() else None}
     if o.images is not None:  # the photos are named in the geotags
         out["images"] = {"folder": str(o.images), "match": o.match}
+    if o.learn_imu != DEFAULT_OPTIONS.learn_imu:  # recorded only when not the default
+        out["learn_imu"] = o.learn_imu
     if o.reader != "sinsnav":  # the decoder, recorded only when not the default
         out["reader"] = o.reader
     if o.vehicle != "auto":  # a forced vehicle type changes the constraints used

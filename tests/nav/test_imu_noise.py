@@ -1,0 +1,72 @@
+"""sinsnav.nav.imu_noise: the IMU noise level learned from the GNSS innovations (opt-in,
+``process --learn-imu``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sinsnav.config import resolve, resolve_config
+from sinsnav.nav import imu_noise, inputs
+from sinsnav.options import ProcessOptions
+from sinsnav.pipeline import process_stream
+from sinsnav.sim import simulate_flight
+from sinsnav.sim.evaluate import solution_errors
+
+NOISE_KEYS = imu_noise.GYRO_KEYS + imu_noise.ACCEL_KEYS
+
+
+@pytest.fixture(scope="module")
+def short():
+    return simulate_flight("short", 1)
+
+
+def _vel_rms(res, sim) -> float:
+    _, ev, _ = solution_errors(res.smoothed, sim.truth)
+    return float(np.sqrt(np.mean(np.sum(ev**2, axis=1))))
+
+
+def test_only_keys_nobody_set_are_learned_and_scaled(short):
+    cfg = resolve_config(short.stream, None, None)
+    assert imu_noise.learnable_keys(cfg) == NOISE_KEYS
+    given = resolve_config(short.stream, None, None, {"imu": {"gyro_arw_deg_rt_h": 0.5}})
+    assert "gyro_arw_deg_rt_h" not in imu_noise.learnable_keys(given)
+    assert imu_noise.learnable_keys(resolve(short.config)) == ()  # the datasheet config
+    s = imu_noise.scaled(cfg, 0.1, 0.3, imu_noise.learnable_keys(cfg))
+    assert s.imu.gyro_arw_deg_rt_h == pytest.approx(cfg.imu.gyro_arw_deg_rt_h * 0.1)
+    assert s.imu.accel_bias_sd_mg == pytest.approx(cfg.imu.accel_bias_sd_mg * 0.3)
+    assert s.imu.gyro_bias_tau_s == cfg.imu.gyro_bias_tau_s  # correlation times kept
+    assert s.sources["imu.gyro_arw_deg_rt_h"] == "learned"
+    assert s.sources["imu.gyro_bias_tau_s"] == cfg.sources["imu.gyro_bias_tau_s"]
+    assert imu_noise.scaled(cfg, 1.0, 1.0, NOISE_KEYS) == cfg
+
+
+def test_a_quiet_imu_without_a_config_gets_the_velocity_of_its_datasheet(short):
+    """The `short` flight's MEMS IMU is 15-20 times quieter than the autopilot preset: the
+    defaults double the velocity error; the learned noise brings it back to the datasheet
+    run's (measured 0.0219 -> 0.0108 m/s against 0.0111 with the config)."""
+    with_config = process_stream(short.stream, resolve(short.config))
+    cfg = resolve_config(short.stream, None, None)
+    default = process_stream(short.stream, cfg)
+    learned = process_stream(short.stream, cfg, ProcessOptions(learn_imu=True))
+    block = learned.summary["imu_noise_scale"]
+    assert block["gyro_scale"] < 1 and block["accel_scale"] < 1
+    assert block["innovations"] >= imu_noise.MIN_INNOVATIONS
+    assert learned.summary["config_sources"]["imu.gyro_arw_deg_rt_h"] == "learned"
+    # the summary's config hash stays the one of the config as given (batch resumption)
+    assert learned.summary["config_sha256"] == cfg.hash() == default.summary["config_sha256"]
+    v_cfg, v_def, v_learn = (_vel_rms(r, short) for r in (with_config, default, learned))
+    assert v_learn < 0.6 * v_def
+    assert v_learn < 1.15 * v_cfg
+    # the scores the search saw: the chosen pair is the lowest, the prior's is there
+    runs = {(r["gyro"], r["accel"]): r["score"] for r in block["scales_tried"]}
+    assert (1.0, 1.0) in runs
+    assert min(runs, key=runs.get) == (block["gyro_scale"], block["accel_scale"])
+    assert "imu_noise_scale" not in default.summary
+
+
+def test_a_config_that_sets_the_noise_is_not_learned(short):
+    cfg = resolve(short.config)
+    inp = inputs.prepare(short.stream, cfg)
+    noise, runs = imu_noise.learn(inp, cfg)
+    assert not noise.learned() and runs == [] and "config" in noise.reason
