@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from sinsnav.config import resolve, resolve_config
+from sinsnav.config import resolve
 from sinsnav.geo import earth
 from sinsnav.options import ProcessOptions
-from sinsnav.pipeline import process_stream
+from sinsnav.pipeline import process_stream, resolve_config
 from sinsnav.readers import read_log
 from sinsnav.sim import simulate_flight
 from sinsnav.sim.evaluate import solution_errors
@@ -70,7 +70,7 @@ def simulated(cases: list[str]) -> None:
     for case in cases:
         name, seed = case.split(":")
         sim = simulate_flight(name, int(seed))
-        cfg = resolve_config(sim.stream, None, None)
+        cfg = resolve_config(sim.stream)
         print(
             sim_row(case, "datasheet config", process_stream(sim.stream, resolve(sim.config)), sim)
         )
@@ -121,7 +121,7 @@ def real() -> None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             st = read_log(path)
-            cfg = resolve_config(st, None, None)
+            cfg = resolve_config(st)
             off = process_stream(st, cfg)
             on = process_stream(st, cfg, ProcessOptions(learn_imu=True))
         print(

@@ -18,11 +18,15 @@ and moves to the best, until none is better or :data:`MAX_RUNS` runs are spent. 
 innovation counts, accepted or not (leaving out those the gate refuses would reward a model
 that refuses more), each term bounded at :data:`Z2_CAP` so that a glitch does not decide.
 
-The likelihood cannot see what the GNSS does not observe (heading in a hover): a scale below
-the truth makes the unobserved heading's sd too small. Measured on simulated MEMS and tactical
-flights (README, "The IMU noise learned from the log") the choice lands within a half-decade
-of the datasheet. The scales never go above the prior (it is the wide end) and never below
-:data:`SCALES`'s last.
+The likelihood cannot see what the GNSS does not observe (heading in a hover): alone it keeps
+preferring tighter models there until the filter breaks, and a scale below the truth makes
+the unobserved heading's sd too small (on the real logs: a SITL copter's yaw 5 deg further
+off its onboard estimate, a PX4 hover's pitch 0.7 deg). So the search is bounded from below
+by what the log measures: the white noise of its quietest rest stretch
+(:mod:`sinsnav.analysis.sensor_model`, the config's ``learned`` figures), which motion only
+adds to. No factor takes the gyro's angle random walk or the accelerometer's velocity random
+walk below that; a log without a rest stretch of :data:`~sinsnav.analysis.sensor_model.MIN_REST_S`
+is not learned. The scales never go above the prior (it is the wide end).
 """
 
 from __future__ import annotations
@@ -88,6 +92,20 @@ def learnable_keys(cfg: SensorConfig) -> tuple[str, ...]:
     )
 
 
+def lowest_factors(cfg: SensorConfig) -> tuple[float, float] | None:
+    """The smallest factors the gyro's and the accelerometer's noise may take: those that
+    bring their angle / velocity random walk to what the log's quietest rest measured
+    (``cfg.learned``, :func:`sinsnav.analysis.sensor_model.learn`); None without a rest."""
+    arw = cfg.learned.get("gyro_arw_deg_rt_h")
+    vrw = cfg.learned.get("accel_vrw_m_s_rt_h")
+    if arw is None or vrw is None:
+        return None
+    return (
+        float(arw) / cfg.imu.gyro_arw_deg_rt_h,
+        float(vrw) / cfg.imu.accel_vrw_m_s_rt_h,
+    )
+
+
 def score(solved: Solved) -> tuple[float, int]:
     """The mean negative log-likelihood term ``log S + min(nu^2 / S, Z2_CAP)`` of every GNSS
     innovation of the run (per component), and their number."""
@@ -132,6 +150,11 @@ def learn(
     keys = learnable_keys(cfg)
     if not keys:
         return ImuNoise(reason="the config sets the IMU noise"), []
+    lowest = lowest_factors(cfg)
+    if lowest is None:
+        why = "no rest stretch measures the IMU's white noise: nothing bounds it from below"
+        return ImuNoise(reason=why), []
+    allowed = [[k for k, f in enumerate(SCALES) if f >= lowest[j] or k == 0] for j in range(2)]
     first = solve_all(inp, cfg, filter_dt, smooth=False, span_s=SPAN_S)
     base, n = score(first)
     made = [first]
@@ -148,21 +171,21 @@ def learn(
             scores[p] = score(made[-1])[0]
         return scores[p]
 
+    def ok(p: tuple[int, int]) -> bool:
+        return p[0] in allowed[0] and p[1] in allowed[1]
+
     best = (0, 0)
     # both sensors together first (an IMU's gyro and accelerometer are usually of one grade),
     # then each alone, one step at a time from the best so far
-    while best[0] + 1 < len(SCALES) and best[1] + 1 < len(SCALES) and len(made) <= MAX_RUNS:
+    while ok((best[0] + 1, best[1] + 1)) and len(made) <= MAX_RUNS:
         nxt = (best[0] + 1, best[1] + 1)
         if run(nxt) >= scores[best]:
             break
         best = nxt
     while len(made) <= MAX_RUNS:
         g, a = best
-        todo = [
-            (g + dg, a + da)
-            for dg, da in ((1, 0), (0, 1), (-1, 0), (0, -1))
-            if 0 <= g + dg < len(SCALES) and 0 <= a + da < len(SCALES)
-        ]
+        steps = ((1, 0), (0, 1), (-1, 0), (0, -1))
+        todo = [(g + dg, a + da) for dg, da in steps if ok((g + dg, a + da))]
         for p in [p for p in todo if p not in scores][: MAX_RUNS + 1 - len(made)]:
             run(p)
         nxt = min(scores, key=lambda p: scores[p])

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sinsnav.config import resolve, resolve_config
+from sinsnav.config import resolve
 from sinsnav.nav import imu_noise, inputs
-from sinsnav.options import ProcessOptions
-from sinsnav.pipeline import process_stream
+from sinsnav.options import DEFAULT_OPTIONS, ProcessOptions
+from sinsnav.pipeline import process_stream, resolve_config
 from sinsnav.sim import simulate_flight
 from sinsnav.sim.evaluate import solution_errors
 
@@ -27,9 +27,9 @@ def _vel_rms(res, sim) -> float:
 
 
 def test_only_keys_nobody_set_are_learned_and_scaled(short):
-    cfg = resolve_config(short.stream, None, None)
+    cfg = resolve_config(short.stream)
     assert imu_noise.learnable_keys(cfg) == NOISE_KEYS
-    given = resolve_config(short.stream, None, None, {"imu": {"gyro_arw_deg_rt_h": 0.5}})
+    given = resolve_config(short.stream, DEFAULT_OPTIONS, {"imu": {"gyro_arw_deg_rt_h": 0.5}})
     assert "gyro_arw_deg_rt_h" not in imu_noise.learnable_keys(given)
     assert imu_noise.learnable_keys(resolve(short.config)) == ()  # the datasheet config
     s = imu_noise.scaled(cfg, 0.1, 0.3, imu_noise.learnable_keys(cfg))
@@ -46,7 +46,7 @@ def test_a_quiet_imu_without_a_config_gets_the_velocity_of_its_datasheet(short):
     defaults double the velocity error; the learned noise brings it back to the datasheet
     run's (measured 0.0219 -> 0.0108 m/s against 0.0111 with the config)."""
     with_config = process_stream(short.stream, resolve(short.config))
-    cfg = resolve_config(short.stream, None, None)
+    cfg = resolve_config(short.stream)
     default = process_stream(short.stream, cfg)
     learned = process_stream(short.stream, cfg, ProcessOptions(learn_imu=True))
     block = learned.summary["imu_noise_scale"]
@@ -70,3 +70,23 @@ def test_a_config_that_sets_the_noise_is_not_learned(short):
     inp = inputs.prepare(short.stream, cfg)
     noise, runs = imu_noise.learn(inp, cfg)
     assert not noise.learned() and runs == [] and "config" in noise.reason
+
+
+def test_the_rest_stretch_bounds_the_search_from_below(short):
+    """No factor takes the white noise below what the log's quietest rest measured, and a
+    log without a rest stretch is not learned (the likelihood alone would go on tightening
+    what the GNSS does not observe)."""
+    import dataclasses
+
+    cfg = resolve_config(short.stream)
+    g_min, a_min = imu_noise.lowest_factors(cfg)
+    assert 0 < g_min < 1 and 0 < a_min < 1  # short's MEMS IMU is quieter than the preset
+    inp = inputs.prepare(short.stream, cfg)
+    noise, _ = imu_noise.learn(inp, cfg)
+    for g, a, _ in noise.runs:
+        assert (g >= g_min or g == 1.0) and (a >= a_min or a == 1.0)
+    assert noise.gyro * cfg.imu.gyro_arw_deg_rt_h >= cfg.learned["gyro_arw_deg_rt_h"]
+    no_rest = dataclasses.replace(cfg, learned={"why_not": "no rest stretch of 5 s or more"})
+    assert imu_noise.lowest_factors(no_rest) is None
+    noise, runs = imu_noise.learn(inp, no_rest)
+    assert not noise.learned() and runs == [] and "rest" in noise.reason
