@@ -159,7 +159,9 @@ def f(x):
     return x + 1
 
 def kernels():
-    if sys.argv[:1] == ["-c"] and {sleep}:  # in the helper only
+    # in the helper only (started as `python -c CODE PLAN`): a pytest-xdist worker runs as
+    # `python -c ...` too, and slept here through its whole test
+    if sys.argv[:2] == ["-c", __name__] and {sleep}:
         time.sleep(60)
     return [("f", f, ({sig},))]
 """
