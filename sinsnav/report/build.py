@@ -126,11 +126,30 @@ def key_numbers(out: FlightOutputs) -> list[tuple[str, str]]:
                 ),
             )
         )
+    learned = imu_noise_row(s)
+    if learned is not None:
+        rows.append(learned)
     veh = vehicle_row(s)
     if veh is not None:
         rows.append(veh)
     rows.extend(segment_rows(s))
     return rows
+
+
+def imu_noise_row(s: dict[str, Any]) -> tuple[str, str] | None:
+    """The key-numbers row of ``process --learn-imu`` (the summary's ``imu_noise_scale``):
+    the factors on the prior's gyro and accelerometer noise, or why none was learned."""
+    b = s.get("imu_noise_scale")
+    if not isinstance(b, dict):
+        return None
+    if b.get("reason"):
+        return ("IMU noise learned", f"not learned: {b['reason']}")
+    return (
+        "IMU noise learned",
+        f"gyro x{b.get('gyro_scale', 1):g}, accelerometer x{b.get('accel_scale', 1):g} of the "
+        f"prior's noise, by the GNSS innovations' likelihood over "
+        f"{len(b.get('scales_tried', []))} forward runs",
+    )
 
 
 def _meta(out: FlightOutputs) -> list[tuple[str, str]]:

@@ -90,3 +90,26 @@ def test_the_rest_stretch_bounds_the_search_from_below(short):
     assert imu_noise.lowest_factors(no_rest) is None
     noise, runs = imu_noise.learn(inp, no_rest)
     assert not noise.learned() and runs == [] and "rest" in noise.reason
+
+
+def test_the_report_says_what_was_learned():
+    from sinsnav.report.build import imu_noise_row
+
+    assert imu_noise_row({}) is None  # a run without --learn-imu
+    row = imu_noise_row(
+        {
+            "imu_noise_scale": {
+                "gyro_scale": 0.1,
+                "accel_scale": 0.3,
+                "scales_tried": [{}, {}, {}],
+                "reason": "",
+            }
+        }
+    )
+    assert row == (
+        "IMU noise learned",
+        "gyro x0.1, accelerometer x0.3 of the prior's noise, by the GNSS innovations' "
+        "likelihood over 3 forward runs",
+    )
+    row = imu_noise_row({"imu_noise_scale": {"reason": "the config sets the IMU noise"}})
+    assert row == ("IMU noise learned", "not learned: the config sets the IMU noise")
