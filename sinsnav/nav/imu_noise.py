@@ -152,7 +152,13 @@ def learn(
         return ImuNoise(reason="the config sets the IMU noise"), []
     lowest = lowest_factors(cfg)
     if lowest is None:
-        why = "no rest stretch measures the IMU's white noise: nothing bounds it from below"
+        if not cfg.learned:  # a configuration resolved without the log's data
+            why = (
+                "the configuration has no measurement of the IMU at rest (resolve it with "
+                "sinsnav.pipeline.resolve_config)"
+            )
+        else:
+            why = "no rest stretch measures the IMU's white noise: nothing bounds it from below"
         return ImuNoise(reason=why), []
     allowed = [[k for k, f in enumerate(SCALES) if f >= lowest[j] or k == 0] for j in range(2)]
     first = solve_all(inp, cfg, filter_dt, smooth=False, span_s=SPAN_S)
