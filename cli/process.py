@@ -151,7 +151,8 @@ def _report(rec, quiet: bool, single: bool) -> None:
     show_default=True,
     help="Learn the IMU's noise level (gyro and accelerometer, each a factor on the "
     "config's or preset's noise keys) from the GNSS innovations of forward runs, where "
-    "the config does not set it (the summary's imu_noise_scale).",
+    "the config does not set it, never below the noise of the log's rest (a log without "
+    "one is not learned; the summary's imu_noise_scale).",
 )
 @click.option(
     "--vehicle",
