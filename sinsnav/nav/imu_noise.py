@@ -48,7 +48,7 @@ ACCEL_KEYS = ("accel_vrw_m_s_rt_h", "accel_bias_sd_mg", "accel_turn_on_sd_mg")
 #: the factors tried on the prior's noise keys, half-decades down from it
 SCALES = (1.0, 0.3, 0.1, 0.03, 0.01, 0.003)
 MAX_RUNS = 8  # forward runs of the search, besides the first (at the prior)
-SPAN_S = 900.0  # the search's runs cover at most this much of the log (s)
+SPAN_S = 300.0  # the search's runs cover at most this much of the log (s)
 Z2_CAP = 25.0  # a normalised innovation's square counts at most this much
 SOURCES = ("gnss_pos", "gnss_vel")
 MIN_INNOVATIONS = 50  # fewer GNSS innovations: nothing learned
