@@ -136,9 +136,15 @@ def learn_imu(
     sg, sa = np.sqrt(vg / wsum), np.sqrt(va / wsum)
     arw = float(np.median(np.degrees(sg * math.sqrt(dt)) * 60.0))  # deg/sqrt(h)
     vrw = float(np.median(sa * math.sqrt(dt) * 60.0))  # m/s/sqrt(h)
+    i0, i1 = rests[k]
     raw.update(
         {
             "dt_s": dt,
+            # the mean rate at rest: the gyro's offset then (with the Earth's rate, under
+            # 15.1 deg/h), which a turn-on bias sd must allow (sinsnav.nav.imu_noise)
+            "gyro_rest_rate_deg_h": (np.degrees(imu.gyro[i0:i1].mean(axis=0)) * 3600.0)
+            .round(2)
+            .tolist(),
             "gyro_sd_rad_s": sg.round(6).tolist(),
             "accel_sd_m_s2": sa.round(5).tolist(),
             "gyro_arw_deg_rt_h": round(arw, 4),

@@ -25,8 +25,11 @@ off its onboard estimate, a PX4 hover's pitch 0.7 deg). So the search is bounded
 by what the log measures: the white noise of its quietest rest stretch
 (:mod:`sinsnav.analysis.sensor_model`, the config's ``learned`` figures), which motion only
 adds to. No factor takes the gyro's angle random walk or the accelerometer's velocity random
-walk below that; a log without a rest stretch of :data:`~sinsnav.analysis.sensor_model.MIN_REST_S`
-is not learned. The scales never go above the prior (it is the wide end).
+walk below that, nor the gyro's turn-on bias sd below a third of the largest mean rate at
+that rest (the gyro's offset then, which the prior must allow within 3 sd: white noise says
+nothing about it, and a MEMS gyro quiet at rest can still be 0.5 deg/s off); a log without a
+rest stretch of :data:`~sinsnav.analysis.sensor_model.MIN_REST_S` is not learned. The scales
+never go above the prior (it is the wide end).
 """
 
 from __future__ import annotations
@@ -53,6 +56,7 @@ Z2_CAP = 25.0  # a normalised innovation's square counts at most this much
 SOURCES = ("gnss_pos", "gnss_vel")
 MIN_INNOVATIONS = 50  # fewer GNSS innovations: nothing learned
 LEARNABLE = ("default", "preset")  # config sources whose keys may be learned (prefixes)
+TURN_ON_SIGMAS = 3.0  # the gyro's offset at rest must lie within this many turn-on sds
 
 
 @dataclass
@@ -94,16 +98,19 @@ def learnable_keys(cfg: SensorConfig) -> tuple[str, ...]:
 
 def lowest_factors(cfg: SensorConfig) -> tuple[float, float] | None:
     """The smallest factors the gyro's and the accelerometer's noise may take: those that
-    bring their angle / velocity random walk to what the log's quietest rest measured
-    (``cfg.learned``, :func:`sinsnav.analysis.sensor_model.learn`); None without a rest."""
+    bring their angle / velocity random walk to what the log's quietest rest measured, and
+    the gyro's turn-on sd to a third of its largest mean rate there (``cfg.learned``,
+    :func:`sinsnav.analysis.sensor_model.learn`); None without a rest."""
     arw = cfg.learned.get("gyro_arw_deg_rt_h")
     vrw = cfg.learned.get("accel_vrw_m_s_rt_h")
     if arw is None or vrw is None:
         return None
-    return (
-        float(arw) / cfg.imu.gyro_arw_deg_rt_h,
-        float(vrw) / cfg.imu.accel_vrw_m_s_rt_h,
-    )
+    gyro = float(arw) / cfg.imu.gyro_arw_deg_rt_h
+    rate = cfg.learned.get("gyro_rest_rate_deg_h")
+    if rate:  # the offset at rest within TURN_ON_SIGMAS of the scaled turn-on sd
+        offset = max(abs(float(r)) for r in rate)
+        gyro = max(gyro, offset / (TURN_ON_SIGMAS * cfg.imu.gyro_turn_on_sd_deg_h))
+    return gyro, float(vrw) / cfg.imu.accel_vrw_m_s_rt_h
 
 
 def score(solved: Solved) -> tuple[float, int]:

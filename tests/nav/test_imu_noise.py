@@ -113,3 +113,19 @@ def test_the_report_says_what_was_learned():
     )
     row = imu_noise_row({"imu_noise_scale": {"reason": "the config sets the IMU noise"}})
     assert row == ("IMU noise learned", "not learned: the config sets the IMU noise")
+
+
+def test_a_gyro_offset_at_rest_keeps_the_turn_on_bias_wide(short):
+    """White noise says nothing about a gyro's offset: a quiet MEMS gyro can still be 0.5
+    deg/s off at rest (the real log 0036 reads 1518 deg/h about y). The search keeps the
+    turn-on sd at a third of the largest rate at rest or more."""
+    import dataclasses
+
+    cfg = resolve_config(short.stream)
+    g_noise, a_noise = imu_noise.lowest_factors(cfg)
+    offset = dict(cfg.learned, gyro_rest_rate_deg_h=[10.0, -1800.0, 5.0])
+    g, a = imu_noise.lowest_factors(dataclasses.replace(cfg, learned=offset))
+    assert g == pytest.approx(1800.0 / (3.0 * cfg.imu.gyro_turn_on_sd_deg_h)) and g > g_noise
+    assert a == a_noise
+    small = dict(cfg.learned, gyro_rest_rate_deg_h=[1.0, -2.0, 3.0])  # the white noise decides
+    assert imu_noise.lowest_factors(dataclasses.replace(cfg, learned=small))[0] == g_noise
