@@ -60,7 +60,7 @@ def write_all(
     the SHA-256 of the files it hashed while writing them (by file name)."""
     done: list[Path] = []
     try:
-        return _write_all(res, out_dir, stem, formats, done, digests)
+        return _write_all(res, out_dir, stem, formats, done, {} if digests is None else digests)
     except BaseException:
         _remove(done)
         raise
@@ -78,12 +78,10 @@ def _write_all(
     stem: str,
     formats: tuple[str, ...],
     done: list[Path],
-    digests: dict[str, str] | None = None,
+    digests: dict[str, str],
 ) -> list[Path]:
     """:func:`write_all`: the files in the order of the tables, and each in ``done`` as soon
     as it is complete; the CSVs' SHA-256, hashed as they are written, in ``digests``."""
-    if digests is None:
-        digests = {}
     written: list[Path] = []
     if "csv" in formats:
         nn = getattr(res, "nn", None)

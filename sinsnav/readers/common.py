@@ -210,6 +210,20 @@ def _gnss_bad(g: Any) -> tuple[np.ndarray, str]:
     return bad, first
 
 
+def finite_rows(*arrays: np.ndarray) -> np.ndarray:
+    """(N,) bool: the rows where every (N, k) array is finite (an IMU's gyro and
+    accelerometer samples). The whole arrays are tested first: one reduction over all
+    elements takes a fraction of one per row of 3, and a log's samples are nearly always
+    all finite."""
+    n = arrays[0].shape[0]
+    if all(np.isfinite(a).all() for a in arrays):
+        return np.ones(n, bool)
+    ok = np.ones(n, bool)
+    for a in arrays:
+        ok &= np.isfinite(a).all(axis=1)
+    return ok
+
+
 def _beyond(v: np.ndarray, limit: float) -> np.ndarray:
     """Rows of (N, 3) ``v`` with a component beyond +-``limit``. The whole array's extremes
     are checked first: a reduction over all elements takes a fraction of one per row (3

@@ -67,7 +67,7 @@ from ..types import (
     PositionRef,
     find_gaps,
 )
-from .common import Notes, counter_rise, finish_stream, gnss_log_config, take
+from .common import Notes, counter_rise, finish_stream, finite_rows, gnss_log_config, take
 
 FORMAT_NAME = "ardupilot-dataflash"
 
@@ -905,18 +905,6 @@ def _distinct(v: np.ndarray) -> list[int]:
     return np.unique(v).tolist()
 
 
-def _finite_rows(*arrays: np.ndarray) -> np.ndarray:
-    """Rows where every (N, k) array is finite; the whole arrays are tested first (one
-    reduction over all elements is far cheaper than one per row of 3)."""
-    n = arrays[0].shape[0]
-    if all(np.isfinite(a).all() for a in arrays):
-        return np.ones(n, bool)
-    ok = np.ones(n, bool)
-    for a in arrays:
-        ok &= np.isfinite(a).all(axis=1)
-    return ok
-
-
 def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
     out = []
     found = _instances(log, "IMU", ("IMU", "IMU2", "IMU3"), "I")
@@ -933,7 +921,7 @@ def _build_imus(log: DataFlashLog, notes: Notes) -> tuple[ImuData, ...]:
                 log.forget(name, c)  # copied: the column (a 4-hour log: 23 MB) can go
         temp = _first_col(log, name, ("T", "Temp"), mask)
         keep = _clean_time(t, series, notes)
-        finite = _finite_rows(gyro, acc)
+        finite = finite_rows(gyro, acc)
         if not finite[keep].all():
             notes.add(
                 f"{series}: dropped {int((~finite[keep]).sum())} samples with non-finite values"

@@ -97,6 +97,7 @@ from .common import (
     Notes,
     counter_rise,
     finish_stream,
+    finite_rows,
     gnss_log_config,
     order_by_time,
     quat_to_euler_deg,
@@ -427,7 +428,7 @@ def _interp_temp(t: np.ndarray, src: tuple | None) -> tuple[np.ndarray | None, s
 
 
 def _imu_series(t, gyro, accel, kind, temp, inst, name, path, notes) -> ImuData | None:
-    ok = np.isfinite(gyro).all(axis=1) & np.isfinite(accel).all(axis=1)
+    ok = finite_rows(gyro, accel)
     if not ok.all():
         notes.add(f"{name}: dropped {int((~ok).sum())} samples with non-finite values")
     idx = np.flatnonzero(ok)

@@ -610,9 +610,11 @@ def test_distinct_instances_and_finite_rows_match_numpy():
         got = df._distinct(v)
         assert got == np.unique(v).tolist()
         assert all(type(k) is int for k in got)
+    from sinsnav.readers.common import finite_rows
+
     g, a = rng.normal(size=(1000, 3)), rng.normal(size=(1000, 3))
-    assert df._finite_rows(g, a).all()
+    assert finite_rows(g, a).all()
     g[4, 1], a[9, 2] = np.nan, np.inf
     want = np.isfinite(g).all(axis=1) & np.isfinite(a).all(axis=1)
-    assert np.array_equal(df._finite_rows(g, a), want)
+    assert np.array_equal(finite_rows(g, a), want)
     assert np.flatnonzero(~want).tolist() == [4, 9]

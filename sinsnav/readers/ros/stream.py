@@ -28,7 +28,7 @@ from ...types import (
     OdometryData,
     find_gaps,
 )
-from ..common import Notes, finish_stream, order_by_time
+from ..common import Notes, finish_stream, finite_rows, order_by_time
 from .decode import (
     DAMAGE_ERRORS,
     EPOCH_2000_NS,
@@ -189,7 +189,7 @@ def _build_imus(topics, path, notes, options, info, meta):
         gyro = flu_to_frd(c["gyro"])
         acc = flu_to_frd(c["acc"])
         has = (c["gcov"][:, 0] != -1) & (c["acov"][:, 0] != -1)
-        fin = np.isfinite(gyro).all(axis=1) & np.isfinite(acc).all(axis=1)
+        fin = finite_rows(gyro, acc)
         use = has & fin
         if not use.any():
             notes.add(f"{t.topic}: no angular velocity or acceleration (covariance -1): not an IMU")
