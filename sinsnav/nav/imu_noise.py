@@ -168,6 +168,9 @@ def learn(
             why = "no rest stretch measures the IMU's white noise: nothing bounds it from below"
         return ImuNoise(reason=why), []
     allowed = [[k for k, f in enumerate(SCALES) if f >= lowest[j] or k == 0] for j in range(2)]
+    if allowed == [[0], [0]]:  # no run to make: the prior is already at the rest's floor
+        why = "the log's rest is as noisy as the prior allows: no lower level to try"
+        return ImuNoise(reason=why), []
     first = solve_all(inp, cfg, filter_dt, smooth=False, span_s=SPAN_S)
     base, n = score(first)
     made = [first]

@@ -129,3 +129,16 @@ def test_a_gyro_offset_at_rest_keeps_the_turn_on_bias_wide(short):
     assert a == a_noise
     small = dict(cfg.learned, gyro_rest_rate_deg_h=[1.0, -2.0, 3.0])  # the white noise decides
     assert imu_noise.lowest_factors(dataclasses.replace(cfg, learned=small))[0] == g_noise
+
+
+def test_a_rest_as_noisy_as_the_prior_costs_no_run(short):
+    """Where the rest's own noise leaves no factor below 1 to try (a vibrating autopilot
+    IMU, such as log 0036's), nothing is run."""
+    import dataclasses
+
+    cfg = resolve_config(short.stream)
+    noisy = dict(cfg.learned, gyro_arw_deg_rt_h=cfg.imu.gyro_arw_deg_rt_h * 0.9)
+    noisy["accel_vrw_m_s_rt_h"] = cfg.imu.accel_vrw_m_s_rt_h * 0.9
+    inp = inputs.prepare(short.stream, cfg)
+    noise, runs = imu_noise.learn(inp, dataclasses.replace(cfg, learned=noisy))
+    assert runs == [] and not noise.learned() and "rest" in noise.reason
