@@ -228,6 +228,23 @@ def camera_state(
     }
 
 
+@dataclass(frozen=True)
+class ImuPoint:
+    """The IMU-point solution at every trigger, what the camera is placed from (NaN where a
+    trigger lies outside the solved time span).
+
+    values : lat_deg, lon_deg, height_m (ellipsoid) (K,), vel, rpy_deg (K, 3).
+    cov9 : (K, 9, 9) position, velocity and attitude error covariance.
+    omega_n : (K, 3) body rate in the navigation frame, rad/s.
+    undulation_m : ellipsoid minus the log's height datum.
+    """
+
+    values: dict[str, np.ndarray]
+    cov9: np.ndarray
+    omega_n: np.ndarray
+    undulation_m: float
+
+
 @dataclass
 class CameraSolution:
     """The camera at every trigger (K = all the log's triggers, in log order; NaN where a
@@ -239,9 +256,8 @@ class CameraSolution:
     onboard_dned : (K, 3) onboard minus smoothed vehicle position, NED m.
     gps_week, gps_tow_s : (K,) or None.  images : (K,) object array of file names (None
     where unmatched), or None.  image_match : what the matching found (summary), or None.
-    imu : the IMU-point values the camera was placed from (lat_deg, lon_deg, height_m, vel,
-    rpy_deg), with cov9 (K, 9, 9) and omega_n (K, 3): :func:`with_camera` re-places it.
-    lever_arm_m, mount_rpy_deg : the camera config used.  undulation_m : ellipsoid - datum.
+    imu_point : the IMU-point solution the camera was placed from (:class:`ImuPoint`):
+    :func:`with_camera` re-places it.  lever_arm_m, mount_rpy_deg : the camera config used.
     """
 
     events: CameraEvents
@@ -260,12 +276,9 @@ class CameraSolution:
     onboard_dned: np.ndarray
     gps_week: np.ndarray | None
     gps_tow_s: np.ndarray | None
-    imu: dict[str, np.ndarray]
-    cov9: np.ndarray
-    omega_n: np.ndarray
+    imu_point: ImuPoint
     lever_arm_m: tuple[float, ...]
     mount_rpy_deg: tuple[float, ...]
-    undulation_m: float
     images: np.ndarray | None = None
     image_match: dict[str, Any] | None = field(default=None)
 
@@ -278,15 +291,8 @@ class CameraSolution:
         return self.events.t
 
 
-def _place(
-    imu: dict[str, np.ndarray],
-    solved: np.ndarray,
-    cov9: np.ndarray,
-    omega_n: np.ndarray,
-    lever,
-    mount,
-    undulation: float,
-) -> dict[str, Any]:
+def _place(point: ImuPoint, solved: np.ndarray, lever, mount) -> dict[str, Any]:
+    imu, cov9, omega_n, undulation = point.values, point.cov9, point.omega_n, point.undulation_m
     n = solved.size
     out = {k: np.full(n, np.nan) for k in ("lat_deg", "lon_deg", "height_m")}
     out.update(
@@ -344,7 +350,8 @@ def camera_solution(
         omega_n[i] = p.omega_n
     lever = tuple(float(v) for v in camera.lever_arm_m)
     mount = tuple(float(v) for v in camera.mount_rpy_deg)
-    placed = _place(imu, solved, cov9, omega_n, lever, mount, undulation_m)
+    point = ImuPoint(imu, cov9, omega_n, float(undulation_m))
+    placed = _place(point, solved, lever, mount)
     dned = np.full((n, 3), np.nan)
     ob_lat, ob_lon, ob_alt = (
         np.asarray(v, float) for v in (events.lat_deg, events.lon_deg, events.alt_m)
@@ -373,12 +380,9 @@ def camera_solution(
         onboard_dned=dned,
         gps_week=week,
         gps_tow_s=tow,
-        imu=imu,
-        cov9=cov9,
-        omega_n=omega_n,
+        imu_point=point,
         lever_arm_m=lever,
         mount_rpy_deg=mount,
-        undulation_m=float(undulation_m),
         **placed,
     )
 
@@ -407,7 +411,7 @@ def with_camera(cs: CameraSolution, lever_arm_m, mount_rpy_deg) -> CameraSolutio
     does not depend on them)."""
     lever = tuple(float(v) for v in lever_arm_m)
     mount = tuple(float(v) for v in mount_rpy_deg)
-    placed = _place(cs.imu, cs.solved, cs.cov9, cs.omega_n, lever, mount, cs.undulation_m)
+    placed = _place(cs.imu_point, cs.solved, lever, mount)
     return dataclasses.replace(cs, lever_arm_m=lever, mount_rpy_deg=mount, **placed)
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -12,6 +12,19 @@ import numpy as np
 
 from ..errors import LogReadError
 from ..geo.rotations import mat_to_euler, quat_to_mat
+
+
+def walk_records(
+    kernel: Callable[..., tuple[int, int, int]], buf: np.ndarray, start: int, end: int, width: int
+) -> tuple[np.ndarray, int, int]:
+    """Run a compiled record walker ``kernel(buf, start, end, out, fill)`` over
+    ``buf[start:end]`` in two passes: count the records, then fill a (k, width) int64 table
+    (growing the array inside the compiled loop would cost seconds of compilation). Returns
+    the table, the offset reached and the walker's status."""
+    k, _, _ = kernel(buf, start, end, np.empty((0, width), np.int64), False)
+    out = np.zeros((k, width), np.int64)
+    k, reached, status = kernel(buf, start, end, out, True)
+    return out[:k], int(reached), int(status)
 
 
 def read_head(path: Path, n: int) -> bytes:

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from ...limits import Budget, LimitError, decompress, max_chunk_bytes
-from ..common import Notes
+from ..common import Notes, walk_records
 from .decode import MCAP_MAGIC, RawTopic, _ros2_name
 
 OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
@@ -39,10 +39,7 @@ def _walk_pass(buf: np.ndarray, start: int, end: int, out: np.ndarray, fill: boo
     k = 0
     i = start
     status = 0
-    while i < end:
-        if i + 9 > end:
-            status = 2
-            break
+    while i + 9 <= end:  # an opcode byte and a u64 length fit
         if buf[i + 8] >= 0x40:  # a length of 2^62 bytes or more: damage
             status = 1
             break
@@ -64,6 +61,8 @@ def _walk_pass(buf: np.ndarray, start: int, end: int, out: np.ndarray, fill: boo
         if op == 2:  # the footer: what follows is the closing magic
             status = 3
             break
+    if status == 0 and i < end:  # a record head cut by ``end``
+        status = 2
     return k, i, status
 
 
@@ -71,10 +70,7 @@ def walk(buf: np.ndarray, start: int, end: int) -> tuple[np.ndarray, int, int]:
     """Records in ``buf[start:end]``: ((k, 5) int64 rows of opcode, body offset, body
     length, channel id and log time (messages only), the offset reached, a status: 0 clean
     end, 1 damage at the offset, 2 a record cut by ``end``, 3 the footer read)."""
-    k, _, _ = _walk_pass(buf, start, end, np.empty((0, 5), np.int64), False)
-    out = np.zeros((k, 5), np.int64)
-    k, reached, status = _walk_pass(buf, start, end, out, True)
-    return out[:k], int(reached), int(status)
+    return walk_records(_walk_pass, buf, start, end, 5)
 
 
 def _string(b: bytes, i: int) -> tuple[str, int]:

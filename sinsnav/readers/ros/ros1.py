@@ -18,7 +18,7 @@ from ...limits import Budget, decompress
 from ...types import (
     LogStream,
 )
-from ..common import Notes
+from ..common import Notes, walk_records
 from .decode import (
     DAMAGE_ERRORS,
     FORMAT_ROS1,
@@ -63,13 +63,9 @@ def _walk_ros1(buf: np.ndarray, start: int, end: int) -> tuple[np.ndarray, int, 
     Returns ((k, 8) int64 rows of op, conn, sec, nsec, header offset, header length, data
     offset, data length, one per record; a record cut by ``end`` whose header is complete is
     the last row), the offset reached and a status: 0 clean end, 1 a malformed record at the
-    offset, 2 a record cut by ``end``. Two passes (count, then fill): growing the array inside
-    the compiled loop would cost seconds of compilation.
+    offset, 2 a record cut by ``end``.
     """
-    k, _, _ = _walk_ros1_pass(buf, start, end, np.empty((0, 8), np.int64), False)
-    out = np.empty((k, 8), np.int64)
-    k, reached, status = _walk_ros1_pass(buf, start, end, out, True)
-    return out[:k], int(reached), int(status)
+    return walk_records(_walk_ros1_pass, buf, start, end, 8)
 
 
 @njit(cache=True)
