@@ -44,7 +44,12 @@ REAL = [
 
 def _factors(res) -> str:
     b = res.summary.get("imu_noise_scale")
-    return "-" if b is None else f"{b['gyro_scale']:g}/{b['accel_scale']:g}"
+    if b is None:
+        return "-"
+    return (
+        f"{b['gyro_scale']:g}, {b['gyro_bias_scale']:g} / {b['accel_scale']:g}, "
+        f"{b['accel_bias_scale']:g} ({len(b['scales_tried'])} runs)"
+    )
 
 
 def sim_row(case: str, model: str, res, sim) -> str:
@@ -65,7 +70,10 @@ def sim_row(case: str, model: str, res, sim) -> str:
 
 
 def simulated(cases: list[str]) -> None:
-    print("| flight | model | pos m | vel m/s | roll/pitch/yaw ' | in 3 sd | factors gyro/accel |")
+    print(
+        "| flight | model | pos m | vel m/s | roll/pitch/yaw ' | in 3 sd | "
+        "factors gyro white, bias / accel white, bias |"
+    )
     print("|---" * 7 + "|")
     for case in cases:
         name, seed = case.split(":")
@@ -109,7 +117,8 @@ def _track(st, sol) -> str:
 
 def real() -> None:
     print(
-        "| log | factors gyro/accel | roll/pitch/yaw off onboard, deg: without / with | "
+        "| log | factors gyro white, bias / accel white, bias | "
+        "roll/pitch/yaw off onboard, deg: without / with | "
         "track off GNSS m: without / with |"
     )
     print("|---" * 4 + "|")

@@ -149,10 +149,11 @@ def _report(rec, quiet: bool, single: bool) -> None:
     "learn_imu",
     default=False,
     show_default=True,
-    help="Learn the IMU's noise level (gyro and accelerometer, each a factor on the "
-    "config's or preset's noise keys) from the GNSS innovations of forward runs, where "
-    "the config does not set it, never below the noise of the log's rest (a log without "
-    "one is not learned; the summary's imu_noise_scale).",
+    help="Learn the IMU's noise level (the gyro's and the accelerometer's white noise and "
+    "biases, each a factor on the config's or preset's noise keys) from the GNSS "
+    "innovations of forward runs, where the config does not set it, never below what the "
+    "log's rest measures (a log without one is not learned; the summary's "
+    "imu_noise_scale).",
 )
 @click.option(
     "--vehicle",

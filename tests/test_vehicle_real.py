@@ -18,6 +18,7 @@ import pytest
 
 from sinsnav.geo import earth
 from sinsnav.nav import inputs
+from sinsnav.options import ProcessOptions
 from sinsnav.pipeline import process_stream, resolve_config
 from sinsnav.readers import read_log
 
@@ -92,8 +93,9 @@ def test_husky_yaw_follows_the_gnss_course(husky):
     assert inside >= INSIDE_MIN
 
 
-def test_husky_vertical_gyro_bias_stays_near_its_at_rest_reading(husky):
-    st, res = husky
+def vertical_gyro_off(st, res):
+    """(the vertical gyro's at-rest reading rad/s, the smoothed bias about the down axis
+    rad/s, their difference deg/h)."""
     inp = inputs.prepare(st, resolve_config(st))
     down = -inp.imu.accel[inp.rest].mean(axis=0)
     down /= np.linalg.norm(down)
@@ -101,7 +103,12 @@ def test_husky_vertical_gyro_bias_stays_near_its_at_rest_reading(husky):
     earth_down = -earth.OMEGA_IE * math.sin(lat)  # the Earth's rate about the local down
     at_rest = float(inp.imu.gyro[inp.rest].mean(axis=0) @ down) - earth_down
     est = res.smoothed.gyro_drift @ down
-    off = np.degrees(np.abs(est - at_rest)) * 3600.0
+    return at_rest, est, np.degrees(np.abs(est - at_rest)) * 3600.0
+
+
+def test_husky_vertical_gyro_bias_stays_near_its_at_rest_reading(husky):
+    st, res = husky
+    at_rest, est, off = vertical_gyro_off(st, res)
     print(
         f"Husky vertical gyro: at rest {math.degrees(at_rest) * 3600:.1f} deg/h, smoothed "
         f"bias median {np.degrees(np.median(est)) * 3600:.1f} deg/h, off by up to "
@@ -109,6 +116,27 @@ def test_husky_vertical_gyro_bias_stays_near_its_at_rest_reading(husky):
     )
     # without the vehicle's constraints the smoother put it at -3000 deg/h (the issue)
     assert np.median(off) < GYRO_OFF_MAX_DEG_H
+
+
+def test_husky_with_the_imu_noise_learned(husky):
+    """``--learn-imu`` on the bag: the gyro's biases learned at 0.025 of the preset (its
+    turn-on sd bounded by a third of its rate at rest), the white noise kept. Measured: yaw
+    from the course 4.13 deg median, the vertical gyro bias 58 deg/h from its at-rest reading
+    (issue 11's 5 deg and 100 deg/h), but yaw inside 3 sd 0.673 (0.95 asked; 0.726 without)."""
+    st, _ = husky
+    res = process_stream(st, resolve_config(st), ProcessOptions(learn_imu=True))
+    block = res.summary["imu_noise_scale"]
+    assert block["gyro_bias_scale"] < 0.1 and block["gyro_scale"] == 1.0
+    r = course_fits(st, res.smoothed)
+    err = np.abs(r[:, 0])
+    med = float(np.median(err))
+    inside = float(np.mean(err <= 3 * np.hypot(r[:, 1], r[:, 2])))
+    _, _, off = vertical_gyro_off(st, res)
+    print(
+        f"Husky --learn-imu: median {med:.2f} deg, inside {inside:.3f}, gyro {np.median(off):.1f}"
+    )
+    assert med < 5.0 and np.median(off) < 100.0
+    assert inside >= 0.65  # a regression bound on what is reached, not the target
 
 
 def test_magnetometer_hover_yaw_agrees_with_the_onboard_estimator(real_log):

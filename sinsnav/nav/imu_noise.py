@@ -9,27 +9,32 @@ attitude its jitter (simulated MEMS flights: velocity RMS 2x, yaw 2-3x the datas
 What the log says about the IMU's noise is in how well the filter predicts the GNSS fixes: a
 model that is too wide predicts them with sds larger than their scatter, one too tight with
 sds smaller, and the Gaussian likelihood of the innovations, ``sum(log S + nu^2 / S)``, is
-lowest in between (maximum-likelihood identification from the innovations). So the gyro's
-and the accelerometer's noise keys (white noise, bias instability, turn-on bias, scaled
-together per sensor; the correlation times kept) are scaled by factors on a grid of
-half-decades below the prior, :data:`SCALES`, chosen by a coordinate search from the prior:
-each step runs the filter forward (no smoother) with the neighbours of the best pair so far
-and moves to the best, until none is better or :data:`MAX_RUNS` runs are spent. Every GNSS
-innovation counts, accepted or not (leaving out those the gate refuses would reward a model
-that refuses more), each term bounded at :data:`Z2_CAP` so that a glitch does not decide.
+lowest in between (maximum-likelihood identification from the innovations). So four groups of
+noise keys (:data:`GROUPS`: each sensor's white noise, and its bias instability with its
+turn-on bias; the correlation times kept) are scaled by factors on a grid of half-decades below
+the prior, :data:`SCALES`, with each group's floor (below) as its last point, chosen by a
+coordinate search from the prior: all groups a step down together while that is better, then
+a line search along each group in turn (each step a forward run, no smoother), until none
+moves or :data:`MAX_RUNS` runs are spent. The white noise and the biases have factors of their
+own because grades differ in different ratios: against the preset a tactical gyro's white
+noise is 100x lower and its turn-on bias 2000x (one factor per sensor left the simulated
+tactical flights' velocity 23-25 % and attitude 40-250 % off their datasheet runs'). Every
+GNSS innovation counts, accepted or not (leaving out those the gate refuses would reward a
+model that refuses more), each term bounded at :data:`Z2_CAP` so that a glitch does not
+decide.
 
 The likelihood cannot see what the GNSS does not observe (heading in a hover): alone it keeps
 preferring tighter models there until the filter breaks, and a scale below the truth makes
 the unobserved heading's sd too small (on the real logs: a SITL copter's yaw 5 deg further
 off its onboard estimate, a PX4 hover's pitch 0.7 deg). So the search is bounded from below
-by what the log measures: the white noise of its quietest rest stretch
-(:mod:`sinsnav.analysis.sensor_model`, the config's ``learned`` figures), which motion only
-adds to. No factor takes the gyro's angle random walk or the accelerometer's velocity random
-walk below that, nor the gyro's turn-on bias sd below a third of the largest mean rate at
+by what the log measures at its quietest rest stretch (:mod:`sinsnav.analysis.sensor_model`,
+the config's ``learned`` figures; :func:`lowest_factors`): no white noise below the rest's,
+which motion only adds to; no gyro turn-on bias sd below a third of the largest mean rate at
 that rest (the gyro's offset then, which the prior must allow within 3 sd: white noise says
-nothing about it, and a MEMS gyro quiet at rest can still be 0.5 deg/s off); a log without a
-rest stretch of :data:`~sinsnav.analysis.sensor_model.MIN_REST_S` is not learned. The scales
-never go above the prior (it is the wide end).
+nothing about it, and a MEMS gyro quiet at rest can still be 0.5 deg/s off); no accelerometer
+bias below the accelerometer's white-noise floor (nothing at rest tells its bias from the
+tilt). A log without a rest stretch of :data:`~sinsnav.analysis.sensor_model.MIN_REST_S` is
+not learned. The scales never go above the prior (it is the wide end).
 """
 
 from __future__ import annotations
@@ -48,9 +53,19 @@ from .segments import Solved, solve_all
 
 GYRO_KEYS = ("gyro_arw_deg_rt_h", "gyro_bias_sd_deg_h", "gyro_turn_on_sd_deg_h")
 ACCEL_KEYS = ("accel_vrw_m_s_rt_h", "accel_bias_sd_mg", "accel_turn_on_sd_mg")
-#: the factors tried on the prior's noise keys, half-decades down from it
-SCALES = (1.0, 0.3, 0.1, 0.03, 0.01, 0.003)
-MAX_RUNS = 8  # forward runs of the search, besides the first (at the prior)
+#: the four factors searched, and the noise keys each scales: a sensor's white noise apart
+#: from its biases (their levels differ by grade in different ratios: a tactical gyro is 100x
+#: quieter than the preset in white noise and 2000x in turn-on bias)
+GROUPS: dict[str, tuple[str, ...]] = {
+    "gyro_white": GYRO_KEYS[:1],
+    "gyro_bias": GYRO_KEYS[1:],
+    "accel_white": ACCEL_KEYS[:1],
+    "accel_bias": ACCEL_KEYS[1:],
+}
+#: the factors tried on the prior's noise keys, half-decades down from it (each group's floor
+#: from the rest, :func:`lowest_factors`, is tried too)
+SCALES = (1.0, 0.3, 0.1, 0.03, 0.01, 0.003, 0.001)
+MAX_RUNS = 16  # forward runs of the search, besides the first (at the prior)
 SPAN_S = 300.0  # the search's runs cover at most this much of the log (s)
 Z2_CAP = 25.0  # a normalised innovation's square counts at most this much
 SOURCES = ("gnss_pos", "gnss_vel")
@@ -58,30 +73,46 @@ MIN_INNOVATIONS = 50  # fewer GNSS innovations: nothing learned
 LEARNABLE = ("default", "preset")  # config sources whose keys may be learned (prefixes)
 TURN_ON_SIGMAS = 3.0  # the gyro's offset at rest must lie within this many turn-on sds
 
+Factors = dict[str, float]
+PRIOR: Factors = dict.fromkeys(GROUPS, 1.0)
+
 
 @dataclass
 class ImuNoise:
-    """The factors chosen for the gyro and accelerometer noise keys, where they apply
-    (``learned``: the keys scaled), and the search: (gyro, accel, score) of every run."""
+    """The factors chosen for each group of noise keys (:data:`GROUPS`), where they apply
+    (``learned``: the keys scaled), the floors from the rest, and the search: (factors,
+    score) of every run."""
 
-    gyro: float = 1.0
-    accel: float = 1.0
+    factors: Factors = field(default_factory=lambda: dict(PRIOR))
     keys: tuple[str, ...] = ()
-    runs: list[tuple[float, float, float]] = field(default_factory=list)
+    runs: list[tuple[Factors, float]] = field(default_factory=list)
     innovations: int = 0
     reason: str = ""
+    floors: Factors = field(default_factory=dict)
 
     def learned(self) -> bool:
-        return bool(self.keys) and (self.gyro != 1.0 or self.accel != 1.0)
+        return bool(self.keys) and any(f != 1.0 for f in self.factors.values())
 
     def to_dict(self) -> dict[str, Any]:
+        f = self.factors
         return {
-            "gyro_scale": self.gyro,
-            "accel_scale": self.accel,
+            "gyro_scale": f["gyro_white"],  # the white noise's factor (angle random walk)
+            "gyro_bias_scale": f["gyro_bias"],  # bias instability and turn-on bias
+            "accel_scale": f["accel_white"],  # velocity random walk
+            "accel_bias_scale": f["accel_bias"],
             "keys": list(self.keys),
+            "groups": {g: list(k) for g, k in GROUPS.items()},
+            "floors": {g: round(v, 5) for g, v in self.floors.items()},
             "method": "maximum likelihood of the GNSS innovations on forward runs",
             "scales_tried": [
-                {"gyro": g, "accel": a, "score": round(s, 5)} for g, a, s in self.runs
+                {
+                    "gyro": r["gyro_white"],
+                    "gyro_bias": r["gyro_bias"],
+                    "accel": r["accel_white"],
+                    "accel_bias": r["accel_bias"],
+                    "score": round(sc, 5),
+                }
+                for r, sc in self.runs
             ],
             "innovations": self.innovations,
             "reason": self.reason,
@@ -96,21 +127,49 @@ def learnable_keys(cfg: SensorConfig) -> tuple[str, ...]:
     )
 
 
-def lowest_factors(cfg: SensorConfig) -> tuple[float, float] | None:
-    """The smallest factors the gyro's and the accelerometer's noise may take: those that
-    bring their angle / velocity random walk to what the log's quietest rest measured, and
-    the gyro's turn-on sd to a third of its largest mean rate there (``cfg.learned``,
-    :func:`sinsnav.analysis.sensor_model.learn`); None without a rest."""
+def lowest_factors(cfg: SensorConfig) -> Factors | None:
+    """The smallest factor each group may take (``cfg.learned``,
+    :func:`sinsnav.analysis.sensor_model.learn`); None without a rest:
+
+    - the white noise: what the log's quietest rest measured (motion only adds to it);
+    - the gyro's biases: its turn-on sd no lower than a third of the largest mean rate at
+      that rest (the gyro's offset then, which white noise says nothing about);
+    - the accelerometer's biases: the accelerometer's white-noise floor. At rest its bias
+      cannot be told from the tilt, so nothing measures it; the white noise says the
+      sensor's grade, and no grade has biases quieter against the preset than its noise.
+    """
     arw = cfg.learned.get("gyro_arw_deg_rt_h")
     vrw = cfg.learned.get("accel_vrw_m_s_rt_h")
     if arw is None or vrw is None:
         return None
-    gyro = float(arw) / cfg.imu.gyro_arw_deg_rt_h
+    gyro_white = min(1.0, float(arw) / cfg.imu.gyro_arw_deg_rt_h)
+    accel_white = min(1.0, float(vrw) / cfg.imu.accel_vrw_m_s_rt_h)
     rate = cfg.learned.get("gyro_rest_rate_deg_h")
     if rate:  # the offset at rest within TURN_ON_SIGMAS of the scaled turn-on sd
         offset = max(abs(float(r)) for r in rate)
-        gyro = max(gyro, offset / (TURN_ON_SIGMAS * cfg.imu.gyro_turn_on_sd_deg_h))
-    return gyro, float(vrw) / cfg.imu.accel_vrw_m_s_rt_h
+        gyro_bias = min(1.0, offset / (TURN_ON_SIGMAS * cfg.imu.gyro_turn_on_sd_deg_h))
+    else:
+        gyro_bias = gyro_white
+    return {
+        "gyro_white": gyro_white,
+        "gyro_bias": gyro_bias,
+        "accel_white": accel_white,
+        "accel_bias": accel_white,
+    }
+
+
+def grid(lowest: float) -> tuple[float, ...]:
+    """The factors a group may take, from the prior down: :data:`SCALES` clearly above its
+    floor (by more than half a half-decade), then the floor itself (rounded up to 3
+    digits: never below what the rest measured)."""
+    if lowest >= 1.0:
+        return (1.0,)
+    unit = 10.0 ** (math.floor(math.log10(lowest)) - 2)
+    floor = math.ceil(round(lowest / unit, 6)) * unit
+    floor = float(f"{floor:.3g}")
+    if floor >= 1.0:
+        return (1.0,)
+    return (1.0, *(f for f in SCALES[1:] if f > 1.5 * floor), floor)
 
 
 def score(solved: Solved) -> tuple[float, int]:
@@ -136,16 +195,16 @@ def score(solved: Solved) -> tuple[float, int]:
     return float(np.mean(2.0 * np.log(sd[ok]) + np.minimum(z[ok] ** 2, Z2_CAP))), n
 
 
-def scaled(cfg: SensorConfig, gyro: float, accel: float, keys: tuple[str, ...]) -> SensorConfig:
-    """``cfg`` with the noise ``keys`` of the gyro scaled by ``gyro``, the accelerometer's
-    by ``accel`` (their sources ``learned``)."""
+def scaled(cfg: SensorConfig, factors: Factors, keys: tuple[str, ...]) -> SensorConfig:
+    """``cfg`` with the noise ``keys`` of each group of :data:`GROUPS` scaled by its factor
+    (their sources ``learned``); a group absent from ``factors`` is kept."""
     imu = dataclasses.asdict(cfg.imu)
     sources = dict(cfg.sources)
-    for k in keys:
-        f = gyro if k in GYRO_KEYS else accel
-        if f != 1.0:
-            imu[k] = imu[k] * f
-            sources[f"imu.{k}"] = "learned"
+    for g, f in factors.items():
+        for k in GROUPS[g]:
+            if k in keys and f != 1.0:
+                imu[k] = imu[k] * f
+                sources[f"imu.{k}"] = "learned"
     return dataclasses.replace(cfg, imu=ImuModel(**imu), sources=sources)
 
 
@@ -167,46 +226,63 @@ def learn(
         else:
             why = "no rest stretch measures the IMU's white noise: nothing bounds it from below"
         return ImuNoise(reason=why), []
-    allowed = [[k for k, f in enumerate(SCALES) if f >= lowest[j] or k == 0] for j in range(2)]
-    if allowed == [[0], [0]]:  # no run to make: the prior is already at the rest's floor
+    names = tuple(GROUPS)
+    # a group none of whose keys is learnable stays at the prior
+    grids = [grid(lowest[g]) if set(GROUPS[g]) & set(keys) else (1.0,) for g in names]
+    floors = {g: grids[j][-1] for j, g in enumerate(names)}
+    if all(len(gr) == 1 for gr in grids):  # no run to make: the prior is the rest's floor
         why = "the log's rest is as noisy as the prior allows: no lower level to try"
-        return ImuNoise(reason=why), []
+        return ImuNoise(reason=why, floors=floors), []
     first = solve_all(inp, cfg, filter_dt, smooth=False, span_s=SPAN_S)
     base, n = score(first)
     made = [first]
     if n < MIN_INNOVATIONS:
-        return ImuNoise(innovations=n, reason=f"{n} GNSS innovations: too few"), made
-    scores: dict[tuple[int, int], float] = {(0, 0): base}
+        why = f"{n} GNSS innovations: too few"
+        return ImuNoise(innovations=n, reason=why, floors=floors), made
+    Point = tuple[int, ...]
+    start: Point = (0,) * len(names)
+    scores: dict[Point, float] = {start: base}
 
-    def run(p: tuple[int, int]) -> float:
+    def factors(p: Point) -> Factors:
+        return {g: grids[j][p[j]] for j, g in enumerate(names)}
+
+    def run(p: Point) -> float:
         if p not in scores:
-            c = scaled(cfg, SCALES[p[0]], SCALES[p[1]], keys)
+            c = scaled(cfg, factors(p), keys)
             made.append(
                 solve_all(inp, c, filter_dt, start=first, smooth=False, from_smoothed=False)
             )
             scores[p] = score(made[-1])[0]
         return scores[p]
 
-    def ok(p: tuple[int, int]) -> bool:
-        return p[0] in allowed[0] and p[1] in allowed[1]
+    def step(p: Point, j: int | None, d: int) -> Point | None:
+        """``p`` moved by ``d`` along group ``j`` (None: every group that can move)."""
+        q = tuple(
+            min(max(i + (d if j is None or j == k else 0), 0), len(grids[k]) - 1)
+            for k, i in enumerate(p)
+        )
+        return q if q != p else None
 
-    best = (0, 0)
-    # both sensors together first (an IMU's gyro and accelerometer are usually of one grade),
-    # then each alone, one step at a time from the best so far
-    while ok((best[0] + 1, best[1] + 1)) and len(made) <= MAX_RUNS:
-        nxt = (best[0] + 1, best[1] + 1)
-        if run(nxt) >= scores[best]:
-            break
+    def spare() -> bool:
+        return len(made) <= MAX_RUNS
+
+    best = start
+    # every group down together first (an IMU's keys are usually of one grade), then each
+    # group alone (a line search along it, down first), in turn until none moves
+    while spare() and (nxt := step(best, None, 1)) is not None and run(nxt) < scores[best]:
         best = nxt
-    while len(made) <= MAX_RUNS:
-        g, a = best
-        steps = ((1, 0), (0, 1), (-1, 0), (0, -1))
-        todo = [(g + dg, a + da) for dg, da in steps if ok((g + dg, a + da))]
-        for p in [p for p in todo if p not in scores][: MAX_RUNS + 1 - len(made)]:
-            run(p)
-        nxt = min(scores, key=lambda p: scores[p])
-        if nxt == best:
-            break
-        best = nxt
-    runs = [(SCALES[g], SCALES[a], s) for (g, a), s in scores.items()]
-    return ImuNoise(SCALES[best[0]], SCALES[best[1]], keys, runs, n), made
+    moved = True
+    while moved and spare():
+        moved = False
+        for j in range(len(names)):
+            for d in (1, -1):
+                went = False
+                while spare() and (nxt := step(best, j, d)) is not None:
+                    if run(nxt) >= scores[best]:
+                        break
+                    best, went = nxt, True
+                if went:
+                    moved = True
+                    break
+    runs = [(factors(p), s) for p, s in scores.items()]
+    return ImuNoise(factors(best), keys, runs, n, floors=floors), made

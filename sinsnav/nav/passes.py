@@ -110,7 +110,7 @@ def solve(
     learn_runs: list[Solved] = []
     if learn_imu:
         imu, learn_runs = imu_noise.learn(inp, cfg, filter_dt)
-        cfg = imu_noise.scaled(cfg, imu.gyro, imu.accel, imu.keys)
+        cfg = imu_noise.scaled(cfg, imu.factors, imu.keys)
     learn_noise = passes > 1 and _learns(cfg)
     # one pass: the first run is the solution where the errors are white (no extra cost)
     first = segments.solve_all(inp, cfg, filter_dt, progress, smooth=not learn_noise)

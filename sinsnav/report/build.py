@@ -144,11 +144,18 @@ def imu_noise_row(s: dict[str, Any]) -> tuple[str, str] | None:
         return None
     if b.get("reason"):
         return ("IMU noise learned", f"not learned: {b['reason']}")
+
+    def sensor(name: str, key: str) -> str:
+        white, bias = b.get(f"{key}_scale", 1), b.get(f"{key}_bias_scale")
+        if bias is None:  # a summary from before the biases had a factor of their own
+            return f"{name} x{white:g}"
+        return f"{name} white noise x{white:g}, biases x{bias:g}"
+
     return (
         "IMU noise learned",
-        f"gyro x{b.get('gyro_scale', 1):g}, accelerometer x{b.get('accel_scale', 1):g} of the "
-        f"prior's noise, by the GNSS innovations' likelihood over "
-        f"{len(b.get('scales_tried', []))} forward runs",
+        f"{sensor('gyro', 'gyro')}; {sensor('accelerometer', 'accel')} of the prior's noise, "
+        f"by the GNSS innovations' likelihood over {len(b.get('scales_tried', []))} forward "
+        "runs",
     )
 
 

@@ -32,13 +32,21 @@ def test_only_keys_nobody_set_are_learned_and_scaled(short):
     given = resolve_config(short.stream, DEFAULT_OPTIONS, {"imu": {"gyro_arw_deg_rt_h": 0.5}})
     assert "gyro_arw_deg_rt_h" not in imu_noise.learnable_keys(given)
     assert imu_noise.learnable_keys(resolve(short.config)) == ()  # the datasheet config
-    s = imu_noise.scaled(cfg, 0.1, 0.3, imu_noise.learnable_keys(cfg))
+    f = {"gyro_white": 0.1, "gyro_bias": 0.01, "accel_white": 0.3, "accel_bias": 0.03}
+    s = imu_noise.scaled(cfg, f, imu_noise.learnable_keys(cfg))
     assert s.imu.gyro_arw_deg_rt_h == pytest.approx(cfg.imu.gyro_arw_deg_rt_h * 0.1)
-    assert s.imu.accel_bias_sd_mg == pytest.approx(cfg.imu.accel_bias_sd_mg * 0.3)
+    assert s.imu.gyro_bias_sd_deg_h == pytest.approx(cfg.imu.gyro_bias_sd_deg_h * 0.01)
+    assert s.imu.gyro_turn_on_sd_deg_h == pytest.approx(cfg.imu.gyro_turn_on_sd_deg_h * 0.01)
+    assert s.imu.accel_vrw_m_s_rt_h == pytest.approx(cfg.imu.accel_vrw_m_s_rt_h * 0.3)
+    assert s.imu.accel_bias_sd_mg == pytest.approx(cfg.imu.accel_bias_sd_mg * 0.03)
+    assert s.imu.accel_turn_on_sd_mg == pytest.approx(cfg.imu.accel_turn_on_sd_mg * 0.03)
     assert s.imu.gyro_bias_tau_s == cfg.imu.gyro_bias_tau_s  # correlation times kept
     assert s.sources["imu.gyro_arw_deg_rt_h"] == "learned"
     assert s.sources["imu.gyro_bias_tau_s"] == cfg.sources["imu.gyro_bias_tau_s"]
-    assert imu_noise.scaled(cfg, 1.0, 1.0, NOISE_KEYS) == cfg
+    assert imu_noise.scaled(cfg, imu_noise.PRIOR, NOISE_KEYS) == cfg
+    # a key the config sets is not scaled, whatever its group's factor
+    kept = imu_noise.scaled(given, f, imu_noise.learnable_keys(given))
+    assert kept.imu.gyro_arw_deg_rt_h == 0.5
 
 
 def test_a_quiet_imu_without_a_config_gets_the_velocity_of_its_datasheet(short):
@@ -58,10 +66,11 @@ def test_a_quiet_imu_without_a_config_gets_the_velocity_of_its_datasheet(short):
     v_cfg, v_def, v_learn = (_vel_rms(r, short) for r in (with_config, default, learned))
     assert v_learn < 0.6 * v_def
     assert v_learn < 1.15 * v_cfg
-    # the scores the search saw: the chosen pair is the lowest, the prior's is there
-    runs = {(r["gyro"], r["accel"]): r["score"] for r in block["scales_tried"]}
-    assert (1.0, 1.0) in runs
-    assert min(runs, key=runs.get) == (block["gyro_scale"], block["accel_scale"])
+    # the scores the search saw: the chosen factors are the lowest, the prior's is there
+    names = ("gyro", "gyro_bias", "accel", "accel_bias")
+    runs = {tuple(r[k] for k in names): r["score"] for r in block["scales_tried"]}
+    assert (1.0, 1.0, 1.0, 1.0) in runs
+    assert min(runs, key=runs.get) == tuple(block[f"{k}_scale"] for k in names)
     assert "imu_noise_scale" not in default.summary
 
 
@@ -79,13 +88,20 @@ def test_the_rest_stretch_bounds_the_search_from_below(short):
     import dataclasses
 
     cfg = resolve_config(short.stream)
-    g_min, a_min = imu_noise.lowest_factors(cfg)
-    assert 0 < g_min < 1 and 0 < a_min < 1  # short's MEMS IMU is quieter than the preset
+    lowest = imu_noise.lowest_factors(cfg)
+    assert all(0 < v < 1 for v in lowest.values())  # short's MEMS IMU is quieter than the preset
+    assert lowest["accel_bias"] == lowest["accel_white"]
     inp = inputs.prepare(short.stream, cfg)
     noise, _ = imu_noise.learn(inp, cfg)
-    for g, a, _ in noise.runs:
-        assert (g >= g_min or g == 1.0) and (a >= a_min or a == 1.0)
-    assert noise.gyro * cfg.imu.gyro_arw_deg_rt_h >= cfg.learned["gyro_arw_deg_rt_h"]
+    assert len(noise.runs) > 4
+    for factors, _ in noise.runs:
+        assert all(factors[g] >= lowest[g] for g in imu_noise.GROUPS)
+    f = noise.factors
+    assert f["gyro_white"] * cfg.imu.gyro_arw_deg_rt_h >= cfg.learned["gyro_arw_deg_rt_h"]
+    assert f["accel_white"] * cfg.imu.accel_vrw_m_s_rt_h >= cfg.learned["accel_vrw_m_s_rt_h"]
+    # each floor is itself a point of its grid (the rest's figure, not the half-decade above)
+    assert imu_noise.grid(0.04953) == (1.0, 0.3, 0.1, 0.0496)
+    assert imu_noise.grid(0.8953) == (1.0, 0.896) and imu_noise.grid(1.2) == (1.0,)
     no_rest = dataclasses.replace(cfg, learned={"why_not": "no rest stretch of 5 s or more"})
     assert imu_noise.lowest_factors(no_rest) is None
     noise, runs = imu_noise.learn(inp, no_rest)
@@ -96,21 +112,21 @@ def test_the_report_says_what_was_learned():
     from sinsnav.report.build import imu_noise_row
 
     assert imu_noise_row({}) is None  # a run without --learn-imu
-    row = imu_noise_row(
-        {
-            "imu_noise_scale": {
-                "gyro_scale": 0.1,
-                "accel_scale": 0.3,
-                "scales_tried": [{}, {}, {}],
-                "reason": "",
-            }
-        }
-    )
-    assert row == (
+    block = {
+        "gyro_scale": 0.1,
+        "gyro_bias_scale": 0.01,
+        "accel_scale": 0.3,
+        "accel_bias_scale": 0.03,
+        "scales_tried": [{}, {}, {}],
+        "reason": "",
+    }
+    assert imu_noise_row({"imu_noise_scale": block}) == (
         "IMU noise learned",
-        "gyro x0.1, accelerometer x0.3 of the prior's noise, by the GNSS innovations' "
-        "likelihood over 3 forward runs",
+        "gyro white noise x0.1, biases x0.01; accelerometer white noise x0.3, biases x0.03 of "
+        "the prior's noise, by the GNSS innovations' likelihood over 3 forward runs",
     )
+    old = {k: v for k, v in block.items() if "bias" not in k}  # an older summary
+    assert imu_noise_row({"imu_noise_scale": old})[1].startswith("gyro x0.1; accelerometer x0.3 ")
     row = imu_noise_row({"imu_noise_scale": {"reason": "the config sets the IMU noise"}})
     assert row == ("IMU noise learned", "not learned: the config sets the IMU noise")
 
@@ -122,23 +138,27 @@ def test_a_gyro_offset_at_rest_keeps_the_turn_on_bias_wide(short):
     import dataclasses
 
     cfg = resolve_config(short.stream)
-    g_noise, a_noise = imu_noise.lowest_factors(cfg)
+    plain = imu_noise.lowest_factors(cfg)
     offset = dict(cfg.learned, gyro_rest_rate_deg_h=[10.0, -1800.0, 5.0])
-    g, a = imu_noise.lowest_factors(dataclasses.replace(cfg, learned=offset))
-    assert g == pytest.approx(1800.0 / (3.0 * cfg.imu.gyro_turn_on_sd_deg_h)) and g > g_noise
-    assert a == a_noise
-    small = dict(cfg.learned, gyro_rest_rate_deg_h=[1.0, -2.0, 3.0])  # the white noise decides
-    assert imu_noise.lowest_factors(dataclasses.replace(cfg, learned=small))[0] == g_noise
+    low = imu_noise.lowest_factors(dataclasses.replace(cfg, learned=offset))
+    assert low["gyro_bias"] == pytest.approx(1800.0 / (3.0 * cfg.imu.gyro_turn_on_sd_deg_h))
+    assert low["gyro_white"] == plain["gyro_white"] and low["accel_bias"] == plain["accel_bias"]
+    small = dict(cfg.learned, gyro_rest_rate_deg_h=[1.0, -2.0, 3.0])  # a tactical gyro's
+    low = imu_noise.lowest_factors(dataclasses.replace(cfg, learned=small))
+    assert low["gyro_bias"] == pytest.approx(3.0 / (3.0 * cfg.imu.gyro_turn_on_sd_deg_h))
+    assert low["gyro_bias"] < low["gyro_white"]  # the biases are free of the white noise
 
 
 def test_a_rest_as_noisy_as_the_prior_costs_no_run(short):
     """Where the rest's own noise leaves no factor below 1 to try (a vibrating autopilot
-    IMU, such as log 0036's), nothing is run."""
+    IMU) and the gyro's offset at rest keeps its biases at the prior, nothing is run (log
+    0036's rest is 0.9 of the prior's noise: it now tries that floor)."""
     import dataclasses
 
     cfg = resolve_config(short.stream)
-    noisy = dict(cfg.learned, gyro_arw_deg_rt_h=cfg.imu.gyro_arw_deg_rt_h * 0.9)
-    noisy["accel_vrw_m_s_rt_h"] = cfg.imu.accel_vrw_m_s_rt_h * 0.9
+    noisy = dict(cfg.learned, gyro_arw_deg_rt_h=cfg.imu.gyro_arw_deg_rt_h * 1.1)
+    noisy["accel_vrw_m_s_rt_h"] = cfg.imu.accel_vrw_m_s_rt_h * 1.1
+    noisy["gyro_rest_rate_deg_h"] = [0.0, 3.5 * cfg.imu.gyro_turn_on_sd_deg_h, 0.0]
     inp = inputs.prepare(short.stream, cfg)
     noise, runs = imu_noise.learn(inp, dataclasses.replace(cfg, learned=noisy))
     assert runs == [] and not noise.learned() and "rest" in noise.reason
