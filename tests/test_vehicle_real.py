@@ -119,10 +119,10 @@ def test_husky_vertical_gyro_bias_stays_near_its_at_rest_reading(husky):
 
 
 def test_husky_with_the_imu_noise_learned(husky):
-    """``--learn-imu`` on the bag: the gyro's biases learned at 0.025 of the preset (its
-    turn-on sd bounded by a third of its rate at rest), the white noise kept. Measured: yaw
-    from the course 4.13 deg median, the vertical gyro bias 58 deg/h from its at-rest reading
-    (issue 11's 5 deg and 100 deg/h), but yaw inside 3 sd 0.673 (0.95 asked; 0.726 without)."""
+    """``--learn-imu`` on the bag: the gyro's biases learned at 0.0375 of the preset (the
+    floor its offset at rest sets), the white noise kept. Measured: yaw from the course 4.26
+    deg median, the vertical gyro bias 38 deg/h from its at-rest reading (issue 11's 5 deg and
+    100 deg/h), but yaw inside 3 sd 0.679 (0.95 asked; 0.726 without)."""
     st, _ = husky
     res = process_stream(st, resolve_config(st), ProcessOptions(learn_imu=True))
     block = res.summary["imu_noise_scale"]

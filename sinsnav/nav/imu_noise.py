@@ -14,8 +14,10 @@ noise keys (:data:`GROUPS`: each sensor's white noise, and its bias instability 
 turn-on bias; the correlation times kept) are scaled by factors on a grid of half-decades below
 the prior, :data:`SCALES`, with each group's floor (below) as its last point, chosen by a
 coordinate search from the prior: all groups a step down together while that is better, then
-a line search along each group in turn (each step a forward run, no smoother), until none
-moves or :data:`MAX_RUNS` runs are spent. The white noise and the biases have factors of their
+a line search along each group in turn, until none moves or :data:`MAX_RUNS` runs are spent.
+Each step is a forward run (no smoother) over the log's opening (:func:`span_s`), aligned with
+its own model (the start covariance of the biases is the candidate's, as in the solution it
+would give). The white noise and the biases have factors of their
 own because grades differ in different ratios: against the preset a tactical gyro's white
 noise is 100x lower and its turn-on bias 2000x (one factor per sensor left the simulated
 tactical flights' velocity 23-25 % and attitude 40-250 % off their datasheet runs'). Every
@@ -29,9 +31,10 @@ the unobserved heading's sd too small (on the real logs: a SITL copter's yaw 5 d
 off its onboard estimate, a PX4 hover's pitch 0.7 deg). So the search is bounded from below
 by what the log measures at its quietest rest stretch (:mod:`sinsnav.analysis.sensor_model`,
 the config's ``learned`` figures; :func:`lowest_factors`): no white noise below the rest's,
-which motion only adds to; no gyro turn-on bias sd below a third of the largest mean rate at
-that rest (the gyro's offset then, which the prior must allow within 3 sd: white noise says
-nothing about it, and a MEMS gyro quiet at rest can still be 0.5 deg/s off); no accelerometer
+which motion only adds to; no gyro bias sd (turn-on and instability together) below the
+maximum-likelihood figure of the gyro's offset at that rest, per axis its norm less the
+Earth's rate over sqrt(3) (white noise says nothing about the offset, and a MEMS gyro quiet at
+rest can still be 0.5 deg/s off; a tactical gyro's offset is the Earth's rate); no accelerometer
 bias below the accelerometer's white-noise floor (nothing at rest tells its bias from the
 tilt). A log without a rest stretch of :data:`~sinsnav.analysis.sensor_model.MIN_REST_S` is
 not learned. The scales never go above the prior (it is the wide end).
@@ -66,12 +69,13 @@ GROUPS: dict[str, tuple[str, ...]] = {
 #: from the rest, :func:`lowest_factors`, is tried too)
 SCALES = (1.0, 0.3, 0.1, 0.03, 0.01, 0.003, 0.001)
 MAX_RUNS = 16  # forward runs of the search, besides the first (at the prior)
-SPAN_S = 300.0  # the search's runs cover at most this much of the log (s)
+MOTION_S = 120.0  # the search's runs cover the log's opening rest and this much after it (s)
+SPAN_MAX_S = 600.0  # and at most this much of the log (s)
 Z2_CAP = 25.0  # a normalised innovation's square counts at most this much
 SOURCES = ("gnss_pos", "gnss_vel")
 MIN_INNOVATIONS = 50  # fewer GNSS innovations: nothing learned
 LEARNABLE = ("default", "preset")  # config sources whose keys may be learned (prefixes)
-TURN_ON_SIGMAS = 3.0  # the gyro's offset at rest must lie within this many turn-on sds
+EARTH_RATE_DEG_H = 15.041  # the Earth's rotation rate, in the gyro's offset at rest
 
 Factors = dict[str, float]
 PRIOR: Factors = dict.fromkeys(GROUPS, 1.0)
@@ -89,6 +93,7 @@ class ImuNoise:
     innovations: int = 0
     reason: str = ""
     floors: Factors = field(default_factory=dict)
+    span_s: float = 0.0  # the log's opening the runs covered
 
     def learned(self) -> bool:
         return bool(self.keys) and any(f != 1.0 for f in self.factors.values())
@@ -104,6 +109,7 @@ class ImuNoise:
             "groups": {g: list(k) for g, k in GROUPS.items()},
             "floors": {g: round(v, 5) for g, v in self.floors.items()},
             "method": "maximum likelihood of the GNSS innovations on forward runs",
+            "span_s": round(self.span_s, 1),
             "scales_tried": [
                 {
                     "gyro": r["gyro_white"],
@@ -132,8 +138,10 @@ def lowest_factors(cfg: SensorConfig) -> Factors | None:
     :func:`sinsnav.analysis.sensor_model.learn`); None without a rest:
 
     - the white noise: what the log's quietest rest measured (motion only adds to it);
-    - the gyro's biases: its turn-on sd no lower than a third of the largest mean rate at
-      that rest (the gyro's offset then, which white noise says nothing about);
+    - the gyro's biases: their sd no lower than the maximum-likelihood sd per axis of the
+      gyro's offset at that rest (its mean rate: the norm less the Earth's rate, over
+      sqrt(3)), which white noise says nothing about; no lower than the grid where the
+      offset is the Earth's rate alone;
     - the accelerometer's biases: the accelerometer's white-noise floor. At rest its bias
       cannot be told from the tilt, so nothing measures it; the white noise says the
       sensor's grade, and no grade has biases quieter against the preset than its noise.
@@ -145,9 +153,10 @@ def lowest_factors(cfg: SensorConfig) -> Factors | None:
     gyro_white = min(1.0, float(arw) / cfg.imu.gyro_arw_deg_rt_h)
     accel_white = min(1.0, float(vrw) / cfg.imu.accel_vrw_m_s_rt_h)
     rate = cfg.learned.get("gyro_rest_rate_deg_h")
-    if rate:  # the offset at rest within TURN_ON_SIGMAS of the scaled turn-on sd
-        offset = max(abs(float(r)) for r in rate)
-        gyro_bias = min(1.0, offset / (TURN_ON_SIGMAS * cfg.imu.gyro_turn_on_sd_deg_h))
+    if rate:  # the gyro's offset at rest, less the Earth's rate it includes
+        offset = max(math.hypot(*(float(r) for r in rate)) - EARTH_RATE_DEG_H, 0.0)
+        prior = math.hypot(cfg.imu.gyro_turn_on_sd_deg_h, cfg.imu.gyro_bias_sd_deg_h)
+        gyro_bias = min(1.0, max(offset / math.sqrt(3.0) / prior, SCALES[-1]))
     else:
         gyro_bias = gyro_white
     return {
@@ -195,6 +204,20 @@ def score(solved: Solved) -> tuple[float, int]:
     return float(np.mean(2.0 * np.log(sd[ok]) + np.minimum(z[ok] ** 2, Z2_CAP))), n
 
 
+def span_s(inp: NavInputs) -> float:
+    """How much of the log the search's runs cover (s): the rest the log starts with (the
+    alignment's), then :data:`MOTION_S` of what follows, where the GNSS innovations say how
+    well the model predicts motion; at most :data:`SPAN_MAX_S`. A fixed span would cover
+    only the ground on a log that waits minutes there, and the likelihood of fixes at rest
+    says nothing of the vibration in flight."""
+    t, rest = inp.imu.t, inp.rest
+    if t.size == 0:
+        return MOTION_S
+    moving = np.flatnonzero(~rest)
+    opening = float(t[moving[0]] - t[0]) if moving.size else float(t[-1] - t[0])
+    return min(opening + MOTION_S, SPAN_MAX_S)
+
+
 def scaled(cfg: SensorConfig, factors: Factors, keys: tuple[str, ...]) -> SensorConfig:
     """``cfg`` with the noise ``keys`` of each group of :data:`GROUPS` scaled by its factor
     (their sources ``learned``); a group absent from ``factors`` is kept."""
@@ -211,8 +234,8 @@ def scaled(cfg: SensorConfig, factors: Factors, keys: tuple[str, ...]) -> Sensor
 def learn(
     inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2
 ) -> tuple[ImuNoise, list[Solved]]:
-    """The factors (see the module), from forward runs over the first :data:`SPAN_S`
-    seconds of the log. Returns them and the runs made."""
+    """The factors (see the module), from forward runs over the log's opening
+    (:func:`span_s`). Returns them and the runs made."""
     keys = learnable_keys(cfg)
     if not keys:
         return ImuNoise(reason="the config sets the IMU noise"), []
@@ -233,12 +256,13 @@ def learn(
     if all(len(gr) == 1 for gr in grids):  # no run to make: the prior is the rest's floor
         why = "the log's rest is as noisy as the prior allows: no lower level to try"
         return ImuNoise(reason=why, floors=floors), []
-    first = solve_all(inp, cfg, filter_dt, smooth=False, span_s=SPAN_S)
+    span = span_s(inp)
+    first = solve_all(inp, cfg, filter_dt, smooth=False, span_s=span)
     base, n = score(first)
     made = [first]
     if n < MIN_INNOVATIONS:
-        why = f"{n} GNSS innovations: too few"
-        return ImuNoise(innovations=n, reason=why, floors=floors), made
+        why = f"{n} GNSS innovations in the first {span:.0f} s: too few"
+        return ImuNoise(innovations=n, reason=why, floors=floors, span_s=span), made
     Point = tuple[int, ...]
     start: Point = (0,) * len(names)
     scores: dict[Point, float] = {start: base}
@@ -249,9 +273,9 @@ def learn(
     def run(p: Point) -> float:
         if p not in scores:
             c = scaled(cfg, factors(p), keys)
-            made.append(
-                solve_all(inp, c, filter_dt, start=first, smooth=False, from_smoothed=False)
-            )
+            # each candidate aligned with its own model: the start covariance's biases are
+            # the candidate's, as in the solution it would give
+            made.append(solve_all(inp, c, filter_dt, smooth=False, span_s=span))
             scores[p] = score(made[-1])[0]
         return scores[p]
 
@@ -285,4 +309,4 @@ def learn(
                     moved = True
                     break
     runs = [(factors(p), s) for p, s in scores.items()]
-    return ImuNoise(factors(best), keys, runs, n, floors=floors), made
+    return ImuNoise(factors(best), keys, runs, n, floors=floors, span_s=span), made

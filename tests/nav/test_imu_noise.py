@@ -134,19 +134,34 @@ def test_the_report_says_what_was_learned():
 def test_a_gyro_offset_at_rest_keeps_the_turn_on_bias_wide(short):
     """White noise says nothing about a gyro's offset: a quiet MEMS gyro can still be 0.5
     deg/s off at rest (the real log 0036 reads 1518 deg/h about y). The search keeps the
-    turn-on sd at a third of the largest rate at rest or more."""
+    gyro's bias sd per axis at the offset's maximum-likelihood figure or more: its norm, less
+    the Earth's rate it includes, over sqrt(3)."""
     import dataclasses
+    import math
 
     cfg = resolve_config(short.stream)
+    prior = math.hypot(cfg.imu.gyro_turn_on_sd_deg_h, cfg.imu.gyro_bias_sd_deg_h)
     plain = imu_noise.lowest_factors(cfg)
     offset = dict(cfg.learned, gyro_rest_rate_deg_h=[10.0, -1800.0, 5.0])
     low = imu_noise.lowest_factors(dataclasses.replace(cfg, learned=offset))
-    assert low["gyro_bias"] == pytest.approx(1800.0 / (3.0 * cfg.imu.gyro_turn_on_sd_deg_h))
+    norm = math.sqrt(10.0**2 + 1800.0**2 + 5.0**2)
+    want = (norm - imu_noise.EARTH_RATE_DEG_H) / math.sqrt(3.0) / prior
+    assert low["gyro_bias"] == pytest.approx(want)
     assert low["gyro_white"] == plain["gyro_white"] and low["accel_bias"] == plain["accel_bias"]
-    small = dict(cfg.learned, gyro_rest_rate_deg_h=[1.0, -2.0, 3.0])  # a tactical gyro's
-    low = imu_noise.lowest_factors(dataclasses.replace(cfg, learned=small))
-    assert low["gyro_bias"] == pytest.approx(3.0 / (3.0 * cfg.imu.gyro_turn_on_sd_deg_h))
+    # a tactical gyro's offset is the Earth's rate: nothing bounds its biases but the grid
+    earth = dict(cfg.learned, gyro_rest_rate_deg_h=[-2.0, 1.0, -12.7])
+    low = imu_noise.lowest_factors(dataclasses.replace(cfg, learned=earth))
+    assert low["gyro_bias"] == imu_noise.SCALES[-1]
     assert low["gyro_bias"] < low["gyro_white"]  # the biases are free of the white noise
+    huge = dict(cfg.learned, gyro_rest_rate_deg_h=[0.0, 1e5, 0.0])
+    assert imu_noise.lowest_factors(dataclasses.replace(cfg, learned=huge))["gyro_bias"] == 1.0
+
+
+def test_the_runs_cover_the_opening_rest_and_two_minutes_more(short):
+    inp = inputs.prepare(short.stream, resolve_config(short.stream))
+    moving = inp.imu.t[np.flatnonzero(~inp.rest)[0]] - inp.imu.t[0]
+    assert 30.0 < moving < 120.0  # short stands a minute before take-off
+    assert imu_noise.span_s(inp) == pytest.approx(moving + imu_noise.MOTION_S)
 
 
 def test_a_rest_as_noisy_as_the_prior_costs_no_run(short):
@@ -158,7 +173,7 @@ def test_a_rest_as_noisy_as_the_prior_costs_no_run(short):
     cfg = resolve_config(short.stream)
     noisy = dict(cfg.learned, gyro_arw_deg_rt_h=cfg.imu.gyro_arw_deg_rt_h * 1.1)
     noisy["accel_vrw_m_s_rt_h"] = cfg.imu.accel_vrw_m_s_rt_h * 1.1
-    noisy["gyro_rest_rate_deg_h"] = [0.0, 3.5 * cfg.imu.gyro_turn_on_sd_deg_h, 0.0]
+    noisy["gyro_rest_rate_deg_h"] = [0.0, 3.0 * cfg.imu.gyro_turn_on_sd_deg_h, 0.0]
     inp = inputs.prepare(short.stream, cfg)
     noise, runs = imu_noise.learn(inp, dataclasses.replace(cfg, learned=noisy))
     assert runs == [] and not noise.learned() and "rest" in noise.reason
