@@ -434,7 +434,7 @@ def _update_epoch(
     return _GO_ON
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # candidates of the IMU noise search run in threads
 def _forward_kernel(
     st: np.ndarray,
     fs: np.ndarray,

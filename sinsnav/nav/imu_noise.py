@@ -14,7 +14,9 @@ noise keys (:data:`GROUPS`: each sensor's white noise, and its bias instability 
 turn-on bias; the correlation times kept) are scaled by factors on a grid of half-decades below
 the prior, :data:`SCALES`, with each group's floor (below) as its last point, chosen by a
 coordinate search from the prior: all groups a step down together while that is better, then
-a line search along each group in turn, until none moves or :data:`MAX_RUNS` runs are spent.
+each group's two neighbours scored and a walk along the best of them, until none is better or
+:data:`MAX_RUNS` runs are spent; two runs at a time where there are two cores (the forward
+kernel releases the GIL).
 Each step is a forward run (no smoother) over the log's opening (:func:`span_s`), aligned with
 its own model (the start covariance of the biases is the candidate's, as in the solution it
 would give). The white noise and the biases have factors of their
@@ -42,8 +44,11 @@ not learned. The scales never go above the prior (it is the wide end).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -68,7 +73,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
 #: the factors tried on the prior's noise keys, half-decades down from it (each group's floor
 #: from the rest, :func:`lowest_factors`, is tried too)
 SCALES = (1.0, 0.3, 0.1, 0.03, 0.01, 0.003, 0.001)
-MAX_RUNS = 16  # forward runs of the search, besides the first (at the prior)
+MAX_RUNS = 24  # forward runs of the search, besides the first (at the prior)
 MOTION_S = 120.0  # the search's runs cover the log's opening rest and this much after it (s)
 SPAN_MAX_S = 600.0  # and at most this much of the log (s)
 Z2_CAP = 25.0  # a normalised innovation's square counts at most this much
@@ -123,6 +128,13 @@ class ImuNoise:
             "innovations": self.innovations,
             "reason": self.reason,
         }
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def learnable_keys(cfg: SensorConfig) -> tuple[str, ...]:
@@ -270,14 +282,21 @@ def learn(
     def factors(p: Point) -> Factors:
         return {g: grids[j][p[j]] for j, g in enumerate(names)}
 
-    def run(p: Point) -> float:
-        if p not in scores:
-            c = scaled(cfg, factors(p), keys)
-            # each candidate aligned with its own model: the start covariance's biases are
-            # the candidate's, as in the solution it would give
-            made.append(solve_all(inp, c, filter_dt, smooth=False, span_s=span))
-            scores[p] = score(made[-1])[0]
-        return scores[p]
+    def solve_point(p: Point) -> Solved:
+        # each candidate aligned with its own model: the start covariance's biases are the
+        # candidate's, as in the solution it would give
+        return solve_all(inp, scaled(cfg, factors(p), keys), filter_dt, smooth=False, span_s=span)
+
+    def batch(points: list[Point | None], pool: ThreadPoolExecutor | None) -> None:
+        """Score the points not scored yet, two at a time where there are two cores (the
+        forward kernel releases the GIL)."""
+        todo = [p for p in dict.fromkeys(points) if p is not None and p not in scores]
+        todo = todo[: max(MAX_RUNS + 1 - len(made), 0)]
+        sols = list(pool.map(solve_point, todo)) if pool and len(todo) > 1 else None
+        for i, p in enumerate(todo):
+            sol = sols[i] if sols is not None else solve_point(p)
+            made.append(sol)
+            scores[p] = score(sol)[0]
 
     def step(p: Point, j: int | None, d: int) -> Point | None:
         """``p`` moved by ``d`` along group ``j`` (None: every group that can move)."""
@@ -287,26 +306,42 @@ def learn(
         )
         return q if q != p else None
 
-    def spare() -> bool:
-        return len(made) <= MAX_RUNS
+    def better(p: Point | None, than: Point) -> bool:
+        return p is not None and p in scores and scores[p] < scores[than]
 
-    best = start
-    # every group down together first (an IMU's keys are usually of one grade), then each
-    # group alone (a line search along it, down first), in turn until none moves
-    while spare() and (nxt := step(best, None, 1)) is not None and run(nxt) < scores[best]:
-        best = nxt
-    moved = True
-    while moved and spare():
-        moved = False
-        for j in range(len(names)):
-            for d in (1, -1):
-                went = False
-                while spare() and (nxt := step(best, j, d)) is not None:
-                    if run(nxt) >= scores[best]:
-                        break
-                    best, went = nxt, True
-                if went:
-                    moved = True
-                    break
+    def walk(best: Point, j: int | None, d: int, pool: ThreadPoolExecutor | None) -> Point:
+        """From ``best``, steps of ``d`` along group ``j`` (None: all groups together) while
+        they score better, two steps scored at once."""
+        while len(made) <= MAX_RUNS:
+            a = step(best, j, d)
+            if a is None:
+                break
+            b = step(a, j, d)
+            batch([a, b], pool)
+            if not better(a, best):
+                break
+            best = a
+            if b is None or not better(b, a):
+                break
+            best = b
+        return best
+
+    with ThreadPoolExecutor(2) if _cores() > 1 else contextlib.nullcontext() as pool:
+        # every group down together first (an IMU's keys are usually of one grade); then
+        # each group's two neighbours scored, and a walk along the best of them, until none
+        # is better
+        best = walk(start, None, 1, pool)
+        while len(made) <= MAX_RUNS:
+            moves = [(j, d) for j in range(len(names)) for d in (1, -1)]
+            batch([step(best, j, d) for j, d in moves], pool)
+            ways = [
+                (scores[q], j, d)
+                for j, d in moves
+                if (q := step(best, j, d)) is not None and better(q, best)
+            ]
+            if not ways:
+                break
+            _, j, d = min(ways)
+            best = walk(best, j, d, pool)
     runs = [(factors(p), s) for p, s in scores.items()]
     return ImuNoise(factors(best), keys, runs, n, floors=floors, span_s=span), made
