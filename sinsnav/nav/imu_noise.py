@@ -275,73 +275,109 @@ def learn(
     if n < MIN_INNOVATIONS:
         why = f"{n} GNSS innovations in the first {span:.0f} s: too few"
         return ImuNoise(innovations=n, reason=why, floors=floors, span_s=span), made
-    Point = tuple[int, ...]
-    start: Point = (0,) * len(names)
-    scores: dict[Point, float] = {start: base}
+    search = _Search(inp, cfg, keys, grids, filter_dt, span, made, base)
+    best = search.run()
+    runs = [(search.factors(p), sc) for p, sc in search.scores.items()]
+    return ImuNoise(search.factors(best), keys, runs, n, floors=floors, span_s=span), made
 
-    def factors(p: Point) -> Factors:
-        return {g: grids[j][p[j]] for j, g in enumerate(names)}
 
-    def solve_point(p: Point) -> Solved:
+Point = tuple[int, ...]  # an index into each group's grid
+
+
+class _Search:
+    """The coordinate search of :func:`learn` over the groups' grids, from the prior (the
+    point of zeros, scored ``base`` by the first run in ``made``); every run is appended to
+    ``made``."""
+
+    def __init__(
+        self,
+        inp: NavInputs,
+        cfg: SensorConfig,
+        keys: tuple[str, ...],
+        grids: list[tuple[float, ...]],
+        filter_dt: float,
+        span: float,
+        made: list[Solved],
+        base: float,
+    ) -> None:
+        self.inp, self.cfg, self.keys, self.grids = inp, cfg, keys, grids
+        self.filter_dt, self.span, self.made = filter_dt, span, made
+        self.start: Point = (0,) * len(grids)
+        self.scores: dict[Point, float] = {self.start: base}
+        self.pool: ThreadPoolExecutor | None = None
+
+    def factors(self, p: Point) -> Factors:
+        return {g: self.grids[j][p[j]] for j, g in enumerate(GROUPS)}
+
+    def spare(self) -> int:
+        """Runs left in the budget."""
+        return max(MAX_RUNS + 1 - len(self.made), 0)
+
+    def solve_point(self, p: Point) -> Solved:
         # each candidate aligned with its own model: the start covariance's biases are the
         # candidate's, as in the solution it would give
-        return solve_all(inp, scaled(cfg, factors(p), keys), filter_dt, smooth=False, span_s=span)
+        c = scaled(self.cfg, self.factors(p), self.keys)
+        return solve_all(self.inp, c, self.filter_dt, smooth=False, span_s=self.span)
 
-    def batch(points: list[Point | None], pool: ThreadPoolExecutor | None) -> None:
+    def batch(self, points: list[Point | None]) -> None:
         """Score the points not scored yet, two at a time where there are two cores (the
         forward kernel releases the GIL)."""
-        todo = [p for p in dict.fromkeys(points) if p is not None and p not in scores]
-        todo = todo[: max(MAX_RUNS + 1 - len(made), 0)]
-        sols = list(pool.map(solve_point, todo)) if pool and len(todo) > 1 else None
-        for i, p in enumerate(todo):
-            sol = sols[i] if sols is not None else solve_point(p)
-            made.append(sol)
-            scores[p] = score(sol)[0]
+        todo = [p for p in dict.fromkeys(points) if p is not None and p not in self.scores]
+        todo = todo[: self.spare()]
+        if self.pool is not None and len(todo) > 1:
+            sols = list(self.pool.map(self.solve_point, todo))
+        else:
+            sols = [self.solve_point(p) for p in todo]
+        for p, sol in zip(todo, sols, strict=True):
+            self.made.append(sol)
+            self.scores[p] = score(sol)[0]
 
-    def step(p: Point, j: int | None, d: int) -> Point | None:
+    def step(self, p: Point, j: int | None, d: int) -> Point | None:
         """``p`` moved by ``d`` along group ``j`` (None: every group that can move)."""
         q = tuple(
-            min(max(i + (d if j is None or j == k else 0), 0), len(grids[k]) - 1)
+            min(max(i + (d if j is None or j == k else 0), 0), len(self.grids[k]) - 1)
             for k, i in enumerate(p)
         )
         return q if q != p else None
 
-    def better(p: Point | None, than: Point) -> bool:
-        return p is not None and p in scores and scores[p] < scores[than]
+    def better(self, p: Point | None, than: Point) -> bool:
+        return p is not None and p in self.scores and self.scores[p] < self.scores[than]
 
-    def walk(best: Point, j: int | None, d: int, pool: ThreadPoolExecutor | None) -> Point:
+    def walk(self, best: Point, j: int | None, d: int) -> Point:
         """From ``best``, steps of ``d`` along group ``j`` (None: all groups together) while
         they score better, two steps scored at once."""
-        while len(made) <= MAX_RUNS:
-            a = step(best, j, d)
+        while self.spare():
+            a = self.step(best, j, d)
             if a is None:
                 break
-            b = step(a, j, d)
-            batch([a, b], pool)
-            if not better(a, best):
+            b = self.step(a, j, d)
+            self.batch([a, b])
+            if not self.better(a, best):
                 break
             best = a
-            if b is None or not better(b, a):
+            if b is None or not self.better(b, a):
                 break
             best = b
         return best
 
-    with ThreadPoolExecutor(2) if _cores() > 1 else contextlib.nullcontext() as pool:
-        # every group down together first (an IMU's keys are usually of one grade); then
-        # each group's two neighbours scored, and a walk along the best of them, until none
-        # is better
-        best = walk(start, None, 1, pool)
-        while len(made) <= MAX_RUNS:
-            moves = [(j, d) for j in range(len(names)) for d in (1, -1)]
-            batch([step(best, j, d) for j, d in moves], pool)
-            ways = [
-                (scores[q], j, d)
-                for j, d in moves
-                if (q := step(best, j, d)) is not None and better(q, best)
-            ]
-            if not ways:
-                break
-            _, j, d = min(ways)
-            best = walk(best, j, d, pool)
-    runs = [(factors(p), s) for p, s in scores.items()]
-    return ImuNoise(factors(best), keys, runs, n, floors=floors, span_s=span), made
+    def run(self) -> Point:
+        """Every group down together first (an IMU's keys are usually of one grade); then
+        each group's two neighbours scored, and a walk along the best of them, until none is
+        better. Returns the best point."""
+        with ThreadPoolExecutor(2) if _cores() > 1 else contextlib.nullcontext() as pool:
+            self.pool = pool
+            best = self.walk(self.start, None, 1)
+            moves = [(j, d) for j in range(len(self.grids)) for d in (1, -1)]
+            while self.spare():
+                self.batch([self.step(best, j, d) for j, d in moves])
+                ways = [
+                    (self.scores[q], j, d)
+                    for j, d in moves
+                    if (q := self.step(best, j, d)) is not None and self.better(q, best)
+                ]
+                if not ways:
+                    break
+                _, j, d = min(ways)
+                best = self.walk(best, j, d)
+            self.pool = None
+        return best
