@@ -82,7 +82,8 @@ def simulated(cases: list[str]) -> None:
         print(
             sim_row(case, "datasheet config", process_stream(sim.stream, resolve(sim.config)), sim)
         )
-        print(sim_row(case, "defaults", process_stream(sim.stream, cfg), sim))
+        preset = process_stream(sim.stream, cfg, ProcessOptions(learn_imu=False))
+        print(sim_row(case, "defaults", preset, sim))
         t0 = time.perf_counter()
         learned = process_stream(sim.stream, cfg, ProcessOptions(learn_imu=True))
         dt = time.perf_counter() - t0
@@ -131,7 +132,7 @@ def real() -> None:
             warnings.simplefilter("ignore")
             st = read_log(path)
             cfg = resolve_config(st)
-            off = process_stream(st, cfg)
+            off = process_stream(st, cfg, ProcessOptions(learn_imu=False))
             on = process_stream(st, cfg, ProcessOptions(learn_imu=True))
         print(
             f"| {path.name} | {_factors(on)} | {_onboard(st, off.smoothed)} / "

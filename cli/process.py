@@ -147,7 +147,7 @@ def _report(rec, quiet: bool, single: bool) -> None:
 @click.option(
     "--learn-imu/--no-learn-imu",
     "learn_imu",
-    default=False,
+    default=False,  # sinsnav.nav.passes.LEARN_IMU_DEFAULT (tested equal)
     show_default=True,
     help="Learn the IMU's noise level (the gyro's and the accelerometer's white noise and "
     "biases, each a factor on the config's or preset's noise keys) from the GNSS "

@@ -301,6 +301,14 @@ def test_progress_line_on_a_terminal_is_cleared_before_the_final_line(tmp_path):
     assert q_code == 0 and q_text == "", repr(q_text)
 
 
+def test_the_learn_imu_flag_defaults_to_the_library_default():
+    from sinsnav.cli.process import command
+    from sinsnav.options import DEFAULT_OPTIONS
+
+    flag = next(p for p in command.params if p.name == "learn_imu")
+    assert flag.default is DEFAULT_OPTIONS.learn_imu
+
+
 def test_learn_imu_option_is_recorded_and_a_rerun_is_up_to_date(tmp_path):
     """`--learn-imu` learns the IMU noise (the summary's imu_noise_scale, the option in
     its options) and the same command again finds the outputs up to date."""
