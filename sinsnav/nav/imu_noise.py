@@ -73,6 +73,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
 #: the factors tried on the prior's noise keys, half-decades down from it (each group's floor
 #: from the rest, :func:`lowest_factors`, is tried too)
 SCALES = (1.0, 0.3, 0.1, 0.03, 0.01, 0.003, 0.001)
+CLEARLY = 1.5  # factors closer than this ratio are not worth a run of their own
 MAX_RUNS = 24  # forward runs of the search, besides the first (at the prior)
 MOTION_S = 120.0  # the search's runs cover the log's opening rest and this much after it (s)
 SPAN_MAX_S = 600.0  # and at most this much of the log (s)
@@ -181,16 +182,16 @@ def lowest_factors(cfg: SensorConfig) -> Factors | None:
 
 def grid(lowest: float) -> tuple[float, ...]:
     """The factors a group may take, from the prior down: :data:`SCALES` clearly above its
-    floor (by more than half a half-decade), then the floor itself (rounded up to 3
-    digits: never below what the rest measured)."""
-    if lowest >= 1.0:
+    floor (by more than half a half-decade, :data:`CLEARLY`), then the floor itself (rounded
+    up to 3 digits: never below what the rest measured). A floor that close to the prior
+    leaves the prior alone: a run would try a model the likelihood could not tell from it
+    (log 0036's rest is 0.83-0.93 of the preset's noise)."""
+    if lowest * CLEARLY >= 1.0:
         return (1.0,)
     unit = 10.0 ** (math.floor(math.log10(lowest)) - 2)
     floor = math.ceil(round(lowest / unit, 6)) * unit
     floor = float(f"{floor:.3g}")
-    if floor >= 1.0:
-        return (1.0,)
-    return (1.0, *(f for f in SCALES[1:] if f > 1.5 * floor), floor)
+    return (1.0, *(f for f in SCALES[1:] if f > CLEARLY * floor), floor)
 
 
 def score(solved: Solved) -> tuple[float, int]:

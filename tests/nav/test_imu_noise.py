@@ -101,7 +101,8 @@ def test_the_rest_stretch_bounds_the_search_from_below(short):
     assert f["accel_white"] * cfg.imu.accel_vrw_m_s_rt_h >= cfg.learned["accel_vrw_m_s_rt_h"]
     # each floor is itself a point of its grid (the rest's figure, not the half-decade above)
     assert imu_noise.grid(0.04953) == (1.0, 0.3, 0.1, 0.0496)
-    assert imu_noise.grid(0.8953) == (1.0, 0.896) and imu_noise.grid(1.2) == (1.0,)
+    assert imu_noise.grid(0.6) == (1.0, 0.6) and imu_noise.grid(1.2) == (1.0,)
+    assert imu_noise.grid(0.8953) == (1.0,)  # too close to the prior to be worth a run
     no_rest = dataclasses.replace(cfg, learned={"why_not": "no rest stretch of 5 s or more"})
     assert imu_noise.lowest_factors(no_rest) is None
     noise, runs = imu_noise.learn(inp, no_rest)
@@ -167,7 +168,7 @@ def test_the_runs_cover_the_opening_rest_and_two_minutes_more(short):
 def test_a_rest_as_noisy_as_the_prior_costs_no_run(short):
     """Where the rest's own noise leaves no factor below 1 to try (a vibrating autopilot
     IMU) and the gyro's offset at rest keeps its biases at the prior, nothing is run (log
-    0036's rest is 0.9 of the prior's noise: it now tries that floor)."""
+    0036's rest is 0.83-0.93 of the prior's noise: too close to try)."""
     import dataclasses
 
     cfg = resolve_config(short.stream)
