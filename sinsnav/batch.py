@@ -134,10 +134,9 @@ class LogRecord:
 
 def default_workers() -> int:
     """The cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
+    from .jit import available_cores
+
+    return available_cores()
 
 
 def _known_suffixes() -> tuple[str, ...]:

@@ -205,9 +205,15 @@ def compile_in_helper(plan: str) -> None:
         _listen()
 
 
-def _cores() -> int:
+def available_cores() -> int:
+    """The cores this process may run on (its affinity where the system says, else every
+    core): what the compile helper, the report's figures, a batch's workers and the IMU
+    noise search plan their processes and threads by."""
     affinity = getattr(os, "sched_getaffinity", None)
     return len(affinity(0)) if affinity else os.cpu_count() or 1
+
+
+_cores = available_cores  # this module's name for it (tests replace it)
 
 
 IDLE_SAMPLE_S = 0.1  # how long the machine's idle time is sampled before a helper starts

@@ -47,7 +47,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -55,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from ..config import ImuModel, SensorConfig
+from ..jit import available_cores
 from .filter import InnovationTable
 from .inputs import NavInputs
 from .segments import Solved, solve_all
@@ -129,13 +129,6 @@ class ImuNoise:
             "innovations": self.innovations,
             "reason": self.reason,
         }
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def learnable_keys(cfg: SensorConfig) -> tuple[str, ...]:
@@ -267,7 +260,10 @@ def learn(
     grids = [grid(lowest[g]) if set(GROUPS[g]) & set(keys) else (1.0,) for g in names]
     floors = {g: grids[j][-1] for j, g in enumerate(names)}
     if all(len(gr) == 1 for gr in grids):  # no run to make: the prior is the rest's floor
-        why = "the log's rest is as noisy as the prior allows: no lower level to try"
+        why = (
+            f"the log's rest is within a factor {CLEARLY:g} of the prior's noise: no lower "
+            "level worth a run"
+        )
         return ImuNoise(reason=why, floors=floors), []
     span = span_s(inp)
     first = solve_all(inp, cfg, filter_dt, smooth=False, span_s=span)
@@ -365,7 +361,7 @@ class _Search:
         """Every group down together first (an IMU's keys are usually of one grade); then
         each group's two neighbours scored, and a walk along the best of them, until none is
         better. Returns the best point."""
-        with ThreadPoolExecutor(2) if _cores() > 1 else contextlib.nullcontext() as pool:
+        with ThreadPoolExecutor(2) if available_cores() > 1 else contextlib.nullcontext() as pool:
             self.pool = pool
             best = self.walk(self.start, None, 1)
             moves = [(j, d) for j in range(len(self.grids)) for d in (1, -1)]

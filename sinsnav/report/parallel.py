@@ -30,19 +30,14 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from ..jit import available_cores
+
 MIN_FIGURES = 4
 CHILD_TIMEOUT_S = 300.0
 
 Maker = tuple[str, Callable[[], Any]]
 # a figure's outcome: ("ok", Figure) or ("skip", reason)
 Outcome = tuple[str, Any]
-
-
-def available_cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def _cores(jobs: int | None) -> int:
