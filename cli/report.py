@@ -74,7 +74,7 @@ def command(target: Path, out_dir: Path | None, quiet: bool) -> None:
         if why:  # before drawing anything
             raise SinsnavError(f"cannot write the report: {why}; give -o DIR", target)
     html = None if out_dir is None else out_dir / f"{prefix.name}{REPORT_SUFFIX}"
-    result = make_report(prefix, html, progress=say)
+    result = make_report(prefix, html, progress=say, artist_docs=False)  # exits after
     click.echo(format_result(result))
 
 

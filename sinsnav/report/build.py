@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -222,6 +224,7 @@ def make_report(
     out: Path | None = None,
     progress: Callable[[str], None] | None = None,
     jobs: int | None = None,
+    artist_docs: bool = True,
 ) -> ReportResult:
     """Write the HTML report of a processed flight.
 
@@ -234,6 +237,10 @@ def make_report(
     jobs : processes at work (:mod:`sinsnav.report.parallel`: the outputs parsed and
         analysed while matplotlib loads, then the figures); default: as many as pays on this
         machine; 1: all in this process. The page is the same either way.
+    artist_docs : False: where this call is the first to load matplotlib, the ``set()``
+        docstrings it generates for each of its artist classes are left empty (the command
+        line, which exits after the report: a quarter of matplotlib's import time). True
+        (default) keeps them, for a process that goes on to use matplotlib.
 
     Raises
     ------
@@ -254,7 +261,7 @@ def make_report(
     task = parallel.start_task(lambda: read_and_analyse(prefix), jobs)
     drawing = None
     try:
-        F = _figures_module()
+        F = _figures_module(artist_docs)
         flight, obs, obs_note, extras = (
             task.result() if task is not None else read_and_analyse(prefix, jobs)
         )
@@ -304,12 +311,34 @@ _NEEDS_MATPLOTLIB = (
 )
 
 
-def _figures_module() -> Any:
+def _figures_module(artist_docs: bool = True) -> Any:
     try:
-        from . import figures
+        with contextlib.nullcontext() if artist_docs else _no_artist_docs():
+            from . import figures
     except ImportError as err:
         raise SinsnavError(_NEEDS_MATPLOTLIB.format(err)) from err
     return figures
+
+
+@contextlib.contextmanager
+def _no_artist_docs() -> Iterator[None]:
+    """While matplotlib loads: each artist class it defines builds the docstring of its
+    ``set()`` from a listing of every property of the class (``matplotlib.artist.kwdoc``),
+    0.14 s of a 0.57-s import on this project's machine, for help text nobody reads in a
+    command that exits after drawing. ``kwdoc`` gives "" meanwhile (and so do the property
+    tables matplotlib's docstrings interpolate, which it keeps), and is put back after:
+    classes defined later document themselves as usual. Only docstrings change."""
+    if "matplotlib.figure" in sys.modules:  # loaded already: nothing to save
+        yield
+        return
+    import matplotlib.artist as artist
+
+    kwdoc = artist.kwdoc
+    artist.kwdoc = lambda artist: ""
+    try:
+        yield
+    finally:
+        artist.kwdoc = kwdoc
 
 
 def read_and_analyse(
