@@ -19,7 +19,8 @@ each group's two neighbours scored and a walk along the best of them, until none
 kernel releases the GIL).
 Each step is a forward run (no smoother) over the log's opening (:func:`span_s`), aligned with
 its own model (the start covariance of the biases is the candidate's, as in the solution it
-would give). The white noise and the biases have factors of their
+would give), on the IMU averaged down to :data:`SEARCH_RATE_HZ` (:func:`search_inputs`; a
+candidate scores the same within 1e-5 on a 200 Hz flight). The white noise and the biases have factors of their
 own because grades differ in different ratios: against the preset a tactical gyro's white
 noise is 100x lower and its turn-on bias 2000x (one factor per sensor left the simulated
 tactical flights' velocity 23-25 % and attitude 40-250 % off their datasheet runs'). Every
@@ -55,9 +56,9 @@ import numpy as np
 
 from ..config import ImuModel, SensorConfig
 from ..jit import available_cores
-from .filter import InnovationTable
+from .filter import ImuArrays, InnovationTable
 from .inputs import NavInputs
-from .segments import Solved, solve_all
+from .segments import MIN_SEGMENT_S, Solved, solve_all
 
 GYRO_KEYS = ("gyro_arw_deg_rt_h", "gyro_bias_sd_deg_h", "gyro_turn_on_sd_deg_h")
 ACCEL_KEYS = ("accel_vrw_m_s_rt_h", "accel_bias_sd_mg", "accel_turn_on_sd_mg")
@@ -77,6 +78,9 @@ CLEARLY = 1.5  # factors closer than this ratio are not worth a run of their own
 MAX_RUNS = 24  # forward runs of the search, besides the first (at the prior)
 MOTION_S = 120.0  # the search's runs cover the log's opening rest and this much after it (s)
 SPAN_MAX_S = 600.0  # and at most this much of the log (s)
+#: the runs' IMU rate: a faster IMU is averaged down to it for the search (the noise keys are
+#: densities, the same at any rate; a 400 Hz log's runs cost a quarter)
+SEARCH_RATE_HZ = 100.0
 Z2_CAP = 25.0  # a normalised innovation's square counts at most this much
 SOURCES = ("gnss_pos", "gnss_vel")
 MIN_INNOVATIONS = 50  # fewer GNSS innovations: nothing learned
@@ -224,6 +228,39 @@ def span_s(inp: NavInputs) -> float:
     return min(opening + MOTION_S, SPAN_MAX_S)
 
 
+def search_inputs(inp: NavInputs, span: float) -> NavInputs:
+    """What the search's runs solve: ``inp``'s IMU cut after the span (counted from the
+    first GNSS fix, as the runs' windows are, with a margin) and, where it is faster than
+    :data:`SEARCH_RATE_HZ`, averaged over blocks of whole samples down to about that rate
+    (interval averages ending at each block's last sample; a block is at rest where all its
+    samples are, saturated as much as its worst sample). The aiding stays as it is: its
+    measurements are stamped in time, not in samples."""
+    imu, rest = inp.imu, inp.rest
+    fixes = inp.aiding.position.times
+    t0 = float(fixes[0]) if fixes.size else float(imu.t[0]) if imu.t.size else 0.0
+    cut = int(np.searchsorted(imu.t, t0 + span + 2 * MIN_SEGMENT_S))
+    k = max(1, int(inp.imu_rate_hz // SEARCH_RATE_HZ))
+    n = cut - cut % k
+    if n < 2 * k:
+        return inp
+    if k == 1 and n == imu.t.size:
+        return inp
+
+    def blocks(a: np.ndarray) -> np.ndarray:
+        return a[:n].reshape(n // k, k, *a.shape[1:])
+
+    sat = None if imu.sat_range is None else blocks(imu.sat_range).max(axis=1)
+    short = ImuArrays(
+        t=imu.t[k - 1 : n : k].copy(),
+        gyro=np.ascontiguousarray(blocks(imu.gyro).mean(axis=1)),
+        accel=np.ascontiguousarray(blocks(imu.accel).mean(axis=1)),
+        average=imu.average or k > 1,
+        sat_range=sat,
+    )
+    still: np.ndarray = np.asarray(blocks(rest).all(axis=1), dtype=bool)
+    return dataclasses.replace(inp, imu=short, imu_rate_hz=inp.imu_rate_hz / k, rest=still)
+
+
 def scaled(cfg: SensorConfig, factors: Factors, keys: tuple[str, ...]) -> SensorConfig:
     """``cfg`` with the noise ``keys`` of each group of :data:`GROUPS` scaled by its factor
     (their sources ``learned``); a group absent from ``factors`` is kept."""
@@ -266,6 +303,7 @@ def learn(
         )
         return ImuNoise(reason=why, floors=floors), []
     span = span_s(inp)
+    inp = search_inputs(inp, span)
     first = solve_all(inp, cfg, filter_dt, smooth=False, span_s=span)
     base, n = score(first)
     made = [first]

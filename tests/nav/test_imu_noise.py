@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -85,7 +87,6 @@ def test_the_rest_stretch_bounds_the_search_from_below(short):
     """No factor takes the white noise below what the log's quietest rest measured, and a
     log without a rest stretch is not learned (the likelihood alone would go on tightening
     what the GNSS does not observe)."""
-    import dataclasses
 
     cfg = resolve_config(short.stream)
     lowest = imu_noise.lowest_factors(cfg)
@@ -137,7 +138,6 @@ def test_a_gyro_offset_at_rest_keeps_the_turn_on_bias_wide(short):
     deg/s off at rest (the real log 0036 reads 1518 deg/h about y). The search keeps the
     gyro's bias sd per axis at the offset's maximum-likelihood figure or more: its norm, less
     the Earth's rate it includes, over sqrt(3)."""
-    import dataclasses
     import math
 
     cfg = resolve_config(short.stream)
@@ -169,7 +169,6 @@ def test_a_rest_as_noisy_as_the_prior_costs_no_run(short):
     """Where the rest's own noise leaves no factor below 1 to try (a vibrating autopilot
     IMU) and the gyro's offset at rest keeps its biases at the prior, nothing is run (log
     0036's rest is 0.83-0.93 of the prior's noise: too close to try)."""
-    import dataclasses
 
     cfg = resolve_config(short.stream)
     noisy = dict(cfg.learned, gyro_arw_deg_rt_h=cfg.imu.gyro_arw_deg_rt_h * 1.1)
@@ -178,3 +177,31 @@ def test_a_rest_as_noisy_as_the_prior_costs_no_run(short):
     inp = inputs.prepare(short.stream, cfg)
     noise, runs = imu_noise.learn(inp, dataclasses.replace(cfg, learned=noisy))
     assert runs == [] and not noise.learned() and "rest" in noise.reason
+
+
+def test_the_runs_solve_the_span_at_the_search_rate(short):
+    """The search's inputs: the IMU cut after the span and averaged over whole blocks of
+    samples down to SEARCH_RATE_HZ, the rest mask with it (a block at rest where all its
+    samples are)."""
+    inp = inputs.prepare(short.stream, resolve_config(short.stream))
+    span = 60.0
+    k = int(inp.imu_rate_hz // imu_noise.SEARCH_RATE_HZ)
+    assert k >= 2  # short's IMU is fast enough to be averaged
+    rest = inp.rest.copy()
+    rest[k * 10 + 1] = not rest[k * 10 + 1]  # one sample of block 10 flips it to moving
+    inp = dataclasses.replace(inp, rest=rest)
+    got = imu_noise.search_inputs(inp, span)
+    n = got.imu.t.size
+    assert got.imu_rate_hz == pytest.approx(inp.imu_rate_hz / k)
+    assert got.imu.average and got.rest.size == n
+    np.testing.assert_array_equal(got.imu.t, inp.imu.t[k - 1 : n * k : k])
+    np.testing.assert_allclose(got.imu.gyro[3], inp.imu.gyro[3 * k : 4 * k].mean(axis=0))
+    np.testing.assert_allclose(got.imu.accel[-1], inp.imu.accel[(n - 1) * k : n * k].mean(0))
+    assert not got.rest[10] and got.rest[10] != inp.rest[k * 10]
+    fix0 = inp.aiding.position.times[0]
+    assert fix0 + span < got.imu.t[-1] < inp.imu.t[-1]  # the span kept, the rest cut
+    # a run at the search rate scores the candidate as the full-rate run does
+    cfg = resolve_config(short.stream)
+    full = imu_noise.score(imu_noise.solve_all(inp, cfg, smooth=False, span_s=span))[0]
+    fast = imu_noise.score(imu_noise.solve_all(got, cfg, smooth=False, span_s=span))[0]
+    assert fast == pytest.approx(full, abs=0.005)  # -0.66808 and -0.66809 when written
