@@ -1,8 +1,8 @@
-"""The IMU noise learned from the log (`process --learn-imu`), measured: on simulated flights
-with truth (the datasheet config, the defaults as a user without a config gets them, the
-defaults with the noise learned) and on the real logs of the corpus (no config, with and
-without the option: the smoothed attitude against the log's onboard estimate, the smoothed
-track against the GNSS fixes).
+"""The IMU noise learned from the log (`process`'s default, `--learn-imu`), measured: on
+simulated flights with truth (the datasheet config; no config with the preset's noise,
+`--no-learn-imu`; no config as a user runs it, the noise learned) and on the real logs of the
+corpus (no config, without and with the learning: the smoothed attitude against the log's
+onboard estimate, the smoothed track against the GNSS fixes).
 
     python benchmarks/learn_imu.py [--sim mems:1,mems:2,paper:1,paper:2] [--no-real]
 
@@ -83,11 +83,11 @@ def simulated(cases: list[str]) -> None:
             sim_row(case, "datasheet config", process_stream(sim.stream, resolve(sim.config)), sim)
         )
         preset = process_stream(sim.stream, cfg, ProcessOptions(learn_imu=False))
-        print(sim_row(case, "defaults", preset, sim))
+        print(sim_row(case, "preset (--no-learn-imu)", preset, sim))
         t0 = time.perf_counter()
         learned = process_stream(sim.stream, cfg, ProcessOptions(learn_imu=True))
         dt = time.perf_counter() - t0
-        print(sim_row(case, f"learned ({dt:.1f} s)", learned, sim), flush=True)
+        print(sim_row(case, f"learned, the default ({dt:.1f} s)", learned, sim), flush=True)
 
 
 def _onboard(st, sol) -> str:

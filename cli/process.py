@@ -147,13 +147,13 @@ def _report(rec, quiet: bool, single: bool) -> None:
 @click.option(
     "--learn-imu/--no-learn-imu",
     "learn_imu",
-    default=False,  # sinsnav.nav.passes.LEARN_IMU_DEFAULT (tested equal)
+    default=True,  # sinsnav.nav.passes.LEARN_IMU_DEFAULT (tested equal)
     show_default=True,
     help="Learn the IMU's noise level (the gyro's and the accelerometer's white noise and "
     "biases, each a factor on the config's or preset's noise keys) from the GNSS "
     "innovations of forward runs, where the config does not set it, never below what the "
     "log's rest measures (a log without one is not learned; the summary's "
-    "imu_noise_scale).",
+    "imu_noise_scale). --no-learn-imu: the config's or preset's noise as it is.",
 )
 @click.option(
     "--vehicle",

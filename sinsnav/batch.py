@@ -601,15 +601,19 @@ def _terminated(signum: int, frame: Any) -> None:
 NOTICE = "notice"  # a worker's message to the parent that is not a record: (NOTICE, text)
 
 
-def _worker_main(conn: Any, several: bool = False) -> None:
+def _worker_main(conn: Any, several: int = 1) -> None:
+    """A worker process of a batch; ``several``: how many workers run at once (each plans its
+    own threads by its share of the cores: :func:`sinsnav.jit.share_cores`)."""
     global _several_at_once
-    _several_at_once = several
+    _several_at_once = several > 1
+    from .jit import COMPILE_MESSAGE, available_cores, on_compile, share_cores
+
+    if several > 1:
+        share_cores(available_cores() // several)
     # a parent started with SIGINT ignored (a background job) passes that on: keep it
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         signal.signal(signal.SIGINT, _interrupt_once)
     signal.signal(signal.SIGTERM, _terminated)
-    from .jit import COMPILE_MESSAGE, on_compile
-
     # a cold numba cache: the worker compiles, the parent says so (once)
     on_compile(lambda: conn.send((NOTICE, COMPILE_MESSAGE)))
     try:
@@ -713,7 +717,7 @@ class _LocalWorkers:
         self.ctx = mp.get_context("spawn")  # no fork of a parent that may hold threads or locks
         self.pending = deque(enumerate(batch.jobs))
         self.slots: list[_Slot] = []
-        self.several = self.n_start > 1
+        self.several = self.n_start  # workers at once
 
     def feed(self, slot: _Slot) -> None:
         slot.task = self.pending.popleft() if self.pending else None

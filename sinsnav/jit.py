@@ -205,12 +205,22 @@ def compile_in_helper(plan: str) -> None:
         _listen()
 
 
+_share: list[int] = []  # this process's share of the cores, where it runs beside others
+
+
+def share_cores(n: int) -> None:
+    """Plan this process's own threads and processes by at most ``n`` cores: a worker of a
+    batch that runs several logs at once, the others having the rest."""
+    _share[:] = [max(1, int(n))]
+
+
 def available_cores() -> int:
     """The cores this process may run on (its affinity where the system says, else every
-    core): what the compile helper, the report's figures, a batch's workers and the IMU
-    noise search plan their processes and threads by."""
+    core; at most its :func:`share_cores`): what the compile helper, the report's figures, a
+    batch's workers and the IMU noise search plan their processes and threads by."""
     affinity = getattr(os, "sched_getaffinity", None)
-    return len(affinity(0)) if affinity else os.cpu_count() or 1
+    n = len(affinity(0)) if affinity else os.cpu_count() or 1
+    return min(n, _share[0]) if _share else n
 
 
 _cores = available_cores  # this module's name for it (tests replace it)

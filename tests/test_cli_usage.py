@@ -310,22 +310,25 @@ def test_the_learn_imu_flag_defaults_to_the_library_default():
 
 
 def test_learn_imu_option_is_recorded_and_a_rerun_is_up_to_date(tmp_path):
-    """`--learn-imu` learns the IMU noise (the summary's imu_noise_scale, the option in
-    its options) and the same command again finds the outputs up to date."""
+    """The IMU noise is learned by default (the summary's imu_noise_scale; the option, being
+    the default, is not in its options); `--no-learn-imu` keeps the preset's, is recorded,
+    and the same command again finds the outputs up to date."""
     import json
 
     run = CliRunner().invoke
-    res = run(main, ["process", str(SHORT), "-o", str(tmp_path), "--learn-imu", "-q"])
+    res = run(main, ["process", str(SHORT), "-o", str(tmp_path), "-q"])
     assert res.exit_code == 0, res.output
     s = json.loads((tmp_path / "short.summary.json").read_text())
-    assert s["options"]["learn_imu"] is True
+    assert "learn_imu" not in s["options"]
     assert set(s["imu_noise_scale"]) >= {"gyro_scale", "accel_scale", "scales_tried"}
-    again = run(main, ["process", str(SHORT), "-o", str(tmp_path), "--learn-imu"])
-    assert again.exit_code == 0 and "up to date" in again.output + (again.stderr or ""), (
-        again.output
-    )
+    same = run(main, ["process", str(SHORT), "-o", str(tmp_path), "--learn-imu"])
+    assert same.exit_code == 0 and "up to date" in same.output + (same.stderr or ""), same.output
     # the option changes what the outputs are made with: without it they are out of date
     plain = run(main, ["process", str(SHORT), "-o", str(tmp_path), "--no-learn-imu", "-q"])
     assert plain.exit_code == 0
     s0 = json.loads((tmp_path / "short.summary.json").read_text())
-    assert "learn_imu" not in s0["options"] and "imu_noise_scale" not in s0
+    assert s0["options"]["learn_imu"] is False and "imu_noise_scale" not in s0
+    again = run(main, ["process", str(SHORT), "-o", str(tmp_path), "--no-learn-imu"])
+    assert again.exit_code == 0 and "up to date" in again.output + (again.stderr or ""), (
+        again.output
+    )

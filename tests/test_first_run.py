@@ -268,3 +268,16 @@ def test_the_machine_counters_read_where_linux_has_them():
         pytest.skip("no /proc/stat on this system: the load average decides")
     t = jit._cpu_times()
     assert t is not None and len(t) == 8 and sum(t) > 0
+
+
+def test_a_share_of_the_cores_caps_what_this_process_plans_by(monkeypatch):
+    """A batch worker running beside others plans its threads (the IMU noise search, the
+    compile helper) by its share of the cores."""
+    monkeypatch.setattr(jit, "_share", [])
+    whole = jit.available_cores()
+    jit.share_cores(1)
+    assert jit.available_cores() == 1
+    jit.share_cores(0)  # a share never drops below one core
+    assert jit.available_cores() == 1
+    jit.share_cores(whole + 5)  # nor above what the process may run on
+    assert jit.available_cores() == whole

@@ -25,19 +25,32 @@ from sinsnav.readers import read_log
 HUSKY = "rosbag1/robot_localization_test1_husky_imu_fix_odom.bag"  # of the corpus
 ASCEND = "px4/cubeorange_px4v1.15_hover_rtk_ascend.ulg"
 WINDOW_S = 10.0
-# measured 5.55 deg and 0.726 (the issue asks for 5 deg and 0.95: not reached)
+# with the preset's IMU noise (--no-learn-imu): measured 5.55 deg and 0.726 (the issue asks
+# for 5 deg and 0.95: not reached)
 MEDIAN_MAX_DEG = 5.8
 INSIDE_MIN = 0.70
 # measured 116 deg/h (median over the bag; the issue asks for 100: not reached)
 GYRO_OFF_MAX_DEG_H = 130.0
 
 
-@pytest.fixture(scope="module")
-def husky(real_log):
+def _husky_stream(real_log):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        st = read_log(real_log(HUSKY))
+        return read_log(real_log(HUSKY))
+
+
+@pytest.fixture(scope="module")
+def husky(real_log):
+    """The bag as a user runs it (the IMU noise learned from the log by default)."""
+    st = _husky_stream(real_log)
     return st, process_stream(st, resolve_config(st))
+
+
+@pytest.fixture(scope="module")
+def husky_preset(real_log):
+    """The bag with the preset's IMU noise (``--no-learn-imu``)."""
+    st = _husky_stream(real_log)
+    return st, process_stream(st, resolve_config(st), ProcessOptions(learn_imu=False))
 
 
 def course_fits(st, sol):
@@ -71,8 +84,9 @@ def course_fits(st, sol):
     return np.array(out)
 
 
-def test_husky_yaw_follows_the_gnss_course(husky):
-    st, res = husky
+def test_husky_yaw_follows_the_gnss_course_with_the_preset_noise(husky_preset):
+    st, res = husky_preset
+    assert "imu_noise_scale" not in res.summary
     assert res.summary["vehicle"]["type"] == "ground"
     assert res.summary["vehicle"]["mount_from"] == "estimated from the motion"
     aided = res.summary["segments"][0]["heading_aided_by"]
@@ -106,8 +120,10 @@ def vertical_gyro_off(st, res):
     return at_rest, est, np.degrees(np.abs(est - at_rest)) * 3600.0
 
 
-def test_husky_vertical_gyro_bias_stays_near_its_at_rest_reading(husky):
-    st, res = husky
+def test_husky_vertical_gyro_bias_stays_near_its_at_rest_reading_with_the_preset_noise(
+    husky_preset,
+):
+    st, res = husky_preset
     at_rest, est, off = vertical_gyro_off(st, res)
     print(
         f"Husky vertical gyro: at rest {math.degrees(at_rest) * 3600:.1f} deg/h, smoothed "
@@ -119,12 +135,13 @@ def test_husky_vertical_gyro_bias_stays_near_its_at_rest_reading(husky):
 
 
 def test_husky_with_the_imu_noise_learned(husky):
-    """``--learn-imu`` on the bag: the gyro's biases learned at 0.0375 of the preset (the
-    floor its offset at rest sets), the white noise kept. Measured: yaw from the course 4.26
-    deg median, the vertical gyro bias 38 deg/h from its at-rest reading (issue 11's 5 deg and
-    100 deg/h), but yaw inside 3 sd 0.679 (0.95 asked; 0.726 without)."""
-    st, _ = husky
-    res = process_stream(st, resolve_config(st), ProcessOptions(learn_imu=True))
+    """The bag as a user runs it, the IMU noise learned (the default): the gyro's biases
+    learned at 0.0375 of the preset (the floor its offset at rest sets), the white noise
+    kept. Measured: yaw from the course 4.26 deg median, the vertical gyro bias 38 deg/h from
+    its at-rest reading (issue 11's 5 deg and 100 deg/h), but yaw inside 3 sd 0.679 (0.95
+    asked; 0.726 with the preset's noise)."""
+    st, res = husky
+    assert res.summary["vehicle"]["type"] == "ground"
     block = res.summary["imu_noise_scale"]
     assert block["gyro_bias_scale"] < 0.1 and block["gyro_scale"] == 1.0
     r = course_fits(st, res.smoothed)
@@ -133,7 +150,8 @@ def test_husky_with_the_imu_noise_learned(husky):
     inside = float(np.mean(err <= 3 * np.hypot(r[:, 1], r[:, 2])))
     _, _, off = vertical_gyro_off(st, res)
     print(
-        f"Husky --learn-imu: median {med:.2f} deg, inside {inside:.3f}, gyro {np.median(off):.1f}"
+        f"Husky, IMU noise learned: median {med:.2f} deg, inside {inside:.3f}, "
+        f"gyro {np.median(off):.1f}"
     )
     assert med < 5.0 and np.median(off) < 100.0
     assert inside >= 0.65  # a regression bound on what is reached, not the target

@@ -20,10 +20,11 @@ kernel releases the GIL).
 Each step is a forward run (no smoother) over the log's opening (:func:`span_s`), aligned with
 its own model (the start covariance of the biases is the candidate's, as in the solution it
 would give), on the IMU averaged down to :data:`SEARCH_RATE_HZ` (:func:`search_inputs`; a
-candidate scores the same within 1e-5 on a 200 Hz flight). The white noise and the biases have factors of their
-own because grades differ in different ratios: against the preset a tactical gyro's white
-noise is 100x lower and its turn-on bias 2000x (one factor per sensor left the simulated
-tactical flights' velocity 23-25 % and attitude 40-250 % off their datasheet runs'). Every
+candidate scores the same within 1e-5 on a 200 Hz flight). The white noise and the biases
+have factors of their own because grades differ in different ratios: against the preset a
+tactical gyro's white noise is 100x lower and its turn-on bias 2000x (one factor per sensor
+left the simulated tactical flights' velocity 23-25 % and attitude 40-250 % off their
+datasheet runs'). Every
 GNSS innovation counts, accepted or not (leaving out those the gate refuses would reward a
 model that refuses more), each term bounded at :data:`Z2_CAP` so that a glitch does not
 decide.

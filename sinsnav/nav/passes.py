@@ -38,7 +38,7 @@ from .segments import Solved
 # test_recovery_real.py). ``--passes 2`` learns the noise and runs a second pass.
 PASSES_DEFAULT = 1
 PASSES_MAX = 5
-LEARN_IMU_DEFAULT = False
+LEARN_IMU_DEFAULT = True
 
 
 @dataclass

@@ -139,8 +139,9 @@ def key_numbers(out: FlightOutputs) -> list[tuple[str, str]]:
 
 
 def imu_noise_row(s: dict[str, Any]) -> tuple[str, str] | None:
-    """The key-numbers row of ``process --learn-imu`` (the summary's ``imu_noise_scale``):
-    the factors on the prior's gyro and accelerometer noise, or why none was learned."""
+    """The key-numbers row of the IMU noise ``process`` learned (the summary's
+    ``imu_noise_scale``): the factors on the prior's gyro and accelerometer noise, or why
+    none was learned."""
     b = s.get("imu_noise_scale")
     if not isinstance(b, dict):
         return None

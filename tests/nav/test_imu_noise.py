@@ -1,5 +1,5 @@
-"""sinsnav.nav.imu_noise: the IMU noise level learned from the GNSS innovations (opt-in,
-``process --learn-imu``)."""
+"""sinsnav.nav.imu_noise: the IMU noise level learned from the GNSS innovations (``process``'s
+default; ``--no-learn-imu`` keeps the preset's)."""
 
 from __future__ import annotations
 
@@ -57,8 +57,8 @@ def test_a_quiet_imu_without_a_config_gets_the_velocity_of_its_datasheet(short):
     run's (measured 0.0219 -> 0.0108 m/s against 0.0111 with the config)."""
     with_config = process_stream(short.stream, resolve(short.config))
     cfg = resolve_config(short.stream)
-    default = process_stream(short.stream, cfg)
-    learned = process_stream(short.stream, cfg, ProcessOptions(learn_imu=True))
+    default = process_stream(short.stream, cfg, ProcessOptions(learn_imu=False))  # the preset
+    learned = process_stream(short.stream, cfg)  # the default
     block = learned.summary["imu_noise_scale"]
     assert block["gyro_scale"] < 1 and block["accel_scale"] < 1
     assert block["innovations"] >= imu_noise.MIN_INNOVATIONS
@@ -113,7 +113,7 @@ def test_the_rest_stretch_bounds_the_search_from_below(short):
 def test_the_report_says_what_was_learned():
     from sinsnav.report.build import imu_noise_row
 
-    assert imu_noise_row({}) is None  # a run without --learn-imu
+    assert imu_noise_row({}) is None  # a run with --no-learn-imu
     block = {
         "gyro_scale": 0.1,
         "gyro_bias_scale": 0.01,
