@@ -139,8 +139,9 @@ class StatusLine:
 
 
 class StageProgress(StatusLine):
-    """One progress line for one log over all the stages of ``process`` (read, forward filter,
-    smoother, compose, write), with the elapsed time and an estimate of the time left.
+    """One progress line for one log over all the stages of ``process`` (read, the IMU noise
+    learned, forward filter, smoother, compose, write), with the elapsed time and an estimate
+    of the time left.
 
     Called as ``progress(stage, fraction)`` by :func:`sinsnav.pipeline.process_file`; each
     stage carries a share of the whole (what it takes on a typical log). The forward filter
@@ -150,11 +151,12 @@ class StageProgress(StatusLine):
     """
 
     STAGES = (
-        ("read", 0.25),
-        ("forward", 0.40),
+        ("read", 0.24),
+        ("learn", 0.05),  # the IMU noise search (skipped where the log is not learned)
+        ("forward", 0.37),
         ("smooth", 0.07),
         ("compose", 0.05),
-        ("write", 0.23),
+        ("write", 0.22),
     )
     WIDTH = 24
 

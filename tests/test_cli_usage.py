@@ -236,6 +236,7 @@ def test_progress_covers_every_stage_with_elapsed_and_eta():
     for stage, frac in [
         ("read", 0.0),
         ("read", 1.0),
+        ("learn", 0.5),
         ("forward", 0.3),
         ("smooth", 0.3),
         ("forward", 1.0),
@@ -248,10 +249,14 @@ def test_progress_covers_every_stage_with_elapsed_and_eta():
         p(stage, frac)
         seen.append(p.fraction())
     assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0)  # never goes back
+    skipped = StageProgress("y.bin", False)
+    skipped("read", 1.0)
+    skipped("forward", 0.0)  # a log whose IMU noise is not learned: no "learn" stage
+    assert skipped.fraction() == pytest.approx(0.24 + 0.05)
     text = out.getvalue()
-    for stage in ("read", "forward", "smooth", "compose", "write"):
+    for stage in ("read", "learn", "forward", "smooth", "compose", "write"):
         assert f"x.bin {stage}" in text
-    assert "0:09 elapsed, ETA 0:00" in text and "ETA --:--" in text  # no estimate at first
+    assert "0:10 elapsed, ETA 0:00" in text and "ETA --:--" in text  # no estimate at first
     p.clear()
     assert out.getvalue().endswith("\r\x1b[K")
     quiet = _Tty()

@@ -49,6 +49,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -276,10 +277,14 @@ def scaled(cfg: SensorConfig, factors: Factors, keys: tuple[str, ...]) -> Sensor
 
 
 def learn(
-    inp: NavInputs, cfg: SensorConfig, filter_dt: float = 0.2
+    inp: NavInputs,
+    cfg: SensorConfig,
+    filter_dt: float = 0.2,
+    progress: Callable[[str, float], None] | None = None,
 ) -> tuple[ImuNoise, list[Solved]]:
     """The factors (see the module), from forward runs over the log's opening
-    (:func:`span_s`). Returns them and the runs made."""
+    (:func:`span_s`). Returns them and the runs made. ``progress("learn", fraction)`` after
+    each batch of runs (the fraction of :data:`MAX_RUNS` made)."""
     keys = learnable_keys(cfg)
     if not keys:
         return ImuNoise(reason="the config sets the IMU noise"), []
@@ -311,7 +316,7 @@ def learn(
     if n < MIN_INNOVATIONS:
         why = f"{n} GNSS innovations in the first {span:.0f} s: too few"
         return ImuNoise(innovations=n, reason=why, floors=floors, span_s=span), made
-    search = _Search(inp, cfg, keys, grids, filter_dt, span, made, base)
+    search = _Search(inp, cfg, keys, grids, filter_dt, span, made, base, progress)
     best = search.run()
     runs = [(search.factors(p), sc) for p, sc in search.scores.items()]
     return ImuNoise(search.factors(best), keys, runs, n, floors=floors, span_s=span), made
@@ -335,9 +340,11 @@ class _Search:
         span: float,
         made: list[Solved],
         base: float,
+        progress: Callable[[str, float], None] | None = None,
     ) -> None:
         self.inp, self.cfg, self.keys, self.grids = inp, cfg, keys, grids
         self.filter_dt, self.span, self.made = filter_dt, span, made
+        self.progress = progress
         self.start: Point = (0,) * len(grids)
         self.scores: dict[Point, float] = {self.start: base}
         self.pool: ThreadPoolExecutor | None = None
@@ -367,6 +374,8 @@ class _Search:
         for p, sol in zip(todo, sols, strict=True):
             self.made.append(sol)
             self.scores[p] = score(sol)[0]
+        if self.progress is not None:
+            self.progress("learn", min(1.0, len(self.made) / (MAX_RUNS + 1)))
 
     def step(self, p: Point, j: int | None, d: int) -> Point | None:
         """``p`` moved by ``d`` along group ``j`` (None: every group that can move)."""

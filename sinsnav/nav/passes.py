@@ -109,7 +109,7 @@ def solve(
     imu = None
     learn_runs: list[Solved] = []
     if learn_imu:
-        imu, learn_runs = imu_noise.learn(inp, cfg, filter_dt)
+        imu, learn_runs = imu_noise.learn(inp, cfg, filter_dt, progress)
         cfg = imu_noise.scaled(cfg, imu.factors, imu.keys)
     learn_noise = passes > 1 and _learns(cfg)
     # one pass: the first run is the solution where the errors are white (no extra cost)
