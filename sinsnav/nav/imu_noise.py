@@ -276,15 +276,22 @@ def scaled(cfg: SensorConfig, factors: Factors, keys: tuple[str, ...]) -> Sensor
     return dataclasses.replace(cfg, imu=ImuModel(**imu), sources=sources)
 
 
+def run_seconds(solved: Solved) -> dict[str, float]:
+    """The seconds a run spent forward and smoothing, summed over its windows."""
+    return {k: sum(sg.seconds.get(k, 0.0) for sg in solved.segments) for k in ("forward", "smooth")}
+
+
 def learn(
     inp: NavInputs,
     cfg: SensorConfig,
     filter_dt: float = 0.2,
     progress: Callable[[str, float], None] | None = None,
-) -> tuple[ImuNoise, list[Solved]]:
+) -> tuple[ImuNoise, list[dict[str, float]]]:
     """The factors (see the module), from forward runs over the log's opening
-    (:func:`span_s`). Returns them and the runs made. ``progress("learn", fraction)`` after
-    each batch of runs (the fraction of :data:`MAX_RUNS` made)."""
+    (:func:`span_s`). Returns them and each run's seconds (:func:`run_seconds`: the runs
+    themselves are let go once scored; on a 4-hour log 24 of them held 62 MB).
+    ``progress("learn", fraction)`` after each batch of runs (the fraction of
+    :data:`MAX_RUNS` made)."""
     keys = learnable_keys(cfg)
     if not keys:
         return ImuNoise(reason="the config sets the IMU noise"), []
@@ -312,7 +319,7 @@ def learn(
     inp = search_inputs(inp, span)
     first = solve_all(inp, cfg, filter_dt, smooth=False, span_s=span)
     base, n = score(first)
-    made = [first]
+    made = [run_seconds(first)]
     if n < MIN_INNOVATIONS:
         why = f"{n} GNSS innovations in the first {span:.0f} s: too few"
         return ImuNoise(innovations=n, reason=why, floors=floors, span_s=span), made
@@ -327,8 +334,8 @@ Point = tuple[int, ...]  # an index into each group's grid
 
 class _Search:
     """The coordinate search of :func:`learn` over the groups' grids, from the prior (the
-    point of zeros, scored ``base`` by the first run in ``made``); every run is appended to
-    ``made``."""
+    point of zeros, scored ``base`` by the first run in ``made``); every run's seconds are
+    appended to ``made``."""
 
     def __init__(
         self,
@@ -338,7 +345,7 @@ class _Search:
         grids: list[tuple[float, ...]],
         filter_dt: float,
         span: float,
-        made: list[Solved],
+        made: list[dict[str, float]],
         base: float,
         progress: Callable[[str, float], None] | None = None,
     ) -> None:
@@ -372,7 +379,7 @@ class _Search:
         else:
             sols = [self.solve_point(p) for p in todo]
         for p, sol in zip(todo, sols, strict=True):
-            self.made.append(sol)
+            self.made.append(run_seconds(sol))
             self.scores[p] = score(sol)[0]
         if self.progress is not None:
             self.progress("learn", min(1.0, len(self.made) / (MAX_RUNS + 1)))

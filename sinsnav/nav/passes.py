@@ -17,7 +17,7 @@ the smoother says the flight began.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -81,9 +81,12 @@ def check_passes(passes: int, source: str = "") -> int:
     return passes
 
 
-def _seconds(*solved: Solved) -> dict[str, float]:
+def _seconds(*solved: Solved, runs: Sequence[dict[str, float]] = ()) -> dict[str, float]:
+    """The seconds forward and smoothing of ``solved``, and of ``runs`` (the IMU noise
+    search's, by their seconds alone)."""
     return {
-        k: sum(sg.seconds[k] for s in solved for sg in s.segments) for k in ("forward", "smooth")
+        k: sum(sg.seconds[k] for s in solved for sg in s.segments) + sum(r[k] for r in runs)
+        for k in ("forward", "smooth")
     }
 
 
@@ -107,7 +110,7 @@ def solve(
     learned from the GNSS innovations (:func:`sinsnav.nav.imu_noise.learn`)."""
     check_passes(passes, inp.log.source)
     imu = None
-    learn_runs: list[Solved] = []
+    learn_runs: list[dict[str, float]] = []  # the IMU noise search's runs, by their seconds
     if learn_imu:
         imu, learn_runs = imu_noise.learn(inp, cfg, filter_dt, progress)
         cfg = imu_noise.scaled(cfg, imu.factors, imu.keys)
@@ -115,7 +118,7 @@ def solve(
     # one pass: the first run is the solution where the errors are white (no extra cost)
     first = segments.solve_all(inp, cfg, filter_dt, progress, smooth=not learn_noise)
     corr, inp, fwd = gnss_corr.learn(inp, cfg, first, filter_dt)
-    made = [*learn_runs, first] + ([fwd] if fwd is not None else [])  # for their seconds
+    made = [first] + ([fwd] if fwd is not None else [])  # for their seconds
     noise = None
     if learn_noise:
         if corr.thinned() and fwd is None:
@@ -131,7 +134,7 @@ def solve(
     if learn_noise or corr.thinned():
         solved = segments.solve_all(inp, cfg, filter_dt, progress, first, from_smoothed=False)
         made.append(solved)
-    out = Passes(inp, solved, noise, [_seconds(*made)], corr, cfg, imu)
+    out = Passes(inp, solved, noise, [_seconds(*made, runs=learn_runs)], corr, cfg, imu)
     for _ in range(passes - 1):
         solved = segments.solve_all(inp, cfg, filter_dt, progress, start=out.solved)
         out = Passes(inp, solved, noise, [*out.seconds, _seconds(solved)], corr, cfg, imu)

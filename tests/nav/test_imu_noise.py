@@ -93,8 +93,10 @@ def test_the_rest_stretch_bounds_the_search_from_below(short):
     assert all(0 < v < 1 for v in lowest.values())  # short's MEMS IMU is quieter than the preset
     assert lowest["accel_bias"] == lowest["accel_white"]
     inp = inputs.prepare(short.stream, cfg)
-    noise, _ = imu_noise.learn(inp, cfg)
+    noise, made = imu_noise.learn(inp, cfg)
     assert len(noise.runs) > 4
+    # the runs come back as their seconds only (the solutions are let go once scored)
+    assert len(made) == len(noise.runs) and all(r["forward"] > 0 for r in made)
     for factors, _ in noise.runs:
         assert all(factors[g] >= lowest[g] for g in imu_noise.GROUPS)
     f = noise.factors
