@@ -113,7 +113,7 @@ def solve(
     learn_runs: list[dict[str, float]] = []  # the IMU noise search's runs, by their seconds
     if learn_imu:
         imu, learn_runs = imu_noise.learn(inp, cfg, filter_dt, progress)
-        cfg = imu_noise.scaled(cfg, imu.factors, imu.keys)
+        cfg = imu_noise.scaled(cfg, imu.factors, imu.keys, imu.overrides)
     learn_noise = passes > 1 and _learns(cfg)
     # one pass: the first run is the solution where the errors are white (no extra cost)
     first = segments.solve_all(inp, cfg, filter_dt, progress, smooth=not learn_noise)

@@ -152,7 +152,9 @@ def imu_noise_row(s: dict[str, Any]) -> tuple[str, str] | None:
         white, bias = b.get(f"{key}_scale", 1), b.get(f"{key}_bias_scale")
         if bias is None:  # a summary from before the biases had a factor of their own
             return f"{name} x{white:g}"
-        return f"{name} white noise x{white:g}, biases x{bias:g}"
+        turn_on = b.get(f"{key}_turn_on_scale", bias)
+        own = f" (turn-on x{turn_on:g}, from the bias estimated)" if turn_on != bias else ""
+        return f"{name} white noise x{white:g}, biases x{bias:g}{own}"
 
     return (
         "IMU noise learned",

@@ -129,6 +129,11 @@ def test_the_report_says_what_was_learned():
         "gyro white noise x0.1, biases x0.01; accelerometer white noise x0.3, biases x0.03 of "
         "the prior's noise, by the GNSS innovations' likelihood over 3 forward runs",
     )
+    wider = dict(block, accel_turn_on_scale=0.4)
+    assert (
+        "accelerometer white noise x0.3, biases x0.03 (turn-on x0.4, from the bias "
+        in (imu_noise_row({"imu_noise_scale": wider})[1])
+    )
     old = {k: v for k, v in block.items() if "bias" not in k}  # an older summary
     assert imu_noise_row({"imu_noise_scale": old})[1].startswith("gyro x0.1; accelerometer x0.3 ")
     row = imu_noise_row({"imu_noise_scale": {"reason": "the config sets the IMU noise"}})
@@ -207,3 +212,29 @@ def test_the_runs_solve_the_span_at_the_search_rate(short):
     full = imu_noise.score(imu_noise.solve_all(inp, cfg, smooth=False, span_s=span))[0]
     fast = imu_noise.score(imu_noise.solve_all(got, cfg, smooth=False, span_s=span))[0]
     assert fast == pytest.approx(full, abs=0.005)  # -0.66808 and -0.66809 when written
+
+
+def test_the_turn_on_bias_covers_the_bias_the_best_run_estimated():
+    """The expectation-maximisation update of the turn-on bias's variance: the estimate
+    squared plus its variance, averaged over the axes; never below the search's factor, never
+    above the prior."""
+    g = imu_noise.G_PER_MG
+    bias = np.array([30.0, -20.0, 10.0]) * g
+    var = np.array([5.0, 5.0, 1.0]) ** 2 * g**2
+    f, rms = imu_noise.turn_on_factor(bias, var, prior_mg=50.0, lowest=0.1)
+    assert rms == pytest.approx(np.sqrt((900 + 400 + 100 + 25 + 25 + 1) / 3))
+    assert f == pytest.approx(rms / 50.0)
+    assert imu_noise.turn_on_factor(bias * 0, var * 0, 50.0, 0.1)[0] == 0.1  # only widens
+    assert imu_noise.turn_on_factor(bias * 10, var, 50.0, 0.1)[0] == 1.0  # never over the prior
+
+
+def test_the_learned_turn_on_bias_reaches_the_config_solved_with(short):
+    cfg = resolve_config(short.stream)
+    res = process_stream(short.stream, cfg)
+    b = res.summary["imu_noise_scale"]
+    assert b["accel_bias_scale"] <= b["accel_turn_on_scale"] <= 1.0
+    assert b["accel_turn_on_estimate_mg"] > 0
+    want = cfg.imu.accel_turn_on_sd_mg * b["accel_turn_on_scale"]
+    sources = res.summary["config_sources"]
+    assert sources["imu.accel_turn_on_sd_mg"] == "learned"
+    assert res.summary["config"]["imu"]["accel_turn_on_sd_mg"] == pytest.approx(want, rel=1e-6)
