@@ -44,11 +44,13 @@ REAL = [
 
 def _factors(res) -> str:
     b = res.summary.get("imu_noise_scale")
-    if b is None:
+    if b is None or "config sets" in b.get("reason", ""):
         return "-"
+    turn_on = b.get("accel_turn_on_scale", b["accel_bias_scale"])
+    own = f" (turn-on {turn_on:.3g})" if turn_on != b["accel_bias_scale"] else ""
     return (
         f"{b['gyro_scale']:g}, {b['gyro_bias_scale']:g} / {b['accel_scale']:g}, "
-        f"{b['accel_bias_scale']:g} ({len(b['scales_tried'])} runs)"
+        f"{b['accel_bias_scale']:g}{own} ({len(b['scales_tried'])} runs)"
     )
 
 
