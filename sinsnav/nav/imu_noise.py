@@ -43,16 +43,20 @@ bias below the accelerometer's white-noise floor (nothing at rest tells its bias
 tilt). A log without a rest stretch of :data:`~sinsnav.analysis.sensor_model.MIN_REST_S` is
 not learned. The scales never go above the prior (it is the wide end).
 
-One key gets a factor of its own after the search: the accelerometer's turn-on bias. The
-search scales it with the bias instability, but grades differ there too (the `mems`
-datasheet has them at 0.4 and 0.1 of the preset), and a turn-on sd under the bias the flight
-has costs tilt: the error goes into roll and pitch. Being one draw per power-up, what its sd
-must cover is this flight's bias, which the best run estimated by the end of its span: its
-square plus its variance, averaged over the axes, is the expectation-maximisation update of
-that variance (:func:`turn_on_factor`; it only widens the search's factor, never past the
-prior). On ten simulated flights (six seeds of `mems`, four of `paper`): roll or pitch
-4-21 % lower on four of the `mems` flights (mems:1 roll 2.56' -> 2.30', mems:5 3.38' ->
-2.67'), yaw within 2 %, the velocity and the `paper` flights unchanged.
+One key is set from the data instead of searched: the accelerometer's turn-on bias. Grades
+differ there too (the `mems` datasheet has it at 0.4 of the preset and the bias instability
+at 0.1), and a turn-on sd under the bias the flight has costs tilt: the error goes into roll
+and pitch. Searched in one group with the instability, it also biased the instability's
+factor: a tight instability came with a turn-on too tight for the flight's bias, so the
+likelihood picked a wide one. Being one draw per power-up, what its sd must cover is this
+flight's bias, which a forward run estimates by the end of its span: its square plus its
+variance, averaged over the axes, is the expectation-maximisation update of that variance
+(:func:`turn_on_factor`, at least the accelerometer's floor, at most the prior). It is set
+from the prior's run before the search (the prior is scored again with it, every candidate
+has it), and once more from the best run after. On ten simulated flights (six seeds of
+`mems`, four of `paper`) that met issue 12's no-config margins on seven instead of three
+(five with the turn-on set only after the search), the worst attitude axis of a `mems`
+flight +63 % over its datasheet run's instead of +151 %.
 """
 
 from __future__ import annotations
@@ -320,13 +324,11 @@ def turn_on_factor(
     """The accelerometer's turn-on bias factor, and the rms bias behind it (mg).
 
     The turn-on bias is one draw per power-up, so what its sd must cover is this flight's
-    bias. The estimate that the best run reached by the end of its span, squared, plus its
-    variance, averaged over the axes, is the expectation-maximisation update of that prior
-    variance (an axis the motion did not observe keeps the prior's variance, and adds that).
-    The factor is at least ``lowest`` (the search's own: this only widens it) and at most 1
-    (the prior). The search scales the turn-on bias with the bias instability, and on the
-    simulated MEMS flights that left it 2-5x under the bias the flight had: roll 25-45 %
-    over the datasheet run's, 12-15 % with this."""
+    bias. A run's estimate of it by the end of its span (``bias``, m/s^2), squared, plus its
+    variance (``var``), averaged over the axes, is the expectation-maximisation update of
+    that prior variance (an axis the motion did not observe keeps about the prior's variance,
+    and adds that). The factor on ``prior_mg`` is at least ``lowest`` (the accelerometer's
+    floor from the rest) and at most 1 (the prior)."""
     rms_mg = float(np.sqrt(np.mean(np.square(bias) + var))) / G_PER_MG
     return min(1.0, max(rms_mg / prior_mg, lowest)), rms_mg
 
@@ -378,18 +380,23 @@ def learn(
     if n < MIN_INNOVATIONS:
         why = f"{n} GNSS innovations in the first {span:.0f} s: too few"
         return ImuNoise(innovations=n, reason=why, floors=floors, span_s=span), made
-    search = _Search(inp, cfg, keys, grids, filter_dt, span, made, base, progress)
-    search.ends[search.start] = bias_at_end(first)
+    # the turn-on bias set from the data first (see the module), for every candidate
+    prior_to = cfg.imu.accel_turn_on_sd_mg
+    low_to = floors["accel_bias"]
+    fixed: Factors = {}
+    if TURN_ON_KEY in keys:
+        fixed = {TURN_ON_KEY: turn_on_factor(*bias_at_end(first), prior_to, low_to)[0]}
+    search = _Search(inp, cfg, keys, grids, filter_dt, span, made, base, progress, fixed)
+    if fixed.get(TURN_ON_KEY, 1.0) != 1.0:  # the prior point again, with it
+        search.rescore_start()
+    else:
+        search.ends[search.start] = bias_at_end(first)
     best = search.run()
     runs = [(search.factors(p), sc) for p, sc in search.scores.items()]
-    factors = search.factors(best)
-    out = ImuNoise(factors, keys, runs, n, floors=floors, span_s=span)
-    if TURN_ON_KEY in keys:
-        f, out.turn_on_mg = turn_on_factor(
-            *search.ends[best], cfg.imu.accel_turn_on_sd_mg, factors["accel_bias"]
-        )
-        if f != factors["accel_bias"]:
-            out.overrides = {TURN_ON_KEY: f}
+    out = ImuNoise(search.factors(best), keys, runs, n, floors=floors, span_s=span)
+    if fixed:  # and again from the best run's estimate
+        f, out.turn_on_mg = turn_on_factor(*search.ends[best], prior_to, low_to)
+        out.overrides = {TURN_ON_KEY: f}
     return out, made
 
 
@@ -412,10 +419,12 @@ class _Search:
         made: list[dict[str, float]],
         base: float,
         progress: Callable[[str, float], None] | None = None,
+        fixed: Factors | None = None,
     ) -> None:
         self.inp, self.cfg, self.keys, self.grids = inp, cfg, keys, grids
         self.filter_dt, self.span, self.made = filter_dt, span, made
         self.progress = progress
+        self.fixed = dict(fixed or {})  # keys' own factors, the same for every candidate
         self.start: Point = (0,) * len(grids)
         self.scores: dict[Point, float] = {self.start: base}
         # each run's accelerometer bias at its end, and its variance (bias_at_end)
@@ -432,8 +441,15 @@ class _Search:
     def solve_point(self, p: Point) -> Solved:
         # each candidate aligned with its own model: the start covariance's biases are the
         # candidate's, as in the solution it would give
-        c = scaled(self.cfg, self.factors(p), self.keys)
+        c = scaled(self.cfg, self.factors(p), self.keys, self.fixed)
         return solve_all(self.inp, c, self.filter_dt, smooth=False, span_s=self.span)
+
+    def rescore_start(self) -> None:
+        """Score the prior point again with the fixed factors (its first run had none)."""
+        sol = self.solve_point(self.start)
+        self.made.append(run_seconds(sol))
+        self.scores[self.start] = score(sol)[0]
+        self.ends[self.start] = bias_at_end(sol)
 
     def batch(self, points: list[Point | None]) -> None:
         """Score the points not scored yet, two at a time where there are two cores (the

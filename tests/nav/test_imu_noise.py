@@ -95,8 +95,9 @@ def test_the_rest_stretch_bounds_the_search_from_below(short):
     inp = inputs.prepare(short.stream, cfg)
     noise, made = imu_noise.learn(inp, cfg)
     assert len(noise.runs) > 4
-    # the runs come back as their seconds only (the solutions are let go once scored)
-    assert len(made) == len(noise.runs) and all(r["forward"] > 0 for r in made)
+    # the runs come back as their seconds only (the solutions are let go once scored); the
+    # prior is run twice: before and after the turn-on bias is set from its estimate
+    assert len(made) == len(noise.runs) + 1 and all(r["forward"] > 0 for r in made)
     for factors, _ in noise.runs:
         assert all(factors[g] >= lowest[g] for g in imu_noise.GROUPS)
     f = noise.factors
@@ -214,17 +215,17 @@ def test_the_runs_solve_the_span_at_the_search_rate(short):
     assert fast == pytest.approx(full, abs=0.005)  # -0.66808 and -0.66809 when written
 
 
-def test_the_turn_on_bias_covers_the_bias_the_best_run_estimated():
+def test_the_turn_on_bias_covers_the_bias_a_run_estimated():
     """The expectation-maximisation update of the turn-on bias's variance: the estimate
-    squared plus its variance, averaged over the axes; never below the search's factor, never
-    above the prior."""
+    squared plus its variance, averaged over the axes; never below the accelerometer's floor,
+    never above the prior."""
     g = imu_noise.G_PER_MG
     bias = np.array([30.0, -20.0, 10.0]) * g
     var = np.array([5.0, 5.0, 1.0]) ** 2 * g**2
     f, rms = imu_noise.turn_on_factor(bias, var, prior_mg=50.0, lowest=0.1)
     assert rms == pytest.approx(np.sqrt((900 + 400 + 100 + 25 + 25 + 1) / 3))
     assert f == pytest.approx(rms / 50.0)
-    assert imu_noise.turn_on_factor(bias * 0, var * 0, 50.0, 0.1)[0] == 0.1  # only widens
+    assert imu_noise.turn_on_factor(bias * 0, var * 0, 50.0, 0.1)[0] == 0.1  # the floor
     assert imu_noise.turn_on_factor(bias * 10, var, 50.0, 0.1)[0] == 1.0  # never over the prior
 
 
@@ -232,7 +233,7 @@ def test_the_learned_turn_on_bias_reaches_the_config_solved_with(short):
     cfg = resolve_config(short.stream)
     res = process_stream(short.stream, cfg)
     b = res.summary["imu_noise_scale"]
-    assert b["accel_bias_scale"] <= b["accel_turn_on_scale"] <= 1.0
+    assert b["floors"]["accel_bias"] <= b["accel_turn_on_scale"] <= 1.0
     assert b["accel_turn_on_estimate_mg"] > 0
     want = cfg.imu.accel_turn_on_sd_mg * b["accel_turn_on_scale"]
     sources = res.summary["config_sources"]
