@@ -54,9 +54,10 @@ variance, averaged over the axes, is the expectation-maximisation update of that
 (:func:`turn_on_factor`, at least the accelerometer's floor, at most the prior). It is set
 from the prior's run before the search (the prior is scored again with it, every candidate
 has it), and once more from the best run after. On ten simulated flights (six seeds of
-`mems`, four of `paper`) that met issue 12's no-config margins on seven instead of three
-(five with the turn-on set only after the search), the worst attitude axis of a `mems`
-flight +63 % over its datasheet run's instead of +151 %.
+`mems`, four of `paper`), run without a config, that put seven instead of three within
+15 % of their datasheet runs' velocity and 25 % of their attitude (five with the turn-on set
+only after the search), the worst attitude axis of a `mems` flight +63 % over its datasheet
+run's instead of +151 %.
 """
 
 from __future__ import annotations
