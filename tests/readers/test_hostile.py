@@ -276,7 +276,11 @@ def test_timeout_per_log_records_it_as_failed(tmp_path) -> None:
         shutil.copy(SHORT, logs / f"f{k}.bin")
     out = tmp_path / "o"
     t0 = time.monotonic()
-    p = _process(str(logs), "--config", str(CONFIG), "-o", str(out), "-j", "2", "--timeout", "0.5")
+    # 0.05 s: each worker is stopped while it still starts up. With 0.5 s a worker can already
+    # be solving, inside a compiled call that defers the stop's signal; on a loaded machine it
+    # then finished short.bin within the stop's grace, and a log that finished keeps its
+    # record by design (batch._LocalWorkers.overdue): the test failed once in CI that way.
+    p = _process(str(logs), "--config", str(CONFIG), "-o", str(out), "-j", "2", "--timeout", "0.05")
     assert time.monotonic() - t0 < 60
     assert p.returncode == 1
     rows = (out / "batch.csv").read_text().splitlines()[1:]
