@@ -73,6 +73,7 @@ from typing import Any
 import numpy as np
 
 from ..config import ImuModel, SensorConfig
+from ..geo.earth import OMEGA_IE
 from ..jit import available_cores
 from .filter import ImuArrays, InnovationTable
 from .inputs import NavInputs
@@ -104,8 +105,7 @@ Z2_CAP = 25.0  # a normalised innovation's square counts at most this much
 SOURCES = ("gnss_pos", "gnss_vel")
 MIN_INNOVATIONS = 50  # fewer GNSS innovations: nothing learned
 LEARNABLE = ("default", "preset")  # config sources whose keys may be learned (prefixes)
-EARTH_RATE_DEG_H = 15.041  # the Earth's rotation rate, in the gyro's offset at rest
-G_PER_MG = 9.80665e-3  # m/s^2 per milli-g
+EARTH_RATE_DEG_H = math.degrees(OMEGA_IE) * 3600.0  # in the gyro's offset at rest
 TURN_ON_KEY = "accel_turn_on_sd_mg"  # the key set from the best run's bias estimate
 
 Factors = dict[str, float]
@@ -320,23 +320,19 @@ def bias_at_end(solved: Solved) -> tuple[np.ndarray, np.ndarray]:
 
 
 def turn_on_factor(
-    bias: np.ndarray, var: np.ndarray, prior_mg: float, lowest: float
+    bias: np.ndarray, var: np.ndarray, prior: float, lowest: float
 ) -> tuple[float, float]:
-    """The accelerometer's turn-on bias factor, and the rms bias behind it (mg).
+    """The accelerometer's turn-on bias factor, and the rms bias behind it as a multiple of
+    ``prior`` (the prior's turn-on sd, m/s^2).
 
     The turn-on bias is one draw per power-up, so what its sd must cover is this flight's
     bias. A run's estimate of it by the end of its span (``bias``, m/s^2), squared, plus its
     variance (``var``), averaged over the axes, is the expectation-maximisation update of
     that prior variance (an axis the motion did not observe keeps about the prior's variance,
-    and adds that). The factor on ``prior_mg`` is at least ``lowest`` (the accelerometer's
-    floor from the rest) and at most 1 (the prior)."""
-    rms_mg = float(np.sqrt(np.mean(np.square(bias) + var))) / G_PER_MG
-    return min(1.0, max(rms_mg / prior_mg, lowest)), rms_mg
-
-
-def run_seconds(solved: Solved) -> dict[str, float]:
-    """The seconds a run spent forward and smoothing, summed over its windows."""
-    return {k: sum(sg.seconds.get(k, 0.0) for sg in solved.segments) for k in ("forward", "smooth")}
+    and adds that). The factor is at least ``lowest`` (the accelerometer's floor from the
+    rest) and at most 1 (the prior)."""
+    ratio = float(np.sqrt(np.mean(np.square(bias) + var))) / prior
+    return min(1.0, max(ratio, lowest)), ratio
 
 
 def learn(
@@ -346,7 +342,7 @@ def learn(
     progress: Callable[[str, float], None] | None = None,
 ) -> tuple[ImuNoise, list[dict[str, float]]]:
     """The factors (see the module), from forward runs over the log's opening
-    (:func:`span_s`). Returns them and each run's seconds (:func:`run_seconds`: the runs
+    (:func:`span_s`). Returns them and each run's seconds (``Solved.seconds``: the runs
     themselves are let go once scored; on a 4-hour log 24 of them held 62 MB).
     ``progress("learn", fraction)`` after each batch of runs (the fraction of
     :data:`MAX_RUNS` made)."""
@@ -377,12 +373,12 @@ def learn(
     inp = search_inputs(inp, span)
     first = solve_all(inp, cfg, filter_dt, smooth=False, span_s=span)
     base, n = score(first)
-    made = [run_seconds(first)]
+    made = [first.seconds()]
     if n < MIN_INNOVATIONS:
         why = f"{n} GNSS innovations in the first {span:.0f} s: too few"
         return ImuNoise(innovations=n, reason=why, floors=floors, span_s=span), made
     # the turn-on bias set from the data first (see the module), for every candidate
-    prior_to = cfg.imu.accel_turn_on_sd_mg
+    prior_to = cfg.imu.accel_turn_on_sd  # m/s^2
     low_to = floors["accel_bias"]
     fixed: Factors = {}
     if TURN_ON_KEY in keys:
@@ -396,8 +392,9 @@ def learn(
     runs = [(search.factors(p), sc) for p, sc in search.scores.items()]
     out = ImuNoise(search.factors(best), keys, runs, n, floors=floors, span_s=span)
     if fixed:  # and again from the best run's estimate
-        f, out.turn_on_mg = turn_on_factor(*search.ends[best], prior_to, low_to)
+        f, ratio = turn_on_factor(*search.ends[best], prior_to, low_to)
         out.overrides = {TURN_ON_KEY: f}
+        out.turn_on_mg = ratio * cfg.imu.accel_turn_on_sd_mg
     return out, made
 
 
@@ -448,7 +445,7 @@ class _Search:
     def rescore_start(self) -> None:
         """Score the prior point again with the fixed factors (its first run had none)."""
         sol = self.solve_point(self.start)
-        self.made.append(run_seconds(sol))
+        self.made.append(sol.seconds())
         self.scores[self.start] = score(sol)[0]
         self.ends[self.start] = bias_at_end(sol)
 
@@ -462,7 +459,7 @@ class _Search:
         else:
             sols = [self.solve_point(p) for p in todo]
         for p, sol in zip(todo, sols, strict=True):
-            self.made.append(run_seconds(sol))
+            self.made.append(sol.seconds())
             self.scores[p] = score(sol)[0]
             self.ends[p] = bias_at_end(sol)
         if self.progress is not None:

@@ -84,10 +84,8 @@ def check_passes(passes: int, source: str = "") -> int:
 def _seconds(*solved: Solved, runs: Sequence[dict[str, float]] = ()) -> dict[str, float]:
     """The seconds forward and smoothing of ``solved``, and of ``runs`` (the IMU noise
     search's, by their seconds alone)."""
-    return {
-        k: sum(sg.seconds[k] for s in solved for sg in s.segments) + sum(r[k] for r in runs)
-        for k in ("forward", "smooth")
-    }
+    parts = [s.seconds() for s in solved] + list(runs)
+    return {k: sum(p[k] for p in parts) for k in ("forward", "smooth")}
 
 
 def _learns(cfg: SensorConfig) -> bool:

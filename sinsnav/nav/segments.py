@@ -381,6 +381,12 @@ class Solved:
     skipped: list[Skipped]
     notes: list[str]
 
+    def seconds(self) -> dict[str, float]:
+        """The seconds spent forward and smoothing, summed over the windows."""
+        return {
+            k: sum(sg.seconds.get(k, 0.0) for sg in self.segments) for k in ("forward", "smooth")
+        }
+
 
 # The smoothed start covariance holds the information of every measurement of the pass;
 # starting the next pass from it counts them twice: pooled over 5 seeds of paper and mems,

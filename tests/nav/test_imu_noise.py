@@ -219,14 +219,15 @@ def test_the_turn_on_bias_covers_the_bias_a_run_estimated():
     """The expectation-maximisation update of the turn-on bias's variance: the estimate
     squared plus its variance, averaged over the axes; never below the accelerometer's floor,
     never above the prior."""
-    g = imu_noise.G_PER_MG
+    g = 9.80665e-3  # m/s^2 per mg
     bias = np.array([30.0, -20.0, 10.0]) * g
     var = np.array([5.0, 5.0, 1.0]) ** 2 * g**2
-    f, rms = imu_noise.turn_on_factor(bias, var, prior_mg=50.0, lowest=0.1)
-    assert rms == pytest.approx(np.sqrt((900 + 400 + 100 + 25 + 25 + 1) / 3))
-    assert f == pytest.approx(rms / 50.0)
-    assert imu_noise.turn_on_factor(bias * 0, var * 0, 50.0, 0.1)[0] == 0.1  # the floor
-    assert imu_noise.turn_on_factor(bias * 10, var, 50.0, 0.1)[0] == 1.0  # never over the prior
+    prior = 50.0 * g
+    f, ratio = imu_noise.turn_on_factor(bias, var, prior, lowest=0.1)
+    assert ratio * 50.0 == pytest.approx(np.sqrt((900 + 400 + 100 + 25 + 25 + 1) / 3))  # mg
+    assert f == pytest.approx(ratio)
+    assert imu_noise.turn_on_factor(bias * 0, var * 0, prior, 0.1)[0] == 0.1  # the floor
+    assert imu_noise.turn_on_factor(bias * 10, var, prior, 0.1)[0] == 1.0  # never over the prior
 
 
 def test_the_learned_turn_on_bias_reaches_the_config_solved_with(short):
