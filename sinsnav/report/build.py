@@ -153,7 +153,8 @@ def imu_noise_row(s: dict[str, Any]) -> tuple[str, str] | None:
         if bias is None:  # a summary from before the biases had a factor of their own
             return f"{name} x{white:g}"
         turn_on = b.get(f"{key}_turn_on_scale", bias)
-        own = f" (turn-on x{turn_on:g}, from the bias estimated)" if turn_on != bias else ""
+        # set from the bias estimated, not on the grid: 3 digits as the floors are
+        own = f" (turn-on x{turn_on:.3g}, from the bias estimated)" if turn_on != bias else ""
         return f"{name} white noise x{white:g}, biases x{bias:g}{own}"
 
     return (
